@@ -1,0 +1,1275 @@
+r"""The paper's laws, exactly: the reference implementation of hcbf-qp.
+
+Sato & Wada, *Human-Centered Cooperative Control Coupling Autonomous and Haptic
+Shared Control via Control Barrier Function*, IFAC 2025 (arXiv 2511.19869).
+Plain numpy and Python floats; no CasADi. Every other route of the package
+(symbolic barriers, QP backends) is checked against this module.
+
+Notation (SI units: positions in m, velocities in m/s, radii in m)
+-------------------------------------------------------------------
+Vehicle :math:`\dot x_a = f(x_a) + g(x_a)(u_c + u_b)`, desired point
+:math:`x_h`, region radius :math:`\alpha`, and
+
+.. math::
+
+    e = x_h - x_a,\qquad s = e^\top e,\qquad l = \alpha^2 - s \quad\text{(eq. 7)}
+
+.. math::
+
+    B = \begin{cases} s^3 / l^2 & l > 0 \text{ (inside)}\\ s & l \le 0 \text{ (outside)}
+        \end{cases}\quad\text{(eq. 6)}
+
+.. math::
+
+    I &= L_f B + L_g B\,u_c + \tfrac{\partial B}{\partial x_h}\dot x_h,\\
+    Q &= \operatorname{sign}(l)\,\tfrac{\alpha}{\alpha_{max}}(K B + C)
+         - \tfrac{\partial B}{\partial \alpha}\dot\alpha \quad\text{(eq. 8)}\\
+    J &= \max\bigl(0, -\operatorname{sign}(l)\sqrt{I^2 + \|L_g B\|^4}\bigr)
+         \quad\text{(eq. 10)}\\
+    u_b &= \begin{cases} -\dfrac{I + J - Q}{L_g B\, L_g B^\top} L_g B^\top & I > Q\\
+           0 & I \le Q\end{cases}\quad\text{(eq. 9)}
+
+The scaled form
+---------------
+Inside, :math:`dB/ds = D = r^2(3 + 2r)` with :math:`r = s/l`, and every term of
+:math:`I` and :math:`Q` carries the factor :math:`D`, which grows like
+:math:`1/l^3` as the vehicle nears the boundary (and :math:`B` like
+:math:`1/l^2`). This module therefore computes the *scaled* quantities
+
+.. math::
+
+    w = -2 g^\top e = L_g B^\top / D,\qquad
+    i = I / D = 2 e^\top(\dot x_h - f) + w^\top u_c,
+
+.. math::
+
+    q = Q / D = \tfrac{\alpha}{\alpha_{max}}\bigl(K\, l\, t + C / D\bigr)
+        + 4 \alpha \dot\alpha\, t,\qquad t = \frac{r}{3 + 2r} \in (0, \tfrac12]
+
+(outside :math:`D = 1`), decides activity by :math:`i > q` (equivalent to
+:math:`I > Q` because :math:`D > 0`) and forms
+:math:`u_b = -(i + j - q)\, w / (w^\top w)`, in which :math:`D` cancels. As
+:math:`l \to 0^+`, :math:`t \to 1/2` and :math:`q \to 2\alpha\dot\alpha`
+(plus a vanishing term): ``u_b`` reaches its finite limit without overflow for
+``l`` down to the smallest float. The unscaled ``B``, ``I``, ``Q``, ``J`` and
+``L_g B`` are reported as properties; where they exceed float64 (for example
+``B`` at ``l = 1e-200``) they saturate to ``inf`` with the correct sign, never
+NaN.
+
+Choices where the paper is ambiguous are listed in ``docs/paper-notes.md``;
+the ones that change results have switches here (``activation``,
+``sign_of_zero``, ``use_J``, and ``rule`` of :func:`contraction_limit`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, Literal
+
+import numpy as np
+
+from ._validate import as_array, as_float, as_float_list, check_choice
+from .errors import NotACBFError, NumericalRangeError, OutOfRangeError, ShapeError
+
+__all__ = [
+    "ACTIVATIONS",
+    "CONTRACTION_RULES",
+    "BarrierBatch",
+    "BarrierValue",
+    "HumanAssistResult",
+    "LawBatchResult",
+    "LawResult",
+    "barrier",
+    "barrier_batch",
+    "beta_rate",
+    "contraction_limit",
+    "human_assist_law",
+    "limited_beta_rate",
+    "proposed_law",
+    "proposed_law_batch",
+]
+
+Activation = Literal["as_printed", "offset"]
+ACTIVATIONS: tuple[str, ...] = ("as_printed", "offset")
+"""``"as_printed"``: eq. 9 switches on ``I > Q`` (default). ``"offset"``:
+switch on ``I + J > Q``, the condition under which the offset ``I + J - Q``
+is positive (differs only outside the region)."""
+
+ContractionRule = Literal["derived", "as_printed"]
+CONTRACTION_RULES: tuple[str, ...] = ("derived", "as_printed")
+
+_sqrt = math.sqrt
+_isfinite = math.isfinite
+_INF = math.inf
+# Below/above these, w.w is rescaled before use so subnormal or huge values
+# keep full precision (never reached in physical use).
+_WW_LO = 1e-280
+_WW_HI = 1e280
+
+
+def _sign(l: float, sign_of_zero: float) -> float:
+    return 1.0 if l > 0.0 else (-1.0 if l < 0.0 else sign_of_zero)
+
+
+def _smul(a: float, b: float) -> float:
+    """``a * b`` with ``0 * inf = 0`` (saturating product for reporting)."""
+    if a == 0.0 or b == 0.0:
+        return 0.0
+    return a * b
+
+
+def _check_sign_of_zero(value: Any) -> float:
+    if value in (0, -1) and not isinstance(value, bool):
+        return float(value)
+    raise OutOfRangeError(
+        "sign_of_zero", value, "0 (sign(0) = 0, the standard convention) or -1 (boundary as outside)"
+    )
+
+
+# ---------------------------------------------------------------------------
+# the barrier, eqs. 6-7
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BarrierValue:
+    r"""Value and gradients of the paper's barrier at one state.
+
+    Attributes
+    ----------
+    B : float
+        Eq. 6 (``inf`` where it exceeds float64, i.e. ``s^3/l^2 > 1.8e308``).
+    dB_dx_a, dB_dx_h : ndarray, shape (n,)
+        :math:`\partial B/\partial x_a = -2 D e^\top` and
+        :math:`\partial B/\partial x_h = 2 D e^\top` (saturating).
+    dB_dalpha : float
+        :math:`\partial B/\partial\alpha = -4\alpha s^3/l^3` inside, 0 outside.
+    dB_ds : float
+        :math:`D = dB/ds`: :math:`s^2(3l + 2s)/l^3` inside, 1 outside.
+    l : float
+        Eq. 7, :math:`\alpha^2 - s` (m^2).
+    s : float
+        :math:`\|x_h - x_a\|^2` (m^2).
+    inside : bool
+        ``l > 0``.
+    """
+
+    B: float
+    dB_dx_a: np.ndarray
+    dB_dx_h: np.ndarray
+    dB_dalpha: float
+    dB_ds: float
+    l: float
+    s: float
+    inside: bool
+
+
+def _barrier_scalars(s: float, l: float, alpha: float) -> tuple[float, float, float, float]:
+    """Return ``(B, D, dB_dalpha, r)`` for given ``s``, ``l``, ``alpha`` (saturating)."""
+    if l > 0.0:
+        if s == 0.0:
+            return 0.0, 0.0, 0.0, 0.0
+        r = s / l
+        rr = r * r
+        D = rr * (3.0 + 2.0 * r)
+        B = s * rr
+        dBda = -4.0 * alpha * (rr * r) if alpha != 0.0 else 0.0
+        return B, D, dBda, r
+    return s, 1.0, 0.0, 0.0
+
+
+def barrier(x_a: Any, x_h: Any, alpha: Any) -> BarrierValue:
+    r"""Evaluate the paper's barrier (eqs. 6-7) and its gradients.
+
+    Parameters
+    ----------
+    x_a : array_like, shape (n,)
+        Vehicle position (m).
+    x_h : array_like, shape (n,)
+        Human desired point, the region's centre (m).
+    alpha : float
+        Region radius (m), ``>= 0``.
+
+    Returns
+    -------
+    BarrierValue
+
+    Notes
+    -----
+    With :math:`D = dB/ds`:
+
+    .. math::
+
+        D = \frac{s^2(3l + 2s)}{l^3} = r^2(3 + 2r),\ r = s/l \quad (l > 0),\qquad
+        D = 1 \quad (l \le 0),
+
+    :math:`\partial B/\partial x_a = -2De^\top`,
+    :math:`\partial B/\partial x_h = 2De^\top`,
+    :math:`\partial B/\partial\alpha = -4\alpha s^3/l^3` inside and 0 outside.
+    The boundary ``l = 0`` takes the outside branch, as eq. 6 prints.
+    """
+    xa = as_float_list("x_a", x_a)
+    xh = as_float_list("x_h", x_h, len(xa))
+    a = as_float("alpha", alpha, nonnegative=True)
+    e = [h - v for h, v in zip(xh, xa)]
+    s = 0.0
+    for ek in e:
+        s += ek * ek
+    if not _isfinite(s):
+        raise NumericalRangeError("s = |x_h - x_a|^2", "the coordinates are too large")
+    l = a * a - s
+    B, D, dBda, _ = _barrier_scalars(s, l, a)
+    g = np.array([_smul(2.0 * D, ek) for ek in e])
+    return BarrierValue(
+        B=B, dB_dx_a=-g, dB_dx_h=g, dB_dalpha=dBda, dB_ds=D, l=l, s=s, inside=l > 0.0
+    )
+
+
+# ---------------------------------------------------------------------------
+# the proposed law, eqs. 8-10
+# ---------------------------------------------------------------------------
+
+
+class LawResult:
+    r"""Result of :func:`proposed_law` at one state.
+
+    Attributes
+    ----------
+    u_b : ndarray, shape (m,)
+        The CBF correction (eq. 9), m/s for the paper's single integrator.
+    active : bool
+        Whether the law intervenes (``I > Q`` as printed).
+    inside : bool
+        ``l > 0``.
+    s, l : float
+        :math:`\|e\|^2` and :math:`\alpha^2 - s` (m^2).
+    scale : float
+        :math:`D = dB/ds` (1 outside; ``inf`` or ``0`` when it leaves float64).
+    i, q, j : float
+        The scaled :math:`I/D`, :math:`Q/D`, :math:`J/D` (``q = inf`` when
+        :math:`D` underflows to 0: the law is then certainly inactive).
+
+    Derived properties
+    ------------------
+    ``u_a`` (:math:`u_c + u_b`), ``w`` (:math:`L_gB^\top/D = -2g^\top e`), and
+    the unscaled ``B``, ``I``, ``Q``, ``J``, ``LgB``, ``LgB_norm2``,
+    ``dB_dalpha``, which saturate to ``±inf`` where they leave float64, never NaN.
+    """
+
+    __slots__ = ("_p", "active", "i", "j", "l", "q", "s", "scale", "u_b")
+
+    def __init__(
+        self,
+        u_b: np.ndarray,
+        active: bool,
+        s: float,
+        l: float,
+        scale: float,
+        i: float,
+        q: float,
+        j: float,
+        p: tuple[Any, ...],
+    ) -> None:
+        self.u_b = u_b
+        self.active = active
+        self.s = s
+        self.l = l
+        self.scale = scale
+        self.i = i
+        self.q = q
+        self.j = j
+        self._p = p  # (w, u_c, alpha, alpha_dot, alpha/alpha_max, K, C)
+
+    @property
+    def inside(self) -> bool:
+        """``l > 0``: the vehicle is inside the region."""
+        return self.l > 0.0
+
+    @property
+    def u_a(self) -> np.ndarray:
+        """The applied input :math:`u_c + u_b`."""
+        return np.asarray(self._p[1], dtype=np.float64) + self.u_b
+
+    @property
+    def w(self) -> np.ndarray:
+        r""":math:`L_g B^\top / D = -2 g^\top e`."""
+        return np.array(self._p[0], dtype=np.float64)
+
+    @property
+    def B(self) -> float:
+        """Eq. 6 (``inf`` where it exceeds float64)."""
+        return _barrier_scalars(self.s, self.l, self._p[2])[0]
+
+    @property
+    def I(self) -> float:  # noqa: E743 - the paper's name
+        r"""Eq. 8, :math:`L_fB + L_gB\,u_c + \partial B/\partial x_h\,\dot x_h`."""
+        return _smul(self.scale, self.i)
+
+    @property
+    def Q(self) -> float:
+        r"""Eq. 8, :math:`\mathrm{sign}(l)(\alpha/\alpha_{max})(KB + C) - \partial B/\partial\alpha\,\dot\alpha`."""
+        if self.q == _INF:  # D underflowed: evaluate unscaled (every term tiny but C)
+            _, _, alpha, alpha_dot, a, K, C = self._p
+            B, _, dBda, _ = _barrier_scalars(self.s, self.l, alpha)
+            return a * (K * B + C) - _smul(dBda, alpha_dot)
+        return _smul(self.scale, self.q)
+
+    @property
+    def J(self) -> float:
+        """Eq. 10 (zero inside)."""
+        return _smul(self.scale, self.j)
+
+    @property
+    def LgB(self) -> np.ndarray:
+        r""":math:`L_g B = D\,w^\top` (the row as a 1-D array)."""
+        return np.array([_smul(self.scale, wk) for wk in self._p[0]])
+
+    @property
+    def LgB_norm2(self) -> float:
+        r""":math:`L_g B\,L_g B^\top`."""
+        ww = 0.0
+        for wk in self._p[0]:
+            ww += wk * wk
+        return _smul(_smul(self.scale, self.scale), ww)
+
+    @property
+    def dB_dalpha(self) -> float:
+        r""":math:`\partial B/\partial\alpha`."""
+        return _barrier_scalars(self.s, self.l, self._p[2])[2]
+
+    def __repr__(self) -> str:
+        return (
+            f"LawResult(u_b={self.u_b!r}, active={self.active}, inside={self.inside}, "
+            f"l={self.l!r}, B={self.B!r}, I={self.I!r}, Q={self.Q!r}, J={self.J!r})"
+        )
+
+
+def _scaled_terms(
+    s: float,
+    l: float,
+    i: float,
+    ww: float,
+    alpha: float,
+    alpha_dot: float,
+    a: float,
+    K: float,
+    C: float,
+    sign_of_zero: float,
+    use_J: bool,
+) -> tuple[float, float, float]:
+    """Return ``(D, q, j)`` of the scaled law (see the module docstring)."""
+    if l > 0.0:
+        if s == 0.0:
+            return 0.0, _INF, 0.0
+        r = s / l
+        t = 1.0 / (3.0 / r + 2.0)
+        D = r * r * (3.0 + 2.0 * r)
+        if D == 0.0:
+            return 0.0, _INF, 0.0
+        q = a * (K * (l * t) + C / D) + 4.0 * alpha * alpha_dot * t
+        return D, q, 0.0
+    sg = -1.0 if l < 0.0 else sign_of_zero
+    q = sg * (a * (K * s + C))
+    if use_J and sg < 0.0:
+        j = _sqrt(i * i + ww * ww)
+        if not _isfinite(j):
+            raise NumericalRangeError("J (eq. 10)", "I or L_g B is too large")
+    else:
+        j = 0.0
+    return 1.0, q, j
+
+
+def _w_from_g(G: list[list[float]], e: tuple[float, ...], m: int) -> list[float]:
+    """``w = -2 g^T e`` summed in row order (the batched form uses the same order)."""
+    w = []
+    for k in range(m):
+        acc = G[0][k] * e[0]
+        for jrow in range(1, len(e)):
+            acc += G[jrow][k] * e[jrow]
+        w.append(-2.0 * acc)
+    return w
+
+
+def _correction(w: list[float], ww: float, c_num: float) -> list[float]:
+    """Return ``-c_num * w / ww`` with rescaling when ``ww`` is subnormal or huge."""
+    if _WW_LO < ww < _WW_HI:
+        c = -c_num / ww
+        return [c * wk for wk in w]
+    m = 0.0
+    for wk in w:
+        m = max(m, abs(wk))
+    wn = [wk / m for wk in w]
+    wwn = 0.0
+    for wk in wn:
+        wwn += wk * wk
+    c = (-c_num / wwn) / m
+    return [c * wk for wk in wn]
+
+
+def _not_a_cbf(x_a: Any) -> NotACBFError:
+    return NotACBFError(
+        "the law must act (I > Q) but L_g B = 0: no input changes B' at this state "
+        f"(x_a={x_a!r}, g^T e = 0); the barrier is not a CBF here"
+    )
+
+
+_F64 = np.dtype(np.float64)
+_ndarray = np.ndarray
+
+
+def proposed_law(
+    *,
+    x_a: Any,
+    x_h: Any,
+    alpha: Any,
+    alpha_dot: Any,
+    xh_dot: Any,
+    u_c: Any,
+    K: Any,
+    C: Any,
+    alpha_max: Any,
+    f: Any = None,
+    g: Any = None,
+    activation: Activation = "as_printed",
+    sign_of_zero: float = 0.0,
+    use_J: bool = True,
+) -> LawResult:
+    r"""The human-centred CBF law of eqs. 8-10.
+
+    Parameters
+    ----------
+    x_a : array_like, shape (n,)
+        Vehicle state (m).
+    x_h : array_like, shape (n,)
+        Region centre, the human's desired point (m).
+    alpha : float
+        Region radius (m), ``0 <= alpha <= alpha_max``. In the paper's
+        simulation this is the filtered radius :math:`\beta`.
+    alpha_dot : float
+        :math:`\dot\alpha` (m/s).
+    xh_dot : array_like, shape (n,)
+        :math:`\dot x_h` (m/s).
+    u_c : array_like, shape (m,)
+        F-AC input (m/s for the single integrator).
+    K, C : float
+        Gains of Definition 1, both ``> 0`` (K in 1/s, C in m^2/s).
+    alpha_max : float
+        Largest radius (m), ``> 0``.
+    f : array_like, shape (n,), optional
+        The value :math:`f(x_a)`; default 0.
+    g : array_like, shape (n, m), optional
+        The value :math:`g(x_a)`; default the identity (``m = n``).
+    activation : {"as_printed", "offset"}
+        Switch condition of eq. 9: ``I > Q`` as printed (default), or
+        ``I + J > Q``. See ``docs/paper-notes.md``, ambiguity 2.
+    sign_of_zero : {0, -1}
+        :math:`\mathrm{sign}(0)` in eqs. 8 and 10; 0 (default) is the standard
+        convention, -1 treats the boundary as outside in Q and J too (B always
+        does, eq. 6). Ambiguity 3.
+    use_J : bool
+        Include the Sontag-type term J (eq. 10); ``False`` gives the law
+        without it, for comparison.
+
+    Returns
+    -------
+    LawResult
+
+    Raises
+    ------
+    InvalidInputError
+        NaN/inf, wrong shapes, ``alpha < 0``, ``alpha > alpha_max``,
+        ``alpha_max <= 0``, ``K <= 0`` or ``C <= 0``.
+    NotACBFError
+        ``I > Q`` while :math:`L_g B = 0` (possible only with a rank-deficient
+        ``g``): no input can satisfy the CBF condition.
+    NumericalRangeError
+        Finite inputs so large that an intermediate leaves float64.
+
+    Examples
+    --------
+    The worked example of ``docs/paper-notes.md`` (inside, active):
+
+    >>> r = proposed_law(x_a=[0, 0], x_h=[1, 0], alpha=2, alpha_dot=0, xh_dot=[0, 0],
+    ...                  u_c=[-1, 0], K=1, C=1, alpha_max=4)
+    >>> r.active, round(r.u_b[0] * 22, 12), round(r.I * 27, 12), round(r.Q * 27, 12)
+    (True, 7.0, 22.0, 15.0)
+    """
+    # Fast path: the paper's 2-D single integrator, float inputs (float64 arrays or
+    # lists/tuples of floats). Anything else takes the general, fully validating path,
+    # which performs the same arithmetic in the same order.
+    if f is None and g is None and use_J is True and activation == "as_printed" and sign_of_zero == 0.0:
+        try:
+            t_ = type(x_a)
+            if t_ is _ndarray and x_a.dtype is _F64:
+                a0, a1 = x_a.tolist()
+            elif t_ is list or t_ is tuple:
+                a0, a1 = x_a
+                if type(a0) is not float or type(a1) is not float:
+                    raise TypeError
+            else:
+                raise TypeError
+            t_ = type(x_h)
+            if t_ is _ndarray and x_h.dtype is _F64:
+                h0, h1 = x_h.tolist()
+            elif t_ is list or t_ is tuple:
+                h0, h1 = x_h
+                if type(h0) is not float or type(h1) is not float:
+                    raise TypeError
+            else:
+                raise TypeError
+            t_ = type(xh_dot)
+            if t_ is _ndarray and xh_dot.dtype is _F64:
+                v0, v1 = xh_dot.tolist()
+            elif t_ is list or t_ is tuple:
+                v0, v1 = xh_dot
+                if type(v0) is not float or type(v1) is not float:
+                    raise TypeError
+            else:
+                raise TypeError
+            t_ = type(u_c)
+            if t_ is _ndarray and u_c.dtype is _F64:
+                c0, c1 = u_c.tolist()
+            elif t_ is list or t_ is tuple:
+                c0, c1 = u_c
+                if type(c0) is not float or type(c1) is not float:
+                    raise TypeError
+            else:
+                raise TypeError
+            fast = (
+                type(alpha) is float and type(alpha_dot) is float and type(K) is float
+                and type(C) is float and type(alpha_max) is float
+                and _isfinite(alpha_dot + K + C + alpha_max)
+                and 0.0 <= alpha <= alpha_max and alpha_max > 0.0 and K > 0.0 and C > 0.0
+            )
+        except (TypeError, ValueError):
+            fast = False
+        if fast:
+            e0 = h0 - a0
+            e1 = h1 - a1
+            s = e0 * e0 + e1 * e1
+            w0 = -2.0 * e0
+            w1 = -2.0 * e1
+            i = 2.0 * (e0 * (v0 - c0) + e1 * (v1 - c1))  # = 2 e.xh_dot + w.u_c
+            ww = 4.0 * s  # = w.w exactly (scaling by 4 commutes with rounding)
+            # NaN/inf in a vector input propagates into s or i: let the validating
+            # path name the argument (or report the overflow).
+            fast = _isfinite(s + i + ww)
+        if fast:
+            l = alpha * alpha - s
+            a = alpha / alpha_max
+            if l > 0.0:
+                j = 0.0
+                if s == 0.0:
+                    D = 0.0
+                    q = _INF
+                else:
+                    r = s / l
+                    t = 1.0 / (3.0 / r + 2.0)
+                    D = r * r * (3.0 + 2.0 * r)
+                    q = _INF if D == 0.0 else a * (K * (l * t) + C / D) + 4.0 * alpha * alpha_dot * t
+            elif l < 0.0:
+                D = 1.0
+                q = -(a * (K * s + C))
+                j = _sqrt(i * i + ww * ww)
+                if not _isfinite(j):
+                    raise NumericalRangeError("J (eq. 10)", "I or L_g B is too large")
+            else:
+                D = 1.0
+                q = 0.0 * (a * (K * s + C))
+                j = 0.0
+            p = ((w0, w1), (c0, c1), alpha, alpha_dot, a, K, C)
+            if i > q:
+                if ww == 0.0:
+                    raise _not_a_cbf(x_a)
+                num = (i + j) - q
+                if _WW_LO < ww < _WW_HI:
+                    c = -num / ww
+                    u0 = c * w0
+                    u1 = c * w1
+                else:
+                    u0, u1 = _correction([w0, w1], ww, num)
+                if not (_isfinite(u0) and _isfinite(u1)):
+                    raise NumericalRangeError("u_b", "L_g B is too close to zero for this I - Q")
+                return LawResult(np.array((u0, u1)), True, s, l, D, i, q, j, p)
+            return LawResult(np.zeros(2), False, s, l, D, i, q, j, p)
+    return _law_general(
+        x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max, f, g, activation, sign_of_zero, use_J
+    )
+
+
+def _law_general(
+    x_a: Any,
+    x_h: Any,
+    alpha: Any,
+    alpha_dot: Any,
+    xh_dot: Any,
+    u_c: Any,
+    K: Any,
+    C: Any,
+    alpha_max: Any,
+    f: Any,
+    g: Any,
+    activation: Any,
+    sign_of_zero: Any,
+    use_J: bool,
+) -> LawResult:
+    """Any n, m, f, g and switches; validates every argument."""
+    xa = as_float_list("x_a", x_a)
+    n = len(xa)
+    xh = as_float_list("x_h", x_h, n)
+    xhd = as_float_list("xh_dot", xh_dot, n)
+    al = as_float("alpha", alpha, nonnegative=True)
+    ad = as_float("alpha_dot", alpha_dot)
+    Kf = as_float("K", K, positive=True)
+    Cf = as_float("C", C, positive=True)
+    am = as_float("alpha_max", alpha_max, positive=True)
+    if al > am:
+        raise OutOfRangeError("alpha", alpha, f"alpha <= alpha_max = {am!r}")
+    check_choice("activation", activation, ACTIVATIONS)
+    sz = _check_sign_of_zero(sign_of_zero)
+    if not isinstance(use_J, (bool, np.bool_)):
+        raise ShapeError("use_J", use_J, "a bool")
+
+    e = tuple(h - v for h, v in zip(xh, xa))
+    s = e[0] * e[0]
+    for ek in e[1:]:
+        s += ek * ek
+    if not _isfinite(s):
+        raise NumericalRangeError("s = |x_h - x_a|^2", "the coordinates are too large")
+    l = al * al - s
+
+    fv = None if f is None else as_float_list("f", f, n)
+    d = xhd if fv is None else [vk - fk for vk, fk in zip(xhd, fv)]
+    if g is None:
+        # g = I: w = -2e, so i = 2 e.(xh_dot - f - u_c) and w.w = 4 s (as the fast path)
+        uc = as_float_list("u_c", u_c, n)
+        w = [-2.0 * ek for ek in e]
+        d = [dk - ck for dk, ck in zip(d, uc)]
+        acc = e[0] * d[0]
+        for ek, dk in zip(e[1:], d[1:]):
+            acc += ek * dk
+        i = 2.0 * acc
+        ww = 4.0 * s
+    else:
+        G = as_array("g", g, (n, None))
+        m = G.shape[1]
+        if m == 0:
+            raise ShapeError("g", g, f"shape ({n}, m) with m >= 1")
+        uc = as_float_list("u_c", u_c, m)
+        w = _w_from_g(G.tolist(), e, m)
+        # i = 2 e.(xh_dot - f) + w.u_c
+        acc = e[0] * d[0]
+        for ek, dk in zip(e[1:], d[1:]):
+            acc += ek * dk
+        i = 2.0 * acc
+        ww = 0.0
+        for k, (wk, uk) in enumerate(zip(w, uc)):
+            i += wk * uk
+            ww = wk * wk if k == 0 else ww + wk * wk
+    if not (_isfinite(i) and _isfinite(ww)):
+        raise NumericalRangeError("I / (dB/ds)", "the inputs are too large")
+
+    a = al / am
+    D, q, j = _scaled_terms(s, l, i, ww, al, ad, a, Kf, Cf, sz, bool(use_J))
+    active = (i > q) if activation == "as_printed" else (i + j > q)
+    p = (tuple(w), tuple(uc), al, ad, a, Kf, Cf)
+    if active:
+        if ww == 0.0:
+            raise _not_a_cbf(xa)
+        ub = _correction(w, ww, (i + j) - q)
+        for v in ub:
+            if not _isfinite(v):
+                raise NumericalRangeError("u_b", "L_g B is too close to zero for this I - Q")
+        return LawResult(np.array(ub), True, s, l, D, i, q, j, p)
+    return LawResult(np.zeros(len(uc)), False, s, l, D, i, q, j, p)
+
+
+# ---------------------------------------------------------------------------
+# the original human-assist law, eqs. 3-4
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class HumanAssistResult:
+    """Result of :func:`human_assist_law`.
+
+    Attributes
+    ----------
+    u : ndarray, shape (m,)
+        The assist input of eq. 3.
+    I, Q : float
+        Eq. 4.
+    active : bool
+        ``I > Q``.
+    """
+
+    u: np.ndarray
+    I: float  # noqa: E741
+    Q: float
+    active: bool
+
+
+def human_assist_law(*, LfB: Any, LgB: Any, dB_dt: Any, B: Any, u_h: Any, K: Any, C: Any) -> HumanAssistResult:
+    r"""The original human-assist law of Nakamura et al. (eqs. 3-4).
+
+    .. math::
+
+        I = L_f B + L_g B\,u_h + \partial B/\partial t,\qquad Q = K B + C,
+
+    .. math::
+
+        u = -\frac{I - Q}{L_g B\,L_g B^\top} L_g B^\top \ (I > Q),\qquad
+        u = 0 \ (I \le Q).
+
+    Parameters
+    ----------
+    LfB : float
+        :math:`L_f B` at the state.
+    LgB : array_like, shape (m,)
+        :math:`L_g B` (a row, given as a 1-D array).
+    dB_dt : float
+        :math:`\partial B/\partial t`.
+    B : float
+        Barrier value, ``>= 0`` (Definition 1: B is non-negative).
+    u_h : array_like, shape (m,)
+        Human input.
+    K, C : float
+        Gains, both ``> 0``.
+
+    Raises
+    ------
+    NotACBFError
+        ``I > Q`` with ``L_g B = 0``.
+    """
+    lfb = as_float("LfB", LfB)
+    lgb = as_float_list("LgB", LgB)
+    dbdt = as_float("dB_dt", dB_dt)
+    b = as_float("B", B, nonnegative=True)
+    uh = as_float_list("u_h", u_h, len(lgb))
+    Kf = as_float("K", K, positive=True)
+    Cf = as_float("C", C, positive=True)
+    I = lfb + dbdt  # noqa: E741
+    ww = 0.0
+    for gk, uk in zip(lgb, uh):
+        I += gk * uk
+        ww += gk * gk
+    Q = Kf * b + Cf
+    if not (_isfinite(I) and _isfinite(Q) and _isfinite(ww)):
+        raise NumericalRangeError("I or Q (eq. 4)", "the inputs are too large")
+    if I > Q:
+        if ww == 0.0:
+            raise NotACBFError("the law must act (I > Q) but L_g B = 0: the barrier is not a CBF here")
+        u = _correction(lgb, ww, I - Q)
+        if not all(_isfinite(v) for v in u):
+            raise NumericalRangeError("u", "L_g B is too close to zero for this I - Q")
+        return HumanAssistResult(np.array(u), I, Q, True)
+    return HumanAssistResult(np.zeros(len(lgb)), I, Q, False)
+
+
+# ---------------------------------------------------------------------------
+# batched forms (leading axis N)
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BarrierBatch:
+    """:func:`barrier_batch` result: the fields of :class:`BarrierValue` as arrays over N."""
+
+    B: np.ndarray
+    dB_dx_a: np.ndarray
+    dB_dx_h: np.ndarray
+    dB_dalpha: np.ndarray
+    dB_ds: np.ndarray
+    l: np.ndarray
+    s: np.ndarray
+    inside: np.ndarray
+
+
+def _batch_vec(name: str, value: Any, N: int | None, n: int | None) -> np.ndarray:
+    arr = as_array(name, value, (None, None) if np.ndim(value) == 2 else (None,))
+    if arr.ndim == 1:  # one vector for all N
+        if n is not None and arr.shape[0] != n:
+            raise ShapeError(name, value, f"shape (N, {n}) or ({n},)", f"got shape {arr.shape}")
+        return arr[None, :]
+    if (N is not None and arr.shape[0] not in (N,)) or (n is not None and arr.shape[1] != n):
+        raise ShapeError(
+            name, value, f"shape ({N if N is not None else 'N'}, {n if n is not None else 'n'})",
+            f"got shape {arr.shape}",
+        )
+    return arr
+
+
+def _batch_scalar(name: str, value: Any, N: int, **kw: bool) -> np.ndarray:
+    if np.ndim(value) == 0:
+        return np.full(N, as_float(name, value, **kw))
+    arr = as_array(name, value, (N,))
+    if kw.get("positive") and not (arr > 0).all():
+        raise OutOfRangeError(name, arr[~(arr > 0)][0], "values > 0")
+    if kw.get("nonnegative") and not (arr >= 0).all():
+        raise OutOfRangeError(name, arr[~(arr >= 0)][0], "values >= 0")
+    return arr
+
+
+def _e_s(x_a: np.ndarray, x_h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    e = x_h - x_a
+    n = e.shape[1]
+    with np.errstate(over="ignore"):
+        s = e[:, 0] * e[:, 0]
+        for k in range(1, n):
+            s = s + e[:, k] * e[:, k]
+    if not np.isfinite(s).all():
+        raise NumericalRangeError("s = |x_h - x_a|^2", "the coordinates are too large")
+    return e, s
+
+
+def _smul_arr(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = a * b
+    return np.where((a == 0.0) | (b == 0.0), 0.0, out)
+
+
+def _barrier_arrays(
+    s: np.ndarray, l: np.ndarray, alpha: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vector form of :func:`_barrier_scalars`: ``(B, D, dB_dalpha)``."""
+    ins = (l > 0.0) & (s > 0.0)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        r = np.where(ins, s / np.where(ins, l, 1.0), 0.0)
+        rr = r * r
+        D = np.where(ins, rr * (3.0 + 2.0 * r), np.where(l > 0.0, 0.0, 1.0))
+        B = np.where(ins, s * rr, np.where(l > 0.0, 0.0, s))
+        dBda = np.where(ins & (alpha != 0.0), -4.0 * alpha * (rr * r), 0.0)
+    return B, D, dBda
+
+
+def barrier_batch(x_a: Any, x_h: Any, alpha: Any) -> BarrierBatch:
+    """Batched :func:`barrier` over N states (leading axis), vectorised numpy.
+
+    Parameters
+    ----------
+    x_a : array_like, shape (N, n)
+        Vehicle positions (m).
+    x_h : array_like, shape (N, n) or (n,)
+        Region centres (m); one centre broadcasts over N.
+    alpha : float or array_like, shape (N,)
+        Radii (m), ``>= 0``.
+    """
+    xa = as_array("x_a", x_a, (None, None))
+    N, n = xa.shape
+    xh = _batch_vec("x_h", x_h, N, n)
+    al = _batch_scalar("alpha", alpha, N, nonnegative=True)
+    e, s = _e_s(xa, xh)
+    l = al * al - s
+    B, D, dBda = _barrier_arrays(s, l, al)
+    grad = _smul_arr(2.0 * D[:, None], e)
+    return BarrierBatch(B=B, dB_dx_a=-grad, dB_dx_h=grad, dB_dalpha=dBda, dB_ds=D, l=l, s=s, inside=l > 0.0)
+
+
+class LawBatchResult:
+    """:func:`proposed_law_batch` result: :class:`LawResult`'s fields as arrays over N.
+
+    Eager attributes: ``u_b`` (N, m), ``active``, ``s``, ``l``, ``scale``,
+    ``i``, ``q``, ``j`` (N,). Derived on access (cached): ``inside``, ``u_a``,
+    ``w``, and the unscaled ``B``, ``I``, ``Q``, ``J``, ``LgB``,
+    ``dB_dalpha``, which saturate to ``±inf`` where they leave float64.
+    """
+
+    def __init__(
+        self,
+        u_b: np.ndarray,
+        active: np.ndarray,
+        s: np.ndarray,
+        l: np.ndarray,
+        scale: np.ndarray,
+        i: np.ndarray,
+        q: np.ndarray,
+        j: np.ndarray,
+        w: Any,
+        u_c: np.ndarray,
+        alpha: np.ndarray,
+        alpha_dot: Any,
+        alpha_max: Any,
+        K: Any,
+        C: Any,
+    ) -> None:
+        self.u_b = u_b
+        self.active = active
+        self.s = s
+        self.l = l
+        self.scale = scale
+        self.i = i
+        self.q = q
+        self.j = j
+        self._w = w  # ndarray, or a callable producing it (g = I: w = -2e)
+        self._p = (u_c, alpha, alpha_dot, alpha_max, K, C)
+
+    def __len__(self) -> int:
+        return int(self.s.shape[0])
+
+    @cached_property
+    def inside(self) -> np.ndarray:
+        """``l > 0``."""
+        return self.l > 0.0
+
+    @cached_property
+    def u_a(self) -> np.ndarray:
+        r"""Applied inputs :math:`u_c + u_b`, shape (N, m)."""
+        return self._p[0] + self.u_b
+
+    @cached_property
+    def w(self) -> np.ndarray:
+        r""":math:`L_g B^\top / D = -2 g^\top e`, shape (N, m)."""
+        return self._w() if callable(self._w) else self._w
+
+    @cached_property
+    def _barrier(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return _barrier_arrays(self.s, self.l, self._p[1])
+
+    @property
+    def B(self) -> np.ndarray:
+        """Eq. 6 (``inf`` where it exceeds float64)."""
+        return self._barrier[0]
+
+    @property
+    def dB_dalpha(self) -> np.ndarray:
+        r""":math:`\\partial B/\\partial\\alpha`."""
+        return self._barrier[2]
+
+    @cached_property
+    def I(self) -> np.ndarray:  # noqa: E743 - the paper's name
+        """Eq. 8, unscaled."""
+        return _smul_arr(self.scale, self.i)
+
+    @cached_property
+    def Q(self) -> np.ndarray:
+        """Eq. 8, unscaled (evaluated directly where the scale underflowed)."""
+        _, alpha, alpha_dot, alpha_max, K, C = self._p
+        B, _, dBda = self._barrier
+        under = self.q == np.inf
+        with np.errstate(over="ignore", invalid="ignore"):
+            direct = (alpha / alpha_max) * (K * B + C) - _smul_arr(dBda, np.broadcast_to(alpha_dot, B.shape))
+        return np.where(under, direct, _smul_arr(self.scale, np.where(under, 0.0, self.q)))
+
+    @cached_property
+    def J(self) -> np.ndarray:
+        """Eq. 10, unscaled (zero inside)."""
+        return _smul_arr(self.scale, self.j)
+
+    @cached_property
+    def LgB(self) -> np.ndarray:
+        r""":math:`L_g B = D w^\\top`, shape (N, m)."""
+        return _smul_arr(self.scale[:, None], self.w)
+
+
+_CHUNK = 8192
+
+
+def _law_kernel(
+    s: np.ndarray,
+    i: np.ndarray,
+    ww: np.ndarray,
+    w: np.ndarray,
+    al: np.ndarray,
+    ad: Any,
+    am: Any,
+    K: Any,
+    C: Any,
+    boundary_outside: bool,
+    use_J: bool,
+    offset: bool,
+    out: tuple[np.ndarray, ...],
+    base: int,
+) -> None:
+    """The scaled law on one chunk, writing ``u_b, active, l, D, q, j`` into ``out``.
+
+    The same operations, in the same order, as the scalar form.
+    """
+    ub_o, act_o, l_o, D_o, q_o, j_o = out
+    l = al * al - s
+    a = al / am
+    ins = l > 0.0
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
+        r = s / l
+        t = 1.0 / (3.0 / r + 2.0)
+        D = r * r * (3.0 + 2.0 * r)
+        q_in = a * (K * (l * t) + C / D) + 4.0 * al * ad * t
+        neg = (l <= 0.0) if boundary_outside else (l < 0.0)
+        base_q = a * (K * s + C)
+        q = np.where(ins, q_in, np.where(neg, -base_q, 0.0 * base_q))
+        if use_J:
+            j = np.where(neg, np.sqrt(i * i + ww * ww), 0.0)
+            if not np.isfinite(j).all():
+                raise NumericalRangeError("J (eq. 10)", "I or L_g B is too large")
+        else:
+            j = np.zeros_like(s)
+        active = (i + j > q) if offset else (i > q)
+        bad = active & (ww == 0.0)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise NotACBFError(
+                f"state {base + k}: the law must act (I > Q) but L_g B = 0; the barrier is not a CBF here"
+            )
+        num = (i + j) - q
+        c = np.where(active, -num / ww, 0.0)
+        ub = c[:, None] * w
+    odd = np.flatnonzero(active & ~((ww > _WW_LO) & (ww < _WW_HI)))
+    for k in odd.tolist():  # subnormal or huge w.w (|e| < 1e-140): the scalar rescaling
+        ub[k] = _correction(w[k].tolist(), float(ww[k]), float(num[k]))
+    if not np.isfinite(ub).all():
+        raise NumericalRangeError("u_b", "L_g B is too close to zero for this I - Q")
+    ub_o[:] = ub
+    act_o[:] = active
+    l_o[:] = l
+    D_o[:] = np.where(ins, D, 1.0)
+    q_o[:] = q
+    j_o[:] = j
+
+
+def proposed_law_batch(
+    *,
+    x_a: Any,
+    x_h: Any,
+    alpha: Any,
+    alpha_dot: Any,
+    xh_dot: Any,
+    u_c: Any,
+    K: Any,
+    C: Any,
+    alpha_max: Any,
+    f: Any = None,
+    g: Any = None,
+    activation: Activation = "as_printed",
+    sign_of_zero: float = 0.0,
+    use_J: bool = True,
+) -> LawBatchResult:
+    """Batched :func:`proposed_law` over N states, vectorised numpy.
+
+    Same parameters as :func:`proposed_law` with a leading axis N: ``x_a``
+    (N, n); ``x_h``, ``xh_dot``, ``f`` (N, n) or (n,); ``u_c`` (N, m) or
+    (m,); ``g`` (N, n, m) or (n, m); ``alpha``, ``alpha_dot``, ``K``, ``C``,
+    ``alpha_max`` scalars or (N,). The arithmetic is the scalar form's, in the
+    same order, so every state's result equals :func:`proposed_law`'s bit for
+    bit. Work is done in cache-sized chunks of 8192 states.
+    """
+    xa = as_array("x_a", x_a, (None, None))
+    N, n = xa.shape
+    if n == 0:
+        raise ShapeError("x_a", x_a, "shape (N, n) with n >= 1")
+    xh = _batch_vec("x_h", x_h, N, n)
+    xhd = _batch_vec("xh_dot", xh_dot, N, n)
+    al = _batch_scalar("alpha", alpha, N, nonnegative=True)
+    ad = _batch_param("alpha_dot", alpha_dot, N)
+    Kf = _batch_param("K", K, N, positive=True)
+    Cf = _batch_param("C", C, N, positive=True)
+    am = _batch_param("alpha_max", alpha_max, N, positive=True)
+    over = al > am
+    if over.any():
+        k = int(np.argmax(over))
+        amk = am if np.ndim(am) == 0 else am[k]
+        raise OutOfRangeError("alpha", al[k], f"alpha <= alpha_max = {amk!r} (state {k})")
+    check_choice("activation", activation, ACTIVATIONS)
+    sz = _check_sign_of_zero(sign_of_zero)
+    if not isinstance(use_J, (bool, np.bool_)):
+        raise ShapeError("use_J", use_J, "a bool")
+    fv = None if f is None else _batch_vec("f", f, N, n)
+    G = None
+    if g is None:
+        m = n
+        uc = _batch_vec("u_c", u_c, N, n)
+    else:
+        G = as_array("g", g, (None, n, None) if np.ndim(g) == 3 else (n, None))
+        if G.ndim == 3 and G.shape[0] != N:
+            raise ShapeError("g", g, f"shape ({N}, {n}, m) or ({n}, m)", f"got shape {G.shape}")
+        m = G.shape[-1]
+        if m == 0:
+            raise ShapeError("g", g, f"shape ({n}, m) with m >= 1")
+        uc = _batch_vec("u_c", u_c, N, m)
+
+    ub = np.empty((N, m))
+    active = np.empty(N, dtype=bool)
+    s = np.empty(N)
+    l = np.empty(N)
+    D = np.empty(N)
+    i = np.empty(N)
+    q = np.empty(N)
+    j = np.empty(N)
+    w_all = None if G is None else np.empty((N, m))
+
+    def rows(arr: Any, k0: int, k1: int) -> Any:
+        return arr[k0:k1] if np.ndim(arr) >= 1 and np.shape(arr)[0] == N and N > 1 else arr
+
+    for k0 in range(0, N, _CHUNK):
+        k1 = min(N, k0 + _CHUNK)
+        e = rows(xh, k0, k1) - xa[k0:k1]
+        cs = e[:, 0] * e[:, 0]
+        for k in range(1, n):
+            cs = cs + e[:, k] * e[:, k]
+        d = rows(xhd, k0, k1)
+        if fv is not None:
+            d = d - rows(fv, k0, k1)
+        ucc = rows(uc, k0, k1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            if G is None:
+                w = -2.0 * e
+                d = d - ucc
+                acc = e[:, 0] * d[:, 0]
+                for k in range(1, n):
+                    acc = acc + e[:, k] * d[:, k]
+                ci = 2.0 * acc
+                cww = 4.0 * cs
+            else:
+                Gc = G if G.ndim == 2 else G[k0:k1]
+                acc_w = Gc[..., 0, :] * e[:, 0:1]
+                for k in range(1, n):
+                    acc_w = acc_w + Gc[..., k, :] * e[:, k : k + 1]
+                w = -2.0 * acc_w
+                w_all[k0:k1] = w  # type: ignore[index]
+                acc = e[:, 0] * d[:, 0]
+                for k in range(1, n):
+                    acc = acc + e[:, k] * d[:, k]
+                ci = 2.0 * acc
+                ucb = np.broadcast_to(ucc, w.shape)
+                cww = w[:, 0] * w[:, 0]
+                ci = ci + w[:, 0] * ucb[:, 0]
+                for k in range(1, m):
+                    ci = ci + w[:, k] * ucb[:, k]
+                    cww = cww + w[:, k] * w[:, k]
+            ok = np.isfinite(cs + ci + cww).all()
+        if not ok:
+            raise NumericalRangeError("s = |x_h - x_a|^2 or I", "the inputs are too large")
+        s[k0:k1] = cs
+        i[k0:k1] = ci
+        _law_kernel(
+            cs, ci, cww, w, al[k0:k1], rows(ad, k0, k1), rows(am, k0, k1), rows(Kf, k0, k1),
+            rows(Cf, k0, k1), sz == -1.0, bool(use_J), activation == "offset",
+            (ub[k0:k1], active[k0:k1], l[k0:k1], D[k0:k1], q[k0:k1], j[k0:k1]), k0,
+        )
+
+    if G is None:
+        def w_lazy() -> np.ndarray:
+            return -2.0 * (xh - xa)
+        w_arg: Any = w_lazy
+    else:
+        w_arg = w_all
+    return LawBatchResult(
+        ub, active, s, l, D, i, q, j, w_arg, np.broadcast_to(uc, (N, m)), al, ad, am, Kf, Cf
+    )
+
+
+def _batch_param(name: str, value: Any, N: int, **kw: bool) -> Any:
+    """A per-state parameter: a Python float if scalar (cheap broadcasting), else (N,)."""
+    if np.ndim(value) == 0:
+        return as_float(name, value, **kw)
+    return _batch_scalar(name, value, N, **kw)
+
+
+# ---------------------------------------------------------------------------
+# simulation-side pieces (Section 3.1)
+# ---------------------------------------------------------------------------
+
+
+def beta_rate(alpha: Any, beta: Any, eps: Any) -> float:
+    r"""Low-pass radius rate :math:`\dot\beta = (\alpha - \beta)/\epsilon` (m/s).
+
+    Parameters
+    ----------
+    alpha : float
+        Radius commanded by the gripper (m), ``>= 0``.
+    beta : float
+        Filtered radius (m), ``>= 0``.
+    eps : float
+        Filter time constant (s), ``> 0``.
+    """
+    a = as_float("alpha", alpha, nonnegative=True)
+    b = as_float("beta", beta, nonnegative=True)
+    ep = as_float("eps", eps, positive=True)
+    return (a - b) / ep
+
+
+def contraction_limit(
+    x_a: Any, x_h: Any, xh_dot: Any, *, v_max: Any = 2.0, rule: ContractionRule = "derived"
+) -> float:
+    r"""Largest admissible contraction speed :math:`-\dot\beta` of the region (m/s).
+
+    Parameters
+    ----------
+    x_a, x_h, xh_dot : array_like, shape (n,)
+        Vehicle position, region centre (m) and centre velocity (m/s).
+    v_max : float
+        The vehicle's top speed (m/s), ``> 0``; the paper's 2 m/s.
+    rule : {"derived", "as_printed"}
+        ``"as_printed"`` is the paper's formula,
+        :math:`2 + |\dot x_h|` if :math:`(x_h - x_a)^\top x_h > 0`, else
+        :math:`2 - |\dot x_h|`, with ``2`` read as ``v_max``. Its condition
+        depends on where the origin is (ambiguity 4). ``"derived"`` (default)
+        is the geometric limit: the nearest boundary point closes on the
+        vehicle at :math:`-\dot\beta + \hat e^\top\dot x_h` with
+        :math:`\hat e = (x_h - x_a)/\|x_h - x_a\|`, which a vehicle of top
+        speed :math:`v_{max}` can match while
+        :math:`-\dot\beta \le v_{max} - \hat e^\top \dot x_h`. At
+        :math:`x_a = x_h` the worst direction is taken:
+        :math:`v_{max} - \|\dot x_h\|`.
+
+    Returns
+    -------
+    float
+        The limit; negative when the centre outruns the vehicle (then the
+        region must grow for the vehicle to keep up).
+    """
+    check_choice("rule", rule, CONTRACTION_RULES)
+    xa = as_float_list("x_a", x_a)
+    n = len(xa)
+    xh = as_float_list("x_h", x_h, n)
+    xhd = as_float_list("xh_dot", xh_dot, n)
+    vm = as_float("v_max", v_max, positive=True)
+    e = [h - v for h, v in zip(xh, xa)]
+    speed = math.hypot(*xhd)
+    if rule == "as_printed":
+        cond = 0.0
+        for ek, hk in zip(e, xh):
+            cond += ek * hk
+        return vm + speed if cond > 0.0 else vm - speed
+    ne = math.hypot(*e)
+    if ne == 0.0:
+        return vm - speed
+    proj = 0.0
+    for ek, vk in zip(e, xhd):
+        proj += (ek / ne) * vk
+    return vm - proj
+
+
+def limited_beta_rate(
+    alpha: Any,
+    beta: Any,
+    eps: Any,
+    x_a: Any,
+    x_h: Any,
+    xh_dot: Any,
+    *,
+    v_max: Any = 2.0,
+    rule: ContractionRule = "derived",
+    allow_growth: bool = False,
+) -> float:
+    r"""The filtered radius rate with the contraction limit applied (m/s).
+
+    :math:`\dot\beta = \max\bigl((\alpha - \beta)/\epsilon,\ -c\bigr)` with
+    :math:`c =` :func:`contraction_limit`. With ``allow_growth=False``
+    (default) a negative limit is clipped to 0: the limit only ever slows a
+    contraction, it never inflates the region against the operator. With
+    ``allow_growth=True`` a negative limit forces the region to grow at
+    :math:`|c|`, which keeps the vehicle inside even when the centre outruns it.
+
+    Parameters
+    ----------
+    alpha, beta, eps, x_a, x_h, xh_dot, v_max, rule
+        As in :func:`beta_rate` and :func:`contraction_limit`.
+    allow_growth : bool
+        See above.
+    """
+    rate = beta_rate(alpha, beta, eps)
+    c = contraction_limit(x_a, x_h, xh_dot, v_max=v_max, rule=rule)
+    if not allow_growth:
+        c = max(c, 0.0)
+    return max(rate, -c)
