@@ -126,11 +126,12 @@ def _to_array(name: str, value: Any, n: int | None) -> np.ndarray:
 def as_array(
     name: str,
     value: Any,
-    shape: tuple[int | None, ...],
+    shape: tuple[int | str | None, ...],
 ) -> np.ndarray:
     """Return ``value`` as a finite float64 array of the given shape.
 
-    ``None`` in ``shape`` accepts any length on that axis.
+    ``None`` or a string (the axis' name in messages, e.g. ``"m"``) in ``shape``
+    accepts any length on that axis.
     """
     try:
         arr = np.asarray(value)
@@ -141,18 +142,31 @@ def as_array(
             name, value, f"a real array of shape {_fmt_shape(shape)}", f"got dtype {arr.dtype}"
         )
     if arr.ndim != len(shape) or any(
-        want is not None and got != want for got, want in zip(arr.shape, shape)
+        isinstance(want, int) and got != want for got, want in zip(arr.shape, shape)
     ):
         raise ShapeError(
             name, value, f"a real array of shape {_fmt_shape(shape)}", f"got shape {arr.shape}"
         )
     arr = np.asarray(arr, dtype=np.float64)
-    if not np.isfinite(arr).all():
+    if not _all_finite(arr):
         raise NonFiniteInputError(name, value, "finite real entries (no NaN or inf)")
     return arr
 
 
-def as_matrix(name: str, value: Any, rows: int, cols: int | None = None) -> np.ndarray:
+def _all_finite(arr: np.ndarray) -> bool:
+    """Whether every entry is finite; the sum test avoids a temporary for large arrays.
+
+    NaN or inf in any entry makes the sum non-finite; a non-finite sum of finite
+    entries (overflow) falls back to the element-wise test.
+    """
+    if arr.size < 64:
+        return bool(np.isfinite(arr).all())
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = arr.sum()
+    return bool(np.isfinite(total)) or bool(np.isfinite(arr).all())
+
+
+def as_matrix(name: str, value: Any, rows: int, cols: int | str | None = None) -> np.ndarray:
     """Return a finite float64 matrix with ``rows`` rows (and ``cols`` columns)."""
     return as_array(name, value, (rows, cols))
 
@@ -164,5 +178,6 @@ def check_choice(name: str, value: Any, choices: Sequence[Any]) -> Any:
     raise UnknownNameError(name, value, "one of " + ", ".join(repr(c) for c in choices))
 
 
-def _fmt_shape(shape: tuple[int | None, ...]) -> str:
-    return "(" + ", ".join("N" if s is None else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
+def _fmt_shape(shape: tuple[int | str | None, ...]) -> str:
+    inner = ", ".join("N" if s is None else str(s) for s in shape)
+    return "(" + inner + (",)" if len(shape) == 1 else ")")

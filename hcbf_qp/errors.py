@@ -49,7 +49,7 @@ __all__ = [
 
 def _short(value: Any, limit: int = 120) -> str:
     """Return ``repr(value)`` cut to ``limit`` characters for error messages."""
-    text = repr(value)
+    text = " ".join(repr(value).split())  # one line, even for numpy arrays
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 

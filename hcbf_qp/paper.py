@@ -63,6 +63,7 @@ the ones that change results have switches here (``activation``,
 
 from __future__ import annotations
 
+import decimal
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -309,7 +310,7 @@ class LawResult:
 
     @property
     def Q(self) -> float:
-        r"""Eq. 8, :math:`\mathrm{sign}(l)(\alpha/\alpha_{max})(KB + C) - \partial B/\partial\alpha\,\dot\alpha`."""
+        r"""Eq. 8, :math:`\mathrm{sign}(l)\frac{\alpha}{\alpha_{max}}(KB + C) - B_\alpha\dot\alpha`."""
         if self.q == _INF:  # D underflowed: evaluate unscaled (every term tiny but C)
             _, _, alpha, alpha_dot, a, K, C = self._p
             B, _, dBda, _ = _barrier_scalars(self.s, self.l, alpha)
@@ -371,11 +372,9 @@ def _scaled_terms(
         q = a * (K * (l * t) + C / D) + 4.0 * alpha * alpha_dot * t
         return D, q, 0.0
     sg = -1.0 if l < 0.0 else sign_of_zero
-    q = sg * (a * (K * s + C))
+    q = -(a * (K * s + C)) if sg < 0.0 else 0.0  # sign(0) = 0 on the boundary unless told -1
     if use_J and sg < 0.0:
-        j = _sqrt(i * i + ww * ww)
-        if not _isfinite(j):
-            raise NumericalRangeError("J (eq. 10)", "I or L_g B is too large")
+        j = _sqrt(i * i + ww * ww)  # may overflow to inf: the caller takes the extended path
     else:
         j = 0.0
     return 1.0, q, j
@@ -543,20 +542,20 @@ def proposed_law(
                 and _isfinite(alpha_dot + K + C + alpha_max)
                 and 0.0 <= alpha <= alpha_max and alpha_max > 0.0 and K > 0.0 and C > 0.0
             )
+            if fast:  # (nested lists from a (2, 1) array raise TypeError here)
+                e0 = h0 - a0
+                e1 = h1 - a1
+                s = e0 * e0 + e1 * e1
+                i = 2.0 * (e0 * (v0 - c0) + e1 * (v1 - c1))  # = 2 e.xh_dot + w.u_c
+                # NaN/inf in a vector input propagates into s or i: the validating path then
+                # names the argument. Underflow/overflow threats take the extended-range path.
+                fast = (_S_LO < s < _S_HI or (e0 == 0.0 and e1 == 0.0)) and _isfinite(i)
         except (TypeError, ValueError):
             fast = False
         if fast:
-            e0 = h0 - a0
-            e1 = h1 - a1
-            s = e0 * e0 + e1 * e1
             w0 = -2.0 * e0
             w1 = -2.0 * e1
-            i = 2.0 * (e0 * (v0 - c0) + e1 * (v1 - c1))  # = 2 e.xh_dot + w.u_c
             ww = 4.0 * s  # = w.w exactly (scaling by 4 commutes with rounding)
-            # NaN/inf in a vector input propagates into s or i: let the validating
-            # path name the argument (or report the overflow).
-            fast = _isfinite(s + i + ww)
-        if fast:
             l = alpha * alpha - s
             a = alpha / alpha_max
             if l > 0.0:
@@ -574,24 +573,26 @@ def proposed_law(
                 q = -(a * (K * s + C))
                 j = _sqrt(i * i + ww * ww)
                 if not _isfinite(j):
-                    raise NumericalRangeError("J (eq. 10)", "I or L_g B is too large")
+                    return _law_general(
+                        x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max, f, g, activation,
+                        sign_of_zero, use_J,
+                    )
             else:
                 D = 1.0
-                q = 0.0 * (a * (K * s + C))
+                q = 0.0  # sign(0) = 0 on the boundary
                 j = 0.0
             p = ((w0, w1), (c0, c1), alpha, alpha_dot, a, K, C)
             if i > q:
                 if ww == 0.0:
                     raise _not_a_cbf(x_a)
-                num = (i + j) - q
-                if _WW_LO < ww < _WW_HI:
-                    c = -num / ww
-                    u0 = c * w0
-                    u1 = c * w1
-                else:
-                    u0, u1 = _correction([w0, w1], ww, num)
+                c = -((i + j) - q) / ww
+                u0 = c * w0
+                u1 = c * w1
                 if not (_isfinite(u0) and _isfinite(u1)):
-                    raise NumericalRangeError("u_b", "L_g B is too close to zero for this I - Q")
+                    return _law_general(
+                        x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max, f, g, activation,
+                        sign_of_zero, use_J,
+                    )
                 return LawResult(np.array((u0, u1)), True, s, l, D, i, q, j, p)
             return LawResult(np.zeros(2), False, s, l, D, i, q, j, p)
     return _law_general(
@@ -631,20 +632,49 @@ def _law_general(
     sz = _check_sign_of_zero(sign_of_zero)
     if not isinstance(use_J, (bool, np.bool_)):
         raise ShapeError("use_J", use_J, "a bool")
+    fv = None if f is None else as_float_list("f", f, n)
+    if g is None:
+        Gl = None
+        uc = as_float_list("u_c", u_c, n)
+    else:
+        G = as_array("g", g, (n, "m"))
+        if G.shape[1] == 0:
+            raise ShapeError("g", g, f"shape ({n}, m) with m >= 1")
+        Gl = G.tolist()
+        uc = as_float_list("u_c", u_c, G.shape[1])
+    return _law_floats(xa, xh, xhd, uc, fv, Gl, al, ad, Kf, Cf, am, sz, bool(use_J), activation == "offset")
 
+
+# s and w.w outside this range take the extended-range path (|e| < 1e-145 m or > 1e145 m).
+_S_LO = 1e-290
+_S_HI = 1e290
+
+
+def _law_floats(
+    xa: list[float],
+    xh: list[float],
+    xhd: list[float],
+    uc: list[float],
+    fv: list[float] | None,
+    Gl: list[list[float]] | None,
+    al: float,
+    ad: float,
+    K: float,
+    C: float,
+    am: float,
+    sz: float,
+    use_J: bool,
+    offset: bool,
+) -> LawResult:
+    """The law on validated floats, in the order of the 2-D fast path and the batch."""
     e = tuple(h - v for h, v in zip(xh, xa))
     s = e[0] * e[0]
     for ek in e[1:]:
         s += ek * ek
-    if not _isfinite(s):
-        raise NumericalRangeError("s = |x_h - x_a|^2", "the coordinates are too large")
     l = al * al - s
-
-    fv = None if f is None else as_float_list("f", f, n)
     d = xhd if fv is None else [vk - fk for vk, fk in zip(xhd, fv)]
-    if g is None:
+    if Gl is None:
         # g = I: w = -2e, so i = 2 e.(xh_dot - f - u_c) and w.w = 4 s (as the fast path)
-        uc = as_float_list("u_c", u_c, n)
         w = [-2.0 * ek for ek in e]
         d = [dk - ck for dk, ck in zip(d, uc)]
         acc = e[0] * d[0]
@@ -653,12 +683,7 @@ def _law_general(
         i = 2.0 * acc
         ww = 4.0 * s
     else:
-        G = as_array("g", g, (n, None))
-        m = G.shape[1]
-        if m == 0:
-            raise ShapeError("g", g, f"shape ({n}, m) with m >= 1")
-        uc = as_float_list("u_c", u_c, m)
-        w = _w_from_g(G.tolist(), e, m)
+        w = _w_from_g(Gl, e, len(uc))
         # i = 2 e.(xh_dot - f) + w.u_c
         acc = e[0] * d[0]
         for ek, dk in zip(e[1:], d[1:]):
@@ -668,22 +693,120 @@ def _law_general(
         for k, (wk, uk) in enumerate(zip(w, uc)):
             i += wk * uk
             ww = wk * wk if k == 0 else ww + wk * wk
-    if not (_isfinite(i) and _isfinite(ww)):
-        raise NumericalRangeError("I / (dB/ds)", "the inputs are too large")
-
-    a = al / am
-    D, q, j = _scaled_terms(s, l, i, ww, al, ad, a, Kf, Cf, sz, bool(use_J))
-    active = (i > q) if activation == "as_printed" else (i + j > q)
-    p = (tuple(w), tuple(uc), al, ad, a, Kf, Cf)
+    e_zero = not any(e)
+    w_zero = not any(w)
+    regular = (
+        (_S_LO < s < _S_HI or e_zero) and (_S_LO < ww < _S_HI or w_zero) and _isfinite(i)
+    )
+    if regular:
+        a = al / am
+        D, q, j = _scaled_terms(s, l, i, ww, al, ad, a, K, C, sz, use_J)
+        regular = _isfinite(j)
+    if not regular:
+        return _law_extended(xa, xh, xhd, uc, fv, Gl, al, ad, K, C, am, sz, use_J, offset)
+    active = (i + j > q) if offset else (i > q)
+    p = (tuple(w), tuple(uc), al, ad, a, K, C)
     if active:
         if ww == 0.0:
             raise _not_a_cbf(xa)
-        ub = _correction(w, ww, (i + j) - q)
+        c = -((i + j) - q) / ww
+        ub = [c * wk for wk in w]
         for v in ub:
             if not _isfinite(v):
-                raise NumericalRangeError("u_b", "L_g B is too close to zero for this I - Q")
+                return _law_extended(xa, xh, xhd, uc, fv, Gl, al, ad, K, C, am, sz, use_J, offset)
         return LawResult(np.array(ub), True, s, l, D, i, q, j, p)
     return LawResult(np.zeros(len(uc)), False, s, l, D, i, q, j, p)
+
+
+def _keep_sign(x: decimal.Decimal) -> float:
+    """``float(x)``, but a non-zero value below the float range keeps its sign (as +-5e-324)."""
+    v = float(x)
+    if v == 0.0 and x != 0:
+        return math.copysign(5e-324, float(decimal.Decimal(1).copy_sign(x)))
+    return v
+
+
+def _law_extended(
+    xa: list[float],
+    xh: list[float],
+    xhd: list[float],
+    uc: list[float],
+    fv: list[float] | None,
+    Gl: list[list[float]] | None,
+    al: float,
+    ad: float,
+    K: float,
+    C: float,
+    am: float,
+    sz: float,
+    use_J: bool,
+    offset: bool,
+) -> LawResult:
+    """The scaled law in 50-digit decimal arithmetic with an unbounded exponent range.
+
+    Taken only where float64 would underflow or overflow in an intermediate
+    (``|x_h - x_a|`` below about 1e-145 m or above 1e145 m, or huge rates): the
+    same formulas, exact to far below float64 rounding, so that such inputs still
+    get the law's true value (or a :class:`NumericalRangeError` when that value
+    itself is not representable), never a NaN or a spurious zero.
+    """
+    with decimal.localcontext() as ctx:
+        ctx.prec = 50
+        ctx.Emax = 10**8
+        ctx.Emin = -(10**8)
+        ctx.traps[decimal.InvalidOperation] = True
+        ctx.traps[decimal.DivisionByZero] = True
+        Dec = decimal.Decimal
+        zero, one, two = Dec(0), Dec(1), Dec(2)
+        e = [Dec(h) - Dec(v) for h, v in zip(xh, xa)]
+        s = sum((ek * ek for ek in e), zero)
+        A = Dec(al)
+        l = A * A - s
+        dv = [Dec(v) for v in xhd]
+        if fv is not None:
+            dv = [dk - Dec(fk) for dk, fk in zip(dv, fv)]
+        ucd = [Dec(v) for v in uc]
+        if Gl is None:
+            w = [-two * ek for ek in e]
+        else:
+            w = [-two * sum((Dec(Gl[r][k]) * e[r] for r in range(len(e))), zero) for k in range(len(uc))]
+        i = two * sum((ek * dk for ek, dk in zip(e, dv)), zero) + sum(
+            (wk * uk for wk, uk in zip(w, ucd)), zero
+        )
+        ww = sum((wk * wk for wk in w), zero)
+        a = A / Dec(am)
+        Kd, Cd = Dec(K), Dec(C)
+        if l > 0 and s > 0:
+            r = s / l
+            t = r / (3 + two * r)
+            D = r * r * (3 + two * r)
+            q = a * (Kd * (l * t) + Cd / D) + 4 * A * Dec(ad) * t
+            j = zero
+        elif l > 0:  # s = 0: at the centre, D = 0, certainly inactive
+            D, q, j = zero, None, zero
+        else:
+            D = one
+            sg = Dec(-1) if l < 0 else Dec(sz)
+            q = sg * (a * (Kd * s + Cd))
+            j = max(zero, -sg * (i * i + ww * ww).sqrt()) if use_J else zero
+        if q is None:
+            active = False
+        else:
+            active = (i + j > q) if offset else (i > q)
+        p = (tuple(float(wk) for wk in w), tuple(uc), al, ad, float(a), K, C)
+        qf = math.inf if q is None else float(q)
+        fields = (_keep_sign(s), _keep_sign(l), float(D), float(i), qf, float(j))
+        if not all(_isfinite(v) for v in fields[:4]) or math.isnan(qf) or not _isfinite(fields[5]):
+            raise NumericalRangeError("I, Q or J (eq. 8-10)", "the inputs are too large for float64")
+        if active:
+            if ww == 0:
+                raise _not_a_cbf(xa)
+            c = -((i + j) - q) / ww  # type: ignore[operator]
+            ub = [float(c * wk) for wk in w]
+            if not all(_isfinite(v) for v in ub):
+                raise NumericalRangeError("u_b", "the correction exceeds float64")
+            return LawResult(np.array(ub), True, *fields, p)
+        return LawResult(np.zeros(len(uc)), False, *fields, p)
 
 
 # ---------------------------------------------------------------------------
@@ -706,12 +829,14 @@ class HumanAssistResult:
     """
 
     u: np.ndarray
-    I: float  # noqa: E741
+    I: float
     Q: float
     active: bool
 
 
-def human_assist_law(*, LfB: Any, LgB: Any, dB_dt: Any, B: Any, u_h: Any, K: Any, C: Any) -> HumanAssistResult:
+def human_assist_law(
+    *, LfB: Any, LgB: Any, dB_dt: Any, B: Any, u_h: Any, K: Any, C: Any
+) -> HumanAssistResult:
     r"""The original human-assist law of Nakamura et al. (eqs. 3-4).
 
     .. math::
@@ -750,7 +875,7 @@ def human_assist_law(*, LfB: Any, LgB: Any, dB_dt: Any, B: Any, u_h: Any, K: Any
     uh = as_float_list("u_h", u_h, len(lgb))
     Kf = as_float("K", K, positive=True)
     Cf = as_float("C", C, positive=True)
-    I = lfb + dbdt  # noqa: E741
+    I = lfb + dbdt
     ww = 0.0
     for gk, uk in zip(lgb, uh):
         I += gk * uk
@@ -970,7 +1095,8 @@ def _law_kernel(
     s: np.ndarray,
     i: np.ndarray,
     ww: np.ndarray,
-    w: np.ndarray,
+    w_cols: list[np.ndarray],
+    regular: np.ndarray,
     al: np.ndarray,
     ad: Any,
     am: Any,
@@ -980,51 +1106,81 @@ def _law_kernel(
     use_J: bool,
     offset: bool,
     out: tuple[np.ndarray, ...],
+    tmp: list[np.ndarray],
     base: int,
-) -> None:
+) -> np.ndarray:
     """The scaled law on one chunk, writing ``u_b, active, l, D, q, j`` into ``out``.
 
-    The same operations, in the same order, as the scalar form.
+    The same operations, in the same order, as the scalar form (in-place ufuncs on
+    preallocated scratch arrays ``tmp``). Returns the mask of rows that need the
+    scalar extended-range path (``regular`` false, or an overflow in J or u_b);
+    the caller overwrites their outputs.
     """
     ub_o, act_o, l_o, D_o, q_o, j_o = out
-    l = al * al - s
-    a = al / am
-    ins = l > 0.0
+    t1, t2, t3, t4, t5 = tmp[:5]
+    b1, b2 = tmp[5], tmp[6]
     with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
-        r = s / l
-        t = 1.0 / (3.0 / r + 2.0)
-        D = r * r * (3.0 + 2.0 * r)
-        q_in = a * (K * (l * t) + C / D) + 4.0 * al * ad * t
-        neg = (l <= 0.0) if boundary_outside else (l < 0.0)
-        base_q = a * (K * s + C)
-        q = np.where(ins, q_in, np.where(neg, -base_q, 0.0 * base_q))
+        np.multiply(al, al, out=t1)
+        np.subtract(t1, s, out=l_o)  # l = alpha^2 - s
+        a = np.divide(al, am, out=t2)  # a = alpha / alpha_max
+        ins = np.greater(l_o, 0.0, out=b1)
+        r = np.divide(s, l_o, out=t3)  # r = s / l
+        t = np.divide(3.0, r, out=t4)
+        np.add(t, 2.0, out=t)
+        np.divide(1.0, t, out=t)  # t = 1 / (3/r + 2)
+        np.multiply(r, 2.0, out=t5)
+        np.add(t5, 3.0, out=t5)
+        np.multiply(r, r, out=t1)
+        np.multiply(t1, t5, out=D_o)  # D = r r (3 + 2r)
+        np.multiply(l_o, t, out=t1)
+        np.multiply(t1, K, out=t1)
+        np.divide(C, D_o, out=t5)
+        np.add(t1, t5, out=t1)
+        np.multiply(a, t1, out=t1)  # a (K (l t) + C / D)
+        np.multiply(al, 4.0, out=t5)
+        np.multiply(t5, ad, out=t5)
+        np.multiply(t5, t, out=t5)
+        np.add(t1, t5, out=t1)  # q inside
+        neg = np.less_equal(l_o, 0.0, out=b2) if boundary_outside else np.less(l_o, 0.0, out=b2)
+        np.multiply(s, K, out=t5)
+        np.add(t5, C, out=t5)
+        np.multiply(a, t5, out=t5)  # a (K s + C)
+        q_o.fill(0.0)  # sign(0) = 0 on the boundary
+        np.negative(t5, out=q_o, where=neg)
+        np.copyto(q_o, t1, where=ins)
+        j_o.fill(0.0)
         if use_J:
-            j = np.where(neg, np.sqrt(i * i + ww * ww), 0.0)
-            if not np.isfinite(j).all():
-                raise NumericalRangeError("J (eq. 10)", "I or L_g B is too large")
+            np.multiply(i, i, out=t3)
+            np.multiply(ww, ww, out=t5)
+            np.add(t3, t5, out=t3)
+            np.sqrt(t3, out=j_o, where=neg)
+        np.add(i, j_o, out=t3)  # i + j
+        if offset:
+            np.greater(t3, q_o, out=act_o)
         else:
-            j = np.zeros_like(s)
-        active = (i + j > q) if offset else (i > q)
-        bad = active & (ww == 0.0)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise NotACBFError(
-                f"state {base + k}: the law must act (I > Q) but L_g B = 0; the barrier is not a CBF here"
-            )
-        num = (i + j) - q
-        c = np.where(active, -num / ww, 0.0)
-        ub = c[:, None] * w
-    odd = np.flatnonzero(active & ~((ww > _WW_LO) & (ww < _WW_HI)))
-    for k in odd.tolist():  # subnormal or huge w.w (|e| < 1e-140): the scalar rescaling
-        ub[k] = _correction(w[k].tolist(), float(ww[k]), float(num[k]))
-    if not np.isfinite(ub).all():
-        raise NumericalRangeError("u_b", "L_g B is too close to zero for this I - Q")
-    ub_o[:] = ub
-    act_o[:] = active
-    l_o[:] = l
-    D_o[:] = np.where(ins, D, 1.0)
-    q_o[:] = q
-    j_o[:] = j
+            np.greater(i, q_o, out=act_o)
+        np.subtract(t3, q_o, out=t3)  # (i + j) - q
+        np.negative(t3, out=t3)
+        np.divide(t3, ww, out=t3)  # c = -((i + j) - q) / w.w
+        np.logical_not(act_o, out=b2)
+        t3[b2] = 0.0
+        for k, wk in enumerate(w_cols):
+            np.multiply(t3, wk, out=ub_o[:, k])
+        ok = np.isfinite(t3, out=b2)
+        for k in range(len(w_cols)):
+            ok &= np.isfinite(ub_o[:, k])
+        ok &= np.isfinite(j_o)
+    np.logical_not(ins, out=b1)
+    D_o[b1] = 1.0
+    ok &= regular
+    irregular = ~ok
+    bad = act_o & (ww == 0.0) & ok
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise NotACBFError(
+            f"state {base + k}: the law must act (I > Q) but L_g B = 0; the barrier is not a CBF here"
+        )
+    return irregular
 
 
 def proposed_law_batch(
@@ -1043,6 +1199,7 @@ def proposed_law_batch(
     activation: Activation = "as_printed",
     sign_of_zero: float = 0.0,
     use_J: bool = True,
+    out: LawBatchResult | None = None,
 ) -> LawBatchResult:
     """Batched :func:`proposed_law` over N states, vectorised numpy.
 
@@ -1052,6 +1209,13 @@ def proposed_law_batch(
     ``alpha_max`` scalars or (N,). The arithmetic is the scalar form's, in the
     same order, so every state's result equals :func:`proposed_law`'s bit for
     bit. Work is done in cache-sized chunks of 8192 states.
+
+    Parameters
+    ----------
+    out : LawBatchResult, optional
+        A previous result with the same N and m whose arrays are overwritten
+        (like numpy's ``out=``), saving the allocation of about 65 bytes per
+        state; it is returned. Arrays taken from it before stay aliased.
     """
     xa = as_array("x_a", x_a, (None, None))
     N, n = xa.shape
@@ -1079,7 +1243,7 @@ def proposed_law_batch(
         m = n
         uc = _batch_vec("u_c", u_c, N, n)
     else:
-        G = as_array("g", g, (None, n, None) if np.ndim(g) == 3 else (n, None))
+        G = as_array("g", g, (None, n, "m") if np.ndim(g) == 3 else (n, "m"))
         if G.ndim == 3 and G.shape[0] != N:
             raise ShapeError("g", g, f"shape ({N}, {n}, m) or ({n}, m)", f"got shape {G.shape}")
         m = G.shape[-1]
@@ -1087,65 +1251,120 @@ def proposed_law_batch(
             raise ShapeError("g", g, f"shape ({n}, m) with m >= 1")
         uc = _batch_vec("u_c", u_c, N, m)
 
-    ub = np.empty((N, m))
-    active = np.empty(N, dtype=bool)
-    s = np.empty(N)
-    l = np.empty(N)
-    D = np.empty(N)
-    i = np.empty(N)
-    q = np.empty(N)
-    j = np.empty(N)
+    if out is not None:
+        if not isinstance(out, LawBatchResult) or out.u_b.shape != (N, m):
+            raise ShapeError("out", out, f"a LawBatchResult of a previous call with N={N}, m={m}")
+        ub, active, s, l, D, i, q, j = out.u_b, out.active, out.s, out.l, out.scale, out.i, out.q, out.j
+    else:
+        ub = np.empty((N, m))
+        active = np.empty(N, dtype=bool)
+        s, l, D, i, q, j = (np.empty(N) for _ in range(6))
     w_all = None if G is None else np.empty((N, m))
+    c_max = min(N, _CHUNK)
+    tmp = [np.empty(c_max) for _ in range(5)] + [np.empty(c_max, dtype=bool) for _ in range(2)]
+    e_cols = [np.empty(c_max) for _ in range(n)]
+    d_cols = [np.empty(c_max) for _ in range(n)]
+    w_cols_g = None if G is None else [np.empty(c_max) for _ in range(m)]
+    cww_g = np.empty(c_max)
+    t_a = np.empty(c_max)
 
     def rows(arr: Any, k0: int, k1: int) -> Any:
         return arr[k0:k1] if np.ndim(arr) >= 1 and np.shape(arr)[0] == N and N > 1 else arr
 
-    for k0 in range(0, N, _CHUNK):
-        k1 = min(N, k0 + _CHUNK)
-        e = rows(xh, k0, k1) - xa[k0:k1]
-        cs = e[:, 0] * e[:, 0]
-        for k in range(1, n):
-            cs = cs + e[:, k] * e[:, k]
-        d = rows(xhd, k0, k1)
-        if fv is not None:
-            d = d - rows(fv, k0, k1)
-        ucc = rows(uc, k0, k1)
-        with np.errstate(over="ignore", invalid="ignore"):
+    offset = activation == "offset"
+    with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+        for k0 in range(0, N, _CHUNK):
+            k1 = min(N, k0 + _CHUNK)
+            c = k1 - k0
+            xh_c, xa_c, xhd_c, uc_c = rows(xh, k0, k1), xa[k0:k1], rows(xhd, k0, k1), rows(uc, k0, k1)
+            f_c = None if fv is None else rows(fv, k0, k1)
+            cs = s[k0:k1]
+            ci = i[k0:k1]
+            ta = t_a[:c]
+            e = [col[:c] for col in e_cols]
+            d = [col[:c] for col in d_cols]
+            for k in range(n):
+                np.subtract(xh_c[:, k], xa_c[:, k], out=e[k])
+                if f_c is None:
+                    np.copyto(d[k], np.broadcast_to(xhd_c[:, k], (c,)))
+                else:
+                    np.subtract(xhd_c[:, k], f_c[:, k], out=d[k])
+            np.multiply(e[0], e[0], out=cs)
+            for k in range(1, n):
+                np.multiply(e[k], e[k], out=ta)
+                np.add(cs, ta, out=cs)
             if G is None:
-                w = -2.0 * e
-                d = d - ucc
-                acc = e[:, 0] * d[:, 0]
+                # g = I: w = -2e, i = 2 e.(xh_dot - f - u_c), w.w = 4 s (as the scalar form)
+                for k in range(n):
+                    np.subtract(d[k], uc_c[:, k], out=d[k])
+                np.multiply(e[0], d[0], out=ci)
                 for k in range(1, n):
-                    acc = acc + e[:, k] * d[:, k]
-                ci = 2.0 * acc
-                cww = 4.0 * cs
+                    np.multiply(e[k], d[k], out=ta)
+                    np.add(ci, ta, out=ci)
+                np.multiply(ci, 2.0, out=ci)
+                cww = np.multiply(cs, 4.0, out=cww_g[:c])
+                w_cols = [np.multiply(ek, -2.0, out=dk) for ek, dk in zip(e, d)]  # reuse d
+                regular = (cs > _S_LO) & (cs < _S_HI / 4.0)
+                zero = cs == 0.0
+                if zero.any():  # exactly at the centre is regular; an underflowed s is not
+                    exact = zero.copy()
+                    for ek in e:
+                        exact &= ek == 0.0
+                    regular |= exact
             else:
                 Gc = G if G.ndim == 2 else G[k0:k1]
-                acc_w = Gc[..., 0, :] * e[:, 0:1]
+                w_cols = [col[:c] for col in w_cols_g]  # type: ignore[union-attr]
+                for kk in range(m):
+                    np.multiply(Gc[..., 0, kk], e[0], out=w_cols[kk])
+                    for k in range(1, n):
+                        np.multiply(Gc[..., k, kk], e[k], out=ta)
+                        np.add(w_cols[kk], ta, out=w_cols[kk])
+                    np.multiply(w_cols[kk], -2.0, out=w_cols[kk])
+                    w_all[k0:k1, kk] = w_cols[kk]  # type: ignore[index]
+                np.multiply(e[0], d[0], out=ci)
                 for k in range(1, n):
-                    acc_w = acc_w + Gc[..., k, :] * e[:, k : k + 1]
-                w = -2.0 * acc_w
-                w_all[k0:k1] = w  # type: ignore[index]
-                acc = e[:, 0] * d[:, 0]
-                for k in range(1, n):
-                    acc = acc + e[:, k] * d[:, k]
-                ci = 2.0 * acc
-                ucb = np.broadcast_to(ucc, w.shape)
-                cww = w[:, 0] * w[:, 0]
-                ci = ci + w[:, 0] * ucb[:, 0]
+                    np.multiply(e[k], d[k], out=ta)
+                    np.add(ci, ta, out=ci)
+                np.multiply(ci, 2.0, out=ci)
+                ucb = np.broadcast_to(uc_c, (c, m))
+                cww = cww_g[:c]
+                np.multiply(w_cols[0], w_cols[0], out=cww)
+                np.multiply(w_cols[0], ucb[:, 0], out=ta)
+                np.add(ci, ta, out=ci)
                 for k in range(1, m):
-                    ci = ci + w[:, k] * ucb[:, k]
-                    cww = cww + w[:, k] * w[:, k]
-            ok = np.isfinite(cs + ci + cww).all()
-        if not ok:
-            raise NumericalRangeError("s = |x_h - x_a|^2 or I", "the inputs are too large")
-        s[k0:k1] = cs
-        i[k0:k1] = ci
-        _law_kernel(
-            cs, ci, cww, w, al[k0:k1], rows(ad, k0, k1), rows(am, k0, k1), rows(Kf, k0, k1),
-            rows(Cf, k0, k1), sz == -1.0, bool(use_J), activation == "offset",
-            (ub[k0:k1], active[k0:k1], l[k0:k1], D[k0:k1], q[k0:k1], j[k0:k1]), k0,
-        )
+                    np.multiply(w_cols[k], ucb[:, k], out=ta)
+                    np.add(ci, ta, out=ci)
+                    np.multiply(w_cols[k], w_cols[k], out=ta)
+                    np.add(cww, ta, out=cww)
+                e_zero = e[0] == 0.0
+                for ek in e[1:]:
+                    e_zero &= ek == 0.0
+                w_zero = w_cols[0] == 0.0
+                for wk in w_cols[1:]:
+                    w_zero &= wk == 0.0
+                regular = (((cs > _S_LO) & (cs < _S_HI)) | e_zero) & (
+                    ((cww > _S_LO) & (cww < _S_HI)) | w_zero
+                )
+            regular &= np.isfinite(ci)
+            irregular = _law_kernel(
+                cs, ci, cww, w_cols, regular, al[k0:k1], rows(ad, k0, k1), rows(am, k0, k1),
+                rows(Kf, k0, k1), rows(Cf, k0, k1), sz == -1.0, bool(use_J), offset,
+                (ub[k0:k1], active[k0:k1], l[k0:k1], D[k0:k1], q[k0:k1], j[k0:k1]),
+                [arr[:c] for arr in tmp], k0,
+            )
+            for kk in (np.flatnonzero(irregular) + k0).tolist():  # rare: the scalar extended path
+                r1 = _law_floats(
+                    xa[kk].tolist(), _row(xh, kk), _row(xhd, kk), _row(uc, kk),
+                    None if fv is None else _row(fv, kk),
+                    None if G is None else (G if G.ndim == 2 else G[kk]).tolist(),
+                    float(al[kk]), float(_row(ad, kk)), float(_row(Kf, kk)), float(_row(Cf, kk)),
+                    float(_row(am, kk)), sz, bool(use_J), offset,
+                )
+                ub[kk] = r1.u_b
+                active[kk] = r1.active
+                s[kk], l[kk], D[kk], i[kk], q[kk], j[kk] = r1.s, r1.l, r1.scale, r1.i, r1.q, r1.j
+                if w_all is not None:
+                    w_all[kk] = r1._p[0]
 
     if G is None:
         def w_lazy() -> np.ndarray:
@@ -1153,9 +1372,20 @@ def proposed_law_batch(
         w_arg: Any = w_lazy
     else:
         w_arg = w_all
-    return LawBatchResult(
-        ub, active, s, l, D, i, q, j, w_arg, np.broadcast_to(uc, (N, m)), al, ad, am, Kf, Cf
-    )
+    args = (ub, active, s, l, D, i, q, j, w_arg, np.broadcast_to(uc, (N, m)), al, ad, am, Kf, Cf)
+    if out is not None:
+        out.__dict__.clear()  # drop cached derived properties
+        out.__init__(*args)  # type: ignore[misc]
+        return out
+    return LawBatchResult(*args)
+
+
+def _row(arr: Any, k: int) -> Any:
+    """Row ``k`` of a per-state array (as a list for vectors), or the shared value."""
+    if isinstance(arr, np.ndarray) and arr.ndim >= 1:
+        row = arr[k] if arr.shape[0] > 1 or k == 0 else arr[0]
+        return row.tolist() if row.ndim else float(row)
+    return arr
 
 
 def _batch_param(name: str, value: Any, N: int, **kw: bool) -> Any:
