@@ -1,12 +1,40 @@
 """hcbf-qp: human-centred control barrier functions for shared control.
 
-The reference laws of Sato & Wada (IFAC 2025) live in :mod:`hcbf_qp.paper`;
-errors in :mod:`hcbf_qp.errors`.
+Modules (imported lazily, so ``import hcbf_qp`` does not pay for CasADi):
+
+* :mod:`hcbf_qp.paper` -- the reference laws of Sato & Wada (IFAC 2025), plain numpy;
+* :mod:`hcbf_qp.dynamics`, :mod:`hcbf_qp.barrier`, :mod:`hcbf_qp.region` -- symbolic
+  (CasADi) control-affine systems, barriers with automatic Lie derivatives, and the paper's
+  construction as a transform of any region function;
+* :mod:`hcbf_qp.qp`, :mod:`hcbf_qp.solvers` -- the QP types and the backends;
+* :mod:`hcbf_qp.shield` -- the CBF-QP shield;
+* :mod:`hcbf_qp.sim` -- the simulated pilot experiment;
+* :mod:`hcbf_qp.errors` -- the exception tree.
 """
 
-from . import errors, paper
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from . import errors
 from .errors import HcbfError, InvalidInputError
 
 __version__ = "0.1.0"
 
-__all__ = ["HcbfError", "InvalidInputError", "__version__", "errors", "paper"]
+_LAZY = {
+    "barrier", "crosscheck", "dynamics", "formulations", "paper", "plots", "qp", "region", "shield",
+    "sim", "solvers",
+}
+
+__all__ = ["HcbfError", "InvalidInputError", "__version__", "errors", *sorted(_LAZY)]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'hcbf_qp' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | _LAZY)

@@ -19,6 +19,7 @@ the natural built-in so that generic ``except ValueError`` code keeps working:
     └── SolverError (RuntimeError)           a backend failed; carries .status and .backend
         ├── InfeasibleError                  carries .rows (names of the rows in conflict)
         └── SolverNotAvailableError (ImportError)  carries the install command
+    CompilerNotAvailableError (ImportError)      no C compiler for CasADi's JIT (batch evaluation)
 
 Warnings derive from :class:`HcbfWarning` (a ``UserWarning``). The package never
 prints and never uses ``assert`` for validation.
@@ -31,6 +32,7 @@ from typing import Any
 __all__ = [
     "BarrierDefinitionError",
     "CaseFileError",
+    "CompilerNotAvailableError",
     "HcbfError",
     "HcbfWarning",
     "InfeasibleError",
@@ -174,6 +176,18 @@ class SolverNotAvailableError(SolverError, ImportError):
             f"backend {backend!r} is not installed: install it with `{install}`",
             backend=backend,
         )
+
+
+class CompilerNotAvailableError(HcbfError, ImportError):
+    """CasADi's just-in-time compilation needs a C compiler and none works here."""
+
+    def __init__(self, what: str, hint: str) -> None:
+        self.what = what
+        self.hint = hint
+        super().__init__(f"{what} needs a working C compiler: {hint}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.what, self.hint))
 
 
 class HcbfWarning(UserWarning):

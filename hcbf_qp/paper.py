@@ -77,6 +77,7 @@ from .errors import NotACBFError, NumericalRangeError, OutOfRangeError, ShapeErr
 __all__ = [
     "ACTIVATIONS",
     "CONTRACTION_RULES",
+    "SCALED_RANGE",
     "BarrierBatch",
     "BarrierValue",
     "HumanAssistResult",
@@ -108,6 +109,11 @@ _INF = math.inf
 # keep full precision (never reached in physical use).
 _WW_LO = 1e-280
 _WW_HI = 1e280
+SCALED_RANGE: tuple[float, float] = (1e-290, 1e290)
+"""Open interval in which the scaled quantities ``s`` and ``w.w`` are computed in float64;
+outside it (for the circle ``|x_h - x_a|`` below 1e-145 m or above 1e145 m) the law takes the
+extended-range decimal path."""
+_S_LO, _S_HI = SCALED_RANGE
 
 
 def _sign(l: float, sign_of_zero: float) -> float:
@@ -645,9 +651,6 @@ def _law_general(
     return _law_floats(xa, xh, xhd, uc, fv, Gl, al, ad, Kf, Cf, am, sz, bool(use_J), activation == "offset")
 
 
-# s and w.w outside this range take the extended-range path (|e| < 1e-145 m or > 1e145 m).
-_S_LO = 1e-290
-_S_HI = 1e290
 
 
 def _law_floats(
