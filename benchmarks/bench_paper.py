@@ -32,11 +32,11 @@ def _cases(rng: np.random.Generator, n: int) -> list[dict]:
     return out
 
 
-def _noop(*, x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max):  # noqa: ANN001, ANN202
+def _noop(*, x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max):
     return None
 
 
-def _per_call(cases: list[dict], repeats: int, law=paper.proposed_law) -> np.ndarray:  # noqa: ANN001
+def _per_call(cases: list[dict], repeats: int, law=paper.proposed_law) -> np.ndarray:
     """Nanoseconds per call: a perf_counter_ns pair around each single call."""
     clock = time.perf_counter_ns
     args = [tuple(c[k] for k in ("x_a", "x_h", "alpha", "alpha_dot", "xh_dot", "u_c", "K", "C", "alpha_max"))

@@ -80,11 +80,11 @@ from .dynamics import (
 )
 from .errors import (
     BarrierDefinitionError,
+    CompilerNotAvailableError,
     InvalidInputError,
     NotACBFError,
     NumericalRangeError,
     ShapeError,
-    CompilerNotAvailableError,
     UnknownNameError,
 )
 
