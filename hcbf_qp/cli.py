@@ -1,16 +1,173 @@
-"""The ``hcbf-qp`` command."""
+"""The ``hcbf-qp`` command.
+
+Each subcommand is one function decorated with :func:`command`, which declares its name,
+help and arguments; :func:`main` builds the parser from the registry. Adding a subcommand
+(``crosscheck``, ``compare-formulations``, ...) is adding one such function::
+
+    @command("crosscheck", "compare every QP backend with the closed form",
+             arg("--cases", type=int, default=1000, help="random cases"))
+    def _crosscheck(args: argparse.Namespace) -> int:
+        ...
+        return 0
+
+Exit status: 0 success, 2 bad arguments or input (the error message names the argument),
+1 when a run did not show what it should (``reproduce --strict``).
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from .errors import HcbfError
+
+__all__ = ["arg", "command", "main"]
+
+
+@dataclass(frozen=True)
+class _Arg:
+    flags: tuple[str, ...]
+    kwargs: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class _Command:
+    name: str
+    help: str
+    args: tuple[_Arg, ...]
+    run: Callable[[argparse.Namespace], int]
+
+
+_COMMANDS: dict[str, _Command] = {}
+
+
+def arg(*flags: str, **kwargs: Any) -> _Arg:
+    """An argument of a subcommand: the arguments of :meth:`argparse.ArgumentParser.add_argument`."""
+    return _Arg(flags, kwargs)
+
+
+def command(
+    name: str, help: str, *args: _Arg
+) -> Callable[[Callable[[argparse.Namespace], int]], Callable[..., int]]:
+    """Register the decorated function as subcommand ``name``; it returns the exit status."""
+
+    def deco(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+        _COMMANDS[name] = _Command(name, help, tuple(args), fn)
+        return fn
+
+    return deco
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from exc
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from exc
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
+@command(
+    "reproduce",
+    "run the simulated pilot experiment (Sato & Wada 2025): Table 1, Figs. 4-6, metrics as JSON and CSV",
+    arg("--operators", type=_positive_int, default=4, help="cohort size (default 4, as in the paper)"),
+    arg("--seed", type=_nonnegative_int, default=0, help="cohort seed (default 0)"),
+    arg("--out", default="results", metavar="DIR", help="output folder (default results/)"),
+    arg("--formulation", default="circle", help="region formulation (default circle)"),
+    arg("--backend", default="closed_form", help="region-law backend (default closed_form)"),
+    arg(
+        "--rate-limit",
+        default="derived",
+        choices=("derived", "as_printed"),
+        dest="rate_limit",
+        help="contraction-limit rule of the Table 1 runs (the other rule is run for the exit comparison)",
+    ),
+    arg(
+        "--origin",
+        type=float,
+        nargs=2,
+        default=(0.0, 0.0),
+        metavar=("X", "Y"),
+        help="start of the path in m (default 0 0); only the as-printed rate limit depends on it",
+    ),
+    arg("--jobs", type=_positive_int, default=1, help="worker processes (results do not depend on it)"),
+    arg("--no-figures", action="store_true", help="skip the PNG figures"),
+    arg("--no-progress", action="store_true", help="no progress bar on stderr"),
+    arg("--strict", action="store_true", help="exit 1 unless the paper's findings hold for the cohort mean"),
+)
+def _reproduce(args: argparse.Namespace) -> int:
+    from .sim.reproduce import CohortConfig, format_table1, reproduce
+
+    cfg = CohortConfig(
+        operators=args.operators,
+        seed=args.seed,
+        formulation=args.formulation,
+        backend=args.backend,
+        rate_limit=args.rate_limit,
+        origin=(float(args.origin[0]), float(args.origin[1])),
+    )
+    t0 = time.perf_counter()
+    res, files = reproduce(
+        cfg, args.out, jobs=args.jobs, progress=not args.no_progress, figures=not args.no_figures
+    )
+    wall = time.perf_counter() - t0
+    print(format_table1(res))
+    print()
+    print(f"wrote {len(files)} files to {args.out}: " + ", ".join(f.name for f in files))
+    print(f"wall time {wall:.1f} s", file=sys.stderr)
+    if args.strict:
+        ch = res.checks()
+        keys = (
+            "rmse_A_proposed_lower",
+            "rmse_B_proposed_higher",
+            "rmse_C_proposed_lower",
+            "time_total_proposed_shorter",
+        )
+        if not all(ch[k]["holds_for_mean"] for k in keys):
+            return 1
+    return 0
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hcbf-qp", description="human-centred control barrier functions for shared control"
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for c in _COMMANDS.values():
+        p = sub.add_parser(c.name, help=c.help, description=c.help)
+        for a in c.args:
+            p.add_argument(*a.flags, **a.kwargs)
+        p.set_defaults(_run=c.run)
+    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``hcbf-qp`` console command."""
-    parser = argparse.ArgumentParser(prog="hcbf-qp", description=__doc__)
-    parser.parse_args(argv)
-    return 0
+    """Entry point of the ``hcbf-qp`` console command; returns the exit status."""
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "_run", None) is None:
+        parser.print_help()
+        return 0
+    try:
+        return int(args._run(args))
+    except HcbfError as exc:
+        print(f"hcbf-qp {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

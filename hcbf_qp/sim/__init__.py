@@ -1,1 +1,72 @@
-"""Placeholder; filled by its issue."""
+"""The simulated pilot experiment of Sato & Wada (IFAC 2025).
+
+A 2-D vehicle (``f = 0``, ``g = I``) follows a path with three areas (A smooth, B with a
+moving obstacle, C precise) under the proposed method or simple haptic shared control,
+driven through a modelled force-feedback joystick with a gripper by a simulated operator.
+See ``docs/simulation.md`` for the model, every parameter and what it shows.
+
+Modules: :mod:`~hcbf_qp.sim.path` (geometry), :mod:`~hcbf_qp.sim.scenario` (the task),
+:mod:`~hcbf_qp.sim.fac` (F-AC), :mod:`~hcbf_qp.sim.joystick` (stick + HSC),
+:mod:`~hcbf_qp.sim.hand` (gripper, grip, arm impedance), :mod:`~hcbf_qp.sim.operator`
+and :mod:`~hcbf_qp.sim.operator_params` (the operators), :mod:`~hcbf_qp.sim.region_law`
+(the seam to the CBF law), :mod:`~hcbf_qp.sim.controllers`, :mod:`~hcbf_qp.sim.loop`,
+:mod:`~hcbf_qp.sim.metrics`, :mod:`~hcbf_qp.sim.reproduce` (the main job),
+:mod:`~hcbf_qp.sim.noise`.
+"""
+
+from .controllers import CONTROLLERS, Automation, Proposed, SimpleHSC, make_controller
+from .fac import LineOfSight
+from .joystick import Joystick, JoystickParams
+from .loop import SimLog, simulate
+from .metrics import AreaMetrics, RunMetrics, cohort_summary, compute_metrics
+from .operator import ScriptedOperator, SimulatedOperator
+from .operator_params import OPERATOR_RANGES, OperatorParams, sample_operator, sample_operators
+from .path import Path, Segment
+from .region_law import (
+    CircleClosedForm,
+    RegionLaw,
+    available_region_laws,
+    make_region_law,
+    register_region_law,
+)
+from .reproduce import CohortConfig, CohortResult, format_table1, reproduce, run_cohort
+from .scenario import Area, Obstacle, Scenario, default_scenario
+
+__all__ = [
+    "CONTROLLERS",
+    "OPERATOR_RANGES",
+    "Area",
+    "AreaMetrics",
+    "Automation",
+    "CircleClosedForm",
+    "CohortConfig",
+    "CohortResult",
+    "Joystick",
+    "JoystickParams",
+    "LineOfSight",
+    "Obstacle",
+    "OperatorParams",
+    "Path",
+    "Proposed",
+    "RegionLaw",
+    "RunMetrics",
+    "Scenario",
+    "ScriptedOperator",
+    "Segment",
+    "SimLog",
+    "SimpleHSC",
+    "SimulatedOperator",
+    "available_region_laws",
+    "cohort_summary",
+    "compute_metrics",
+    "default_scenario",
+    "format_table1",
+    "make_controller",
+    "make_region_law",
+    "register_region_law",
+    "reproduce",
+    "run_cohort",
+    "sample_operator",
+    "sample_operators",
+    "simulate",
+]

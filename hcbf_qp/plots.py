@@ -1,0 +1,203 @@
+"""Figures of the simulated pilot experiment, in the layout of the paper's Figs. 4-6.
+
+Built on :class:`matplotlib.figure.Figure` without :mod:`matplotlib.pyplot`, so nothing
+global (backend, rc settings) changes on import and no display is needed; PNG output goes
+through the Agg renderer.
+
+* :func:`plot_trajectories` (Fig. 4): the path coloured by area, the obstacle's track,
+  and the vehicle's trajectory under each method.
+* :func:`plot_region` (Fig. 5): lateral (x) and vertical (y) position over time, the
+  vehicle (red) and the region's centre (green) with the band ``x_h +/- beta``.
+* :func:`plot_inputs` (Fig. 6): the inputs ``u_a``, ``u_c``, ``u_h`` over time, per axis.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path as FilePath
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from .errors import InvalidInputError
+from .sim.loop import SimLog
+
+__all__ = ["plot_inputs", "plot_region", "plot_trajectories", "save_figure"]
+
+_AREA_COLOURS = {"A": "tab:blue", "B": "tab:orange", "C": "tab:purple"}
+_METHOD_LABELS = {"proposed": "Proposed", "simple_hsc": "Simple HSC", "automation": "F-AC alone"}
+
+
+def _area_spans(log: SimLog) -> list[tuple[str, float, float]]:
+    """(name, t_enter, t_leave) of each area from the log's progress."""
+    out = []
+    for ar in log.scenario.areas:
+        hit0 = np.flatnonzero(log.progress >= ar.s_start)
+        hit1 = np.flatnonzero(log.progress >= ar.s_end)
+        t0 = float(log.t[hit0[0]]) if hit0.size and ar.s_start > 0 else 0.0
+        t1 = float(log.t[hit1[0]]) if hit1.size else float(log.t[-1])
+        out.append((ar.name, t0, t1))
+    return out
+
+
+def _mark_areas(ax: Axes, log: SimLog) -> None:
+    for name, t0, t1 in _area_spans(log):
+        ax.axvspan(t0, t1, color=_AREA_COLOURS.get(name, "grey"), alpha=0.07, lw=0)
+        ax.text(
+            0.5 * (t0 + t1),
+            1.0,
+            f"Area {name}",
+            transform=ax.get_xaxis_transform(),
+            ha="center",
+            va="bottom",
+            fontsize=8,
+        )
+
+
+def plot_trajectories(logs: Mapping[str, SimLog], title: str = "") -> Figure:
+    """Fig. 4: the vehicle's trajectories under each method, one panel per method.
+
+    Parameters
+    ----------
+    logs : mapping of str to SimLog
+        Method name (``"simple_hsc"``, ``"proposed"``, ...) to its run, same scenario.
+    title : str
+        Figure title.
+    """
+    if not logs:
+        raise InvalidInputError("logs", logs, "at least one SimLog")
+    first = next(iter(logs.values()))
+    sc = first.scenario
+    fig = Figure(figsize=(10.0, 2.9 * len(logs) + 1.0), layout="constrained")
+    axes = fig.subplots(len(logs), 1, sharex=True, sharey=True, squeeze=False)[:, 0]
+    pts = sc.path.sample(0.05)
+    s_pts = np.linspace(0.0, sc.path.length, pts.shape[0])
+    ob = sc.obstacle
+    for ax, (name, log) in zip(axes, logs.items()):
+        for ar in sc.areas:
+            m = (s_pts >= ar.s_start) & (s_pts <= ar.s_end)
+            ax.plot(
+                pts[m, 0],
+                pts[m, 1],
+                color=_AREA_COLOURS.get(ar.name, "grey"),
+                lw=6,
+                alpha=0.25,
+                solid_capstyle="butt",
+                label=f"path, Area {ar.name}",
+            )
+            mid = pts[m][m.sum() // 2]
+            ax.annotate(
+                f"{ar.name}",
+                mid,
+                xytext=(0, 14),
+                textcoords="offset points",
+                ha="center",
+                fontsize=11,
+                weight="bold",
+                color=_AREA_COLOURS.get(ar.name, "grey"),
+            )
+        ax.plot(pts[:, 0], pts[:, 1], color="k", lw=0.8, ls="--", label="reference path")
+        ax.plot(
+            [ob.track_x, ob.track_x],
+            [ob.path_y - ob.start_below, ob.path_y + 3.0],
+            color="tab:green",
+            lw=1,
+            ls=":",
+            label=f"obstacle track (moves up at {ob.speed:.0f} m/s)",
+        )
+        ax.plot(log.x_a[:, 0], log.x_a[:, 1], color="tab:red", lw=1.2, label="vehicle $x_a$")
+        if log.t_trigger is not None:
+            k = int(np.argmin(np.hypot(log.x_a[:, 0] - ob.track_x, log.x_a[:, 1] - log.obstacle_y)))
+            circ = ob.radius
+            th = np.linspace(0, 2 * np.pi, 60)
+            ax.fill(
+                ob.track_x + circ * np.cos(th),
+                log.obstacle_y[k] + circ * np.sin(th),
+                color="tab:green",
+                alpha=0.5,
+                label="obstacle at closest approach",
+            )
+        ax.set_title(_METHOD_LABELS.get(name, name))
+        ax.set_ylabel("vertical position y [m]")
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("lateral position x [m]")
+    axes[0].set_ylim(min(pts[:, 1].min(), ob.path_y) - 2.5, pts[:, 1].max() + 1.5)
+    handles, labels = axes[-1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_region(log: SimLog, title: str = "") -> Figure:
+    """Fig. 5: lateral and vertical position over time with the region (centre and radius band)."""
+    fig = Figure(figsize=(9.0, 6.0), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True)
+    for j, (ax, lab) in enumerate(zip(axes, ("lateral position x [m]", "vertical position y [m]"))):
+        ax.fill_between(
+            log.t,
+            log.x_h[:, j] - log.beta,
+            log.x_h[:, j] + log.beta,
+            color="tab:green",
+            alpha=0.2,
+            lw=0,
+            label=r"region $x_h \pm \beta$",
+        )
+        ax.plot(log.t, log.x_h[:, j], color="tab:green", lw=1.0, label="region centre $x_h$")
+        ax.plot(log.t, log.x_a[:, j], color="tab:red", lw=1.0, label="vehicle $x_a$")
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+        _mark_areas(ax, log)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(loc="upper left", fontsize=8)
+    ax2 = axes[1].twinx()
+    ax2.plot(log.t, log.beta, color="tab:gray", lw=0.8, ls="--")
+    ax2.set_ylabel(r"radius $\beta$ [m] (dashed)", color="tab:gray")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_inputs(log: SimLog, title: str = "") -> Figure:
+    """Fig. 6: the vehicle input ``u_a``, the F-AC input ``u_c`` and the HSC input ``u_h``, per axis."""
+    fig = Figure(figsize=(9.0, 6.0), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True)
+    for j, (ax, lab) in enumerate(zip(axes, ("lateral input (x) [m/s]", "vertical input (y) [m/s]"))):
+        ax.plot(log.t, log.u_c[:, j], color="tab:blue", lw=1.0, label="$u_c$ (F-AC)")
+        ax.plot(log.t, log.u_h[:, j], color="tab:green", lw=1.0, label="$u_h$ (HSC, joystick)")
+        ax.plot(log.t, log.u_a[:, j], color="tab:red", lw=0.5, alpha=0.35, label="$u_a$ (to the vehicle)")
+        ax.plot(
+            log.t,
+            _moving_average(log.u_a[:, j], max(1, round(0.1 / log.dt))),
+            color="tab:red",
+            lw=1.2,
+            label="$u_a$, 0.1 s moving average",
+        )
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+        _mark_areas(ax, log)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(loc="upper left", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def _moving_average(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving average over ``n`` samples (shorter windows at the ends)."""
+    if n <= 1:
+        return x
+    c = np.concatenate(([0.0], np.cumsum(x)))
+    lo = np.clip(np.arange(x.size) - n // 2, 0, x.size)
+    hi = np.clip(np.arange(x.size) + n - n // 2, 0, x.size)
+    return (c[hi] - c[lo]) / (hi - lo)
+
+
+def save_figure(fig: Figure, path: str | FilePath, dpi: int = 130) -> FilePath:
+    """Write ``fig`` as PNG (parent folders created) and return the path."""
+    p = FilePath(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=dpi, format="png")
+    return p

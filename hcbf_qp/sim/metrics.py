@@ -1,0 +1,212 @@
+r"""Task metrics of a run, per area and overall, and cohort statistics.
+
+For a :class:`~hcbf_qp.sim.loop.SimLog` with samples :math:`k` (step ``dt``):
+
+* **area of a sample**: the area holding the vehicle's progress :math:`s_k` (its hinted
+  nearest path point); samples past the end of C count in C.
+* **RMSE** (m): :math:`\sqrt{\operatorname{mean}_k d_k^2}` over the area's samples, with
+  :math:`d_k` the distance from :math:`x_a` to the nearest point of the path (the areas,
+  not the run-out), found globally over all segments.
+* **required time** (s): from the first sample whose progress reaches the area's start
+  to the first that reaches its end (the last sample if it never does: the run did not
+  finish).
+* **collisions**: contact episodes with the obstacle (centre distance below the sum of
+  the radii), counted at their first sample; ``contact_time`` (s) their total duration.
+* **effort** (m^2/s): :math:`\int\|u_b\|^2 dt` (the law's correction; 0 without a region).
+* **region exits while alpha > 0** (controllers with a region): samples with
+  :math:`\alpha_k > 0` and a positive excursion outside the region
+  :math:`(x_h, \beta)` (:meth:`RegionLaw.excursion`); ``exits`` counts the episodes,
+  ``exit_time`` (s) their duration, ``max_excursion`` (m) the deepest (0 if none);
+  ``max_excursion_any`` (m) the deepest at any sample with :math:`\beta > 0`, which adds
+  the end of a squeeze (the gripper already shut, the region still contracting) and the
+  manual mode (:math:`\beta \approx 0`).
+
+Values are Python floats and ints; a quantity that does not apply is ``None`` (never NaN).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from .loop import SimLog
+
+__all__ = ["AreaMetrics", "RunMetrics", "cohort_summary", "compute_metrics", "summary_stats"]
+
+
+@dataclass(frozen=True)
+class AreaMetrics:
+    """Metrics of one area (or ``"all"``): see the module docstring for definitions."""
+
+    rmse: float
+    time: float
+    samples: int
+    collisions: int
+    contact_time: float
+    effort: float
+    exits: int | None
+    exit_time: float | None
+    max_excursion: float | None
+    max_excursion_any: float | None
+    active_fraction: float
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """Metrics of one run.
+
+    Attributes
+    ----------
+    controller : str
+    finished : bool
+    areas : dict of str to AreaMetrics
+        ``"A"``, ``"B"``, ``"C"`` and ``"all"``.
+    """
+
+    controller: str
+    finished: bool
+    areas: dict[str, AreaMetrics]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "controller": self.controller,
+            "finished": self.finished,
+            "areas": {k: asdict(v) for k, v in self.areas.items()},
+        }
+
+
+def _episodes(mask: np.ndarray) -> int:
+    """Number of runs of ``True`` in a boolean array."""
+    if mask.size == 0:
+        return 0
+    m = mask.astype(np.int8)
+    return int(m[0] + np.count_nonzero(np.diff(m) == 1))
+
+
+def compute_metrics(log: SimLog, region_law: Any = None) -> RunMetrics:
+    """Metrics of a run.
+
+    Parameters
+    ----------
+    log : SimLog
+    region_law : RegionLaw, optional
+        The law whose region defines the exits (its ``excursion``); ``None`` for
+        controllers without a region (exit metrics are then ``None``).
+    """
+    if not isinstance(log, SimLog):
+        raise InvalidInputError("log", log, "a SimLog")
+    sc = log.scenario
+    dt = log.dt
+    n = len(log)
+    fin = sc.finish_s
+    s_near, d = sc.path.project(log.x_a)
+    beyond = s_near > fin
+    if beyond.any():  # nearest point on the run-out: measure to the end of C instead
+        ex, ey = sc.path.point(fin)
+        d = np.where(beyond, np.hypot(log.x_a[:, 0] - ex, log.x_a[:, 1] - ey), d)
+    ends = np.array(sc.area_ends)
+    area_idx = np.minimum(np.searchsorted(ends, log.progress, side="right"), len(sc.areas) - 1)
+
+    ob = sc.obstacle
+    if log.t_trigger is not None:
+        dist_o = np.hypot(log.x_a[:, 0] - ob.track_x, log.x_a[:, 1] - log.obstacle_y)
+        contact = (dist_o < ob.radius + sc.vehicle_radius) & (log.t >= log.t_trigger)
+    else:
+        contact = np.zeros(n, dtype=bool)
+    ub2 = log.u_b[:, 0] ** 2 + log.u_b[:, 1] ** 2
+    exc: np.ndarray | None = None
+    outside: np.ndarray | None = None
+    outside_any: np.ndarray | None = None
+    if region_law is not None:
+        exc = np.asarray(region_law.excursion(log.x_a, log.x_h, log.beta), dtype=float)
+        outside = (exc > 0.0) & (log.alpha > 0.0)
+        outside_any = (exc > 0.0) & (log.beta > 0.0)
+
+    def first_time(s_mark: float) -> float:
+        hit = np.flatnonzero(log.progress >= s_mark)
+        return float(log.t[hit[0]]) if hit.size else float(log.t[-1])
+
+    def block(mask: np.ndarray, t0: float, t1: float) -> AreaMetrics:
+        k = int(np.count_nonzero(mask))
+        rmse = float(math.sqrt(float(np.mean(d[mask] ** 2)))) if k else 0.0
+        cmask = contact & mask
+        if exc is not None and outside is not None and outside_any is not None:
+            om = outside & mask
+            exits: int | None = _episodes(om)
+            exit_time: float | None = float(np.count_nonzero(om) * dt)
+            mx: float | None = float(exc[om].max()) if om.any() else 0.0
+            oa = outside_any & mask
+            mxa: float | None = float(exc[oa].max()) if oa.any() else 0.0
+        else:
+            exits = exit_time = mx = mxa = None
+        return AreaMetrics(
+            rmse=rmse,
+            time=float(t1 - t0),
+            samples=k,
+            collisions=_episodes(cmask),
+            contact_time=float(np.count_nonzero(cmask) * dt),
+            effort=float(np.sum(ub2[mask]) * dt),
+            exits=exits,
+            exit_time=exit_time,
+            max_excursion=mx,
+            max_excursion_any=mxa,
+            active_fraction=float(np.count_nonzero(log.active & mask) / k) if k else 0.0,
+        )
+
+    areas: dict[str, AreaMetrics] = {}
+    for j, ar in enumerate(sc.areas):
+        areas[ar.name] = block(area_idx == j, first_time(ar.s_start) if j else 0.0, first_time(ar.s_end))
+    areas["all"] = block(np.ones(n, dtype=bool), 0.0, first_time(sc.areas[-1].s_end))
+    return RunMetrics(controller=log.controller, finished=bool(log.finished), areas=areas)
+
+
+def summary_stats(values: Sequence[float]) -> dict[str, float | int]:
+    """``{"mean", "sd", "min", "max", "n"}`` of a sequence (sd with ddof = 1; 0 for one value)."""
+    a = np.asarray(list(values), dtype=float)
+    if a.size == 0:
+        raise InvalidInputError("values", values, "at least one value")
+    sd = float(np.std(a, ddof=1)) if a.size > 1 else 0.0
+    return {
+        "mean": float(np.mean(a)),
+        "sd": sd,
+        "min": float(np.min(a)),
+        "max": float(np.max(a)),
+        "n": int(a.size),
+    }
+
+
+_COHORT_FIELDS = (
+    "rmse",
+    "time",
+    "collisions",
+    "contact_time",
+    "effort",
+    "exits",
+    "exit_time",
+    "max_excursion",
+    "max_excursion_any",
+)
+
+
+def cohort_summary(runs: Sequence[RunMetrics]) -> dict[str, dict[str, dict[str, float | int]]]:
+    """Mean, sd, min, max of every metric over a cohort's runs of one controller.
+
+    Returns ``{area: {metric: stats}}``; metrics that are ``None`` for these runs are left out.
+    """
+    if not runs:
+        raise InvalidInputError("runs", runs, "at least one RunMetrics")
+    out: dict[str, dict[str, dict[str, float | int]]] = {}
+    for area in runs[0].areas:
+        out[area] = {}
+        for f in _COHORT_FIELDS:
+            vals = [getattr(r.areas[area], f) for r in runs]
+            if any(v is None for v in vals):
+                continue
+            out[area][f] = summary_stats(vals)
+    return out

@@ -1,0 +1,431 @@
+"""The main job: the simulated pilot experiment of Sato & Wada (IFAC 2025), Table 1 and Figs. 4-6.
+
+A seeded cohort of simulated operators (default 4, as in the paper) each performs the task
+with three controllers: the proposed method with the chosen contraction-limit rule (the
+Table 1 runs), simple HSC, and the proposed method with the other rule (for the
+region-exit comparison). Every run of one operator uses the same noise (a paired
+comparison). The result is Table 1 with the paper's values beside it, per-operator and
+cohort metrics (JSON, CSV) and the figures of the representative operator (operator 0).
+
+Reproducible bit for bit for a seed: no wall-clock value enters the JSON or CSV, the
+operators and their noise come from ``numpy.random.SeedSequence(seed)``, and parallel
+runs (``jobs > 1``) are independent and collected in a fixed order.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path as FilePath
+from typing import Any
+
+from .. import paper
+from .._validate import as_float, check_choice
+from ..errors import OutOfRangeError
+from .controllers import SATURATIONS, Proposed, SimpleHSC
+from .loop import SimLog, simulate
+from .metrics import RunMetrics, cohort_summary, compute_metrics
+from .operator import SimulatedOperator
+from .operator_params import OperatorParams, operator_streams, sample_operators
+from .region_law import make_region_law
+from .scenario import default_scenario
+
+__all__ = [
+    "EXIT_MARGIN",
+    "PAPER_TABLE1",
+    "CohortConfig",
+    "CohortResult",
+    "format_table1",
+    "reproduce",
+    "run_cohort",
+    "write_results",
+]
+
+PAPER_TABLE1: dict[str, dict[str, dict[str, float]]] = {
+    "rmse": {
+        "A": {"proposed": 0.103, "simple_hsc": 0.149},
+        "B": {"proposed": 0.398, "simple_hsc": 0.154},
+        "C": {"proposed": 0.079, "simple_hsc": 0.161},
+        "all": {"proposed": 0.180, "simple_hsc": 0.159},
+    },
+    "time": {
+        "A": {"proposed": 19.634, "simple_hsc": 22.582},
+        "B": {"proposed": 7.658, "simple_hsc": 7.682},
+        "C": {"proposed": 24.042, "simple_hsc": 26.870},
+        "all": {"proposed": 51.333, "simple_hsc": 57.134},
+    },
+}
+"""The paper's Table 1 (4 operators): RMSE (m) and required time (s)."""
+
+EXIT_MARGIN = 0.005
+"""Sampled-data margin (m): one 2 ms control step of relative motion between the vehicle
+(up to 2 m/s) and the region's centre (0.5 m/s), 2 ms x 2.5 m/s. Under the derived
+contraction limit the vehicle is never further than this outside the region (measured
+figures in ``docs/simulation.md``)."""
+
+_AREAS = ("A", "B", "C", "all")
+
+
+@dataclass(frozen=True)
+class CohortConfig:
+    """What to run.
+
+    Attributes
+    ----------
+    operators : int
+        Cohort size (>= 1); the paper had 4.
+    seed : int
+        Cohort seed (>= 0).
+    formulation, backend : str
+        Region law for :func:`~hcbf_qp.sim.region_law.make_region_law`.
+    rate_limit : {"derived", "as_printed"}
+        Contraction-limit rule of the Table 1 runs; the other rule is run too.
+    law_params : dict
+        Keyword parameters of the region law (e.g. ``K``, ``C``, ``alpha_max``).
+    eps : float
+        Radius filter time constant (s).
+    saturation : {"priority", "scale"}
+        Top-speed handling of the proposed controller.
+    origin : (float, float)
+        Start of the path (m); moves the whole task. Only the as-printed contraction
+        limit depends on it.
+    """
+
+    operators: int = 4
+    seed: int = 0
+    formulation: str = "circle"
+    backend: str = "closed_form"
+    rate_limit: str = "derived"
+    law_params: dict[str, Any] = field(default_factory=dict)
+    eps: float = 0.1
+    saturation: str = "priority"
+    origin: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.operators, bool) or not isinstance(self.operators, int) or self.operators < 1:
+            raise OutOfRangeError("operators", self.operators, "an integer >= 1")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise OutOfRangeError("seed", self.seed, "an integer >= 0")
+        check_choice("rate_limit", self.rate_limit, paper.CONTRACTION_RULES)
+        check_choice("saturation", self.saturation, SATURATIONS)
+        as_float("eps", self.eps, positive=True)
+        make_region_law(self.formulation, self.backend, **self.law_params)  # fail early, by name
+        default_scenario(origin=self.origin)
+
+    @property
+    def other_rule(self) -> str:
+        """The contraction-limit rule that is not ``rate_limit``."""
+        return "as_printed" if self.rate_limit == "derived" else "derived"
+
+    @property
+    def run_keys(self) -> tuple[str, str, str]:
+        """Names of the three runs per operator."""
+        return ("proposed", "simple_hsc", f"proposed_{self.other_rule}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "operators": self.operators,
+            "seed": self.seed,
+            "formulation": self.formulation,
+            "backend": self.backend,
+            "rate_limit": self.rate_limit,
+            "law_params": dict(self.law_params),
+            "eps": self.eps,
+            "saturation": self.saturation,
+            "origin": list(self.origin),
+            "dt": 0.002,
+            "dt_stick": 0.001,
+        }
+
+
+@dataclass
+class CohortResult:
+    """Outcome of :func:`run_cohort`.
+
+    Attributes
+    ----------
+    config : CohortConfig
+    operators : list of OperatorParams
+    runs : dict of str to list of RunMetrics
+        Per run key (``config.run_keys``), one entry per operator.
+    logs : dict of str to SimLog
+        The representative operator's (operator 0) runs, for the figures.
+    """
+
+    config: CohortConfig
+    operators: list[OperatorParams]
+    runs: dict[str, list[RunMetrics]]
+    logs: dict[str, SimLog]
+
+    def cohort(self) -> dict[str, Any]:
+        """Cohort statistics per run key, area and metric."""
+        return {k: cohort_summary(v) for k, v in self.runs.items()}
+
+    def checks(self) -> dict[str, Any]:
+        """The paper's qualitative findings, checked on this cohort (mean and per operator)."""
+        p, h = self.runs["proposed"], self.runs["simple_hsc"]
+        n = len(p)
+
+        def compare(area: str, metric: str, want_lower: bool) -> dict[str, Any]:
+            pv = [getattr(r.areas[area], metric) for r in p]
+            hv = [getattr(r.areas[area], metric) for r in h]
+            better = [(a < b) if want_lower else (a > b) for a, b in zip(pv, hv)]
+            mp, mh = sum(pv) / n, sum(hv) / n
+            return {
+                "holds_for_mean": bool(mp < mh if want_lower else mp > mh),
+                "operators": int(sum(better)),
+                "of": n,
+                "proposed_mean": mp,
+                "simple_hsc_mean": mh,
+            }
+
+        out: dict[str, Any] = {
+            "rmse_A_proposed_lower": compare("A", "rmse", True),
+            "rmse_B_proposed_higher": compare("B", "rmse", False),
+            "rmse_C_proposed_lower": compare("C", "rmse", True),
+            "time_total_proposed_shorter": compare("all", "time", True),
+        }
+        for key in ("proposed", self.config.run_keys[2]):
+            rule = self.config.rate_limit if key == "proposed" else self.config.other_rule
+            al = [r.areas["all"] for r in self.runs[key]]
+            out[f"region_exits_{rule}"] = {
+                "max_excursion": max(m.max_excursion or 0.0 for m in al),
+                "max_excursion_any": max(m.max_excursion_any or 0.0 for m in al),
+                "exits_total": int(sum(m.exits or 0 for m in al)),
+                "operators_with_exits_beyond_margin": int(
+                    sum(max(m.max_excursion or 0.0, m.max_excursion_any or 0.0) > EXIT_MARGIN for m in al)
+                ),
+                "margin": EXIT_MARGIN,
+            }
+        out["collisions"] = {k: int(sum(r.areas["all"].collisions for r in v)) for k, v in self.runs.items()}
+        out["unfinished"] = {k: int(sum(not r.finished for r in v)) for k, v in self.runs.items()}
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (no wall-clock values: identical for identical configs)."""
+        return {
+            "config": self.config.to_dict(),
+            "paper_table1": PAPER_TABLE1,
+            "operators": [dict(op.to_dict(), id=i) for i, op in enumerate(self.operators)],
+            "runs": {
+                k: [dict(r.to_dict(), operator=i) for i, r in enumerate(v)] for k, v in self.runs.items()
+            },
+            "cohort": self.cohort(),
+            "checks": self.checks(),
+        }
+
+
+def _make_controller(cfg: CohortConfig, key: str) -> Proposed | SimpleHSC:
+    if key == "simple_hsc":
+        return SimpleHSC()
+    rule = cfg.rate_limit if key == "proposed" else cfg.other_rule
+    law = make_region_law(cfg.formulation, cfg.backend, **cfg.law_params)
+    return Proposed(law, eps=cfg.eps, rate_limit=rule, saturation=cfg.saturation)
+
+
+def _run_job(job: tuple[CohortConfig, int, str, OperatorParams, Any]) -> tuple[RunMetrics, SimLog | None]:
+    cfg, i, key, op, noise_seed = job
+    ctrl = _make_controller(cfg, key)
+    log = simulate(SimulatedOperator(op), ctrl, scenario=default_scenario(origin=cfg.origin), seed=noise_seed)
+    log.meta.update(operator=i, run=key)
+    m = compute_metrics(log, ctrl.law if isinstance(ctrl, Proposed) else None)
+    return m, (log if i == 0 and key in ("proposed", "simple_hsc") else None)
+
+
+def run_cohort(config: CohortConfig | None = None, *, jobs: int = 1, progress: bool = False) -> CohortResult:
+    """Run every operator of the cohort with every controller.
+
+    Parameters
+    ----------
+    config : CohortConfig, optional
+        Default ``CohortConfig()`` (4 operators, seed 0, circle / closed form, derived).
+    jobs : int
+        Worker processes (1: in this process). Results do not depend on it.
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    """
+    cfg = config if config is not None else CohortConfig()
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise OutOfRangeError("jobs", jobs, "an integer >= 1")
+    ops = sample_operators(cfg.operators, cfg.seed)
+    streams = operator_streams(cfg.operators, cfg.seed)
+    work = [(cfg, i, key, ops[i], streams[i][1]) for i in range(cfg.operators) for key in cfg.run_keys]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(work), desc="simulated runs", unit="run", file=sys.stderr)
+    results: list[tuple[RunMetrics, SimLog | None]] = []
+
+    def collect(it: Iterable[tuple[RunMetrics, SimLog | None]]) -> None:
+        for res in it:
+            results.append(res)
+            if bar is not None:
+                bar.update(1)
+
+    try:
+        if jobs == 1:
+            collect(_run_job(w) for w in work)
+        else:
+            with ProcessPoolExecutor(max_workers=jobs) as ex:
+                collect(ex.map(_run_job, work))
+    finally:
+        if bar is not None:
+            bar.close()
+    runs: dict[str, list[RunMetrics]] = {k: [] for k in cfg.run_keys}
+    logs: dict[str, SimLog] = {}
+    for (_, _, key, _, _), (m, log) in zip(work, results):
+        runs[key].append(m)
+        if log is not None:
+            logs[key] = log
+    return CohortResult(config=cfg, operators=ops, runs=runs, logs=logs)
+
+
+def _pm(stats: dict[str, Any], digits: int) -> str:
+    return f"{stats['mean']:.{digits}f} ± {stats['sd']:.{digits}f}"
+
+
+def format_table1(result: CohortResult) -> str:
+    """Table 1 (RMSE and required time per area, proposed vs simple HSC) with the paper's values."""
+    co = result.cohort()
+    cfg = result.config
+    head = (
+        f"Table 1 — {cfg.operators} simulated operators (seed {cfg.seed}), mean ± sd; "
+        f"[paper, 4 operators]; rate limit {cfg.rate_limit!r}, {cfg.formulation}/{cfg.backend}"
+    )
+    cols = ("RMSE [m] Proposed", "RMSE [m] Simple HSC", "Time [s] Proposed", "Time [s] Simple HSC")
+    rows = []
+    for area in _AREAS:
+        cells = []
+        for metric, digits in (("rmse", 3), ("time", 2)):
+            for key in ("proposed", "simple_hsc"):
+                cells.append(
+                    f"{_pm(co[key][area][metric], digits)} [{PAPER_TABLE1[metric][area][key]:.{digits}f}]"
+                )
+        rows.append(("All areas" if area == "all" else f"Area {area}", cells))
+    w0 = max(len(r[0]) for r in rows)
+    widths = [max(len(c), max(len(r[1][j]) for r in rows)) for j, c in enumerate(cols)]
+    lines = [head, "", " " * w0 + " | " + " | ".join(c.ljust(w) for c, w in zip(cols, widths))]
+    lines.append("-" * len(lines[-1]))
+    for name, cells in rows:
+        lines.append(name.ljust(w0) + " | " + " | ".join(c.ljust(w) for c, w in zip(cells, widths)))
+    ch = result.checks()
+    lines.append("")
+    for key, label in (
+        ("rmse_A_proposed_lower", "RMSE A: proposed < simple HSC"),
+        ("rmse_B_proposed_higher", "RMSE B: proposed > simple HSC"),
+        ("rmse_C_proposed_lower", "RMSE C: proposed < simple HSC"),
+        ("time_total_proposed_shorter", "total time: proposed < simple HSC"),
+    ):
+        c = ch[key]
+        lines.append(
+            f"{label:36s} mean: {'yes' if c['holds_for_mean'] else 'NO'}; "
+            f"operators: {c['operators']}/{c['of']}"
+        )
+    for rule in ("derived", "as_printed"):
+        c = ch[f"region_exits_{rule}"]
+        lines.append(
+            f"region exits, {rule:10s} limit: deepest {1000 * c['max_excursion']:.2f} mm while alpha > 0 "
+            f"({c['exits_total']} episodes), {1000 * c['max_excursion_any']:.2f} mm while beta > 0; "
+            f"{c['operators_with_exits_beyond_margin']} operators beyond {1000 * EXIT_MARGIN:.0f} mm"
+        )
+    lines.append("collisions: " + ", ".join(f"{k} {v}" for k, v in ch["collisions"].items()))
+    if any(ch["unfinished"].values()):
+        lines.append("UNFINISHED runs: " + ", ".join(f"{k} {v}" for k, v in ch["unfinished"].items()))
+    return "\n".join(lines)
+
+
+_CSV_FIELDS = (
+    "operator",
+    "run",
+    "controller",
+    "rate_limit",
+    "area",
+    "finished",
+    "rmse",
+    "time",
+    "samples",
+    "collisions",
+    "contact_time",
+    "effort",
+    "exits",
+    "exit_time",
+    "max_excursion",
+    "max_excursion_any",
+    "active_fraction",
+)
+
+
+def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: bool = True) -> list[FilePath]:
+    """Write ``metrics.json``, ``metrics.csv``, ``table1.txt`` and (optionally) the figures to ``out_dir``."""
+    out = FilePath(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    p = out / "metrics.json"
+    p.write_text(json.dumps(result.to_dict(), indent=2, sort_keys=True, allow_nan=False) + "\n")
+    written.append(p)
+    p = out / "metrics.csv"
+    cfg = result.config
+    with p.open("w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=_CSV_FIELDS)
+        wr.writeheader()
+        for key, runs in result.runs.items():
+            rule = "" if key == "simple_hsc" else (cfg.rate_limit if key == "proposed" else cfg.other_rule)
+            for i, r in enumerate(runs):
+                for area, m in r.areas.items():
+                    row = {
+                        "operator": i,
+                        "run": key,
+                        "controller": r.controller,
+                        "rate_limit": rule,
+                        "area": area,
+                        "finished": r.finished,
+                    }
+                    row.update({f: ("" if getattr(m, f) is None else getattr(m, f)) for f in _CSV_FIELDS[6:]})
+                    wr.writerow(row)
+    written.append(p)
+    p = out / "table1.txt"
+    p.write_text(format_table1(result) + "\n")
+    written.append(p)
+    if figures and result.logs:
+        from .. import plots
+
+        logs = result.logs
+        t = "representative operator (operator 0)"
+        figs = [
+            (
+                "fig4_trajectories.png",
+                plots.plot_trajectories(
+                    {k: logs[k] for k in ("simple_hsc", "proposed") if k in logs}, f"Trajectories, {t}"
+                ),
+            )
+        ]
+        if "proposed" in logs:
+            figs.append(("fig5_region.png", plots.plot_region(logs["proposed"], f"Proposed method, {t}")))
+            figs.append(
+                (
+                    "fig6_inputs.png",
+                    plots.plot_inputs(logs["proposed"], f"Inputs under the proposed method, {t}"),
+                )
+            )
+        for name, fig in figs:
+            written.append(plots.save_figure(fig, out / name))
+    return written
+
+
+def reproduce(
+    config: CohortConfig | None = None,
+    out_dir: str | FilePath = "results",
+    *,
+    jobs: int = 1,
+    progress: bool = False,
+    figures: bool = True,
+) -> tuple[CohortResult, list[FilePath]]:
+    """Run the cohort and write its results; return the result and the files written."""
+    res = run_cohort(config, jobs=jobs, progress=progress)
+    return res, write_results(res, out_dir, figures=figures)

@@ -1,0 +1,95 @@
+"""The main job: determinism, cohort sampling, the ``hcbf-qp reproduce`` command end to end."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from hcbf_qp import cli
+from hcbf_qp.errors import OutOfRangeError, UnknownNameError
+from hcbf_qp.sim.operator_params import OPERATOR_RANGES, sample_operators
+from hcbf_qp.sim.reproduce import CohortConfig, format_table1, run_cohort, write_results
+
+
+def test_cohort_is_reproducible_bit_for_bit_and_independent_of_the_workers(tmp_path):
+    cfg = CohortConfig(operators=2, seed=5)
+    a = run_cohort(cfg, jobs=1)
+    b = run_cohort(cfg, jobs=2)
+    write_results(a, tmp_path / "a", figures=False)
+    write_results(b, tmp_path / "b", figures=False)
+    ja = (tmp_path / "a" / "metrics.json").read_bytes()
+    assert ja == (tmp_path / "b" / "metrics.json").read_bytes()
+    assert (tmp_path / "a" / "metrics.csv").read_bytes() == (tmp_path / "b" / "metrics.csv").read_bytes()
+    data = json.loads(ja)
+    assert data["config"]["seed"] == 5 and len(data["operators"]) == 2
+    assert set(data["runs"]) == {"proposed", "simple_hsc", "proposed_as_printed"}
+    assert data["cohort"]["proposed"]["all"]["rmse"]["n"] == 2
+    # the table prints both methods, every area and the paper's values
+    table = format_table1(a)
+    for text in ("Area A", "Area B", "Area C", "All areas", "[0.398]", "[57.13]", "region exits"):
+        assert text in table
+
+
+def test_operators_do_not_depend_on_the_cohort_size_and_stay_in_their_ranges():
+    four = sample_operators(4, 0)
+    many = sample_operators(32, 0)
+    assert many[:4] == four
+    assert sample_operators(4, 1) != four
+    for op in many:
+        for name, (lo, hi) in OPERATOR_RANGES.items():
+            assert lo <= getattr(op, name) <= hi
+        assert 0.4 <= op.reaction_time <= 1.5 and op.crosstalk_sign in (-1.0, 1.0)
+
+
+def test_cli_reproduce_end_to_end(tmp_path, capsys):
+    out = tmp_path / "res"
+    code = cli.main(["reproduce", "--operators", "1", "--seed", "3", "--out", str(out), "--no-progress"])
+    assert code == 0
+    stdout = capsys.readouterr().out
+    assert "Table 1" in stdout and "Area B" in stdout and "Simple HSC" in stdout
+    names = {p.name for p in out.iterdir()}
+    assert names == {
+        "metrics.json",
+        "metrics.csv",
+        "table1.txt",
+        "fig4_trajectories.png",
+        "fig5_region.png",
+        "fig6_inputs.png",
+    }
+    for png in ("fig4_trajectories.png", "fig5_region.png", "fig6_inputs.png"):
+        data = (out / png).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    assert len(rows) == 3 * 4  # three runs x (A, B, C, all) for one operator
+    assert {r["run"] for r in rows} == {"proposed", "simple_hsc", "proposed_as_printed"}
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["config"]["operators"] == 1 and doc["config"]["rate_limit"] == "derived"
+    assert doc["checks"]["unfinished"] == {"proposed": 0, "simple_hsc": 0, "proposed_as_printed": 0}
+
+
+def test_cli_reports_bad_input_by_name(tmp_path, capsys):
+    code = cli.main(["reproduce", "--operators", "1", "--formulation", "ellipse", "--out", str(tmp_path)])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "formulation='ellipse'" in err and "'circle'" in err
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["reproduce", "--operators", "0"])
+    assert exc.value.code == 2
+    assert "expected a positive integer" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["reproduce", "--rate-limit", "printed"])
+    assert cli.main([]) == 0  # no subcommand: help
+    assert "reproduce" in capsys.readouterr().out
+
+
+def test_cohort_config_validation():
+    with pytest.raises(OutOfRangeError, match="operators=0"):
+        CohortConfig(operators=0)
+    with pytest.raises(OutOfRangeError, match="seed=-1"):
+        CohortConfig(seed=-1)
+    with pytest.raises(UnknownNameError, match="rate_limit='printed'"):
+        CohortConfig(rate_limit="printed")
+    with pytest.raises(UnknownNameError, match="backend='daqp'"):
+        CohortConfig(backend="daqp")
