@@ -1501,6 +1501,33 @@ def limited_beta_rate(
     allow_growth : bool
         See above.
     """
+    # Fast path (the simulator's control loop): floats, 2-D lists/tuples, the derived rule.
+    if rule == "derived" and allow_growth is False:
+        try:
+            a0, a1 = x_a
+            h0, h1 = x_h
+            v0, v1 = xh_dot
+            fast = (
+                type(alpha) is float and type(beta) is float and type(eps) is float
+                and type(v_max) is float and type(a0) is float and type(a1) is float
+                and type(h0) is float and type(h1) is float and type(v0) is float and type(v1) is float
+                and alpha >= 0.0 and beta >= 0.0 and eps > 0.0 and v_max > 0.0
+                and _isfinite(alpha + beta + eps + v_max + a0 + a1 + h0 + h1 + v0 + v1)
+            )
+        except (TypeError, ValueError):
+            fast = False
+        if fast:
+            rate = (alpha - beta) / eps
+            e0 = h0 - a0
+            e1 = h1 - a1
+            ne = math.hypot(e0, e1)
+            if ne == 0.0:
+                c = v_max - math.hypot(v0, v1)
+            else:
+                proj = (e0 / ne) * v0
+                proj += (e1 / ne) * v1
+                c = v_max - proj
+            return max(rate, -max(c, 0.0))
     rate = beta_rate(alpha, beta, eps)
     c = contraction_limit(x_a, x_h, xh_dot, v_max=v_max, rule=rule)
     if not allow_growth:

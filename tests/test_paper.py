@@ -652,3 +652,21 @@ def test_huge_coordinates_raise_not_nan():
 
     with pytest.raises(NumericalRangeError, match="not representable"):
         law(x_a=[1e200, 0.0], x_h=[-1e200, 0.0])
+
+
+def test_limited_beta_rate_fast_path_equals_general():
+    rng = np.random.default_rng(21)
+    for _ in range(500):
+        x_a, x_h, xhd = (rng.normal(size=2) for _ in range(3))
+        if rng.random() < 0.1:
+            x_h = x_a.copy()
+        alpha, beta, eps = float(rng.uniform(0, 1)), float(rng.uniform(0, 1)), float(rng.uniform(0.01, 0.2))
+        fast = paper.limited_beta_rate(alpha, beta, eps, x_a.tolist(), x_h.tolist(), xhd.tolist(), v_max=2.0)
+        general = paper.limited_beta_rate(np.float64(alpha), beta, eps, x_a, x_h, xhd, v_max=2)
+        assert fast == general
+        c = max(paper.contraction_limit(x_a, x_h, xhd), 0.0)
+        assert fast == max(paper.beta_rate(alpha, beta, eps), -c)
+    with pytest.raises(NonFiniteInputError, match="x_a"):
+        paper.limited_beta_rate(0.5, 0.5, 0.1, [math.nan, 0.0], [0.0, 0.0], [0.0, 0.0])
+    with pytest.raises(OutOfRangeError, match="eps"):
+        paper.limited_beta_rate(0.5, 0.5, 0.0, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
