@@ -1,0 +1,760 @@
+r"""Solver-independent quadratic programs: the problem, the solution and the status.
+
+Every QP backend of :mod:`hcbf_qp.solvers` takes a :class:`QPProblem` and returns a
+:class:`QPSolution` whose :attr:`~QPSolution.status` is one of our own :class:`Status`
+values. The problem is small and dense (a shield has a handful of inputs and rows):
+
+.. math::
+
+    \begin{array}{ll}
+        \underset{x \in \mathbb{R}^k}{\text{minimise}} & \tfrac12 x^\top P x + q^\top x \\
+        \text{subject to} & G x \le h \quad (r \text{ rows}) \\
+                          & lb \le x \le ub \quad (\text{entries may be } \pm\infty)
+    \end{array}
+
+with :math:`P` symmetric positive semidefinite. A built problem can be printed
+(:meth:`QPProblem.describe`), evaluated (:meth:`QPProblem.objective`,
+:meth:`QPProblem.residuals`) and handed to ``qpsolvers`` (:meth:`QPProblem.to_qpsolvers`)
+without any of our backends. :func:`diagnose_infeasibility` names the rows and bounds
+that conflict when no :math:`x` satisfies them all.
+
+Dual convention (the one of ``qpsolvers``): row multipliers :math:`z \ge 0`, box
+multipliers :math:`z_{box}` negative where a lower bound is active and positive where
+an upper bound is active, so that at an optimum
+
+.. math::
+
+    P x + q + G^\top z + z_{box} = 0 .
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import operator
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import numpy as np
+
+from .errors import InvalidInputError, NonFiniteInputError, OutOfRangeError, ShapeError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import qpsolvers
+
+__all__ = [
+    "PSD_TOLERANCE",
+    "SYMMETRY_TOLERANCE",
+    "QPProblem",
+    "QPSolution",
+    "QPStructure",
+    "Status",
+    "diagnose_infeasibility",
+]
+
+SYMMETRY_TOLERANCE = 1e-9
+r"""Accepted asymmetry of ``P``: :math:`\max|P - P^\top| \le 10^{-9} \max(1, \max|P|)`.
+An accepted ``P`` is stored symmetrised, :math:`(P + P^\top)/2`."""
+
+PSD_TOLERANCE = 1e-10
+r"""Accepted negative curvature of ``P``: :math:`\lambda_{min}(P) \ge -10^{-10} \max(1, \max|P|)`."""
+
+
+class Status(enum.Enum):
+    """Outcome of a QP solve, common to every backend.
+
+    Backends map their native status codes onto these values (each backend module
+    has a ``STATUS_MAP``). ``RELAXED`` and ``FALLBACK`` are set by the shield, never
+    by a backend.
+    """
+
+    OPTIMAL = "optimal"
+    """Solved to the backend's stated tolerance."""
+    OPTIMAL_INACCURATE = "optimal_inaccurate"
+    """The backend returned an ``x`` but says it is not accurate to its tolerance."""
+    INFEASIBLE = "infeasible"
+    """The rows and bounds cannot all be met (primal infeasible)."""
+    DUAL_INFEASIBLE = "dual_infeasible"
+    """The objective is unbounded below on the feasible set."""
+    MAX_ITER = "max_iter"
+    """The iteration limit was reached before convergence."""
+    TIME_LIMIT = "time_limit"
+    """The time limit was reached before convergence."""
+    NUMERICAL_ERROR = "numerical_error"
+    """The backend broke down numerically, or returned NaN/inf."""
+    SOLVER_ERROR = "solver_error"
+    """The backend raised an exception, or returned a status we do not know."""
+    NOT_SOLVED = "not_solved"
+    """No solve was attempted or it stopped without a verdict."""
+    RELAXED = "relaxed"
+    """Set by the shield, never by a backend: solved with a slack > 0."""
+    FALLBACK = "fallback"
+    """Set by the shield, never by a backend: an infeasibility policy substituted an input."""
+
+    @property
+    def has_x(self) -> bool:
+        """Whether a solution with this status carries a usable ``x``.
+
+        True for ``OPTIMAL``, ``OPTIMAL_INACCURATE``, ``RELAXED`` and ``FALLBACK``.
+        """
+        return self in _HAS_X
+
+    @property
+    def set_by_shield(self) -> bool:
+        """Whether this value is reserved to the shield (``RELAXED``, ``FALLBACK``)."""
+        return self is Status.RELAXED or self is Status.FALLBACK
+
+
+_HAS_X = frozenset({Status.OPTIMAL, Status.OPTIMAL_INACCURATE, Status.RELAXED, Status.FALLBACK})
+
+
+class QPStructure(NamedTuple):
+    """What a persistent workspace depends on: sizes and which bounds are finite.
+
+    Two problems with equal structures differ only in numbers, so a solver workspace
+    set up for one can be updated in place for the other.
+    """
+
+    k: int
+    """Number of variables."""
+    r: int
+    """Number of rows of ``G``."""
+    lb_finite: tuple[bool, ...]
+    """Per variable, whether its lower bound is finite (empty without ``lb``)."""
+    ub_finite: tuple[bool, ...]
+    """Per variable, whether its upper bound is finite (empty without ``ub``)."""
+
+    @property
+    def has_bounds(self) -> bool:
+        """Whether any bound is finite."""
+        return any(self.lb_finite) or any(self.ub_finite)
+
+
+_isfinite = math.isfinite
+_isnan = math.isnan
+_F64 = np.dtype(np.float64)
+_SMALL = 64  # arrays up to this size are checked with Python floats (faster than numpy calls)
+
+
+def _array(name: str, value: Any, ndim: int | tuple[int, ...], finite: bool, expect: str) -> np.ndarray:
+    """Return a read-only float64 copy of ``value`` with ``ndim`` dimensions (validated)."""
+    if type(value) is np.ndarray and value.dtype is _F64:
+        arr = value.copy()
+    else:
+        if isinstance(value, (bool, np.bool_, str, bytes)):
+            raise ShapeError(name, value, expect)
+        try:
+            raw = np.asarray(value)
+        except (TypeError, ValueError) as exc:
+            raise ShapeError(name, value, expect) from exc
+        if raw.dtype.kind not in "fiu":
+            raise ShapeError(name, value, expect, f"got dtype {raw.dtype}")
+        arr = np.array(raw, dtype=np.float64)
+    if arr.ndim not in ((ndim,) if isinstance(ndim, int) else ndim):
+        raise ShapeError(name, value, expect, f"got shape {arr.shape}")
+    if arr.size <= _SMALL:
+        flat = arr.ravel().tolist()
+        bad = not all(map(_isfinite, flat)) if finite else any(map(_isnan, flat))
+    else:
+        bad = not bool(np.isfinite(arr).all()) if finite else bool(np.isnan(arr).any())
+    if bad:
+        if finite:
+            raise NonFiniteInputError(name, value, "finite real entries (no NaN or inf)")
+        raise NonFiniteInputError(name, value, "real entries without NaN (+/-inf allowed)")
+    arr.setflags(write=False)
+    return arr
+
+
+_QPSOLVERS_PROBLEM: list[Any] = []
+
+
+def _load_qpsolvers_problem() -> Any:
+    """Import ``qpsolvers.Problem`` once (lazily: qpsolvers imports every solver)."""
+    from qpsolvers import Problem
+
+    _QPSOLVERS_PROBLEM.append(Problem)
+    return Problem
+
+
+def _fmt(v: float) -> str:
+    return format(v, ".6g")
+
+
+@dataclass(frozen=True, eq=False, repr=False, init=False)
+class QPProblem:
+    r"""A small dense convex QP, validated when built.
+
+    .. math::
+
+        \min_x\ \tfrac12 x^\top P x + q^\top x \quad\text{s.t.}\quad
+        G x \le h,\quad lb \le x \le ub
+
+    Parameters
+    ----------
+    P : array_like, shape (k, k)
+        Symmetric positive semidefinite cost matrix (finite). Asymmetry up to
+        :data:`SYMMETRY_TOLERANCE` is accepted and removed by symmetrising.
+    q : array_like, shape (k,)
+        Cost vector (finite).
+    G : array_like, shape (r, k), optional
+        Row matrix (finite). A 1-D ``G`` of length ``k`` is one row; zero rows
+        (``r = 0``) mean no rows. Given together with ``h``.
+    h : array_like, shape (r,), optional
+        Row right-hand sides (finite).
+    lb, ub : array_like, shape (k,), optional
+        Bounds; entries may be ``-inf`` (``lb``) and ``+inf`` (``ub``), never NaN, with
+        ``lb <= ub``.
+    row_names : sequence of str, optional
+        One distinct name per row of ``G`` (default ``row0, row1, ...``).
+    var_names : sequence of str, optional
+        One distinct name per variable (default ``x0, x1, ...``). Bounds are named
+        ``lb[<var>]`` and ``ub[<var>]``.
+
+    Raises
+    ------
+    ShapeError
+        Wrong shapes, non-real data, names of the wrong count.
+    NonFiniteInputError
+        NaN or inf in ``P``, ``q``, ``G``, ``h``; NaN in ``lb``, ``ub``.
+    OutOfRangeError
+        ``lb > ub``, ``lb = +inf`` or ``ub = -inf`` somewhere.
+    InvalidInputError
+        ``P`` not symmetric or not positive semidefinite (up to tolerance); ``G``
+        without ``h`` or the converse; duplicate names.
+
+    Notes
+    -----
+    The stored arrays are read-only float64 copies: the problem cannot change after
+    validation.
+    """
+
+    P: np.ndarray
+    q: np.ndarray
+    G: np.ndarray | None = None
+    h: np.ndarray | None = None
+    lb: np.ndarray | None = None
+    ub: np.ndarray | None = None
+    row_names: tuple[str, ...] = ()
+    var_names: tuple[str, ...] = ()
+    _w: tuple[Any, ...] = field(default=(), init=False, repr=False, compare=False)
+    _k: int = field(default=0, init=False, repr=False, compare=False)
+    _r: int = field(default=0, init=False, repr=False, compare=False)
+
+    def __init__(
+        self,
+        P: Any,
+        q: Any,
+        G: Any = None,
+        h: Any = None,
+        lb: Any = None,
+        ub: Any = None,
+        row_names: Sequence[str] = (),
+        var_names: Sequence[str] = (),
+    ) -> None:
+        qv = _array("q", q, 1, True, "a real vector of shape (k,)")
+        k = qv.shape[0]
+        if k == 0:
+            raise ShapeError("q", q, "a non-empty real vector")
+        Pv = _array("P", P, 2, True, f"a real matrix of shape ({k}, {k})")
+        if Pv.shape != (k, k):
+            raise ShapeError("P", P, f"a real matrix of shape ({k}, {k})", f"got shape {Pv.shape}")
+        Pv = _check_psd(P, Pv, k)
+        if (G is None) != (h is None):
+            given, missing = ("G", "h") if h is None else ("h", "G")
+            raise InvalidInputError(
+                missing, None, f"an array since {given} is given (rows are G x <= h, both or neither)"
+            )
+        Gv = hv = None
+        if G is not None:
+            Gv = _array("G", G, (1, 2), True, f"a real matrix of shape (r, {k})")
+            if Gv.ndim == 1:
+                Gv = Gv.reshape(1, -1)
+            if Gv.shape[1] != k:
+                raise ShapeError("G", G, f"a real matrix of shape (r, {k})", f"got shape {Gv.shape}")
+            r = Gv.shape[0]
+            hv = _array("h", h, (0, 1), True, f"a real vector of shape ({r},)")
+            if hv.ndim == 0:
+                hv = hv.reshape(1)
+            if hv.shape != (r,):
+                raise ShapeError("h", h, f"a real vector of shape ({r},)", f"got shape {hv.shape}")
+            if r == 0:
+                Gv = hv = None
+        r = 0 if Gv is None else Gv.shape[0]
+        lbv = ubv = None
+        if lb is not None:
+            lbv = _array("lb", lb, 1, False, f"a real vector of shape ({k},)")
+            if lbv.shape != (k,):
+                raise ShapeError("lb", lb, f"a real vector of shape ({k},)", f"got shape {lbv.shape}")
+            if math.inf in lbv.tolist():
+                raise OutOfRangeError("lb", lb, "entries < +inf (use -inf for no lower bound)")
+        if ub is not None:
+            ubv = _array("ub", ub, 1, False, f"a real vector of shape ({k},)")
+            if ubv.shape != (k,):
+                raise ShapeError("ub", ub, f"a real vector of shape ({k},)", f"got shape {ubv.shape}")
+            if -math.inf in ubv.tolist():
+                raise OutOfRangeError("ub", ub, "entries > -inf (use +inf for no upper bound)")
+        vnames = _names("var_names", var_names, k, "x")
+        rnames = _names("row_names", row_names, r, "row")
+        if lbv is not None and ubv is not None and any(a > b for a, b in zip(lbv.tolist(), ubv.tolist())):
+            i = int(np.argmax(lbv > ubv))
+            raise OutOfRangeError(
+                "lb", lb, "lb <= ub entrywise",
+                f"lb[{vnames[i]}] = {_fmt(lbv[i])} > ub[{vnames[i]}] = {_fmt(ubv[i])}",
+            )
+        d = self.__dict__
+        d["P"] = Pv
+        d["q"] = qv
+        d["G"] = Gv
+        d["h"] = hv
+        d["lb"] = lbv
+        d["ub"] = ubv
+        d["row_names"] = rnames
+        d["var_names"] = vnames
+        d["_w"] = (Pv, qv, Gv, hv, lbv, ubv)
+        d["_k"] = k
+        d["_r"] = r
+
+    # -- sizes and structure -------------------------------------------------------
+
+    @property
+    def k(self) -> int:
+        """Number of variables."""
+        return self._k
+
+    @property
+    def r(self) -> int:
+        """Number of rows of ``G`` (0 without rows)."""
+        return self._r
+
+    @cached_property
+    def structure(self) -> QPStructure:
+        """The structure signature ``(k, r, lb_finite, ub_finite)`` (see :class:`QPStructure`)."""
+        _, _, _, _, lb, ub = self._w
+        lbf = () if lb is None else tuple(bool(v) for v in np.isfinite(lb))
+        ubf = () if ub is None else tuple(bool(v) for v in np.isfinite(ub))
+        return QPStructure(self.k, self.r, lbf, ubf)
+
+    @property
+    def has_finite_bounds(self) -> bool:
+        """Whether any entry of ``lb`` or ``ub`` is finite."""
+        w = self._w
+        if w[4] is None and w[5] is None:
+            return False
+        return self.structure.has_bounds
+
+    @property
+    def bound_names(self) -> tuple[str, ...]:
+        """Names of the finite bounds, ``lb[<var>]`` then ``ub[<var>]``, in variable order."""
+        s = self.structure
+        out = [f"lb[{n}]" for n, f in zip(self.var_names, s.lb_finite) if f]
+        out += [f"ub[{n}]" for n, f in zip(self.var_names, s.ub_finite) if f]
+        return tuple(out)
+
+    # -- evaluation ----------------------------------------------------------------
+
+    def _x(self, x: Any) -> np.ndarray:
+        arr = _array("x", x, 1, True, f"a real vector of shape ({self.k},)")
+        if arr.shape != (self.k,):
+            raise ShapeError("x", x, f"a real vector of shape ({self.k},)", f"got shape {arr.shape}")
+        return arr
+
+    def objective(self, x: Any) -> float:
+        r"""Return :math:`\tfrac12 x^\top P x + q^\top x` at ``x`` (shape (k,))."""
+        return self._objective(self._x(x))
+
+    def _objective(self, x: np.ndarray) -> float:
+        return self._evaluate(x)[0]
+
+    def residuals(self, x: Any) -> float:
+        r"""Return the largest violation of the rows and bounds at ``x`` (0 if feasible).
+
+        .. math::
+
+            \max\bigl(0,\ \max_i (G x - h)_i,\ \max_j (lb - x)_j,\ \max_j (x - ub)_j\bigr)
+        """
+        return self._residual(self._x(x))
+
+    def _residual(self, x: np.ndarray) -> float:
+        """:meth:`residuals` without validation (NaN or inf in ``x`` gives NaN)."""
+        return self._evaluate(x)[1]
+
+    def _evaluate(self, x: np.ndarray) -> tuple[float, float]:
+        """``(objective, residual)`` at ``x`` without validation; ``(nan, nan)`` unless finite.
+
+        Plain Python floats for small problems (faster than numpy calls there). A NaN or
+        inf in ``x`` always reaches the objective (``0 * inf`` is NaN), so the final
+        finiteness test covers ``x`` too.
+        """
+        P, q, G, h, lb, ub = self._w
+        xs = x.tolist()
+        k = len(xs)
+        if k == 2:
+            (p00, p01), (_, p11) = P.tolist()
+            x0, x1 = xs
+            q0, q1 = q.tolist()
+            obj = 0.5 * (p00 * x0 * x0 + 2.0 * p01 * x0 * x1 + p11 * x1 * x1) + q0 * x0 + q1 * x1
+            res = 0.0
+            if G is not None and h is not None:
+                if G.shape[0] == 1:
+                    ((g0, g1),) = G.tolist()
+                    res = g0 * x0 + g1 * x1 - h.item()
+                    if res < 0.0:
+                        res = 0.0
+                else:
+                    res = max(0.0, *[g0 * x0 + g1 * x1 - hi for (g0, g1), hi in zip(G.tolist(), h.tolist())])
+        else:
+            if k == 1:
+                x0 = xs[0]
+                obj = 0.5 * P[0, 0].item() * x0 * x0 + q[0].item() * x0
+            else:
+                obj = float(0.5 * (x @ P @ x) + q @ x)
+            res = 0.0
+            if G is not None and h is not None:
+                if G.size <= _SMALL:
+                    _mul = operator.mul
+                    res = max(res, *[sum(map(_mul, g, xs)) - hi for g, hi in zip(G.tolist(), h.tolist())])
+                else:
+                    res = max(res, (G @ x - h).max().item())
+        if lb is not None:
+            res = max(res, max(map(operator.sub, lb.tolist(), xs)))
+        if ub is not None:
+            res = max(res, max(map(operator.sub, xs, ub.tolist())))
+        if not (_isfinite(obj) and _isfinite(res)):
+            return math.nan, math.nan
+        return obj, res
+
+    def row_values(self, x: Any) -> np.ndarray:
+        """Return :math:`G x - h` at ``x`` (shape (r,), <= 0 where the row holds)."""
+        xv = self._x(x)
+        G, h = self._w[2], self._w[3]
+        if G is None:
+            return np.zeros(0)
+        return G @ xv - h
+
+    def active_constraints(self, x: Any, tol: float = 1e-7) -> tuple[str, ...]:
+        r"""Names of the rows and bounds active at ``x``.
+
+        A row is active when :math:`(G x - h)_i \ge -\text{tol}\,\max(1, |h_i|)`;
+        a finite bound when :math:`|x_j - b_j| \le \text{tol}\,\max(1, |b_j|)`.
+        """
+        xv = self._x(x)
+        _, _, G, h, lb, ub = self._w
+        out: list[str] = []
+        if G is not None and h is not None:
+            g = G @ xv - h
+            out += [n for n, gi, hi in zip(self.row_names, g, h) if gi >= -tol * max(1.0, abs(hi))]
+        for bound, tag in ((lb, "lb"), (ub, "ub")):
+            if bound is not None:
+                out += [
+                    f"{tag}[{n}]"
+                    for n, xi, bi in zip(self.var_names, xv, bound)
+                    if math.isfinite(bi) and abs(xi - bi) <= tol * max(1.0, abs(bi))
+                ]
+        return tuple(out)
+
+    # -- conversion ----------------------------------------------------------------
+
+    def to_qpsolvers(self) -> qpsolvers.Problem:
+        """Return the problem as a new :class:`qpsolvers.Problem` (writable copies).
+
+        Bounds whose entries are all infinite are passed as ``None``.
+        """
+        return self._to_qpsolvers(copy=True)
+
+    def _to_qpsolvers(self, copy: bool) -> qpsolvers.Problem:
+        """``qpsolvers.Problem`` on copies (``copy=True``) or on the read-only arrays.
+
+        Some backends (DAQP, quadprog: Cython memoryviews) fail on read-only arrays.
+        """
+        Problem = _QPSOLVERS_PROBLEM[0] if _QPSOLVERS_PROBLEM else _load_qpsolvers_problem()
+        P, q, G, h, lb, ub = self._w
+        if lb is not None or ub is not None:
+            s = self.structure
+            if lb is not None and not any(s.lb_finite):
+                lb = None
+            if ub is not None and not any(s.ub_finite):
+                ub = None
+        if copy:
+            return Problem(
+                P.copy(), q.copy(),
+                None if G is None else G.copy(), None if h is None else h.copy(),
+                lb=None if lb is None else lb.copy(), ub=None if ub is None else ub.copy(),
+            )
+        return Problem(P, q, G, h, lb=lb, ub=ub)
+
+    # -- printing ------------------------------------------------------------------
+
+    def describe(self) -> str:
+        """Return a readable multi-line description: objective, each named row, bounds."""
+        P, q, G, h, lb, ub = self._w
+        names = self.var_names
+        lines = [
+            f"QPProblem: {self.k} variable{'s' if self.k != 1 else ''} ({', '.join(names)}), "
+            f"{self.r} row{'s' if self.r != 1 else ''}, {len(self.bound_names)} finite bound"
+            f"{'s' if len(self.bound_names) != 1 else ''}",
+            "minimise 1/2 x'Px + q'x with",
+        ]
+        for i, n in enumerate(names):
+            lines.append(f"  P[{n}] = [{', '.join(_fmt(v) for v in P[i])}]   q[{n}] = {_fmt(q[i])}")
+        if G is not None and h is not None:
+            lines.append("subject to")
+            width = max(len(n) for n in self.row_names)
+            for n, gi, hi in zip(self.row_names, G, h):
+                lines.append(f"  {n:<{width}} : {_linear(gi, names)} <= {_fmt(hi)}")
+        lines.append("bounds")
+        for j, n in enumerate(names):
+            lo = -math.inf if lb is None else lb[j]
+            hi = math.inf if ub is None else ub[j]
+            if math.isinf(lo) and math.isinf(hi):
+                lines.append(f"  {n} free")
+            elif lo == hi:
+                lines.append(f"  {n} = {_fmt(lo)}")
+            elif math.isinf(lo):
+                lines.append(f"  {n} <= {_fmt(hi)}")
+            elif math.isinf(hi):
+                lines.append(f"  {n} >= {_fmt(lo)}")
+            else:
+                lines.append(f"  {_fmt(lo)} <= {n} <= {_fmt(hi)}")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.describe()
+
+    def __repr__(self) -> str:
+        return f"<QPProblem k={self.k} r={self.r} rows={self.row_names!r} bounds={self.bound_names!r}>"
+
+
+def _linear(coeffs: np.ndarray, names: tuple[str, ...]) -> str:
+    """Format ``a . x`` as ``+2 x0 - 1 x1`` (zero coefficients omitted)."""
+    terms = [(c, n) for c, n in zip(coeffs, names) if c != 0.0]
+    if not terms:
+        return "0"
+    out = []
+    for i, (c, n) in enumerate(terms):
+        sign = "-" if c < 0 else ("+" if i else "")
+        out.append(f"{sign}{' ' if i else ''}{_fmt(abs(c))} {n}")
+    return " ".join(out)
+
+
+_DEFAULT_NAMES: dict[tuple[str, int], tuple[str, ...]] = {}
+
+
+def _names(argument: str, value: Any, n: int, prefix: str) -> tuple[str, ...]:
+    if value is None or (type(value) is tuple and not value) or (type(value) is list and not value):
+        if not n:
+            return ()
+        key = (prefix, n)
+        names = _DEFAULT_NAMES.get(key)
+        if names is None:
+            names = _DEFAULT_NAMES.setdefault(key, tuple(f"{prefix}{i}" for i in range(n)))
+        return names
+    if type(value) is tuple and len(value) == n and all(type(v) is str and v for v in value) \
+            and len(set(value)) == n:
+        return value
+    if isinstance(value, str) or not isinstance(value, (tuple, list)):
+        raise ShapeError(argument, value, f"a sequence of {n} str")
+    names = tuple(value)
+    if len(names) != n or not all(isinstance(s, str) and s for s in names):
+        raise ShapeError(argument, value, f"a sequence of {n} non-empty str", f"got {len(names)} items")
+    if len(set(names)) != n:
+        dup = sorted({s for s in names if names.count(s) > 1})
+        raise InvalidInputError(argument, value, "distinct names", f"repeated: {', '.join(dup)}")
+    return names
+
+
+def _check_psd(raw: Any, P: np.ndarray, k: int) -> np.ndarray:
+    """Return ``P`` symmetrised (read-only), or raise if it is not symmetric PSD up to tolerance."""
+    if k <= 2:
+        if k == 1:
+            a = P[0, 0].item()
+            scale = max(1.0, abs(a))
+            asym, lam = 0.0, a
+        else:
+            (a, b1), (b2, c) = P.tolist()
+            scale = max(1.0, abs(a), abs(b1), abs(b2), abs(c))
+            asym = abs(b1 - b2)
+            b = 0.5 * (b1 + b2)
+            lam = 0.5 * (a + c) - math.hypot(0.5 * (a - c), b)
+    else:
+        scale = max(1.0, float(np.abs(P).max()))
+        asym = float(np.abs(P - P.T).max())
+        lam = math.nan  # computed below, after symmetrising
+    if asym > SYMMETRY_TOLERANCE * scale:
+        raise InvalidInputError(
+            "P", raw, "a symmetric matrix",
+            f"max |P - P^T| = {asym:.3g} > {SYMMETRY_TOLERANCE:g} * max(1, max|P|) = "
+            f"{SYMMETRY_TOLERANCE * scale:.3g}",
+        )
+    if asym:
+        P = 0.5 * (P + P.T)
+        P.setflags(write=False)
+    if k > 2:
+        lam = float(np.linalg.eigvalsh(P)[0])
+    if lam < -PSD_TOLERANCE * scale:
+        raise InvalidInputError(
+            "P", raw, "a positive semidefinite matrix", f"smallest eigenvalue {lam:.3g}"
+        )
+    return P
+
+
+@dataclass(slots=True)
+class QPSolution:
+    r"""What a backend returns for one :class:`QPProblem`.
+
+    Attributes
+    ----------
+    found : bool
+        Whether ``x`` is a usable solution (``status.has_x`` and ``x`` is not None).
+    x : ndarray or None
+        Primal solution, shape (k,), finite; None when not found.
+    status : Status
+        Our status (mapped from the backend's own).
+    backend : str
+        Name of the backend that produced this solution.
+    objective : float or None
+        :math:`\tfrac12 x^\top P x + q^\top x` at ``x``.
+    z : ndarray or None
+        Row multipliers (shape (r,), >= 0) where the backend gives them.
+    z_box : ndarray or None
+        Bound multipliers (shape (k,), < 0 at an active lower bound, > 0 at an
+        active upper bound) where the backend gives them.
+    iterations : int or None
+        Backend iterations, when reported.
+    setup_time, solve_time : float
+        Seconds (``time.perf_counter``) spent building the backend's data and in the
+        solver call.
+    primal_residual : float or None
+        :meth:`QPProblem.residuals` at ``x``.
+    message : str
+        Backend message (native status name, exception text).
+    extras : dict
+        Backend specific outputs (native status, re-setup counts, ...).
+    """
+
+    found: bool
+    x: np.ndarray | None
+    status: Status
+    backend: str
+    objective: float | None = None
+    z: np.ndarray | None = None
+    z_box: np.ndarray | None = None
+    iterations: int | None = None
+    setup_time: float = 0.0
+    solve_time: float = 0.0
+    primal_residual: float | None = None
+    message: str = ""
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------
+# infeasibility diagnosis
+# ---------------------------------------------------------------------------
+
+
+def _constraint_system(problem: QPProblem) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """Stack rows and finite bounds as ``A x <= b`` with one name per row."""
+    _, _, G, h, lb, ub = problem._w
+    k = problem.k
+    blocks: list[np.ndarray] = []
+    rhs: list[np.ndarray] = []
+    names: list[str] = []
+    if G is not None and h is not None:
+        blocks.append(G)
+        rhs.append(h)
+        names += problem.row_names
+    eye = np.eye(k)
+    for bound, sign, tag in ((lb, -1.0, "lb"), (ub, 1.0, "ub")):
+        if bound is None:
+            continue
+        idx = np.flatnonzero(np.isfinite(bound))
+        if idx.size:
+            blocks.append(sign * eye[idx])
+            rhs.append(sign * bound[idx])
+            names += [f"{tag}[{problem.var_names[i]}]" for i in idx]
+    if not blocks:
+        return np.zeros((0, k)), np.zeros(0), ()
+    return np.vstack(blocks), np.concatenate(rhs), tuple(names)
+
+
+def _feasible(A: np.ndarray, b: np.ndarray) -> bool:
+    """Whether ``A x <= b`` has a solution (HiGHS LP through scipy, tolerance 1e-7)."""
+    from scipy.optimize import linprog
+
+    if A.shape[0] == 0:
+        return True
+    k = A.shape[1]
+    res = linprog(np.zeros(k), A_ub=A, b_ub=b, bounds=[(None, None)] * k, method="highs")
+    return bool(res.status != 2)
+
+
+def diagnose_infeasibility(problem: QPProblem) -> tuple[str, ...]:
+    r"""Name the rows and bounds of an infeasible problem that conflict.
+
+    Returns an *irreducible* infeasible subsystem (IIS): a set of rows and finite
+    bounds that cannot all hold, while removing any one of them leaves the others
+    satisfiable. An empty tuple means the constraints are feasible (to the LP's
+    feasibility tolerance, 1e-7 on rows scaled to unit max-norm).
+
+    Parameters
+    ----------
+    problem : QPProblem
+
+    Returns
+    -------
+    tuple of str
+        Row names and bound names (``lb[<var>]``, ``ub[<var>]``), rows first, in the
+        problem's order.
+
+    Notes
+    -----
+    Stack the rows and finite bounds as :math:`A x \le b`, each row scaled to unit
+    max-norm. By Farkas' lemma the system is infeasible iff the *alternative*
+    polyhedron
+
+    .. math::
+
+        \{\, y \ge 0 : A^\top y = 0,\ b^\top y = -1 \,\}
+
+    is non-empty, and the supports of its vertices are exactly the IISs of
+    :math:`A x \le b` (Gleeson & Ryan, ORSA J. Computing 2(1), 1990). One LP
+    (:math:`\min \mathbf 1^\top y` over that polyhedron, dual simplex so that the
+    answer is a vertex) gives a candidate; a deletion filter over the candidate
+    (drop a member if the rest is still infeasible, one feasibility LP per member)
+    makes the answer irreducible despite rounding. When several conflicts exist, one
+    of them is reported. Cost: a few small LPs (milliseconds); meant for the failure
+    path, not every control step.
+    """
+    from scipy.optimize import linprog
+
+    if not isinstance(problem, QPProblem):
+        raise ShapeError("problem", problem, "a QPProblem")
+    A, b, names = _constraint_system(problem)
+    m = A.shape[0]
+    if m == 0:
+        return ()
+    # scale every row to unit max-norm (zero rows by |b|) so 1e-4 and 1e4 rows weigh alike
+    scale = np.abs(A).max(axis=1)
+    scale = np.where(scale > 0.0, scale, np.maximum(np.abs(b), 1.0))
+    A = A / scale[:, None]
+    b = b / scale
+    if _feasible(A, b):
+        return ()
+    A_eq = np.vstack([A.T, b[None, :]])
+    b_eq = np.concatenate([np.zeros(A.shape[1]), [-1.0]])
+    res = linprog(np.ones(m), A_eq=A_eq, b_eq=b_eq, bounds=[(0.0, None)] * m, method="highs-ds")
+    candidate: list[int]
+    if res.status == 0 and res.x is not None:
+        y = res.x
+        candidate = [i for i in range(m) if y[i] > 1e-9 * max(1.0, float(y.max()))]
+        if _feasible(A[candidate], b[candidate]):  # rounding: fall back to all constraints
+            candidate = list(range(m))
+    else:
+        candidate = list(range(m))
+    keep = list(candidate)
+    for i in candidate:
+        trial = [j for j in keep if j != i]
+        if not _feasible(A[trial], b[trial]):
+            keep = trial
+    return tuple(names[i] for i in sorted(keep))

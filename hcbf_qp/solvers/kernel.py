@@ -1,0 +1,182 @@
+r"""Fixed-structure QPs solved in place: the control-loop path of the shield.
+
+A :class:`QPKernel` holds the data of one QP structure (``k`` variables, ``r`` rows)
+in preallocated, writable numpy arrays ``P, q, G, h, lb, ub`` (``±inf`` where a bound is
+absent). The caller writes the numbers that change, calls :meth:`QPKernel.solve`, and
+reads a :class:`KernelResult`; nothing is validated or rebuilt per call. This is how
+:class:`hcbf_qp.shield.Shield` reaches a few microseconds per control step.
+
+* :class:`ConicKernel` (``casadi_daqp``, ``casadi_qpoases``): the arrays *are* the input
+  buffers of the backend's CasADi conic, bound once with ``Function.buffer()``; a solve is
+  one trigger (about 1.1 us for 2 variables and 1 row).
+* :class:`ProblemKernel` (every other backend): the arrays are copied into a validated
+  :class:`~hcbf_qp.qp.QPProblem` and solved with :meth:`Backend.solve`; persistent
+  backends (``daqp_native``, ``osqp_native``) keep their workspace across calls.
+
+The kernel reports the backend's status; checking the returned ``x`` against the rows
+(and downgrading a claimed optimum that violates them) is the caller's job, done by the
+shield with the rows it wrote.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from ..qp import QPProblem, Status
+from .base import DISCARD, Backend, exception_message
+
+__all__ = ["ConicKernel", "KernelResult", "ProblemKernel", "QPKernel", "make_kernel"]
+
+_perf = time.perf_counter
+_OPTIMAL = Status.OPTIMAL
+
+
+class KernelResult(NamedTuple):
+    """Outcome of :meth:`QPKernel.solve`.
+
+    Attributes
+    ----------
+    status : Status
+        The backend's verdict mapped onto our enum.
+    x : list of float or None
+        The solution when ``status.has_x`` (a fresh list), else None.
+    message : str
+        The backend's message (native status).
+    solve_time : float
+        Seconds spent in the backend.
+    """
+
+    status: Status
+    x: list[float] | None
+    message: str
+    solve_time: float
+
+
+class QPKernel:
+    """Preallocated data of one QP structure and a backend that solves it in place.
+
+    Attributes
+    ----------
+    backend : Backend
+    k, r : int
+        Variables and rows.
+    P : ndarray, shape (k, k)
+        Symmetric positive (semi)definite; write both triangles.
+    q : ndarray, shape (k,)
+    G : ndarray, shape (r, k)
+    h : ndarray, shape (r,)
+    lb, ub : ndarray, shape (k,)
+        ``-inf`` / ``+inf`` where absent.
+    """
+
+    def __init__(self, backend: Backend, k: int, r: int) -> None:
+        self.backend = backend
+        self.k = k
+        self.r = r
+
+    def solve(self) -> KernelResult:
+        """Solve the QP held in the arrays."""
+        return KernelResult(*self.solve_raw())
+
+    def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:  # pragma: no cover - abstract
+        """:meth:`solve` as a plain tuple ``(status, x, message, solve_time)`` (the shield's path)."""
+        raise NotImplementedError
+
+    def problem(self, row_names: tuple[str, ...] = (), var_names: tuple[str, ...] = ()) -> QPProblem:
+        """A validated :class:`QPProblem` with the current numbers (for inspection and diagnosis)."""
+        return QPProblem(
+            np.array(self.P),
+            np.array(self.q),
+            np.array(self.G) if self.r else None,
+            np.array(self.h) if self.r else None,
+            np.array(self.lb),
+            np.array(self.ub),
+            row_names=row_names,
+            var_names=var_names,
+        )
+
+
+class ProblemKernel(QPKernel):
+    """Any backend: the arrays are copied into a :class:`QPProblem` at each solve."""
+
+    def __init__(self, backend: Backend, k: int, r: int) -> None:
+        super().__init__(backend, k, r)
+        self.P = np.zeros((k, k))
+        self.q = np.zeros(k)
+        self.G = np.zeros((r, k))
+        self.h = np.zeros(r)
+        self.lb = np.full(k, -np.inf)
+        self.ub = np.full(k, np.inf)
+
+    def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:
+        """Build the problem and call the backend (its own workspace persists)."""
+        t0 = _perf()
+        try:
+            problem = self.problem()
+        except Exception as exc:  # data the caller wrote is not a valid QP
+            return Status.NUMERICAL_ERROR, None, exception_message(exc), _perf() - t0
+        sol = self.backend.solve(problem)
+        x = sol.x.tolist() if sol.x is not None and sol.status.has_x else None
+        return sol.status, x, sol.message, sol.solve_time
+
+
+class ConicKernel(QPKernel):
+    """A CasADi conic backend whose input buffers are the kernel's arrays."""
+
+    def __init__(self, backend: Backend, k: int, r: int) -> None:
+        super().__init__(backend, k, r)
+        from .casadi_conic import _Workspace
+
+        ws = _Workspace(backend.plugin, k, r, backend.options, backend.quiet_setup)  # type: ignore[attr-defined]
+        self._ws = ws
+        self.P = ws.h.reshape(k, k)  # symmetric: row- and column-major agree
+        self.q = ws.g
+        self.G = ws.a.reshape(k, r).T  # CasADi stores A column-major: a writable (r, k) view
+        self.h = ws.uba
+        self.lb = ws.lbx
+        self.ub = ws.ubx
+        self.lb[:] = -np.inf
+        self.ub[:] = np.inf
+        self._trigger = ws.trigger
+        self._x = ws.x
+        self._quiet = bool(getattr(backend, "quiet_calls", False))
+
+    def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:
+        """One trigger of the bound conic; a failure maps CasADi's statistics onto Status."""
+        t0 = _perf()
+        try:
+            if self._quiet:
+                saved = sys.stdout
+                sys.stdout = DISCARD  # type: ignore[assignment]
+                try:
+                    self._trigger()
+                finally:
+                    sys.stdout = saved
+            else:
+                self._trigger()
+        except RuntimeError:  # error_on_fail: the solver did not succeed
+            t1 = _perf()
+            try:
+                native, status = self.backend._native(self._ws)  # type: ignore[attr-defined]
+            except Exception as exc:  # pragma: no cover - statistics unreadable
+                return Status.SOLVER_ERROR, None, exception_message(exc), t1 - t0
+            if status.has_x:
+                status = Status.SOLVER_ERROR  # a failure flagged by CasADi is not an optimum
+            return status, None, str(native), t1 - t0
+        except Exception as exc:  # pragma: no cover - anything else the plugin may raise
+            return Status.SOLVER_ERROR, None, exception_message(exc), _perf() - t0
+        t1 = _perf()
+        return _OPTIMAL, self._x.tolist(), "success", t1 - t0
+
+
+def make_kernel(backend: Backend, k: int, r: int) -> QPKernel:
+    """The fastest kernel for ``backend`` and the structure ``(k, r)``."""
+    from .casadi_conic import _CasadiConicBackend
+
+    if isinstance(backend, _CasadiConicBackend):
+        return ConicKernel(backend, k, r)
+    return ProblemKernel(backend, k, r)
