@@ -1007,6 +1007,11 @@ class ZeroingBarrier:
         """The barrier's parameters (name -> dimension)."""
         return self.barrier.parameters
 
+    @property
+    def rate_names(self) -> tuple[str, ...]:
+        """The time-varying parameters, whose rates :meth:`rows` needs."""
+        return tuple(self.barrier.varying)
+
     def row(
         self,
         x: Any,
@@ -1084,6 +1089,11 @@ class GrowthBarrier:
     def parameters(self) -> Mapping[str, int]:
         """The barrier's parameters (name -> dimension)."""
         return self.barrier.parameters
+
+    @property
+    def rate_names(self) -> tuple[str, ...]:
+        """The time-varying parameters, whose rates :meth:`rows` needs."""
+        return tuple(self.barrier.varying)
 
     def row(
         self,

@@ -84,6 +84,7 @@ unscaled, :math:`a = L_g B`, :math:`b = Q - I`, both finite.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -152,6 +153,23 @@ def _barrier_scalars(s: float, l: float, alpha: float) -> tuple[float, float, fl
         dBda = -4.0 * alpha * (rr * r) if alpha != 0.0 else 0.0
         return B, D, dBda
     return s, 1.0, 0.0
+
+
+def _floats(v: Any) -> list[float]:
+    """A parameter value as a list of floats for the bound buffer (fast; numpy validates length)."""
+    t = type(v)
+    if t is float:
+        return [v]
+    if t is list:
+        for e in v:
+            if type(e) is not float:
+                raise TypeError
+        return v
+    if t is np.ndarray and v.dtype.kind == "f":
+        return v.ravel().tolist()
+    if t is tuple:
+        return list(v)
+    raise TypeError  # anything else: the validating path
 
 
 def _check_sign_of_zero(value: Any) -> float:
@@ -652,11 +670,27 @@ class RegionLaw:
         self.use_J = bool(use_J)
         self.name = region.name
         self.m = region.m
+        self.n_rows = 1
+        self._theta_names = tuple(region.theta)
+        self._theta_rates = region.varying_theta
+        self._n_params = 2 + len(self._theta_names)
+        self._n_rates = 2 + len(self._theta_rates)
+        ev = region._ev  # the region's compiled terms, bound to numpy buffers
+        self._z_mv = memoryview(ev.z)
+        self._out_mv = memoryview(ev.out)
+        self._pack = struct.Struct(f"{ev.z.shape[0]}d").pack_into
+        self._unpack = struct.Struct(f"{ev.out.shape[0]}d").unpack_from
+        self._run = ev.run
 
     @property
     def parameters(self) -> Mapping[str, int]:
         """``x_h``, ``alpha`` and the shape parameters (name -> dimension), for :meth:`rows`."""
         return {"x_h": self.region.center_dim, "alpha": 1, **self.region.theta}
+
+    @property
+    def rate_names(self) -> tuple[str, ...]:
+        """The parameters whose rates :meth:`rows` needs: ``x_h``, ``alpha``, the varying shape ones."""
+        return ("x_h", "alpha", *self.region.varying_theta)
 
     def step(
         self,
@@ -715,8 +749,13 @@ class RegionLaw:
         o = reg._terms(xa + xh + tv + xhd + rv + uc)
         return self._law(o, al, ad, uc)
 
-    def _law(self, o: list[float], alpha: float, alpha_dot: float, uc: list[float]) -> RegionLawResult:
-        """The scalar post-processing of the scaled form (the paper's operations and order)."""
+    def _scaled(
+        self, o: list[float], alpha: float, alpha_dot: float
+    ) -> tuple[float, float, float, float, float, float, list[float], float, bool]:
+        """The scaled law's scalars ``(s, l, D, i, q, j, w, w.w, active)`` from the packed terms.
+
+        The paper's operations, in its order (:func:`hcbf_qp.paper.proposed_law`).
+        """
         m = self.m
         s = o[0]
         i = o[1]
@@ -758,20 +797,70 @@ class RegionLaw:
             else:
                 j = 0.0
         active = (i > q) if self.activation == "as_printed" else (i + j > q)
-        p = (alpha, alpha_dot, a, K, C)
+        if active and ww == 0.0:
+            raise NotACBFError(
+                f"region {self.name!r}: the law must act (I > Q) but L_g B = 0: no input changes B' "
+                "at this state; the barrier is not a CBF here"
+            )
+        return s, l, D, i, q, j, w, ww, active
+
+    def _law(self, o: list[float], alpha: float, alpha_dot: float, uc: list[float]) -> RegionLawResult:
+        """The scalar post-processing of the scaled form (the paper's operations and order)."""
+        s, l, D, i, q, j, w, ww, active = self._scaled(o, alpha, alpha_dot)
+        p = (alpha, alpha_dot, alpha / self.alpha_max, self.K, self.C)
         if active:
-            if ww == 0.0:
-                raise NotACBFError(
-                    f"region {self.name!r}: the law must act (I > Q) but L_g B = 0: no input changes B' "
-                    "at this state; the barrier is not a CBF here"
-                )
             c = -((i + j) - q) / ww
             ub = [c * wk for wk in w]
             for v in ub:
                 if not _isfinite(v):
                     raise NumericalRangeError("u_b", "L_g B is too close to zero for this I - Q")
             return RegionLawResult(np.array(ub), True, s, l, D, i, q, j, w, uc, p)
-        return RegionLawResult(np.zeros(m), False, s, l, D, i, q, j, w, uc, p)
+        return RegionLawResult(np.zeros(self.m), False, s, l, D, i, q, j, w, uc, p)
+
+    def row_values(
+        self,
+        x: list[float],
+        u_c: list[float],
+        params: Mapping[str, Any],
+        rates: Mapping[str, Any],
+    ) -> list[tuple[list[float], float]]:
+        """The row as ``[(a, b)]`` with plain floats: the shield's per-step path.
+
+        Same row as :meth:`rows`. ``x`` and ``u_c`` must be lists of floats (the
+        shield validates them); the parameters are packed straight into the
+        compiled Function's bound buffer, and anything unusual (a missing or
+        extra name, a wrong length, a non-float, NaN, a value out of range, a
+        scaled quantity outside float64) falls back to the validating
+        :meth:`rows`, which raises the typed error naming the argument.
+        """
+        try:
+            if len(params) != self._n_params or len(rates) != self._n_rates:
+                raise KeyError
+            alpha = params["alpha"]
+            alpha_dot = rates["alpha"]
+            if type(alpha) is not float or type(alpha_dot) is not float or not (
+                0.0 <= alpha <= self.alpha_max and _isfinite(alpha_dot)
+            ):
+                raise TypeError
+            vals = x + _floats(params["x_h"])
+            for k in self._theta_names:
+                vals += _floats(params[k])
+            vals += _floats(rates["x_h"])
+            for k in self._theta_rates:
+                vals += _floats(rates[k])
+            vals += u_c
+            self._pack(self._z_mv, 0, *vals)  # struct.error on a wrong count
+            self._run()
+            o = self._unpack(self._out_mv)
+            s, l, D, i, q, j, w, _, active = self._scaled(o, alpha, alpha_dot)
+        except (KeyError, TypeError, ValueError, NumericalRangeError, struct.error):
+            row = self.rows(x, u_c, params, rates)[0]
+            return [(row.a.tolist(), row.b)]
+        if q == _INF:  # D = 0: the unscaled row, a = L_g B = D w, b = Q - I
+            B, _, dBda = _barrier_scalars(s, l, alpha)
+            Q = (alpha / self.alpha_max) * (self.K * B + self.C) - _smul(dBda, alpha_dot)
+            return [([_smul(D, wk) for wk in w], Q - _smul(D, i))]
+        return [(w, (q - i) - (j if active else 0.0))]
 
     # -- the QP row -----------------------------------------------------------
 
