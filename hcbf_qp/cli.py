@@ -11,7 +11,8 @@ help and arguments; :func:`main` builds the parser from the registry. Adding a s
         return 0
 
 Exit status: 0 success, 2 bad arguments or input (the error message names the argument),
-1 when a run did not show what it should (``reproduce --strict``).
+1 when a run did not show what it should (``reproduce --strict``; ``crosscheck`` when a route
+is outside its stated tolerance or failed).
 """
 
 from __future__ import annotations
@@ -140,6 +141,56 @@ def _reproduce(args: argparse.Namespace) -> int:
         )
         if not all(ch[k]["holds_for_mean"] for k in keys):
             return 1
+    return 0
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from exc
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return v
+
+
+@command(
+    "crosscheck",
+    "compare the closed form, the symbolic route and every QP backend on the paper's law",
+    arg("--cases", type=_positive_int, default=1000, help="random cases (default 1000)"),
+    arg("--seed", type=_nonnegative_int, default=0, help="seed of the random cases (default 0)"),
+    arg("--file", default=None, metavar="CASES.json",
+        help="cases from a JSON file: a list of objects with x_a, x_h, alpha, alpha_dot, xh_dot, u_c, "
+             "K, C, alpha_max"),
+    arg("--routes", nargs="+", default=None, metavar="ROUTE",
+        help="routes to run (default all): closed_form, batched, symbolic, shield:<backend>"),
+    arg("--json", default=None, metavar="OUT", dest="json_out",
+        help="write every route's name, tolerance and u_b per case (null where it failed) as JSON"),
+    arg("--K", type=_positive_float, default=1.0, help="gain K of the random cases (default 1)"),
+    arg("--C", type=_positive_float, default=1.0, help="gain C of the random cases (default 1)"),
+    arg("--alpha-max", type=_positive_float, default=2.0, dest="alpha_max",
+        help="alpha_max of the random cases in m (default 2)"),
+    arg("--no-progress", action="store_true", help="no progress bar on stderr"),
+)
+def _crosscheck(args: argparse.Namespace) -> int:
+    import json
+
+    from .crosscheck import crosscheck, load_cases, random_cases
+
+    if args.file is not None:
+        cases = load_cases(args.file)
+    else:
+        cases = random_cases(args.cases, args.seed, K=args.K, C=args.C, alpha_max=args.alpha_max)
+    report = crosscheck(cases, args.routes, progress=not args.no_progress)
+    print(report.table())
+    if args.json_out:
+        from pathlib import Path
+
+        Path(args.json_out).write_text(json.dumps(report.to_json(), indent=1))
+        print(f"wrote {args.json_out}")
+    if not report.ok:
+        print("some routes are outside their stated tolerance or failed (see above)", file=sys.stderr)
+        return 1
     return 0
 
 

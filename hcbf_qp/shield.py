@@ -553,6 +553,8 @@ class Shield:
             kern.ub[m + col] = _INF
         kern.lb[:m] = -_INF
         kern.ub[:m] = _INF
+        kern.P_list = kern.P.tolist()  # type: ignore[attr-defined]  # constant: for the optimality check
+        kern.q_list = kern.q.tolist()  # type: ignore[attr-defined]  # updated by _load (reference objective)
         kern.row_pack = None  # type: ignore[attr-defined]
         G = kern.G
         if self.r == 1 and ns == 0 and G.base is not None and G[0].flags["C_CONTIGUOUS"] and m == G.shape[1]:
@@ -899,6 +901,7 @@ class Shield:
                 for wik, dk in zip(Wl[i], d):
                     acc += wik * dk
                 kern.q[i] = 2.0 * acc
+                kern.q_list[i] = 2.0 * acc
         if self.limits is not None:
             lo, hi = self.limits
             kern.lb[:m] = [a - c for a, c in zip(lo, ul)]
@@ -920,60 +923,84 @@ class Shield:
         """
         status, x, message, solve_time = res
         m = self.m
+        k = len(x)
         ubv = x[:m]
         slack_rows = kern.slack_rows
         tol = 10.0 * kern.backend.tolerance
         names = self.row_names
         worst = 0.0
         active = []
-        if not slack_rows:
-            for j, (a, b) in enumerate(rv):
-                acc = -b
-                for ak, uk in zip(a, ubv):
-                    acc += ak * uk
-                viol = acc / _row_scale(a, b)
-                if viol > worst:
-                    worst = viol
-                if viol >= -tol:
-                    active.append(names[j])
-            slack: dict[str, float] = {}
-            penalty = 0.0
-        else:
-            sig = [0.0] * self.r
-            for col, j in enumerate(slack_rows):
-                sig[j] = max(x[m + col], 0.0)
-            for j, (a, b) in enumerate(rv):
-                acc = -b - sig[j]
-                for ak, uk in zip(a, ubv):
-                    acc += ak * uk
-                viol = acc / _row_scale(a, b)
-                if viol > worst:
-                    worst = viol
-                if viol >= -tol:
-                    active.append(names[j])
-            slack = {}
-            penalty = 0.0
-            for col, j in enumerate(slack_rows):
-                s = sig[j]
-                slack[names[j]] = s
-                rho = kern.slack_weights[col]
-                penalty += rho * s * s if kern.slack_kind == "l2" else rho * (s + _L1_REG * s * s)
+        normals: list[list[float]] = []  # outward normals (in x) of the active constraints
+        sig = [0.0] * self.r
+        for col, j in enumerate(slack_rows):
+            sig[j] = max(x[m + col], 0.0)
+        for j, (a, b) in enumerate(rv):
+            acc = -b - sig[j]
+            for ak, uk in zip(a, ubv):
+                acc += ak * uk
+            sc = _row_scale(a, b)
+            viol = acc / sc
+            if viol > worst:
+                worst = viol
+            if viol >= -tol:
+                active.append(names[j])
+                nrm = [ak / sc for ak in a] + [0.0] * (k - m)
+                for col, jj in enumerate(slack_rows):
+                    if jj == j:
+                        nrm[m + col] = -1.0 / sc
+                normals.append(nrm)
+        slack: dict[str, float] = {}
+        penalty = 0.0
+        for col, j in enumerate(slack_rows):
+            sj = sig[j]
+            slack[names[j]] = sj
+            rho = kern.slack_weights[col]
+            penalty += rho * sj * sj if kern.slack_kind == "l2" else rho * (sj + _L1_REG * sj * sj)
+            if x[m + col] <= tol:  # sigma >= 0 active
+                nrm = [0.0] * k
+                nrm[m + col] = -1.0
+                normals.append(nrm)
         if self.limits is not None:
-            for k, (lo, hi, c) in enumerate(zip(self.limits.lower, self.limits.upper, ul)):
-                u = c + ubv[k]
+            for i, (lo, hi, c) in enumerate(zip(self.limits.lower, self.limits.upper, ul)):
+                u = c + ubv[i]
                 if lo > -_INF:
                     worst = max(worst, (lo - u) / max(1.0, abs(lo)))
                     if u - lo <= tol * max(1.0, abs(lo)):
-                        active.append(f"u_min[{k}]")
+                        active.append(f"u_min[{i}]")
+                        nrm = [0.0] * k
+                        nrm[i] = -1.0
+                        normals.append(nrm)
                 if hi < _INF:
                     worst = max(worst, (u - hi) / max(1.0, abs(hi)))
                     if hi - u <= tol * max(1.0, abs(hi)):
-                        active.append(f"u_max[{k}]")
+                        active.append(f"u_max[{i}]")
+                        nrm = [0.0] * k
+                        nrm[i] = 1.0
+                        normals.append(nrm)
+        # optimality, not only feasibility: P x + q + sum_j lambda_j n_j = 0 with lambda >= 0
+        g = []
+        gscale = 1.0
+        for Prow, qi in zip(kern.P_list, kern.q_list):
+            acc = qi
+            for pij, xj in zip(Prow, x):
+                acc += pij * xj
+            g.append(acc)
+            ai = abs(acc) + abs(qi)
+            if ai > gscale:
+                gscale = ai
+        kkt, lam_min = _stationarity(g, normals)
+        kkt_bad = kkt > tol * gscale or lam_min < -tol * gscale
         backend_status = status
         if not worst <= tol:
             status = Status.OPTIMAL_INACCURATE
             message = (f"{message}; " if message else "") + (
                 f"claimed optimal but violates a row or bound by {worst:.3g} > 10 * tolerance"
+            )
+        elif kkt_bad:
+            status = Status.OPTIMAL_INACCURATE
+            message = (f"{message}; " if message else "") + (
+                f"claimed optimal but is not: stationarity residual {kkt / gscale:.3g}, "
+                f"smallest multiplier {lam_min / gscale:.3g} (relative) against 10 * tolerance"
             )
         if policy == "relax" and status.has_x:
             status = Status.RELAXED
@@ -1121,6 +1148,25 @@ class Shield:
             f"backend={self.backend_name!r}, limits={self.limits is not None}, soft={sorted(self.soft)!r}, "
             f"infeasible={self.infeasible!r})"
         )
+
+
+def _stationarity(g: list[float], normals: list[list[float]]) -> tuple[float, float]:
+    """``(max |g + N^T lam|, min lam)`` for the least-squares multipliers of the active normals."""
+    if not normals:
+        return max(abs(v) for v in g), 0.0
+    if len(normals) == 1:
+        n = normals[0]
+        nn = 0.0
+        gn = 0.0
+        for nk, gk in zip(n, g):
+            nn += nk * nk
+            gn += nk * gk
+        lam = -gn / nn if nn > 0.0 else 0.0
+        return max(abs(gk + lam * nk) for gk, nk in zip(g, n)), lam
+    N = np.array(normals)
+    lam, *_ = np.linalg.lstsq(N.T, -np.array(g), rcond=None)
+    r = np.array(g) + N.T @ lam
+    return float(np.abs(r).max()), float(lam.min())
 
 
 def _row_scale(a: Any, b: float) -> float:

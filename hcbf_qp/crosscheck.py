@@ -1,0 +1,425 @@
+r"""The cross-check: every route to the paper's law against its closed form.
+
+On a list of cases (random ones inside, outside and near the boundary, or a user's JSON file),
+each *route* computes the correction :math:`u_b` of eqs. 8-10:
+
+* ``closed_form`` -- :func:`hcbf_qp.paper.proposed_law`, the reference (its own error is 0);
+* ``batched`` -- :func:`hcbf_qp.paper.proposed_law_batch` over all the cases at once;
+* ``symbolic`` -- the paper's construction on the CasADi circle
+  (:func:`hcbf_qp.region.circle` ``().law(...).step``);
+* ``shield:<backend>`` -- the one-row CBF-QP shield (:class:`hcbf_qp.shield.Shield`) through
+  each installed backend (``closed_form`` and every QP backend of :mod:`hcbf_qp.solvers`).
+
+For every route the report gives the largest absolute error of :math:`u_b` against the closed
+form, the largest relative error
+
+.. math::
+
+    e_{rel} = \frac{\|u_b - u_b^{ref}\|_\infty}{\max(1, \|u_b^{ref}\|_\infty)}
+
+(the metric in which each backend states its tolerance), the median and 99th percentile of the
+time per case, and the failures with their status. A route whose relative error exceeds its
+stated tolerance is *reported* (``within_tolerance`` false, and the command exits 1), never
+hidden.
+
+A case file is a JSON list of objects with the keys ``x_a, x_h, alpha, alpha_dot, xh_dot, u_c,
+K, C, alpha_max`` (vectors as lists).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import paper
+from ._validate import as_float, as_float_list
+from .errors import CaseFileError, HcbfError, InvalidInputError, UnknownNameError
+
+__all__ = [
+    "CASE_KEYS",
+    "Case",
+    "CrosscheckReport",
+    "RouteResult",
+    "available_routes",
+    "crosscheck",
+    "load_cases",
+    "random_cases",
+]
+
+CASE_KEYS: tuple[str, ...] = ("x_a", "x_h", "alpha", "alpha_dot", "xh_dot", "u_c", "K", "C", "alpha_max")
+_VECTOR_KEYS = ("x_a", "x_h", "xh_dot", "u_c")
+
+SYMBOLIC_TOLERANCE = 1e-12
+"""Stated tolerance of the symbolic route and of the closed-form shield (relative, see above)."""
+
+
+@dataclass(frozen=True)
+class Case:
+    """One state of the paper's law (the arguments of :func:`hcbf_qp.paper.proposed_law`)."""
+
+    x_a: tuple[float, ...]
+    x_h: tuple[float, ...]
+    alpha: float
+    alpha_dot: float
+    xh_dot: tuple[float, ...]
+    u_c: tuple[float, ...]
+    K: float
+    C: float
+    alpha_max: float
+
+    def kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`hcbf_qp.paper.proposed_law`."""
+        return {
+            "x_a": list(self.x_a), "x_h": list(self.x_h), "alpha": self.alpha, "alpha_dot": self.alpha_dot,
+            "xh_dot": list(self.xh_dot), "u_c": list(self.u_c), "K": self.K, "C": self.C,
+            "alpha_max": self.alpha_max,
+        }
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], where: str = "case") -> Case:
+        """Validated case from a mapping with exactly :data:`CASE_KEYS`."""
+        if not isinstance(data, Mapping):
+            raise CaseFileError(where, data, "an object with keys " + ", ".join(CASE_KEYS))
+        missing = [k for k in CASE_KEYS if k not in data]
+        extra = [k for k in data if k not in CASE_KEYS]
+        if missing or extra:
+            detail = "; ".join(
+                p for p in (
+                    "missing " + ", ".join(missing) if missing else "",
+                    "unknown " + ", ".join(map(str, extra)) if extra else "",
+                ) if p
+            )
+            raise CaseFileError(where, sorted(map(str, data)), "the keys " + ", ".join(CASE_KEYS), detail)
+        try:
+            x_a = as_float_list(f"{where}.x_a", data["x_a"])
+            n = len(x_a)
+            vals = {
+                "x_a": tuple(x_a),
+                "x_h": tuple(as_float_list(f"{where}.x_h", data["x_h"], n)),
+                "xh_dot": tuple(as_float_list(f"{where}.xh_dot", data["xh_dot"], n)),
+                "u_c": tuple(as_float_list(f"{where}.u_c", data["u_c"], n)),
+                "alpha": as_float(f"{where}.alpha", data["alpha"], nonnegative=True),
+                "alpha_dot": as_float(f"{where}.alpha_dot", data["alpha_dot"]),
+                "K": as_float(f"{where}.K", data["K"], positive=True),
+                "C": as_float(f"{where}.C", data["C"], positive=True),
+                "alpha_max": as_float(f"{where}.alpha_max", data["alpha_max"], positive=True),
+            }
+        except InvalidInputError as exc:
+            raise CaseFileError(exc.argument, exc.value, exc.expected) from exc
+        if vals["alpha"] > vals["alpha_max"]:
+            raise CaseFileError(f"{where}.alpha", vals["alpha"], f"alpha <= alpha_max = {vals['alpha_max']}")
+        return cls(**vals)
+
+
+def random_cases(
+    n: int, seed: int = 0, *, K: float = 1.0, C: float = 1.0, alpha_max: float = 2.0
+) -> list[Case]:
+    r"""``n`` seeded random 2-D cases: a third inside, a third outside, a third near the boundary.
+
+    Near the boundary means :math:`1 - |x_h - x_a|/\alpha` log-uniform in
+    :math:`[10^{-12}, 10^{-3}]`; some cases have :math:`x_a = x_h` or :math:`\alpha = 0`.
+    """
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise InvalidInputError("n", n, "a positive integer")
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        alpha = float(rng.uniform(0.05, 1.0)) * alpha_max
+        x_h = rng.normal(size=2)
+        ang = rng.uniform(0, 2 * np.pi)
+        kind = k % 3
+        if kind == 0:
+            frac = rng.uniform(0, 0.99)
+        elif kind == 1:
+            frac = rng.uniform(1.01, 3.0)
+        else:
+            frac = 1 - 10.0 ** rng.uniform(-12, -3) * rng.choice([-1, 1])
+        x_a = x_h - frac * alpha * np.array([math.cos(ang), math.sin(ang)])
+        if k % 97 == 5:
+            x_a = x_h.copy()
+        if k % 89 == 7:
+            alpha = 0.0
+        out.append(Case(
+            tuple(x_a.tolist()), tuple(x_h.tolist()), alpha, float(rng.normal()) * alpha_max,
+            tuple(rng.normal(size=2).tolist()), tuple((2 * rng.normal(size=2)).tolist()), K, C, alpha_max,
+        ))
+    return out
+
+
+def load_cases(path: str | Path) -> list[Case]:
+    """Cases from a JSON file (a list of objects with :data:`CASE_KEYS`).
+
+    Raises
+    ------
+    CaseFileError
+        The file is missing or not JSON, not a list, or an entry is malformed (the message
+        names the entry and the key).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise CaseFileError("file", str(p), "a readable JSON file", str(exc)) from exc
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        where = f"line {exc.lineno}, column {exc.colno}: {exc.msg}"
+        raise CaseFileError("file", str(p), "valid JSON", where) from exc
+    if not isinstance(data, list) or not data:
+        raise CaseFileError("file", str(p), "a non-empty JSON list of case objects")
+    return [Case.from_mapping(d, f"cases[{i}]") for i, d in enumerate(data)]
+
+
+@dataclass
+class RouteResult:
+    """One route's outcome over every case."""
+
+    name: str
+    tolerance: float
+    u_b: list[list[float] | None]
+    status: list[str]
+    times: np.ndarray = field(repr=False)
+    max_abs_error: float = 0.0
+    max_rel_error: float = 0.0
+
+    @property
+    def failures(self) -> int:
+        """Cases where the route gave no answer."""
+        return sum(1 for u in self.u_b if u is None)
+
+    @property
+    def flagged(self) -> int:
+        """Cases answered but flagged by the route itself (e.g. ``optimal_inaccurate``)."""
+        return sum(1 for u, s in zip(self.u_b, self.status) if u is not None and s != "ok")
+
+    @property
+    def within_tolerance(self) -> bool:
+        """No failure and the largest relative error within the stated tolerance."""
+        return self.failures == 0 and self.max_rel_error <= self.tolerance
+
+    def to_json(self) -> dict[str, Any]:
+        """The route as plain JSON types (u_b in input order, null where it failed)."""
+        t = self.times * 1e6
+        return {
+            "name": self.name,
+            "tolerance": self.tolerance,
+            "within_tolerance": self.within_tolerance,
+            "max_abs_error": self.max_abs_error,
+            "max_rel_error": self.max_rel_error,
+            "median_time_us": float(np.median(t)) if t.size else None,
+            "p99_time_us": float(np.percentile(t, 99)) if t.size else None,
+            "failures": self.failures,
+            "flagged": self.flagged,
+            "u_b": self.u_b,
+            "status": self.status,
+        }
+
+
+@dataclass
+class CrosscheckReport:
+    """All routes on the same cases; the reference is ``closed_form``."""
+
+    cases: list[Case]
+    routes: list[RouteResult]
+
+    def table(self) -> str:
+        """A plain-text table, one line per route."""
+        head = (f"{'route':<22} {'tolerance':>9} {'max abs err':>11} {'max rel err':>11} "
+                f"{'median us':>9} {'p99 us':>8} {'failures':>8} {'flagged':>7}  verdict")
+        lines = [f"cross-check of {len(self.cases)} cases against the closed form (relative error: "
+                 "|du_b|_inf / max(1, |u_b|_inf))", head, "-" * len(head)]
+        for r in self.routes:
+            t = r.times * 1e6
+            med = f"{np.median(t):9.2f}" if t.size else f"{'-':>9}"
+            p99 = f"{np.percentile(t, 99):8.2f}" if t.size else f"{'-':>8}"
+            verdict = "ok" if r.within_tolerance else "OUTSIDE TOLERANCE" if r.failures == 0 else "FAILURES"
+            lines.append(f"{r.name:<22} {r.tolerance:9.1e} {r.max_abs_error:11.2e} {r.max_rel_error:11.2e} "
+                         f"{med} {p99} {r.failures:8d} {r.flagged:7d}  {verdict}")
+            for label, pick in (("failed", lambda u: u is None), ("flagged", lambda u: u is not None)):
+                cases = [(i, s) for i, (u, s) in enumerate(zip(r.u_b, r.status)) if pick(u) and s != "ok"]
+                if cases:
+                    shown = ", ".join(f"case {i}: {s}" for i, s in cases[:5])
+                    more = f" (+{len(cases) - 5} more)" if len(cases) > 5 else ""
+                    lines.append(f"{'':<22}   {label}: {shown}{more}")
+        return "\n".join(lines)
+
+    @property
+    def ok(self) -> bool:
+        """Every route within its tolerance."""
+        return all(r.within_tolerance for r in self.routes)
+
+    def to_json(self) -> dict[str, Any]:
+        """The report as plain JSON types."""
+        return {
+            "cases": len(self.cases),
+            "reference": "closed_form",
+            "relative_error": "max_k |u_b - u_b_ref|_inf / max(1, |u_b_ref|_inf)",
+            "routes": [r.to_json() for r in self.routes],
+        }
+
+
+def available_routes() -> tuple[str, ...]:
+    """Every route that can run here (``shield:<backend>`` for each installed backend)."""
+    from . import solvers
+
+    return ("closed_form", "batched", "symbolic", *(f"shield:{b}" for b in solvers.available_backends()))
+
+
+def _runner(name: str) -> tuple[Any, float]:
+    """A per-case function ``case -> u_b list`` (raising on failure) and its stated tolerance."""
+    if name == "closed_form":
+        return (lambda c: paper.proposed_law(**c.kwargs()).u_b.tolist()), 0.0
+    if name == "symbolic":
+        from .region import circle
+
+        reg = circle()
+        laws: dict[tuple[float, float, float], Any] = {}
+
+        def symbolic(c: Case) -> list[float]:
+            key = (c.K, c.C, c.alpha_max)
+            law = laws.get(key)
+            if law is None:
+                law = laws[key] = reg.law(K=c.K, C=c.C, alpha_max=c.alpha_max)
+            return law.step(x_a=list(c.x_a), x_h=list(c.x_h), alpha=c.alpha, alpha_dot=c.alpha_dot,
+                            xh_dot=list(c.xh_dot), u_c=list(c.u_c)).u_b.tolist()
+
+        return symbolic, SYMBOLIC_TOLERANCE
+    if name.startswith("shield:"):
+        from . import solvers
+        from .region import circle
+        from .shield import Shield
+
+        backend = name.split(":", 1)[1]
+        tol = SYMBOLIC_TOLERANCE if backend == "closed_form" else float(
+            solvers.get_backend(backend).tolerance
+        )
+        reg = circle()
+        shields: dict[tuple[float, float, float], Any] = {}
+
+        def shielded(c: Case) -> list[float]:
+            key = (c.K, c.C, c.alpha_max)
+            sh = shields.get(key)
+            if sh is None:  # one shield (and one solver workspace) per gain set, built once
+                sh = shields[key] = Shield(reg.law(K=c.K, C=c.C, alpha_max=c.alpha_max), backend=backend)
+            sol = sh.step(list(c.x_a), list(c.u_c), {"x_h": list(c.x_h), "alpha": c.alpha},
+                          {"x_h": list(c.xh_dot), "alpha": c.alpha_dot})
+            return sol.u_b.tolist(), sol.status.value
+
+        return shielded, tol
+    raise UnknownNameError("route", name, "one of " + ", ".join(available_routes()))
+
+
+def _batched(cases: Sequence[Case]) -> tuple[list[list[float] | None], list[str], np.ndarray]:
+    dims = {len(c.x_a) for c in cases}
+    if len(dims) != 1:  # the batch needs one dimension: run it per dimension group
+        u: list[list[float] | None] = [None] * len(cases)
+        st = [""] * len(cases)
+        tt = np.zeros(len(cases))
+        for d in sorted(dims):
+            idx = [i for i, c in enumerate(cases) if len(c.x_a) == d]
+            uu, ss, ts = _batched([cases[i] for i in idx])
+            for j, i in enumerate(idx):
+                u[i], st[i], tt[i] = uu[j], ss[j], ts[j]
+        return u, st, tt
+    kw = {k: np.array([getattr(c, k) for c in cases]) for k in CASE_KEYS}
+    t0 = time.perf_counter()
+    try:
+        res = paper.proposed_law_batch(**kw)
+    except HcbfError as exc:
+        return [None] * len(cases), [type(exc).__name__] * len(cases), np.zeros(0)
+    dt = (time.perf_counter() - t0) / len(cases)
+    return res.u_b.tolist(), ["ok"] * len(cases), np.full(len(cases), dt)
+
+
+def crosscheck(
+    cases: Iterable[Case], routes: Sequence[str] | None = None, *, progress: bool = False
+) -> CrosscheckReport:
+    """Run every route on every case and compare with the closed form.
+
+    Parameters
+    ----------
+    cases : iterable of Case
+        From :func:`random_cases` or :func:`load_cases`.
+    routes : sequence of str, optional
+        Route names (:func:`available_routes`); default all. ``closed_form`` always runs
+        (it is the reference).
+    progress : bool
+        Show a progress bar (tqdm, on stderr).
+
+    Returns
+    -------
+    CrosscheckReport
+    """
+    cases = list(cases)
+    if not cases:
+        raise InvalidInputError("cases", cases, "at least one case")
+    names = list(available_routes() if routes is None else routes)
+    for nm in names:
+        if nm not in ("closed_form", "batched", "symbolic") and not nm.startswith("shield:"):
+            raise UnknownNameError("routes", nm, "one of " + ", ".join(available_routes()))
+    if "closed_form" in names:
+        names.remove("closed_form")
+    names.insert(0, "closed_form")
+    runners = {nm: _runner(nm) for nm in names if nm != "batched"}  # unknown backends fail here
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(names) * len(cases), desc="cross-check", unit="case", leave=False)
+    results: list[RouteResult] = []
+    ref: list[list[float]] = []
+    clock = time.perf_counter
+    for nm in names:
+        if nm == "batched":
+            u, st, tt = _batched(cases)
+            tol = 0.0
+            if bar is not None:
+                bar.update(len(cases))
+        else:
+            fn, tol = runners[nm]
+            u, st = [], []
+            tl = []
+            for c in cases:
+                t0 = clock()
+                try:
+                    v = fn(c)
+                    t1 = clock()
+                    status_text = "ok"
+                    if isinstance(v, tuple):  # a shield: (u_b, its status)
+                        v, status_text = v
+                        status_text = "ok" if status_text == "optimal" else status_text
+                    u.append(v)
+                    st.append(status_text)
+                    tl.append(t1 - t0)
+                except HcbfError as exc:
+                    u.append(None)
+                    status = getattr(exc, "status", None)
+                    st.append(getattr(status, "value", None) or type(exc).__name__)
+                if bar is not None:
+                    bar.update(1)
+            tt = np.array(tl)
+        if nm == "closed_form":
+            if any(v is None for v in u):
+                bad = next(i for i, v in enumerate(u) if v is None)
+                raise CaseFileError(f"cases[{bad}]", cases[bad], "a case the closed form can evaluate",
+                                    st[bad])
+            ref = u  # type: ignore[assignment]
+        abs_e = rel_e = 0.0
+        for v, r in zip(u, ref):
+            if v is None:
+                continue
+            d = max(abs(a - b) for a, b in zip(v, r))
+            abs_e = max(abs_e, d)
+            rel_e = max(rel_e, d / max(1.0, max(abs(b) for b in r)))
+        results.append(RouteResult(nm, tol, u, st, tt, abs_e, rel_e))
+    if bar is not None:
+        bar.close()
+    return CrosscheckReport(cases, results)

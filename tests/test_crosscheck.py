@@ -1,0 +1,147 @@
+"""The cross-check: every route against the closed form, the JSON contract, case files, the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hcbf_qp import paper, solvers
+from hcbf_qp.cli import main
+from hcbf_qp.crosscheck import CASE_KEYS, Case, available_routes, crosscheck, load_cases, random_cases
+from hcbf_qp.errors import CaseFileError, UnknownNameError
+
+
+def test_random_cases_cover_inside_outside_boundary():
+    cases = random_cases(300, seed=1)
+    assert len(cases) == 300
+    ls = np.array([paper.proposed_law(**c.kwargs()).l for c in cases])
+    alphas = np.array([c.alpha for c in cases])
+    rel = ls / np.maximum(alphas, 1e-100) ** 2
+    assert (rel > 1e-3).sum() > 50 and (rel < -1e-3).sum() > 50
+    assert (np.abs(rel) < 1e-3).sum() > 50  # near the boundary
+    assert any(c.x_a == c.x_h for c in cases) and any(c.alpha == 0.0 for c in cases)
+    assert random_cases(5, seed=2) == random_cases(5, seed=2)
+
+
+def test_every_route_within_its_tolerance_on_the_default_cases():
+    cases = random_cases(200, seed=0)
+    routes = [r for r in available_routes() if r != "shield:casadi_qpoases"]
+    report = crosscheck(cases, routes)
+    names = [r.name for r in report.routes]
+    assert names[0] == "closed_form" and set(names) == set(routes)
+    for r in report.routes:
+        assert r.within_tolerance, (r.name, r.max_rel_error, r.tolerance, r.failures)
+        assert len(r.u_b) == len(cases)
+    sym = next(r for r in report.routes if r.name == "symbolic")
+    assert sym.max_rel_error <= 1e-12
+    batched = next(r for r in report.routes if r.name == "batched")
+    assert batched.max_abs_error == 0.0  # bit for bit
+
+
+@pytest.mark.skipif("casadi_qpoases" not in solvers.available_backends(), reason="qpOASES not installed")
+def test_a_backend_outside_tolerance_is_reported_not_hidden():
+    # qpOASES (CasADi's hot-started interface) returns feasible but non-optimal points on some of
+    # these cases; the shield's optimality check flags them and the cross-check reports them.
+    report = crosscheck(random_cases(1000, seed=0), ["shield:casadi_qpoases"])
+    r = report.routes[1]
+    assert not r.within_tolerance and not report.ok
+    assert r.flagged >= 1 and "optimal_inaccurate" in r.status
+    assert "OUTSIDE TOLERANCE" in report.table()
+
+
+def test_report_json_contract(tmp_path):
+    cases = random_cases(20, seed=3)
+    out = tmp_path / "cc.json"
+    rc = main(["crosscheck", "--cases", "20", "--seed", "3", "--routes", "symbolic", "shield:closed_form",
+               "--json", str(out), "--no-progress"])
+    assert rc == 0
+    data = json.loads(out.read_text())
+    assert data["cases"] == 20 and data["reference"] == "closed_form"
+    by_name = {r["name"]: r for r in data["routes"]}
+    assert set(by_name) == {"closed_form", "symbolic", "shield:closed_form"}
+    for r in data["routes"]:
+        assert {"name", "tolerance", "u_b", "status", "max_abs_error", "max_rel_error",
+                "median_time_us", "p99_time_us", "failures"} <= set(r)
+        assert len(r["u_b"]) == 20 and len(r["status"]) == 20
+    # u_b in input order: the reference is the closed form of each case
+    for c, u in zip(cases, by_name["closed_form"]["u_b"]):
+        assert u == paper.proposed_law(**c.kwargs()).u_b.tolist()
+
+
+def test_failed_cases_are_null_with_status(monkeypatch, tmp_path):
+    from hcbf_qp import crosscheck as cc
+    from hcbf_qp.errors import SolverError
+    from hcbf_qp.qp import Status
+
+    real = cc._runner
+
+    def runner(name):
+        if name != "shield:flaky":
+            return real(name)
+
+        def flaky(c):
+            if c.alpha > 1.0:
+                raise SolverError("injected", status=Status.MAX_ITER, backend="flaky")
+            return paper.proposed_law(**c.kwargs()).u_b.tolist()
+
+        return flaky, 1e-9
+
+    monkeypatch.setattr(cc, "_runner", runner)
+    cases = random_cases(30, seed=4)
+    rep = crosscheck(cases, ["shield:flaky"])
+    r = rep.routes[1]
+    bad = [i for i, c in enumerate(cases) if c.alpha > 1.0]
+    assert bad and r.failures == len(bad)
+    assert all(r.u_b[i] is None and r.status[i] == "max_iter" for i in bad)
+    assert not r.within_tolerance
+    assert rep.to_json()["routes"][1]["u_b"][bad[0]] is None
+
+
+def test_case_file_round_trip_and_errors(tmp_path):
+    cases = random_cases(5, seed=5)
+    good = tmp_path / "cases.json"
+    good.write_text(json.dumps([{k: (list(v) if isinstance(v, tuple) else v) for k, v in c.__dict__.items()}
+                                for c in cases]))
+    assert load_cases(good) == cases
+    rc = main(["crosscheck", "--file", str(good), "--routes", "symbolic", "--no-progress"])
+    assert rc == 0
+
+    def bad(content, match):
+        p = tmp_path / "bad.json"
+        p.write_text(content)
+        with pytest.raises(CaseFileError, match=match):
+            load_cases(p)
+
+    bad("{not json", "valid JSON")
+    bad("{}", "non-empty JSON list")
+    bad("[]", "non-empty JSON list")
+    entry = {k: (list(v) if isinstance(v, tuple) else v) for k, v in cases[0].__dict__.items()}
+    bad(json.dumps([{**entry, "alpha": "big"}]), r"cases\[0\]\.alpha")
+    bad(json.dumps([{**entry, "K": -1}]), r"cases\[0\]\.K")
+    bad(json.dumps([entry, {k: v for k, v in entry.items() if k != "u_c"}]), r"cases\[1\].*missing u_c")
+    bad(json.dumps([{**entry, "gain": 1}]), "unknown gain")
+    bad(json.dumps([{**entry, "x_h": [0.0]}]), r"cases\[0\]\.x_h")
+    bad(json.dumps([{**entry, "alpha": 5.0, "alpha_max": 1.0}]), "alpha_max")
+    bad(json.dumps([{**entry, "x_a": [float("nan"), 0.0]}]).replace("NaN", "NaN"), r"cases\[0\]\.x_a")
+    with pytest.raises(CaseFileError, match="readable"):
+        load_cases(tmp_path / "missing.json")
+    # the CLI reports it as a usage error (exit 2) naming the entry
+    p = tmp_path / "bad.json"
+    p.write_text("[1]")
+    assert main(["crosscheck", "--file", str(p), "--no-progress"]) == 2
+
+
+def test_unknown_route():
+    with pytest.raises(UnknownNameError, match="route"):
+        crosscheck(random_cases(2), ["quantum"])
+    with pytest.raises(UnknownNameError, match="backend"):
+        crosscheck(random_cases(2), ["shield:nosuch"])
+
+
+def test_case_keys_match_the_law():
+    import inspect
+
+    params = [p for p in inspect.signature(paper.proposed_law).parameters if p in CASE_KEYS]
+    assert set(params) == set(CASE_KEYS) == set(Case.__dataclass_fields__)
