@@ -50,9 +50,13 @@ Inside, :math:`dB/ds = D = r^2(3 + 2r)` with :math:`r = s/l`, and every term of
 :math:`I > Q` because :math:`D > 0`) and forms
 :math:`u_b = -(i + j - q)\, w / (w^\top w)`, in which :math:`D` cancels. As
 :math:`l \to 0^+`, :math:`t \to 1/2` and :math:`q \to 2\alpha\dot\alpha`
-(plus a vanishing term): ``u_b`` reaches its finite limit without overflow for
-``l`` down to the smallest float. The unscaled ``B``, ``I``, ``Q``, ``J`` and
-``L_g B`` are reported as properties; where they exceed float64 (for example
+(plus a vanishing term): ``u_b`` reaches its finite limit without overflow however
+small ``l`` is. (With float64 positions, ``l`` cannot come closer to 0 than about
+``2.2e-16 alpha^2`` by rounding, so ``l ~ 1e-200`` needs radii near 1e-100 m; at metre
+scale the printed formulas evaluated naively still agree with the scaled form to about
+4e-16 because ``D`` stays below about 1e48 there. The scaled form is what keeps every
+scale exact and the reported ``B, I, Q`` from overflowing into NaN.) The unscaled ``B``,
+``I``, ``Q``, ``J`` and ``L_g B`` are reported as properties; where they exceed float64 (for example
 ``B`` at ``l = 1e-200``) they saturate to ``inf`` with the correct sign, never
 NaN.
 
@@ -1062,7 +1066,7 @@ class LawBatchResult:
 
     @property
     def dB_dalpha(self) -> np.ndarray:
-        r""":math:`\\partial B/\\partial\\alpha`."""
+        r""":math:`\partial B/\partial\alpha`."""
         return self._barrier[2]
 
     @cached_property
@@ -1087,7 +1091,7 @@ class LawBatchResult:
 
     @cached_property
     def LgB(self) -> np.ndarray:
-        r""":math:`L_g B = D w^\\top`, shape (N, m)."""
+        r""":math:`L_g B = D w^\top`, shape (N, m)."""
         return _smul_arr(self.scale[:, None], self.w)
 
 

@@ -9,6 +9,10 @@ through the Agg renderer.
 * :func:`plot_region` (Fig. 5): lateral (x) and vertical (y) position over time, the
   vehicle (red) and the region's centre (green) with the band ``x_h +/- beta``.
 * :func:`plot_inputs` (Fig. 6): the inputs ``u_a``, ``u_c``, ``u_h`` over time, per axis.
+
+The functions return a :class:`~matplotlib.figure.Figure` that no pyplot window manages: in
+a notebook show it with ``IPython.display.display(fig)`` (or make it the cell's last
+expression), save it with :func:`save_figure`.
 """
 
 from __future__ import annotations
@@ -179,7 +183,8 @@ def plot_inputs(log: SimLog, title: str = "") -> Figure:
         ax.grid(alpha=0.3)
         _mark_areas(ax, log)
     axes[-1].set_xlabel("time [s]")
-    axes[0].legend(loc="upper left", fontsize=8)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=8)  # off the data
     if title:
         fig.suptitle(title)
     return fig

@@ -123,3 +123,19 @@ def test_summary_statistics():
     logs = [make_log(sc, np.column_stack([np.arange(11.0), np.full(11, v)])) for v in (0.1, 0.3)]
     co = cohort_summary([compute_metrics(g) for g in logs])
     assert co["all"]["rmse"]["mean"] == pytest.approx(0.2) and "exits" not in co["all"]
+
+
+def test_min_clearance_against_a_direct_computation():
+    from hcbf_qp.sim import SimulatedOperator, make_controller, sample_operators, simulate
+
+    op = sample_operators(1, 3)[0]
+    log = simulate(SimulatedOperator(op), make_controller("simple_hsc"), seed=5)
+    m = compute_metrics(log)
+    sc = log.scenario
+    after = log.t >= log.t_trigger
+    gap = np.hypot(log.x_a[:, 0] - sc.obstacle.track_x, log.x_a[:, 1] - log.obstacle_y) - (
+        sc.obstacle.radius + sc.vehicle_radius
+    )
+    assert m.areas["all"].min_clearance == pytest.approx(gap[after].min())
+    assert m.areas["A"].min_clearance is None  # the obstacle starts in Area B
+    assert (m.areas["all"].min_clearance < 0) == (m.areas["all"].collisions > 0)

@@ -93,3 +93,19 @@ def test_cohort_config_validation():
         CohortConfig(rate_limit="printed")
     with pytest.raises(UnknownNameError, match="backend='daqp'"):
         CohortConfig(backend="daqp")
+
+
+def test_run_cohort_with_given_operators_matches_the_drawn_cohort():
+    from dataclasses import replace
+
+    from hcbf_qp.errors import InvalidInputError
+
+    cfg = CohortConfig(operators=1, seed=2)
+    drawn = run_cohort(cfg)
+    given = run_cohort(cfg, operators=sample_operators(1, 2))
+    assert [m.to_dict() for m in drawn.runs["proposed"]] == [m.to_dict() for m in given.runs["proposed"]]
+    stiff = run_cohort(cfg, operators=[replace(sample_operators(1, 2)[0], K_tight=20.0)])
+    assert stiff.operators[0].K_tight == 20.0
+    assert stiff.runs["simple_hsc"][0].to_dict() != drawn.runs["simple_hsc"][0].to_dict()
+    with pytest.raises(InvalidInputError, match="operators"):
+        run_cohort(cfg, operators=[])

@@ -20,7 +20,13 @@ from .joystick import Joystick, JoystickParams
 from .loop import SimLog, simulate
 from .metrics import AreaMetrics, RunMetrics, cohort_summary, compute_metrics
 from .operator import ScriptedOperator, SimulatedOperator
-from .operator_params import OPERATOR_RANGES, OperatorParams, sample_operator, sample_operators
+from .operator_params import (
+    OPERATOR_RANGES,
+    OperatorParams,
+    operator_streams,
+    sample_operator,
+    sample_operators,
+)
 from .path import Path, Segment
 from .region_law import (
     CircleClosedForm,
@@ -29,12 +35,22 @@ from .region_law import (
     make_region_law,
     register_region_law,
 )
-from .reproduce import CohortConfig, CohortResult, format_table1, reproduce, run_cohort
+from .reproduce import (
+    EXIT_MARGIN,
+    PAPER_TABLE1,
+    CohortConfig,
+    CohortResult,
+    format_table1,
+    reproduce,
+    run_cohort,
+)
 from .scenario import Area, Obstacle, Scenario, default_scenario
 
 __all__ = [
     "CONTROLLERS",
+    "EXIT_MARGIN",
     "OPERATOR_RANGES",
+    "PAPER_TABLE1",
     "Area",
     "AreaMetrics",
     "Automation",
@@ -63,6 +79,7 @@ __all__ = [
     "format_table1",
     "make_controller",
     "make_region_law",
+    "operator_streams",
     "register_region_law",
     "reproduce",
     "run_cohort",

@@ -54,6 +54,9 @@ class AreaMetrics:
     max_excursion: float | None
     max_excursion_any: float | None
     active_fraction: float
+    min_clearance: float | None = None
+    """Smallest gap between the vehicle's and the obstacle's surfaces after the obstacle
+    started (m; negative while in contact), None if it never started within the block."""
 
 
 @dataclass(frozen=True)
@@ -116,8 +119,12 @@ def compute_metrics(log: SimLog, region_law: Any = None) -> RunMetrics:
     ob = sc.obstacle
     if log.t_trigger is not None:
         dist_o = np.hypot(log.x_a[:, 0] - ob.track_x, log.x_a[:, 1] - log.obstacle_y)
-        contact = (dist_o < ob.radius + sc.vehicle_radius) & (log.t >= log.t_trigger)
+        gap = dist_o - (ob.radius + sc.vehicle_radius)
+        started = log.t >= log.t_trigger
+        contact = (gap < 0.0) & started
     else:
+        gap = None
+        started = np.zeros(n, dtype=bool)
         contact = np.zeros(n, dtype=bool)
     ub2 = log.u_b[:, 0] ** 2 + log.u_b[:, 1] ** 2
     exc: np.ndarray | None = None
@@ -157,6 +164,9 @@ def compute_metrics(log: SimLog, region_law: Any = None) -> RunMetrics:
             max_excursion=mx,
             max_excursion_any=mxa,
             active_fraction=float(np.count_nonzero(log.active & mask) / k) if k else 0.0,
+            min_clearance=(
+                float(gap[started & mask].min()) if gap is not None and (started & mask).any() else None
+            ),
         )
 
     areas: dict[str, AreaMetrics] = {}

@@ -17,15 +17,15 @@ from __future__ import annotations
 import csv
 import json
 import sys
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path as FilePath
 from typing import Any
 
 from .. import paper
 from .._validate import as_float, check_choice
-from ..errors import OutOfRangeError
+from ..errors import InvalidInputError, OutOfRangeError
 from .controllers import SATURATIONS, Proposed, SimpleHSC
 from .loop import SimLog, simulate
 from .metrics import RunMetrics, cohort_summary, compute_metrics
@@ -237,7 +237,13 @@ def _run_job(job: tuple[CohortConfig, int, str, OperatorParams, Any]) -> tuple[R
     return m, (log if i == 0 and key in ("proposed", "simple_hsc") else None)
 
 
-def run_cohort(config: CohortConfig | None = None, *, jobs: int = 1, progress: bool = False) -> CohortResult:
+def run_cohort(
+    config: CohortConfig | None = None,
+    *,
+    jobs: int = 1,
+    progress: bool = False,
+    operators: Sequence[OperatorParams] | None = None,
+) -> CohortResult:
     """Run every operator of the cohort with every controller.
 
     Parameters
@@ -248,11 +254,21 @@ def run_cohort(config: CohortConfig | None = None, *, jobs: int = 1, progress: b
         Worker processes (1: in this process). Results do not depend on it.
     progress : bool
         Show a tqdm progress bar on stderr.
+    operators : sequence of OperatorParams, optional
+        Run these operators instead of drawing ``config.operators`` of them (for parameter
+        sweeps: e.g. ``dataclasses.replace(op, K_tight=4.0)``); operator ``i`` keeps the
+        noise stream of index ``i`` of ``config.seed``, so a sweep compares like with like.
     """
     cfg = config if config is not None else CohortConfig()
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise OutOfRangeError("jobs", jobs, "an integer >= 1")
-    ops = sample_operators(cfg.operators, cfg.seed)
+    if operators is None:
+        ops = sample_operators(cfg.operators, cfg.seed)
+    else:
+        ops = list(operators)
+        if not ops or not all(isinstance(o, OperatorParams) for o in ops):
+            raise InvalidInputError("operators", operators, "a non-empty sequence of OperatorParams")
+        cfg = replace(cfg, operators=len(ops))
     streams = operator_streams(cfg.operators, cfg.seed)
     work = [(cfg, i, key, ops[i], streams[i][1]) for i in range(cfg.operators) for key in cfg.run_keys]
     bar = None
