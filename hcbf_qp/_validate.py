@@ -94,6 +94,8 @@ def as_float_list(name: str, value: Any, n: int | None = None) -> list[float]:
         for v in out:
             t = type(v)
             if t is not float and t is not int:
+                if isinstance(v, (bool, np.bool_)):
+                    raise ShapeError(name, value, _vec_expect(n), "a bool is not a number here")
                 return as_float_list(name, _to_array(name, value, n), n)
     elif isinstance(value, (Sequence, np.ndarray)) and not isinstance(value, (str, bytes)):
         return as_float_list(name, _to_array(name, value, n), n)

@@ -316,6 +316,44 @@ class QPProblem:
         d["_k"] = k
         d["_r"] = r
 
+    @classmethod
+    def _trusted(
+        cls,
+        P: np.ndarray,
+        q: np.ndarray,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        lb: np.ndarray | None,
+        ub: np.ndarray | None,
+        row_names: tuple[str, ...] = (),
+        var_names: tuple[str, ...] = (),
+    ) -> QPProblem:
+        """A problem from data the caller guarantees valid: no checks, read-only copies.
+
+        The caller guarantees float64 arrays of the right shapes, finite, a symmetric PSD
+        ``P`` and ``lb <= ub``. For the shield's control-loop path, which builds its data
+        itself; anything else uses the constructor.
+        """
+        self = object.__new__(cls)
+        k = q.shape[0]
+        r = 0 if G is None else G.shape[0]
+        arrs = []
+        for a in (P, q, G, h, lb, ub):
+            if a is not None:
+                a = a.copy()
+                a.setflags(write=False)
+            arrs.append(a)
+        if r == 0:
+            arrs[2] = arrs[3] = None
+        d = self.__dict__
+        d["P"], d["q"], d["G"], d["h"], d["lb"], d["ub"] = arrs
+        d["row_names"] = row_names or tuple(f"row{i}" for i in range(r))
+        d["var_names"] = var_names or tuple(f"x{i}" for i in range(k))
+        d["_w"] = tuple(arrs)
+        d["_k"] = k
+        d["_r"] = r
+        return self
+
     # -- sizes and structure -------------------------------------------------------
 
     @property

@@ -507,10 +507,35 @@ class Shield:
             self.backend_name = self._backend.name
             self.tolerance = float(self._backend.tolerance)
             self._kernel = self._make_kernel(tuple(self._soft_idx), dict(soft), self.slack_kind)
+        self._row0 = (self.row_names[0],)
+        self._min_norm = self.objective == "min_norm"
+        self._fused = self._make_fused()
         self._relax_kernel: Any = None
         self._relax_idx: tuple[int, ...] = tuple(j for j, nm in enumerate(self.row_names) if nm not in hard_t)
 
     # -- construction helpers -------------------------------------------------
+
+    def _make_fused(self) -> Any:
+        """The one-Function step for a RegionLaw row on a CasADi conic, where it applies."""
+        from .region import RegionLaw
+        from .solvers.casadi_conic import _CasadiConicBackend
+
+        if (
+            self._closed
+            or len(self.sources) != 1
+            or not isinstance(self.sources[0], RegionLaw)
+            or not isinstance(self._backend, _CasadiConicBackend)
+            or self.soft
+        ):
+            return None
+        from .fused import FusedRegionQP
+
+        limits = None if self.limits is None else (self.limits.lower, self.limits.upper)
+        be = self._backend
+        return FusedRegionQP(
+            self.sources[0], be.plugin, dict(be.options), self.W, limits, self.objective == "reference",
+            self.tolerance, quiet_setup=be.quiet_setup, quiet_calls=be.quiet_calls,
+        )
 
     def _weight(self, weight: Any) -> np.ndarray:
         m = self.m
@@ -734,7 +759,17 @@ class Shield:
         ul = _flist(u_c)
         if ul is None or len(ul) != self.m:
             ul = as_float_list("u_c", u_c, self.m)
-        uref = None if self.objective == "min_norm" and u_ref is None else self._u_ref(u_ref)
+        if u_ref is None and self._min_norm:
+            uref = None
+        else:
+            uref = self._u_ref(u_ref)
+        fused = self._fused
+        if fused is not None and type(params) is dict and type(rates) is dict:
+            res = fused(xl, ul, params, rates, uref)
+            if res is not None:
+                sol = self._accept_fused(res, ul, uref)
+                sol.total_time = _perf() - t0
+                return sol
         fast = self._fast_rows
         if fast is not None and type(params) is dict and type(rates) is dict:
             rows = fast(xl, ul, params, rates)
@@ -928,6 +963,51 @@ class Shield:
         slack_rows = kern.slack_rows
         tol = 10.0 * kern.backend.tolerance
         names = self.row_names
+        if self.r == 1 and not slack_rows and self.limits is None:  # the paper's one-row QP
+            a, b = rv[0]
+            sc = _row_scale(a, b)
+            acc = -b
+            aa = 0.0
+            ga = 0.0
+            gscale = 1.0
+            g = []
+            for Prow, qi in zip(kern.P_list, kern.q_list):
+                gi = qi
+                for pij, xj in zip(Prow, x):
+                    gi += pij * xj
+                g.append(gi)
+                if abs(gi) + abs(qi) > gscale:
+                    gscale = abs(gi) + abs(qi)
+            for ak, uk, gk in zip(a, ubv, g):
+                acc += ak * uk
+                aa += ak * ak
+                ga += ak * gk
+            viol = acc / sc
+            if viol >= -tol and aa > 0.0:  # active: g + lam a = 0 with lam >= 0
+                lam = -ga / aa
+                kkt = max(abs(gk + lam * ak) for gk, ak in zip(g, a))
+                lam_ok = lam * sc >= -tol * gscale
+                active: list[str] = [names[0]]
+            else:
+                kkt = max(abs(gk) for gk in g)
+                lam_ok = True
+                active = []
+            backend_status = status
+            if viol > tol:
+                status = Status.OPTIMAL_INACCURATE
+                message = (f"{message}; " if message else "") + (
+                    f"claimed optimal but violates a row or bound by {viol:.3g} > 10 * tolerance"
+                )
+            elif kkt > tol * gscale or not lam_ok:
+                status = Status.OPTIMAL_INACCURATE
+                message = (f"{message}; " if message else "") + (
+                    f"claimed optimal but is not: stationarity residual {kkt / gscale:.3g} (relative) "
+                    "against 10 * tolerance"
+                )
+            if policy == "relax" and status.has_x:
+                status = Status.RELAXED
+            return Solution(np.array(ubv), status, tuple(active), {}, 0.0, backend, backend_status,
+                            solve_time, rv, policy, message, self, ul, uref)
         worst = 0.0
         active = []
         normals: list[list[float]] = []  # outward normals (in x) of the active constraints
@@ -1020,6 +1100,28 @@ class Shield:
             ul,
             uref,
         )
+
+    def _accept_fused(self, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution:
+        """The Solution of a fused step; its optimality check ran in the compiled graph."""
+        m, lo0, up0, ka = self._fused.layout
+        if o[m] == 1.0 and o[m + 1] == 1.0:
+            status = Status.OPTIMAL
+            message = "fused"
+        else:
+            status = Status.OPTIMAL_INACCURATE
+            message = (
+                f"fused; claimed optimal but is not: row violation {o[ka - 2]:.3g}, relative "
+                f"stationarity residual {o[ka - 1]:.3g}, against 10 * tolerance"
+            )
+        if self.limits is None:
+            active: tuple[str, ...] = self._row0 if o[m + 2] == 1.0 else ()
+        else:
+            act = list(self._row0) if o[m + 2] == 1.0 else []
+            act += [f"u_min[{k}]" for k in range(m) if o[lo0 + k] == 1.0]
+            act += [f"u_max[{k}]" for k in range(m) if o[up0 + k] == 1.0]
+            active = tuple(act)
+        return Solution(np.array(o[:m]), status, active, {}, 0.0, self.backend_name, Status.OPTIMAL, 0.0,
+                        [(o[ka : ka + m], o[ka + m])], "", message, self, ul, uref)
 
     def _policy_infeasible(
         self,

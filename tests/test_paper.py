@@ -615,6 +615,7 @@ def test_as_printed_limit_lets_a_speed_limited_vehicle_out():
         (dict(u_c=[1.0]), ShapeError, r"u_c=.*length 2"),
         (dict(x_a=np.zeros((2, 1))), ShapeError, r"x_a=.*1-D real vector"),
         (dict(x_a=[True, False]), ShapeError, r"x_a="),
+        (dict(x_a=[True, 0.0]), ShapeError, r"x_a=\[True, 0\.0\]: expected a 1-D real vector \(a bool"),
         (dict(x_a="ab"), ShapeError, r"x_a='ab'"),
         (dict(alpha=True), ShapeError, r"alpha=True: expected a real number, not a bool"),
         (dict(alpha="1"), ShapeError, r"alpha='1'"),

@@ -468,3 +468,64 @@ def test_no_casadi_graph_or_workspace_built_per_step(backend, monkeypatch):
     rng = np.random.default_rng(1)
     for _ in range(50):
         step(sh, case(rng))
+
+
+# ---------------------------------------------------------------------------
+# the fused step (one compiled Function: region row + QP + check)
+# ---------------------------------------------------------------------------
+
+CONIC = [b for b in QP_BACKENDS if b.startswith("casadi_")]
+
+
+@pytest.mark.parametrize("backend", CONIC)
+@pytest.mark.parametrize("config", ["plain", "limits", "reference"])
+def test_fused_step_equals_the_general_path(backend, config):
+    kw = {"plain": {}, "limits": {"input_limits": LIMITS},
+          "reference": {"objective": "reference", "weight": [2.0, 0.5]}}[config]
+    fused = Shield(LAW, backend=backend, infeasible="relax", **kw)
+    general = Shield(LAW, backend=backend, infeasible="relax", **kw)
+    general._fused = None
+    assert fused._fused is not None
+    rng = np.random.default_rng(17)
+    for _ in range(60):
+        c = case(rng)
+        if config == "limits":
+            c["u_c"] = rng.uniform(-0.4, 0.4, size=2).tolist()
+        extra = {"u_ref": rng.normal(size=2).tolist()} if config == "reference" else {}
+        a, b = step(fused, c, **extra), step(general, c, **extra)
+        if b.status is Status.RELAXED:  # infeasible with the limits: the fused path hands over
+            assert a.status is Status.RELAXED
+            continue
+        if backend == "casadi_qpoases" and Status.OPTIMAL_INACCURATE in (a.status, b.status):
+            continue  # qpOASES' hot start: flagged, never passed off as optimal
+        assert a.status is Status.OPTIMAL and b.status is Status.OPTIMAL
+        assert np.abs(a.u_b - b.u_b).max() <= 100 * fused.tolerance * max(1.0, np.abs(b.u_b).max())
+        assert set(a.active) == set(b.active) or np.abs(b.u_b).max() < 1e-9
+        assert a.rows[0].b == pytest.approx(b.rows[0].b, rel=1e-12, abs=1e-12)
+
+
+def test_fused_step_hands_unusual_input_to_the_validating_path():
+    sh = Shield(LAW, backend="casadi_daqp") if "casadi_daqp" in CONIC else None
+    if sh is None:
+        pytest.skip("casadi_daqp not available")
+    r = {"x_h": [0.0, 0.0], "alpha": 0.0}
+    with pytest.raises(NonFiniteInputError, match="x_h"):
+        sh.step([0.0, 0.0], [0.0, 0.0], {"x_h": [math.nan, 0.0], "alpha": 1.0}, r)
+    with pytest.raises(ShapeError, match="x_h"):
+        sh.step([0.0, 0.0], [0.0, 0.0], {"x_h": [True, 0.0], "alpha": 1.0}, r)
+    # an int radius is fine (validated path), the same answer as the float one
+    a = sh.step([0.0, 0.0], [-1.0, 0.0], {"x_h": [1.0, 0.0], "alpha": 1}, r)
+    b = sh.step([0.0, 0.0], [-1.0, 0.0], {"x_h": [1.0, 0.0], "alpha": 1.0}, r)
+    np.testing.assert_allclose(a.u_b, b.u_b, atol=1e-12)
+
+
+def test_no_solver_banner_or_print(capfd):
+    for backend in CONIC:
+        sh = Shield(LAW, backend=backend)
+        c = case(np.random.default_rng(2))
+        step(sh, c)
+        with pytest.raises(NonFiniteInputError):  # NaN never reaches (and never makes print) a solver
+            sh.step([0.0, 0.0], [0.0, 0.0], {"x_h": [math.nan, 0.0], "alpha": 1.0},
+                    {"x_h": [0.0, 0.0], "alpha": 0.0})
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""

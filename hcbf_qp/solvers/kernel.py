@@ -33,6 +33,7 @@ __all__ = ["ConicKernel", "KernelResult", "ProblemKernel", "QPKernel", "make_ker
 
 _perf = time.perf_counter
 _OPTIMAL = Status.OPTIMAL
+_INF = float("inf")
 
 
 class KernelResult(NamedTuple):
@@ -113,11 +114,20 @@ class ProblemKernel(QPKernel):
         self.ub = np.full(k, np.inf)
 
     def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:
-        """Build the problem and call the backend (its own workspace persists)."""
+        """Build the problem (trusted: the caller wrote valid data) and call the backend.
+
+        Persistent backends keep their own workspace across calls. Bounds whose entries
+        are all infinite are left out.
+        """
         t0 = _perf()
         try:
-            problem = self.problem()
-        except Exception as exc:  # data the caller wrote is not a valid QP
+            lb, ub = self.lb, self.ub
+            lbs, ubs = lb.tolist(), ub.tolist()
+            problem = QPProblem._trusted(
+                self.P, self.q, self.G if self.r else None, self.h if self.r else None,
+                lb if any(v > -_INF for v in lbs) else None, ub if any(v < _INF for v in ubs) else None,
+            )
+        except Exception as exc:  # pragma: no cover - data the caller wrote is not a valid QP
             return Status.NUMERICAL_ERROR, None, exception_message(exc), _perf() - t0
         sol = self.backend.solve(problem)
         x = sol.x.tolist() if sol.x is not None and sol.status.has_x else None

@@ -1,0 +1,318 @@
+r"""One compiled CasADi Function for a whole shield step: region row + QP, one buffer trigger.
+
+For the common control-loop case -- one :class:`~hcbf_qp.region.RegionLaw` row (the paper's
+law on any region function), a CasADi ``conic`` backend (``casadi_daqp``,
+``casadi_qpoases``), optional input limits and a weighted objective, no slack -- the shield
+compiles, once, an MX Function that chains
+
+1. the region's packed terms (:math:`s, i, w` and the gradients; an SX Function),
+2. the scaled law of eqs. 8-10 in SX (:math:`l, r, t, D, q, j`, the switch, the row
+   :math:`a = w`, :math:`b = q - i - j[\text{active}]`, or the unscaled row where :math:`D = 0`),
+   with the row equilibrated by :math:`\max(\max|a|, |b|)`,
+3. the QP :math:`\min \|u_b - d\|_W^2` s.t. :math:`\hat a u_b \le \hat b`,
+   :math:`u_{min} - u_c \le u_b \le u_{max} - u_c` (the conic node),
+
+and binds it to numpy buffers with ``Function.buffer()``: a step is one ``struct`` pack, one
+trigger and one unpack. The arithmetic of step 2 is :meth:`~hcbf_qp.region.RegionLaw._scaled`'s
+(the same IEEE operations; CasADi's ``if_else`` discards the untaken branch's inf/NaN).
+
+Anything unusual falls back to the shield's general path, which reports it properly: a
+parameter that is not a plain float or float list, a radius out of range, a scaled quantity
+outside :data:`~hcbf_qp.paper.SCALED_RANGE` or non-finite (NaN inputs land here), a row the law
+cannot satisfy (:math:`L_g B = 0` while active), and any QP failure (the conic is built with
+``error_on_fail``, so a failed solve raises and the general path re-solves it and maps the
+status).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import struct
+import sys
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .paper import SCALED_RANGE
+from .region import RegionLaw, _floats
+from .solvers.base import DISCARD, quiet_stdout
+
+__all__ = ["FusedRegionQP"]
+
+_S_LO, _S_HI = SCALED_RANGE
+
+
+def _quiet(on: bool) -> Any:
+    return quiet_stdout() if on else contextlib.nullcontext()
+
+
+class FusedRegionQP:
+    r"""A :class:`~hcbf_qp.region.RegionLaw` row and its QP compiled into one Function.
+
+    Parameters
+    ----------
+    law : RegionLaw
+    plugin : str
+        CasADi conic plugin (``"daqp"``, ``"qpoases"``).
+    options : dict
+        Plugin options (``error_on_fail`` is forced on).
+    W : ndarray, shape (m, m)
+        Objective weight (SPD).
+    limits : tuple of (lower, upper) sequences, optional
+        Input limits on the applied input.
+    reference : bool
+        ``True`` for :math:`\min\|u_c + u_b - u_{ref}\|_W^2` (``u_ref`` an input).
+    tolerance : float
+        The backend's stated tolerance (the check allows ten times it).
+    quiet_setup, quiet_calls : bool
+        Silence the plugin's C output while building (qpOASES prints a banner) and during
+        calls (its error lines reach Python's ``sys.stdout``).
+
+    The optimality check of the shield (feasibility of the row and the bounds, stationarity
+    :math:`2W(u_b - d) + \lambda \hat a + \lambda_x = 0`, :math:`\lambda \ge 0`,
+    complementarity, all to ten times ``tolerance``) is part of the graph.
+
+    Calling it returns the output tuple ``x (m), feasible, optimal, row active, lower-bound
+    active (m), upper-bound active (m), row violation, relative stationarity residual, a (m),
+    b, flag`` (offsets in :attr:`layout`; ``a, b`` the barrier's own row), or ``None`` when
+    the step must take the general path.
+    """
+
+    def __init__(
+        self,
+        law: RegionLaw,
+        plugin: str,
+        options: dict[str, Any],
+        W: np.ndarray,
+        limits: tuple[tuple[float, ...], tuple[float, ...]] | None,
+        reference: bool,
+        tolerance: float,
+        quiet_setup: bool = False,
+        quiet_calls: bool = False,
+    ) -> None:
+        reg = law.region
+        m = reg.m
+        F = reg.function
+        nz = F.nnz_in(0)
+        self.law = law
+        self.m = m
+        self.reference = reference
+        extra = m if reference else 0
+        nin = nz + 2 + extra
+        # -- step 2 in SX: every input split and every QP datum computed here ---------
+        zs = ca.SX.sym("z", nin)
+        al = zs[nz]
+        ad = zs[nz + 1]
+        u_c = zs[nz - m : nz]  # the region packs u_c last
+        o = F(zs[:nz])
+        s = o[0]
+        i = o[1]
+        w = o[2 : 2 + m]
+        ww = w[0] * w[0]
+        for k in range(1, m):
+            ww = ww + w[k] * w[k]
+        K, C, amax = law.K, law.C, law.alpha_max
+        l = al * al - s
+        a = al / amax
+        inside = l > 0
+        r = s / ca.if_else(inside, l, 1.0)
+        t = 1.0 / (3.0 / r + 2.0)
+        D = r * r * (3.0 + 2.0 * r)
+        q_in = a * (K * (l * t) + C / D) + 4.0 * al * ad * t
+        neg = (l <= 0) if law.sign_of_zero < 0 else (l < 0)
+        q_out = ca.if_else(neg, -(a * (K * s + C)), 0.0)
+        j_out = ca.if_else(neg, ca.sqrt(i * i + ww * ww), 0.0) if law.use_J else 0.0
+        q = ca.if_else(inside, q_in, q_out)
+        j = ca.if_else(inside, 0.0, j_out)
+        active = (i + j > q) if law.activation == "offset" else (i > q)
+        b_scaled = (q - i) - ca.if_else(active, j, 0.0)
+        # where D = 0 (s = 0, or D underflowed) the row is the unscaled one: a = D w, b = Q - I
+        zero = inside * (D == 0)
+        B = s * r * r
+        dBda = -4.0 * al * (r * r * r)
+        Q = a * (K * B + C) - dBda * ad
+        row_a = ca.if_else(zero, D * w, w)
+        row_b = ca.if_else(zero, Q - D * i, b_scaled)
+        sc = ca.fabs(row_b)
+        for k in range(m):
+            sc = ca.fmax(sc, ca.fabs(row_a[k]))
+        sc = ca.if_else(sc > 0, sc, 1.0)
+        w_zero = w[0] == 0
+        for k in range(1, m):
+            w_zero = w_zero * (w[k] == 0)
+        regular = (
+            (((s > _S_LO) * (s < _S_HI)) + (s == 0) > 0)
+            * (((ww > _S_LO) * (ww < _S_HI)) + w_zero > 0)
+            * (i * 0 == 0)
+            * (j * 0 == 0)
+            * (1 - active * (ww == 0))
+        )
+        Ws = ca.SX(ca.DM(W))
+        d = (zs[nz + 2 :] - u_c) if reference else ca.SX.zeros(m)
+        g = -2.0 * ca.mtimes(Ws, d)
+        if limits is None:
+            lbx = -ca.inf * ca.SX.ones(m)
+            ubx = ca.inf * ca.SX.ones(m)
+        else:
+            lbx = ca.SX(ca.DM(list(limits[0]))) - u_c
+            ubx = ca.SX(ca.DM(list(limits[1]))) - u_c
+        # an irregular step (NaN in, out of range, not a CBF) must not reach the conic: it gets
+        # the harmless row 0 u <= 1 and the flag sends the step to the general path
+        ah = ca.if_else(regular, row_a / sc, ca.SX.zeros(m))
+        bh = ca.if_else(regular, row_b / sc, 1.0)
+        post = ca.Function(
+            f"{law.name}_fused_row", [zs],
+            [ah.T, bh, g, lbx, ubx, ca.vertcat(row_a, row_b, regular)],
+        )
+        # -- the optimality check in SX: feasibility of the row and the bounds, stationarity
+        # 2 W (u_b - d) + lam_a a_hat + lam_x = 0, complementarity, lam_a >= 0 ------------
+        xs_ = ca.SX.sym("x", m)
+        lam_s = ca.SX.sym("lam")
+        lamx_s = ca.SX.sym("lam_x", m)
+        ahs = ca.SX.sym("a_hat", 1, m)
+        bhs = ca.SX.sym("b_hat")
+        rest = ca.SX.sym("rest", m + 2)
+        z2 = ca.SX.sym("z", nin)
+        uc2 = z2[nz - m : nz]
+        d2 = (z2[nz + 2 :] - uc2) if reference else ca.SX.zeros(m)
+        tol = 10.0 * float(tolerance)
+        grad = 2.0 * ca.mtimes(Ws, xs_ - d2)
+        gscale = ca.fmax(1.0, ca.mmax(ca.fabs(grad)))
+        resid = ca.mmax(ca.fabs(grad + lam_s * ahs.T + lamx_s))
+        rviol = ca.mtimes(ahs, xs_) - bhs
+        bviol = ca.SX.zeros(1)
+        low_act = ca.SX.zeros(m)
+        up_act = ca.SX.zeros(m)
+        if limits is not None:
+            u = uc2 + xs_
+            terms = []
+            lows = []
+            ups = []
+            for k in range(m):
+                lo, hi = float(limits[0][k]), float(limits[1][k])
+                if lo > -np.inf:
+                    los = max(1.0, abs(lo))
+                    terms.append((lo - u[k]) / los)
+                    lows.append(u[k] - lo <= tol * los)
+                else:
+                    lows.append(ca.SX(0.0))
+                if hi < np.inf:
+                    his = max(1.0, abs(hi))
+                    terms.append((u[k] - hi) / his)
+                    ups.append(hi - u[k] <= tol * his)
+                else:
+                    ups.append(ca.SX(0.0))
+            if terms:
+                bviol = ca.mmax(ca.vertcat(*terms))
+            low_act = ca.vertcat(*lows)
+            up_act = ca.vertcat(*ups)
+        feasible = ca.fmax(rviol, bviol) <= tol
+        optimal = (
+            (resid <= tol * gscale) * (lam_s >= -tol * gscale) * (ca.fabs(lam_s * rviol) <= tol * gscale)
+        )
+        row_active = (rviol >= -tol) + (lam_s > tol * gscale) > 0
+        check = ca.Function(
+            f"{law.name}_fused_check", [xs_, lam_s, lamx_s, ahs, bhs, rest, z2],
+            [ca.vertcat(xs_, feasible, optimal, row_active, low_act, up_act, rviol, resid / gscale, rest)],
+        )
+        # -- the MX graph: post -> conic -> check, three call nodes --------------------
+        zm = ca.MX.sym("zm", nin)
+        ah_m, bh_m, g_m, lbx_m, ubx_m, rest_m = post(zm)
+        with _quiet(quiet_setup):
+            qp = ca.conic(
+                f"{law.name}_fused_qp", plugin,
+                {"h": ca.Sparsity.dense(m, m), "a": ca.Sparsity.dense(1, m)},
+                {**options, "error_on_fail": True},
+            )
+        sol = qp(h=ca.DM(2.0 * W), g=g_m, a=ah_m, lba=-ca.inf, uba=bh_m, lbx=lbx_m, ubx=ubx_m)
+        out = check(sol["x"], sol["lam_a"], sol["lam_x"], ah_m, bh_m, rest_m, zm)
+        with _quiet(quiet_setup):
+            self.function = ca.Function(f"{law.name}_fused_step", [zm], [out])
+        self._zin = np.zeros(self.function.nnz_in(0))
+        self._zout = np.zeros(self.function.nnz_out(0))
+        with _quiet(quiet_setup):
+            buf, trig = self.function.buffer()
+        buf.set_arg(0, memoryview(self._zin))  # type: ignore[call-arg, arg-type]
+        buf.set_res(0, memoryview(self._zout))  # type: ignore[call-arg, arg-type]
+        self._buf = buf  # keeps the raw pointers alive with the arrays
+        self._run = trig
+        self._pack = struct.Struct(f"{self._zin.size}d").pack_into
+        self._unpack = struct.Struct(f"{self._zout.size}d").unpack_from
+        self._zin_mv = memoryview(self._zin)
+        self._zout_mv = memoryview(self._zout)
+        self._theta = law._theta_names
+        self._theta_rates = law._theta_rates
+        self._n_params = law._n_params
+        self._n_rates = law._n_rates
+        self._amax = law.alpha_max
+        self._plain = not self._theta and not self._theta_rates
+        self._quiet_calls = quiet_calls
+        # the output layout: x (m), feasible, optimal, row active, lower-bound active (m),
+        # upper-bound active (m), row violation, relative stationarity residual, a (m), b, flag
+        self.layout = (m, m + 3, 2 * m + 3, 3 * m + 5)
+
+    def __call__(
+        self, x: list[float], u_c: list[float], params: dict[str, Any], rates: dict[str, Any],
+        u_ref: list[float] | None,
+    ) -> tuple[Any, ...] | None:
+        """The step's output tuple (see the class docstring), or None (the general path)."""
+        try:
+            if len(params) != self._n_params or len(rates) != self._n_rates:
+                return None
+            alpha = params["alpha"]
+            alpha_dot = rates["alpha"]
+            if type(alpha) is not float or type(alpha_dot) is not float or not (
+                0.0 <= alpha <= self._amax and alpha_dot - alpha_dot == 0.0
+            ):
+                return None
+            xh = params["x_h"]
+            xhd = rates["x_h"]
+            if self._plain:  # no shape parameters: the circle
+                if type(xh) is list:
+                    for v in xh:
+                        if type(v) is not float:
+                            return None
+                else:
+                    xh = _floats(xh)
+                if type(xhd) is list:
+                    for v in xhd:
+                        if type(v) is not float:
+                            return None
+                else:
+                    xhd = _floats(xhd)
+                if u_ref is None:
+                    self._pack(self._zin_mv, 0, *x, *xh, *xhd, *u_c, alpha, alpha_dot)
+                else:
+                    self._pack(self._zin_mv, 0, *x, *xh, *xhd, *u_c, alpha, alpha_dot, *u_ref)
+            else:
+                vals = x + _floats(xh)
+                for k in self._theta:
+                    vals += _floats(params[k])
+                vals += _floats(xhd)
+                for k in self._theta_rates:
+                    vals += _floats(rates[k])
+                vals += u_c
+                vals.append(alpha)
+                vals.append(alpha_dot)
+                if u_ref is not None:
+                    vals += u_ref
+                self._pack(self._zin_mv, 0, *vals)
+        except (KeyError, TypeError, ValueError, struct.error):
+            return None
+        try:
+            if self._quiet_calls:
+                saved = sys.stdout
+                sys.stdout = DISCARD  # type: ignore[assignment]
+                try:
+                    self._run()
+                finally:
+                    sys.stdout = saved
+            else:
+                self._run()
+        except RuntimeError:  # the QP failed (error_on_fail): the general path reports it
+            return None
+        o = self._unpack(self._zout_mv)
+        if o[-1] != 1.0:  # irregular: out of range, non-finite, or not a CBF here
+            return None
+        return o
