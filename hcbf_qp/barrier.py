@@ -232,7 +232,18 @@ class BarrierEval:
     dB_dt: float
 
     def B_dot(self, u: Any) -> float:
-        r""":math:`\dot B = L_f B + L_g B\,u + \partial B/\partial t` for the applied input ``u``."""
+        r""":math:`\dot B = L_f B + L_g B\,u + \partial B/\partial t` for the applied input ``u``.
+
+        Parameters
+        ----------
+        u : array_like, shape (m,)
+            The applied input (:math:`u = u_c + u_b` for a shielded system), finite.
+
+        Returns
+        -------
+        float
+            The rate of :math:`B` along the motion (units of :math:`B` per second).
+        """
         uu = as_float_list("u", u, self.LgB.shape[0])
         acc = self.LfB + self.dB_dt
         for gk, uk in zip(self.LgB.tolist(), uu):
@@ -242,10 +253,29 @@ class BarrierEval:
 
 @dataclass(frozen=True)
 class BarrierBatch:
-    """:meth:`SymbolicBarrier.batch` result: :class:`BarrierEval`'s fields over N states.
+    r""":meth:`SymbolicBarrier.batch` result: :class:`BarrierEval`'s fields over N states.
 
     ``B``, ``LfB``, ``dB_dt`` have shape (N,), ``dB_dx`` (N, n), ``LgB`` (N, m),
     ``dB_dp[name]`` (N, dim). They are views into one (N, k) array ``packed``.
+
+    Attributes
+    ----------
+    B : ndarray, shape (N,)
+        :math:`B(x, p)` per state.
+    dB_dx : ndarray, shape (N, n)
+        :math:`\partial B/\partial x`.
+    LfB : ndarray, shape (N,)
+        :math:`L_f B`.
+    LgB : ndarray, shape (N, m)
+        :math:`L_g B` (one row per state).
+    dB_dp : dict of str to ndarray
+        :math:`\partial B/\partial p_k` for every parameter, shape (N, dim).
+    dB_dt : ndarray, shape (N,)
+        :math:`\sum_k \partial B/\partial p_k\,\dot p_k` over the time-varying parameters.
+    packed : ndarray, shape (N, k)
+        The one C-contiguous array the fields above are views of (``k`` is
+        :attr:`SymbolicBarrier.packed_width`); the ``out`` array of
+        :meth:`SymbolicBarrier.batch` when one was given.
     """
 
     B: np.ndarray
@@ -284,7 +314,18 @@ class ConstraintRow:
     info: dict[str, Any]
 
     def residual(self, u_b: Any) -> float:
-        r""":math:`a\,u_b - b` (``<= 0`` when the row holds)."""
+        r""":math:`a\,u_b - b` (``<= 0`` when the row holds).
+
+        Parameters
+        ----------
+        u_b : array_like, shape (m,)
+            A correction (the applied input is :math:`u_c + u_b`), finite.
+
+        Returns
+        -------
+        float
+            In the units of ``b``.
+        """
         uu = as_float_list("u_b", u_b, self.a.shape[0])
         acc = -self.b
         for ak, uk in zip(self.a.tolist(), uu):
@@ -339,7 +380,26 @@ class RowSource(Protocol):
         params: Mapping[str, Any] | None = None,
         rates: Mapping[str, Any] | None = None,
     ) -> tuple[ConstraintRow, ...]:
-        """The constraint rows ``a . u_b <= b`` at state ``x`` for the nominal input ``u_c``."""
+        """The constraint rows ``a . u_b <= b`` at state ``x`` for the nominal input ``u_c``.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state.
+        u_c : array_like, shape (m,)
+            The nominal input; the rows constrain the correction :math:`u_b` of
+            :math:`u = u_c + u_b`.
+        params : mapping of str to array_like, optional
+            A value for every name of :attr:`parameters`.
+        rates : mapping of str to array_like, optional
+            The rates of the time-varying parameters (a missing rate is an error, never
+            taken as zero).
+
+        Returns
+        -------
+        tuple of ConstraintRow
+            As many rows as the source has (``n_rows``, default 1).
+        """
         ...
 
 
@@ -357,6 +417,29 @@ class FastEvaluator:
     ``LgB``, ``dB_dp[name]``. Nothing is checked: NaN in gives NaN out. Use
     :meth:`SymbolicBarrier.evaluate` for the validated path. Not thread-safe;
     make one per thread with :meth:`SymbolicBarrier.fast`.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        Internal: the barrier's packed step Function (:attr:`SymbolicBarrier.step_function`),
+        one input ``[x, p, p_dot]`` and one output ``[B, dB/dx, LfB, LgB, dB/dp, dB/dt]``.
+    layout : _Layout
+        Internal: the offsets of the parameters, rates and outputs in those buffers.
+        Evaluators are made by :meth:`SymbolicBarrier.fast`; the constructor is not public API.
+
+    Attributes
+    ----------
+    x : ndarray, shape (n,)
+        View of the state in the input buffer (write it).
+    params, rates : dict of str to ndarray
+        Views of each parameter's value and each time-varying parameter's rate in the input
+        buffer (write them).
+    dB_dx, LgB : ndarray
+        Views of :math:`\partial B/\partial x` (n,) and :math:`L_g B` (m,) in the output buffer.
+    dB_dp : dict of str to ndarray
+        Views of :math:`\partial B/\partial p_k` in the output buffer.
+    z, out : ndarray
+        The whole packed input and output buffers.
 
     Examples
     --------
@@ -714,7 +797,27 @@ class SymbolicBarrier:
         return self._result(o)
 
     def value(self, x: Any, params: Mapping[str, Any] | None = None) -> float:
-        """:math:`B(x, p)` alone (no rates needed)."""
+        """:math:`B(x, p)` alone (no rates needed).
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state.
+        params : mapping of str to array_like, optional
+            A value for every parameter (a float or a length-1 vector for dimension 1);
+            may be omitted only when the barrier has none.
+
+        Returns
+        -------
+        float
+
+        Raises
+        ------
+        InvalidInputError
+            A missing, unknown or malformed value; any rate given.
+        NumericalRangeError
+            A result is NaN or inf at this state.
+        """
         return self._run(self._pack(x, params, None, False))[0]
 
     def _result(self, o: list[float]) -> BarrierEval:
@@ -1019,7 +1122,35 @@ class ZeroingBarrier:
         params: Mapping[str, Any] | None = None,
         rates: Mapping[str, Any] | None = None,
     ) -> ConstraintRow:
-        """The row ``a . u_b <= b`` at ``x`` for the nominal input ``u_c`` (see the class docstring)."""
+        r"""The row ``a . u_b <= b`` at ``x`` for the nominal input ``u_c`` (see the class docstring).
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state of the barrier's system.
+        u_c : array_like, shape (m,)
+            The nominal input; the row constrains the correction :math:`u_b` of
+            :math:`u = u_c + u_b`.
+        params : mapping of str to array_like, optional
+            A value for every parameter of the barrier (a float or a length-1 vector for
+            dimension 1); may be omitted only when the barrier has none.
+        rates : mapping of str to array_like, optional
+            :math:`\dot p_k` for every time-varying parameter, and only those (constant
+            ones take no rate); may be omitted only when none varies.
+
+        Returns
+        -------
+        ConstraintRow
+            :math:`a = -L_g h`, :math:`b = L_f h + L_g h\,u_c + \partial h/\partial t + \gamma h`;
+            ``value`` is :math:`h`; ``info`` holds ``h``, ``LfB``, ``LgB``, ``dB_dt``, ``gamma``.
+
+        Raises
+        ------
+        InvalidInputError
+            A missing, unknown or malformed argument (the message names it).
+        NumericalRangeError
+            A derivative or ``b`` is not finite at this state.
+        """
         bar = self.barrier
         o = bar._run(bar._pack(x, params, rates, True))
         uc = as_float_list("u_c", u_c, self.m)
@@ -1046,7 +1177,27 @@ class ZeroingBarrier:
         params: Mapping[str, Any] | None = None,
         rates: Mapping[str, Any] | None = None,
     ) -> tuple[ConstraintRow, ...]:
-        """``(row(...),)``: the :class:`RowSource` interface."""
+        r"""``(row(...),)``: the :class:`RowSource` interface.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state of the barrier's system.
+        u_c : array_like, shape (m,)
+            The nominal input; the row constrains the correction :math:`u_b` of
+            :math:`u = u_c + u_b`.
+        params : mapping of str to array_like, optional
+            A value for every parameter of the barrier (a float or a length-1 vector for
+            dimension 1); may be omitted only when the barrier has none.
+        rates : mapping of str to array_like, optional
+            :math:`\dot p_k` for every time-varying parameter, and only those (constant
+            ones take no rate); may be omitted only when none varies.
+
+        Returns
+        -------
+        tuple of ConstraintRow
+            The one row of :meth:`row`.
+        """
         return (self.row(x, u_c, params, rates),)
 
     def __repr__(self) -> str:
@@ -1102,7 +1253,35 @@ class GrowthBarrier:
         params: Mapping[str, Any] | None = None,
         rates: Mapping[str, Any] | None = None,
     ) -> ConstraintRow:
-        """The row ``L_g B u_b <= Q - I`` (see the class docstring)."""
+        r"""The row ``L_g B u_b <= Q - I`` (see the class docstring).
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state of the barrier's system.
+        u_c : array_like, shape (m,)
+            The nominal input; the row constrains the correction :math:`u_b` of
+            :math:`u = u_c + u_b`.
+        params : mapping of str to array_like, optional
+            A value for every parameter of the barrier (a float or a length-1 vector for
+            dimension 1); may be omitted only when the barrier has none.
+        rates : mapping of str to array_like, optional
+            :math:`\dot p_k` for every time-varying parameter, and only those (constant
+            ones take no rate); may be omitted only when none varies.
+
+        Returns
+        -------
+        ConstraintRow
+            :math:`a = L_g B`, :math:`b = Q - I`; ``value`` is :math:`B`; ``info`` holds ``B``,
+            ``I``, ``Q``, ``LfB``, ``LgB``, ``dB_dt``.
+
+        Raises
+        ------
+        InvalidInputError
+            A missing, unknown or malformed argument (the message names it).
+        NumericalRangeError
+            A derivative or ``b`` is not finite at this state.
+        """
         bar = self.barrier
         o = bar._run(bar._pack(x, params, rates, True))
         uc = as_float_list("u_c", u_c, self.m)
@@ -1131,5 +1310,25 @@ class GrowthBarrier:
         params: Mapping[str, Any] | None = None,
         rates: Mapping[str, Any] | None = None,
     ) -> tuple[ConstraintRow, ...]:
-        """``(row(...),)``: the :class:`RowSource` interface."""
+        r"""``(row(...),)``: the :class:`RowSource` interface.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state of the barrier's system.
+        u_c : array_like, shape (m,)
+            The nominal input; the row constrains the correction :math:`u_b` of
+            :math:`u = u_c + u_b`.
+        params : mapping of str to array_like, optional
+            A value for every parameter of the barrier (a float or a length-1 vector for
+            dimension 1); may be omitted only when the barrier has none.
+        rates : mapping of str to array_like, optional
+            :math:`\dot p_k` for every time-varying parameter, and only those (constant
+            ones take no rate); may be omitted only when none varies.
+
+        Returns
+        -------
+        tuple of ConstraintRow
+            The one row of :meth:`row`.
+        """
         return (self.row(x, u_c, params, rates),)

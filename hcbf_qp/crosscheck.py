@@ -62,7 +62,31 @@ SYMBOLIC_TOLERANCE = 1e-12
 
 @dataclass(frozen=True)
 class Case:
-    """One state of the paper's law (the arguments of :func:`hcbf_qp.paper.proposed_law`)."""
+    r"""One state of the paper's law (the arguments of :func:`hcbf_qp.paper.proposed_law`).
+
+    The single integrator of the paper (``f = 0``, ``g = I``): every vector has the same
+    length n. Built validated by :meth:`from_mapping`, :func:`load_cases` and
+    :func:`random_cases`; the constructor itself does not validate.
+
+    Attributes
+    ----------
+    x_a : tuple of float
+        Vehicle position (m).
+    x_h : tuple of float
+        Region centre (m).
+    alpha : float
+        Region radius (m), ``0 <= alpha <= alpha_max``.
+    alpha_dot : float
+        :math:`\dot\alpha` (m/s).
+    xh_dot : tuple of float
+        :math:`\dot x_h` (m/s).
+    u_c : tuple of float
+        F-AC input (m/s).
+    K, C : float
+        Gains of Definition 1, ``> 0`` (K in 1/s, C in m^2/s).
+    alpha_max : float
+        Largest radius (m), ``> 0``.
+    """
 
     x_a: tuple[float, ...]
     x_h: tuple[float, ...]
@@ -125,6 +149,28 @@ def random_cases(
 
     Near the boundary means :math:`1 - |x_h - x_a|/\alpha` log-uniform in
     :math:`[10^{-12}, 10^{-3}]`; some cases have :math:`x_a = x_h` or :math:`\alpha = 0`.
+
+    Parameters
+    ----------
+    n : int
+        Number of cases, ``>= 1``.
+    seed : int
+        Seed of ``numpy.random.default_rng``; the same seed gives the same cases.
+    K, C : float
+        Gains of Definition 1 given to every case, ``> 0`` (K in 1/s, C in m^2/s); defaults 1.
+    alpha_max : float
+        Largest radius (m), ``> 0``, default 2. The radii are drawn in
+        ``[0.05, 1] * alpha_max``, the radius rates as ``alpha_max`` times a standard normal
+        (m/s); centres, centre velocities (m/s) and F-AC inputs (m/s, sd 2) are normal.
+
+    Returns
+    -------
+    list of Case
+
+    Raises
+    ------
+    InvalidInputError
+        ``n`` is not a positive integer.
     """
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise InvalidInputError("n", n, "a positive integer")
@@ -156,6 +202,17 @@ def random_cases(
 def load_cases(path: str | Path) -> list[Case]:
     """Cases from a JSON file (a list of objects with :data:`CASE_KEYS`).
 
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file: a non-empty JSON list of objects with exactly the keys :data:`CASE_KEYS`
+        (vectors as lists, all of one length n).
+
+    Returns
+    -------
+    list of Case
+        Validated, in file order.
+
     Raises
     ------
     CaseFileError
@@ -179,7 +236,26 @@ def load_cases(path: str | Path) -> list[Case]:
 
 @dataclass
 class RouteResult:
-    """One route's outcome over every case."""
+    """One route's outcome over every case.
+
+    Attributes
+    ----------
+    name : str
+        The route (``closed_form``, ``batched``, ``symbolic`` or ``shield:<backend>``).
+    tolerance : float
+        Its stated relative tolerance (0 for the closed form and the batch, which must match
+        it bit for bit).
+    u_b : list of (list of float or None)
+        Per case, the route's correction (m/s), or None where it gave no answer.
+    status : list of str
+        Per case, ``"ok"``, the status the route reported (e.g. ``"optimal_inaccurate"``),
+        or the error that stopped it.
+    times : ndarray
+        Seconds per answered case (for the batch, the batch time divided evenly).
+    max_abs_error, max_rel_error : float
+        Largest absolute and relative (module docstring) error of ``u_b`` against the closed
+        form over the answered cases.
+    """
 
     name: str
     tolerance: float
@@ -224,7 +300,15 @@ class RouteResult:
 
 @dataclass
 class CrosscheckReport:
-    """All routes on the same cases; the reference is ``closed_form``."""
+    """All routes on the same cases; the reference is ``closed_form``.
+
+    Attributes
+    ----------
+    cases : list of Case
+        The cases, in the order of every route's ``u_b`` and ``status``.
+    routes : list of RouteResult
+        One per route, ``closed_form`` first.
+    """
 
     cases: list[Case]
     routes: list[RouteResult]

@@ -291,15 +291,71 @@ class ControlAffine:
         return out
 
     def f(self, x: Any) -> np.ndarray:
-        """Evaluate :math:`f(x)`, shape (n,)."""
+        """Evaluate :math:`f(x)`, shape (n,).
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state (in the system's units, e.g. m and m/s), finite.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            A fresh array.
+
+        Raises
+        ------
+        InvalidInputError
+            ``x`` of the wrong length, or with NaN or inf.
+        NumericalRangeError
+            :math:`f` or :math:`g` is not finite at ``x``.
+        """
         return self._eval(x)[: self.n].copy()
 
     def g(self, x: Any) -> np.ndarray:
-        """Evaluate :math:`g(x)`, shape (n, m)."""
+        """Evaluate :math:`g(x)`, shape (n, m).
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state, finite.
+
+        Returns
+        -------
+        ndarray, shape (n, m)
+            A fresh array.
+
+        Raises
+        ------
+        InvalidInputError
+            ``x`` of the wrong length, or with NaN or inf.
+        NumericalRangeError
+            :math:`f` or :math:`g` is not finite at ``x``.
+        """
         return self._eval(x)[self.n :].reshape(self.m, self.n).T.copy()
 
     def xdot(self, x: Any, u: Any) -> np.ndarray:
-        r"""Evaluate :math:`\dot x = f(x) + g(x)\,u`, shape (n,)."""
+        r"""Evaluate :math:`\dot x = f(x) + g(x)\,u`, shape (n,).
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state, finite.
+        u : array_like, shape (m,)
+            The input (e.g. m/s for the single integrator, m/s^2 for the double
+            integrator), finite.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+
+        Raises
+        ------
+        InvalidInputError
+            ``x`` or ``u`` of the wrong length, or with NaN or inf.
+        NumericalRangeError
+            :math:`f` or :math:`g` is not finite at ``x``.
+        """
         uu = np.asarray(as_float_list("u", u, self.m))
         out = self._eval(x)
         return out[: self.n] + out[self.n :].reshape(self.m, self.n).T @ uu
@@ -356,7 +412,32 @@ class ControlAffine:
 def from_callables(
     f: Callable[[Any], Any], g: Callable[[Any], Any], n: int, m: int, *, name: str = "system"
 ) -> ControlAffine:
-    """Build a :class:`ControlAffine` from Python functions (see :meth:`ControlAffine.from_callables`)."""
+    """Build a :class:`ControlAffine` from Python functions (see :meth:`ControlAffine.from_callables`).
+
+    Parameters
+    ----------
+    f : callable
+        ``f(x) -> (n,)`` expression of the drift; ``x`` is a ``casadi.SX`` column of length
+        ``n``. May return an ``SX``, a list of ``SX`` elements or numbers, or a numeric array
+        (a constant drift).
+    g : callable
+        ``g(x) -> (n, m)`` expression of the input matrix (an ``SX``, a nested list by rows,
+        or a numeric array).
+    n, m : int
+        State and input dimensions, both ``>= 1``.
+    name : str
+        A name for messages and generated code (an identifier); default ``"system"``.
+
+    Returns
+    -------
+    ControlAffine
+
+    Raises
+    ------
+    BarrierDefinitionError
+        A function raises, returns the wrong shape, or uses symbols other than its
+        argument; a bad dimension or name.
+    """
     return ControlAffine.from_callables(f, g, n, m, name=name)
 
 

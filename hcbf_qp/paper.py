@@ -246,6 +246,15 @@ def barrier(x_a: Any, x_h: Any, alpha: Any) -> BarrierValue:
 class LawResult:
     r"""Result of :func:`proposed_law` at one state.
 
+    Parameters
+    ----------
+    u_b, active, s, l, scale, i, q, j
+        Stored as the attributes of the same names (below).
+    p : tuple
+        Internal: ``(w, u_c, alpha, alpha_dot, alpha / alpha_max, K, C)`` at the state (``w``
+        and ``u_c`` as tuples of floats), from which the derived properties are computed.
+        Results are built by :func:`proposed_law`; the constructor is not public API.
+
     Attributes
     ----------
     u_b : ndarray, shape (m,)
@@ -907,7 +916,26 @@ def human_assist_law(
 
 @dataclass(frozen=True)
 class BarrierBatch:
-    """:func:`barrier_batch` result: the fields of :class:`BarrierValue` as arrays over N."""
+    r""":func:`barrier_batch` result: the fields of :class:`BarrierValue` as arrays over N.
+
+    Attributes
+    ----------
+    B : ndarray, shape (N,)
+        Eq. 6 per state (``inf`` where it exceeds float64).
+    dB_dx_a, dB_dx_h : ndarray, shape (N, n)
+        :math:`\partial B/\partial x_a = -2 D e^\top` and
+        :math:`\partial B/\partial x_h = 2 D e^\top` per state (saturating).
+    dB_dalpha : ndarray, shape (N,)
+        :math:`\partial B/\partial\alpha = -4\alpha s^3/l^3` inside, 0 outside.
+    dB_ds : ndarray, shape (N,)
+        :math:`D = dB/ds` (1 outside, 0 at :math:`x_a = x_h`).
+    l : ndarray, shape (N,)
+        Eq. 7, :math:`\alpha^2 - s` (m^2).
+    s : ndarray, shape (N,)
+        :math:`\|x_h - x_a\|^2` (m^2).
+    inside : ndarray of bool, shape (N,)
+        ``l > 0``.
+    """
 
     B: np.ndarray
     dB_dx_a: np.ndarray
@@ -1000,12 +1028,44 @@ def barrier_batch(x_a: Any, x_h: Any, alpha: Any) -> BarrierBatch:
 
 
 class LawBatchResult:
-    """:func:`proposed_law_batch` result: :class:`LawResult`'s fields as arrays over N.
+    r""":func:`proposed_law_batch` result: :class:`LawResult`'s fields as arrays over N.
 
     Eager attributes: ``u_b`` (N, m), ``active``, ``s``, ``l``, ``scale``,
     ``i``, ``q``, ``j`` (N,). Derived on access (cached): ``inside``, ``u_a``,
     ``w``, and the unscaled ``B``, ``I``, ``Q``, ``J``, ``LgB``,
     ``dB_dalpha``, which saturate to ``±inf`` where they leave float64.
+
+    Results are built by :func:`proposed_law_batch` (also in place, with its ``out=``); the
+    constructor is not public API.
+
+    Parameters
+    ----------
+    u_b, active, s, l, scale, i, q, j : ndarray
+        Stored as the attributes of the same names (below).
+    w : ndarray, shape (N, m), or callable
+        Internal: :math:`w = L_g B^\top / D = -2 g^\top e` per state, or a callable without
+        arguments that computes it on first access of :attr:`w` (``g = I``: ``w = -2e``).
+    u_c : ndarray, shape (N, m)
+        Internal: the F-AC inputs, broadcast over N (for ``u_a``).
+    alpha : ndarray, shape (N,)
+        Internal: the radii (m), for the unscaled ``B``, ``Q`` and ``dB_dalpha``.
+    alpha_dot, alpha_max, K, C : float or ndarray, shape (N,)
+        Internal: :math:`\dot\alpha` (m/s), the largest radius (m) and the gains of
+        Definition 1, for the unscaled ``Q``.
+
+    Attributes
+    ----------
+    u_b : ndarray, shape (N, m)
+        The CBF corrections (eq. 9).
+    active : ndarray of bool, shape (N,)
+        Whether the law intervenes at each state.
+    s, l : ndarray, shape (N,)
+        :math:`\|e\|^2` and :math:`\alpha^2 - s` (m^2).
+    scale : ndarray, shape (N,)
+        :math:`D = dB/ds` (1 outside; ``inf`` or ``0`` where it leaves float64).
+    i, q, j : ndarray, shape (N,)
+        The scaled :math:`I/D`, :math:`Q/D`, :math:`J/D` (``q = inf`` where :math:`D`
+        underflows to 0).
     """
 
     def __init__(
@@ -1208,7 +1268,7 @@ def proposed_law_batch(
     use_J: bool = True,
     out: LawBatchResult | None = None,
 ) -> LawBatchResult:
-    """Batched :func:`proposed_law` over N states, vectorised numpy.
+    r"""Batched :func:`proposed_law` over N states, vectorised numpy.
 
     Same parameters as :func:`proposed_law` with a leading axis N: ``x_a``
     (N, n); ``x_h``, ``xh_dot``, ``f`` (N, n) or (n,); ``u_c`` (N, m) or
@@ -1219,10 +1279,50 @@ def proposed_law_batch(
 
     Parameters
     ----------
+    x_a : array_like, shape (N, n)
+        Vehicle states (m), one row per state, ``n >= 1``.
+    x_h : array_like, shape (N, n) or (n,)
+        Region centres (m); one centre is shared by all N states.
+    alpha : float or array_like, shape (N,)
+        Region radii (m), ``0 <= alpha <= alpha_max`` state by state.
+    alpha_dot : float or array_like, shape (N,)
+        :math:`\dot\alpha` (m/s).
+    xh_dot : array_like, shape (N, n) or (n,)
+        :math:`\dot x_h` (m/s).
+    u_c : array_like, shape (N, m) or (m,)
+        F-AC inputs (m/s for the single integrator).
+    K, C : float or array_like, shape (N,)
+        Gains of Definition 1, all ``> 0`` (K in 1/s, C in m^2/s).
+    alpha_max : float or array_like, shape (N,)
+        Largest radius (m), ``> 0``.
+    f : array_like, shape (N, n) or (n,), optional
+        The values :math:`f(x_a)`; default 0.
+    g : array_like, shape (N, n, m) or (n, m), optional
+        The values :math:`g(x_a)`; default the identity (``m = n``).
+    activation : {"as_printed", "offset"}
+        Switch condition of eq. 9, as in :func:`proposed_law` (default ``"as_printed"``).
+    sign_of_zero : {0, -1}
+        :math:`\mathrm{sign}(0)` in eqs. 8 and 10, as in :func:`proposed_law` (default 0).
+    use_J : bool
+        Include the term J (eq. 10), as in :func:`proposed_law` (default True).
     out : LawBatchResult, optional
         A previous result with the same N and m whose arrays are overwritten
         (like numpy's ``out=``), saving the allocation of about 65 bytes per
         state; it is returned. Arrays taken from it before stay aliased.
+
+    Returns
+    -------
+    LawBatchResult
+
+    Raises
+    ------
+    InvalidInputError
+        As :func:`proposed_law`, for any state (the message names the argument and, for a
+        radius above ``alpha_max``, the state); also an ``out`` of the wrong N or m.
+    NotACBFError
+        A state where the law must act but :math:`L_g B = 0` (the message gives its index).
+    NumericalRangeError
+        As :func:`proposed_law`.
     """
     xa = as_array("x_a", x_a, (None, None))
     N, n = xa.shape

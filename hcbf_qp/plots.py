@@ -136,7 +136,22 @@ def plot_trajectories(logs: Mapping[str, SimLog], title: str = "") -> Figure:
 
 
 def plot_region(log: SimLog, title: str = "") -> Figure:
-    """Fig. 5: lateral and vertical position over time with the region (centre and radius band)."""
+    r"""Fig. 5: lateral and vertical position over time with the region (centre and radius band).
+
+    Parameters
+    ----------
+    log : SimLog
+        One run (the proposed method's shows the region; without a region ``x_h = x_a`` and
+        the band is the gripper radius around the vehicle).
+    title : str
+        Figure title; default none.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two panels (x and y against time, s), with the areas marked and the radius
+        :math:`\beta` (m) dashed on a second axis.
+    """
     fig = Figure(figsize=(9.0, 6.0), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     for j, (ax, lab) in enumerate(zip(axes, ("lateral position x [m]", "vertical position y [m]"))):
@@ -165,7 +180,21 @@ def plot_region(log: SimLog, title: str = "") -> Figure:
 
 
 def plot_inputs(log: SimLog, title: str = "") -> Figure:
-    """Fig. 6: the vehicle input ``u_a``, the F-AC input ``u_c`` and the HSC input ``u_h``, per axis."""
+    """Fig. 6: the vehicle input ``u_a``, the F-AC input ``u_c`` and the HSC input ``u_h``, per axis.
+
+    Parameters
+    ----------
+    log : SimLog
+        One run.
+    title : str
+        Figure title; default none.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two panels (x and y inputs in m/s against time, s), with ``u_a`` also as a 0.1 s
+        centred moving average and the areas marked.
+    """
     fig = Figure(figsize=(9.0, 6.0), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     for j, (ax, lab) in enumerate(zip(axes, ("lateral input (x) [m/s]", "vertical input (y) [m/s]"))):
@@ -201,7 +230,22 @@ def _moving_average(x: np.ndarray, n: int) -> np.ndarray:
 
 
 def save_figure(fig: Figure, path: str | FilePath, dpi: int = 130) -> FilePath:
-    """Write ``fig`` as PNG (parent folders created) and return the path."""
+    """Write ``fig`` as PNG (parent folders created) and return the path.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure, e.g. of :func:`plot_trajectories`.
+    path : str or pathlib.Path
+        Output file. Always written as PNG, whatever its extension.
+    dpi : int
+        Resolution (dots per inch); default 130.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path`` as a :class:`pathlib.Path`.
+    """
     p = FilePath(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(p, dpi=dpi, format="png")

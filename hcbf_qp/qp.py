@@ -399,7 +399,25 @@ class QPProblem:
         return arr
 
     def objective(self, x: Any) -> float:
-        r"""Return :math:`\tfrac12 x^\top P x + q^\top x` at ``x`` (shape (k,))."""
+        r"""Return :math:`\tfrac12 x^\top P x + q^\top x` at ``x`` (shape (k,)).
+
+        Parameters
+        ----------
+        x : array_like, shape (k,)
+            A point, finite (in the units of the problem's variables).
+
+        Returns
+        -------
+        float
+            NaN when the objective or the residual at ``x`` is not finite in float64.
+
+        Raises
+        ------
+        ShapeError
+            ``x`` not a real vector of shape (k,).
+        NonFiniteInputError
+            NaN or inf in ``x``.
+        """
         return self._objective(self._x(x))
 
     def _objective(self, x: np.ndarray) -> float:
@@ -411,6 +429,24 @@ class QPProblem:
         .. math::
 
             \max\bigl(0,\ \max_i (G x - h)_i,\ \max_j (lb - x)_j,\ \max_j (x - ub)_j\bigr)
+
+        Parameters
+        ----------
+        x : array_like, shape (k,)
+            A point, finite (in the units of the problem's variables).
+
+        Returns
+        -------
+        float
+            Unscaled, in the units of ``h`` and of the bounds; NaN when the objective or the
+            residual at ``x`` is not finite in float64.
+
+        Raises
+        ------
+        ShapeError
+            ``x`` not a real vector of shape (k,).
+        NonFiniteInputError
+            NaN or inf in ``x``.
         """
         return self._residual(self._x(x))
 
@@ -464,7 +500,25 @@ class QPProblem:
         return obj, res
 
     def row_values(self, x: Any) -> np.ndarray:
-        """Return :math:`G x - h` at ``x`` (shape (r,), <= 0 where the row holds)."""
+        """Return :math:`G x - h` at ``x`` (shape (r,), <= 0 where the row holds).
+
+        Parameters
+        ----------
+        x : array_like, shape (k,)
+            A point, finite (in the units of the problem's variables).
+
+        Returns
+        -------
+        ndarray, shape (r,)
+            Empty without rows.
+
+        Raises
+        ------
+        ShapeError
+            ``x`` not a real vector of shape (k,).
+        NonFiniteInputError
+            NaN or inf in ``x``.
+        """
         xv = self._x(x)
         G, h = self._w[2], self._w[3]
         if G is None:
@@ -476,6 +530,27 @@ class QPProblem:
 
         A row is active when :math:`(G x - h)_i \ge -\text{tol}\,\max(1, |h_i|)`;
         a finite bound when :math:`|x_j - b_j| \le \text{tol}\,\max(1, |b_j|)`.
+
+        Parameters
+        ----------
+        x : array_like, shape (k,)
+            A point, finite (in the units of the problem's variables).
+        tol : float
+            Relative activity tolerance, default 1e-7 (not validated: ``tol >= 0`` is
+            expected).
+
+        Returns
+        -------
+        tuple of str
+            Row names (violated rows included), then ``lb[<var>]`` and ``ub[<var>]`` of the
+            active bounds, in variable order.
+
+        Raises
+        ------
+        ShapeError
+            ``x`` not a real vector of shape (k,).
+        NonFiniteInputError
+            NaN or inf in ``x``.
         """
         xv = self._x(x)
         _, _, G, h, lb, ub = self._w

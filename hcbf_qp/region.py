@@ -223,6 +223,17 @@ class RegionBarrierValue:
 class RegionLawResult:
     r"""Result of :meth:`RegionLaw.step` (the fields of :class:`hcbf_qp.paper.LawResult`).
 
+    Parameters
+    ----------
+    u_b, active, s, l, scale, i, q, j
+        Stored as the attributes of the same names (below).
+    w, u_c : list of float
+        Stored as given; the attributes ``w`` and ``u_c`` return them as new arrays.
+    p : tuple of float
+        Internal: ``(alpha, alpha_dot, alpha / alpha_max, K, C)`` at the state, from which the
+        unscaled properties are computed. Results are built by :meth:`RegionLaw.step`; the
+        constructor is not public API.
+
     Attributes
     ----------
     u_b : ndarray, shape (m,)
@@ -577,6 +588,17 @@ class Region:
 
             r = s / \operatorname{guard}(l > 0, l, 1),\qquad
             B = \operatorname{if\_else}(l > 0,\ s\,r^2,\ s).
+
+        Parameters
+        ----------
+        name : str, optional
+            Name of the barrier (an identifier). Default ``"<region name>_B"``: that barrier
+            is compiled on the first call and returned by every later one; a barrier with an
+            explicit name is compiled anew on each call and not cached.
+
+        Returns
+        -------
+        SymbolicBarrier
         """
         if self._barrier is not None and name is None:
             return self._barrier
@@ -606,7 +628,34 @@ class Region:
         sign_of_zero: float = 0.0,
         use_J: bool = True,
     ) -> RegionLaw:
-        """The law of eqs. 8-10 on this region (cheap: nothing is compiled). See :class:`RegionLaw`."""
+        r"""The law of eqs. 8-10 on this region (cheap: nothing is compiled). See :class:`RegionLaw`.
+
+        Parameters
+        ----------
+        K, C : float
+            Gains of Definition 1, both ``> 0`` (K in 1/s; C in units of :math:`s` per
+            second, m^2/s for the circle).
+        alpha_max : float
+            Largest radius (m for the circle), ``> 0``.
+        activation : {"as_printed", "offset"}
+            Switch of eq. 9: ``i > q`` (default) or ``i + j > q``
+            (:data:`hcbf_qp.paper.ACTIVATIONS`).
+        sign_of_zero : {0, -1}
+            :math:`\mathrm{sign}(0)` in eqs. 8 and 10; 0 (default) or -1 (the boundary counts
+            as outside).
+        use_J : bool
+            Include :math:`J` (eq. 10), in the law and in its row (default True).
+
+        Returns
+        -------
+        RegionLaw
+
+        Raises
+        ------
+        InvalidInputError
+            A gain or ``alpha_max`` not finite and ``> 0``, an unknown ``activation``, a
+            ``sign_of_zero`` other than 0 or -1, a ``use_J`` that is not a bool.
+        """
         return RegionLaw(
             self, K=K, C=C, alpha_max=alpha_max, activation=activation, sign_of_zero=sign_of_zero, use_J=use_J
         )
@@ -824,7 +873,7 @@ class RegionLaw:
         params: Mapping[str, Any],
         rates: Mapping[str, Any],
     ) -> list[tuple[list[float], float]]:
-        """The row as ``[(a, b)]`` with plain floats: the shield's per-step path.
+        r"""The row as ``[(a, b)]`` with plain floats: the shield's per-step path.
 
         Same row as :meth:`rows`. ``x`` and ``u_c`` must be lists of floats (the
         shield validates them); the parameters are packed straight into the
@@ -832,6 +881,25 @@ class RegionLaw:
         extra name, a wrong length, a non-float, NaN, a value out of range, a
         scaled quantity outside float64) falls back to the validating
         :meth:`rows`, which raises the typed error naming the argument.
+
+        Parameters
+        ----------
+        x : list of float, length n
+            The vehicle state :math:`x_a`, already validated by the caller.
+        u_c : list of float, length m
+            The F-AC input, already validated by the caller.
+        params : mapping of str to float or sequence of float
+            ``x_h`` (length ``center_dim``), ``alpha`` (a float, ``0 <= alpha <= alpha_max``)
+            and every shape parameter.
+        rates : mapping of str to float or sequence of float
+            ``x_h`` (:math:`\dot x_h`), ``alpha`` (:math:`\dot\alpha`, a float) and every
+            time-varying shape parameter's rate.
+
+        Returns
+        -------
+        list of (list of float, float)
+            One pair ``(a, b)``: scaled, ``a = w`` and ``b = q - i - j [active]``; unscaled,
+            ``a = L_g B`` and ``b = Q - I``, where the scale :math:`D` is 0.
         """
         try:
             if len(params) != self._n_params or len(rates) != self._n_rates:
@@ -870,6 +938,18 @@ class RegionLaw:
         Scaled: ``a = w``, ``b = q - i - j [active]``. Where the scale
         :math:`D` is 0 (``q = inf``): unscaled, ``a = L_g B``, ``b = Q - I``.
         ``info["scale"]`` is the factor the unscaled row was divided by.
+
+        Parameters
+        ----------
+        res : RegionLawResult
+            A result of :meth:`step` of this law (not checked: a result of another law gives
+            that law's row under this law's name).
+
+        Returns
+        -------
+        ConstraintRow
+            ``value`` is :math:`B`; ``info`` holds ``B``, ``s``, ``l``, ``scale``, ``i``,
+            ``q``, ``j``, ``active``, ``inside`` and ``u_b``.
         """
         if res.q == _INF:
             a = res.LgB
@@ -893,9 +973,61 @@ class RegionLaw:
         }
         return ConstraintRow(a, b, self.name, res.B, info)
 
-    def row(self, **kwargs: Any) -> ConstraintRow:
-        """The QP row at one state; keyword arguments as :meth:`step`."""
-        return self.row_from(self.step(**kwargs))
+    def row(
+        self,
+        *,
+        x_a: Any,
+        x_h: Any,
+        alpha: Any,
+        alpha_dot: Any,
+        xh_dot: Any,
+        u_c: Any,
+        theta: Mapping[str, Any] | None = None,
+        theta_dot: Mapping[str, Any] | None = None,
+    ) -> ConstraintRow:
+        r"""The QP row at one state: :meth:`row_from` of :meth:`step`.
+
+        The same keyword-only arguments as :meth:`step` (units as the region's: m and m/s
+        for the paper's circle on the single integrator).
+
+        Parameters
+        ----------
+        x_a : array_like, shape (n,)
+            Vehicle state (m).
+        x_h : array_like, shape (center_dim,)
+            Region centre (m).
+        alpha : float
+            Radius (m), ``0 <= alpha <= alpha_max``.
+        alpha_dot : float
+            :math:`\dot\alpha` (m/s).
+        xh_dot : array_like, shape (center_dim,)
+            :math:`\dot x_h` (m/s).
+        u_c : array_like, shape (m,)
+            F-AC input (m/s).
+        theta, theta_dot : mapping, optional
+            Shape parameters and the rates of the time-varying ones.
+
+        Returns
+        -------
+        ConstraintRow
+
+        Raises
+        ------
+        InvalidInputError, NotACBFError, NumericalRangeError
+            As :meth:`step`.
+        """
+        return self.row_from(
+            self.step(
+                x_a=x_a,
+                x_h=x_h,
+                alpha=alpha,
+                alpha_dot=alpha_dot,
+                xh_dot=xh_dot,
+                u_c=u_c,
+                theta=theta,
+                theta_dot=theta_dot,
+            )
+        )
 
     def rows(
         self,
@@ -904,10 +1036,35 @@ class RegionLaw:
         params: Mapping[str, Any] | None = None,
         rates: Mapping[str, Any] | None = None,
     ) -> tuple[ConstraintRow, ...]:
-        """The :class:`~hcbf_qp.barrier.RowSource` interface.
+        r"""The :class:`~hcbf_qp.barrier.RowSource` interface.
 
         ``params`` holds ``x_h``, ``alpha`` and the shape parameters; ``rates``
         holds ``x_h``, ``alpha`` and the time-varying shape parameters.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            Vehicle state :math:`x_a`.
+        u_c : array_like, shape (m,)
+            F-AC input.
+        params : mapping of str to array_like
+            ``x_h`` (shape (center_dim,)), ``alpha`` (``0 <= alpha <= alpha_max``) and every
+            shape parameter by name (:attr:`parameters`).
+        rates : mapping of str to array_like
+            ``x_h`` (:math:`\dot x_h`), ``alpha`` (:math:`\dot\alpha`) and every
+            time-varying shape parameter's rate (:attr:`rate_names`).
+
+        Returns
+        -------
+        tuple of ConstraintRow
+            The one row of :meth:`row`.
+
+        Raises
+        ------
+        InvalidInputError
+            A missing ``x_h`` or ``alpha`` in either mapping, or as :meth:`step`.
+        NotACBFError, NumericalRangeError
+            As :meth:`step`.
         """
         pm = dict(_as_mapping("params", params))
         rm = dict(_as_mapping("rates", rates))

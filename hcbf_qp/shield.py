@@ -176,6 +176,27 @@ class RowValue(NamedTuple):
 class Solution:
     r"""The outcome of one :meth:`Shield.step`.
 
+    Parameters
+    ----------
+    u_b, status, active, backend
+        Stored as the attributes of the same names (below).
+    slack, slack_penalty, backend_status, solve_time, policy, message
+        Returned by the properties of the same names (below).
+    rows : list of (list of float, float)
+        The step's rows ``(a, b)`` in the shield's row order, as the barriers gave them (not
+        equilibrated); the property ``rows`` names them.
+    shield : Shield
+        Internal: the shield of the step (row names, and the QP for ``problem`` and
+        ``infeasible_rows``).
+    u_c : list of float
+        Internal: the nominal input of the step (for ``u`` and ``problem``).
+    u_ref : list of float or None
+        Internal: the reference input (``objective="reference"``), else None.
+    infeasible : tuple of str or None
+        Internal: the conflicting rows and bounds if already known; None (default) has
+        ``infeasible_rows`` diagnose them on first access after an infeasible backend
+        status.
+
     Attributes
     ----------
     u_b : ndarray, shape (m,)
@@ -199,6 +220,10 @@ class Solution:
     acted), ``message`` (the backend's message or the policy's reason), ``problem`` (the
     step's :class:`~hcbf_qp.qp.QPProblem`), ``infeasible_rows`` (after an infeasibility
     policy: the conflicting rows and bounds).
+
+    Notes
+    -----
+    Solutions are built by :meth:`Shield.step`; the constructor is not public API.
     """
 
     __slots__ = ("_d", "_infeasible", "active", "backend", "status", "total_time", "u_b")
@@ -646,10 +671,36 @@ class Shield:
     def build(
         self, x: Any, u_c: Any, params: Any = None, rates: Any = None, *, u_ref: Any = None
     ) -> QPProblem:
-        """The QP of one step as a validated :class:`~hcbf_qp.qp.QPProblem` (no solver involved).
+        r"""The QP of one step as a validated :class:`~hcbf_qp.qp.QPProblem` (no solver involved).
 
         Variables ``u_b0 .. u_b{m-1}`` then ``slack[<row>]`` for the soft rows; rows named
         after their barriers.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state.
+        u_c : array_like, shape (m,)
+            The nominal (F-AC) input.
+        params : mapping of str to array_like
+            Every source's parameters by name, as in :meth:`step`.
+        rates : mapping of str to array_like
+            Their rates (every time-varying parameter), as in :meth:`step`.
+        u_ref : array_like, shape (m,), optional
+            The reference input: required with ``objective="reference"``, refused with
+            ``"min_norm"``.
+
+        Returns
+        -------
+        QPProblem
+            Rows equilibrated as in :meth:`step` (each divided by
+            :math:`\max(\max|a_j|, |b_j|)`), the input limits as bounds on :math:`u_b`;
+            without the ``"relax"`` policy's slacks.
+
+        Raises
+        ------
+        InvalidInputError
+            A missing, unknown or malformed argument (the message names it).
         """
         xl, ul = self._vectors(x, u_c)
         rows = self._rows(xl, ul, params, rates)

@@ -63,7 +63,18 @@ class LineOfSight:
         self._hint = 0
 
     def speed(self, s: float) -> float:
-        """Cruise speed (m/s) at progress ``s``: that of the area holding it (the last beyond C)."""
+        """Cruise speed (m/s) at progress ``s``: that of the area holding it (the last beyond C).
+
+        Parameters
+        ----------
+        s : float
+            Progress along the path (m); before the first area's end it is the first area's
+            speed (not validated: the hot path).
+
+        Returns
+        -------
+        float
+        """
         ends = self._ends
         for k in range(len(ends)):
             if s < ends[k]:

@@ -177,7 +177,18 @@ class Joystick:
     def reset(
         self, phi: tuple[float, float] = (0.0, 0.0), noise: tuple[list[float], list[float]] | None = None
     ) -> None:
-        """Put the stick at rest at ``phi`` (rad) and set the unit noise sequences (one per axis)."""
+        """Put the stick at rest at ``phi`` (rad) and set the unit noise sequences (one per axis).
+
+        Parameters
+        ----------
+        phi : (float, float)
+            Initial angles (rad), (left/right, fore/aft); default upright. Not clipped to the
+            tilt limits.
+        noise : (list of float, list of float), optional
+            Unit motor-noise sequences of axes 0 and 1, one value per stick sub-step from
+            now on (scaled by ``noise_sd`` in :meth:`step`; zero once exhausted). Default
+            none: no motor noise.
+        """
         self.phi0, self.phi1 = float(phi[0]), float(phi[1])
         self.phid0 = self.phid1 = 0.0
         self._sub = 0

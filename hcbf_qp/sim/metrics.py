@@ -41,7 +41,39 @@ __all__ = ["AreaMetrics", "RunMetrics", "cohort_summary", "compute_metrics", "su
 
 @dataclass(frozen=True)
 class AreaMetrics:
-    """Metrics of one area (or ``"all"``): see the module docstring for definitions."""
+    r"""Metrics of one area (or ``"all"``): see the module docstring for definitions.
+
+    Attributes
+    ----------
+    rmse : float
+        Root mean square distance of the vehicle to the path over the area's samples (m);
+        0 without samples.
+    time : float
+        Required time (s): from reaching the area's start to reaching its end.
+    samples : int
+        Number of samples (control steps) in the area.
+    collisions : int
+        Contact episodes with the obstacle.
+    contact_time : float
+        Total duration of contact (s).
+    effort : float
+        :math:`\int\|u_b\|^2 dt` (m^2/s).
+    exits : int or None
+        Region-exit episodes while :math:`\alpha > 0`; None without a region.
+    exit_time : float or None
+        Their total duration (s); None without a region.
+    max_excursion : float or None
+        Deepest excursion outside the region while :math:`\alpha > 0` (m; 0 if none); None
+        without a region.
+    max_excursion_any : float or None
+        Deepest excursion at any sample with :math:`\beta > 0` (m; 0 if none); None
+        without a region.
+    active_fraction : float
+        Fraction of the area's samples at which the law intervenes (0 without samples).
+    min_clearance : float or None
+        Smallest gap between the vehicle's and the obstacle's surfaces after the obstacle
+        started (m; negative while in contact); None if it never started within the block.
+    """
 
     rmse: float
     time: float
@@ -208,6 +240,24 @@ def cohort_summary(runs: Sequence[RunMetrics]) -> dict[str, dict[str, dict[str, 
     """Mean, sd, min, max of every metric over a cohort's runs of one controller.
 
     Returns ``{area: {metric: stats}}``; metrics that are ``None`` for these runs are left out.
+
+    Parameters
+    ----------
+    runs : sequence of RunMetrics
+        At least one run, all with the areas of the first (e.g. one controller's runs of
+        :func:`~hcbf_qp.sim.reproduce.run_cohort`).
+
+    Returns
+    -------
+    dict
+        ``{area: {metric: {"mean", "sd", "min", "max", "n"}}}`` over ``rmse``, ``time``,
+        ``collisions``, ``contact_time``, ``effort`` and the exit metrics (sd with
+        ddof = 1, 0 for one run).
+
+    Raises
+    ------
+    InvalidInputError
+        ``runs`` is empty.
     """
     if not runs:
         raise InvalidInputError("runs", runs, "at least one RunMetrics")

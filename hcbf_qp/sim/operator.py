@@ -118,7 +118,17 @@ class SimulatedOperator:
         return (self.params.open_A, self.params.a_task_A)
 
     def reset(self, ctx: OperatorContext, rng: np.random.Generator) -> None:
-        """Start a run: draw the remnant (axis 0, axis 1), then the aim wander, from ``rng``."""
+        """Start a run: draw the remnant (axis 0, axis 1), then the aim wander, from ``rng``.
+
+        Parameters
+        ----------
+        ctx : OperatorContext
+            The run's context (scenario, step, log length, stick gains, the display logs);
+            kept for :meth:`step`.
+        rng : numpy.random.Generator
+            The run's generator; the remnant is drawn only when ``remnant_deg > 0`` and
+            the wander only when ``aim_wander_sd > 0``.
+        """
         op = self.params
         self._ctx = ctx
         sd = math.radians(op.remnant_deg)
@@ -279,11 +289,35 @@ class ScriptedOperator:
         return (float(self.gripper(0.0)), float(self.a_task(0.0)))
 
     def reset(self, ctx: OperatorContext, rng: np.random.Generator) -> None:
-        """Start a run (draws nothing)."""
+        """Start a run (draws nothing).
+
+        Parameters
+        ----------
+        ctx : OperatorContext
+            The run's context (kept, unused by the profiles).
+        rng : numpy.random.Generator
+            The run's generator (unused: a scripted operator draws nothing).
+        """
         self._ctx = ctx
 
     def step(self, k: int, t: float, t_trigger: float) -> tuple[float, float, float, float]:
-        """``(phi_h0*, phi_h1*, gripper command, a_task)`` at time ``t``."""
+        """``(phi_h0*, phi_h1*, gripper command, a_task)`` at time ``t``.
+
+        Parameters
+        ----------
+        k : int
+            Step index (unused: the profiles are functions of time).
+        t : float
+            Time (s).
+        t_trigger : float
+            Time the obstacle started (s), ``inf`` before (unused).
+
+        Returns
+        -------
+        (float, float, float, float)
+            The arm's equilibrium angles (rad; 0 for a released stick), the gripper command
+            (fraction of full opening) and the task activation.
+        """
         if self.phi_h is None:
             p0 = p1 = 0.0
         else:

@@ -250,6 +250,18 @@ def sample_operator(rng: np.random.Generator, base: OperatorParams | None = None
     reaction time, the cross-talk angle and sign), so a generator state gives one operator.
     A nominal value outside its range (possible with a custom ``base``) is clipped into it
     for the mode of the triangular draw.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator to draw from (advanced by the draws).
+    base : OperatorParams, optional
+        The nominal operator: the modes of the ranged parameters, and every parameter that
+        is not drawn. Default ``OperatorParams()``.
+
+    Returns
+    -------
+    OperatorParams
     """
     b = base if base is not None else OperatorParams()
     new: dict[str, Any] = {}
@@ -269,6 +281,22 @@ def sample_operators(n: int, seed: int) -> list[OperatorParams]:
     Operator ``i`` is drawn from the parameter stream of :func:`operator_streams`, so it
     is the same operator in every cohort size: the first 4 of a 32-operator cohort are
     the 4-operator cohort.
+
+    Parameters
+    ----------
+    n : int
+        Cohort size, ``>= 1``.
+    seed : int
+        Cohort seed, ``>= 0``.
+
+    Returns
+    -------
+    list of OperatorParams
+
+    Raises
+    ------
+    OutOfRangeError
+        ``n < 1``, ``seed < 0``, or either not an integer.
     """
     return [sample_operator(np.random.default_rng(par)) for par, _ in operator_streams(n, seed)]
 
@@ -279,6 +307,23 @@ def operator_streams(n: int, seed: int) -> list[tuple[np.random.SeedSequence, np
     ``numpy.random.SeedSequence(seed)`` spawns one child per operator, and each child two
     grandchildren: the first draws the operator's parameters, the second seeds the noise of
     each of that operator's runs (the same noise for every controller: a paired comparison).
+
+    Parameters
+    ----------
+    n : int
+        Cohort size, ``>= 1``.
+    seed : int
+        Cohort seed, ``>= 0``.
+
+    Returns
+    -------
+    list of (numpy.random.SeedSequence, numpy.random.SeedSequence)
+        Per operator, the parameter stream and the noise stream.
+
+    Raises
+    ------
+    OutOfRangeError
+        ``n < 1``, ``seed < 0``, or either not an integer.
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise OutOfRangeError("n", n, "an integer >= 1")

@@ -257,13 +257,35 @@ class Path:
     # ------------------------------------------------------------------ scalar queries
 
     def point(self, s: float) -> tuple[float, float]:
-        """The point at arc length ``s`` (m), clamped to ``[0, length]``."""
+        """The point at arc length ``s`` (m), clamped to ``[0, length]``.
+
+        Parameters
+        ----------
+        s : float
+            Arc length (m); values outside ``[0, length]`` give the nearer end.
+
+        Returns
+        -------
+        (float, float)
+            The point (m).
+        """
         sv = as_float("s", s)
         x, y, _, _, _ = self._point(sv, 0)
         return (x, y)
 
     def tangent(self, s: float) -> tuple[float, float]:
-        """The unit tangent at arc length ``s`` (clamped)."""
+        """The unit tangent at arc length ``s`` (clamped).
+
+        Parameters
+        ----------
+        s : float
+            Arc length (m); values outside ``[0, length]`` give the tangent at the nearer end.
+
+        Returns
+        -------
+        (float, float)
+            The unit tangent (direction of increasing ``s``).
+        """
         sv = as_float("s", s)
         _, _, tx, ty, _ = self._point(sv, 0)
         return (tx, ty)
@@ -390,11 +412,34 @@ class Path:
         return best_s, np.sqrt(best_d2)
 
     def distance(self, points: Any) -> np.ndarray:
-        """Distance of each point to the nearest path point (m), shape (N,)."""
+        """Distance of each point to the nearest path point (m), shape (N,).
+
+        Parameters
+        ----------
+        points : array_like, shape (N, 2)
+            Query points (m).
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The global nearest-point distances of :meth:`project` (m).
+        """
         return self.project(points)[1]
 
     def sample(self, ds: float = 0.05) -> np.ndarray:
-        """Points every ``ds`` metres (or closer) from start to end, shape (M, 2)."""
+        """Points every ``ds`` metres (or closer) from start to end, shape (M, 2).
+
+        Parameters
+        ----------
+        ds : float
+            Largest spacing along the path (m), ``> 0``; default 0.05 m. The points are
+            evenly spaced in arc length, both ends included (at least 2 points).
+
+        Returns
+        -------
+        ndarray, shape (M, 2)
+            The points (m).
+        """
         step = as_float("ds", ds, positive=True)
         n = max(2, math.ceil(self.length / step) + 1)
         out = np.empty((n, 2))

@@ -307,7 +307,20 @@ def _pm(stats: dict[str, Any], digits: int) -> str:
 
 
 def format_table1(result: CohortResult) -> str:
-    """Table 1 (RMSE and required time per area, proposed vs simple HSC) with the paper's values."""
+    """Table 1 (RMSE and required time per area, proposed vs simple HSC) with the paper's values.
+
+    Parameters
+    ----------
+    result : CohortResult
+        A cohort of :func:`run_cohort`.
+
+    Returns
+    -------
+    str
+        The table (mean ± sd over the operators, the paper's value in brackets), then the
+        qualitative checks, the region exits under both contraction-limit rules, the
+        collisions and any unfinished runs.
+    """
     co = result.cohort()
     cfg = result.config
     head = (
@@ -442,6 +455,28 @@ def reproduce(
     progress: bool = False,
     figures: bool = True,
 ) -> tuple[CohortResult, list[FilePath]]:
-    """Run the cohort and write its results; return the result and the files written."""
+    """Run the cohort and write its results; return the result and the files written.
+
+    Parameters
+    ----------
+    config : CohortConfig, optional
+        What to run; default ``CohortConfig()`` (4 operators, seed 0, circle / closed
+        form, derived contraction limit).
+    out_dir : str or pathlib.Path
+        Output folder (created if needed); default ``"results"``.
+    jobs : int
+        Worker processes, ``>= 1`` (1: in this process). Results do not depend on it.
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    figures : bool
+        Also write Figs. 4-6 of the representative operator as PNG (default True).
+
+    Returns
+    -------
+    CohortResult
+        As :func:`run_cohort`.
+    list of pathlib.Path
+        ``metrics.json``, ``metrics.csv``, ``table1.txt`` and the figures, as written.
+    """
     res = run_cohort(config, jobs=jobs, progress=progress)
     return res, write_results(res, out_dir, figures=figures)

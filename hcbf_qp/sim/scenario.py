@@ -91,11 +91,33 @@ class Obstacle:
     trigger_s: float = 0.0
 
     def y(self, t_since_trigger: float) -> float:
-        """Centre height (m) at time ``t_since_trigger`` (s) after the trigger."""
+        """Centre height (m) at time ``t_since_trigger`` (s) after the trigger.
+
+        Parameters
+        ----------
+        t_since_trigger : float
+            Time since the obstacle started (s); a negative time gives the start height.
+
+        Returns
+        -------
+        float
+        """
         return self.path_y - self.start_below + self.speed * max(0.0, t_since_trigger)
 
     def clear_time(self, vehicle_radius: float) -> float:
-        """Time after the trigger (s) when the obstacle's lower edge passes ``path_y + vehicle_radius``."""
+        """Time after the trigger (s) when the obstacle's lower edge passes ``path_y + vehicle_radius``.
+
+        Parameters
+        ----------
+        vehicle_radius : float
+            Radius of the vehicle's body (m), ``>= 0``: the obstacle has cleared a vehicle
+            stopped on the path once its lower edge is above the vehicle.
+
+        Returns
+        -------
+        float
+            ``(start_below + radius + vehicle_radius) / speed``.
+        """
         return (self.start_below + self.radius + vehicle_radius) / self.speed
 
 
@@ -152,7 +174,18 @@ class Scenario:
             object.__setattr__(self, "finish_s", self.areas[-1].s_end)
 
     def area_index(self, s: float) -> int:
-        """Index of the area holding progress ``s`` (clamped to the first and last)."""
+        """Index of the area holding progress ``s`` (clamped to the first and last).
+
+        Parameters
+        ----------
+        s : float
+            Progress along the path (m).
+
+        Returns
+        -------
+        int
+            The first area whose ``s_end`` exceeds ``s``; the last area beyond the end.
+        """
         for k, ar in enumerate(self.areas):
             if s < ar.s_end:
                 return k

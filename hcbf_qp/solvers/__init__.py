@@ -154,6 +154,17 @@ def _casadi_plugin_present(plugin: str) -> bool:
 def is_available(name: str) -> bool:
     """Whether backend ``name`` can be used here (found without importing native code).
 
+    Parameters
+    ----------
+    name : str
+        One of the names of :data:`REGISTRY`.
+
+    Returns
+    -------
+    bool
+        Every module the backend requires is importable (and, for a CasADi conic backend,
+        the plugin library file is present).
+
     Raises
     ------
     UnknownNameError

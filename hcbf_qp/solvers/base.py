@@ -98,6 +98,11 @@ class Backend(abc.ABC):
     def check(self, problem: QPProblem) -> None:
         """Raise unless ``problem`` is a :class:`QPProblem` this backend handles.
 
+        Parameters
+        ----------
+        problem : QPProblem
+            The problem to check.
+
         Raises
         ------
         ShapeError
@@ -116,7 +121,23 @@ class Backend(abc.ABC):
             )
 
     def supports(self, problem: QPProblem) -> bool:
-        """Whether :meth:`solve` accepts ``problem`` (see :meth:`check`)."""
+        """Whether :meth:`solve` accepts ``problem`` (see :meth:`check`).
+
+        Parameters
+        ----------
+        problem : QPProblem
+            The problem to check.
+
+        Returns
+        -------
+        bool
+            False when :meth:`check` raises :class:`~hcbf_qp.errors.UnsupportedProblemError`.
+
+        Raises
+        ------
+        ShapeError
+            ``problem`` is not a :class:`QPProblem` (that is an error, not a "no").
+        """
         try:
             self.check(problem)
         except UnsupportedProblemError:

@@ -88,7 +88,25 @@ class QPKernel:
         raise NotImplementedError
 
     def problem(self, row_names: tuple[str, ...] = (), var_names: tuple[str, ...] = ()) -> QPProblem:
-        """A validated :class:`QPProblem` with the current numbers (for inspection and diagnosis)."""
+        """A validated :class:`QPProblem` with the current numbers (for inspection and diagnosis).
+
+        Parameters
+        ----------
+        row_names : sequence of str, optional
+            One distinct name per row (default ``row0, row1, ...``).
+        var_names : sequence of str, optional
+            One distinct name per variable (default ``x0, x1, ...``).
+
+        Returns
+        -------
+        QPProblem
+            On copies of the arrays; the bounds are passed as they are (``±inf`` where absent).
+
+        Raises
+        ------
+        InvalidInputError
+            The numbers written are not a valid QP (see :class:`QPProblem`), or bad names.
+        """
         return QPProblem(
             np.array(self.P),
             np.array(self.q),
@@ -102,7 +120,23 @@ class QPKernel:
 
 
 class ProblemKernel(QPKernel):
-    """Any backend: the arrays are copied into a :class:`QPProblem` at each solve."""
+    """Any backend: the arrays are copied into a :class:`QPProblem` at each solve.
+
+    Parameters
+    ----------
+    backend : Backend
+        The backend that solves the QP; persistent ones keep their workspace across calls.
+    k : int
+        Number of variables, ``>= 1``.
+    r : int
+        Number of rows of ``G``, ``>= 0``.
+
+    Notes
+    -----
+    The arrays start as zeros, with ``lb = -inf`` and ``ub = +inf``. Nothing is validated per
+    solve: the caller writes a symmetric positive (semi)definite ``P``, finite numbers and
+    ``lb <= ub``.
+    """
 
     def __init__(self, backend: Backend, k: int, r: int) -> None:
         super().__init__(backend, k, r)
@@ -135,7 +169,25 @@ class ProblemKernel(QPKernel):
 
 
 class ConicKernel(QPKernel):
-    """A CasADi conic backend whose input buffers are the kernel's arrays."""
+    """A CasADi conic backend whose input buffers are the kernel's arrays.
+
+    Parameters
+    ----------
+    backend : Backend
+        A CasADi conic backend (``casadi_daqp``, ``casadi_qpoases``); its plugin and
+        options build the conic Function bound here.
+    k : int
+        Number of variables, ``>= 1``.
+    r : int
+        Number of rows of ``G``, ``>= 0``.
+
+    Notes
+    -----
+    ``P``, ``q``, ``G``, ``h``, ``lb``, ``ub`` are views of the conic's bound input buffers
+    (``G`` a transposed view of CasADi's column-major ``A``); ``lb = -inf`` and ``ub = +inf``
+    initially. A solve is one trigger; a success is reported ``OPTIMAL`` without a check, so
+    the caller checks ``x`` (as :class:`~hcbf_qp.shield.Shield` does).
+    """
 
     def __init__(self, backend: Backend, k: int, r: int) -> None:
         super().__init__(backend, k, r)
@@ -184,7 +236,22 @@ class ConicKernel(QPKernel):
 
 
 def make_kernel(backend: Backend, k: int, r: int) -> QPKernel:
-    """The fastest kernel for ``backend`` and the structure ``(k, r)``."""
+    """The fastest kernel for ``backend`` and the structure ``(k, r)``.
+
+    Parameters
+    ----------
+    backend : Backend
+        The backend that solves the QP.
+    k : int
+        Number of variables, ``>= 1``.
+    r : int
+        Number of rows of ``G``, ``>= 0``.
+
+    Returns
+    -------
+    QPKernel
+        A :class:`ConicKernel` for a CasADi conic backend, else a :class:`ProblemKernel`.
+    """
     from .casadi_conic import _CasadiConicBackend
 
     if isinstance(backend, _CasadiConicBackend):
