@@ -1288,6 +1288,10 @@ class GrowthBarrier:
         L = bar._layout
         lg = o[L.o_lg]
         B = o[0]
+        if B < 0.0:
+            raise NotACBFError(
+                f"row {self.name!r}: B = {B!r} < 0 at this state; Definition 1 needs a non-negative B"
+            )
         I = o[L.o_dx.stop] + o[-1]  # the order of paper.human_assist_law
         for gk, uk in zip(lg, uc):
             I += gk * uk

@@ -136,7 +136,8 @@ class Case:
                 "alpha_max": as_float(f"{where}.alpha_max", data["alpha_max"], positive=True),
             }
         except InvalidInputError as exc:
-            raise CaseFileError(exc.argument, exc.value, exc.expected) from exc
+            detail = str(exc).split(f"expected {exc.expected}", 1)[-1].strip(" ()")
+            raise CaseFileError(exc.argument, exc.value, exc.expected, detail) from exc
         if vals["alpha"] > vals["alpha_max"]:
             raise CaseFileError(f"{where}.alpha", vals["alpha"], f"alpha <= alpha_max = {vals['alpha_max']}")
         return cls(**vals)
@@ -170,10 +171,16 @@ def random_cases(
     Raises
     ------
     InvalidInputError
-        ``n`` is not a positive integer.
+        ``n`` or ``seed`` not a non-negative integer (``n >= 1``), ``K``, ``C`` or
+        ``alpha_max`` not finite and positive.
     """
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise InvalidInputError("n", n, "a positive integer")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise InvalidInputError("seed", seed, "an integer >= 0")
+    K = as_float("K", K, positive=True)
+    C = as_float("C", C, positive=True)
+    alpha_max = as_float("alpha_max", alpha_max, positive=True)
     rng = np.random.default_rng(seed)
     out = []
     for k in range(n):

@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import struct
 import sys
+import time
 from typing import Any
 
 import casadi as ca
@@ -41,6 +42,7 @@ from .solvers.base import DISCARD, quiet_stdout
 __all__ = ["FusedRegionQP"]
 
 _S_LO, _S_HI = SCALED_RANGE
+_perf = time.perf_counter
 
 
 def _quiet(on: bool) -> Any:
@@ -248,6 +250,7 @@ class FusedRegionQP:
         self._amax = law.alpha_max
         self._plain = not self._theta and not self._theta_rates
         self._quiet_calls = quiet_calls
+        self.last_time = 0.0
         # the output layout: x (m), feasible, optimal, row active, lower-bound active (m),
         # upper-bound active (m), row violation, relative stationarity residual, a (m), b, flag
         self.layout = (m, m + 3, 2 * m + 3, 3 * m + 5)
@@ -256,7 +259,12 @@ class FusedRegionQP:
         self, x: list[float], u_c: list[float], params: dict[str, Any], rates: dict[str, Any],
         u_ref: list[float] | None,
     ) -> tuple[Any, ...] | None:
-        """The step's output tuple (see the class docstring), or None (the general path)."""
+        """The step's output tuple (see the class docstring), or None (the general path).
+
+        The time of the compiled call (barrier, QP and check together) is left in
+        :attr:`last_time` (s).
+        """
+        law = self.law
         try:
             if len(params) != self._n_params or len(rates) != self._n_rates:
                 return None
@@ -285,13 +293,24 @@ class FusedRegionQP:
                     self._pack(self._zin_mv, 0, *x, *xh, *xhd, *u_c, alpha, alpha_dot)
                 else:
                     self._pack(self._zin_mv, 0, *x, *xh, *xhd, *u_c, alpha, alpha_dot, *u_ref)
-            else:
+            else:  # shape parameters: every length checked, so that nothing shifts in the packing
                 vals = x + _floats(xh)
-                for k in self._theta:
-                    vals += _floats(params[k])
-                vals += _floats(xhd)
-                for k in self._theta_rates:
-                    vals += _floats(rates[k])
+                if len(vals) != law._n_xh_end:
+                    return None
+                for k, dim in law._theta_dims:
+                    v = _floats(params[k])
+                    if len(v) != dim:
+                        return None
+                    vals += v
+                v = _floats(xhd)
+                if len(v) != law.region.center_dim:
+                    return None
+                vals += v
+                for k, dim in law._theta_rate_dims:
+                    v = _floats(rates[k])
+                    if len(v) != dim:
+                        return None
+                    vals += v
                 vals += u_c
                 vals.append(alpha)
                 vals.append(alpha_dot)
@@ -301,6 +320,7 @@ class FusedRegionQP:
         except (KeyError, TypeError, ValueError, struct.error):
             return None
         try:
+            t0 = _perf()
             if self._quiet_calls:
                 saved = sys.stdout
                 sys.stdout = DISCARD  # type: ignore[assignment]
@@ -310,6 +330,7 @@ class FusedRegionQP:
                     sys.stdout = saved
             else:
                 self._run()
+            self.last_time = _perf() - t0
         except RuntimeError:  # the QP failed (error_on_fail): the general path reports it
             return None
         o = self._unpack(self._zout_mv)

@@ -90,6 +90,8 @@ def plot_trajectories(logs: Mapping[str, SimLog], title: str = "") -> Figure:
                 solid_capstyle="butt",
                 label=f"path, Area {ar.name}",
             )
+            if not m.any():  # an area shorter than the sampling step: nothing to draw or label
+                continue
             mid = pts[m][m.sum() // 2]
             ax.annotate(
                 f"{ar.name}",
@@ -230,14 +232,15 @@ def _moving_average(x: np.ndarray, n: int) -> np.ndarray:
 
 
 def save_figure(fig: Figure, path: str | FilePath, dpi: int = 130) -> FilePath:
-    """Write ``fig`` as PNG (parent folders created) and return the path.
+    """Write ``fig`` (parent folders created) in the format of the file's extension; return the path.
 
     Parameters
     ----------
     fig : matplotlib.figure.Figure
         The figure, e.g. of :func:`plot_trajectories`.
     path : str or pathlib.Path
-        Output file. Always written as PNG, whatever its extension.
+        Output file; its extension chooses the format (``.png``, ``.pdf``, ``.svg``, ...;
+        PNG when there is none).
     dpi : int
         Resolution (dots per inch); default 130.
 
@@ -248,5 +251,5 @@ def save_figure(fig: Figure, path: str | FilePath, dpi: int = 130) -> FilePath:
     """
     p = FilePath(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=dpi, format="png")
+    fig.savefig(p, dpi=dpi, format=p.suffix.lstrip(".").lower() or "png")
     return p

@@ -536,8 +536,7 @@ class QPProblem:
         x : array_like, shape (k,)
             A point, finite (in the units of the problem's variables).
         tol : float
-            Relative activity tolerance, default 1e-7 (not validated: ``tol >= 0`` is
-            expected).
+            Relative activity tolerance, ``>= 0``, default 1e-7.
 
         Returns
         -------
@@ -553,6 +552,9 @@ class QPProblem:
             NaN or inf in ``x``.
         """
         xv = self._x(x)
+        tol = float(tol) if isinstance(tol, (int, float)) and not isinstance(tol, bool) else tol
+        if not isinstance(tol, float) or not tol >= 0.0 or tol == math.inf:
+            raise OutOfRangeError("tol", tol, "a finite tolerance >= 0")
         _, _, G, h, lb, ub = self._w
         out: list[str] = []
         if G is not None and h is not None:

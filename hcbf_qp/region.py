@@ -168,6 +168,9 @@ def _floats(v: Any) -> list[float]:
     if t is np.ndarray and v.dtype.kind == "f":
         return v.ravel().tolist()
     if t is tuple:
+        for e in v:
+            if type(e) is not float:
+                raise TypeError
         return list(v)
     raise TypeError  # anything else: the validating path
 
@@ -724,6 +727,9 @@ class RegionLaw:
         self._theta_rates = region.varying_theta
         self._n_params = 2 + len(self._theta_names)
         self._n_rates = 2 + len(self._theta_rates)
+        self._n_xh_end = region.n + region.center_dim
+        self._theta_dims = tuple((k, region.theta[k]) for k in self._theta_names)
+        self._theta_rate_dims = tuple((k, region.theta[k]) for k in self._theta_rates)
         ev = region._ev  # the region's compiled terms, bound to numpy buffers
         self._z_mv = memoryview(ev.z)
         self._out_mv = memoryview(ev.out)
@@ -911,11 +917,22 @@ class RegionLaw:
             ):
                 raise TypeError
             vals = x + _floats(params["x_h"])
-            for k in self._theta_names:
-                vals += _floats(params[k])
-            vals += _floats(rates["x_h"])
-            for k in self._theta_rates:
-                vals += _floats(rates[k])
+            if len(vals) != self._n_xh_end:
+                raise ValueError  # a wrong length must not shift the packing: the validating path
+            for k, dim in self._theta_dims:
+                v = _floats(params[k])
+                if len(v) != dim:
+                    raise ValueError
+                vals += v
+            v = _floats(rates["x_h"])
+            if len(v) != self.region.center_dim:
+                raise ValueError
+            vals += v
+            for k, dim in self._theta_rate_dims:
+                v = _floats(rates[k])
+                if len(v) != dim:
+                    raise ValueError
+                vals += v
             vals += u_c
             self._pack(self._z_mv, 0, *vals)  # struct.error on a wrong count
             self._run()

@@ -499,3 +499,13 @@ def test_barrier_without_parameters():
     assert not bb.dB_dt.any() and bb.dB_dp == {}
     ev = bar.evaluate([0.1, 0.2])
     assert ev.dB_dt == 0.0 and ev.LgB.tolist() == [-0.2, -0.4]
+
+
+def test_growth_barrier_refuses_a_negative_B():
+    from hcbf_qp.errors import NotACBFError
+
+    neg = SymbolicBarrier(lambda x, c: ca.sumsqr(x) - c, SI2, {"c": 1}, constant=("c",), name="neg")
+    gb = GrowthBarrier(neg, K=1.0, C=1.0)
+    assert gb.row([2.0, 0.0], [0.0, 0.0], {"c": 1.0}, {}).b == pytest.approx(1.0 * 3.0 + 1.0)
+    with pytest.raises(NotACBFError, match="non-negative B"):
+        gb.row([0.1, 0.0], [0.0, 0.0], {"c": 1.0}, {})

@@ -145,3 +145,14 @@ def test_case_keys_match_the_law():
 
     params = [p for p in inspect.signature(paper.proposed_law).parameters if p in CASE_KEYS]
     assert set(params) == set(CASE_KEYS) == set(Case.__dataclass_fields__)
+
+
+def test_random_cases_validates_its_arguments():
+    from hcbf_qp.errors import InvalidInputError, OutOfRangeError
+
+    with pytest.raises(InvalidInputError, match="seed"):
+        random_cases(3, seed=-1)
+    with pytest.raises(OutOfRangeError, match="alpha_max"):
+        random_cases(3, alpha_max=-2.0)
+    with pytest.raises(OutOfRangeError, match="K"):
+        random_cases(3, K=0.0)

@@ -363,3 +363,16 @@ def test_reference_names_listed_in_order():
 def test_reference_lookup_unknown_name():
     with pytest.raises(UnknownNameError, match=r"^name='nope': expected one of unconstrained, "):
         get_reference("nope")
+
+
+def test_active_constraints_tolerance_is_validated():
+    import numpy as np
+
+    from hcbf_qp.errors import OutOfRangeError
+    from hcbf_qp.qp import QPProblem
+
+    p = QPProblem(np.eye(2), np.zeros(2), np.array([[1.0, 0.0]]), np.array([0.0]), row_names=("r",))
+    assert p.active_constraints([0.0, 0.0]) == ("r",)
+    for bad in (-1e-3, float("nan"), float("inf")):
+        with pytest.raises(OutOfRangeError, match="tol"):
+            p.active_constraints([0.0, 0.0], tol=bad)

@@ -529,3 +529,33 @@ def test_no_solver_banner_or_print(capfd):
                     {"x_h": [0.0, 0.0], "alpha": 0.0})
     out, err = capfd.readouterr()
     assert out == "" and err == ""
+
+
+def test_fast_paths_never_shift_a_wrong_length_or_accept_bools():
+    # a 2-D shape parameter: a 3-vector x_h with a 1-vector axes has the right total length
+    import casadi as _ca
+
+    def s(x_a, x_h, axes):
+        d = x_a - x_h
+        return (d[0] / axes[0]) ** 2 + (d[1] / axes[1]) ** 2
+
+    reg = region.Region(s, dynamics.single_integrator(2), theta={"axes": 2}, constant=("axes",))
+    law = reg.law(K=1.0, C=1.0, alpha_max=2.0)
+    del _ca
+    for backend in ["closed_form", *CONIC]:
+        sh = Shield(law, backend=backend)
+        r = {"x_h": [0.0, 0.0], "alpha": 0.0}
+        with pytest.raises(ShapeError, match="x_h"):
+            sh.step([0.0, 0.0], [0.0, 0.0], {"x_h": [0.0, 0.0, 1.0], "alpha": 1.0, "axes": [2.0]}, r)
+        with pytest.raises(ShapeError, match="x_h"):
+            sh.step([0.0, 0.0], [0.0, 0.0], {"x_h": (True, 0.0), "alpha": 1.0, "axes": [2.0, 1.0]}, r)
+        ok = sh.step([0.0, 0.0], [1.0, 0.0], {"x_h": [0.5, 0.0], "alpha": 1.0, "axes": [2.0, 1.0]}, r)
+        assert ok.status is Status.OPTIMAL
+
+
+def test_fused_path_reports_its_time():
+    if not CONIC:
+        pytest.skip("no CasADi conic backend")
+    sh = Shield(LAW, backend=CONIC[0])
+    sol = step(sh, case(np.random.default_rng(3)))
+    assert 0 < sol.solve_time <= sol.total_time

@@ -139,3 +139,15 @@ def test_min_clearance_against_a_direct_computation():
     assert m.areas["all"].min_clearance == pytest.approx(gap[after].min())
     assert m.areas["A"].min_clearance is None  # the obstacle starts in Area B
     assert (m.areas["all"].min_clearance < 0) == (m.areas["all"].collisions > 0)
+
+
+def test_save_figure_uses_the_extension(tmp_path):
+    from matplotlib.figure import Figure
+
+    from hcbf_qp.plots import save_figure
+
+    fig = Figure()
+    fig.subplots().plot([0, 1], [0, 1])
+    assert save_figure(fig, tmp_path / "a.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert save_figure(fig, tmp_path / "b.pdf").read_bytes()[:5] == b"%PDF-"
+    assert save_figure(fig, tmp_path / "sub" / "c.svg").read_text().lstrip().startswith("<?xml")
