@@ -258,7 +258,8 @@ class RouteResult:
         Per case, ``"ok"``, the status the route reported (e.g. ``"optimal_inaccurate"``),
         or the error that stopped it.
     times : ndarray
-        Seconds per answered case (for the batch, the batch time divided evenly).
+        Seconds per case, in case order (NaN where the route gave no answer; for the batch,
+        the batch time divided evenly). Shields and laws are built before the timing starts.
     max_abs_error, max_rel_error : float
         Largest absolute and relative (module docstring) error of ``u_b`` against the closed
         form over the answered cases.
@@ -296,8 +297,8 @@ class RouteResult:
             "within_tolerance": self.within_tolerance,
             "max_abs_error": self.max_abs_error,
             "max_rel_error": self.max_rel_error,
-            "median_time_us": float(np.median(t)) if t.size else None,
-            "p99_time_us": float(np.percentile(t, 99)) if t.size else None,
+            "median_time_us": float(np.nanmedian(t)) if np.isfinite(t).any() else None,
+            "p99_time_us": float(np.nanpercentile(t, 99)) if np.isfinite(t).any() else None,
             "failures": self.failures,
             "flagged": self.flagged,
             "u_b": self.u_b,
@@ -328,8 +329,9 @@ class CrosscheckReport:
                  "|du_b|_inf / max(1, |u_b|_inf))", head, "-" * len(head)]
         for r in self.routes:
             t = r.times * 1e6
-            med = f"{np.median(t):9.2f}" if t.size else f"{'-':>9}"
-            p99 = f"{np.percentile(t, 99):8.2f}" if t.size else f"{'-':>8}"
+            ok = np.isfinite(t).any()
+            med = f"{np.nanmedian(t):9.2f}" if ok else f"{'-':>9}"
+            p99 = f"{np.nanpercentile(t, 99):8.2f}" if ok else f"{'-':>8}"
             verdict = "ok" if r.within_tolerance else "OUTSIDE TOLERANCE" if r.failures == 0 else "FAILURES"
             lines.append(f"{r.name:<22} {r.tolerance:9.1e} {r.max_abs_error:11.2e} {r.max_rel_error:11.2e} "
                          f"{med} {p99} {r.failures:8d} {r.flagged:7d}  {verdict}")
@@ -373,14 +375,18 @@ def _runner(name: str) -> tuple[Any, float]:
         reg = circle()
         laws: dict[tuple[float, float, float], Any] = {}
 
+        def prepare_laws(cases: Sequence[Case]) -> None:
+            for c in cases:
+                key = (c.K, c.C, c.alpha_max)
+                if key not in laws:
+                    laws[key] = reg.law(K=c.K, C=c.C, alpha_max=c.alpha_max)
+
         def symbolic(c: Case) -> list[float]:
-            key = (c.K, c.C, c.alpha_max)
-            law = laws.get(key)
-            if law is None:
-                law = laws[key] = reg.law(K=c.K, C=c.C, alpha_max=c.alpha_max)
+            law = laws[(c.K, c.C, c.alpha_max)]
             return law.step(x_a=list(c.x_a), x_h=list(c.x_h), alpha=c.alpha, alpha_dot=c.alpha_dot,
                             xh_dot=list(c.xh_dot), u_c=list(c.u_c)).u_b.tolist()
 
+        symbolic.prepare = prepare_laws  # type: ignore[attr-defined]
         return symbolic, SYMBOLIC_TOLERANCE
     if name.startswith("shield:"):
         from . import solvers
@@ -394,15 +400,19 @@ def _runner(name: str) -> tuple[Any, float]:
         reg = circle()
         shields: dict[tuple[float, float, float], Any] = {}
 
-        def shielded(c: Case) -> list[float]:
-            key = (c.K, c.C, c.alpha_max)
-            sh = shields.get(key)
-            if sh is None:  # one shield (and one solver workspace) per gain set, built once
-                sh = shields[key] = Shield(reg.law(K=c.K, C=c.C, alpha_max=c.alpha_max), backend=backend)
+        def prepare_shields(cases: Sequence[Case]) -> None:
+            for c in cases:  # one shield (and one solver workspace) per gain set, built before timing
+                key = (c.K, c.C, c.alpha_max)
+                if key not in shields:
+                    shields[key] = Shield(reg.law(K=c.K, C=c.C, alpha_max=c.alpha_max), backend=backend)
+
+        def shielded(c: Case) -> tuple[list[float], str]:
+            sh = shields[(c.K, c.C, c.alpha_max)]
             sol = sh.step(list(c.x_a), list(c.u_c), {"x_h": list(c.x_h), "alpha": c.alpha},
                           {"x_h": list(c.xh_dot), "alpha": c.alpha_dot})
             return sol.u_b.tolist(), sol.status.value
 
+        shielded.prepare = prepare_shields  # type: ignore[attr-defined]
         return shielded, tol
     raise UnknownNameError("route", name, "one of " + ", ".join(available_routes()))
 
@@ -424,7 +434,7 @@ def _batched(cases: Sequence[Case]) -> tuple[list[list[float] | None], list[str]
     try:
         res = paper.proposed_law_batch(**kw)
     except HcbfError as exc:
-        return [None] * len(cases), [type(exc).__name__] * len(cases), np.zeros(0)
+        return [None] * len(cases), [type(exc).__name__] * len(cases), np.full(len(cases), math.nan)
     dt = (time.perf_counter() - t0) / len(cases)
     return res.u_b.tolist(), ["ok"] * len(cases), np.full(len(cases), dt)
 
@@ -476,6 +486,9 @@ def crosscheck(
                 bar.update(len(cases))
         else:
             fn, tol = runners[nm]
+            prepare = getattr(fn, "prepare", None)
+            if prepare is not None:
+                prepare(cases)
             u, st = [], []
             tl = []
             for c in cases:
@@ -491,6 +504,7 @@ def crosscheck(
                     st.append(status_text)
                     tl.append(t1 - t0)
                 except HcbfError as exc:
+                    tl.append(math.nan)  # times stay aligned with the cases
                     u.append(None)
                     status = getattr(exc, "status", None)
                     st.append(getattr(status, "value", None) or type(exc).__name__)

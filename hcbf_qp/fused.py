@@ -76,9 +76,10 @@ class FusedRegionQP:
     complementarity, all to ten times ``tolerance``) is part of the graph.
 
     Calling it returns the output tuple ``x (m), feasible, optimal, row active, lower-bound
-    active (m), upper-bound active (m), row violation, relative stationarity residual, a (m),
-    b, flag`` (offsets in :attr:`layout`; ``a, b`` the barrier's own row), or ``None`` when
-    the step must take the general path.
+    active (m), upper-bound active (m), row violation, relative stationarity residual,
+    relative multiplier, relative complementarity, a (m), b, flag`` (offsets in
+    :attr:`layout`; ``a, b`` the barrier's own row), or ``None`` when the step must take the
+    general path.
     """
 
     def __init__(
@@ -216,7 +217,8 @@ class FusedRegionQP:
         row_active = (rviol >= -tol) + (lam_s > tol * gscale) > 0
         check = ca.Function(
             f"{law.name}_fused_check", [xs_, lam_s, lamx_s, ahs, bhs, rest, z2],
-            [ca.vertcat(xs_, feasible, optimal, row_active, low_act, up_act, rviol, resid / gscale, rest)],
+            [ca.vertcat(xs_, feasible, optimal, row_active, low_act, up_act, rviol, resid / gscale,
+                        lam_s / gscale, ca.fabs(lam_s * rviol) / gscale, rest)],
         )
         # -- the MX graph: post -> conic -> check, three call nodes --------------------
         zm = ca.MX.sym("zm", nin)
@@ -252,8 +254,9 @@ class FusedRegionQP:
         self._quiet_calls = quiet_calls
         self.last_time = 0.0
         # the output layout: x (m), feasible, optimal, row active, lower-bound active (m),
-        # upper-bound active (m), row violation, relative stationarity residual, a (m), b, flag
-        self.layout = (m, m + 3, 2 * m + 3, 3 * m + 5)
+        # upper-bound active (m), row violation, relative stationarity residual, relative
+        # multiplier, relative complementarity, a (m), b, flag
+        self.layout = (m, m + 3, 2 * m + 3, 3 * m + 7)
 
     def __call__(
         self, x: list[float], u_c: list[float], params: dict[str, Any], rates: dict[str, Any],

@@ -36,10 +36,11 @@ Backends
 --------
 ``"closed_form"`` (exact, one row, no limits, no slack), any name of
 :func:`hcbf_qp.solvers.available_backends`, or ``"auto"``: the closed form where the problem
-allows it, else the fastest installed general backend (``casadi_daqp``, ``daqp_native``,
-``osqp_native``, ... in the registry's order). An optimum whose rows or bounds are violated by
-more than ten times the backend's stated tolerance (scaled by :math:`\max(1, \max|a|)`) is
-reported ``OPTIMAL_INACCURATE``, never silently accepted as ``OPTIMAL``.
+allows it, else the fastest installed general backend (:data:`AUTO_PREFERENCE`:
+``casadi_daqp``, ``daqp_native``, ``osqp_native``, then the registry's order). An answer
+whose rows or bounds are violated, or that is not optimal (stationarity with its multipliers,
+their signs, complementarity), by more than ten times the backend's stated tolerance (rows
+equilibrated) is reported ``OPTIMAL_INACCURATE``, never silently accepted as ``OPTIMAL``.
 
 Infeasibility policies (``infeasible=``), and what each still guarantees
 -------------------------------------------------------------------------
@@ -58,6 +59,9 @@ Infeasibility policies (``infeasible=``), and what each still guarantees
     limits. Guarantees: the input limits hold; no barrier row is enforced. Status
     ``FALLBACK``; :attr:`Solution.infeasible_rows` names the conflict.
 
+An answer the backend or the shield's check calls inaccurate is returned with status
+``OPTIMAL_INACCURATE`` and its reason in :attr:`Solution.message` (``on_inaccurate="accept"``,
+default), or raises, or is replaced by the human's input (``"raise"``, ``"human"``).
 A backend failure that is not infeasibility (``MAX_ITER``, ``NUMERICAL_ERROR``,
 ``SOLVER_ERROR``, ...) follows ``on_failure``: ``"raise"`` (default,
 :class:`~hcbf_qp.errors.SolverError` carrying the status) or ``"human"`` (as above, status
@@ -88,6 +92,7 @@ from .errors import (
 from .qp import QPProblem, Status, diagnose_infeasibility
 
 __all__ = [
+    "AUTO_PREFERENCE",
     "OBJECTIVES",
     "POLICIES",
     "InputLimits",
@@ -101,11 +106,13 @@ Policy = Literal["raise", "relax", "human"]
 OBJECTIVES: tuple[str, ...] = ("min_norm", "reference")
 POLICIES: tuple[str, ...] = ("raise", "relax", "human")
 FAILURE_POLICIES: tuple[str, ...] = ("raise", "human")
+INACCURATE_POLICIES: tuple[str, ...] = ("accept", "raise", "human")
 SLACK_KINDS: tuple[str, ...] = ("l2", "l1")
 
 _perf = time.perf_counter
 _isfinite = math.isfinite
 _INF = math.inf
+_INACCURATE = Status.OPTIMAL_INACCURATE
 _L1_REG = 1e-6  # the quadratic regularisation of an l1 slack (keeps P definite)
 _F64 = np.dtype(np.float64)
 
@@ -388,6 +395,11 @@ class Shield:
         The infeasibility policy (module docstring).
     on_failure : {"raise", "human"}
         The policy for other backend failures.
+    on_inaccurate : {"accept", "raise", "human"}
+        What to do with an answer reported ``OPTIMAL_INACCURATE`` (by the backend, or by the
+        shield's feasibility/optimality check): return it with that status (default; the
+        caller sees the status), raise :class:`~hcbf_qp.errors.SolverError`, or apply the
+        human's input (status ``FALLBACK``).
     name : str
         For messages.
 
@@ -417,6 +429,7 @@ class Shield:
         backend_options: Mapping[str, Any] | None = None,
         infeasible: Policy = "raise",
         on_failure: str = "raise",
+        on_inaccurate: str = "accept",
         name: str = "shield",
     ) -> None:
         sources = (barriers,) if hasattr(barriers, "rows") else tuple(barriers)
@@ -445,6 +458,7 @@ class Shield:
         self.objective = check_choice("objective", objective, OBJECTIVES)
         self.infeasible = check_choice("infeasible", infeasible, POLICIES)
         self.on_failure = check_choice("on_failure", on_failure, FAILURE_POLICIES)
+        self.on_inaccurate = check_choice("on_inaccurate", on_inaccurate, INACCURATE_POLICIES)
         self.slack_kind = check_choice("slack_kind", slack_kind, SLACK_KINDS)
         self.relax_weight = as_float("relax_weight", relax_weight, positive=True)
 
@@ -819,6 +833,8 @@ class Shield:
             res = fused(xl, ul, params, rates, uref)
             if res is not None:
                 sol = self._accept_fused(res, ul, uref)
+                if sol.status is _INACCURATE and self.on_inaccurate != "accept":
+                    sol = self._inaccurate(sol, ul, uref, u_h)
                 sol.total_time = _perf() - t0
                 return sol
         fast = self._fast_rows
@@ -832,8 +848,20 @@ class Shield:
             sol = self._closed_form(rows, ul, uref, u_h)
         else:
             sol = self._qp(rows, ul, uref, u_h)
+            if sol.status is _INACCURATE and self.on_inaccurate != "accept":
+                sol = self._inaccurate(sol, ul, uref, u_h)
         sol.total_time = _perf() - t0
         return sol
+
+    def _inaccurate(self, sol: Solution, ul: list[float], uref: list[float] | None, u_h: Any) -> Solution:
+        """The ``on_inaccurate`` policy for an answer the optimality check flagged."""
+        if self.on_inaccurate == "raise":
+            raise SolverError(
+                f"{self.name}: backend {self.backend_name!r} returned an inaccurate answer: {sol.message}",
+                status=Status.OPTIMAL_INACCURATE, backend=self.backend_name,
+            )
+        return self._human(sol._d[4], ul, uref, u_h, Status.OPTIMAL_INACCURATE,
+                           f"inaccurate answer ({sol.message}): the human input applied", sol.solve_time)
 
     # -- the two solve paths -------------------------------------------------
 
@@ -1161,8 +1189,9 @@ class Shield:
         else:
             status = Status.OPTIMAL_INACCURATE
             message = (
-                f"fused; claimed optimal but is not: row violation {o[ka - 2]:.3g}, relative "
-                f"stationarity residual {o[ka - 1]:.3g}, against 10 * tolerance"
+                f"fused; claimed optimal but is not: row violation {o[ka - 4]:.3g}; relative to the "
+                f"gradient: stationarity residual {o[ka - 3]:.3g}, multiplier {o[ka - 2]:.3g}, "
+                f"complementarity {o[ka - 1]:.3g}; against 10 * tolerance"
             )
         if self.limits is None:
             active: tuple[str, ...] = self._row0 if o[m + 2] == 1.0 else ()
@@ -1362,11 +1391,21 @@ def _flist(v: Any) -> list[float] | None:
     return out
 
 
+AUTO_PREFERENCE: tuple[str, ...] = ("casadi_daqp", "daqp_native", "osqp_native")
+"""The shield's own order for ``backend="auto"`` when the closed form does not apply: the
+fused/conic path of ``casadi_daqp`` is the fastest step measured (``benchmarks/bench_shield.py``),
+then the persistent native workspaces; after these, the registry's order."""
+
+
 def _fastest_general() -> str:
-    """The first installed backend in the registry's preference order that takes any problem."""
+    """The fastest installed backend for a general shield QP (see :data:`AUTO_PREFERENCE`)."""
     from . import solvers
 
-    for name in solvers.available_backends():
+    avail = solvers.available_backends()
+    for name in AUTO_PREFERENCE:
+        if name in avail:
+            return name
+    for name in avail:
         if name != "closed_form":
             return name
     raise SolverError(

@@ -156,3 +156,32 @@ def test_random_cases_validates_its_arguments():
         random_cases(3, alpha_max=-2.0)
     with pytest.raises(OutOfRangeError, match="K"):
         random_cases(3, K=0.0)
+
+
+def test_times_align_with_the_cases_and_exclude_construction(monkeypatch):
+    from hcbf_qp import crosscheck as cc
+    from hcbf_qp.errors import SolverError
+
+    real = cc._runner
+
+    def runner(name):
+        if name != "shield:flaky":
+            return real(name)
+        fn, _ = real("shield:closed_form")
+
+        def flaky(c):
+            if c.alpha > 1.0:
+                raise SolverError("injected", backend="flaky")
+            return fn(c)
+
+        flaky.prepare = fn.prepare
+        return flaky, 1e-12
+
+    monkeypatch.setattr(cc, "_runner", runner)
+    cases = random_cases(40, seed=6)
+    r = crosscheck(cases, ["shield:flaky"]).routes[1]
+    assert r.times.shape == (40,)
+    assert all(np.isnan(t) == (u is None) for t, u in zip(r.times, r.u_b))
+    # the first case is timed like the others (the shield was built before timing)
+    ok = r.times[np.isfinite(r.times)]
+    assert ok[0] < 20 * np.median(ok)

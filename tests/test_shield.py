@@ -559,3 +559,29 @@ def test_fused_path_reports_its_time():
     sh = Shield(LAW, backend=CONIC[0])
     sol = step(sh, case(np.random.default_rng(3)))
     assert 0 < sol.solve_time <= sol.total_time
+
+
+def test_inaccurate_answer_policies():
+    c = dict(x_a=[0.0, 0.0], x_h=[1.0, 0.0], alpha=1.5, alpha_dot=0.0, xh_dot=[0.0, 0.0], u_c=[-1.0, 0.0])
+    lie = (Status.OPTIMAL, [0.0, 0.0], "lies", 0.0)
+    accept = _faulty(Shield(LAW, backend=QP_BACKENDS[0]), lie)
+    assert step(accept, c).status is Status.OPTIMAL_INACCURATE
+    strict = _faulty(Shield(LAW, backend=QP_BACKENDS[0], on_inaccurate="raise"), lie)
+    with pytest.raises(SolverError, match="inaccurate") as info:
+        step(strict, c)
+    assert info.value.status is Status.OPTIMAL_INACCURATE
+    human = _faulty(Shield(LAW, backend=QP_BACKENDS[0], on_inaccurate="human"), lie)
+    sol = step(human, c, u_h=[0.2, 0.1])
+    assert sol.status is Status.FALLBACK and sol.backend_status is Status.OPTIMAL_INACCURATE
+    np.testing.assert_allclose(sol.u, [0.2, 0.1])
+    with pytest.raises(UnknownNameError, match="on_inaccurate"):
+        Shield(LAW, on_inaccurate="ignore")
+
+
+def test_auto_prefers_the_fastest_general_backend():
+    from hcbf_qp.shield import AUTO_PREFERENCE
+
+    sh = Shield([LAW, OBST], backend="auto")
+    expected = next(b for b in AUTO_PREFERENCE if b in solvers.available_backends())
+    assert sh.backend_name == expected
+    assert Shield(LAW).backend_name == "closed_form"

@@ -599,3 +599,29 @@ def test_osqp_native_fast_and_public_paths_agree():
         a, c = fast.solve(p), public.solve(p)
         assert a.extras["fast_path"] and not c.extras["fast_path"]
         assert np.abs(a.x - c.x).max() <= 1e-9
+
+
+@pytest.mark.skipif("casadi_qpoases" not in available_backends(), reason="qpOASES plugin not installed")
+def test_qpoases_hot_start_never_passes_a_wrong_answer_as_optimal():
+    """CasADi hot-starts qpOASES; on this sequence it returns feasible, non-optimal points (after a
+    row whose multiplier goes stale): every such answer must be flagged, never OPTIMAL."""
+    from hcbf_qp.crosscheck import random_cases
+    from hcbf_qp.region import circle
+    from hcbf_qp.shield import Shield
+
+    sh = Shield(circle().law(K=1.0, C=1.0, alpha_max=2.0), backend="closed_form")
+    be = get_backend("casadi_qpoases")
+    exact = get_backend("closed_form")
+    wrong = flagged = 0
+    for c in random_cases(1000, seed=0):
+        prob = sh.build(list(c.x_a), list(c.u_c), {"x_h": list(c.x_h), "alpha": c.alpha},
+                        {"x_h": list(c.xh_dot), "alpha": c.alpha_dot})
+        ref = exact.solve(prob).x
+        sol = be.solve(prob)
+        if sol.x is not None and np.abs(sol.x - ref).max() > 1e-6 * max(1.0, np.abs(ref).max()):
+            wrong += 1
+            assert sol.status is not Status.OPTIMAL, (c, sol.x, ref)
+            flagged += 1
+    assert wrong == flagged
+    if wrong == 0:
+        pytest.skip("qpOASES no longer shows its hot-start error on this sequence (update docs/solvers.md)")

@@ -295,10 +295,12 @@ def kkt_violation(problem: QPProblem, x: np.ndarray, z: np.ndarray | None, z_box
         \frac{\max\bigl(\|P x + q + G^\top z + z_{box}\|_\infty,\ \max(0, -z)\bigr)}
               {\max(1, \|q\|_\infty, \|P x\|_\infty, \max|G|\,\|z\|_\infty, \|z_{box}\|_\infty)}
 
-    plus the sign rule of ``z_box`` (negative only at an active lower bound, positive only
-    at an active upper bound, to 1e-9). NaN when duals needed for the test are missing.
+    plus complementarity of the rows, :math:`\max_i |z_i (G x - h)_i|` (a multiplier on an
+    inactive row: an optimum of some other problem), and the sign rule of ``z_box`` (negative
+    only at an active lower bound, positive only at an active upper bound, to 1e-9). NaN when
+    duals needed for the test are missing.
     """
-    P, q, G, _, lb, ub = problem._w
+    P, q, G, h, lb, ub = problem._w
     Px = P @ x
     g = Px + q
     scale = max(1.0, float(np.abs(q).max()), float(np.abs(Px).max()))
@@ -309,6 +311,7 @@ def kkt_violation(problem: QPProblem, x: np.ndarray, z: np.ndarray | None, z_box
         g = g + G.T @ z
         scale = max(scale, float(np.abs(G).max() * np.abs(z).max()))
         worst = max(worst, float(-z.min()))
+        worst = max(worst, float(np.abs(z * (G @ x - h)).max()))
     if problem.has_finite_bounds:
         if z_box is None:
             return math.nan

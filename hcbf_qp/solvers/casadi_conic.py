@@ -275,6 +275,10 @@ class CasadiQpoasesBackend(_CasadiConicBackend):
     persistent: ClassVar[bool] = True
     quiet_setup: ClassVar[bool] = True
     quiet_calls: ClassVar[bool] = True
+    verify_kkt: ClassVar[bool] = True
+    """CasADi hot-starts qpOASES from the previous QP; after a row with a stale multiplier it
+    can return a feasible, non-optimal point as success: every answer is checked (KKT with
+    complementarity) and such a point is reported OPTIMAL_INACCURATE."""
     description: ClassVar[str] = (
         "qpOASES online active set through a CasADi conic via Function.buffer(); its C prints "
         "(banner at setup, ERROR lines on failure) are silenced"
