@@ -625,3 +625,14 @@ def test_qpoases_hot_start_never_passes_a_wrong_answer_as_optimal():
     assert wrong == flagged
     if wrong == 0:
         pytest.skip("qpOASES no longer shows its hot-start error on this sequence (update docs/solvers.md)")
+
+
+@pytest.mark.skipif("piqp" not in available_backends(), reason="piqp not installed")
+def test_piqp_prints_nothing_on_huge_rows(capfd):
+    from hcbf_qp.qp import QPProblem
+
+    p = QPProblem(2 * np.eye(2), np.zeros(2), np.array([[1e30, 2e30]]), np.array([5e31]))
+    sol = get_backend("piqp").solve(p)
+    assert sol.status is Status.OPTIMAL and np.abs(sol.x).max() < 1e-9
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""

@@ -13,11 +13,19 @@ both (checked by the tests and ``benchmarks/solver_sweep.py``).
 
 from __future__ import annotations
 
-from collections.abc import Hashable
+import contextlib
+import os
+import sys
+from collections.abc import Hashable, Iterator
 from typing import Any, ClassVar
 
-from ..qp import QPProblem, Status
+import numpy as np
+
+from ..qp import QPProblem, QPSolution, Status
 from ._qpsolvers import QpsolversBackend
+from .base import quiet_stdout
+
+_PIQP_INF = 1e29  # PIQP treats |h| near its infinity (1e30) as absent, and says so on stdout
 
 __all__ = ["DEFAULT_OPTIONS", "STATUS_MAP", "PiqpBackend"]
 
@@ -48,7 +56,7 @@ class PiqpBackend(QpsolversBackend):
     kind: ClassVar[str] = "interior-point"
     tolerance: ClassVar[float] = 1e-6
     description: ClassVar[str] = (
-        "PIQP proximal interior point via qpsolvers, eps 1e-14; handles semidefinite P; ~27 us per call"
+        "PIQP proximal interior point via qpsolvers, eps 1e-12; handles semidefinite P; ~27 us per call"
     )
     STATUS_MAP: ClassVar[dict[Hashable, Status]] = STATUS_MAP
     DEFAULT_OPTIONS: ClassVar[dict[str, Any]] = DEFAULT_OPTIONS
@@ -68,3 +76,38 @@ class PiqpBackend(QpsolversBackend):
     def iterations(self, sol: Any) -> int | None:
         """``info.iter``."""
         return int(sol.extras["info"].iter)
+
+    def solve(self, problem: QPProblem, *, warm_start: Any = None) -> QPSolution:
+        """Solve; PIQP's C note on rows with ``|h| >= 1e30`` (it drops them) is silenced.
+
+        PIQP writes "h_l[i] and h_u[i] are both close to -/+ infinity ..." to the C ``stderr``
+        for such rows; only then does the call run with the standard descriptors silenced
+        (a file-descriptor swap, too slow for every call).
+        """
+        if type(problem) is not QPProblem:  # the base class raises the typed error
+            return super().solve(problem, warm_start=warm_start)
+        w = problem._w
+        huge = any(
+            a is not None and a.size and float(np.abs(np.where(np.isfinite(a), a, 0.0)).max()) >= _PIQP_INF
+            for a in (w[3], w[4], w[5])
+        )
+        if huge:
+            with quiet_stdout(), _quiet_stderr():
+                return super().solve(problem, warm_start=warm_start)
+        return super().solve(problem, warm_start=warm_start)
+
+
+@contextlib.contextmanager
+def _quiet_stderr() -> Iterator[None]:
+    """Silence the C ``stderr`` (descriptor 2), where PIQP writes its note."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "wb") as devnull:
+            os.dup2(devnull.fileno(), 2)
+            try:
+                yield
+            finally:
+                os.dup2(saved, 2)
+    finally:
+        os.close(saved)
