@@ -1,5 +1,8 @@
 """The ``hcbf-qp`` command.
 
+Subcommands: ``reproduce`` (the pilot experiment), ``crosscheck`` (every route against the
+closed form), ``compare-formulations`` (every formulation on the same scenario).
+
 Each subcommand is one function decorated with :func:`command`, which declares its name,
 help and arguments; :func:`main` builds the parser from the registry. Adding a subcommand
 (``crosscheck``, ``compare-formulations``, ...) is adding one such function::
@@ -89,8 +92,18 @@ def _nonnegative_int(text: str) -> int:
     arg("--operators", type=_positive_int, default=4, help="cohort size (default 4, as in the paper)"),
     arg("--seed", type=_nonnegative_int, default=0, help="cohort seed (default 0)"),
     arg("--out", default="results", metavar="DIR", help="output folder (default results/)"),
-    arg("--formulation", default="circle", help="region formulation (default circle)"),
-    arg("--backend", default="closed_form", help="region-law backend (default closed_form)"),
+    arg(
+        "--formulation",
+        default="circle",
+        help="region formulation: a built-in name (circle, ellipse, per_axis, ...), a file my_shape.py "
+        "or module:attribute (default circle)",
+    ),
+    arg(
+        "--backend",
+        default=None,
+        help="region-law backend: closed_form, auto or any installed QP backend the formulation supports "
+        "(default: closed_form for the circle, else the formulation's default)",
+    ),
     arg(
         "--rate-limit",
         default="derived",
@@ -118,7 +131,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         operators=args.operators,
         seed=args.seed,
         formulation=args.formulation,
-        backend=args.backend,
+        backend=args.backend if args.backend is not None else _default_backend(args.formulation),
         rate_limit=args.rate_limit,
         origin=(float(args.origin[0]), float(args.origin[1])),
     )
@@ -142,6 +155,18 @@ def _reproduce(args: argparse.Namespace) -> int:
         if not all(ch[k]["holds_for_mean"] for k in keys):
             return 1
     return 0
+
+
+def _default_backend(formulation: str) -> str:
+    """``closed_form`` for the circle (the paper's law), else the formulation's own default."""
+    if formulation == "circle":
+        return "closed_form"
+    from .formulation import make_formulation
+
+    try:
+        return make_formulation(formulation).default_backend()
+    except HcbfError:  # reported by name when the cohort is configured
+        return "closed_form"
 
 
 def _positive_float(text: str) -> float:
@@ -192,6 +217,82 @@ def _crosscheck(args: argparse.Namespace) -> int:
         print("some routes are outside their stated tolerance or failed (see above)", file=sys.stderr)
         return 1
     return 0
+
+
+@command(
+    "compare-formulations",
+    "run every formulation (or the chosen ones) on the same scenario with the same seeds and print a "
+    "table: region exits, effort, tracking error, infeasible steps, solve time",
+    arg("formulations", nargs="*", metavar="FORMULATION",
+        help="built-in names, files (my_shape.py) or module:attribute (default: every built-in)"),
+    arg("--scenario", default="pilot", choices=("pilot", "stress"),
+        help="pilot: the simulated pilot experiment (default); stress: randomised adversarial episodes"),
+    arg("--backend", default="auto",
+        help="one backend for every formulation (default auto: each its own, the closed form where "
+             "it applies)"),
+    arg("--operators", type=_positive_int, default=2, help="pilot operators (default 2)"),
+    arg("--episodes", type=_positive_int, default=4, help="stress episodes (default 4)"),
+    arg("--seed", type=_nonnegative_int, default=0, help="seed (default 0)"),
+    arg("--jobs", type=_positive_int, default=1, help="worker processes (the numbers do not depend on it)"),
+    arg("--no-paper", action="store_true", help="leave out the paper's closed-form reference row (pilot)"),
+    arg("--crosscheck", action="store_true",
+        help="first cross-check each formulation: finite differences of every derivative, every backend"),
+    arg("--cases", type=_positive_int, default=60, help="random cases of --crosscheck (default 60)"),
+    arg("--json", default=None, metavar="OUT", dest="json_out",
+        help="the numbers as JSON: written to OUT, or to stdout instead of the table with '--json -'"),
+    arg("--no-progress", action="store_true", help="no progress bar on stderr"),
+    arg("--strict", action="store_true",
+        help="exit 1 if a run raised, a cross-check failed or (stress) an exit exceeded one step of motion"),
+)
+def _compare_formulations(args: argparse.Namespace) -> int:
+    import json
+
+    from .compare import compare, default_formulations
+    from .formulation import crosscheck_formulation
+
+    names = list(args.formulations) or list(default_formulations())
+    failed = False
+    checks = []
+    if args.crosscheck:
+        for name in names:
+            chk = crosscheck_formulation(name, cases=args.cases, seed=args.seed)
+            checks.append(chk)
+            failed |= not chk.ok
+            if args.json_out != "-":
+                print(chk.table())
+                print()
+    t0 = time.perf_counter()
+    res = compare(
+        names,
+        scenario=args.scenario,
+        backend=args.backend,
+        operators=args.operators,
+        episodes=args.episodes,
+        seed=args.seed,
+        include_paper=not args.no_paper,
+        jobs=args.jobs,
+        progress=not args.no_progress,
+    )
+    wall = time.perf_counter() - t0
+    doc = res.to_json()
+    if checks:
+        doc["crosscheck"] = [c.to_json() for c in checks]
+    if args.json_out == "-":
+        print(json.dumps(doc, indent=1, allow_nan=False))
+    else:
+        print(res.table())
+        if args.json_out:
+            from pathlib import Path
+
+            Path(args.json_out).write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+            print(f"wrote {args.json_out}")
+    print(f"wall time {wall:.1f} s", file=sys.stderr)
+    for r in res.results:
+        s = r.summary()
+        failed |= bool(s["raised"]) or r.error is not None
+        if args.scenario == "stress" and s["margin"] is not None and s["margin"] > 1.0:
+            failed = True
+    return 1 if (args.strict and failed) else 0
 
 
 def _build_parser() -> argparse.ArgumentParser:

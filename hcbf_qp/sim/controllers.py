@@ -9,6 +9,13 @@ r"""What drives the vehicle: the proposed method, simple HSC, or the automation 
   default, ``"as_printed"`` selectable), and :math:`\beta, \dot\beta` replace
   :math:`\alpha, \dot\alpha` in the region law: :math:`u_a = u_c + u_b`. The centre moves
   with the stick, :math:`\dot x_h = u_h`, and the law is given :math:`\dot x_h = u_h`.
+  A law whose region is not the circle declares its ``boundary_gain`` :math:`\kappa` (its
+  boundary moves at up to :math:`\kappa|\dot\beta|`; ``None`` or absent: the circle); then
+  :math:`c` is the conservative
+  :math:`\max(0, v_{max} - \|\dot x_h\|)/\kappa` (:func:`hcbf_qp.formulation.limited_rate`).
+  A law that limits the input declares ``speed_limit`` (the speed it guarantees in every
+  direction, m/s), which replaces ``v_max`` in the limit when smaller. A law with a
+  ``reset(dt)`` method is reset at the start of every run.
 * :class:`SimpleHSC` (the paper's baseline): :math:`u_a = u_h`; the stick is guided
   toward :math:`u_c` by the HSC torque (in :mod:`hcbf_qp.sim.joystick`).
 * :class:`Automation` (F-AC alone): :math:`u_a = u_c`, the stick ignored.
@@ -23,6 +30,7 @@ import math
 from .. import paper
 from .._validate import as_float, check_choice
 from ..errors import InvalidInputError
+from ..formulation import limited_rate
 from .region_law import RegionLaw, make_region_law
 
 __all__ = ["CONTROLLERS", "SATURATIONS", "Automation", "Proposed", "SimpleHSC", "make_controller"]
@@ -74,36 +82,71 @@ class Proposed:
         saturation: str = "priority",
     ) -> None:
         self.law = region_law if region_law is not None else make_region_law()
+        gain = getattr(self.law, "boundary_gain", None)
+        self.boundary_gain = None if gain is None else as_float("boundary_gain", gain, positive=True)
+        self._law_reset = getattr(self.law, "reset", None)
+        self._speed_limit = getattr(self.law, "speed_limit", None)
         self.saturation = check_choice("saturation", saturation, SATURATIONS)
         self.eps = as_float("eps", eps, positive=True)
         self.rate_limit = check_choice("rate_limit", rate_limit, paper.CONTRACTION_RULES)
         self.v_max = as_float("v_max", v_max, positive=True)
+        self._v_lim = self.v_max  # the speed the contraction limit counts on
+        if self._speed_limit is not None:  # the law limits the input: count on no more than it
+            self._v_lim = min(self.v_max, as_float("speed_limit", self._speed_limit, positive=True))
         self.allow_growth = bool(allow_growth)
         self.alpha_max = self.law.alpha_max
         self.beta = 0.0
         self._dt = 0.0
 
     def reset(self, alpha0: float, dt: float) -> None:
-        r"""Start a run with :math:`\beta = \alpha_0` (m) and control step ``dt`` (s)."""
+        r"""Start a run with :math:`\beta = \alpha_0`; the region law's ``reset(dt)`` if it has one.
+
+        Parameters
+        ----------
+        alpha0 : float
+            Initial radius (m).
+        dt : float
+            Control step (s).
+        """
         self.beta = min(max(float(alpha0), 0.0), self.alpha_max)
         self._dt = float(dt)
+        if self._law_reset is not None:
+            self._law_reset(self._dt)
 
     def step(
         self, x_a: list[float], x_h: list[float], u_h: list[float], u_c: list[float], alpha: float
     ) -> tuple[float, float, float, float, bool, float, float]:
-        """One control step: ``(u_a0, u_a1, u_b0, u_b1, active, beta, beta_dot)``, then advance beta."""
+        r"""One control step: ``(u_a0, u_a1, u_b0, u_b1, active, beta, beta_dot)``, then advance beta.
+
+        Parameters
+        ----------
+        x_a, x_h : list of float
+            Vehicle and region centre (m).
+        u_h : list of float
+            The human's input :math:`u_h = \dot x_h` (m/s).
+        u_c : list of float
+            The F-AC input (m/s).
+        alpha : float
+            The gripper's radius (m).
+        """
         beta = self.beta
-        bdot = paper.limited_beta_rate(
-            alpha,
-            beta,
-            self.eps,
-            x_a,
-            x_h,
-            u_h,
-            v_max=self.v_max,
-            rule=self.rate_limit,
-            allow_growth=self.allow_growth,
-        )
+        if self.boundary_gain is None:  # the circle: the paper's limit
+            bdot = paper.limited_beta_rate(
+                alpha,
+                beta,
+                self.eps,
+                x_a,
+                x_h,
+                u_h,
+                v_max=self._v_lim,
+                rule=self.rate_limit,
+                allow_growth=self.allow_growth,
+            )
+        else:  # a non-circular region: the shape-aware conservative limit
+            bdot = limited_rate(
+                alpha, beta, self.eps, x_a, x_h, u_h, v_max=self._v_lim, gain=self.boundary_gain,
+                allow_growth=self.allow_growth,
+            )
         (ub0, ub1), active = self.law(x_a, x_h, u_h, beta, bdot, u_c)
         nb = beta + self._dt * bdot
         am = self.alpha_max
@@ -145,12 +188,32 @@ class SimpleHSC:
     has_region = False
 
     def reset(self, alpha0: float, dt: float) -> None:
-        """Start a run (stateless)."""
+        """Start a run (stateless).
+
+        Parameters
+        ----------
+        alpha0 : float
+            Initial radius (m); unused (no region).
+        dt : float
+            Control step (s); unused.
+        """
 
     def step(
         self, x_a: list[float], x_h: list[float], u_h: list[float], u_c: list[float], alpha: float
     ) -> tuple[float, float, float, float, bool, float, float]:
-        """``(u_h0, u_h1, 0, 0, False, alpha, 0)``."""
+        r"""``(u_h0, u_h1, 0, 0, False, alpha, 0)``: the vehicle follows the stick.
+
+        Parameters
+        ----------
+        x_a, x_h : list of float
+            Vehicle and region centre (m); unused.
+        u_h : list of float
+            The human's input, the guided stick's :math:`K_{joy}\phi` (m/s).
+        u_c : list of float
+            The F-AC input (m/s).
+        alpha : float
+            The gripper's radius (m), passed through as ``beta``.
+        """
         return u_h[0], u_h[1], 0.0, 0.0, False, alpha, 0.0
 
 
@@ -161,12 +224,32 @@ class Automation:
     has_region = False
 
     def reset(self, alpha0: float, dt: float) -> None:
-        """Start a run (stateless)."""
+        """Start a run (stateless).
+
+        Parameters
+        ----------
+        alpha0 : float
+            Initial radius (m); unused (no region).
+        dt : float
+            Control step (s); unused.
+        """
 
     def step(
         self, x_a: list[float], x_h: list[float], u_h: list[float], u_c: list[float], alpha: float
     ) -> tuple[float, float, float, float, bool, float, float]:
-        """``(u_c0, u_c1, 0, 0, False, alpha, 0)``."""
+        r"""``(u_c0, u_c1, 0, 0, False, alpha, 0)``: the vehicle follows the automation.
+
+        Parameters
+        ----------
+        x_a, x_h : list of float
+            Vehicle and region centre (m); unused.
+        u_h : list of float
+            The human's input, the guided stick's :math:`K_{joy}\phi` (m/s).
+        u_c : list of float
+            The F-AC input (m/s).
+        alpha : float
+            The gripper's radius (m), passed through as ``beta``.
+        """
         return u_c[0], u_c[1], 0.0, 0.0, False, alpha, 0.0
 
 
@@ -180,10 +263,29 @@ def make_controller(
     v_max: float = 2.0,
     **law_params: float,
 ) -> Proposed | SimpleHSC | Automation:
-    """Build a controller by name (``"proposed"``, ``"simple_hsc"``, ``"automation"``).
+    r"""Build a controller by name (``"proposed"``, ``"simple_hsc"``, ``"automation"``).
 
     For ``"proposed"`` the region law is ``make_region_law(formulation, backend,
     **law_params)``; the other controllers take no parameters.
+
+    Parameters
+    ----------
+    name : {"proposed", "simple_hsc", "automation"}
+        The controller.
+    formulation : str
+        Region formulation of the proposed controller (:func:`make_region_law`), default the
+        paper's ``"circle"``.
+    backend : str
+        Its backend, default ``"closed_form"``.
+    rate_limit : {"derived", "as_printed"}
+        The contraction-limit rule (:func:`hcbf_qp.paper.contraction_limit`).
+    eps : float
+        Time constant of the radius filter :math:`\beta' = (\alpha - \beta)/\epsilon` (s).
+    v_max : float
+        The vehicle's top speed (m/s).
+    **law_params
+        Parameters of the region law (e.g. ``K``, ``C``, ``alpha_max``); an unknown name
+        raises :class:`~hcbf_qp.errors.UnknownNameError`.
     """
     check_choice("name", name, CONTROLLERS)
     if law_params and name != "proposed":
