@@ -20,6 +20,8 @@ PUBLIC_MODULES = [
     "hcbf_qp.solvers.kernel",
     "hcbf_qp.shield",
     "hcbf_qp.crosscheck",
+    "hcbf_qp.formulation",
+    "hcbf_qp.compare",
     "hcbf_qp.plots",
     "hcbf_qp.sim",
 ]
@@ -29,6 +31,16 @@ FORWARDING_KWARGS = {
     "hcbf_qp.solvers.get_backend": "options",
     "hcbf_qp.solvers.Backend": "options",
     "hcbf_qp.sim.make_region_law": "params",
+    "hcbf_qp.sim.make_controller": "law_params",
+    "hcbf_qp.formulation.Formulation": "options",
+    "hcbf_qp.formulation.Formulation.excursion": "fields",
+    "hcbf_qp.formulation.Formulation.feature_size": "fields",
+    "hcbf_qp.formulation.Formulation.inside": "fields",
+    "hcbf_qp.formulation.Formulation.region_law": "law",
+    "hcbf_qp.formulation.Formulation.shield": "overrides",
+    "hcbf_qp.formulation.crosscheck_formulation": "kwargs",
+    "hcbf_qp.formulation.make_formulation": "kwargs",
+    "hcbf_qp.sim.FormulationLaw": "options",
 }
 
 
@@ -126,3 +138,34 @@ def test_forwarded_kwargs_reject_misspellings():
 
     with pytest.raises(UnknownNameError, match="alpha_maxx"):
         make_region_law("circle", "closed_form", alpha_maxx=1.0)
+
+
+def test_formulation_kwargs_reject_misspellings():
+    import numpy as np
+
+    from hcbf_qp.errors import UnknownNameError
+    from hcbf_qp.formulation import crosscheck_formulation, make_formulation
+    from hcbf_qp.sim import make_controller
+
+    with pytest.raises(UnknownNameError, match="axis"):
+        make_formulation("ellipse", axis=(1.0, 0.5))
+    form = make_formulation("ellipse", axes=(1.0, 0.5), rotate=False)
+    with pytest.raises((UnknownNameError, TypeError), match="backendd"):  # Shield's own signature
+        form.shield(backendd="closed_form")
+    xa, xh, al = np.zeros((2, 2)), np.ones((2, 2)), np.ones(2)
+    for meth in (form.excursion, form.inside):
+        with pytest.raises(UnknownNameError, match="path_angel"):
+            meth(xa, xh, al, path_angel=np.zeros(2))
+    with pytest.raises(UnknownNameError, match="path_angel"):
+        form.feature_size(al, path_angel=np.zeros(2))
+    circ = make_formulation("circle")
+    with pytest.raises(UnknownNameError, match="path_angel"):
+        circ.excursion(xa, xh, al, path_angel=np.zeros(2))  # the base class's method is checked too
+    with pytest.raises(UnknownNameError, match="Kk"):
+        crosscheck_formulation("circle", Kk=1.0)
+    with pytest.raises(UnknownNameError, match="KK"):
+        make_controller("proposed", KK=1.0)
+    from hcbf_qp.sim import FormulationLaw
+
+    with pytest.raises(UnknownNameError, match="axis"):
+        FormulationLaw("ellipse", axis=(1.0, 0.5))

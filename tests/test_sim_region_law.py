@@ -42,12 +42,15 @@ def test_excursion_is_distance_outside_the_circle():
 
 
 def test_factory_errors_list_what_exists():
-    with pytest.raises(UnknownNameError, match=r"formulation='ellipse': expected one of 'circle'"):
-        rl.make_region_law("ellipse")
     with pytest.raises(
-        UnknownNameError, match=r"backend='osqp': expected one of 'closed_form' for formulation"
+        UnknownNameError, match=r"formulation='hexagon': expected one of 'circle', 'circle_no_j', 'ellipse'"
     ):
-        rl.make_region_law("circle", "osqp")
+        rl.make_region_law("hexagon")
+    with pytest.raises(
+        UnknownNameError,
+        match=r"backend='cplex': expected one of 'auto', 'closed_form'.*for formulation 'circle'",
+    ):
+        rl.make_region_law("circle", "cplex")
     with pytest.raises(UnknownNameError, match=r"params='k'.*K, C, alpha_max"):
         rl.make_region_law("circle", "closed_form", k=2.0)
     with pytest.raises(UnknownNameError, match=r"name='hsc'.*'proposed', 'simple_hsc', 'automation'"):
@@ -84,5 +87,6 @@ def test_a_registered_law_plugs_into_the_controller():
             make_controller("proposed", formulation="test_brake", backend="toy", K=1.0)
     finally:
         rl._REGISTRY.pop(("test_brake", "toy"))
-    assert rl.available_region_laws() == (("circle", "closed_form"),)
+    assert ("test_brake", "toy") not in rl.available_region_laws()
+    assert ("circle", "closed_form") in rl.available_region_laws()
     assert isinstance(Proposed().law, rl.CircleClosedForm)

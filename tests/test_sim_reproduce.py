@@ -70,10 +70,10 @@ def test_cli_reproduce_end_to_end(tmp_path, capsys):
 
 
 def test_cli_reports_bad_input_by_name(tmp_path, capsys):
-    code = cli.main(["reproduce", "--operators", "1", "--formulation", "ellipse", "--out", str(tmp_path)])
+    code = cli.main(["reproduce", "--operators", "1", "--formulation", "hexagon", "--out", str(tmp_path)])
     assert code == 2
     err = capsys.readouterr().err
-    assert "formulation='ellipse'" in err and "'circle'" in err
+    assert "formulation='hexagon'" in err and "'circle'" in err
     with pytest.raises(SystemExit) as exc:
         cli.main(["reproduce", "--operators", "0"])
     assert exc.value.code == 2
@@ -91,8 +91,8 @@ def test_cohort_config_validation():
         CohortConfig(seed=-1)
     with pytest.raises(UnknownNameError, match="rate_limit='printed'"):
         CohortConfig(rate_limit="printed")
-    with pytest.raises(UnknownNameError, match="backend='daqp'"):
-        CohortConfig(backend="daqp")
+    with pytest.raises(UnknownNameError, match="backend='cplex'"):
+        CohortConfig(backend="cplex")
 
 
 def test_run_cohort_with_given_operators_matches_the_drawn_cohort():

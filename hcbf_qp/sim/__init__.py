@@ -30,6 +30,8 @@ from .operator_params import (
 from .path import Path, Segment
 from .region_law import (
     CircleClosedForm,
+    FormulationLaw,
+    PilotContext,
     RegionLaw,
     available_region_laws,
     make_region_law,
@@ -57,12 +59,14 @@ __all__ = [
     "CircleClosedForm",
     "CohortConfig",
     "CohortResult",
+    "FormulationLaw",
     "Joystick",
     "JoystickParams",
     "LineOfSight",
     "Obstacle",
     "OperatorParams",
     "Path",
+    "PilotContext",
     "Proposed",
     "RegionLaw",
     "RunMetrics",
