@@ -1052,6 +1052,60 @@ def _batch_values(argument: str, value: Any, N: int, dim: int) -> np.ndarray:
 # ---------------------------------------------------------------------------
 
 
+def _float_vals(v: Any, dim: int) -> list[float]:
+    """A parameter value of dimension ``dim`` as plain floats; TypeError/ValueError otherwise."""
+    t = type(v)
+    if t is float:
+        if dim != 1:
+            raise ValueError
+        return [v]
+    if t is list or t is tuple:
+        if len(v) != dim:
+            raise ValueError
+        for e in v:
+            if type(e) is not float:
+                raise TypeError
+        return list(v)
+    if t is np.ndarray and v.dtype.kind == "f" and v.size == dim:
+        return v.ravel().tolist()
+    raise TypeError
+
+
+class _FastRow:
+    """Float fast path shared by the zeroing and growth rows: pack, trigger, read.
+
+    Anything unusual (a missing or extra name, a wrong length, a non-float, a non-finite
+    result) raises ``KeyError``/``TypeError``/``ValueError`` for the caller to take the
+    validating path, which raises the typed error.
+    """
+
+    __slots__ = ("_ev", "_o_lf", "_o_lg", "_pdims", "_rdims")
+
+    def __init__(self, barrier: SymbolicBarrier) -> None:
+        self._ev = barrier.fast()
+        self._pdims = tuple(barrier.parameters.items())
+        self._rdims = tuple((k, barrier.parameters[k]) for k in barrier.varying)
+        n, m = barrier.n, barrier.m
+        self._o_lf = 1 + n
+        self._o_lg = slice(2 + n, 2 + n + m)
+
+    def terms(self, x: list[float], params: Mapping[str, Any], rates: Mapping[str, Any]) -> list[float]:
+        if len(params) != len(self._pdims) or len(rates) != len(self._rdims):
+            raise KeyError
+        vals = list(x)
+        for k, d in self._pdims:
+            vals += _float_vals(params[k], d)
+        for k, d in self._rdims:
+            vals += _float_vals(rates[k], d)
+        ev = self._ev
+        ev.z[:] = vals  # ValueError on a wrong state length
+        ev()
+        o: list[float] = ev.out.tolist()
+        if not _isfinite(sum(o)):
+            raise ValueError
+        return o
+
+
 def _dot(a: list[float], b: list[float]) -> float:
     acc = 0.0
     for ak, bk in zip(a, b):
@@ -1090,6 +1144,7 @@ class ZeroingBarrier:
         self.gamma = as_float("gamma", gamma, positive=True)
         self.name = barrier.name if name is None else _check_name("name", name)
         self.m = barrier.m
+        self._fast = _FastRow(barrier)
 
     @classmethod
     def from_function(
@@ -1200,6 +1255,32 @@ class ZeroingBarrier:
         """
         return (self.row(x, u_c, params, rates),)
 
+    def row_values(
+        self, x: list[float], u_c: list[float], params: Mapping[str, Any], rates: Mapping[str, Any]
+    ) -> list[tuple[list[float], float]]:
+        """The row as ``[(a, b)]`` with plain floats: the shield's per-step path.
+
+        The same row as :meth:`rows`, bit for bit; the parameters are packed straight into the
+        barrier's bound buffers, and anything unusual takes the validating :meth:`rows`.
+
+        Parameters
+        ----------
+        x, u_c : list of float
+            State and nominal input (the shield validates them).
+        params, rates : mapping of str to float or list of float
+            As :meth:`rows`.
+        """
+        try:
+            o = self._fast.terms(x, params, rates)
+            lg = o[self._fast._o_lg]
+            b = o[self._fast._o_lf] + _dot(lg, u_c) + o[-1] + self.gamma * o[0]
+            if not _isfinite(b):
+                raise ValueError
+        except (KeyError, TypeError, ValueError):
+            row = self.row(x, u_c, params, rates)
+            return [(row.a.tolist(), row.b)]
+        return [([-v for v in lg], b)]
+
     def __repr__(self) -> str:
         return f"ZeroingBarrier(name={self.name!r}, gamma={self.gamma!r}, barrier={self.barrier!r})"
 
@@ -1235,6 +1316,7 @@ class GrowthBarrier:
         self.C = as_float("C", C, positive=True)
         self.name = barrier.name if name is None else _check_name("name", name)
         self.m = barrier.m
+        self._fast = _FastRow(barrier)
 
     @property
     def parameters(self) -> Mapping[str, int]:
@@ -1336,3 +1418,34 @@ class GrowthBarrier:
             The one row of :meth:`row`.
         """
         return (self.row(x, u_c, params, rates),)
+
+    def row_values(
+        self, x: list[float], u_c: list[float], params: Mapping[str, Any], rates: Mapping[str, Any]
+    ) -> list[tuple[list[float], float]]:
+        """The row as ``[(a, b)]`` with plain floats: the shield's per-step path.
+
+        The same row as :meth:`rows`, bit for bit (:class:`ZeroingBarrier.row_values`).
+
+        Parameters
+        ----------
+        x, u_c : list of float
+            State and nominal input (the shield validates them).
+        params, rates : mapping of str to float or list of float
+            As :meth:`rows`.
+        """
+        try:
+            o = self._fast.terms(x, params, rates)
+            lg = o[self._fast._o_lg]
+            B = o[0]
+            if B < 0.0:
+                raise ValueError  # the validating path raises NotACBFError
+            I = o[self._fast._o_lf] + o[-1]
+            for gk, uk in zip(lg, u_c):
+                I += gk * uk
+            b = (self.K * B + self.C) - I
+            if not _isfinite(b):
+                raise ValueError
+        except (KeyError, TypeError, ValueError):
+            row = self.row(x, u_c, params, rates)
+            return [(row.a.tolist(), row.b)]
+        return [(list(lg), b)]

@@ -323,116 +323,16 @@ class Renamed:
         return f"Renamed({self.source!r}, {self._to!r})"
 
 
-class FastZeroing:
-    r"""A :class:`~hcbf_qp.barrier.ZeroingBarrier` with the shield's float fast path.
+def _fast_zeroing() -> Any:
+    from .barrier import ZeroingBarrier
 
-    The same row as :meth:`ZeroingBarrier.rows <hcbf_qp.barrier.ZeroingBarrier.rows>`,
+    return ZeroingBarrier
 
-    .. math::
 
-        -L_g h\,u_b \le L_f h + L_g h\,u_c + \frac{\partial h}{\partial p}\dot p + \gamma h,
-
-    bit for bit, but :meth:`row_values` packs plain floats straight into the barrier's bound
-    buffers (:meth:`~hcbf_qp.barrier.SymbolicBarrier.fast`) instead of validating and building
-    a :class:`~hcbf_qp.barrier.ConstraintRow` (about 3 us instead of 15 us per step). Anything
-    unusual (a missing name, a wrong length, a non-float, a non-finite result) falls back to the
-    validating path, which raises the typed error.
-
-    Parameters
-    ----------
-    barrier : SymbolicBarrier
-        The compiled :math:`h`.
-    gamma : float
-        Class-K gain :math:`\gamma > 0` (1/s).
-    name : str, optional
-        Row name; default the barrier's name.
-    """
-
-    def __init__(self, barrier: Any, gamma: float = 1.0, *, name: str | None = None) -> None:
-        from .barrier import ZeroingBarrier
-
-        self._zb = ZeroingBarrier(barrier, gamma, name=name)
-        self.barrier = barrier
-        self.gamma = self._zb.gamma
-        self.name = self._zb.name
-        self.m = self._zb.m
-        self.n = barrier.n
-        self._ev = barrier.fast()
-        self._pn = tuple(barrier.parameters)
-        self._rn = tuple(barrier.varying)
-        self._nz = int(self._ev.z.shape[0])
-        n, m = barrier.n, barrier.m
-        self._o_lf = 1 + n
-        self._o_lg = slice(2 + n, 2 + n + m)
-
-    @property
-    def parameters(self) -> Mapping[str, int]:
-        """The barrier's parameters (name -> dimension)."""
-        return self._zb.parameters
-
-    @property
-    def rate_names(self) -> tuple[str, ...]:
-        """The time-varying parameters, whose rates the rows need."""
-        return self._zb.rate_names
-
-    def rows(self, x: Any, u_c: Any, params: Any = None, rates: Any = None) -> Any:
-        """The validated row (:meth:`hcbf_qp.barrier.ZeroingBarrier.rows`).
-
-        Parameters
-        ----------
-        x : array_like, shape (n,)
-            The state.
-        u_c : array_like, shape (m,)
-            The nominal input.
-        params, rates : mapping of str to array_like
-            The barrier's parameters and the rates of the varying ones.
-        """
-        return self._zb.rows(x, u_c, params, rates)
-
-    def row_values(self, x: list[float], u_c: list[float], params: Any, rates: Any) -> Any:
-        """The row as ``[(a, b)]`` with plain floats (the shield's per-step path).
-
-        Parameters
-        ----------
-        x, u_c : list of float
-            State and nominal input (validated by the shield).
-        params, rates : mapping of str to float or list of float
-            As :meth:`rows`.
-        """
-        try:
-            vals = list(x)
-            for k in self._pn:
-                v = params[k]
-                if type(v) is float:
-                    vals.append(v)
-                else:
-                    vals += list(v)
-            for k in self._rn:
-                v = rates[k]
-                if type(v) is float:
-                    vals.append(v)
-                else:
-                    vals += list(v)
-            if len(vals) != self._nz:
-                raise ValueError
-            ev = self._ev
-            ev.z[:] = vals
-            ev()
-            o = ev.out.tolist()
-            lg = o[self._o_lg]
-            acc = 0.0
-            for gk, uk in zip(lg, u_c):
-                acc += gk * uk
-            b = o[self._o_lf] + acc + o[-1] + self.gamma * o[0]
-            if not _isfinite(b + sum(lg)):
-                raise ValueError
-        except (KeyError, TypeError, ValueError):
-            row = self._zb.rows(x, u_c, params, rates)[0]
-            return [(row.a.tolist(), row.b)]
-        return [([-v for v in lg], b)]
-
-    def __repr__(self) -> str:
-        return f"FastZeroing(name={self.name!r}, gamma={self.gamma!r}, barrier={self.barrier!r})"
+FastZeroing = _fast_zeroing()
+"""The zeroing row with the shield's float fast path: now simply
+:class:`~hcbf_qp.barrier.ZeroingBarrier`, whose ``row_values`` packs plain floats straight into
+the barrier's bound buffers (the name is kept for the formulations written against it)."""
 
 
 # ---------------------------------------------------------------------------
@@ -1447,8 +1347,6 @@ def _barrier_value(source: Any, x: list[float], params: Mapping[str, Any]) -> fl
 
     if isinstance(source, Renamed):
         return _barrier_value(source.source, x, source._back(params))
-    if isinstance(source, FastZeroing):
-        return source.barrier.value(x, {k: params[k] for k in source.parameters})
     if isinstance(source, RegionLaw):
         reg = source.region
         theta = {k: params[k] for k in reg.theta}
@@ -1463,8 +1361,7 @@ def _unrename(source: Any) -> Any:
 
 
 def _inner(source: Any) -> Any:
-    src = source.source if isinstance(source, Renamed) else source
-    return src._zb if isinstance(src, FastZeroing) else src
+    return source.source if isinstance(source, Renamed) else source
 
 
 def _predicted_rate(source: Any, row: Any, u_b: np.ndarray, params: Mapping[str, Any]) -> float | None:

@@ -19,9 +19,11 @@ trigger and one unpack. The arithmetic of step 2 is :meth:`~hcbf_qp.region.Regio
 Anything unusual falls back to the shield's general path, which reports it properly: a
 parameter that is not a plain float or float list, a radius out of range, a scaled quantity
 outside :data:`~hcbf_qp.paper.SCALED_RANGE` or non-finite (NaN inputs land here), a row the law
-cannot satisfy (:math:`L_g B = 0` while active), and any QP failure (the conic is built with
-``error_on_fail``, so a failed solve raises and the general path re-solves it and maps the
-status).
+cannot satisfy (:math:`L_g B = 0` while active), a row the input limits cannot meet (checked in
+the graph: :math:`\min_{u \in box} \hat a u > \hat b`, so the conic is never handed an
+infeasible problem, on which it would fail loudly), and any other QP failure (the conic is
+built with ``error_on_fail``, so a failed solve raises and the general path re-solves it and
+maps the status).
 """
 
 from __future__ import annotations
@@ -160,10 +162,23 @@ class FusedRegionQP:
         else:
             lbx = ca.SX(ca.DM(list(limits[0]))) - u_c
             ubx = ca.SX(ca.DM(list(limits[1]))) - u_c
-        # an irregular step (NaN in, out of range, not a CBF) must not reach the conic: it gets
-        # the harmless row 0 u <= 1 and the flag sends the step to the general path
-        ah = ca.if_else(regular, row_a / sc, ca.SX.zeros(m))
-        bh = ca.if_else(regular, row_b / sc, 1.0)
+        ah0 = row_a / sc
+        bh0 = row_b / sc
+        if limits is not None:
+            # infeasible with the box? min over the box of a_hat.u > b_hat: the general path takes
+            # it (its policy decides), and the conic is never handed a problem it must fail on
+            lo0 = ca.SX(ca.DM(list(limits[0]))) - u_c
+            hi0 = ca.SX(ca.DM(list(limits[1]))) - u_c
+            lowest = 0.0
+            for k in range(m):
+                lowest = lowest + ca.if_else(
+                    ah0[k] > 0, ah0[k] * lo0[k], ca.if_else(ah0[k] < 0, ah0[k] * hi0[k], 0.0)
+                )
+            regular = regular * (lowest <= bh0)
+        # an irregular step (NaN in, out of range, not a CBF, infeasible) must not reach the conic:
+        # it gets the harmless row 0 u <= 1 and the flag sends the step to the general path
+        ah = ca.if_else(regular, ah0, ca.SX.zeros(m))
+        bh = ca.if_else(regular, bh0, 1.0)
         post = ca.Function(
             f"{law.name}_fused_row", [zs],
             [ah.T, bh, g, lbx, ubx, ca.vertcat(row_a, row_b, regular)],

@@ -549,8 +549,10 @@ class Shield:
         self._row0 = (self.row_names[0],)
         self._min_norm = self.objective == "min_norm"
         self._fused = self._make_fused()
-        self._relax_kernel: Any = None
         self._relax_idx: tuple[int, ...] = tuple(j for j, nm in enumerate(self.row_names) if nm not in hard_t)
+        self._relax_kernel: Any = None
+        if self.infeasible == "relax" and self._relax_idx:
+            self._relax_kernel = self._build_relax_kernel()
 
     # -- construction helpers -------------------------------------------------
 
@@ -593,6 +595,16 @@ class Shield:
         if np.linalg.eigvalsh(W)[0] <= 0:
             raise InvalidInputError("weight", weight, "a positive definite matrix")
         return 0.5 * (W + W.T)
+
+    def _build_relax_kernel(self) -> Any:
+        """The ``"relax"`` policy's workspace: a slack on every non-hard row, exact l1 penalty."""
+        if self._backend is None:  # the closed form: the relaxed problem needs a QP backend
+            from . import solvers
+
+            self._backend = solvers.get_backend(_fastest_general())
+        idx = tuple(sorted(set(self._relax_idx) | set(self._soft_idx)))
+        weights = {self.row_names[j]: self.soft.get(self.row_names[j], self.relax_weight) for j in idx}
+        return self._make_kernel(idx, weights, "l1")
 
     def _make_kernel(self, slack_rows: tuple[int, ...], weights: dict[str, float], kind: str) -> Any:
         """A kernel for ``u_b`` plus one slack per row index in ``slack_rows``, constant data written."""
@@ -1240,16 +1252,7 @@ class Shield:
                 status=Status.INFEASIBLE,
                 backend=self.backend_name,
             )
-        if self._closed:  # the relaxed problem needs a QP backend: the fastest installed one
-            from . import solvers
-
-            if self._backend is None:
-                self._backend = solvers.get_backend(_fastest_general())
-        if self._relax_kernel is None:  # built once, at the first infeasible step
-            idx = tuple(sorted(set(self._relax_idx) | set(self._soft_idx)))
-            weights = {self.row_names[j]: self.soft.get(self.row_names[j], self.relax_weight) for j in idx}
-            self._relax_kernel = self._make_kernel(idx, weights, "l1")
-        kern = self._relax_kernel
+        kern = self._relax_kernel  # built with the shield (never inside the control loop)
         self._load(kern, rv, ul, uref)
         res = kern.solve_raw()
         if res[1] is not None:

@@ -509,3 +509,33 @@ def test_growth_barrier_refuses_a_negative_B():
     assert gb.row([2.0, 0.0], [0.0, 0.0], {"c": 1.0}, {}).b == pytest.approx(1.0 * 3.0 + 1.0)
     with pytest.raises(NotACBFError, match="non-negative B"):
         gb.row([0.1, 0.0], [0.0, 0.0], {"c": 1.0}, {})
+
+
+def test_row_values_fast_path_equals_the_validated_rows():
+    from hcbf_qp.errors import NonFiniteInputError
+
+    zb = ZeroingBarrier.from_function(
+        lambda x, p_o, r: ca.sumsqr(x - p_o) - r**2, SI2, {"p_o": 2, "r": 1}, constant=("r",), gamma=3.0,
+        name="obs",
+    )
+    gb = GrowthBarrier(
+        SymbolicBarrier(lambda x, c: ca.sumsqr(x - c), SI2, {"c": 2}, name="grow"), K=1.5, C=0.5
+    )
+    rng = np.random.default_rng(8)
+    for _ in range(200):
+        x, uc, po, v = (rng.normal(size=2).tolist() for _ in range(4))
+        ((a, b),) = zb.row_values(x, uc, {"p_o": po, "r": 0.3}, {"p_o": v})
+        row = zb.row(x, uc, {"p_o": po, "r": 0.3}, {"p_o": v})
+        assert a == row.a.tolist() and b == row.b
+        ((a, b),) = gb.row_values(x, uc, {"c": po}, {"c": v})
+        row = gb.row(x, uc, {"c": po}, {"c": v})
+        assert a == row.a.tolist() and b == row.b
+    # anything unusual takes the validating path and its typed error
+    with pytest.raises(NonFiniteInputError, match="p_o"):
+        zb.row_values([0.0, 0.0], [0.0, 0.0], {"p_o": [1.0, math.nan], "r": 0.3}, {"p_o": [0.0, 0.0]})
+    with pytest.raises(ShapeError, match="p_o"):
+        zb.row_values([0.0, 0.0], [0.0, 0.0], {"p_o": [True, 0.0], "r": 0.3}, {"p_o": [0.0, 0.0]})
+    with pytest.raises(ShapeError, match="p_o"):  # a wrong length never shifts the packing
+        zb.row_values([0.0, 0.0], [0.0, 0.0], {"p_o": [1.0, 0.0, 0.3], "r": []}, {"p_o": [0.0, 0.0]})
+    with pytest.raises(UnknownNameError, match="q"):
+        zb.row_values([0.0, 0.0], [0.0, 0.0], {"p_o": [1.0, 0.0], "r": 0.3, "q": 1.0}, {"p_o": [0.0, 0.0]})
