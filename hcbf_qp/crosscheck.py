@@ -124,7 +124,7 @@ class Case:
         try:
             x_a = as_float_list(f"{where}.x_a", data["x_a"])
             n = len(x_a)
-            vals = {
+            vals: dict[str, Any] = {
                 "x_a": tuple(x_a),
                 "x_h": tuple(as_float_list(f"{where}.x_h", data["x_h"], n)),
                 "xh_dot": tuple(as_float_list(f"{where}.xh_dot", data["xh_dot"], n)),
@@ -429,7 +429,7 @@ def _batched(cases: Sequence[Case]) -> tuple[list[list[float] | None], list[str]
             for j, i in enumerate(idx):
                 u[i], st[i], tt[i] = uu[j], ss[j], ts[j]
         return u, st, tt
-    kw = {k: np.array([getattr(c, k) for c in cases]) for k in CASE_KEYS}
+    kw: dict[str, Any] = {k: np.array([getattr(c, k) for c in cases]) for k in CASE_KEYS}
     t0 = time.perf_counter()
     try:
         res = paper.proposed_law_batch(**kw)

@@ -169,7 +169,7 @@ class FusedRegionQP:
             # it (its policy decides), and the conic is never handed a problem it must fail on
             lo0 = ca.SX(ca.DM(list(limits[0]))) - u_c
             hi0 = ca.SX(ca.DM(list(limits[1]))) - u_c
-            lowest = 0.0
+            lowest: Any = 0.0
             for k in range(m):
                 lowest = lowest + ca.if_else(
                     ah0[k] > 0, ah0[k] * lo0[k], ca.if_else(ah0[k] < 0, ah0[k] * hi0[k], 0.0)
@@ -258,8 +258,8 @@ class FusedRegionQP:
         self._run = trig
         self._pack = struct.Struct(f"{self._zin.size}d").pack_into
         self._unpack = struct.Struct(f"{self._zout.size}d").unpack_from
-        self._zin_mv = memoryview(self._zin)
-        self._zout_mv = memoryview(self._zout)
+        self._zin_mv = memoryview(self._zin)  # type: ignore[arg-type]
+        self._zout_mv = memoryview(self._zout)  # type: ignore[arg-type]
         self._theta = law._theta_names
         self._theta_rates = law._theta_rates
         self._n_params = law._n_params

@@ -731,8 +731,8 @@ class RegionLaw:
         self._theta_dims = tuple((k, region.theta[k]) for k in self._theta_names)
         self._theta_rate_dims = tuple((k, region.theta[k]) for k in self._theta_rates)
         ev = region._ev  # the region's compiled terms, bound to numpy buffers
-        self._z_mv = memoryview(ev.z)
-        self._out_mv = memoryview(ev.out)
+        self._z_mv = memoryview(ev.z)  # type: ignore[arg-type]
+        self._out_mv = memoryview(ev.out)  # type: ignore[arg-type]
         self._pack = struct.Struct(f"{ev.z.shape[0]}d").pack_into
         self._unpack = struct.Struct(f"{ev.out.shape[0]}d").unpack_from
         self._run = ev.run
@@ -805,8 +805,8 @@ class RegionLaw:
         return self._law(o, al, ad, uc)
 
     def _scaled(
-        self, o: list[float], alpha: float, alpha_dot: float
-    ) -> tuple[float, float, float, float, float, float, list[float], float, bool]:
+        self, o: Sequence[float], alpha: float, alpha_dot: float
+    ) -> tuple[float, float, float, float, float, float, Sequence[float], float, bool]:
         """The scaled law's scalars ``(s, l, D, i, q, j, w, w.w, active)`` from the packed terms.
 
         The paper's operations, in its order (:func:`hcbf_qp.paper.proposed_law`).
@@ -869,8 +869,8 @@ class RegionLaw:
             for v in ub:
                 if not _isfinite(v):
                     raise NumericalRangeError("u_b", "L_g B is too close to zero for this I - Q")
-            return RegionLawResult(np.array(ub), True, s, l, D, i, q, j, w, uc, p)
-        return RegionLawResult(np.zeros(self.m), False, s, l, D, i, q, j, w, uc, p)
+            return RegionLawResult(np.array(ub), True, s, l, D, i, q, j, list(w), uc, p)
+        return RegionLawResult(np.zeros(self.m), False, s, l, D, i, q, j, list(w), uc, p)
 
     def row_values(
         self,
@@ -945,7 +945,7 @@ class RegionLaw:
             B, _, dBda = _barrier_scalars(s, l, alpha)
             Q = (alpha / self.alpha_max) * (self.K * B + self.C) - _smul(dBda, alpha_dot)
             return [([_smul(D, wk) for wk in w], Q - _smul(D, i))]
-        return [(w, (q - i) - (j if active else 0.0))]
+        return [(list(w), (q - i) - (j if active else 0.0))]
 
     # -- the QP row -----------------------------------------------------------
 

@@ -1213,7 +1213,8 @@ class Shield:
             act += [f"u_max[{k}]" for k in range(m) if o[up0 + k] == 1.0]
             active = tuple(act)
         return Solution(np.array(o[:m]), status, active, {}, 0.0, self.backend_name, Status.OPTIMAL,
-                        self._fused.last_time, [(o[ka : ka + m], o[ka + m])], "", message, self, ul, uref)
+                        self._fused.last_time, [(list(o[ka : ka + m]), o[ka + m])], "", message, self, ul,
+                        uref)
 
     def _policy_infeasible(
         self,

@@ -74,6 +74,13 @@ class QPKernel:
         ``-inf`` / ``+inf`` where absent.
     """
 
+    P: np.ndarray
+    q: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+
     def __init__(self, backend: Backend, k: int, r: int) -> None:
         self.backend = backend
         self.k = k
