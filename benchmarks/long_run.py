@@ -42,7 +42,7 @@ def rss_mb() -> float:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def run(minutes: float, rate: float, backend: str, seed: int, report, trace: bool = False) -> dict:  # noqa: ANN001
+def run(minutes: float, rate: float, backend: str, seed: int, report, trace: bool = False) -> dict:
     """The closed loop; ``report(row)`` is called once per simulated minute.
 
     ``trace`` also records the traced Python heap (tracemalloc; slows the loop several times).
