@@ -49,11 +49,13 @@ Infeasibility policies (``infeasible=``), and what each still guarantees
     and bounds (:func:`~hcbf_qp.qp.diagnose_infeasibility`). Nothing is applied.
 ``"relax"``
     Solve again with a slack on every row not listed in ``hard`` (exact l1 penalty
-    ``relax_weight`` per unit of violation, in each row's own units). Guarantees: the input
-    limits and the hard rows hold exactly; each relaxed row is violated by exactly its
-    reported slack, and the weighted total violation is minimal (for ``relax_weight`` above
-    the rows' multipliers). Status ``RELAXED``. If even that is infeasible (the hard rows
-    conflict with the limits), :class:`~hcbf_qp.errors.InfeasibleError`.
+    ``relax_weight`` per unit of violation, in each row's own units). Guarantees, to the
+    backend's tolerance (the optimality check verifies them): the input limits and the hard
+    rows hold; each relaxed row is violated by its reported slack, and the weighted total
+    violation is minimal (for ``relax_weight`` above the rows' multipliers). Status
+    ``RELAXED``; an answer the check rejects keeps ``OPTIMAL_INACCURATE`` (and its reason
+    appended to the message) and meets ``on_inaccurate``. If even that is infeasible (the
+    hard rows conflict with the limits), :class:`~hcbf_qp.errors.InfeasibleError`.
 ``"human"``
     Apply the human's input ``u_h`` (given to :meth:`Shield.step`), clipped to the input
     limits. Guarantees: the input limits hold; no barrier row is enforced. Status
@@ -1095,7 +1097,7 @@ class Shield:
                     f"claimed optimal but is not: stationarity residual {kkt / gscale:.3g} (relative) "
                     "against 10 * tolerance"
                 )
-            if policy == "relax" and status.has_x:
+            if policy == "relax" and status is Status.OPTIMAL:  # an inaccurate verdict is kept
                 status = Status.RELAXED
             return Solution(np.array(ubv), status, tuple(active), {}, 0.0, backend, backend_status,
                             solve_time, rv, policy, message, self, ul, uref)
@@ -1173,7 +1175,7 @@ class Shield:
                 f"claimed optimal but is not: stationarity residual {kkt / gscale:.3g}, "
                 f"smallest multiplier {lam_min / gscale:.3g} (relative) against 10 * tolerance"
             )
-        if policy == "relax" and status.has_x:
+        if policy == "relax" and status is Status.OPTIMAL:  # an inaccurate verdict is kept
             status = Status.RELAXED
         return Solution(
             np.array(ubv),
@@ -1258,9 +1260,13 @@ class Shield:
         res = kern.solve_raw()
         if res[1] is not None:
             sol = self._accept(kern, res, rv, ul, uref, "relax", kern.backend.name)
+            relaxed = f"infeasible ({message}); relaxed: " + ", ".join(
+                f"{k} by {v:.3g}" for k, v in sol.slack.items() if v > 0
+            )
+            # keep the optimality check's verdict: an inaccurate relaxed answer stays
+            # OPTIMAL_INACCURATE (and meets ``on_inaccurate``), its reason appended
             sol._replace(
-                message=f"infeasible ({message}); relaxed: "
-                + ", ".join(f"{k} by {v:.3g}" for k, v in sol.slack.items() if v > 0),
+                message=f"{relaxed}; {sol.message}" if sol.message else relaxed,
                 backend_status=Status.INFEASIBLE,
             )
             return sol

@@ -288,6 +288,43 @@ def infeasible_args():
     return dict(x=[0.0, 0.0], u_c=[3.0, 0.0], x_h=[0.0, 0.0], p_o=[0.52, 0.0], po_dot=(-2.0, 0.0))
 
 
+def _perturbed_relax(sh, delta):
+    """Make the relax workspace return its true answer moved by ``delta``, still claimed OPTIMAL."""
+    kern = sh._relax_kernel
+    true_solve = kern.solve_raw
+
+    def lying():
+        status, x, msg, t = true_solve()
+        return status, [v + (delta[i] if i < len(delta) else 0.0) for i, v in enumerate(x)], msg, t
+
+    kern.solve_raw = lying
+    return sh
+
+
+@pytest.mark.parametrize("policy", ["accept", "raise", "human"])
+def test_inaccurate_relaxed_answer_keeps_its_verdict(policy):
+    # regression: a relaxed answer the optimality check rejects was reported RELAXED, its reason
+    # overwritten and on_inaccurate skipped. Moving u_1 off the optimum (0 there: nothing pushes it)
+    # keeps every row and bound satisfied but breaks stationarity.
+    sh = _perturbed_relax(
+        infeasible_setup(infeasible="relax", hard=("circle",), on_inaccurate=policy), [0.0, 1e-3]
+    )
+    if policy == "raise":
+        with pytest.raises(SolverError, match="inaccurate") as info:
+            two_row_step(sh, **infeasible_args())
+        assert info.value.status is Status.OPTIMAL_INACCURATE
+        return
+    sol = two_row_step(sh, **infeasible_args(), u_h=[0.0, 0.0])
+    if policy == "human":
+        assert sol.status is Status.FALLBACK and sol.backend_status is Status.OPTIMAL_INACCURATE
+        return
+    assert sol.status is Status.OPTIMAL_INACCURATE
+    assert "relaxed: obstacle" in sol.message and "claimed optimal but is not" in sol.message
+    # the unperturbed workspace gives the RELAXED answer on the same step
+    assert two_row_step(infeasible_setup(infeasible="relax", hard=("circle",)), **infeasible_args()).status \
+        is Status.RELAXED
+
+
 def test_infeasible_raise_names_the_conflict():
     sh = infeasible_setup()
     with pytest.raises(InfeasibleError) as info:
@@ -551,6 +588,18 @@ def test_fast_paths_never_shift_a_wrong_length_or_accept_bools():
             sh.step([0.0, 0.0], [0.0, 0.0], {"x_h": (True, 0.0), "alpha": 1.0, "axes": [2.0, 1.0]}, r)
         ok = sh.step([0.0, 0.0], [1.0, 0.0], {"x_h": [0.5, 0.0], "alpha": 1.0, "axes": [2.0, 1.0]}, r)
         assert ok.status is Status.OPTIMAL
+
+
+def test_fused_path_takes_numpy_scalars():
+    if not CONIC:
+        pytest.skip("no CasADi conic backend")
+    sh = Shield(LAW, backend=CONIC[0])
+    assert sh._fused is not None
+    p, r = {"x_h": [0.3, 0.1], "alpha": 0.5}, {"x_h": [0.0, 0.0], "alpha": -0.05}
+    ref = sh._fused([0.0, 0.0], [1.0, 0.5], p, r, None)
+    got = sh._fused([0.0, 0.0], [1.0, 0.5], {"x_h": np.array([0.3, 0.1]), "alpha": np.float64(0.5)},
+                    {"x_h": [0.0, 0.0], "alpha": np.float64(-0.05)}, None)
+    assert ref is not None and got == ref  # compiled path taken, same answer bit for bit
 
 
 def test_fused_path_reports_its_time():
