@@ -615,7 +615,9 @@ def stress_episode(
     inp = _stress_inputs(seed, cfg, N)
     am = form.alpha_max
     gain = form.boundary_gain
-    kap = 1.0 if gain is None else float(gain)
+    if gain is not None:
+        gain = float(gain)  # a numpy float would keep every step's arithmetic in numpy scalars
+    kap = 1.0 if gain is None else gain
     v_lim = float(form.guaranteed_speed(cfg.v_max))
     needs = form.needs
     driven = "alpha_axes" in needs

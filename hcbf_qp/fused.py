@@ -45,6 +45,7 @@ __all__ = ["FusedRegionQP"]
 
 _S_LO, _S_HI = SCALED_RANGE
 _perf = time.perf_counter
+_F64 = np.float64
 
 
 def _quiet(on: bool) -> Any:
@@ -288,6 +289,10 @@ class FusedRegionQP:
                 return None
             alpha = params["alpha"]
             alpha_dot = rates["alpha"]
+            if type(alpha) is _F64:  # a numpy scalar (an array element, a numpy gain) stays fast
+                alpha = float(alpha)
+            if type(alpha_dot) is _F64:
+                alpha_dot = float(alpha_dot)
             if type(alpha) is not float or type(alpha_dot) is not float or not (
                 0.0 <= alpha <= self._amax and alpha_dot - alpha_dot == 0.0
             ):

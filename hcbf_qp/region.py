@@ -125,6 +125,7 @@ __all__ = [
 
 _sqrt = math.sqrt
 _isfinite = math.isfinite
+_F64 = np.float64
 _INF = math.inf
 # The scaled law is evaluated in float64 where s and w.w lie in this range (as hcbf_qp.paper;
 # for the circle |x_h - x_a| between about 1e-145 m and 1e145 m). Outside it the paper falls
@@ -160,6 +161,8 @@ def _floats(v: Any) -> list[float]:
     t = type(v)
     if t is float:
         return [v]
+    if t is _F64:
+        return [float(v)]
     if t is list:
         for e in v:
             if type(e) is not float:
@@ -912,6 +915,10 @@ class RegionLaw:
                 raise KeyError
             alpha = params["alpha"]
             alpha_dot = rates["alpha"]
+            if type(alpha) is _F64:  # a numpy scalar (an array element, a numpy gain) stays fast
+                alpha = float(alpha)
+            if type(alpha_dot) is _F64:
+                alpha_dot = float(alpha_dot)
             if type(alpha) is not float or type(alpha_dot) is not float or not (
                 0.0 <= alpha <= self.alpha_max and _isfinite(alpha_dot)
             ):

@@ -678,6 +678,24 @@ def test_rows_interface():
         law.rows(kw["x_a"], kw["u_c"], {"x_h": kw["x_h"], **th}, {"x_h": kw["xh_dot"], "alpha": 0.0, **thd})
 
 
+def test_numpy_scalars_take_the_fast_path(monkeypatch):
+    # a boundary gain or an array element gives np.float64; it must not fall to the validating path
+    # (a silent 4x slowdown found in the notebooks) and must give the same row bit for bit
+    law = CIRCLE.law(K=1.0, C=1.0, alpha_max=2.0)
+    x, u_c = [0.0, 0.0], [1.0, 0.5]
+    p, r = {"x_h": [0.3, 0.1], "alpha": 0.5}, {"x_h": [0.0, 0.0], "alpha": -0.05}
+    ref = law.row_values(x, u_c, p, r)
+
+    def validating(*args, **kwargs):
+        raise AssertionError("the validating path was taken")
+
+    monkeypatch.setattr(law, "rows", validating)
+    p64 = {"x_h": np.array([0.3, 0.1]), "alpha": np.float64(0.5)}
+    r64 = {"x_h": [0.0, 0.0], "alpha": np.float64(-0.05)}
+    assert law.row_values(x, u_c, p64, r64) == ref
+    assert law.row_values(x, u_c, p, {"x_h": [0.0, 0.0], "alpha": np.float64(-0.05)}) == ref
+
+
 # ---------------------------------------------------------------------------
 # errors, NotACBF, compile once
 # ---------------------------------------------------------------------------
