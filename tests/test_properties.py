@@ -101,7 +101,19 @@ def test_shield_agrees_with_the_closed_form_or_says_why(kw):
         # the symbolic row sums w.u_c and ds/dx_h.x_h' as separate terms (the reference subtracts
         # the velocities first), so its rounding scales with the inputs' magnitudes, not with u_b
         scale = max(1.0, float(np.abs(ref.u_b).max()), *map(abs, kw["u_c"]), *map(abs, kw["xh_dot"]))
-        assert np.abs(sol.u_b - ref.u_b).max() <= 1e-9 * scale
+        err_ub = np.abs(sol.u_b - ref.u_b).max()
+        # Outside, the as-printed activation (I > Q) jumps by J / |w| at I = Q (paper-notes,
+        # ambiguity 2). Within I's rounding of a tie either side is a correct answer: the row
+        # rounds w.u_c and 2 e.x_h' separately, the reference e.(x_h' - u_c).
+        e = np.subtract(kw["x_h"], kw["x_a"])
+        w_norm = 2.0 * float(np.linalg.norm(e))
+        speeds = np.linalg.norm(kw["u_c"]) + np.linalg.norm(kw["xh_dot"])
+        i_round = 8 * np.finfo(float).eps * w_norm * speeds
+        if ref.l < 0 and abs(ref.I - ref.Q) <= i_round and err_ub > 1e-9 * scale:
+            w = -2.0 * e
+            flipped = np.zeros(2) if ref.active else -((ref.I + ref.J) - ref.Q) / (w @ w) * w
+            err_ub = np.abs(sol.u_b - flipped).max()
+        assert err_ub <= 1e-9 * scale
 
 
 # ---------------------------------------------------------------------------
