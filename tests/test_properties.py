@@ -106,10 +106,11 @@ def test_shield_agrees_with_the_closed_form_or_says_why(kw):
         # ambiguity 2). Within I's rounding of a tie either side is a correct answer: the row
         # rounds w.u_c and 2 e.x_h' separately, the reference e.(x_h' - u_c).
         e = np.subtract(kw["x_h"], kw["x_a"])
-        w_norm = 2.0 * float(np.linalg.norm(e))
-        speeds = np.linalg.norm(kw["u_c"]) + np.linalg.norm(kw["xh_dot"])
-        i_round = 8 * np.finfo(float).eps * w_norm * speeds
-        if ref.l < 0 and abs(ref.I - ref.Q) <= i_round and err_ub > 1e-9 * scale:
+        if ref.l < 0 and err_ub > 1e-9 * scale:
+            w_norm = 2.0 * math.hypot(*e)
+            speeds = math.hypot(*kw["u_c"]) + math.hypot(*kw["xh_dot"])
+            i_round = 8 * np.finfo(float).eps * w_norm * speeds  # inf where that overflows: any side
+        if ref.l < 0 and err_ub > 1e-9 * scale and abs(ref.I - ref.Q) <= i_round:
             w = -2.0 * e
             flipped = np.zeros(2) if ref.active else -((ref.I + ref.J) - ref.Q) / (w @ w) * w
             err_ub = np.abs(sol.u_b - flipped).max()
