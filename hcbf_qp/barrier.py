@@ -1113,7 +1113,73 @@ def _dot(a: list[float], b: list[float]) -> float:
     return acc
 
 
-class ZeroingBarrier:
+class _BarrierRows:
+    """What the zeroing and growth rows share: the compiled barrier, its name, its parameters."""
+
+    barrier: SymbolicBarrier
+    name: str
+    m: int
+
+    def _bind(self, barrier: SymbolicBarrier, name: str | None) -> None:
+        if not isinstance(barrier, SymbolicBarrier):
+            raise ShapeError("barrier", barrier, "a hcbf_qp.barrier.SymbolicBarrier")
+        self.barrier = barrier
+        self.name = barrier.name if name is None else _check_name("name", name)
+        self.m = barrier.m
+        self._fast = _FastRow(barrier)
+
+    @property
+    def parameters(self) -> Mapping[str, int]:
+        """The barrier's parameters (name -> dimension)."""
+        return self.barrier.parameters
+
+    @property
+    def rate_names(self) -> tuple[str, ...]:
+        """The time-varying parameters, whose rates :meth:`rows` needs."""
+        return tuple(self.barrier.varying)
+
+    def row(
+        self,
+        x: Any,
+        u_c: Any,
+        params: Mapping[str, Any] | None = None,
+        rates: Mapping[str, Any] | None = None,
+    ) -> ConstraintRow:
+        """The row at ``x`` (each subclass)."""
+        raise NotImplementedError
+
+    def rows(
+        self,
+        x: Any,
+        u_c: Any,
+        params: Mapping[str, Any] | None = None,
+        rates: Mapping[str, Any] | None = None,
+    ) -> tuple[ConstraintRow, ...]:
+        r"""``(row(...),)``: the :class:`RowSource` interface.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state of the barrier's system.
+        u_c : array_like, shape (m,)
+            The nominal input; the row constrains the correction :math:`u_b` of
+            :math:`u = u_c + u_b`.
+        params : mapping of str to array_like, optional
+            A value for every parameter of the barrier (a float or a length-1 vector for
+            dimension 1); may be omitted only when the barrier has none.
+        rates : mapping of str to array_like, optional
+            :math:`\dot p_k` for every time-varying parameter, and only those (constant
+            ones take no rate); may be omitted only when none varies.
+
+        Returns
+        -------
+        tuple of ConstraintRow
+            The one row of :meth:`row`.
+        """
+        return (self.row(x, u_c, params, rates),)
+
+
+class ZeroingBarrier(_BarrierRows):
     r"""A zeroing barrier :math:`h(x, p) \ge 0` with the condition :math:`\dot h \ge -\gamma h`.
 
     With :math:`u = u_c + u_b`,
@@ -1138,13 +1204,8 @@ class ZeroingBarrier:
     """
 
     def __init__(self, barrier: SymbolicBarrier, gamma: float = 1.0, *, name: str | None = None) -> None:
-        if not isinstance(barrier, SymbolicBarrier):
-            raise ShapeError("barrier", barrier, "a hcbf_qp.barrier.SymbolicBarrier")
-        self.barrier = barrier
+        self._bind(barrier, name)
         self.gamma = as_float("gamma", gamma, positive=True)
-        self.name = barrier.name if name is None else _check_name("name", name)
-        self.m = barrier.m
-        self._fast = _FastRow(barrier)
 
     @classmethod
     def from_function(
@@ -1159,16 +1220,6 @@ class ZeroingBarrier:
     ) -> ZeroingBarrier:
         """Build the :class:`SymbolicBarrier` of ``fn`` and wrap it (see :class:`SymbolicBarrier`)."""
         return cls(SymbolicBarrier(fn, dynamics, params, constant=constant, name=name), gamma)
-
-    @property
-    def parameters(self) -> Mapping[str, int]:
-        """The barrier's parameters (name -> dimension)."""
-        return self.barrier.parameters
-
-    @property
-    def rate_names(self) -> tuple[str, ...]:
-        """The time-varying parameters, whose rates :meth:`rows` needs."""
-        return tuple(self.barrier.varying)
 
     def row(
         self,
@@ -1225,36 +1276,6 @@ class ZeroingBarrier:
             {"h": h, "LfB": lf, "LgB": np.array(lg), "dB_dt": dt, "gamma": self.gamma},
         )
 
-    def rows(
-        self,
-        x: Any,
-        u_c: Any,
-        params: Mapping[str, Any] | None = None,
-        rates: Mapping[str, Any] | None = None,
-    ) -> tuple[ConstraintRow, ...]:
-        r"""``(row(...),)``: the :class:`RowSource` interface.
-
-        Parameters
-        ----------
-        x : array_like, shape (n,)
-            The state of the barrier's system.
-        u_c : array_like, shape (m,)
-            The nominal input; the row constrains the correction :math:`u_b` of
-            :math:`u = u_c + u_b`.
-        params : mapping of str to array_like, optional
-            A value for every parameter of the barrier (a float or a length-1 vector for
-            dimension 1); may be omitted only when the barrier has none.
-        rates : mapping of str to array_like, optional
-            :math:`\dot p_k` for every time-varying parameter, and only those (constant
-            ones take no rate); may be omitted only when none varies.
-
-        Returns
-        -------
-        tuple of ConstraintRow
-            The one row of :meth:`row`.
-        """
-        return (self.row(x, u_c, params, rates),)
-
     def row_values(
         self, x: list[float], u_c: list[float], params: Mapping[str, Any], rates: Mapping[str, Any]
     ) -> list[tuple[list[float], float]]:
@@ -1285,7 +1306,7 @@ class ZeroingBarrier:
         return f"ZeroingBarrier(name={self.name!r}, gamma={self.gamma!r}, barrier={self.barrier!r})"
 
 
-class GrowthBarrier:
+class GrowthBarrier(_BarrierRows):
     r"""The condition of Definition 1 (eqs. 2-4): :math:`\dot B \le K B + C`.
 
     For a non-negative barrier that grows toward the boundary (the paper's
@@ -1309,24 +1330,9 @@ class GrowthBarrier:
     """
 
     def __init__(self, barrier: SymbolicBarrier, K: float, C: float, *, name: str | None = None) -> None:
-        if not isinstance(barrier, SymbolicBarrier):
-            raise ShapeError("barrier", barrier, "a hcbf_qp.barrier.SymbolicBarrier")
-        self.barrier = barrier
+        self._bind(barrier, name)
         self.K = as_float("K", K, positive=True)
         self.C = as_float("C", C, positive=True)
-        self.name = barrier.name if name is None else _check_name("name", name)
-        self.m = barrier.m
-        self._fast = _FastRow(barrier)
-
-    @property
-    def parameters(self) -> Mapping[str, int]:
-        """The barrier's parameters (name -> dimension)."""
-        return self.barrier.parameters
-
-    @property
-    def rate_names(self) -> tuple[str, ...]:
-        """The time-varying parameters, whose rates :meth:`rows` needs."""
-        return tuple(self.barrier.varying)
 
     def row(
         self,
@@ -1388,36 +1394,6 @@ class GrowthBarrier:
             B,
             {"B": B, "I": I, "Q": Q, "LfB": o[L.o_dx.stop], "LgB": np.array(lg), "dB_dt": o[-1]},
         )
-
-    def rows(
-        self,
-        x: Any,
-        u_c: Any,
-        params: Mapping[str, Any] | None = None,
-        rates: Mapping[str, Any] | None = None,
-    ) -> tuple[ConstraintRow, ...]:
-        r"""``(row(...),)``: the :class:`RowSource` interface.
-
-        Parameters
-        ----------
-        x : array_like, shape (n,)
-            The state of the barrier's system.
-        u_c : array_like, shape (m,)
-            The nominal input; the row constrains the correction :math:`u_b` of
-            :math:`u = u_c + u_b`.
-        params : mapping of str to array_like, optional
-            A value for every parameter of the barrier (a float or a length-1 vector for
-            dimension 1); may be omitted only when the barrier has none.
-        rates : mapping of str to array_like, optional
-            :math:`\dot p_k` for every time-varying parameter, and only those (constant
-            ones take no rate); may be omitted only when none varies.
-
-        Returns
-        -------
-        tuple of ConstraintRow
-            The one row of :meth:`row`.
-        """
-        return (self.row(x, u_c, params, rates),)
 
     def row_values(
         self, x: list[float], u_c: list[float], params: Mapping[str, Any], rates: Mapping[str, Any]

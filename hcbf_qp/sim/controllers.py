@@ -181,76 +181,56 @@ def _priority_saturate(ua0: float, ua1: float, ub0: float, ub1: float, vm: float
     return r * n0 + t0, r * n1 + t1
 
 
-class SimpleHSC:
+class _NoRegion:
+    """A controller without a region: the vehicle follows one of the two inputs as it is."""
+
+    name = ""
+    has_region = False
+    follows = "u_h"  # or "u_c"
+
+    def reset(self, alpha0: float, dt: float) -> None:
+        """Start a run (stateless).
+
+        Parameters
+        ----------
+        alpha0 : float
+            Initial radius (m); unused (no region).
+        dt : float
+            Control step (s); unused.
+        """
+
+    def step(
+        self, x_a: list[float], x_h: list[float], u_h: list[float], u_c: list[float], alpha: float
+    ) -> tuple[float, float, float, float, bool, float, float]:
+        r"""``(u0, u1, 0, 0, False, alpha, 0)`` with ``u`` the followed input.
+
+        Parameters
+        ----------
+        x_a, x_h : list of float
+            Vehicle and region centre (m); unused.
+        u_h : list of float
+            The human's input, the guided stick's :math:`K_{joy}\phi` (m/s).
+        u_c : list of float
+            The F-AC input (m/s).
+        alpha : float
+            The gripper's radius (m), passed through as ``beta``.
+        """
+        u = u_h if self.follows == "u_h" else u_c
+        return u[0], u[1], 0.0, 0.0, False, alpha, 0.0
+
+
+class SimpleHSC(_NoRegion):
     """Simple haptic shared control: the vehicle follows the guided stick, :math:`u_a = u_h`."""
 
     name = "simple_hsc"
-    has_region = False
-
-    def reset(self, alpha0: float, dt: float) -> None:
-        """Start a run (stateless).
-
-        Parameters
-        ----------
-        alpha0 : float
-            Initial radius (m); unused (no region).
-        dt : float
-            Control step (s); unused.
-        """
-
-    def step(
-        self, x_a: list[float], x_h: list[float], u_h: list[float], u_c: list[float], alpha: float
-    ) -> tuple[float, float, float, float, bool, float, float]:
-        r"""``(u_h0, u_h1, 0, 0, False, alpha, 0)``: the vehicle follows the stick.
-
-        Parameters
-        ----------
-        x_a, x_h : list of float
-            Vehicle and region centre (m); unused.
-        u_h : list of float
-            The human's input, the guided stick's :math:`K_{joy}\phi` (m/s).
-        u_c : list of float
-            The F-AC input (m/s).
-        alpha : float
-            The gripper's radius (m), passed through as ``beta``.
-        """
-        return u_h[0], u_h[1], 0.0, 0.0, False, alpha, 0.0
+    follows = "u_h"
 
 
-class Automation:
+class Automation(_NoRegion):
     """The automation alone: :math:`u_a = u_c` (the stick and gripper are ignored)."""
 
     name = "automation"
-    has_region = False
-
-    def reset(self, alpha0: float, dt: float) -> None:
-        """Start a run (stateless).
-
-        Parameters
-        ----------
-        alpha0 : float
-            Initial radius (m); unused (no region).
-        dt : float
-            Control step (s); unused.
-        """
-
-    def step(
-        self, x_a: list[float], x_h: list[float], u_h: list[float], u_c: list[float], alpha: float
-    ) -> tuple[float, float, float, float, bool, float, float]:
-        r"""``(u_c0, u_c1, 0, 0, False, alpha, 0)``: the vehicle follows the automation.
-
-        Parameters
-        ----------
-        x_a, x_h : list of float
-            Vehicle and region centre (m); unused.
-        u_h : list of float
-            The human's input, the guided stick's :math:`K_{joy}\phi` (m/s).
-        u_c : list of float
-            The F-AC input (m/s).
-        alpha : float
-            The gripper's radius (m), passed through as ``beta``.
-        """
-        return u_c[0], u_c[1], 0.0, 0.0, False, alpha, 0.0
+    follows = "u_c"
 
 
 def make_controller(
