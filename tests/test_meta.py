@@ -87,10 +87,20 @@ def _public_callables():
                 init = obj.__dict__.get("__init__")
                 if init is not None and inspect.isfunction(init) and not _inherited_protocol_init(obj, init):
                     yield f"{modname}.{name}", init, obj
-                for meth_name, meth in vars(obj).items():
-                    if meth_name.startswith("_") or not inspect.isfunction(meth):
+                # the class's own methods and those it inherits from the library's classes (a
+                # shared private base documents them once)
+                names: set[str] = set()
+                for klass in obj.__mro__:
+                    if not klass.__module__.startswith("hcbf_qp"):
                         continue
-                    yield f"{modname}.{name}.{meth_name}", meth, meth
+                    for meth_name, meth in vars(klass).items():
+                        if meth_name.startswith("_") or not inspect.isfunction(meth) or meth_name in names:
+                            continue
+                        names.add(meth_name)  # an override hides the base's method
+                        if id(meth) in seen:
+                            continue
+                        seen.add(id(meth))
+                        yield f"{modname}.{name}.{meth_name}", meth, meth
 
 
 CALLABLES = list(_public_callables())
