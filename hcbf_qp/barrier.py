@@ -191,6 +191,15 @@ def _check_keys(argument: str, given: Mapping[str, Any], allowed: Mapping[str, i
             )
 
 
+def _missing(argument: str, given: Mapping[str, Any], required: Iterable[str], expected: str,
+             hint: str = "") -> None:
+    """Raise :class:`InvalidInputError` naming the keys of ``required`` absent from ``given``."""
+    missing = [k for k in required if k not in given]
+    if missing:
+        found = "missing " + ", ".join(map(repr, missing)) + hint
+        raise InvalidInputError(argument, sorted(given), expected, found)
+
+
 def _as_mapping(argument: str, value: Any) -> Mapping[str, Any]:
     if value is None:
         return {}
@@ -689,13 +698,8 @@ class SymbolicBarrier:
         pm = _as_mapping("params", params)
         if len(pm) != len(spec) or any(k not in pm for k in spec):
             _check_keys("params", pm, spec, f"the parameters of barrier {self.name!r}")
-            missing = [k for k in spec if k not in pm]
-            raise InvalidInputError(
-                "params",
-                sorted(pm),
-                f"a value for every parameter of barrier {self.name!r}: " + ", ".join(spec),
-                "missing " + ", ".join(map(repr, missing)),
-            )
+            expected = f"a value for every parameter of barrier {self.name!r}: " + ", ".join(spec)
+            _missing("params", pm, spec, expected)
         for k, d in spec.items():
             vals += _vals(f"params[{k!r}]", pm[k], d)
         rm = _as_mapping("rates", rates)
@@ -725,12 +729,12 @@ class SymbolicBarrier:
                 )
         if missing_ok:
             return
-        missing = [k for k in self.varying if k not in rm]
-        raise InvalidInputError(
+        _missing(
             "rates",
-            sorted(rm),
+            rm,
+            self.varying,
             f"a rate for every time-varying parameter of barrier {self.name!r}: " + ", ".join(self.varying),
-            "missing " + ", ".join(map(repr, missing)) + " (declare it constant if it does not vary)",
+            " (declare it constant if it does not vary)",
         )
 
     def _run(self, vals: list[float]) -> list[float]:

@@ -93,7 +93,16 @@ import casadi as ca
 import numpy as np
 
 from ._validate import as_float, as_float_list, check_choice
-from .barrier import ConstraintRow, SymbolicBarrier, _as_mapping, _check_keys, _param_spec, _vals, guard
+from .barrier import (
+    ConstraintRow,
+    SymbolicBarrier,
+    _as_mapping,
+    _check_keys,
+    _missing,
+    _param_spec,
+    _vals,
+    guard,
+)
 from .dynamics import (
     ControlAffine,
     _as_sx,
@@ -477,13 +486,8 @@ class Region:
         tm = _as_mapping("theta", theta)
         if len(tm) != len(spec) or any(k not in tm for k in spec):
             _check_keys("theta", tm, spec, f"the shape parameters of region {self.name!r}")
-            missing = [k for k in spec if k not in tm]
-            raise InvalidInputError(
-                "theta",
-                sorted(tm),
-                f"a value for every shape parameter of region {self.name!r}: " + ", ".join(spec),
-                "missing " + ", ".join(map(repr, missing)),
-            )
+            expected = f"a value for every shape parameter of region {self.name!r}: " + ", ".join(spec)
+            _missing("theta", tm, spec, expected)
         tv: list[float] = []
         for k, d in spec.items():
             tv += _vals(f"theta[{k!r}]", tm[k], d)
@@ -506,15 +510,14 @@ class Region:
                     + (", ".join(self.varying_theta) or "(none)"),
                 )
         if need_rates:
-            missing = [k for k in self.varying_theta if k not in rm]
-            if missing:
-                raise InvalidInputError(
-                    "theta_dot",
-                    sorted(rm),
-                    f"a rate for every time-varying shape parameter of region {self.name!r}: "
-                    + ", ".join(self.varying_theta),
-                    "missing " + ", ".join(map(repr, missing)) + " (declare it constant if it does not vary)",
-                )
+            _missing(
+                "theta_dot",
+                rm,
+                self.varying_theta,
+                f"a rate for every time-varying shape parameter of region {self.name!r}: "
+                + ", ".join(self.varying_theta),
+                " (declare it constant if it does not vary)",
+            )
             for k in self.varying_theta:
                 rv += _vals(f"theta_dot[{k!r}]", rm[k], spec[k])
         else:
