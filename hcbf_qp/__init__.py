@@ -26,7 +26,7 @@ from .errors import HcbfError, InvalidInputError
 __version__ = "0.1.0"
 
 _LAZY = {
-    "barrier", "compare", "crosscheck", "dynamics", "formulation", "formulations", "fused", "paper",
+    "atomic", "barrier", "compare", "crosscheck", "dynamics", "formulation", "formulations", "fused", "paper",
     "plots", "qp", "region", "shield", "sim", "solvers",
 }
 
