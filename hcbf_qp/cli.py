@@ -1,7 +1,8 @@
 """The ``hcbf-qp`` command.
 
 Subcommands: ``reproduce`` (the pilot experiment), ``crosscheck`` (every route against the
-closed form), ``compare-formulations`` (every formulation on the same scenario).
+closed form), ``compare-formulations`` (every formulation on the same scenario), ``experiment``
+(the human-in-the-loop bench: ``run``, ``analyze DIR``, ``calibrate``, ``devices``).
 
 Each subcommand is one function decorated with :func:`command`, which declares its name,
 help and arguments; :func:`main` builds the parser from the registry. Adding a subcommand
@@ -293,6 +294,46 @@ def _compare_formulations(args: argparse.Namespace) -> int:
         if args.scenario == "stress" and s["margin"] is not None and s["margin"] > 1.0:
             failed = True
     return 1 if (args.strict and failed) else 0
+
+
+
+@command(
+    "experiment",
+    "the human-in-the-loop bench (docs/bench.md): 'run' participants on an SDL joystick, 'analyze DIR' "
+    "(Table 1, paired comparisons, Figs. 4-6, loop timing), 'calibrate' the gripper, list 'devices'",
+    arg("action", choices=("run", "analyze", "calibrate", "devices"), help="what to do"),
+    arg("dir", nargs="?", default=None, help="analyze: the data folder"),
+    arg("--participant", default=None, help="run: participant id (letters, digits, - and _; no names)"),
+    arg("--out", default="bench-data", help="run: data folder (default bench-data)"),
+    arg("--conditions", nargs="+", default=["proposed", "simple_hsc"],
+        help="run: proposed, simple_hsc, automation or proposed/FORMULATION[/BACKEND] (default proposed simple_hsc)"),
+    arg("--trials", type=_positive_int, default=3, help="run: measured trials per condition (default 3)"),
+    arg("--practice", type=_nonnegative_int, default=1, help="run: practice trials per condition (default 1)"),
+    arg("--t-max", type=_positive_float, default=150.0, help="run: time cap of a trial (s, default 150)"),
+    arg("--seed", type=int, default=0, help="run: base seed (scripted input)"),
+    arg("--rate-limit", choices=("derived", "as_printed"), default="derived",
+        help="run: contraction-limit rule of the proposed method"),
+    arg("--participant-number", type=_nonnegative_int, default=None,
+        help="run: counterbalancing row (default: participants already in the folder)"),
+    arg("--input", choices=("joystick", "keyboard", "mouse", "scripted"), default="joystick",
+        help="run: input device; scripted drives a virtual joystick from the simulated operator"),
+    arg("--device", type=_nonnegative_int, default=0, help="run/calibrate: SDL joystick index (see 'devices')"),
+    arg("--mapping", default=None, help="run/calibrate: mapping file (JSON; docs/bench.md)"),
+    arg("--headless", action="store_true", help="SDL's dummy video and audio drivers (no display)"),
+    arg("--no-realtime", action="store_true", help="run: as fast as possible (tests and demonstrations)"),
+    arg("--auto-continue", action="store_true", help="run: do not wait at the pause screen"),
+    arg("--screenshot", default=None, help="run: save a frame of the first trial as PNG"),
+    arg("--screenshot-at", type=_positive_float, default=5.0, help="run: task time of that frame (s, default 5)"),
+    arg("--seconds", type=_positive_float, default=3.0, help="calibrate: length of each hold (s, default 3)"),
+    arg("--json", dest="json_out", default=None, help="analyze: write the analysis as JSON"),
+    arg("--figures", default=None, help="analyze: folder for Figs. 4-6 of one participant"),
+    arg("--include-unfinished", action="store_true",
+        help="analyze: also use trials stopped by the time cap"),
+)
+def _experiment(args: argparse.Namespace) -> int:
+    from .experiment.commands import main as experiment_main
+
+    return experiment_main(args)
 
 
 def _build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,251 @@
+"""The bench's parts that need no SDL: trial files, protocol, mapping files, the statistics, the analysis."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from hcbf_qp.errors import InvalidInputError, UnknownNameError
+from hcbf_qp.experiment.analysis import SMALL_N_CAVEAT, analyze, format_report, paired_comparison
+from hcbf_qp.experiment.protocol import (
+    Protocol,
+    balanced_latin_square,
+    check_participant,
+    parse_condition,
+    plan_session,
+)
+from hcbf_qp.experiment.trial import TrialRecord, load_trial, save_trial, timing_summary
+from hcbf_qp.sim.loop import LOG_FIELDS, replay, simulate
+from hcbf_qp.sim.metrics import compute_metrics
+from hcbf_qp.sim.operator import SimulatedOperator
+from hcbf_qp.sim.operator_params import sample_operators
+
+# --- the paired statistics, against hand computation ------------------------------------------
+
+
+def test_paired_comparison_by_hand():
+    a = [1.0, 2.0, 4.0, 7.0]
+    b = [0.5, 2.5, 3.0, 5.0]
+    d = np.array([0.5, -0.5, 1.0, 2.0])  # mean 0.75, sd = sqrt(((-.25)^2+(-1.25)^2+.25^2+1.25^2)/3)
+    sd = math.sqrt((0.0625 + 1.5625 + 0.0625 + 1.5625) / 3)
+    r = paired_comparison(a, b)
+    assert r["n"] == 4 and r["mean_diff"] == pytest.approx(0.75, rel=1e-15)
+    assert r["sd_diff"] == pytest.approx(sd, rel=1e-14)
+    half = 3.182446305284263 * sd / 2  # t_{0.975, 3} = 3.18244630528...
+    assert r["ci95"] == pytest.approx([0.75 - half, 0.75 + half], rel=1e-12)
+    t = 0.75 / (sd / 2)
+    assert r["t"] == pytest.approx(t, rel=1e-12)
+    assert r["p_t"] == pytest.approx(2 * stats.t.sf(t, 3), rel=1e-12)
+    # Wilcoxon: |d| ranks 1.5, 1.5, 3, 4; negative rank sum W = 1.5 (the smaller sum); exact with ties
+    # is not available, scipy's default then gives its normal approximation: just check W and the range
+    assert r["wilcoxon_W"] == pytest.approx(1.5)
+    assert 0.0 < r["p_wilcoxon"] <= 1.0
+    assert r["caveat"] == SMALL_N_CAVEAT
+
+
+def test_paired_comparison_exact_wilcoxon_floor_for_four_participants():
+    # every participant better by a distinct amount: the smallest two-sided exact p for n = 4 is 2/16
+    r = paired_comparison([1.1, 2.2, 3.3, 4.4], [1.0, 2.0, 3.0, 4.0])
+    assert r["wilcoxon_W"] == 0.0
+    assert r["p_wilcoxon"] == pytest.approx(0.125, rel=1e-12)
+    r8 = paired_comparison(np.arange(8) + np.linspace(0.1, 0.8, 8), np.arange(8))
+    assert r8["p_wilcoxon"] == pytest.approx(2 / 2**8, rel=1e-12) and r8["caveat"] == ""
+
+
+def test_paired_comparison_undefined_cases_and_bad_input():
+    r = paired_comparison([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])  # no difference at all
+    assert r["mean_diff"] == 0.0 and r["ci95"] == [0.0, 0.0]
+    assert r["p_t"] is None and r["p_wilcoxon"] is None
+    with pytest.raises(InvalidInputError):
+        paired_comparison([1.0], [2.0])
+    with pytest.raises(InvalidInputError):
+        paired_comparison([1.0, 2.0], [1.0])
+    with pytest.raises(InvalidInputError):
+        paired_comparison([1.0, math.nan], [1.0, 2.0])
+
+
+# --- protocol ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6])
+def test_balanced_latin_square_is_latin_and_balanced(n):
+    rows = balanced_latin_square(n)
+    assert len(rows) == (2 * n if n % 2 else n)
+    for r in rows:
+        assert sorted(r) == list(range(n))
+    for c in range(n):  # every condition in every position equally often
+        for pos in range(n):
+            assert sum(r[pos] == c for r in rows) == len(rows) // n
+    if n > 1:  # every ordered pair adjacent equally often (carry-over balance)
+        counts = {}
+        for r in rows:
+            for a, b in zip(r[:-1], r[1:]):
+                counts[(a, b)] = counts.get((a, b), 0) + 1
+        assert len(counts) == n * (n - 1) and len(set(counts.values())) == 1
+
+
+def test_plan_session_counterbalances_two_conditions_with_practice_first():
+    p = Protocol((parse_condition("proposed"), parse_condition("simple_hsc")), trials=2, practice=1)
+    order0, plan0 = plan_session(p, 0)
+    order1, plan1 = plan_session(p, 1)
+    assert order0 == [0, 1] and order1 == [1, 0]
+    assert [(t.condition.name, t.practice) for t in plan1] == [
+        ("simple_hsc", True), ("simple_hsc", False), ("simple_hsc", False),
+        ("proposed", True), ("proposed", False), ("proposed", False),
+    ]
+    assert [t.number for t in plan1] == list(range(1, 7))
+    assert plan1[0].filename == "trial-001-simple_hsc-practice.npz"
+    assert len({t.seed for t in plan0 + plan1}) == 12
+
+
+def test_participant_ids_and_conditions_are_checked():
+    assert check_participant("P01") == "P01"
+    for bad in ("", "Jane Doe", "a/b", "x" * 33, 7):
+        with pytest.raises(InvalidInputError):
+            check_participant(bad)
+    c = parse_condition("proposed/ellipse")
+    assert (c.controller, c.formulation, c.backend, c.tag) == ("proposed", "ellipse", "closed_form", "proposed+ellipse")
+    assert parse_condition("proposed/circle/clarabel").make().law is not None
+    for bad in ("manual", "simple_hsc/circle", "proposed/nonsense", "proposed/a/b/c"):
+        with pytest.raises(InvalidInputError):
+            parse_condition(bad)
+    with pytest.raises(UnknownNameError):
+        parse_condition("proposed/circle/no_such_backend")
+    with pytest.raises(InvalidInputError):
+        Protocol((parse_condition("proposed"), parse_condition("proposed")))
+
+
+# --- trial files -------------------------------------------------------------------------------
+
+
+def _record(controller="proposed", participant="P01", trial=1, seed=5, t_max=6.0, outcome="finished", practice=False):
+    cond = parse_condition(controller)
+    log = simulate(SimulatedOperator(sample_operators(1, seed)[0]), cond.make(), seed=seed, t_max=t_max)
+    meta = {"participant": participant, "condition": cond.name, "condition_config": cond.to_dict(), "trial": trial,
+            "practice": practice, "outcome": outcome, "message": "", "realtime": True, "scenario": {"t_max": 150.0}}
+    periods = np.full(len(log) - 1, 0.002) + np.linspace(0, 1e-4, len(log) - 1)
+    return TrialRecord(log, periods, np.arange(3) * 0.01, np.ones((3, 2)) * 0.1, meta)
+
+
+def test_trial_file_round_trip_is_exact_and_replays(tmp_path):
+    rec = _record()
+    p = save_trial(tmp_path / "t.npz", rec)
+    back = load_trial(p)
+    for name in LOG_FIELDS:
+        a, b = getattr(rec.log, name), getattr(back.log, name)
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
+    assert back.meta["hcbf_qp_version"] and back.meta["format"].startswith("hcbf-qp bench trial")
+    assert back.log.controller == "proposed" and back.log.t_trigger == rec.log.t_trigger
+    np.testing.assert_array_equal(back.periods, rec.periods)
+    # the stored log is the simulator's: its inputs replay to the same trajectory
+    again = replay(back.log, parse_condition("proposed").make())
+    assert again.x_a.tobytes() == rec.log.x_a.tobytes()
+    assert compute_metrics(back.log).areas["A"].rmse == compute_metrics(rec.log).areas["A"].rmse
+
+
+def test_load_trial_rejects_other_files(tmp_path):
+    (tmp_path / "x.npz").write_bytes(b"not a zip")
+    with pytest.raises(InvalidInputError):
+        load_trial(tmp_path / "x.npz")
+    np.savez(tmp_path / "y.npz", a=np.zeros(2))
+    with pytest.raises(InvalidInputError, match="missing"):
+        load_trial(tmp_path / "y.npz")
+
+
+def test_timing_summary_by_hand():
+    p = np.array([0.002] * 98 + [0.004, 0.010])
+    t = timing_summary(p, 0.002)
+    assert t["median_ms"] == pytest.approx(2.0) and t["worst_ms"] == pytest.approx(10.0)
+    assert t["late"] == 2 and t["steps"] == 100
+    assert t["p99_ms"] == pytest.approx(1e3 * np.percentile(p, 99))
+
+
+# --- the analysis ------------------------------------------------------------------------------
+
+
+def test_analyze_builds_table1_and_paired_comparisons(tmp_path):
+    # three participants x two conditions; one practice and one aborted trial that must not count
+    pids = ["P01", "P02", "P03"]
+    per = {}
+    for i, pid in enumerate(pids):
+        d = tmp_path / f"participant-{pid}"
+        d.mkdir()
+        for j, c in enumerate(("proposed", "simple_hsc")):
+            rec = _record(c, pid, j + 1, seed=10 + i, t_max=4.0, outcome="time_cap")
+            save_trial(d / f"trial-00{j + 1}-{c}.npz", rec)
+            per[(pid, c)] = compute_metrics(rec.log).areas["all"].rmse
+        save_trial(d / "trial-009-proposed-practice.npz", _record("proposed", pid, 9, practice=True, t_max=1.0))
+        save_trial(d / "trial-010-proposed.npz", _record("proposed", pid, 10, t_max=1.0, outcome="aborted"))
+    with pytest.raises(InvalidInputError, match="none finished"):
+        analyze(tmp_path)  # only time-capped trials: not used unless asked
+    an = analyze(tmp_path, include_unfinished=True)
+    assert an.conditions == ["proposed", "simple_hsc"] and an.participants == pids
+    for pid in pids:
+        assert an.table["proposed"][pid]["all"]["rmse"] == per[(pid, "proposed")]
+    cmp = [c for c in an.comparisons if c["area"] == "all" and c["metric"] == "rmse"][0]
+    want = paired_comparison([per[(p, "proposed")] for p in pids], [per[(p, "simple_hsc")] for p in pids])
+    assert cmp["mean_diff"] == want["mean_diff"] and cmp["ci95"] == want["ci95"] and cmp["n"] == 3
+    m = an.summary["simple_hsc"]["all"]["rmse"]
+    assert m["mean"] == pytest.approx(np.mean([per[(p, "simple_hsc")] for p in pids]), rel=1e-15)
+    assert sum(not t["used"] for t in an.trials) == 6
+    text = format_report(an)
+    assert "Table 1 (3 participant(s)" in text and "caveat" in text and "practice" in text
+    assert an.timing["pooled"]["steps"] == sum(t["steps"] for t in an.timing["per_trial"])
+    json.dumps(an.to_dict(), allow_nan=False)
+
+
+def test_analyze_rejects_a_missing_or_empty_folder(tmp_path):
+    with pytest.raises(InvalidInputError):
+        analyze(tmp_path / "nope")
+    with pytest.raises(InvalidInputError):
+        analyze(tmp_path)
+
+
+# --- mapping files (no SDL needed to read one) -------------------------------------------------
+
+
+def test_mapping_file_defaults_and_round_trip(tmp_path):
+    from hcbf_qp.experiment.devices import Mapping, load_mapping, mapping_from_dict
+
+    assert load_mapping(None) == Mapping()
+    m = mapping_from_dict({"stick_x": {"axis": 3, "deadzone": 0.05}, "gripper": {"axis": 4, "closed": 30000,
+                                                                                 "open": -30000}})
+    assert m.stick_x.axis == 3 and m.stick_x.deadzone == 0.05 and m.stick_y.invert
+    p = tmp_path / "m.json"
+    p.write_text(json.dumps(m.to_dict()))
+    assert load_mapping(p) == m
+
+
+@pytest.mark.parametrize(
+    "doc, entry",
+    [
+        ({"stick_z": {"axis": 0}}, "stick_z"),
+        ({"stick_x": {"axis": -1}}, "stick_x.axis"),
+        ({"stick_x": {"axis": "leftx"}}, "game_controller"),
+        ({"stick_x": {"axis": 0, "deadzone": 0.7}}, "deadzone"),
+        ({"gripper": {"axis": 2, "closed": 100, "open": 100}}, "calibrate"),
+        ({"gripper": {"axis": 2, "closed": 40000}}, "gripper.closed"),
+        ({"force_sign_x": 2}, "force_sign_x"),
+        ({"abort_button": -1}, "abort_button"),
+        ({"force_full_scale": 0}, "force_full_scale"),
+    ],
+)
+def test_bad_mapping_entries_are_named(doc, entry):
+    from hcbf_qp.experiment.devices import MappingFileError, mapping_from_dict
+
+    with pytest.raises(MappingFileError, match=entry):
+        mapping_from_dict(doc)
+
+
+def test_unreadable_mapping_files(tmp_path):
+    from hcbf_qp.experiment.devices import MappingFileError, load_mapping
+
+    with pytest.raises(MappingFileError, match="readable"):
+        load_mapping(tmp_path / "missing.json")
+    (tmp_path / "bad.json").write_text("{\"stick_x\": ")
+    with pytest.raises(MappingFileError, match="valid JSON"):
+        load_mapping(tmp_path / "bad.json")
