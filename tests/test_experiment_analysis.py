@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 
@@ -30,7 +31,7 @@ from hcbf_qp.sim.operator_params import sample_operators
 def test_paired_comparison_by_hand():
     a = [1.0, 2.0, 4.0, 7.0]
     b = [0.5, 2.5, 3.0, 5.0]
-    d = np.array([0.5, -0.5, 1.0, 2.0])  # mean 0.75, sd = sqrt(((-.25)^2+(-1.25)^2+.25^2+1.25^2)/3)
+    np.array([0.5, -0.5, 1.0, 2.0])  # mean 0.75, sd = sqrt(((-.25)^2+(-1.25)^2+.25^2+1.25^2)/3)
     sd = math.sqrt((0.0625 + 1.5625 + 0.0625 + 1.5625) / 3)
     r = paired_comparison(a, b)
     assert r["n"] == 4 and r["mean_diff"] == pytest.approx(0.75, rel=1e-15)
@@ -83,7 +84,7 @@ def test_balanced_latin_square_is_latin_and_balanced(n):
     if n > 1:  # every ordered pair adjacent equally often (carry-over balance)
         counts = {}
         for r in rows:
-            for a, b in zip(r[:-1], r[1:]):
+            for a, b in itertools.pairwise(r):
                 counts[(a, b)] = counts.get((a, b), 0) + 1
         assert len(counts) == n * (n - 1) and len(set(counts.values())) == 1
 
@@ -94,8 +95,12 @@ def test_plan_session_counterbalances_two_conditions_with_practice_first():
     order1, plan1 = plan_session(p, 1)
     assert order0 == [0, 1] and order1 == [1, 0]
     assert [(t.condition.name, t.practice) for t in plan1] == [
-        ("simple_hsc", True), ("simple_hsc", False), ("simple_hsc", False),
-        ("proposed", True), ("proposed", False), ("proposed", False),
+        ("simple_hsc", True),
+        ("simple_hsc", False),
+        ("simple_hsc", False),
+        ("proposed", True),
+        ("proposed", False),
+        ("proposed", False),
     ]
     assert [t.number for t in plan1] == list(range(1, 7))
     assert plan1[0].filename == "trial-001-simple_hsc-practice.npz"
@@ -108,7 +113,12 @@ def test_participant_ids_and_conditions_are_checked():
         with pytest.raises(InvalidInputError):
             check_participant(bad)
     c = parse_condition("proposed/ellipse")
-    assert (c.controller, c.formulation, c.backend, c.tag) == ("proposed", "ellipse", "closed_form", "proposed+ellipse")
+    assert (c.controller, c.formulation, c.backend, c.tag) == (
+        "proposed",
+        "ellipse",
+        "closed_form",
+        "proposed+ellipse",
+    )
     assert parse_condition("proposed/circle/clarabel").make().law is not None
     for bad in ("manual", "simple_hsc/circle", "proposed/nonsense", "proposed/a/b/c"):
         with pytest.raises(InvalidInputError):
@@ -122,11 +132,22 @@ def test_participant_ids_and_conditions_are_checked():
 # --- trial files -------------------------------------------------------------------------------
 
 
-def _record(controller="proposed", participant="P01", trial=1, seed=5, t_max=6.0, outcome="finished", practice=False):
+def _record(
+    controller="proposed", participant="P01", trial=1, seed=5, t_max=6.0, outcome="finished", practice=False
+):
     cond = parse_condition(controller)
     log = simulate(SimulatedOperator(sample_operators(1, seed)[0]), cond.make(), seed=seed, t_max=t_max)
-    meta = {"participant": participant, "condition": cond.name, "condition_config": cond.to_dict(), "trial": trial,
-            "practice": practice, "outcome": outcome, "message": "", "realtime": True, "scenario": {"t_max": 150.0}}
+    meta = {
+        "participant": participant,
+        "condition": cond.name,
+        "condition_config": cond.to_dict(),
+        "trial": trial,
+        "practice": practice,
+        "outcome": outcome,
+        "message": "",
+        "realtime": True,
+        "scenario": {"t_max": 150.0},
+    }
     periods = np.full(len(log) - 1, 0.002) + np.linspace(0, 1e-4, len(log) - 1)
     return TrialRecord(log, periods, np.arange(3) * 0.01, np.ones((3, 2)) * 0.1, meta)
 
@@ -178,7 +199,9 @@ def test_analyze_builds_table1_and_paired_comparisons(tmp_path):
             rec = _record(c, pid, j + 1, seed=10 + i, t_max=4.0, outcome="time_cap")
             save_trial(d / f"trial-00{j + 1}-{c}.npz", rec)
             per[(pid, c)] = compute_metrics(rec.log).areas["all"].rmse
-        save_trial(d / "trial-009-proposed-practice.npz", _record("proposed", pid, 9, practice=True, t_max=1.0))
+        save_trial(
+            d / "trial-009-proposed-practice.npz", _record("proposed", pid, 9, practice=True, t_max=1.0)
+        )
         save_trial(d / "trial-010-proposed.npz", _record("proposed", pid, 10, t_max=1.0, outcome="aborted"))
     with pytest.raises(InvalidInputError, match="none finished"):
         analyze(tmp_path)  # only time-capped trials: not used unless asked
@@ -186,7 +209,7 @@ def test_analyze_builds_table1_and_paired_comparisons(tmp_path):
     assert an.conditions == ["proposed", "simple_hsc"] and an.participants == pids
     for pid in pids:
         assert an.table["proposed"][pid]["all"]["rmse"] == per[(pid, "proposed")]
-    cmp = [c for c in an.comparisons if c["area"] == "all" and c["metric"] == "rmse"][0]
+    cmp = next(c for c in an.comparisons if c["area"] == "all" and c["metric"] == "rmse")
     want = paired_comparison([per[(p, "proposed")] for p in pids], [per[(p, "simple_hsc")] for p in pids])
     assert cmp["mean_diff"] == want["mean_diff"] and cmp["ci95"] == want["ci95"] and cmp["n"] == 3
     m = an.summary["simple_hsc"]["all"]["rmse"]
@@ -212,8 +235,9 @@ def test_mapping_file_defaults_and_round_trip(tmp_path):
     from hcbf_qp.experiment.devices import Mapping, load_mapping, mapping_from_dict
 
     assert load_mapping(None) == Mapping()
-    m = mapping_from_dict({"stick_x": {"axis": 3, "deadzone": 0.05}, "gripper": {"axis": 4, "closed": 30000,
-                                                                                 "open": -30000}})
+    m = mapping_from_dict(
+        {"stick_x": {"axis": 3, "deadzone": 0.05}, "gripper": {"axis": 4, "closed": 30000, "open": -30000}}
+    )
     assert m.stick_x.axis == 3 and m.stick_x.deadzone == 0.05 and m.stick_y.invert
     p = tmp_path / "m.json"
     p.write_text(json.dumps(m.to_dict()))
@@ -246,6 +270,6 @@ def test_unreadable_mapping_files(tmp_path):
 
     with pytest.raises(MappingFileError, match="readable"):
         load_mapping(tmp_path / "missing.json")
-    (tmp_path / "bad.json").write_text("{\"stick_x\": ")
+    (tmp_path / "bad.json").write_text('{"stick_x": ')
     with pytest.raises(MappingFileError, match="valid JSON"):
         load_mapping(tmp_path / "bad.json")

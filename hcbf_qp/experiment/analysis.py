@@ -160,7 +160,8 @@ def _region_law(rec: TrialRecord) -> Any:
     cfg = rec.meta.get("condition_config") or {}
     if cfg.get("controller") != "proposed":
         return None
-    return parse_condition(str(rec.meta["condition"]), rate_limit=cfg.get("rate_limit", "derived")).make().law
+    ctrl = parse_condition(str(rec.meta["condition"]), rate_limit=cfg.get("rate_limit", "derived")).make()
+    return getattr(ctrl, "law", None)
 
 
 def analyze(folder: str | Path, *, include_unfinished: bool = False) -> Analysis:
@@ -194,8 +195,16 @@ def analyze(folder: str | Path, *, include_unfinished: bool = False) -> Analysis
         rec = load_trial(f)
         ok = ("finished", "time_cap") if include_unfinished else ("finished",)
         used = rec.meta.get("outcome") in ok and not rec.meta.get("practice", False)
-        seen.append({"file": str(f.relative_to(root)), "participant": rec.participant, "condition": rec.condition,
-                     "practice": bool(rec.meta.get("practice")), "outcome": rec.meta.get("outcome"), "used": used})
+        seen.append(
+            {
+                "file": str(f.relative_to(root)),
+                "participant": rec.participant,
+                "condition": rec.condition,
+                "practice": bool(rec.meta.get("practice")),
+                "outcome": rec.meta.get("outcome"),
+                "used": used,
+            }
+        )
         if rec.periods.size and rec.meta.get("realtime", True):
             periods.append(rec.periods)
             dt = rec.log.dt
@@ -208,14 +217,19 @@ def analyze(folder: str | Path, *, include_unfinished: bool = False) -> Analysis
         if rec.participant not in participants:
             participants.append(rec.participant)
     if not recs:
-        raise InvalidInputError("DIR", str(root), "a folder with at least one finished measured trial",
-                                f"{len(files)} trial file(s) found, none finished and measured "
-                                "(--include-unfinished also uses trials stopped by the time cap)")
+        raise InvalidInputError(
+            "DIR",
+            str(root),
+            "a folder with at least one finished measured trial",
+            f"{len(files)} trial file(s) found, none finished and measured "
+            "(--include-unfinished also uses trials stopped by the time cap)",
+        )
     table: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
     for (cond, pid), rs in recs.items():
         mets = [compute_metrics(r.log, _region_law(r)) for r in rs]
         table.setdefault(cond, {})[pid] = {
-            area: {m: float(np.mean([getattr(x.areas[area], m) for x in mets])) for m in METRICS} for area in AREAS
+            area: {m: float(np.mean([getattr(x.areas[area], m) for x in mets])) for m in METRICS}
+            for area in AREAS
         }
     summary: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
     for cond in conditions:
@@ -224,8 +238,11 @@ def analyze(folder: str | Path, *, include_unfinished: bool = False) -> Analysis
             summary[cond][area] = {}
             for m in METRICS:
                 v = np.array([table[cond][p][area][m] for p in table[cond]])
-                summary[cond][area][m] = {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if v.size > 1 else 0.0,
-                                          "n": int(v.size)}
+                summary[cond][area][m] = {
+                    "mean": float(v.mean()),
+                    "sd": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+                    "n": int(v.size),
+                }
     comparisons: list[dict[str, Any]] = []
     for c1, c2 in itertools.combinations(conditions, 2):
         both = [p for p in participants if p in table[c1] and p in table[c2]]
@@ -235,11 +252,27 @@ def analyze(folder: str | Path, *, include_unfinished: bool = False) -> Analysis
             for m in METRICS:
                 a = [table[c1][p][area][m] for p in both]
                 b = [table[c2][p][area][m] for p in both]
-                comparisons.append({"first": c1, "second": c2, "area": area, "metric": m,
-                                    "participants": both, **paired_comparison(a, b)})
+                comparisons.append(
+                    {
+                        "first": c1,
+                        "second": c2,
+                        "area": area,
+                        "metric": m,
+                        "participants": both,
+                        **paired_comparison(a, b),
+                    }
+                )
     pooled = timing_summary(np.concatenate(periods), dt) if periods else timing_summary(np.empty(0), dt)
-    return Analysis(conditions, participants, table, summary, comparisons,
-                    {"pooled": pooled, "per_trial": per_trial}, seen, recs)
+    return Analysis(
+        conditions,
+        participants,
+        table,
+        summary,
+        comparisons,
+        {"pooled": pooled, "per_trial": per_trial},
+        seen,
+        recs,
+    )
 
 
 def _fmt(x: float | None, digits: int = 3) -> str:
@@ -258,8 +291,8 @@ def format_report(an: Analysis) -> str:
     lines.append(head)
     for area in AREAS:
         row = f"{area:6s}"
-        for c in an.conditions:
-            r, t = an.summary[c][area]["rmse"], an.summary[c][area]["time"]
+        for cond in an.conditions:
+            r, t = an.summary[cond][area]["rmse"], an.summary[cond][area]["time"]
             row += f" | {r['mean']:.3f} +/- {r['sd']:.3f} | {t['mean']:.2f} +/- {t['sd']:.2f}"
         lines.append(row)
     if an.comparisons:
@@ -276,12 +309,17 @@ def format_report(an: Analysis) -> str:
     else:
         lines += ["", "No paired comparison: fewer than two participants ran two conditions."]
     p = an.timing["pooled"]
-    lines += ["", f"Control loop ({p['steps']} periods): median {p['median_ms']:.3f} ms, p99 {p['p99_ms']:.3f} ms, "
-              f"worst {p['worst_ms']:.3f} ms, late (> 1.5 periods) {p['late']}"]
+    lines += [
+        "",
+        f"Control loop ({p['steps']} periods): median {p['median_ms']:.3f} ms, p99 {p['p99_ms']:.3f} ms, "
+        f"worst {p['worst_ms']:.3f} ms, late (> 1.5 periods) {p['late']}",
+    ]
     unused = [t for t in an.trials if not t["used"]]
     if unused:
-        lines.append(f"not used: {len(unused)} file(s) (practice or incomplete): "
-                     + ", ".join(f"{t['file']} ({'practice' if t['practice'] else t['outcome']})" for t in unused))
+        lines.append(
+            f"not used: {len(unused)} file(s) (practice or incomplete): "
+            + ", ".join(f"{t['file']} ({'practice' if t['practice'] else t['outcome']})" for t in unused)
+        )
     return "\n".join(lines)
 
 
@@ -304,12 +342,16 @@ def write_figures(an: Analysis, participant: str, folder: str | Path) -> list[Pa
     if participant not in an.participants:
         raise InvalidInputError("participant", participant, f"one of {an.participants}")
     logs = {c: an.records[(c, participant)][0].log for c in an.conditions if (c, participant) in an.records}
-    figs = [("fig4_trajectories.png", plots.plot_trajectories(logs, f"Trajectories, participant {participant}"))]
+    figs = [
+        ("fig4_trajectories.png", plots.plot_trajectories(logs, f"Trajectories, participant {participant}"))
+    ]
     region = [c for c in logs if logs[c].controller == "proposed"]
     if region:
         c = region[0]
         figs.append(("fig5_region.png", plots.plot_region(logs[c], f"{c}, participant {participant}")))
-        figs.append(("fig6_inputs.png", plots.plot_inputs(logs[c], f"Inputs, {c}, participant {participant}")))
+        figs.append(
+            ("fig6_inputs.png", plots.plot_inputs(logs[c], f"Inputs, {c}, participant {participant}"))
+        )
     with OutputSet(folder, replaces=("fig4_trajectories.png", "fig5_region.png", "fig6_inputs.png")) as out:
         for name, fig in figs:
             with atomic_path(out.path(name)) as tmp:

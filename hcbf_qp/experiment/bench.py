@@ -88,7 +88,12 @@ class ScriptedDriver:
     """
 
     def __init__(
-        self, operator: Any, device: JoystickParams, mapping: Mapping, *, unplug_at: tuple[int, float] | None = None
+        self,
+        operator: Any,
+        device: JoystickParams,
+        mapping: Mapping,
+        *,
+        unplug_at: tuple[int, float] | None = None,
     ) -> None:
         self.make_operator = operator
         self.device = device
@@ -426,8 +431,18 @@ def run_trial(
                 take = None
                 if shot is not None and t >= cfg.screenshot_at:
                     take, shot = shot, None
-                window.draw(t, xa, xh, beta, L["al"][k], L["oy"][k], _area_name(step, L["s"][k]), inside,
-                            header, screenshot=take)
+                window.draw(
+                    t,
+                    xa,
+                    xh,
+                    beta,
+                    L["al"][k],
+                    L["oy"][k],
+                    _area_name(step, L["s"][k]),
+                    inside,
+                    header,
+                    screenshot=take,
+                )
             rest = frame - (time.perf_counter() - t_frame)
             if rest > 0:
                 time.sleep(rest if not shared.done else 0)
@@ -523,8 +538,11 @@ def run_session(cfg: BenchConfig) -> SessionResult:
     if prev:
         number = int(prev["participant_number"])
         if cfg.participant_number is not None and cfg.participant_number != number:
-            raise InvalidInputError("participant_number", cfg.participant_number,
-                                    f"{number}, this participant's number in {folder / 'session.json'}")
+            raise InvalidInputError(
+                "participant_number",
+                cfg.participant_number,
+                f"{number}, this participant's number in {folder / 'session.json'}",
+            )
     else:
         number = cfg.participant_number if cfg.participant_number is not None else count_participants(cfg.out)
     order, plan = plan_session(cfg.protocol, number)
@@ -550,7 +568,9 @@ def run_session(cfg: BenchConfig) -> SessionResult:
     try:
         if cfg.input == "scripted":
             op = cfg.operator
-            driver = ScriptedDriver(lambda: SimulatedOperator(op), cfg.joystick, cfg.mapping, unplug_at=cfg.unplug_at)
+            driver = ScriptedDriver(
+                lambda: SimulatedOperator(op), cfg.joystick, cfg.mapping, unplug_at=cfg.unplug_at
+            )
             inp = JoystickInput(cfg.mapping, cfg.joystick, driver.index)
         elif cfg.input == "joystick":
             inp = JoystickInput(cfg.mapping, cfg.joystick, cfg.device_index)
@@ -581,14 +601,22 @@ def run_session(cfg: BenchConfig) -> SessionResult:
             try:
                 trial_io.save_trial(target, rec)
             except OSError as exc:
-                msg = (f"could not write trial {p.number} ({target.name}): {exc.strerror or exc}; this trial is "
-                       f"lost, the {len(result.written) + len(result.skipped)} trial(s) written before are intact "
-                       f"in {folder}")
+                n_before = len(result.written) + len(result.skipped)
+                msg = (
+                    f"could not write trial {p.number} ({target.name}): {exc.strerror or exc}; this trial "
+                    f"is lost, the {n_before} trial(s) written before are intact in {folder}"
+                )
                 raise BenchError(msg) from exc
             result.written.append(target)
             result.outcomes.append(str(rec.meta["outcome"]))
-            done.append({"file": p.filename, "outcome": rec.meta["outcome"], "message": rec.meta["message"],
-                         "timing": rec.meta["timing"]})
+            done.append(
+                {
+                    "file": p.filename,
+                    "outcome": rec.meta["outcome"],
+                    "message": rec.meta["message"],
+                    "timing": rec.meta["timing"],
+                }
+            )
             write_session(folder, cfg.participant, number, cfg.protocol, order, plan, done, extra)
             if rec.meta["outcome"] == "device_lost":
                 raise DeviceLostError(

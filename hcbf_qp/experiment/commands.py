@@ -1,4 +1,4 @@
-"""``hcbf-qp experiment ACTION``: run, analyze, calibrate, devices (the arguments are in :mod:`hcbf_qp.cli`)."""
+"""``hcbf-qp experiment ACTION``: run, analyze, calibrate, devices (arguments in :mod:`hcbf_qp.cli`)."""
 
 from __future__ import annotations
 
@@ -46,8 +46,12 @@ def calibrate_gripper(raw: Any, prompt: Any, seconds: float = 3.0, rate: float =
         out.append(vals[len(vals) // 2])
     opened, closed = out
     if opened == closed:
-        raise InvalidInputError("gripper.axis", opened, "an axis that moves between open and closed",
-                                "both holds read the same value; check the mapping's gripper axis")
+        raise InvalidInputError(
+            "gripper.axis",
+            opened,
+            "an axis that moves between open and closed",
+            "both holds read the same value; check the mapping's gripper axis",
+        )
     return closed, opened
 
 
@@ -146,8 +150,10 @@ def _devices(args: argparse.Namespace) -> int:
     if not devs:
         print("no joystick or game controller attached (the keyboard works: --input keyboard)")
     for d in devs:
-        print(f"{d['index']}: {d['name']!r} axes={d['axes']} buttons={d['buttons']} "
-              f"game_controller={d['game_controller']} haptic={d['haptic']}")
+        print(
+            f"{d['index']}: {d['name']!r} axes={d['axes']} buttons={d['buttons']} "
+            f"game_controller={d['game_controller']} haptic={d['haptic']}"
+        )
     return 0
 
 

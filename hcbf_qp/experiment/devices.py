@@ -69,11 +69,10 @@ def sdl() -> Any:
             warnings.simplefilter("ignore", UserWarning)
             import sdl2
             import sdl2.sdlgfx
-            import sdl2.sdlttf  # noqa: F401
+            import sdl2.sdlttf
     except ImportError as exc:  # pragma: no cover - the extra is installed in CI
         raise BenchError(
-            'the bench needs PySDL2 and the SDL library: pip install "hcbf-qp[bench]" '
-            f"(import failed: {exc})"
+            f'the bench needs PySDL2 and the SDL library: pip install "hcbf-qp[bench]" (import failed: {exc})'
         ) from exc
     return sdl2
 
@@ -168,7 +167,7 @@ def _check_axis(where: str, v: Any, game_controller: bool) -> int | str:
     if v not in _CONTROLLER_AXES:
         raise MappingFileError(where, v, f"one of {_CONTROLLER_AXES}")
     if not game_controller:
-        raise MappingFileError(where, v, "an axis index", "named axes need \"game_controller\": true")
+        raise MappingFileError(where, v, "an axis index", 'named axes need "game_controller": true')
     return v
 
 
@@ -207,7 +206,7 @@ def mapping_from_dict(doc: Any, *, source: str = "mapping") -> Mapping:
             continue
         a = _sub(f"{source}: {name}", d[name], {"axis", "invert", "deadzone"})
         if "axis" not in a:
-            raise MappingFileError(f"{source}: {name}", a, "an object with an \"axis\"")
+            raise MappingFileError(f"{source}: {name}", a, 'an object with an "axis"')
         inv = a.get("invert", default.invert)
         if not isinstance(inv, bool):
             raise MappingFileError(f"{source}: {name}.invert", inv, "true or false")
@@ -218,18 +217,22 @@ def mapping_from_dict(doc: Any, *, source: str = "mapping") -> Mapping:
     if "gripper" in d:
         g = _sub(f"{source}: gripper", d["gripper"], {"axis", "closed", "open"})
         if "axis" not in g:
-            raise MappingFileError(f"{source}: gripper", g, "an object with an \"axis\"")
+            raise MappingFileError(f"{source}: gripper", g, 'an object with an "axis"')
         vals = {}
         for key, dv in (("closed", -AXIS_MAX), ("open", AXIS_MAX)):
             v = g.get(key, dv)
             if isinstance(v, bool) or not isinstance(v, int) or not -AXIS_MAX - 1 <= v <= AXIS_MAX:
-                raise MappingFileError(f"{source}: gripper.{key}", v, "a raw axis value, an int in [-32768, 32767]")
+                raise MappingFileError(
+                    f"{source}: gripper.{key}", v, "a raw axis value, an int in [-32768, 32767]"
+                )
             vals[key] = v
         if vals["closed"] == vals["open"]:
             raise MappingFileError(
                 f"{source}: gripper", vals, "closed != open", "calibrate: hcbf-qp experiment calibrate"
             )
-        gripper = GripperMap(_check_axis(f"{source}: gripper.axis", g["axis"], gc), vals["closed"], vals["open"])
+        gripper = GripperMap(
+            _check_axis(f"{source}: gripper.axis", g["axis"], gc), vals["closed"], vals["open"]
+        )
     else:
         gripper = GripperMap(2)
     ints: dict[str, int] = {}
@@ -241,12 +244,16 @@ def mapping_from_dict(doc: Any, *, source: str = "mapping") -> Mapping:
         else:
             ok = ok and v >= 0
         if not ok:
-            raise MappingFileError(f"{source}: {key}", v, "+1 or -1" if key.startswith("force") else "an int >= 0")
+            raise MappingFileError(
+                f"{source}: {key}", v, "+1 or -1" if key.startswith("force") else "an int >= 0"
+            )
         ints[key] = v
     fs = d.get("force_full_scale", 0.5)
     if isinstance(fs, bool) or not isinstance(fs, (int, float)) or not fs > 0:
         raise MappingFileError(f"{source}: force_full_scale", fs, "a torque > 0 (N m)")
-    return Mapping(axes["stick_x"], axes["stick_y"], gripper, game_controller=gc, force_full_scale=float(fs), **ints)
+    return Mapping(
+        axes["stick_x"], axes["stick_y"], gripper, game_controller=gc, force_full_scale=float(fs), **ints
+    )
 
 
 def load_mapping(path: str | Path | None) -> Mapping:
@@ -333,7 +340,7 @@ def list_devices() -> list[dict[str, Any]]:
 
 
 class JoystickInput:
-    """A joystick or game controller read through a :class:`Mapping`.
+    r"""A joystick or game controller read through a :class:`Mapping`.
 
     Parameters
     ----------
@@ -375,15 +382,24 @@ class JoystickInput:
         self.instance_id = s.SDL_JoystickInstanceID(self.joy)
         n_axes = s.SDL_JoystickNumAxes(self.joy)
         n_buttons = s.SDL_JoystickNumButtons(self.joy)
-        for where, ax in (("stick_x", mapping.stick_x.axis), ("stick_y", mapping.stick_y.axis),
-                          ("gripper", mapping.gripper.axis)):
+        for where, ax in (
+            ("stick_x", mapping.stick_x.axis),
+            ("stick_y", mapping.stick_y.axis),
+            ("gripper", mapping.gripper.axis),
+        ):
             if isinstance(ax, int) and ax >= n_axes:
                 raise MappingFileError(f"{where}.axis", ax, f"an axis of {self.name!r} (it has {n_axes})")
-        for where, b in (("continue_button", mapping.continue_button), ("abort_button", mapping.abort_button)):
+        for where, b in (
+            ("continue_button", mapping.continue_button),
+            ("abort_button", mapping.abort_button),
+        ):
             if b >= n_buttons:
                 raise MappingFileError(where, b, f"a button of {self.name!r} (it has {n_buttons})")
-        self._readers = [self._reader(mapping.stick_x.axis), self._reader(mapping.stick_y.axis),
-                         self._reader(mapping.gripper.axis)]
+        self._readers = [
+            self._reader(mapping.stick_x.axis),
+            self._reader(mapping.stick_y.axis),
+            self._reader(mapping.gripper.axis),
+        ]
         self.phi_max = device.phi_max
 
     def _reader(self, axis: int | str) -> Any:
@@ -519,10 +535,14 @@ class KeyboardMouseInput:
             v1 = max(-1.0, min(1.0, -(y.value - h / 2) / (h / 4)))
             squeeze = squeeze or bool(b & s.SDL_BUTTON_LMASK)
         else:
-            v0 = self.tilt * (self._down(s.SDL_SCANCODE_RIGHT, s.SDL_SCANCODE_D)
-                              - self._down(s.SDL_SCANCODE_LEFT, s.SDL_SCANCODE_A))
-            v1 = self.tilt * (self._down(s.SDL_SCANCODE_UP, s.SDL_SCANCODE_W)
-                              - self._down(s.SDL_SCANCODE_DOWN, s.SDL_SCANCODE_S))
+            v0 = self.tilt * (
+                self._down(s.SDL_SCANCODE_RIGHT, s.SDL_SCANCODE_D)
+                - self._down(s.SDL_SCANCODE_LEFT, s.SDL_SCANCODE_A)
+            )
+            v1 = self.tilt * (
+                self._down(s.SDL_SCANCODE_UP, s.SDL_SCANCODE_W)
+                - self._down(s.SDL_SCANCODE_DOWN, s.SDL_SCANCODE_S)
+            )
         f = self.frac + (-self.rate if squeeze else self.rate)
         self.frac = 0.0 if f < 0.0 else (1.0 if f > 1.0 else f)
         return pm0 * v0, pm1 * v1, self.frac * self.device.theta_max
@@ -537,7 +557,7 @@ class KeyboardMouseInput:
 
 
 class VirtualJoystick:
-    """An SDL virtual joystick set from a modelled device (3 axes, 4 buttons).
+    r"""An SDL virtual joystick set from a modelled device (3 axes, 4 buttons).
 
     Parameters
     ----------
@@ -558,9 +578,16 @@ class VirtualJoystick:
         self._s = s
         self.device = device
         self.mapping = mapping if mapping is not None else Mapping()
-        for ax in (self.mapping.stick_x.axis, self.mapping.stick_y.axis, self.mapping.gripper.axis):
+        mp = self.mapping
+        for where, ax in (
+            ("stick_x", mp.stick_x.axis),
+            ("stick_y", mp.stick_y.axis),
+            ("gripper", mp.gripper.axis),
+        ):
             if not isinstance(ax, int) or ax > 2:
-                raise MappingFileError("axis", ax, "axis 0, 1 or 2 for the virtual joystick")
+                raise MappingFileError(
+                    f"{where}.axis", ax, "axis 0, 1 or 2 of the virtual joystick (it has 3)"
+                )
         idx = s.SDL_JoystickAttachVirtual(s.SDL_JOYSTICK_TYPE_GAMECONTROLLER, 3, 4, 0)
         if idx < 0:
             raise BenchError(f"SDL_JoystickAttachVirtual failed: {s.SDL_GetError().decode(errors='replace')}")

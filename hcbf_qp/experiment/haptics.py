@@ -157,10 +157,10 @@ class ConstantForce:
         mag = math.hypot(x, y)
         c = self.eff.constant
         lvl = min(1.0, mag / m.force_full_scale)
-        c.level = int(round(32767 * lvl))
+        c.level = round(32767 * lvl)
         if mag > 0.0:
-            c.direction.dir[0] = int(round(10000 * x / mag))
-            c.direction.dir[1] = int(round(10000 * y / mag))
+            c.direction.dir[0] = round(10000 * x / mag)
+            c.direction.dir[1] = round(10000 * y / mag)
         self._s.SDL_HapticUpdateEffect(self.h, self.id, ctypes.byref(self.eff))
 
     def stop(self) -> None:
@@ -189,7 +189,7 @@ class Rumble:
     def render(self, tau0: float, tau1: float) -> None:
         """Rumble both motors at ``|tau| / tau_max`` for 50 ms (renewed every update)."""
         f = min(1.0, math.hypot(tau0, tau1) / self.tau_max)
-        v = int(round(0xFFFF * f))
+        v = round(0xFFFF * f)
         self._s.SDL_JoystickRumble(self.j, v, v, 50)
 
     def stop(self) -> None:

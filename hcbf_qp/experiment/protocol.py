@@ -143,7 +143,9 @@ def parse_condition(text: str, *, rate_limit: str = "derived") -> Condition:
         backend = "closed_form" if (form, "closed_form") in laws else "casadi_daqp"
     if (form, backend) not in laws:
         raise UnknownNameError(
-            "condition", text, f"a formulation/backend pair of available_region_laws(), e.g. {sorted(laws)[:3]}"
+            "condition",
+            text,
+            f"a formulation/backend pair of available_region_laws(), e.g. {sorted(laws)[:3]}",
         )
     return Condition(text, "proposed", form, backend, rate_limit)
 
@@ -251,7 +253,11 @@ def plan_session(protocol: Protocol, participant_number: int) -> tuple[list[int]
     (list of int, list of TrialPlan)
         The condition order (indices into ``protocol.conditions``) and the trials.
     """
-    if isinstance(participant_number, bool) or not isinstance(participant_number, int) or participant_number < 0:
+    if (
+        isinstance(participant_number, bool)
+        or not isinstance(participant_number, int)
+        or participant_number < 0
+    ):
         raise InvalidInputError("participant_number", participant_number, "an int >= 0")
     rows = balanced_latin_square(len(protocol.conditions))
     order = rows[participant_number % len(rows)]
@@ -261,8 +267,9 @@ def plan_session(protocol: Protocol, participant_number: int) -> tuple[list[int]
         cond = protocol.conditions[ci]
         for j in range(protocol.practice + protocol.trials):
             num += 1
-            plan.append(TrialPlan(num, cond, j < protocol.practice,
-                                  protocol.seed + 1000 * participant_number + num))
+            plan.append(
+                TrialPlan(num, cond, j < protocol.practice, protocol.seed + 1000 * participant_number + num)
+            )
     return order, plan
 
 
@@ -291,8 +298,16 @@ def count_participants(root: str | Path) -> int:
     return sum(1 for p in r.glob("participant-*") if (p / "session.json").is_file())
 
 
-def write_session(folder: Path, participant: str, number: int, protocol: Protocol, order: list[int],
-                  plan: list[TrialPlan], done: list[dict[str, Any]], extra: dict[str, Any]) -> Path:
+def write_session(
+    folder: Path,
+    participant: str,
+    number: int,
+    protocol: Protocol,
+    order: list[int],
+    plan: list[TrialPlan],
+    done: list[dict[str, Any]],
+    extra: dict[str, Any],
+) -> Path:
     """Write ``session.json`` atomically (the plan and what has been done).
 
     Parameters
@@ -321,8 +336,13 @@ def write_session(folder: Path, participant: str, number: int, protocol: Protoco
         "t_max": protocol.t_max,
         "seed": protocol.seed,
         "plan": [
-            {"number": p.number, "condition": p.condition.name, "practice": p.practice, "file": p.filename,
-             "seed": p.seed}
+            {
+                "number": p.number,
+                "condition": p.condition.name,
+                "practice": p.practice,
+                "file": p.filename,
+                "seed": p.seed,
+            }
             for p in plan
         ],
         "done": done,

@@ -1,4 +1,4 @@
-r"""A bench trial on disk: the simulator's :class:`~hcbf_qp.sim.loop.SimLog`, serialised, plus the bench's record.
+r"""A bench trial on disk: the simulator's :class:`~hcbf_qp.sim.loop.SimLog` and the bench's own record.
 
 One trial is one ``.npz`` file (numpy's zip of arrays, no pickling), written atomically
 through :func:`hcbf_qp.atomic.write_bytes`, so a crash loses at most the trial in progress

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import ctypes
 import os
-from typing import Any
 
 import numpy as np
 
@@ -37,7 +36,7 @@ _BG = (12, 28, 48)
 
 
 def font_path() -> str:
-    """matplotlib's DejaVu Sans (always installed with hcbf-qp)."""
+    """Matplotlib's DejaVu Sans (always installed with hcbf-qp)."""
     import matplotlib
 
     return os.path.join(matplotlib.get_data_path(), "fonts", "ttf", "DejaVuSans.ttf")
@@ -78,7 +77,12 @@ class BenchWindow:
         self.w, self.h = size
         self.scale = float(scale)
         self.win = s.SDL_CreateWindow(
-            title.encode(), s.SDL_WINDOWPOS_CENTERED, s.SDL_WINDOWPOS_CENTERED, self.w, self.h, s.SDL_WINDOW_SHOWN
+            title.encode(),
+            s.SDL_WINDOWPOS_CENTERED,
+            s.SDL_WINDOWPOS_CENTERED,
+            self.w,
+            self.h,
+            s.SDL_WINDOW_SHOWN,
         )
         if not self.win:
             raise BenchError(f"SDL_CreateWindow failed: {s.SDL_GetError().decode(errors='replace')}")
@@ -110,8 +114,16 @@ class BenchWindow:
         self._mm_pts = pts[::4]
 
     # --- drawing helpers
-    def _text(self, text: str, x: int, y: int, colour: tuple[int, int, int] = (235, 235, 235), big: bool = False,
-              centre: bool = False, small: bool = False) -> None:
+    def _text(
+        self,
+        text: str,
+        x: int,
+        y: int,
+        colour: tuple[int, int, int] = (235, 235, 235),
+        big: bool = False,
+        centre: bool = False,
+        small: bool = False,
+    ) -> None:
         s, ttf = self._s, self._ttf
         font = self.font_big if big else (self.font_small if small else self.font)
         surf = ttf.TTF_RenderUTF8_Blended(font, text.encode(), s.SDL_Color(*colour, 255))
@@ -144,7 +156,9 @@ class BenchWindow:
             return
         s.SDL_SetRenderDrawColor(self.ren, *colour, 255)
         r = (width - 1) // 2
-        offsets = [(0, 0)] + [(dx, dy) for j in range(1, r + 1) for dx, dy in ((j, 0), (-j, 0), (0, j), (0, -j))]
+        offsets = [(0, 0)] + [
+            (dx, dy) for j in range(1, r + 1) for dx, dy in ((j, 0), (-j, 0), (0, j), (0, -j))
+        ]
         for dx, dy in offsets:
             q = pts + np.array([dx, dy], dtype=np.float32)
             arr = q.ctypes.data_as(ctypes.POINTER(s.SDL_FPoint))
@@ -196,7 +210,7 @@ class BenchWindow:
             return np.column_stack([cx + sc * (p[:, 0] - ox), cy - sc * (p[:, 1] - oy)])
 
         def pt(x: float, y: float) -> tuple[int, int]:
-            return int(round(cx + sc * (x - ox))), int(round(cy - sc * (y - oy)))
+            return round(cx + sc * (x - ox)), round(cy - sc * (y - oy))
 
         for colour, run in self._runs:
             if run.shape[0] > 1:
@@ -214,7 +228,7 @@ class BenchWindow:
         gfx.filledCircleRGBA(self.ren, X, Y, max(2, int(sc * ob.radius)), 230, 60, 60, 255)
         if x_h is not None:
             hx, hy = pt(*x_h)
-            rr = max(1, int(round(sc * beta)))
+            rr = max(1, round(sc * beta))
             gfx.aacircleRGBA(self.ren, hx, hy, rr, 255, 220, 60, 255)
             gfx.aacircleRGBA(self.ren, hx, hy, rr + 1, 255, 220, 60, 255)
             gfx.thickLineRGBA(self.ren, hx - 8, hy, hx + 8, hy, 2, 255, 220, 60, 255)
@@ -241,10 +255,14 @@ class BenchWindow:
             self._text(f"alpha {alpha:4.2f} m", self.w - 290, 11)
             self._gripper_bar(alpha / max(1e-9, self._alpha_max))
         if x_h is not None:
-            legend = ("white: the vehicle   yellow circle: your region (gripper open = large, squeezed = "
-                      "small)   +: its centre (your stick)   red: obstacle")
+            legend = (
+                "white: the vehicle   yellow circle: your region (gripper open = large, squeezed = "
+                "small)   +: its centre (your stick)   red: obstacle"
+            )
         else:
-            legend = "white: the vehicle   follow the path with the stick; its force guides you   red: obstacle"
+            legend = (
+                "white: the vehicle   follow the path with the stick; its force guides you   red: obstacle"
+            )
         self._text(legend, 12, self.h - 56, (200, 205, 215), small=True)
         if header:
             self._text(header, 12, self.h - 30, (160, 170, 190))
@@ -285,7 +303,9 @@ class BenchWindow:
         def mp(x: float, y: float) -> tuple[int, int]:
             return int(x0 + 8 + k * (x - lo[0])), int(y0 + H - 8 - k * (y - lo[1]))
 
-        mm = np.column_stack([x0 + 8 + k * (self._mm_pts[:, 0] - lo[0]), y0 + H - 8 - k * (self._mm_pts[:, 1] - lo[1])])
+        mm = np.column_stack(
+            [x0 + 8 + k * (self._mm_pts[:, 0] - lo[0]), y0 + H - 8 - k * (self._mm_pts[:, 1] - lo[1])]
+        )
         self._polyline(mm, (150, 150, 170), 1)
         X, Y = mp(*x_a)
         gfx.filledCircleRGBA(self.ren, X, Y, 4, 255, 255, 255, 255)
@@ -300,7 +320,9 @@ class BenchWindow:
         self._clear()
         y = self.h // 3
         for i, line in enumerate(lines):
-            self._text(line, self.w // 2, y, (255, 255, 255) if i == 0 else (200, 210, 230), big=i == 0, centre=True)
+            self._text(
+                line, self.w // 2, y, (255, 255, 255) if i == 0 else (200, 210, 230), big=i == 0, centre=True
+            )
             y += 56 if i == 0 else 32
         self._s.SDL_RenderPresent(self.ren)
 
@@ -315,7 +337,7 @@ class BenchWindow:
         buf = (ctypes.c_uint8 * (self.w * self.h * 4))()
         if s.SDL_RenderReadPixels(self.ren, None, s.SDL_PIXELFORMAT_ABGR8888, buf, self.w * 4) != 0:
             raise BenchError(f"SDL_RenderReadPixels failed: {s.SDL_GetError().decode(errors='replace')}")
-        img = np.frombuffer(buf, dtype=np.uint8).reshape(self.h, self.w, 4)[:, :, :3].copy()
+        img = np.frombuffer(bytes(buf), dtype=np.uint8).reshape(self.h, self.w, 4)[:, :, :3].copy()
         import matplotlib.image as mpimg
 
         with atomic_path(path) as tmp:
