@@ -24,6 +24,7 @@ PUBLIC_MODULES = [
     "hcbf_qp.compare",
     "hcbf_qp.plots",
     "hcbf_qp.sim",
+    "hcbf_qp.stats",
 ]
 
 # **kwargs that forward to a validating callee (tested below to reject misspelled keys)
