@@ -1,7 +1,8 @@
 """The ``hcbf-qp`` command.
 
 Subcommands: ``reproduce`` (the pilot experiment), ``crosscheck`` (every route against the
-closed form), ``compare-formulations`` (every formulation on the same scenario).
+closed form), ``compare-formulations`` (every formulation on the same scenario), ``sweep``
+(parameter sweeps on Dask) and ``calibrate`` (fit the operator model on the baseline).
 
 Each subcommand is one function decorated with :func:`command`, which declares its name,
 help and arguments; :func:`main` builds the parser from the registry. Adding a subcommand
@@ -293,6 +294,40 @@ def _compare_formulations(args: argparse.Namespace) -> int:
         if args.scenario == "stress" and s["margin"] is not None and s["margin"] > 1.0:
             failed = True
     return 1 if (args.strict and failed) else 0
+
+
+@command(
+    "sweep",
+    "run a parameter sweep of the pilot experiment from a TOML spec on Dask (resumable; tidy Parquet/CSV)",
+    arg("spec", metavar="SPEC.toml", help="the sweep spec (docs/sweeps.md)"),
+    arg("--out", default=None, metavar="DIR", help="output folder (default sweeps/<spec name>)"),
+    arg("--scheduler", default=None, metavar="ADDRESS",
+        help="a running Dask scheduler tcp://HOST:PORT, or 'inline' for this process (default: an "
+             "embedded LocalCluster)"),
+    arg("--workers", type=_positive_int, default=None, help="LocalCluster worker processes (default: CPUs)"),
+    arg("--retry-errors", action="store_true", help="run again the points whose earlier run raised"),
+    arg("--plot", action="store_true", help="also draw each axis against each metric with confidence bands"),
+    arg("--no-progress", action="store_true", help="no progress bar on stderr"),
+)
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep.run import run_sweep
+    from .sweep.spec import load_spec
+
+    spec = load_spec(args.spec)
+    out = args.out if args.out is not None else f"sweeps/{spec.name}"
+    res = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers,
+                    progress=not args.no_progress, retry_errors=args.retry_errors)
+    print(res.summary())
+    for key, err in res.errors.items():
+        print(f"point {key} raised: {err}")
+    for key, err in res.lost.items():
+        print(f"point {key} not finished (run again to resume): {err}")
+    if args.plot:
+        from .sweep.plot import plot_sweep
+
+        res.files += plot_sweep(res.out, spec)
+    print(f"wrote {res.out}: " + ", ".join(f.name for f in res.files))
+    return 0 if res.complete and not res.errors else 1
 
 
 def _build_parser() -> argparse.ArgumentParser:
