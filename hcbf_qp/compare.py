@@ -128,6 +128,9 @@ class RunRecord:
         The error that ended the run and when (s).
     times : ndarray
         Every step's solve time (s).
+    areas : dict of str to dict
+        Pilot: per area (``"A"``, ``"B"``, ``"C"``, ``"all"``) its ``rmse`` (m) and ``time``
+        (s), for the paired differences; empty for stress episodes.
     """
 
     run: int
@@ -146,6 +149,7 @@ class RunRecord:
     error: str | None = None
     error_time: float | None = None
     times: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    areas: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (times left out: the row has their statistics)."""
@@ -244,6 +248,65 @@ class Comparison:
     runs: int
     results: list[FormulationResult]
     config: dict[str, Any]
+
+    def reference(self) -> str | None:
+        """The row the others are compared against: ``circle`` if run, else ``paper``, else None."""
+        names = [r.name for r in self.results if r.error is None and r.runs]
+        for cand in ("circle", PAPER):
+            if cand in names:
+                return cand
+        return None
+
+    def differences(self) -> dict[str, dict[str, dict[str, Any]]]:
+        r"""Paired differences formulation - reference (:meth:`reference`) per metric and area.
+
+        Pilot: ``rmse`` and ``time`` per area (A, B, C, all), paired by operator; stress:
+        ``rmse`` and ``effort`` over the episode (area ``"all"``), paired by episode. Runs
+        ended by an error in either row are left out of that pair. Each value is
+        :meth:`hcbf_qp.stats.PairedDifference.to_dict` (mean, 95 % bootstrap interval, Wilcoxon
+        and paired t p-values, effect sizes, caveats).
+
+        Returns
+        -------
+        dict
+            ``{formulation: {metric: {area: statistics}}}``; empty without a reference.
+        """
+        from .stats import paired_difference
+
+        ref_name = self.reference()
+        if ref_name is None:
+            return {}
+        ref = next(r for r in self.results if r.name == ref_name)
+        pilot = self.scenario == "pilot"
+        metrics = ("rmse", "time") if pilot else ("rmse", "effort")
+        areas = ("A", "B", "C", "all") if pilot else ("all",)
+
+        def value(rec: RunRecord, metric: str, area: str) -> float | None:
+            if pilot:
+                return rec.areas.get(area, {}).get(metric)
+            return float(getattr(rec, metric))
+
+        out: dict[str, dict[str, dict[str, Any]]] = {}
+        ref_runs = {r.run: r for r in ref.runs if r.error is None}
+        for res in self.results:
+            if res.name == ref_name or res.error is not None:
+                continue
+            pairs = [(r, ref_runs[r.run]) for r in res.runs if r.error is None and r.run in ref_runs]
+            if not pairs:
+                continue
+            out[res.name] = {}
+            for metric in metrics:
+                out[res.name][metric] = {}
+                for area in areas:
+                    va = [value(x, metric, area) for x, _ in pairs]
+                    vb = [value(y, metric, area) for _, y in pairs]
+                    a = [v for v in va if v is not None]
+                    b = [v for v in vb if v is not None]
+                    if len(a) != len(va) or len(b) != len(vb):
+                        continue
+                    d = paired_difference(a, b, label=f"{metric} {area}: {res.name} - {ref_name}", seed=0)
+                    out[res.name][metric][area] = d.to_dict()
+        return out
 
     def table(self) -> str:
         """The plain-text table."""
@@ -346,6 +409,19 @@ class Comparison:
             "infeasible / handled: steps not OPTIMAL by status, and runs ended by a raised error; solve: "
             "Solution.total_time over every step"
         )
+        diffs = self.differences()
+        if diffs:
+            lines.append("")
+            lines.append(
+                f"Paired differences formulation - {self.reference()} per "
+                + ("operator" if pilot else "episode")
+                + ": mean [95 % bootstrap CI] (Wilcoxon p, paired t p, rank-biserial r, d_z); * significant "
+                "at 5 % (Wilcoxon)"
+            )
+            for name, per in diffs.items():
+                for metric, by_area in per.items():
+                    for area, d in by_area.items():
+                        lines.append(f"  {name:14s} {metric:6s} {area:3s} {_diff_line(d)}")
         return "\n".join(lines)
 
     def to_json(self) -> dict[str, Any]:
@@ -355,6 +431,8 @@ class Comparison:
             "seed": self.seed,
             "runs": self.runs,
             "config": self.config,
+            "reference": self.reference(),
+            "differences": self.differences(),
             "formulations": [
                 {
                     "name": r.name,
@@ -367,6 +445,21 @@ class Comparison:
                 for r in self.results
             ],
         }
+
+
+def _diff_line(d: dict[str, Any]) -> str:
+    def f(v: float | None) -> str:
+        return "-" if v is None else f"{v:+.3g}"
+
+    def p(v: float | None) -> str:
+        return "-" if v is None else f"{v:.3g}"
+
+    star = "*" if d["wilcoxon_p"] is not None and d["wilcoxon_p"] < 0.05 else " "
+    ci = "-" if d["ci_low"] is None else f"[{f(d['ci_low'])}, {f(d['ci_high'])}]"
+    return (
+        f"{f(d['mean'])} {ci}{star} (n = {d['n']}, p = {p(d['wilcoxon_p'])}, t p = {p(d['ttest_p'])}, "
+        f"r = {p(d['rank_biserial'])}, d_z = {p(d['cohen_dz'])})"
+    )
 
 
 def _num(v: float) -> str:
@@ -435,7 +528,9 @@ def _pilot_run(job: tuple[Any, ...]) -> RunRecord:
         rec.times = np.asarray(law.times)
         rec.statuses = dict(law.statuses) if law.statuses else {}
         return rec
-    m = compute_metrics(log, law).areas["all"]
+    per_area = compute_metrics(log, law).areas
+    rec.areas = {a: {"rmse": float(v.rmse), "time": float(v.time)} for a, v in per_area.items()}
+    m = per_area["all"]
     rec.steps = len(log)
     rec.finished = bool(log.finished)
     rec.exits = int(m.exits or 0)

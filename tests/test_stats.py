@@ -242,3 +242,78 @@ def test_injected_answer_flips_significance():
     flipped = [-v if i % 2 else v for i, v in enumerate(base)]
     r = paired_difference(flipped, [0.0] * 8)
     assert not r.significant() and not r.significant(test="t")
+
+
+# --- the statistics in the existing reports (hand-built results: no simulation needed)
+
+
+def _area(rmse, time):
+    from hcbf_qp.sim.metrics import AreaMetrics
+
+    return AreaMetrics(rmse=rmse, time=time, samples=10, collisions=0, contact_time=0.0, effort=0.0,
+                       exits=None, exit_time=None, max_excursion=None, max_excursion_any=None,
+                       active_fraction=0.0)
+
+
+def _cohort(prop_rmse_a, hsc_rmse_a):
+    from hcbf_qp.sim.metrics import RunMetrics
+    from hcbf_qp.sim.operator_params import OperatorParams
+    from hcbf_qp.sim.reproduce import CohortConfig, CohortResult
+
+    def run(ctrl, ra, t):
+        areas = {"A": _area(ra, 20.0 + t), "B": _area(0.1, 8.0), "C": _area(0.1, 24.0 + t),
+                 "all": _area(0.1, 52.0 + 2 * t)}
+        return RunMetrics(controller=ctrl, finished=True, areas=areas)
+
+    n = len(prop_rmse_a)
+    cfg = CohortConfig(operators=n)
+    runs = {
+        "proposed": [run("proposed", r, -i * 0.1) for i, r in enumerate(prop_rmse_a)],
+        "simple_hsc": [run("simple_hsc", r, 3.0 + 0.2 * i) for i, r in enumerate(hsc_rmse_a)],
+    }
+    runs["proposed_as_printed"] = runs["proposed"]
+    return CohortResult(config=cfg, operators=[OperatorParams()] * n, runs=runs, logs={})
+
+
+def test_table1_checks_say_whether_each_difference_is_significant():
+    from hcbf_qp.sim.reproduce import format_table1
+
+    six = _cohort([0.06, 0.05, 0.07, 0.04, 0.065, 0.055], [0.13, 0.14, 0.12, 0.15, 0.135, 0.125])
+    ch = six.checks()["rmse_A_proposed_lower"]
+    assert ch["holds_for_mean"] and ch["operators"] == 6
+    assert ch["wilcoxon_p"] == pytest.approx(2 / 64) and ch["significant"]  # every pair lower: exact 2/2^6
+    five = _cohort([0.06, 0.05, 0.07, 0.04, 0.065], [0.13, 0.14, 0.12, 0.15, 0.135])
+    c5 = five.checks()["rmse_A_proposed_lower"]
+    assert c5["holds_for_mean"] and c5["wilcoxon_p"] == pytest.approx(2 / 32) and not c5["significant"]
+    # B: identical values in both conditions -> no difference, not significant
+    b = six.checks()["rmse_B_proposed_higher"]
+    assert not b["significant"] and b["wilcoxon_p"] is None
+    text = format_table1(six)
+    assert "RMSE A: proposed < simple HSC" in text and "significant (Wilcoxon p = 0.0312" in text
+    assert "Paired differences proposed - simple HSC over 6 operator(s)" in text
+    d = six.to_dict()["differences"]["rmse"]["A"]
+    assert d["n"] == 6 and d["mean"] == pytest.approx(np.mean([0.06, 0.05, 0.07, 0.04, 0.065, 0.055])
+                                                       - np.mean([0.13, 0.14, 0.12, 0.15, 0.135, 0.125]))
+    assert "cannot fall below 0.0625" in format_table1(five)
+
+
+def test_compare_formulations_reports_differences_against_the_circle():
+    from hcbf_qp.compare import Comparison, FormulationResult, RunRecord
+
+    def recs(vals):
+        return [RunRecord(run=i, finished=True, rmse=v, task_time=50.0,
+                          areas={a: {"rmse": v + j, "time": 20.0 + i} for j, a in enumerate("ABC")}
+                          | {"all": {"rmse": v, "time": 50.0}})
+                for i, v in enumerate(vals)]
+
+    circle = FormulationResult("circle", "daqp", 1, "", recs([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]))
+    ell = FormulationResult("ellipse", "daqp", 1, "", recs([0.2, 0.3, 0.4, 0.5, 0.6, 0.7]))
+    cmp = Comparison("pilot", 0, 6, [circle, ell], {"backend": "auto"})
+    assert cmp.reference() == "circle"
+    d = cmp.differences()
+    assert list(d) == ["ellipse"]
+    a = d["ellipse"]["rmse"]["A"]
+    assert a["mean"] == pytest.approx(0.1) and a["wilcoxon_p"] == pytest.approx(2 / 64)
+    assert d["ellipse"]["time"]["all"]["mean"] == 0.0 and d["ellipse"]["time"]["all"]["wilcoxon_p"] is None
+    assert "Paired differences formulation - circle" in cmp.table()
+    assert cmp.to_json()["differences"]["ellipse"]["rmse"]["all"]["n"] == 6

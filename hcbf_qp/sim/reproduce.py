@@ -26,6 +26,7 @@ from typing import Any
 from .. import paper
 from .._validate import as_float, check_choice
 from ..errors import InvalidInputError, OutOfRangeError
+from ..stats import PairedDifference, paired_difference
 from .controllers import SATURATIONS, Proposed, SimpleHSC
 from .loop import SimLog, simulate
 from .metrics import RunMetrics, cohort_summary, compute_metrics
@@ -166,22 +167,54 @@ class CohortResult:
         """Cohort statistics per run key, area and metric."""
         return {k: cohort_summary(v) for k, v in self.runs.items()}
 
+    def differences(self) -> dict[str, dict[str, PairedDifference]]:
+        """Paired differences proposed - simple HSC per metric (``rmse``, ``time``) and area.
+
+        Each operator is a pair (same operator, same noise under both controllers); the mean
+        with a 95 % bootstrap interval (seed 0), the Wilcoxon signed-rank and paired t
+        p-values and the effect sizes of :func:`hcbf_qp.stats.paired_difference`.
+        """
+        p, h = self.runs["proposed"], self.runs["simple_hsc"]
+        return {
+            metric: {
+                area: paired_difference(
+                    [getattr(r.areas[area], metric) for r in p],
+                    [getattr(r.areas[area], metric) for r in h],
+                    label=f"{metric} {area}: proposed - simple_hsc",
+                    seed=0,
+                )
+                for area in _AREAS
+            }
+            for metric in ("rmse", "time")
+        }
+
     def checks(self) -> dict[str, Any]:
-        """The paper's qualitative findings, checked on this cohort (mean and per operator)."""
+        """The paper's qualitative findings, checked on this cohort (mean and per operator).
+
+        Each finding also says whether the paired difference is significant (two-sided
+        Wilcoxon signed-rank test at 5 %, ``significant``; the paired t-test's answer in
+        ``significant_t``) and carries the difference's statistics (``difference``).
+        """
         p, h = self.runs["proposed"], self.runs["simple_hsc"]
         n = len(p)
+        diffs = self.differences()
 
         def compare(area: str, metric: str, want_lower: bool) -> dict[str, Any]:
             pv = [getattr(r.areas[area], metric) for r in p]
             hv = [getattr(r.areas[area], metric) for r in h]
             better = [(a < b) if want_lower else (a > b) for a, b in zip(pv, hv)]
             mp, mh = sum(pv) / n, sum(hv) / n
+            d = diffs[metric][area]
             return {
                 "holds_for_mean": bool(mp < mh if want_lower else mp > mh),
                 "operators": int(sum(better)),
                 "of": n,
                 "proposed_mean": mp,
                 "simple_hsc_mean": mh,
+                "significant": d.significant(0.05),
+                "significant_t": d.significant(0.05, test="t"),
+                "wilcoxon_p": d.wilcoxon_p,
+                "difference": d.to_dict(),
             }
 
         out: dict[str, Any] = {
@@ -217,6 +250,7 @@ class CohortResult:
             },
             "cohort": self.cohort(),
             "checks": self.checks(),
+            "differences": {m: {a: d.to_dict() for a, d in v.items()} for m, v in self.differences().items()},
         }
 
 
@@ -352,9 +386,13 @@ def format_table1(result: CohortResult) -> str:
         ("time_total_proposed_shorter", "total time: proposed < simple HSC"),
     ):
         c = ch[key]
+        wp = c["wilcoxon_p"]
+        sig = "significant" if c["significant"] else "not significant"
         lines.append(
             f"{label:36s} mean: {'yes' if c['holds_for_mean'] else 'NO'}; "
-            f"operators: {c['operators']}/{c['of']}"
+            f"operators: {c['operators']}/{c['of']}; "
+            f"{sig} (Wilcoxon p = {'-' if wp is None else f'{wp:.3g}'}; "
+            f"paired t: {'significant' if c['significant_t'] else 'not significant'}, 5 %)"
         )
     for rule in ("derived", "as_printed"):
         c = ch[f"region_exits_{rule}"]
@@ -364,6 +402,20 @@ def format_table1(result: CohortResult) -> str:
             f"{c['operators_with_exits_beyond_margin']} operators beyond {1000 * EXIT_MARGIN:.0f} mm"
         )
     lines.append("collisions: " + ", ".join(f"{k} {v}" for k, v in ch["collisions"].items()))
+    lines.append("")
+    lines.append(
+        f"Paired differences proposed - simple HSC over {cfg.operators} operator(s): "
+        "mean [95 % bootstrap CI] (Wilcoxon signed-rank p, paired t p, rank-biserial r, Cohen's d_z)"
+    )
+    diffs = result.differences()
+    for metric, unit, digits in (("rmse", "m", 3), ("time", "s", 2)):
+        for area in _AREAS:
+            d = diffs[metric][area]
+            name = "all areas" if area == "all" else f"Area {area}"
+            lines.append(f"  {metric} [{unit}] {name:9s} {d.summary(digits)}")
+    notes = sorted({c for m in diffs.values() for d in m.values() for c in d.caveats if "cannot fall" in c})
+    for c in notes:
+        lines.append(f"  note: {c}")
     if any(ch["unfinished"].values()):
         lines.append("UNFINISHED runs: " + ", ".join(f"{k} {v}" for k, v in ch["unfinished"].items()))
     return "\n".join(lines)
