@@ -20,9 +20,11 @@ def _exact_wilcoxon_two_sided(d):
     nz = [v for v in d if v != 0]
     m = len(nz)
     mags = sorted(abs(v) for v in nz)
+
     def midrank(x):
         pos = [i + 1 for i, v in enumerate(mags) if v == x]
         return sum(pos) / len(pos)
+
     ranks = [midrank(abs(v)) for v in nz]
     mu = sum(ranks) / 2
     t_obs = sum(r for r, v in zip(ranks, nz) if v > 0)
@@ -158,8 +160,10 @@ def test_percentile_interval_matches_exact_bootstrap_distribution():
     d = np.array([0.1, 0.25, 0.6, 1.3])
     r = paired_difference(d, np.zeros(4), method="percentile", n_resamples=20000, seed=3)
     means = np.sort([np.mean(c) for c in itertools.product(d, repeat=4)])  # 256 equally likely
+
     def q(p):
         return float(means[math.floor(p * (means.size - 1))])
+
     assert q(0.01) <= r.ci_low <= q(0.045)
     assert q(0.955) <= r.ci_high <= q(0.99)
     assert r.ci_method == "percentile"
@@ -250,9 +254,19 @@ def test_injected_answer_flips_significance():
 def _area(rmse, time):
     from hcbf_qp.sim.metrics import AreaMetrics
 
-    return AreaMetrics(rmse=rmse, time=time, samples=10, collisions=0, contact_time=0.0, effort=0.0,
-                       exits=None, exit_time=None, max_excursion=None, max_excursion_any=None,
-                       active_fraction=0.0)
+    return AreaMetrics(
+        rmse=rmse,
+        time=time,
+        samples=10,
+        collisions=0,
+        contact_time=0.0,
+        effort=0.0,
+        exits=None,
+        exit_time=None,
+        max_excursion=None,
+        max_excursion_any=None,
+        active_fraction=0.0,
+    )
 
 
 def _cohort(prop_rmse_a, hsc_rmse_a):
@@ -261,8 +275,12 @@ def _cohort(prop_rmse_a, hsc_rmse_a):
     from hcbf_qp.sim.reproduce import CohortConfig, CohortResult
 
     def run(ctrl, ra, t):
-        areas = {"A": _area(ra, 20.0 + t), "B": _area(0.1, 8.0), "C": _area(0.1, 24.0 + t),
-                 "all": _area(0.1, 52.0 + 2 * t)}
+        areas = {
+            "A": _area(ra, 20.0 + t),
+            "B": _area(0.1, 8.0),
+            "C": _area(0.1, 24.0 + t),
+            "all": _area(0.1, 52.0 + 2 * t),
+        }
         return RunMetrics(controller=ctrl, finished=True, areas=areas)
 
     n = len(prop_rmse_a)
@@ -292,8 +310,9 @@ def test_table1_checks_say_whether_each_difference_is_significant():
     assert "RMSE A: proposed < simple HSC" in text and "significant (Wilcoxon p = 0.0312" in text
     assert "Paired differences proposed - simple HSC over 6 operator(s)" in text
     d = six.to_dict()["differences"]["rmse"]["A"]
-    assert d["n"] == 6 and d["mean"] == pytest.approx(np.mean([0.06, 0.05, 0.07, 0.04, 0.065, 0.055])
-                                                       - np.mean([0.13, 0.14, 0.12, 0.15, 0.135, 0.125]))
+    assert d["n"] == 6 and d["mean"] == pytest.approx(
+        np.mean([0.06, 0.05, 0.07, 0.04, 0.065, 0.055]) - np.mean([0.13, 0.14, 0.12, 0.15, 0.135, 0.125])
+    )
     assert "cannot fall below 0.0625" in format_table1(five)
 
 
@@ -301,10 +320,17 @@ def test_compare_formulations_reports_differences_against_the_circle():
     from hcbf_qp.compare import Comparison, FormulationResult, RunRecord
 
     def recs(vals):
-        return [RunRecord(run=i, finished=True, rmse=v, task_time=50.0,
-                          areas={a: {"rmse": v + j, "time": 20.0 + i} for j, a in enumerate("ABC")}
-                          | {"all": {"rmse": v, "time": 50.0}})
-                for i, v in enumerate(vals)]
+        return [
+            RunRecord(
+                run=i,
+                finished=True,
+                rmse=v,
+                task_time=50.0,
+                areas={a: {"rmse": v + j, "time": 20.0 + i} for j, a in enumerate("ABC")}
+                | {"all": {"rmse": v, "time": 50.0}},
+            )
+            for i, v in enumerate(vals)
+        ]
 
     circle = FormulationResult("circle", "daqp", 1, "", recs([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]))
     ell = FormulationResult("ellipse", "daqp", 1, "", recs([0.2, 0.3, 0.4, 0.5, 0.6, 0.7]))

@@ -17,8 +17,8 @@ import pytest
 pytest.importorskip("distributed")
 pytest.importorskip("pyarrow")
 
-from hcbf_qp import cli  # noqa: E402
-from hcbf_qp.sweep import SweepSpec, run_sweep  # noqa: E402
+from hcbf_qp import cli
+from hcbf_qp.sweep import SweepSpec, run_sweep
 
 DASK = str(Path(sys.executable).with_name("dask"))
 
@@ -41,9 +41,21 @@ def _stop(proc: subprocess.Popen) -> None:
 
 def _start_worker(address: str, log: Path) -> subprocess.Popen:
     return subprocess.Popen(
-        [DASK, "worker", address, "--nthreads", "1", "--no-dashboard", "--no-nanny", "--host", "127.0.0.1",
-         "--worker-port", str(_free_port())],
-        stdout=subprocess.DEVNULL, stderr=log.open("ab"),
+        [
+            DASK,
+            "worker",
+            address,
+            "--nthreads",
+            "1",
+            "--no-dashboard",
+            "--no-nanny",
+            "--host",
+            "127.0.0.1",
+            "--worker-port",
+            str(_free_port()),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=log.open("ab"),
     )
 
 
@@ -60,7 +72,8 @@ def _scheduler(tmp: Path):
     address = f"tcp://127.0.0.1:{port}"
     sched = subprocess.Popen(
         [DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-        stdout=subprocess.DEVNULL, stderr=(tmp / "scheduler.log").open("ab"),
+        stdout=subprocess.DEVNULL,
+        stderr=(tmp / "scheduler.log").open("ab"),
     )
     try:
         yield address, sched
@@ -99,8 +112,17 @@ def test_remote_scheduler_localcluster_and_inline_give_the_same_table(tmp_path):
         worker = _start_worker(address, tmp_path / "worker.log")
         try:
             _wait_workers(address, 1)
-            code = cli.main(["sweep", str(spec_file), "--scheduler", address, "--out", str(tmp_path / "remote"),
-                             "--no-progress"])
+            code = cli.main(
+                [
+                    "sweep",
+                    str(spec_file),
+                    "--scheduler",
+                    address,
+                    "--out",
+                    str(tmp_path / "remote"),
+                    "--no-progress",
+                ]
+            )
         finally:
             _stop(worker)
     assert code == 0
@@ -135,9 +157,21 @@ def test_worker_killed_mid_sweep_then_resumed_to_the_same_table(tmp_path):
             _wait_workers(address, 1)
             env = dict(os.environ)
             client = subprocess.Popen(
-                [sys.executable, "-m", "hcbf_qp.cli", "sweep", str(spec_file), "--scheduler", address,
-                 "--out", str(out), "--no-progress"],
-                stdout=subprocess.DEVNULL, stderr=(tmp_path / "client.log").open("ab"), env=env,
+                [
+                    sys.executable,
+                    "-m",
+                    "hcbf_qp.cli",
+                    "sweep",
+                    str(spec_file),
+                    "--scheduler",
+                    address,
+                    "--out",
+                    str(out),
+                    "--no-progress",
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=(tmp_path / "client.log").open("ab"),
+                env=env,
             )
             deadline = time.monotonic() + 120
             while time.monotonic() < deadline:

@@ -74,7 +74,9 @@ def _simulate_point(
     joystick = JoystickParams(**config["joystick"])
     base = replace(OperatorParams(), **config["nominal"])
     streams = operator_streams(int(config["operators"]), int(config["seed"]))
-    ops = [replace(sample_operator(np.random.default_rng(par), base), **config["operator"]) for par, _ in streams]
+    ops = [
+        replace(sample_operator(np.random.default_rng(par), base), **config["operator"]) for par, _ in streams
+    ]
     shared = {k: v for k, v in config["law"].items() if k in ("K", "C", "alpha_max")}
     rows: list[dict[str, Any]] = []
     values: dict[tuple[str, str, str], list[float]] = {}
@@ -91,7 +93,9 @@ def _simulate_point(
                 )
             else:
                 ctrl = SimpleHSC() if cond == "simple_hsc" else Automation()
-            log = simulate(SimulatedOperator(op), ctrl, scenario=scenario, joystick=joystick, seed=streams[i][1])
+            log = simulate(
+                SimulatedOperator(op), ctrl, scenario=scenario, joystick=joystick, seed=streams[i][1]
+            )
             m = compute_metrics(log, law)
             for area, am in m.areas.items():
                 row = {"operator": i, "condition": cond, "area": area, "finished": m.finished}
@@ -237,7 +241,9 @@ def _bar(total: int, progress: bool, desc: str) -> Any:
     return tqdm(total=total, desc=desc, unit="point", file=sys.stderr)
 
 
-def _inline(todo: Sequence[Point], spec: SweepSpec) -> Iterator[tuple[Point, dict[str, Any] | None, str | None]]:
+def _inline(
+    todo: Sequence[Point], spec: SweepSpec
+) -> Iterator[tuple[Point, dict[str, Any] | None, str | None]]:
     for pt in todo:
         yield pt, run_point(pt.config, spec.baseline, spec.metrics, pt.key), None
 
@@ -306,10 +312,14 @@ def run_sweep(
     sp = spec if isinstance(spec, SweepSpec) else load_spec(spec)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InvalidInputError("workers", workers, "an integer >= 1")
-    if scheduler is not None and scheduler != INLINE and not (
-        isinstance(scheduler, str) and "://" in scheduler
+    if (
+        scheduler is not None
+        and scheduler != INLINE
+        and not (isinstance(scheduler, str) and "://" in scheduler)
     ):
-        raise InvalidInputError("scheduler", scheduler, f"None, {INLINE!r} or a scheduler address tcp://HOST:PORT")
+        raise InvalidInputError(
+            "scheduler", scheduler, f"None, {INLINE!r} or a scheduler address tcp://HOST:PORT"
+        )
     o = atomic.check_writable_dir(out, what="out")
     (o / "points").mkdir(exist_ok=True)
     points = sp.points()
@@ -337,7 +347,10 @@ def run_sweep(
             if scheduler is None:
                 n = workers if workers is not None else max(1, min(os.cpu_count() or 1, len(todo)))
                 cluster = LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
                     silence_logs=40,
                 )
                 client = Client(cluster)

@@ -353,25 +353,31 @@ class SweepSpec:
         if self.design == "grid":
             for a in self.axes:
                 if a.values is None:
-                    raise InvalidInputError(f"axes.{a.name}", a.to_dict(), "a list of values for a grid design")
+                    raise InvalidInputError(
+                        f"axes.{a.name}", a.to_dict(), "a list of values for a grid design"
+                    )
         else:
             if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 1:
                 raise OutOfRangeError("samples", self.samples, f"an integer >= 1 for a {self.design} design")
             if not self.axes:
                 raise InvalidInputError("axes", [], f"at least one axis for a {self.design} design")
-        if isinstance(self.design_seed, bool) or not isinstance(self.design_seed, int) or self.design_seed < 0:
+        if (
+            isinstance(self.design_seed, bool)
+            or not isinstance(self.design_seed, int)
+            or self.design_seed < 0
+        ):
             raise OutOfRangeError("design_seed", self.design_seed, "an integer >= 0")
         if not self.conditions:
             raise InvalidInputError("conditions", list(self.conditions), "at least one condition")
         for c in self.conditions:
             if c not in CONDITIONS and not (isinstance(c, str) and c.startswith("formulation:") and c[12:]):
-                raise UnknownNameError(
-                    "conditions", c, f"one of {', '.join(CONDITIONS)} or formulation:NAME"
-                )
+                raise UnknownNameError("conditions", c, f"one of {', '.join(CONDITIONS)} or formulation:NAME")
         if len(set(self.conditions)) != len(self.conditions):
             raise InvalidInputError("conditions", list(self.conditions), "each condition once")
         if self.baseline not in self.conditions:
-            raise InvalidInputError("baseline", self.baseline, f"one of the conditions {list(self.conditions)}")
+            raise InvalidInputError(
+                "baseline", self.baseline, f"one of the conditions {list(self.conditions)}"
+            )
         from ..sim.metrics import AreaMetrics
 
         known = [f.name for f in fields(AreaMetrics)]
@@ -403,7 +409,9 @@ class SweepSpec:
         fixed = {k: _plain(v, f"fixed.{k}") for k, v in fixed.items()}
         if "operators" in doc:
             if "operators" in fixed:
-                raise InvalidInputError("operators", doc["operators"], "operators at the top or in fixed, not both")
+                raise InvalidInputError(
+                    "operators", doc["operators"], "operators at the top or in fixed, not both"
+                )
             fixed["operators"] = _plain(doc["operators"], "operators")
         axes_doc = doc.get("axes", {}) or {}
         if not isinstance(axes_doc, Mapping):
@@ -462,7 +470,7 @@ class SweepSpec:
         if not self.axes:
             return [{}]
         if self.design == "grid":
-            combos = itertools.product(*(a.values for a in self.axes))  # type: ignore[misc]
+            combos = itertools.product(*(a.values or () for a in self.axes))
             return [dict(zip((a.name for a in self.axes), c)) for c in combos]
         n = int(self.samples)  # type: ignore[arg-type]
         if self.design == "random":
@@ -472,7 +480,10 @@ class SweepSpec:
             from scipy.stats import qmc
 
             u = qmc.LatinHypercube(d=len(self.axes), seed=self.design_seed).random(n)
-        return [{a.name: _plain(a.from_unit(float(u[i, j])), a.name) for j, a in enumerate(self.axes)} for i in range(n)]
+        return [
+            {a.name: _plain(a.from_unit(float(u[i, j])), a.name) for j, a in enumerate(self.axes)}
+            for i in range(n)
+        ]
 
     def points(self) -> list[Point]:
         """Every point, in order (design order, seeds fastest), each with its full configuration.
@@ -520,8 +531,8 @@ def _check_config(cfg: Mapping[str, Any]) -> None:
     """Build what a point would build (cheaply), so a bad value fails before any work."""
     from dataclasses import replace
 
-    from .._validate import as_float, check_choice
     from .. import paper
+    from .._validate import as_float, check_choice
     from ..sim.controllers import SATURATIONS
     from ..sim.joystick import JoystickParams
     from ..sim.operator_params import OperatorParams

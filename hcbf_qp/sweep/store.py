@@ -249,7 +249,9 @@ def build_tables(
     def table(cols: dict[str, list[Any]], spec_cols: Sequence[tuple[str, str]]) -> Any:
         schema = [pa.field(n, types[kinds[n]]) for n in axis_names]
         schema += [pa.field(n, types[t]) for n, t in spec_cols]
-        return pa.table({f.name: pa.array(cols[f.name], type=f.type) for f in schema}, schema=pa.schema(schema))
+        return pa.table(
+            {f.name: pa.array(cols[f.name], type=f.type) for f in schema}, schema=pa.schema(schema)
+        )
 
     return table(rows, ROW_COLUMNS), table(drows, DIFF_COLUMNS)
 
