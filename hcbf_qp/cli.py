@@ -330,6 +330,47 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0 if res.complete and not res.errors else 1
 
 
+@command(
+    "calibrate",
+    "fit operator-model parameters (within their literature ranges) to the simple-HSC row of Table 1, "
+    "then predict the proposed method's row on held-out cohorts",
+    arg("--out", default="calibration", metavar="DIR", help="output folder (default calibration/)"),
+    arg("--parameters", nargs="+", default=None, metavar="NAME",
+        help="parameters to fit (default: joystick.K_L nominal.K_rel nominal.K_tight nominal.T_p "
+             "nominal.remnant_deg nominal.speed_frac_C)"),
+    arg("--target", default=None, metavar="TARGET.json",
+        help="target table {metric: {area: value}} of simple HSC (default: the paper's)"),
+    arg("--samples", type=_positive_int, default=24, help="Latin-hypercube points (default 24)"),
+    arg("--refine", type=_nonnegative_int, default=12, help="refinement points around the best (default 12)"),
+    arg("--operators", type=_positive_int, default=8, help="cohort size per point (default 8)"),
+    arg("--seed", type=_nonnegative_int, default=0, help="cohort seed of the fit (default 0)"),
+    arg("--holdout-seeds", type=_nonnegative_int, nargs="+", default=[1, 2, 3, 4], dest="holdout_seeds",
+        help="cohort seeds of the held-out prediction (default 1 2 3 4)"),
+    arg("--scheduler", default=None, metavar="ADDRESS", help="as for sweep (default: a LocalCluster)"),
+    arg("--workers", type=_positive_int, default=None, help="LocalCluster worker processes"),
+    arg("--no-progress", action="store_true", help="no progress bars on stderr"),
+)
+def _calibrate(args: argparse.Namespace) -> int:
+    from .sweep.calibrate import DEFAULT_PARAMETERS, calibrate, load_target
+
+    cal = calibrate(
+        args.out,
+        parameters=args.parameters or DEFAULT_PARAMETERS,
+        target=load_target(args.target) if args.target else None,
+        samples=args.samples,
+        refine=args.refine,
+        operators=args.operators,
+        seed=args.seed,
+        holdout_seeds=args.holdout_seeds,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        progress=not args.no_progress,
+    )
+    print(cal.report())
+    print(f"\nwrote {args.out}/calibration.json, {args.out}/calibration.md")
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hcbf-qp", description="human-centred control barrier functions for shared control"
