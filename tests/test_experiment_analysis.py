@@ -28,30 +28,27 @@ from hcbf_qp.sim.operator_params import sample_operators
 # --- the paired statistics, against hand computation ------------------------------------------
 
 
-def test_paired_comparison_by_hand():
+def test_paired_comparison_reports_hcbf_qp_stats_with_hand_checked_numbers():
     a = [1.0, 2.0, 4.0, 7.0]
     b = [0.5, 2.5, 3.0, 5.0]
-    np.array([0.5, -0.5, 1.0, 2.0])  # mean 0.75, sd = sqrt(((-.25)^2+(-1.25)^2+.25^2+1.25^2)/3)
-    sd = math.sqrt((0.0625 + 1.5625 + 0.0625 + 1.5625) / 3)
-    r = paired_comparison(a, b)
-    assert r["n"] == 4 and r["mean_diff"] == pytest.approx(0.75, rel=1e-15)
-    assert r["sd_diff"] == pytest.approx(sd, rel=1e-14)
-    half = 3.182446305284263 * sd / 2  # t_{0.975, 3} = 3.18244630528...
-    assert r["ci95"] == pytest.approx([0.75 - half, 0.75 + half], rel=1e-12)
+    sd = math.sqrt((0.0625 + 1.5625 + 0.0625 + 1.5625) / 3)  # d = 0.5, -0.5, 1, 2: mean 0.75
+    r = paired_comparison(a, b, label="x")
+    assert r["n"] == 4 and r["mean_diff"] == pytest.approx(0.75, rel=1e-15) == r["mean"]
+    assert r["sd"] == pytest.approx(sd, rel=1e-14)
     t = 0.75 / (sd / 2)
-    assert r["t"] == pytest.approx(t, rel=1e-12)
     assert r["p_t"] == pytest.approx(2 * stats.t.sf(t, 3), rel=1e-12)
-    # Wilcoxon: |d| ranks 1.5, 1.5, 3, 4; negative rank sum W = 1.5 (the smaller sum); exact with ties
-    # is not available, scipy's default then gives its normal approximation: just check W and the range
-    assert r["wilcoxon_W"] == pytest.approx(1.5)
-    assert 0.0 < r["p_wilcoxon"] <= 1.0
-    assert r["caveat"] == SMALL_N_CAVEAT
+    lo, hi = r["ci95"]
+    assert lo < 0.75 < hi and (lo, hi) == (r["ci_low"], r["ci_high"])
+    # Wilcoxon, exact with the tie |0.5| = |-0.5|: of the 16 sign patterns of the mid-ranks
+    # (1.5, 1.5, 3, 4), those with T- <= 1.5 or T+ <= 1.5 are 3 + 3: p = 6/16
+    assert r["p_wilcoxon"] == pytest.approx(6 / 16, rel=1e-12)
+    assert r["caveat"] == SMALL_N_CAVEAT and r["caveats"]
+    json.dumps(r, allow_nan=False)
 
 
 def test_paired_comparison_exact_wilcoxon_floor_for_four_participants():
     # every participant better by a distinct amount: the smallest two-sided exact p for n = 4 is 2/16
     r = paired_comparison([1.1, 2.2, 3.3, 4.4], [1.0, 2.0, 3.0, 4.0])
-    assert r["wilcoxon_W"] == 0.0
     assert r["p_wilcoxon"] == pytest.approx(0.125, rel=1e-12)
     r8 = paired_comparison(np.arange(8) + np.linspace(0.1, 0.8, 8), np.arange(8))
     assert r8["p_wilcoxon"] == pytest.approx(2 / 2**8, rel=1e-12) and r8["caveat"] == ""
@@ -61,8 +58,6 @@ def test_paired_comparison_undefined_cases_and_bad_input():
     r = paired_comparison([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])  # no difference at all
     assert r["mean_diff"] == 0.0 and r["ci95"] == [0.0, 0.0]
     assert r["p_t"] is None and r["p_wilcoxon"] is None
-    with pytest.raises(InvalidInputError):
-        paired_comparison([1.0], [2.0])
     with pytest.raises(InvalidInputError):
         paired_comparison([1.0, 2.0], [1.0])
     with pytest.raises(InvalidInputError):
@@ -212,6 +207,7 @@ def test_analyze_builds_table1_and_paired_comparisons(tmp_path):
     cmp = next(c for c in an.comparisons if c["area"] == "all" and c["metric"] == "rmse")
     want = paired_comparison([per[(p, "proposed")] for p in pids], [per[(p, "simple_hsc")] for p in pids])
     assert cmp["mean_diff"] == want["mean_diff"] and cmp["ci95"] == want["ci95"] and cmp["n"] == 3
+    assert cmp["wilcoxon_p"] == want["wilcoxon_p"] and cmp["ttest_p"] == want["ttest_p"]
     m = an.summary["simple_hsc"]["all"]["rmse"]
     assert m["mean"] == pytest.approx(np.mean([per[(p, "simple_hsc")] for p in pids]), rel=1e-15)
     assert sum(not t["used"] for t in an.trials) == 6

@@ -10,15 +10,11 @@ per area (A, B, C, all) the RMSE of the vehicle to the path and the required tim
 * **Paired comparisons** across participants, for every pair of conditions (the first
   condition of the data against each other, and every other pair), every area and both
   metrics: with :math:`d_i` the difference of participant :math:`i`'s means (first minus
-  second condition) over the :math:`n` participants who ran both,
-
-  .. math::
-
-      \bar d \pm t_{0.975,\,n-1}\,\frac{s_d}{\sqrt n}
-
-  (the 95 % confidence interval of the mean difference), the paired t-test
-  (``scipy.stats.ttest_rel``) and the Wilcoxon signed-rank test (``scipy.stats.wilcoxon``,
-  exact for small :math:`n`). **Small n**: with :math:`n` participants the smallest two-sided
+  second condition) over the :math:`n` participants who ran both, the mean difference
+  :math:`\bar d` with its 95 % confidence interval (a seeded BCa bootstrap), the paired
+  t-test (``scipy.stats.ttest_rel``) and the Wilcoxon signed-rank test (exact for small
+  :math:`n`, ties included), with effect sizes: all from
+  :func:`hcbf_qp.stats.paired_difference`. **Small n**: with :math:`n` participants the smallest two-sided
   Wilcoxon p-value is :math:`2/2^n` (0.125 for the paper's four), so the signed-rank test cannot
   reach 0.05 below six participants; the t-test's interval assumes roughly normal differences,
   which four values cannot check. Read the intervals, not the stars: every comparison reports
@@ -29,19 +25,18 @@ per area (A, B, C, all) the RMSE of the vehicle to the path and the required tim
 * **Loop timing**: per trial and pooled, the control period's median, 99th percentile and
   worst, and the share of late steps (over 1.5 periods).
 
-The statistics are computed here on ``scipy.stats`` directly.
+The statistics are :mod:`hcbf_qp.stats`'s (on ``scipy.stats``), the same as ``hcbf-qp
+reproduce`` reports for simulated cohorts.
 """
 
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from ..atomic import OutputSet, atomic_path, write_json
 from ..errors import InvalidInputError
@@ -60,56 +55,43 @@ SMALL_N_CAVEAT = (
 )
 
 
-def paired_comparison(a: Any, b: Any) -> dict[str, Any]:
-    r"""Mean difference ``a - b`` with its 95 % CI, paired t and Wilcoxon signed-rank.
+def paired_comparison(a: Any, b: Any, label: str = "") -> dict[str, Any]:
+    r"""Mean difference ``a - b`` with its 95 % CI, paired t and Wilcoxon signed-rank (:mod:`hcbf_qp.stats`).
 
     Parameters
     ----------
     a, b : array_like (n,)
-        Paired values (one per participant), same length ``n >= 2``, finite.
+        Paired values (one per participant), same length, finite.
+    label : str
+        What is compared (kept in the result).
 
     Returns
     -------
     dict
-        ``n``, ``mean_diff``, ``sd_diff``, ``ci95`` (two floats), ``t``, ``p_t``,
-        ``wilcoxon_W``, ``p_wilcoxon`` (``None`` where undefined: all differences zero, or
-        the t statistic with zero spread), ``caveat`` (a string for small ``n``, else ``""``).
+        Every field of :class:`hcbf_qp.stats.PairedDifference` (``mean``, ``ci_low``,
+        ``ci_high``: the seeded BCa bootstrap interval, ``ttest_p``, ``wilcoxon_p``, effect sizes,
+        ``caveats``, ...) and, for the report, ``mean_diff``, ``ci95``, ``p_t``, ``p_wilcoxon``
+        and ``caveat`` (the small-n caveat when ``n < 6``, else ``""``).
 
     Raises
     ------
     InvalidInputError
-        Different lengths, fewer than two pairs, or a non-finite value.
+        Different lengths, no pair, or a non-finite value.
     """
-    x = np.asarray(a, dtype=float).ravel()
-    y = np.asarray(b, dtype=float).ravel()
-    if x.shape != y.shape:
-        raise InvalidInputError("b", y.shape, f"as many values as a ({x.shape[0]})")
-    if x.size < 2:
-        raise InvalidInputError("a", x.size, "at least two pairs (participants)")
-    if not (np.isfinite(x).all() and np.isfinite(y).all()):
-        raise InvalidInputError("a, b", "non-finite", "finite values")
-    d = x - y
-    n = int(d.size)
-    mean = float(d.mean())
-    sd = float(d.std(ddof=1))
-    half = float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
-    out: dict[str, Any] = {
-        "n": n,
-        "mean_diff": mean,
-        "sd_diff": sd,
-        "ci95": [mean - half, mean + half],
-        "t": None,
-        "p_t": None,
-        "wilcoxon_W": None,
-        "p_wilcoxon": None,
-        "caveat": SMALL_N_CAVEAT if n < SMALL_N else "",
-    }
-    if sd > 0.0:
-        tt = stats.ttest_rel(x, y)
-        out["t"], out["p_t"] = float(tt.statistic), float(tt.pvalue)
-    if np.any(d != 0.0):
-        w = stats.wilcoxon(x, y)
-        out["wilcoxon_W"], out["p_wilcoxon"] = float(w.statistic), float(w.pvalue)
+    from dataclasses import asdict
+
+    from ..stats import paired_difference
+
+    r = paired_difference(a, b, label=label, confidence=0.95)
+    out = asdict(r)
+    out["caveats"] = list(r.caveats)
+    out.update(
+        mean_diff=r.mean,
+        ci95=[r.ci_low, r.ci_high],
+        p_t=r.ttest_p,
+        p_wilcoxon=r.wilcoxon_p,
+        caveat=SMALL_N_CAVEAT if r.n < SMALL_N else "",
+    )
     return out
 
 
@@ -259,7 +241,7 @@ def analyze(folder: str | Path, *, include_unfinished: bool = False) -> Analysis
                         "area": area,
                         "metric": m,
                         "participants": both,
-                        **paired_comparison(a, b),
+                        **paired_comparison(a, b, label=f"{m} {area}: {c1} - {c2}"),
                     }
                 )
     pooled = timing_summary(np.concatenate(periods), dt) if periods else timing_summary(np.empty(0), dt)
@@ -301,7 +283,7 @@ def format_report(an: Analysis) -> str:
             lo, hi = c["ci95"]
             lines.append(
                 f"{c['first']} - {c['second']}, {c['area']}, {c['metric']}: n={c['n']} "
-                f"diff {c['mean_diff']:+.3f} [{lo:+.3f}, {hi:+.3f}]  p_t={_fmt(c['p_t'])}  "
+                f"diff {c['mean_diff']:+.3f} [{_fmt(lo)}, {_fmt(hi)}]  p_t={_fmt(c['p_t'])}  "
                 f"p_W={_fmt(c['p_wilcoxon'])}"
             )
         if any(c["caveat"] for c in an.comparisons):
