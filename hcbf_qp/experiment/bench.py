@@ -61,7 +61,7 @@ from .protocol import (
 from .trial import BenchError, DeviceLostError, TrialRecord, timing_summary
 from .window import BenchWindow
 
-__all__ = ["BenchConfig", "ScriptedDriver", "SessionResult", "run_session", "run_trial"]
+__all__ = ["BenchConfig", "ScriptedDriver", "SessionResult", "run_session", "run_trial", "wait_until"]
 
 INPUTS = ("joystick", "keyboard", "mouse", "scripted")
 
@@ -239,6 +239,23 @@ class SessionResult:
     outcomes: list[str] = field(default_factory=list)
 
 
+def wait_until(deadline: float) -> None:
+    """Return at ``time.perf_counter() >= deadline``: sleep to 0.5 ms before it, then spin.
+
+    Parameters
+    ----------
+    deadline : float
+        A ``time.perf_counter`` time (s).
+    """
+    clock = time.perf_counter
+    while True:
+        rem = deadline - clock()
+        if rem <= 0.0:
+            return
+        if rem > 6e-4:
+            time.sleep(rem - 5e-4)
+
+
 class _Shared:
     """State the control thread publishes to the main thread."""
 
@@ -249,6 +266,8 @@ class _Shared:
         self.outcome = "running"
         self.message = ""
         self.error: BaseException | None = None
+        self.hold_at = -1  # without real time: stop after this step until the main thread drew it
+        self.drawn = threading.Event()
 
 
 def _control_thread(
@@ -267,18 +286,12 @@ def _control_thread(
     uc0L, uc1L, ph0L, ph1L = step.u_c0, step.u_c1, step.phi_h0, step.phi_h1
     phi0, phi1, th = first
     clock = time.perf_counter
-    sleep = time.sleep
     try:
         t_next = clock()
         last = t_next
         for k in range(step.n_steps):
             if realtime:
-                while True:
-                    rem = t_next - clock()
-                    if rem <= 0.0:
-                        break
-                    if rem > 6e-4:
-                        sleep(rem - 5e-4)
+                wait_until(t_next)
             now = clock()
             if k:
                 periods.append(now - last)
@@ -293,6 +306,8 @@ def _control_thread(
                 tau0, tau1 = torque(phi0, phi1, uc0L[k], uc1L[k])
                 haptics.render_at(k, k * dt, tau0, tau1)
             shared.k = k
+            if k == shared.hold_at:
+                shared.drawn.wait(5.0)
             if done:
                 shared.outcome = "finished"
                 break
@@ -408,9 +423,11 @@ def run_trial(
     old_switch = sys.getswitchinterval()
     sys.setswitchinterval(2e-4)  # let the control thread take the GIL within 0.2 ms
     wall0 = time.time()
-    th.start()
     frame = 1.0 / cfg.fps
     shot = screenshot
+    if shot is not None and not cfg.realtime and window is not None:
+        shared.hold_at = min(N - 1, round(cfg.screenshot_at / dt))
+    th.start()
     try:
         while not shared.done:
             t_frame = time.perf_counter()
@@ -429,7 +446,7 @@ def run_trial(
                 if has_region:
                     inside = math.hypot(xa[0] - xh[0], xa[1] - xh[1]) <= beta  # type: ignore[index]
                 take = None
-                if shot is not None and t >= cfg.screenshot_at:
+                if shot is not None and t >= cfg.screenshot_at and (shared.hold_at < 0 or k == shared.hold_at):
                     take, shot = shot, None
                 window.draw(
                     t,
@@ -443,6 +460,8 @@ def run_trial(
                     header,
                     screenshot=take,
                 )
+                if take is not None:
+                    shared.drawn.set()
             rest = frame - (time.perf_counter() - t_frame)
             if rest > 0:
                 time.sleep(rest if not shared.done else 0)

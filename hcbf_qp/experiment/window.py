@@ -226,6 +226,9 @@ class BenchWindow:
         gfx.lineRGBA(self.ren, tx0, ty0, tx1, ty1, 120, 60, 60, 255)
         X, Y = pt(ob.track_x, obstacle_y)
         gfx.filledCircleRGBA(self.ren, X, Y, max(2, int(sc * ob.radius)), 230, 60, 60, 255)
+        vr = max(3, int(sc * self.sc.vehicle_radius))
+        X, Y = pt(ox, oy)
+        gfx.filledCircleRGBA(self.ren, X, Y, vr, 245, 245, 245, 255)
         if x_h is not None:
             hx, hy = pt(*x_h)
             rr = max(1, round(sc * beta))
@@ -233,9 +236,6 @@ class BenchWindow:
             gfx.aacircleRGBA(self.ren, hx, hy, rr + 1, 255, 220, 60, 255)
             gfx.thickLineRGBA(self.ren, hx - 8, hy, hx + 8, hy, 2, 255, 220, 60, 255)
             gfx.thickLineRGBA(self.ren, hx, hy - 8, hx, hy + 8, 2, 255, 220, 60, 255)
-        vr = max(3, int(sc * self.sc.vehicle_radius))
-        X, Y = pt(ox, oy)
-        gfx.filledCircleRGBA(self.ren, X, Y, vr, 245, 245, 245, 255)
         self._minimap(x_a, obstacle_y)
         # status bar
         s.SDL_SetRenderDrawColor(self.ren, 0, 0, 0, 255)
@@ -250,9 +250,9 @@ class BenchWindow:
             mode, mc = "outside region: haptic guidance (HSC)", (255, 200, 90)
         self._text(f"t {t:5.1f} s", 12, 11)
         self._text(f"Area {area}", 130, 11, _AREA_COLOURS.get(area, (235, 235, 235)))
-        self._text(mode, 240, 11, mc)
+        self._text(mode, 230, 11, mc)
         if x_h is not None:
-            self._text(f"alpha {alpha:4.2f} m", self.w - 290, 11)
+            self._text(f"alpha {alpha:4.2f} m  region {beta:4.2f} m", self.w - 430, 11)
             self._gripper_bar(alpha / max(1e-9, self._alpha_max))
         if x_h is not None:
             legend = (
