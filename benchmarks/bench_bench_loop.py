@@ -61,10 +61,24 @@ def main() -> None:
     inp = JoystickInput(cfg.mapping, cfg.joystick, drv.index)
     win = BenchWindow(default_scenario())
     _, plan = plan_session(proto, 0)
-    run_trial(plan[0], BenchConfig(**{**vars(cfg), "realtime": False, "protocol": Protocol(
-        proto.conditions, trials=1, practice=0, t_max=1.0)}), inp, win, drv)  # warm-up
+    run_trial(
+        plan[0],
+        BenchConfig(
+            **{
+                **vars(cfg),
+                "realtime": False,
+                "protocol": Protocol(proto.conditions, trials=1, practice=0, t_max=1.0),
+            }
+        ),
+        inp,
+        win,
+        drv,
+    )  # warm-up
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
-    print(f"{'run':10s} {'median ms':>10s} {'p99 ms':>8s} {'worst ms':>9s} {'late %':>7s} {'p99 / baseline':>15s}")
+    print(
+        f"{'run':10s} {'median ms':>10s} {'p99 ms':>8s} {'worst ms':>9s} {'late %':>7s} "
+        f"{'p99 / baseline':>15s}"
+    )
     ratios = []
     for r in range(args.repeats):
         b = timing_summary(baseline(args.seconds), 0.002)
@@ -74,16 +88,22 @@ def main() -> None:
         ratios.append(t["p99_ms"] / b["p99_ms"])
         print(f"base {r:<5d} {b['median_ms']:10.3f} {b['p99_ms']:8.3f} {b['worst_ms']:9.3f} {b_late:7.2f}")
         late = 100.0 * t["late"] / t["steps"]
-        print(f"bench {r:<4d} {t['median_ms']:10.3f} {t['p99_ms']:8.3f} {t['worst_ms']:9.3f} {late:7.2f} "
-              f"{ratios[-1]:15.2f}")
-    print(f"p99 ratio bench / baseline: median {statistics.median(ratios):.2f} "
-          f"(min {min(ratios):.2f}, max {max(ratios):.2f})")
+        print(
+            f"bench {r:<4d} {t['median_ms']:10.3f} {t['p99_ms']:8.3f} {t['worst_ms']:9.3f} {late:7.2f} "
+            f"{ratios[-1]:15.2f}"
+        )
+    print(
+        f"p99 ratio bench / baseline: median {statistics.median(ratios):.2f} "
+        f"(min {min(ratios):.2f}, max {max(ratios):.2f})"
+    )
     fast = BenchConfig(**{**vars(cfg), "realtime": False})
     t0 = time.perf_counter()
     rec = run_trial(plan[0], fast, inp, win, drv)
     wall = time.perf_counter() - t0
-    print(f"one control step without waiting, window open: {1e6 * wall / len(rec.log):.0f} us "
-          f"({len(rec.log)} steps in {wall:.2f} s)")
+    print(
+        f"one control step without waiting, window open: {1e6 * wall / len(rec.log):.0f} us "
+        f"({len(rec.log)} steps in {wall:.2f} s)"
+    )
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     win.close()
     inp.close()

@@ -446,7 +446,11 @@ def run_trial(
                 if has_region:
                     inside = math.hypot(xa[0] - xh[0], xa[1] - xh[1]) <= beta  # type: ignore[index]
                 take = None
-                if shot is not None and t >= cfg.screenshot_at and (shared.hold_at < 0 or k == shared.hold_at):
+                if (
+                    shot is not None
+                    and t >= cfg.screenshot_at
+                    and (shared.hold_at < 0 or k == shared.hold_at)
+                ):
                     take, shot = shot, None
                 window.draw(
                     t,
