@@ -133,8 +133,8 @@ class Mapping:
     game_controller : bool
         Open the device as an SDL game controller (named axes); needed for string axes.
     force_sign_x, force_sign_y : int
-        +1 or -1: the direction of the device's constant force per axis (check once with
-        ``hcbf-qp experiment run --force-test``).
+        +1 or -1: the direction of the device's constant force per axis (check once per
+        device: ``docs/bench.md``, "The mapping file").
     force_full_scale : float
         Torque (N m) the device renders at full effect level (the SideWinder FF2: about 0.5).
     """
