@@ -269,3 +269,30 @@ def test_unreadable_mapping_files(tmp_path):
     (tmp_path / "bad.json").write_text('{"stick_x": ')
     with pytest.raises(MappingFileError, match="valid JSON"):
         load_mapping(tmp_path / "bad.json")
+
+
+def test_everything_but_the_bench_works_without_pysdl2(tmp_path):
+    # a fresh interpreter where "import sdl2" fails: the package, the CLI and the analysis still
+    # work, and the bench says how to install what it needs
+    import subprocess
+    import sys
+
+    (tmp_path / "participant-P01").mkdir()
+    save_trial(tmp_path / "participant-P01" / "trial-001-proposed.npz", _record(t_max=1.0))
+    code = f"""
+import sys
+sys.modules["sdl2"] = None  # any import of sdl2 raises ImportError
+import hcbf_qp, hcbf_qp.experiment, hcbf_qp.experiment.bench, hcbf_qp.experiment.analysis
+from hcbf_qp.cli import main
+assert main(["experiment", "analyze", {str(tmp_path)!r}]) == 0
+from hcbf_qp.experiment.devices import sdl
+from hcbf_qp.experiment.trial import BenchError
+try:
+    sdl()
+except BenchError as e:
+    assert 'pip install "hcbf-qp[bench]"' in str(e), e
+    print("OK")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "Table 1 (1 participant(s)" in out.stdout and out.stdout.strip().endswith("OK")

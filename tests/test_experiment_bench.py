@@ -310,3 +310,51 @@ def test_abort_from_the_window_saves_the_trial_as_aborted(tmp_path):
     assert rec.meta["outcome"] == "aborted" and rec.log.t[-1] < 10.0
     with pytest.raises(Exception, match="none finished"):
         analyze(tmp_path, include_unfinished=True)
+
+
+def test_game_controller_named_axes_keyboard_and_the_constant_force_direction():
+    import ctypes
+
+    from hcbf_qp.experiment.devices import KeyboardMouseInput, mapping_from_dict
+    from hcbf_qp.experiment.haptics import ConstantForce
+
+    s = init_sdl(headless=True)
+    try:
+        dev = JoystickParams()
+        pm0, pm1 = dev.phi_max
+        # a game controller read by SDL's axis names (the virtual device is one)
+        gm = mapping_from_dict({"game_controller": True, "stick_x": {"axis": "leftx"},
+                                "stick_y": {"axis": "lefty", "invert": True},
+                                "gripper": {"axis": "rightx", "closed": -32767, "open": 32767}})
+        vj = VirtualJoystick(dev, Mapping())
+        inp = JoystickInput(gm, dev, vj.index)
+        for ax, raw in ((0, 16384), (1, -8192), (2, 0)):
+            s.SDL_JoystickSetVirtualAxis(vj.joy, ax, raw)
+        phi0, phi1, th = inp.read()
+        assert phi0 == pytest.approx(pm0 * 16384 / AXIS_MAX) and phi1 == pytest.approx(pm1 * 8192 / AXIS_MAX)
+        assert th == pytest.approx(0.5 * dev.theta_max, abs=1e-4)
+        inp.close()
+        vj.detach()
+        # keyboard: right arrow tilts to 0.6 of full tilt, space closes the gripper at 1 / 0.3 s
+        kb = KeyboardMouseInput(dev, 0.002)
+        keys = ctypes.cast(kb._keys, ctypes.POINTER(ctypes.c_uint8))
+        keys[s.SDL_SCANCODE_RIGHT] = 1
+        keys[s.SDL_SCANCODE_SPACE] = 1
+        for _ in range(30):
+            phi0, phi1, th = kb.read()
+        assert (phi0, phi1) == (pytest.approx(0.6 * pm0), 0.0)
+        assert th == pytest.approx(1.0 - 30 * 0.002 / 0.3)
+        keys[s.SDL_SCANCODE_RIGHT] = keys[s.SDL_SCANCODE_SPACE] = 0
+        # the constant force: SDL's direction is where the force comes from, level is |tau| / full scale
+        cf = ConstantForce.__new__(ConstantForce)
+        cf._s, cf.h, cf.m, cf.id = s, None, Mapping(force_full_scale=0.5), 0
+        eff = s.SDL_HapticEffect()
+        eff.type = s.SDL_HAPTIC_CONSTANT
+        cf.eff = eff
+        cf.render(0.25, 0.0)  # push the stick right: the force comes from the left
+        c = eff.constant
+        assert (c.level, c.direction.dir[0], c.direction.dir[1]) == (16384, -10000, 0)
+        cf.render(0.0, -1.0)  # pull back, saturated: from the front (SDL's -y), full level
+        assert (c.level, c.direction.dir[0], c.direction.dir[1]) == (32767, 0, -10000)
+    finally:
+        s.SDL_Quit()

@@ -25,6 +25,15 @@ PUBLIC_MODULES = [
     "hcbf_qp.plots",
     "hcbf_qp.sim",
     "hcbf_qp.stats",
+    "hcbf_qp.sim.loop",
+    "hcbf_qp.experiment.trial",
+    "hcbf_qp.experiment.protocol",
+    "hcbf_qp.experiment.devices",
+    "hcbf_qp.experiment.haptics",
+    "hcbf_qp.experiment.window",
+    "hcbf_qp.experiment.bench",
+    "hcbf_qp.experiment.analysis",
+    "hcbf_qp.experiment.commands",
 ]
 
 # **kwargs that forward to a validating callee (tested below to reject misspelled keys)

@@ -114,6 +114,8 @@ class Analysis:
         ``pooled`` and ``per_trial`` loop-timing summaries.
     trials : list of dict
         Every file seen: participant, condition, practice, outcome, used.
+    records : dict
+        ``records[(condition, participant)]``: the used trials (:class:`TrialRecord`).
     """
 
     conditions: list[str]

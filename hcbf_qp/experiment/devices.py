@@ -457,7 +457,13 @@ class JoystickInput:
         )
 
     def button(self, b: int) -> bool:
-        """Button ``b`` is held."""
+        """Button ``b`` is held.
+
+        Parameters
+        ----------
+        b : int
+            Joystick button index.
+        """
         return bool(self._s.SDL_JoystickGetButton(self.joy, b))
 
     def close(self) -> None:
@@ -548,7 +554,13 @@ class KeyboardMouseInput:
         return pm0 * v0, pm1 * v1, self.frac * self.device.theta_max
 
     def button(self, b: int) -> bool:
-        """Return for continue (button 0), Escape for abort (button 1)."""
+        """Return for continue (button 0), Escape for abort (button 1).
+
+        Parameters
+        ----------
+        b : int
+            0 (continue) or 1 (abort).
+        """
         s = self._s
         return self._down(s.SDL_SCANCODE_RETURN) if b == 0 else self._down(s.SDL_SCANCODE_ESCAPE)
 
@@ -602,7 +614,15 @@ class VirtualJoystick:
         return AXIS_MAX if r > AXIS_MAX else (-AXIS_MAX if r < -AXIS_MAX else r)
 
     def set(self, phi0: float, phi1: float, theta: float) -> None:
-        """Put the stick at ``(phi0, phi1)`` (rad) and the gripper at ``theta`` (rad)."""
+        """Put the stick at ``(phi0, phi1)`` (rad) and the gripper at ``theta`` (rad).
+
+        Parameters
+        ----------
+        phi0, phi1 : float
+            Stick angles (rad), left/right and fore/aft.
+        theta : float
+            Gripper angle (rad), 0 closed to ``theta_max`` open.
+        """
         if not self._attached:
             return
         s = self._s
@@ -615,7 +635,15 @@ class VirtualJoystick:
         s.SDL_JoystickSetVirtualAxis(self.joy, g.axis, round(g.closed + f * (g.open - g.closed)))
 
     def press(self, button: int, down: bool = True) -> None:
-        """Press (or release) a button."""
+        """Press (or release) a button.
+
+        Parameters
+        ----------
+        button : int
+            Button index (0-3).
+        down : bool
+            Pressed (default) or released.
+        """
         if self._attached:
             self._s.SDL_JoystickSetVirtualButton(self.joy, button, 1 if down else 0)
 

@@ -67,7 +67,13 @@ class HSCTorque:
         self._last = None
 
     def due(self, k: int) -> bool:
-        """A render update is due at control step ``k``."""
+        """A render update is due at control step ``k``.
+
+        Parameters
+        ----------
+        k : int
+            Control step.
+        """
         return k % self.every == 0
 
     def __call__(self, phi0: float, phi1: float, uc0: float, uc1: float) -> tuple[float, float]:
@@ -150,6 +156,11 @@ class ConstantForce:
         SDL's Cartesian direction is where the force comes *from* (x to the right, y toward
         the user), so a torque pushing the stick right and forward comes from the left and
         from the user: ``dir = (-tau0, +tau1)`` before the mapping's signs.
+
+        Parameters
+        ----------
+        tau0, tau1 : float
+            Torque (N m), left/right and fore/aft.
         """
         m = self.m
         x = -m.force_sign_x * tau0
@@ -187,7 +198,13 @@ class Rumble:
         self.tau_max = float(tau_max)
 
     def render(self, tau0: float, tau1: float) -> None:
-        """Rumble both motors at ``|tau| / tau_max`` for 50 ms (renewed every update)."""
+        """Rumble both motors at ``|tau| / tau_max`` for 50 ms (renewed every update).
+
+        Parameters
+        ----------
+        tau0, tau1 : float
+            Torque (N m).
+        """
         f = min(1.0, math.hypot(tau0, tau1) / self.tau_max)
         v = round(0xFFFF * f)
         self._s.SDL_JoystickRumble(self.j, v, v, 50)
@@ -214,7 +231,17 @@ class Recorder:
         self.tau: list[tuple[float, float]] = []
 
     def render_at(self, k: int, t: float, tau0: float, tau1: float) -> None:
-        """Record step ``k`` (time ``t``, s) and render ``(tau0, tau1)`` (N m)."""
+        """Record and render one update.
+
+        Parameters
+        ----------
+        k : int
+            Control step.
+        t : float
+            Task time (s).
+        tau0, tau1 : float
+            Torque (N m).
+        """
         self.k.append(k)
         self.t.append(t)
         self.tau.append((tau0, tau1))

@@ -27,7 +27,7 @@ complete file; the trials already written are never touched.
 from __future__ import annotations
 
 import re
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -223,7 +223,6 @@ class Protocol:
     practice: int = 1
     t_max: float = 150.0
     seed: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.conditions:

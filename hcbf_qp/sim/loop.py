@@ -78,11 +78,29 @@ class Operator(Protocol):
         ...
 
     def reset(self, ctx: OperatorContext, rng: np.random.Generator) -> None:
-        """Start a run."""
+        """Start a run.
+
+        Parameters
+        ----------
+        ctx : OperatorContext
+            The run's context and display logs.
+        rng : numpy.random.Generator
+            The run's generator.
+        """
         ...
 
     def step(self, k: int, t: float, t_trigger: float) -> tuple[float, float, float, float]:
-        """``(phi_h0*, phi_h1*, gripper command, a_task)``."""
+        """``(phi_h0*, phi_h1*, gripper command, a_task)``.
+
+        Parameters
+        ----------
+        k : int
+            Step index.
+        t : float
+            Time (s).
+        t_trigger : float
+            Obstacle start (s), ``inf`` before.
+        """
         ...
 
 
