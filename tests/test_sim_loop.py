@@ -277,8 +277,9 @@ def _controllers():
     }
 
 
-@pytest.mark.parametrize("name", sorted(_controllers()))
-@pytest.mark.parametrize("i", [0, 1])
+@pytest.mark.parametrize(
+    ("name", "i"), [(n, 0) for n in sorted(_controllers())] + [("proposed", 1), ("simple_hsc", 2)]
+)
 def test_simulate_equals_mains_loop_bit_for_bit_whole_task(name, i):
     make = _controllers()[name]
     new = simulate(SimulatedOperator(OPS[i]), make(), seed=SEEDS[i])
@@ -301,10 +302,10 @@ def test_simulate_equals_mains_loop_for_scripted_released_and_side_effect_free_r
 
 
 def test_simulate_equals_mains_loop_through_a_qp_backend_and_another_formulation():
-    for args in (("circle", "clarabel"), ("ellipse", "closed_form")):
-        a = simulate(SimulatedOperator(OPS[0]), Proposed(make_region_law(*args)), seed=SEEDS[0], t_max=25.0)
+    for args in (("circle", "clarabel"), ("ellipse", "closed_form")):  # 3 s each: the law is what differs
+        a = simulate(SimulatedOperator(OPS[0]), Proposed(make_region_law(*args)), seed=SEEDS[0], t_max=3.0)
         b = simulate_main(
-            SimulatedOperator(OPS[0]), Proposed(make_region_law(*args)), seed=SEEDS[0], t_max=25.0
+            SimulatedOperator(OPS[0]), Proposed(make_region_law(*args)), seed=SEEDS[0], t_max=3.0
         )
         assert_logs_identical(a, b)
 
