@@ -257,6 +257,26 @@ def test_a_full_disk_ends_the_session_cleanly_with_earlier_trials_intact(tmp_pat
     assert load_trial(folder / "trial-001-proposed.npz").meta["outcome"] == "time_cap"
 
 
+def test_a_full_disk_at_the_session_file_is_reported_too(tmp_path, monkeypatch):
+    real = pathlib.Path.write_bytes
+    calls = {"session": 0}
+
+    def full_disk(self, data):
+        if ".session.json." in self.name:
+            calls["session"] += 1
+            if calls["session"] == 2:  # the update after trial 1
+                raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, data)
+
+    monkeypatch.setattr(pathlib.Path, "write_bytes", full_disk)
+    with pytest.raises(BenchError, match="session.json: No space left on device.*intact"):
+        run_session(_cfg(tmp_path, t_max=1.0))
+    folder = tmp_path / "participant-P01"
+    assert sorted(p.name for p in folder.iterdir()) == ["session.json", "trial-001-proposed.npz"]
+    assert load_trial(folder / "trial-001-proposed.npz").meta["outcome"] == "time_cap"
+    assert json.loads((folder / "session.json").read_text())["done"] == []  # the old one, whole
+
+
 def test_virtual_joystick_round_trip_and_gripper_calibration():
     from hcbf_qp.experiment.commands import calibrate_gripper
 

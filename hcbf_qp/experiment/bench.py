@@ -601,7 +601,16 @@ def run_session(cfg: BenchConfig) -> SessionResult:
             inp = KeyboardMouseInput(cfg.joystick, 0.002, mouse=cfg.input == "mouse")
         window = BenchWindow(default_scenario(t_max=cfg.protocol.t_max))
         folder.mkdir(parents=True, exist_ok=True)
-        write_session(folder, cfg.participant, number, cfg.protocol, order, plan, done, extra)
+        def session_file() -> None:
+            try:
+                write_session(folder, cfg.participant, number, cfg.protocol, order, plan, done, extra)
+            except OSError as exc:
+                raise BenchError(
+                    f"could not write {folder / 'session.json'}: {exc.strerror or exc}; the trial files "
+                    f"written so far are intact in {folder}"
+                ) from exc
+
+        session_file()
         shot = cfg.screenshot
         measured = [p for p in plan if not p.practice]
         for p in plan:
@@ -640,7 +649,7 @@ def run_session(cfg: BenchConfig) -> SessionResult:
                     "timing": rec.meta["timing"],
                 }
             )
-            write_session(folder, cfg.participant, number, cfg.protocol, order, plan, done, extra)
+            session_file()
             if rec.meta["outcome"] == "device_lost":
                 raise DeviceLostError(
                     f"trial {p.number} ended: {rec.meta['message']}; it was saved as incomplete "
