@@ -269,7 +269,7 @@ def test_a_full_disk_at_the_session_file_is_reported_too(tmp_path, monkeypatch):
         return real(self, data)
 
     monkeypatch.setattr(pathlib.Path, "write_bytes", full_disk)
-    with pytest.raises(BenchError, match="session.json: No space left on device.*intact"):
+    with pytest.raises(BenchError, match=r"session\.json: No space left on device.*intact"):
         run_session(_cfg(tmp_path, t_max=1.0))
     folder = tmp_path / "participant-P01"
     assert sorted(p.name for p in folder.iterdir()) == ["session.json", "trial-001-proposed.npz"]
