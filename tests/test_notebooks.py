@@ -7,7 +7,8 @@ Each ``notebooks/*.ipynb`` (found by glob, so a notebook added later is picked u
 * executed top to bottom with nbclient: kernel ``python3``, 120 s per cell, working directory
   ``notebooks/``, ``MPLBACKEND=Agg``. Any cell error fails the test, including errors that
   IPython only records as an ``error`` output (a figure that fails to render), and the
-  notebook must not create or change files next to it.
+  notebook must not create or change files next to it. The executed copy is written to
+  ``build/notebooks/`` (atomically), where the documentation site (``docs/conf.py``) finds it.
 
 Deselect with ``-k "not notebook"`` (about 40 s in all on 2 cores).
 """
@@ -19,12 +20,15 @@ from pathlib import Path
 
 import pytest
 
+from hcbf_qp.atomic import write_text
+
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
 
 ROOT = Path(__file__).resolve().parents[1]
 NB_DIR = ROOT / "notebooks"
+EXECUTED_DIR = ROOT / "build" / "notebooks"  # read by docs/conf.py
 NOTEBOOKS = sorted(NB_DIR.glob("*.ipynb"))
 CHECK_TAG = "checks"
 CELL_TIMEOUT = 120  # s
@@ -87,3 +91,6 @@ def test_notebook_executes(path: Path, monkeypatch: pytest.MonkeyPatch, record_p
     after = _snapshot(NB_DIR)
     changed = sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k))
     assert not changed, f"{path.name} wrote into notebooks/: {changed} (write to a temporary directory)"
+    # The documentation site shows these executed copies as they are (it never re-runs them).
+    EXECUTED_DIR.mkdir(parents=True, exist_ok=True)
+    write_text(EXECUTED_DIR / path.name, nbformat.writes(nb))
