@@ -33,4 +33,5 @@ for name in names:
         failed.append(f"formulation {name}: {type(exc).__name__}: {exc}")
 if failed:
     sys.exit("wheel check failed:\n  " + "\n  ".join(failed))
-print(f"wheel check: hcbf_qp {hcbf_qp.__version__} from {here}; {len(names)} formulations load: {', '.join(names)}")
+print(f"wheel check: hcbf_qp {hcbf_qp.__version__} from {here}")
+print(f"wheel check: {len(names)} formulations load: {', '.join(names)}")

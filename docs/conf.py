@@ -22,7 +22,7 @@ import hcbf_qp  # noqa: E402
 
 project = "hcbf-qp"
 author = "hcbf-qp developers"
-copyright = "hcbf-qp developers, BSD-3-Clause"  # noqa: A001
+copyright = "hcbf-qp developers, BSD-3-Clause"
 release = version = hcbf_qp.__version__
 
 extensions = [
@@ -78,4 +78,5 @@ def _copy_notebooks(app) -> None:  # type: ignore[no-untyped-def]
 
 
 def setup(app):  # type: ignore[no-untyped-def]
+    """Sphinx hook: refresh docs/notebooks/ before reading the sources."""
     app.connect("builder-inited", _copy_notebooks)
