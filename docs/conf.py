@@ -57,7 +57,9 @@ napoleon_preprocess_types = False
 # define (``k``, the number of variables, on QPProblem and QPStructure) resolves to either: also
 # not an error of the page that mentions it.
 nitpicky = False
-suppress_warnings = ["myst.xref_missing", "myst.header", "ref.python"]
+# The layer picture of ARCHITECTURE.md is a Mermaid block (GitHub draws it); Pygments has no
+# Mermaid lexer, so the site shows its text.
+suppress_warnings = ["myst.xref_missing", "myst.header", "ref.python", "misc.highlighting_failure"]
 
 html_theme = "alabaster"
 html_static_path: list[str] = []
