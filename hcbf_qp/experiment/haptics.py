@@ -13,20 +13,15 @@ difference of the read angles), times the level of haptic authority ``loha``. Th
 own motors and USB add their latency (the model's 10 ms ``render_latency`` stands for it).
 What the device gets, by class:
 
-===============================================  =====================================================
-device                                           rendering
-===============================================  =====================================================
-force-feedback joystick (SDL haptic with          :class:`ConstantForce`: one ``SDL_HAPTIC_CONSTANT``
-``SDL_HAPTIC_CONSTANT``: SideWinder FF2,          effect, Cartesian direction, updated at 100 Hz with
-Logitech Force 3D, most FF wheels and sticks)     ``SDL_HapticUpdateEffect``: the torque's direction
-                                                  and size (to ``force_full_scale`` of the mapping)
-game pad that only rumbles (Xbox, PlayStation)    :class:`Rumble`: ``SDL_JoystickRumble`` (or
-                                                  ``SDL_HapticRumblePlay``) at :math:`|\tau|/\tau_{max}`:
-                                                  the size of the guidance, not its direction
-anything else (plain joystick, keyboard,          nothing is rendered
-mouse, SDL virtual joystick: SDL gives
-virtual joysticks no haptic device)
-===============================================  =====================================================
+* **force-feedback joystick** (an SDL haptic device with ``SDL_HAPTIC_CONSTANT``: the
+  SideWinder FF2, Logitech Force 3D, most force-feedback wheels and sticks):
+  :class:`ConstantForce`, one ``SDL_HAPTIC_CONSTANT`` effect in a Cartesian direction, updated
+  at 100 Hz with ``SDL_HapticUpdateEffect``: the torque's direction and size (up to the
+  mapping's ``force_full_scale``);
+* **game pad that only rumbles** (Xbox, PlayStation): :class:`Rumble`,
+  ``SDL_JoystickRumble`` at :math:`|\tau|/\tau_{max}`: the guidance's size, not its direction;
+* **anything else** (a plain joystick, keyboard, mouse, an SDL virtual joystick: SDL gives
+  virtual joysticks no haptic device): nothing is rendered (:class:`NoHaptics`).
 
 Whatever the class, :class:`Recorder` keeps every torque asked of the device (the trial file
 stores it; the tests read it).
