@@ -296,3 +296,28 @@ except BenchError as e:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert "Table 1 (1 participant(s)" in out.stdout and out.stdout.strip().endswith("OK")
+
+
+def test_region_shape_finds_the_formulations_boundary():
+    from hcbf_qp.experiment.window import RegionShape
+    from hcbf_qp.sim.region_law import make_region_law
+
+    circle = RegionShape(make_region_law("circle", "casadi_daqp").form, ())
+    pts = circle.boundary((1.0, -2.0), 0.6, {})
+    r = np.hypot(pts[:, 0] - 1.0, pts[:, 1] + 2.0)
+    tol = 3 * 0.6 / 2**10  # the bisection's bracket after 10 halvings
+    np.testing.assert_allclose(r, 0.6, atol=tol)
+    form = make_region_law("ellipse", "closed_form").form
+    shape = RegionShape(form, ("path_angle", "path_rate"))
+    ctx0 = {"path_angle": 0.0, "path_rate": 0.0}
+    p0 = shape.boundary((0.0, 0.0), 0.8, ctx0)
+    n = p0.shape[0]
+    d = form.excursion(p0, np.zeros((n, 2)), np.full(n, 0.8), path_angle=np.zeros(n), path_rate=np.zeros(n))
+    assert np.abs(d).max() < 3 * 0.8 / 2**10 * 1.01
+    r0 = np.hypot(*p0.T)
+    assert r0.max() / r0.min() > 1.5  # an ellipse, not a circle
+    # turned with the path: at a quarter turn the boundary is the same one rotated by 90 degrees
+    p90 = shape.boundary((0.0, 0.0), 0.8, {"path_angle": math.pi / 2, "path_rate": 0.0})
+    rot = np.column_stack([-p0[:, 1], p0[:, 0]])
+    k = n // 4  # ray j of the rotated set is ray j + n/4 of the original
+    np.testing.assert_allclose(np.roll(p90, -k, axis=0)[: n - k], rot[: n - k], atol=3 * 0.8 / 2**10 * 2)

@@ -59,7 +59,7 @@ from .protocol import (
     write_session,
 )
 from .trial import BenchError, DeviceLostError, TrialRecord, timing_summary
-from .window import BenchWindow
+from .window import BenchWindow, RegionShape
 
 __all__ = ["BenchConfig", "ScriptedDriver", "SessionResult", "run_session", "run_trial", "wait_until"]
 
@@ -231,12 +231,15 @@ class SessionResult:
     skipped : list of Path
         Complete trial files found and kept (resumed session).
     outcomes : list of str
+    timings : list of dict
+        The loop-timing summary of each trial written (:func:`timing_summary`).
     """
 
     folder: Path
     written: list[Path] = field(default_factory=list)
     skipped: list[Path] = field(default_factory=list)
     outcomes: list[str] = field(default_factory=list)
+    timings: list[dict[str, Any]] = field(default_factory=list)
 
 
 def wait_until(deadline: float) -> None:
@@ -412,8 +415,19 @@ def run_trial(
     torque = HSCTorque(dev, dt)
     periods: list[float] = []
     shared = _Shared()
+    law = getattr(ctrl, "law", None)
+    hist = getattr(law, "history", None)
+    fields: tuple[str, ...] = ()
+    if window is not None:
+        window.set_region_shape(None)
     if window is not None and hasattr(ctrl, "alpha_max"):
         window.set_alpha_max(ctrl.alpha_max)
+        form = getattr(law, "form", None)
+        if form is not None and plan.condition.formulation != "circle":
+            # the drawing thread's own instance of the formulation (nothing shared with the loop)
+            own: Any = plan.condition.make()
+            fields = tuple(f for f in form.fields_needed if f in (hist or {}))
+            window.set_region_shape(RegionShape(own.law.form, fields))
     th = threading.Thread(
         target=_control_thread,
         args=(step, inp, driver, haptics, torque, first, periods, shared, cfg.realtime),
@@ -452,6 +466,12 @@ def run_trial(
                     and (shared.hold_at < 0 or k == shared.hold_at)
                 ):
                     take, shot = shot, None
+                context = None
+                if fields and hist is not None:
+                    try:
+                        context = {f: hist[f][k] for f in fields}
+                    except IndexError:
+                        context = None
                 window.draw(
                     t,
                     xa,
@@ -463,6 +483,7 @@ def run_trial(
                     inside,
                     header,
                     screenshot=take,
+                    context=context,
                 )
                 if take is not None:
                     shared.drawn.set()
@@ -601,6 +622,7 @@ def run_session(cfg: BenchConfig) -> SessionResult:
             inp = KeyboardMouseInput(cfg.joystick, 0.002, mouse=cfg.input == "mouse")
         window = BenchWindow(default_scenario(t_max=cfg.protocol.t_max))
         folder.mkdir(parents=True, exist_ok=True)
+
         def session_file() -> None:
             try:
                 write_session(folder, cfg.participant, number, cfg.protocol, order, plan, done, extra)
@@ -641,6 +663,7 @@ def run_session(cfg: BenchConfig) -> SessionResult:
                 raise BenchError(msg) from exc
             result.written.append(target)
             result.outcomes.append(str(rec.meta["outcome"]))
+            result.timings.append(dict(rec.meta["timing"]))
             done.append(
                 {
                     "file": p.filename,

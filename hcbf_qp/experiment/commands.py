@@ -90,8 +90,14 @@ def _run(args: argparse.Namespace) -> int:
     res = run_session(cfg)
     for f in res.skipped:
         print(f"kept (already complete): {f}")
-    for f, o in zip(res.written, res.outcomes):
-        print(f"wrote {f} ({o})")
+    for f, o, t in zip(res.written, res.outcomes, res.timings):
+        loop = (
+            f"loop period median {t['median_ms']:.3f} ms, p99 {t['p99_ms']:.3f} ms, "
+            f"worst {t['worst_ms']:.3f} ms"
+            if cfg.realtime
+            else "not real time"
+        )
+        print(f"wrote {f} ({o}; {loop})")
     if cfg.screenshot is not None and cfg.screenshot.is_file():
         print(f"wrote {cfg.screenshot}")
     return 0

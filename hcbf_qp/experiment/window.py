@@ -8,8 +8,11 @@ matplotlib's bundled DejaVu Sans (no font to install). The view follows the vehi
 * the path, coloured by area (A blue, B orange, C green), the area names at their starts;
 * the moving obstacle (red) and its track;
 * the vehicle (white disc of the vehicle's radius);
-* under the proposed method the operator's region: the circle of radius :math:`\beta` (the
-  filtered :math:`\alpha`) around :math:`x_h` (yellow), :math:`x_h` as a cross;
+* under the proposed method the operator's region (yellow) around :math:`x_h` (a cross): the
+  circle of radius :math:`\beta` (the filtered :math:`\alpha`), or for another formulation
+  its boundary at size :math:`\beta` in the latest context (a rotated ellipse turns with the
+  path), found by bisection along 32 rays from :math:`x_h` on its ``excursion`` and redrawn
+  at 5 Hz (:class:`RegionShape`);
 * the status bar: time, area, mode (inside the region: *automation (F-AC)*; outside:
   *haptic guidance (HSC)*; simple HSC: *haptic guidance*), :math:`\alpha` and a gripper bar.
 
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +33,7 @@ from ..sim.scenario import Scenario
 from .devices import sdl
 from .trial import BenchError
 
-__all__ = ["BenchWindow", "font_path"]
+__all__ = ["BenchWindow", "RegionShape", "font_path"]
 
 _AREA_COLOURS = {"A": (90, 170, 255), "B": (255, 160, 60), "C": (110, 220, 120)}
 _BG = (12, 28, 48)
@@ -40,6 +44,63 @@ def font_path() -> str:
     import matplotlib
 
     return os.path.join(matplotlib.get_data_path(), "fonts", "ttf", "DejaVuSans.ttf")
+
+
+class RegionShape:
+    r"""The boundary of a formulation's region, for drawing: bisection along rays from :math:`x_h`.
+
+    Parameters
+    ----------
+    form : Formulation
+        A formulation instance of the drawing thread's own (never the one the control loop
+        evaluates: its buffers are not shared across threads).
+    fields : tuple of str
+        Context fields its ``excursion`` needs (``form.fields_needed``).
+    rays : int
+        Directions (default 32).
+    iterations : int
+        Bisection steps per ray (default 10: 0.1 % of the bracket).
+    reach : float
+        The bracket is :math:`[0, \text{reach}\,\beta]` (default 3); a ray still inside at its
+        end is drawn there.
+    """
+
+    def __init__(
+        self, form: Any, fields: tuple[str, ...], rays: int = 32, iterations: int = 10, reach: float = 3.0
+    ) -> None:
+        self.form = form
+        self.fields = tuple(fields)
+        ang = np.linspace(0.0, 2.0 * np.pi, int(rays), endpoint=False)
+        self.u = np.column_stack([np.cos(ang), np.sin(ang)])
+        self.iterations = int(iterations)
+        self.reach = float(reach)
+
+    def boundary(self, x_h: tuple[float, float], beta: float, context: dict[str, Any]) -> np.ndarray:
+        """Boundary points (m), shape (rays, 2), at size ``beta`` around ``x_h``.
+
+        Parameters
+        ----------
+        x_h : (float, float)
+            Region centre (m).
+        beta : float
+            Region size (m).
+        context : dict
+            The latest value of each needed field.
+        """
+        n = self.u.shape[0]
+        xh = np.tile(np.asarray(x_h, dtype=float), (n, 1))
+        al = np.full(n, float(beta))
+        extra = {f: np.repeat(np.asarray(context[f], dtype=float)[None, ...], n, axis=0) for f in self.fields}
+        lo = np.zeros(n)
+        hi = np.full(n, self.reach * max(float(beta), 1e-3))
+        for _ in range(self.iterations):
+            mid = 0.5 * (lo + hi)
+            pts = xh + mid[:, None] * self.u
+            out = np.asarray(self.form.excursion(pts, xh, al, **extra), dtype=float) > 0.0
+            hi = np.where(out, mid, hi)
+            lo = np.where(out, lo, mid)
+        r = 0.5 * (lo + hi)
+        return xh + r[:, None] * self.u
 
 
 class BenchWindow:
@@ -86,7 +147,12 @@ class BenchWindow:
         )
         if not self.win:
             raise BenchError(f"SDL_CreateWindow failed: {s.SDL_GetError().decode(errors='replace')}")
-        self.ren = s.SDL_CreateRenderer(self.win, -1, 0)
+        # with a display: synchronised to its refresh (SDL_RenderPresent waits for it, outside the GIL)
+        self.ren = s.SDL_CreateRenderer(
+            self.win, -1, s.SDL_RENDERER_ACCELERATED | s.SDL_RENDERER_PRESENTVSYNC
+        )
+        if not self.ren:
+            self.ren = s.SDL_CreateRenderer(self.win, -1, 0)
         if not self.ren:
             self.ren = s.SDL_CreateRenderer(self.win, -1, s.SDL_RENDERER_SOFTWARE)
         if not self.ren:
@@ -112,6 +178,20 @@ class BenchWindow:
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         self._mm = (lo, hi)
         self._mm_pts = pts[::4]
+        self.shape: RegionShape | None = None
+        self._shape_pts: np.ndarray | None = None
+        self._shape_t = -1.0
+
+    def set_region_shape(self, shape: RegionShape | None) -> None:
+        """Draw this formulation's boundary instead of the circle (``None``: the circle).
+
+        Parameters
+        ----------
+        shape : RegionShape or None
+        """
+        self.shape = shape
+        self._shape_pts = None
+        self._shape_t = -1.0
 
     # --- drawing helpers
     def _text(
@@ -176,6 +256,7 @@ class BenchWindow:
         inside: bool | None,
         header: str = "",
         screenshot: str | os.PathLike[str] | None = None,
+        context: dict[str, Any] | None = None,
     ) -> None:
         """Draw one frame of a running trial (and present it).
 
@@ -199,6 +280,8 @@ class BenchWindow:
             Trial description for the status bar.
         screenshot : path, optional
             Also save this frame as a PNG there.
+        context : dict, optional
+            The latest context fields of the region (for :meth:`set_region_shape`).
         """
         s, gfx = self._s, self._gfx
         self._clear()
@@ -231,9 +314,28 @@ class BenchWindow:
         gfx.filledCircleRGBA(self.ren, X, Y, vr, 245, 245, 245, 255)
         if x_h is not None:
             hx, hy = pt(*x_h)
-            rr = max(1, round(sc * beta))
-            gfx.aacircleRGBA(self.ren, hx, hy, rr, 255, 220, 60, 255)
-            gfx.aacircleRGBA(self.ren, hx, hy, rr + 1, 255, 220, 60, 255)
+            pts_b = None
+            if self.shape is not None and context is not None:
+                if self._shape_pts is None or t - self._shape_t >= 0.2 or screenshot is not None:
+                    try:
+                        self._shape_pts = self.shape.boundary(x_h, beta, context)
+                        self._shape_t = t
+                    except Exception:  # a shape that cannot be drawn: the circle from now on
+                        self.shape = None
+                        self._shape_pts = None
+                pts_b = self._shape_pts
+            if pts_b is not None:
+                ring = np.vstack([pts_b, pts_b[:1]])
+                self._polyline(px(ring), (255, 220, 60), 3)
+                if inside is not None:  # against the drawn boundary: the ray nearest the vehicle
+                    d = np.array([x_a[0] - x_h[0], x_a[1] - x_h[1]])
+                    rad = np.hypot(pts_b[:, 0] - x_h[0], pts_b[:, 1] - x_h[1])
+                    j = int(np.argmax((pts_b - np.asarray(x_h)) @ d / np.maximum(rad, 1e-12)))
+                    inside = bool(np.hypot(*d) <= rad[j])
+            else:
+                rr = max(1, round(sc * beta))
+                gfx.aacircleRGBA(self.ren, hx, hy, rr, 255, 220, 60, 255)
+                gfx.aacircleRGBA(self.ren, hx, hy, rr + 1, 255, 220, 60, 255)
             gfx.thickLineRGBA(self.ren, hx - 8, hy, hx + 8, hy, 2, 255, 220, 60, 255)
             gfx.thickLineRGBA(self.ren, hx, hy - 8, hx, hy + 8, 2, 255, 220, 60, 255)
         self._minimap(x_a, obstacle_y)
@@ -256,7 +358,7 @@ class BenchWindow:
             self._gripper_bar(alpha / max(1e-9, self._alpha_max))
         if x_h is not None:
             legend = (
-                "white: the vehicle   yellow circle: your region (gripper open = large, squeezed = "
+                "white: the vehicle   yellow: your region (gripper open = large, squeezed = "
                 "small)   +: its centre (your stick)   red: obstacle"
             )
         else:
