@@ -304,7 +304,8 @@ def _compare_formulations(args: argparse.Namespace) -> int:
     "(Table 1, paired comparisons, Figs. 4-6, loop timing), 'calibrate' the gripper, list 'devices'",
     arg("action", choices=("run", "analyze", "calibrate", "devices"), help="what to do"),
     arg("dir", nargs="?", default=None, help="analyze: the data folder"),
-    arg("--participant", default=None, help="run: participant id (letters, digits, - and _; no names)"),
+    arg("--participant", default=None,
+        help="run: participant id (letters, digits, - and _; no names); analyze: whose figures"),
     arg("--out", default="bench-data", help="run: data folder (default bench-data)"),
     arg("--conditions", nargs="+", default=["proposed", "simple_hsc"],
         help="run: proposed, simple_hsc, automation or proposed/FORMULATION[/BACKEND] "
