@@ -11,7 +11,8 @@ proposed controller runs, the window draws at 60 Hz. Each repeat runs, back to b
 
 Printed: median, 99th percentile and worst period (ms), late steps (> 3 ms), per run, and the
 bench's p99 as a ratio to the baseline's of the same repeat; then the CPU cost of one control
-step without waiting (``realtime=False``, window open), which is what the loop adds.
+step without waiting (``realtime=False``, window open), in wall time and in CPU time (both threads):
+what the loop costs, whatever else the machine runs.
 """
 
 from __future__ import annotations
@@ -98,11 +99,14 @@ def main() -> None:
     )
     fast = BenchConfig(**{**vars(cfg), "realtime": False})
     t0 = time.perf_counter()
+    c0 = time.process_time()
     rec = run_trial(plan[0], fast, inp, win, drv)
+    cpu = time.process_time() - c0
     wall = time.perf_counter() - t0
+    n = len(rec.log)
     print(
-        f"one control step without waiting, window open: {1e6 * wall / len(rec.log):.0f} us "
-        f"({len(rec.log)} steps in {wall:.2f} s)"
+        f"one control step without waiting, window open: {1e6 * wall / n:.0f} us wall, "
+        f"{1e6 * cpu / n:.0f} us of CPU (both threads) ({n} steps in {wall:.2f} s)"
     )
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     win.close()
