@@ -343,9 +343,14 @@ def test_game_controller_named_axes_keyboard_and_the_constant_force_direction():
         dev = JoystickParams()
         pm0, pm1 = dev.phi_max
         # a game controller read by SDL's axis names (the virtual device is one)
-        gm = mapping_from_dict({"game_controller": True, "stick_x": {"axis": "leftx"},
-                                "stick_y": {"axis": "lefty", "invert": True},
-                                "gripper": {"axis": "rightx", "closed": -32767, "open": 32767}})
+        gm = mapping_from_dict(
+            {
+                "game_controller": True,
+                "stick_x": {"axis": "leftx"},
+                "stick_y": {"axis": "lefty", "invert": True},
+                "gripper": {"axis": "rightx", "closed": -32767, "open": 32767},
+            }
+        )
         vj = VirtualJoystick(dev, Mapping())
         inp = JoystickInput(gm, dev, vj.index)
         for ax, raw in ((0, 16384), (1, -8192), (2, 0)):
@@ -378,3 +383,44 @@ def test_game_controller_named_axes_keyboard_and_the_constant_force_direction():
         assert (c.level, c.direction.dir[0], c.direction.dir[1]) == (32767, 0, -10000)
     finally:
         s.SDL_Quit()
+
+
+def test_keyboard_fallback_runs_a_trial_without_any_joystick(tmp_path):
+    out = tmp_path / "kb"
+    assert (
+        main(
+            [
+                "experiment",
+                "run",
+                "--participant",
+                "K1",
+                "--out",
+                str(out),
+                "--input",
+                "keyboard",
+                "--headless",
+                "--no-realtime",
+                "--auto-continue",
+                "--conditions",
+                "proposed",
+                "--trials",
+                "1",
+                "--practice",
+                "0",
+                "--t-max",
+                "1.0",
+            ]
+        )
+        == 0
+    )
+    rec = load_trial(out / "participant-K1" / "trial-001-proposed.npz")
+    assert rec.meta["input"]["kind"] == "keyboard" and rec.meta["haptics"] == "none"
+    # no key held: the stick stays upright and the gripper open; the region's centre stays at the
+    # start while the automation drives off, and the law holds the vehicle inside the 1 m region
+    log = rec.log
+    assert not log.phi.any() and np.all(log.theta == JoystickParams().theta_max)
+    assert np.all(log.x_h == log.x_h[0]) and np.all(log.beta == 1.0)
+    dist = np.hypot(*(log.x_a - log.x_h).T)
+    assert dist.max() <= 1.0 + 0.005 and dist[-1] > 0.7 and log.active[-1]
+    assert np.hypot(*log.u_a[-1]) < 0.5 * np.hypot(*log.u_c[-1])  # slowed down near the boundary
+    assert rec.haptic_tau.shape[0] == 101  # the guidance is still computed and recorded at 100 Hz
