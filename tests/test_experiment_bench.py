@@ -424,3 +424,22 @@ def test_keyboard_fallback_runs_a_trial_without_any_joystick(tmp_path):
     assert dist.max() <= 1.0 + 0.005 and dist[-1] > 0.7 and log.active[-1]
     assert np.hypot(*log.u_a[-1]) < 0.5 * np.hypot(*log.u_c[-1])  # slowed down near the boundary
     assert rec.haptic_tau.shape[0] == 101  # the guidance is still computed and recorded at 100 Hz
+
+
+def test_a_whole_task_finishes_replays_and_makes_table1(tmp_path):
+    from hcbf_qp.sim.metrics import compute_metrics
+
+    res = run_session(_cfg(tmp_path, conditions=("proposed",), t_max=150.0))
+    rec = load_trial(res.written[0])
+    log = rec.log
+    assert rec.meta["outcome"] == "finished" and log.finished and log.t_trigger is not None
+    assert log.progress[-1] >= log.scenario.finish_s > log.progress[-2]
+    again = replay(log, parse_condition("proposed").make())  # through Area B's obstacle and the squeeze
+    for name in LOG_FIELDS:
+        assert getattr(again, name).tobytes() == getattr(log, name).tobytes(), name
+    an = analyze(tmp_path)  # a finished trial: used without --include-unfinished
+    m = compute_metrics(log, parse_condition("proposed").make().law)
+    for area in ("A", "B", "C", "all"):
+        assert an.table["proposed"]["P01"][area]["rmse"] == m.areas[area].rmse
+        assert an.table["proposed"]["P01"][area]["time"] == m.areas[area].time
+    assert an.summary["proposed"]["all"]["time"]["mean"] == m.areas["all"].time
