@@ -10,9 +10,9 @@ proposed controller runs, the window draws at 60 Hz. Each repeat runs, back to b
   (SDL read, the shared control step, the HSC torque, the modelled device) and the window.
 
 Printed: median, 99th percentile and worst period (ms), late steps (> 3 ms), per run, and the
-bench's p99 as a ratio to the baseline's of the same repeat; then the CPU cost of one control
-step without waiting (``realtime=False``, window open), in wall time and in CPU time (both threads):
-what the loop costs, whatever else the machine runs.
+bench's p99 as a ratio to the baseline's of the same repeat; the bench's CPU use in real time
+(both threads, as a share of one core); and the CPU cost of one control step without waiting or
+drawing (``realtime=False``, no window): what the loop costs, whatever else the machine runs.
 """
 
 from __future__ import annotations
@@ -81,9 +81,12 @@ def main() -> None:
         f"{'p99 / baseline':>15s}"
     )
     ratios = []
+    cpu_share: list[float] = []
     for r in range(args.repeats):
         b = timing_summary(baseline(args.seconds), 0.002)
+        c0, w0 = time.process_time(), time.perf_counter()
         rec = run_trial(plan[0], cfg, inp, win, drv)
+        cpu_share.append((time.process_time() - c0) / (time.perf_counter() - w0))
         t = rec.meta["timing"]
         b_late = 100.0 * b["late"] / b["steps"]
         ratios.append(t["p99_ms"] / b["p99_ms"])
@@ -98,15 +101,19 @@ def main() -> None:
         f"(min {min(ratios):.2f}, max {max(ratios):.2f})"
     )
     fast = BenchConfig(**{**vars(cfg), "realtime": False})
+    print(
+        f"CPU in real time (control loop + drawing, both threads): {100 * min(cpu_share):.0f}-"
+        f"{100 * max(cpu_share):.0f} % of one core"
+    )
     t0 = time.perf_counter()
     c0 = time.process_time()
-    rec = run_trial(plan[0], fast, inp, win, drv)
+    rec = run_trial(plan[0], fast, inp, None, drv)
     cpu = time.process_time() - c0
     wall = time.perf_counter() - t0
     n = len(rec.log)
     print(
-        f"one control step without waiting, window open: {1e6 * wall / n:.0f} us wall, "
-        f"{1e6 * cpu / n:.0f} us of CPU (both threads) ({n} steps in {wall:.2f} s)"
+        f"one control step without waiting or drawing: {1e6 * cpu / n:.0f} us of CPU, "
+        f"{1e6 * wall / n:.0f} us wall ({n} steps in {wall:.2f} s)"
     )
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     win.close()
