@@ -318,8 +318,13 @@ def test_abort_from_the_window_saves_the_trial_as_aborted(tmp_path):
 
     cfg = _cfg(tmp_path, conditions=("proposed",), t_max=20.0, realtime=True)
 
-    def press_escape():
-        time.sleep(1.5)
+    def press_escape():  # once the trial's control loop runs (not at the pause screen)
+        t_end = time.monotonic() + 60.0
+        while time.monotonic() < t_end and not any(
+            t.name == "hcbf-qp control loop" for t in threading.enumerate()
+        ):
+            time.sleep(0.01)
+        time.sleep(0.5)
         ev = sdl2.SDL_Event()
         ev.type = sdl2.SDL_QUIT
         sdl2.SDL_PushEvent(ev)
