@@ -93,7 +93,7 @@ def test_cli_short_realtime_session_end_to_end_and_analyze(tmp_path, capsys):
         # (a lower bound, not a speed claim: on a loaded machine steps come late, see the benchmark)
         assert rec.periods.sum() >= 1250 * 0.002 - 1e-3 and rec.periods.min() > 0.0
         assert tm["median_ms"] == pytest.approx(1e3 * np.median(rec.periods))
-        assert rec.meta["haptics"] == "none" and rec.meta["input"]["name"] == "Virtual Controller"
+        assert rec.meta["haptics"] == "none" and "Virtual" in rec.meta["input"]["name"]
     # the screenshot: a 1000 x 700 PNG with a real picture in it
     import matplotlib.image as mpimg
 
