@@ -6,7 +6,8 @@ matplotlib's bundled DejaVu Sans (no font to install). The view follows the vehi
 ``scale`` pixels per metre; a mini-map in the corner shows the whole path. What is drawn:
 
 * the path, coloured by area (A blue, B orange, C green), the area names at their starts;
-* the moving obstacle (red) and its track;
+* the moving obstacle (red) and its track; out of view, a marker on the window's edge with its
+  distance (and a dot on the mini-map);
 * the vehicle (white disc of the vehicle's radius);
 * under the proposed method the operator's region (yellow) around :math:`x_h` (a cross): the
   circle of radius :math:`\beta` (the filtered :math:`\alpha`), or for another formulation
@@ -309,6 +310,14 @@ class BenchWindow:
         gfx.lineRGBA(self.ren, tx0, ty0, tx1, ty1, 120, 60, 60, 255)
         X, Y = pt(ob.track_x, obstacle_y)
         gfx.filledCircleRGBA(self.ren, X, Y, max(2, int(sc * ob.radius)), 230, 60, 60, 255)
+        if (Y > self.h or Y < 44) and 0 <= X < self.w:  # out of view: a marker on the edge, and how far
+            edge = self.h - 86 if Y > self.h else 58
+            tip = edge + (10 if Y > self.h else -10)
+            gfx.filledTrigonRGBA(self.ren, X - 10, edge, X + 10, edge, X, tip, 230, 60, 60, 255)
+            dist = abs(obstacle_y - oy)
+            self._text(
+                f"obstacle {dist:.1f} m", X + 14, edge - 12 if Y > self.h else edge - 4, (240, 110, 110)
+            )
         vr = max(3, int(sc * self.sc.vehicle_radius))
         X, Y = pt(ox, oy)
         gfx.filledCircleRGBA(self.ren, X, Y, vr, 245, 245, 245, 255)
@@ -411,6 +420,10 @@ class BenchWindow:
         self._polyline(mm, (150, 150, 170), 1)
         X, Y = mp(*x_a)
         gfx.filledCircleRGBA(self.ren, X, Y, 4, 255, 255, 255, 255)
+        ob = self.sc.obstacle
+        X, Y = mp(ob.track_x, obstacle_y)
+        if y0 <= Y < y0 + H:
+            gfx.filledCircleRGBA(self.ren, X, Y, 3, 230, 60, 60, 255)
 
     def pause(self, lines: list[str]) -> None:
         """Draw the pause screen: ``lines`` centred, the first one large.
