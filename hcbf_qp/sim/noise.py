@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import signal
 
 from .._validate import as_float
 from ..errors import OutOfRangeError
@@ -53,6 +52,8 @@ def first_order_noise(rng: np.random.Generator, n: int, dt: float, sd: float, cu
     b = sd * math.sqrt(1.0 - a * a)
     x = w * b
     x[0] = sd * w[0]  # y_0 = sd * w_0: the stationary start
+    from scipy import signal  # imported on first use: scipy.signal costs ~0.7 s to import
+
     return signal.lfilter([1.0], [1.0, -a], x)
 
 
@@ -87,6 +88,8 @@ def band_noise(
     nyq = 0.5 / dt
     if not lo < hi < nyq:
         raise OutOfRangeError("hi", hi, f"lo < hi < Nyquist = {nyq:g} Hz (lo = {lo:g} Hz)")
+    from scipy import signal  # imported on first use (as above)
+
     sos = signal.butter(order, [lo, hi], btype="bandpass", fs=1.0 / dt, output="sos")
     warm = math.ceil(2.0 / (lo * dt))
     w = rng.standard_normal(n + warm)
