@@ -8,6 +8,7 @@ Modules (imported lazily, so ``import hcbf_qp`` does not pay for CasADi):
   construction as a transform of any region function;
 * :mod:`hcbf_qp.qp`, :mod:`hcbf_qp.solvers` -- the QP types and the backends;
 * :mod:`hcbf_qp.shield` -- the CBF-QP shield (and :mod:`hcbf_qp.fused`, its compiled step);
+* :mod:`hcbf_qp.batch` -- the shield over N states at once, each state certified;
 * :mod:`hcbf_qp.formulation`, :mod:`hcbf_qp.formulations`, :mod:`hcbf_qp.compare` -- region
   shapes and laws to compare with the paper's, loadable by name, and their comparison;
 * :mod:`hcbf_qp.crosscheck` -- every route against the closed form;
@@ -26,7 +27,7 @@ from .errors import HcbfError, InvalidInputError
 __version__ = "0.1.0"
 
 _LAZY = {
-    "atomic", "barrier", "compare", "crosscheck", "dynamics", "formulation", "formulations", "fused", "paper",
+    "atomic", "barrier", "batch", "compare", "crosscheck", "dynamics", "formulation", "formulations", "fused", "paper",
     "plots", "qp", "region", "shield", "sim", "solvers",
 }
 
