@@ -27,8 +27,8 @@ from .errors import HcbfError, InvalidInputError
 __version__ = "0.1.0"
 
 _LAZY = {
-    "atomic", "barrier", "batch", "compare", "crosscheck", "dynamics", "formulation", "formulations", "fused", "paper",
-    "plots", "qp", "region", "shield", "sim", "solvers",
+    "atomic", "barrier", "batch", "compare", "crosscheck", "dynamics", "formulation", "formulations", "fused",
+    "paper", "plots", "qp", "region", "shield", "sim", "solvers",
 }
 
 __all__ = ["HcbfError", "InvalidInputError", "__version__", "errors", *sorted(_LAZY)]

@@ -75,6 +75,7 @@ STATUSES: tuple[Status, ...] = tuple(Status)
 """The order of the codes in :attr:`BatchSolution.code` (``STATUSES[code]`` is the status)."""
 _CODE = {s: np.int8(k) for k, s in enumerate(STATUSES)}
 _OPTIMAL = _CODE[Status.OPTIMAL]
+_CHUNK2 = 2048  # states per block of the pair stage
 _CHUNK = 4096  # states per vectorised block (the temporaries stay in cache)
 _PAIR_DET = 1e-10  # a pair whose Gram determinant is below this (relative) is treated as parallel
 
@@ -309,76 +310,102 @@ def _certify(
     return u, cert, resid
 
 
-def _enumerate_block(
-    G: np.ndarray, h: np.ndarray, d: np.ndarray, W: np.ndarray, Winv: np.ndarray, tol: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Active-set enumeration and certificate for one block.
+def _stage1(
+    G: np.ndarray, h: np.ndarray, d: np.ndarray, W: np.ndarray, WG: np.ndarray, tol: float
+) -> tuple[np.ndarray, ...]:
+    r"""The best of the empty set and the singletons, certified.
 
     ``G`` (K + 1, m, n) and ``h`` (K + 1, n): equilibrated constraints ``G_j u <= h_j``, the
-    last one all zero (the "no constraint" slot); ``d`` (m, n).
-    Returns ``(u (m, n), certified (n,), active (K, n))``.
-
-    Stage 1 takes the best of the empty set and the singletons (an optimum with one active
-    constraint is the singleton of largest dual value); the states it does not certify go to
-    stage 2, the best over every candidate (pairs included).
+    last one all zero (the "no constraint" slot); ``d`` (m, n); ``WG`` the columns
+    :math:`W^{-1} G_j^\top`. A singleton's multiplier is ``mu = v / M_ii`` (``v = G d - h``)
+    and its dual value ``v^2 / M_ii``, dual feasible where ``v > 0``; an optimum with one
+    active constraint is the singleton of largest dual value.
+    Returns ``(u, certified, resid, best, v, diag)``.
     """
     K1, m, n = G.shape
     K = K1 - 1
-    WG = G if np.array_equal(Winv, np.eye(m)) else np.einsum("ik,jkn->jin", Winv, G)
     v = G[:, 0] * d[0] - h  # G d - h, (K + 1, n)
     for k in range(1, m):
         v += G[:, k] * d[k]
     diag = G[:K, 0] * WG[:K, 0]
     for k in range(1, m):
         diag += G[:K, k] * WG[:K, k]
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        # stage 1: the empty set (score 0, both slots the zero constraint K) and the singletons,
-        # mu = v / M_ii with dual value v^2 / M_ii, dual feasible where v > 0
-        best = np.zeros(n)
-        ia = np.full(n, K, dtype=np.intp)
-        ib = np.full(n, K, dtype=np.intp)
-        ma = np.zeros(n)
-        mb = np.zeros(n)
-        mu1 = v[:K] / diag
-        f1 = mu1 * v[:K]
-        f1[~((diag > 0.0) & (v[:K] > 0.0))] = -np.inf
-        for i in range(K):
-            take = f1[i] > best
-            np.copyto(best, f1[i], where=take)
-            ia[take] = i
-            np.copyto(ma, mu1[i], where=take)
-        u, cert, resid = _certify(G, h, d, W, WG, ia, ib, ma, mb, tol)
-        rest = np.flatnonzero(~cert)
-        if m >= 2 and K >= 2 and rest.size:
-            # stage 2 on the rest: pairs by Cramer's rule on (M_SS) mu = v_S, dual feasible
-            # where both mu >= 0, against the stage-1 best
-            Gs, hs, ds, vs, dg = G[:, :, rest], h[:, rest], d[:, rest], v[:, rest], diag[:, rest]
-            WGs = Gs if WG is G else WG[:, :, rest]
-            best, ia, ib, ma, mb = best[rest], ia[rest], ib[rest], ma[rest], mb[rest]
-            for i in range(K):
-                wi, vi, Mii = WGs[i], vs[i], dg[i]
-                for j in range(i + 1, K):
-                    gj = Gs[j]
-                    Mij = gj[0] * wi[0]
-                    for k in range(1, m):
-                        Mij += gj[k] * wi[k]
-                    Mjj, vj = dg[j], vs[j]
-                    det = Mii * Mjj - Mij * Mij
-                    mui = (Mjj * vi - Mij * vj) / det
-                    muj = (Mii * vj - Mij * vi) / det
-                    f2 = mui * vi + muj * vj
-                    take = (f2 > best) & (mui >= 0.0) & (muj >= 0.0) & (det > _PAIR_DET * Mii * Mjj)
-                    if take.any():
-                        np.copyto(best, f2, where=take)
-                        ia[take] = i
-                        ib[take] = j
-                        np.copyto(ma, mui, where=take)
-                        np.copyto(mb, muj, where=take)
-            u2, cert2, resid2 = _certify(Gs, hs, ds, W, WGs, ia, ib, ma, mb, tol)
-            u[:, rest] = u2
-            cert[rest] = cert2
-            resid[:, rest] = resid2
-    return u, cert, resid >= -tol
+    best = np.zeros(n)
+    ia = np.full(n, K, dtype=np.intp)
+    ma = np.zeros(n)
+    mu1 = v[:K] / diag
+    f1 = mu1 * v[:K]
+    f1[~((diag > 0.0) & (v[:K] > 0.0))] = -np.inf
+    for i in range(K):
+        take = f1[i] > best
+        np.copyto(best, f1[i], where=take)
+        ia[take] = i
+        np.copyto(ma, mu1[i], where=take)
+    u, cert, resid = _certify(G, h, d, W, WG, ia, np.full(n, K, dtype=np.intp), ma, np.zeros(n), tol)
+    return u, cert, resid, best, v, diag, f1, mu1
+
+
+def _stage2(
+    G: np.ndarray, h: np.ndarray, d: np.ndarray, W: np.ndarray, WG: np.ndarray, tol: float,
+    best1: np.ndarray, v: np.ndarray, diag: np.ndarray, f1: np.ndarray, mu1: np.ndarray,
+    pairs: list[tuple[int, int, bool]],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""Every pair of constraints against the stage-1 best, certified: ``(u, certified, resid)``.
+
+    A pair solves :math:`(M_{SS})\mu = v_S` by Cramer's rule, dual feasible where both
+    multipliers are ``>= 0``; ``pairs`` lists ``(i, j, orthogonal)`` (``orthogonal``: two
+    bounds on different axes under a diagonal weight, :math:`M_{ij} = 0`; informational).
+    """
+    K1, m, n = G.shape
+    K = K1 - 1
+    P = len(pairs)
+    I = np.array([q[0] for q in pairs], dtype=np.intp)
+    J = np.array([q[1] for q in pairs], dtype=np.intp)
+    score = np.empty((P + 1, n))
+    score[P] = best1
+    # every pair at once, (P, n) arrays
+    Mii, Mjj, vi, vj = diag[I], diag[J], v[I], v[J]
+    Mij = G[J, 0] * WG[I, 0]
+    for k in range(1, m):
+        Mij += G[J, k] * WG[I, k]
+    det = Mii * Mjj - Mij * Mij
+    MUI = (Mjj * vi - Mij * vj) / det
+    MUJ = (Mii * vj - Mij * vi) / det
+    f2 = MUI * vi
+    f2 += MUJ * vj
+    ok = np.minimum(MUI, MUJ) >= 0.0
+    ok &= det > _PAIR_DET * Mii * Mjj
+    np.copyto(score[:P], np.where(ok, f2, -np.inf))
+    score[np.isnan(score)] = -np.inf
+    pick = np.ascontiguousarray(score.T).argmax(axis=1)
+    cols = np.arange(n)
+    two = pick < P
+    pp = np.where(two, pick, 0)
+    # the stage-1 choice where no pair beats it: recompute the best singleton
+    s1 = np.vstack([np.zeros((1, n)), f1]).argmax(axis=0)  # 0: the empty set
+    ia1 = np.where(s1 > 0, s1 - 1, K)
+    ma1 = np.where(s1 > 0, mu1[np.maximum(s1 - 1, 0), cols], 0.0)
+    ia = np.where(two, I[pp], ia1)
+    ib = np.where(two, J[pp], K)
+    ma = np.where(two, MUI[pp, cols], ma1)
+    mb = np.where(two, MUJ[pp, cols], 0.0)
+    return _certify(G, h, d, W, WG, ia, ib, ma, mb, tol)
+
+
+def _pairs(kinds: list[tuple[int, float] | None], diagonal: bool) -> list[tuple[int, int, bool]]:
+    """The constraint pairs worth trying: ``(i, j, orthogonal)``; two sides of one axis never."""
+    out = []
+    K = len(kinds)
+    for i in range(K):
+        for j in range(i + 1, K):
+            ki, kj = kinds[i], kinds[j]
+            if ki is not None and kj is not None:
+                if ki[0] == kj[0]:
+                    continue  # both sides of one axis: parallel
+                out.append((i, j, diagonal))
+            else:
+                out.append((i, j, False))
+    return out
 
 
 class _Problem:
@@ -423,33 +450,59 @@ class _Problem:
             return ub, ok, act[:, None], np.zeros(N, dtype=bool)
         K = len(self.names)
         Winv = np.linalg.inv(self.W)
+        ident = bool(np.array_equal(self.W, np.eye(m)))
+        diagonal = bool(np.all(self.W == np.diag(np.diag(self.W))))
+        kinds: list[tuple[int, float] | None] = [None] * r + [(k, sg) for k, sg, _ in self.sides]
+        pairs = _pairs(kinds, diagonal) if m >= 2 else []
         u_out = np.zeros((N, m))
         cert_out = np.zeros(N, dtype=bool)
         act_out = np.zeros((N, K), dtype=bool)
         inf_out = np.zeros(N, dtype=bool)
-        for s0 in range(0, N, _CHUNK):
-            s1 = min(N, s0 + _CHUNK)
-            n = s1 - s0
-            A = self.A[s0:s1]
-            b = self.b[s0:s1]
-            sc = np.maximum(np.abs(A).max(axis=2), np.abs(b))
-            sc[sc == 0.0] = 1.0
-            G = np.zeros((K + 1, m, n))
-            h = np.zeros((K + 1, n))
-            G[:r] = (A / sc[:, :, None]).transpose(1, 2, 0)
-            h[:r] = (b / sc).T
-            uc = self.u_c[s0:s1]
-            for j, (k, sign, lim) in enumerate(self.sides, start=r):
-                s = max(1.0, abs(lim))
-                G[j, k] = sign / s
-                h[j] = sign * (lim - uc[:, k]) / s
-            d = np.zeros((m, n)) if self.d is None else np.ascontiguousarray(self.d[s0:s1].T)
-            u, cert, act = _enumerate_block(G, h, d, self.W, Winv, tol)
-            u_out[s0:s1] = u.T
-            cert_out[s0:s1] = cert
-            act_out[s0:s1] = act.T
-            if not cert.all() and self.limits is not None:
-                inf_out[s0:s1] = ~cert & self._box_conflict(A / sc[:, :, None], b / sc, uc, tol)
+        rest: list[tuple[np.ndarray, ...]] = []
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for s0 in range(0, N, _CHUNK):
+                s1 = min(N, s0 + _CHUNK)
+                n = s1 - s0
+                A = self.A[s0:s1]
+                b = self.b[s0:s1]
+                sc = np.maximum(np.abs(A).max(axis=2), np.abs(b))
+                sc[sc == 0.0] = 1.0
+                G = np.zeros((K + 1, m, n))
+                h = np.zeros((K + 1, n))
+                G[:r] = (A / sc[:, :, None]).transpose(1, 2, 0)
+                h[:r] = (b / sc).T
+                uc = self.u_c[s0:s1]
+                for j, (k, sign, lim) in enumerate(self.sides, start=r):
+                    s = max(1.0, abs(lim))
+                    G[j, k] = sign / s
+                    h[j] = sign * (lim - uc[:, k]) / s
+                d = np.zeros((m, n)) if self.d is None else np.ascontiguousarray(self.d[s0:s1].T)
+                WG = G if ident else np.einsum("ik,jkn->jin", Winv, G)
+                u, cert, resid, best, v, diag, f1, mu1 = _stage1(G, h, d, self.W, WG, tol)
+                u_out[s0:s1] = u.T
+                cert_out[s0:s1] = cert
+                act_out[s0:s1] = (resid >= -tol).T
+                if not cert.all() and pairs:
+                    keep = np.flatnonzero(~cert)
+                    rest.append((s0 + keep, G[:, :, keep], h[:, keep], d[:, keep], WG[:, :, keep],
+                                     best[keep], v[:, keep], diag[:, keep], f1[:, keep], mu1[:, keep]))
+            if rest:  # stage 2 on every state stage 1 did not settle, in large blocks
+                parts = [np.concatenate(x, axis=-1) for x in zip(*rest)]
+                idx_all = parts[0]
+                for q0 in range(0, idx_all.size, _CHUNK2):
+                    sl = slice(q0, q0 + _CHUNK2)
+                    G, h, d, WG, best, v, diag, f1, mu1 = (x[..., sl] for x in parts[1:])
+                    u, cert, resid = _stage2(G, h, d, self.W, WG, tol, best, v, diag, f1, mu1, pairs)
+                    ii = idx_all[sl]
+                    u_out[ii] = u.T
+                    cert_out[ii] = cert
+                    act_out[ii] = (resid >= -tol).T
+            bad = np.flatnonzero(~cert_out)
+            if bad.size and self.limits is not None:
+                A, b = self.A[bad], self.b[bad]
+                sc = np.maximum(np.abs(A).max(axis=2), np.abs(b))
+                sc[sc == 0.0] = 1.0
+                inf_out[bad] = self._box_conflict(A / sc[:, :, None], b / sc, self.u_c[bad], tol)
         return u_out, cert_out, act_out, inf_out
 
     def _box_conflict(self, A: np.ndarray, b: np.ndarray, uc: np.ndarray, tol: float) -> np.ndarray:

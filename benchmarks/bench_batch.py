@@ -1,0 +1,138 @@
+"""Speed of the batched shield (hcbf_qp.batch) against the single-step shield, one core.
+
+    python benchmarks/bench_batch.py                 # ~1 min; writes docs/speed-batch.md
+    python benchmarks/bench_batch.py --quick         # smaller, no file written
+    python benchmarks/bench_batch.py --readme        # also rewrites the README's batch rows
+
+Every case is timed ``--repeats`` times, interleaved with the baseline: the closed form of
+the same one-row problem, batched (``solve_batch`` of one row without limits, the fastest
+path) and stepped (``Shield.step`` per state, closed form). Each figure is the median over
+repeats with the min-max spread, and its ratio to the batched closed form of the same
+repeat. States are feasible by construction (rows through a random point of the box, with
+a random margin), so the fallback runs only where the certificate refuses; the count of
+fallback states is printed. numpy runs on one thread; rates are states per CPU second of
+this process (``time.process_time``), so other load on the machine slows the wall clock but
+not the figure (it still costs cache).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np
+
+from hcbf_qp import atomic
+from hcbf_qp.batch import _RawRows, solve_batch
+from hcbf_qp.shield import Shield
+
+ROOT = Path(__file__).resolve().parents[1]
+LIM = ([-1.0, -1.0], [1.0, 1.0])
+START, END = "<!-- bench_batch:start -->", "<!-- bench_batch:end -->"
+
+
+def feasible(rng: np.random.Generator, N: int, r: int, m: int = 2) -> tuple[np.ndarray, ...]:
+    A = rng.normal(size=(N, r, m))
+    uc = rng.normal(size=(N, m))
+    u0 = rng.uniform(-1.0, 1.0, size=(N, m))
+    b = np.einsum("nrk,nk->nr", A, u0 - uc) + rng.exponential(0.5, size=(N, r))
+    return A, b, uc
+
+
+def timed(f) -> float:
+    """CPU seconds of this process for ``f()`` (one thread: a core's time, whatever else runs)."""
+    t0 = time.process_time()
+    f()
+    return time.process_time() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer states and repeats; writes nothing")
+    ap.add_argument("--repeats", type=int, default=7, help="interleaved repeats per case")
+    ap.add_argument("--readme", action="store_true", help="rewrite the README's rows between the markers")
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    N = 20_000 if args.quick else 200_000
+    n_step = 2_000 if args.quick else 20_000
+    reps = 3 if args.quick else args.repeats
+    cases = {"1 row, no limits": (1, None), "2 rows + box": (2, LIM), "3 rows + box": (3, LIM),
+             "4 rows + box": (4, LIM)}
+    data = {name: feasible(rng, N, r) for name, (r, _) in cases.items()}
+    A1, b1, _ = data["1 row, no limits"]
+    sh_cf = Shield(_RawRows(1, 2), backend="closed_form")
+    sh_qp = Shield(_RawRows(4, 2), input_limits=LIM, backend="casadi_daqp")
+    A4, b4, uc4 = data["4 rows + box"]
+    z = [0.0]
+    one = [({"A": A1[n], "b": b1[n]}) for n in range(n_step)]
+    four = [({"A": A4[n], "b": b4[n]}, uc4[n].tolist()) for n in range(n_step)]
+
+    def step_cf() -> None:
+        for p in one:
+            sh_cf.step(z, [0.0, 0.0], p, {})
+
+    def step_qp() -> None:
+        for p, uc in four:
+            sh_qp.step(z, uc, p, {})
+
+    names = [*cases, "Shield.step, closed form", "Shield.step, 4 rows + box"]
+    rate: dict[str, list[float]] = {k: [] for k in names}
+    ratio: dict[str, list[float]] = {k: [] for k in rate}
+    fallback: dict[str, int] = {}
+    for name, (_, lim) in cases.items():  # warm-up (first touch of the memory, imports)
+        A, b, uc = data[name]
+        solve_batch(A, b, u_c=uc, input_limits=lim)
+    for _ in range(reps):
+        base = N / timed(lambda: solve_batch(A1, b1))
+        for name, (_, lim) in cases.items():
+            A, b, uc = data[name]
+            holder: list = []
+
+            def run(A=A, b=b, uc=uc, lim=lim, holder=holder) -> None:
+                holder.append(solve_batch(A, b, u_c=uc, input_limits=lim))
+
+            t = timed(run)
+            rate[name].append(N / t)
+            ratio[name].append((N / t) / base)
+            fallback[name] = int((~holder[0].batched).sum())
+        for name, f in (("Shield.step, closed form", step_cf), ("Shield.step, 4 rows + box", step_qp)):
+            r_ = n_step / timed(f)
+            rate[name].append(r_)
+            ratio[name].append(r_ / base)
+    lines = [
+        "| what (one core, states/s) | median | spread (min-max) | ratio to the batched closed form "
+        "| fallback states |",
+        "|---|---|---|---|---|",
+    ]
+    for name in rate:
+        v = np.array(rate[name])
+        q = np.array(ratio[name])
+        label = f"`solve_batch`, {name}" if name in cases else name
+        fb = f"{fallback[name]} of {N}" if name in fallback else ""
+        lines.append(
+            f"| {label} | {np.median(v) / 1e6:.2f} M | {v.min() / 1e6:.2f}-{v.max() / 1e6:.2f} M | "
+            f"{np.median(q):.3g} ({q.min():.3g}-{q.max():.3g}) | {fb} |"
+        )
+    head = (f"`python benchmarks/bench_batch.py`: {N} states per case, {reps} interleaved repeats, "
+            f"Python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} cores "
+            f"(load average {os.getloadavg()[0]:.1f} at the end).")
+    table = head + "\n\n" + "\n".join(lines) + "\n"
+    print(table)
+    if not args.quick:
+        atomic.write_text(ROOT / "docs" / "speed-batch.md", "# Batched shield speed (written by "
+                          "`benchmarks/bench_batch.py`)\n\n" + table)
+        if args.readme:
+            readme = ROOT / "README.md"
+            text = readme.read_text()
+            a, b_ = text.index(START), text.index(END)
+            atomic.write_text(readme, text[: a + len(START)] + "\n" + table + text[b_:])
+
+
+if __name__ == "__main__":
+    main()
