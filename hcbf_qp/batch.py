@@ -269,9 +269,11 @@ def _closed_form(
 
 def _certify(
     G: np.ndarray, h: np.ndarray, d: np.ndarray, W: np.ndarray, WG: np.ndarray,
-    ia: np.ndarray, ib: np.ndarray, ma: np.ndarray, mb: np.ndarray, tol: float,
+    ia: np.ndarray, ib: np.ndarray | None, ma: np.ndarray, mb: np.ndarray | None, tol: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The candidate ``u = d - W^{-1}(G_ia^T ma + G_ib^T mb)`` and its KKT certificate.
+
+    ``ib`` / ``mb`` None: a candidate of at most one constraint.
 
     The shield's check of a backend answer, in arrays: primal feasibility of every
     (equilibrated) constraint to ``tol``; stationarity ``|g + G^T lambda| <= tol * gscale`` with
@@ -282,28 +284,39 @@ def _certify(
     K1, m, n = G.shape
     K = K1 - 1
     cols = np.arange(n)
-    Ga, Gb = G[ia, :, cols].T, G[ib, :, cols].T  # (m, n)
+    two = ib is not None
+    Ga = np.array([G[ia, k, cols] for k in range(m)])  # (m, n), contiguous
+    Gb = np.array([G[ib, k, cols] for k in range(m)]) if two else None
     if WG is G:
-        u = d - (Ga * ma + Gb * mb)
+        Wa, Wb = Ga, Gb
     else:
-        u = d - (WG[ia, :, cols].T * ma + WG[ib, :, cols].T * mb)
+        Wa = np.array([WG[ia, k, cols] for k in range(m)])
+        Wb = np.array([WG[ib, k, cols] for k in range(m)]) if two else None
+    corr = Wa * ma
+    if ib is not None and Wb is not None and mb is not None:
+        corr += Wb * mb
+    u = d - corr
     resid = G[:K, 0] * u[0] - h[:K]  # equilibrated residuals (K, n)
     for k in range(1, m):
         resid += G[:K, k] * u[k]
-    if K == 0:  # pragma: no cover - a problem has at least one row
-        return u, np.ones(n, dtype=bool), resid
-    ra = np.where(ia < K, resid[np.minimum(ia, K - 1), cols], 0.0)
-    rb = np.where(ib < K, resid[np.minimum(ib, K - 1), cols], 0.0)
-    la, lb = 2.0 * ma, 2.0 * mb
+    rr = np.vstack([resid, np.zeros((1, n))])  # slot K: the zero constraint
+    la = 2.0 * ma
+    comp = np.where(la > 0.0, np.abs(rr[ia, cols]), 0.0)
+    lam_min = la
     q = -2.0 * (W @ d)
     g = 2.0 * (W @ u) + q
+    g_st = g + Ga * la
+    if ib is not None and Gb is not None and mb is not None:
+        lb = 2.0 * mb
+        comp = np.maximum(comp, np.where(lb > 0.0, np.abs(rr[ib, cols]), 0.0))
+        lam_min = np.minimum(la, lb)
+        g_st += Gb * lb
     gscale = np.maximum(1.0, (np.abs(g) + np.abs(q)).max(axis=0))
-    stat = np.abs(g + Ga * la + Gb * lb).max(axis=0)
-    comp = np.maximum(np.where(la > 0.0, np.abs(ra), 0.0), np.where(lb > 0.0, np.abs(rb), 0.0))
+    st = np.abs(g_st).max(axis=0)
     cert = (
         (resid.max(axis=0) <= tol)
-        & (stat <= tol * gscale)
-        & (np.minimum(la, lb) >= -tol * gscale)
+        & (st <= tol * gscale)
+        & (lam_min >= -tol * gscale)
         & (comp <= tol)
         & np.isfinite(u.sum(axis=0))
     )
@@ -320,7 +333,8 @@ def _stage1(
     :math:`W^{-1} G_j^\top`. A singleton's multiplier is ``mu = v / M_ii`` (``v = G d - h``)
     and its dual value ``v^2 / M_ii``, dual feasible where ``v > 0``; an optimum with one
     active constraint is the singleton of largest dual value.
-    Returns ``(u, certified, resid, best, v, diag)``.
+    Returns ``(u, certified, resid, best, v, diag, f1, mu1, ia, ma)`` (the chosen slot and
+    multiplier last).
     """
     K1, m, n = G.shape
     K = K1 - 1
@@ -341,8 +355,48 @@ def _stage1(
         np.copyto(best, f1[i], where=take)
         ia[take] = i
         np.copyto(ma, mu1[i], where=take)
-    u, cert, resid = _certify(G, h, d, W, WG, ia, np.full(n, K, dtype=np.intp), ma, np.zeros(n), tol)
-    return u, cert, resid, best, v, diag, f1, mu1
+    u, cert, resid = _certify(G, h, d, W, WG, ia, None, ma, None, tol)
+    return u, cert, resid, best, v, diag, f1, mu1, ia, ma
+
+
+def _stage15(
+    G: np.ndarray, h: np.ndarray, d: np.ndarray, W: np.ndarray, WG: np.ndarray, tol: float,
+    best1: np.ndarray, v: np.ndarray, diag: np.ndarray, ia1: np.ndarray, ma1: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pairs that contain the stage-1 choice, against it, certified: ``(u, certified, resid)``.
+
+    The optimal pair usually contains the best singleton's constraint; when it does, it is
+    the best dual-feasible of these ``K - 1`` pairs, and the certificate accepts it (else the
+    state goes on to every pair, :func:`_stage2`).
+    """
+    K1, m, n = G.shape
+    K = K1 - 1
+    cols = np.arange(n)
+    i = np.minimum(ia1, K - 1)  # slot K (the empty set) never reaches here with a pair to try
+    Mii = diag[i, cols]
+    vi = v[i, cols]
+    Mij = G[:K, 0] * WG[i, 0, cols]
+    for k in range(1, m):
+        Mij += G[:K, k] * WG[i, k, cols]
+    Mjj, vj = diag, v[:K]
+    det = Mii * Mjj - Mij * Mij
+    MUI = (Mjj * vi - Mij * vj) / det
+    MUJ = (Mii * vj - Mij * vi) / det
+    f2 = MUI * vi
+    f2 += MUJ * vj
+    ok = np.minimum(MUI, MUJ) >= 0.0
+    ok &= det > _PAIR_DET * Mii * Mjj
+    ok &= np.arange(K)[:, None] != i
+    score = np.vstack([np.where(ok, f2, -np.inf), best1[None, :]])
+    score[np.isnan(score)] = -np.inf
+    pick = np.ascontiguousarray(score.T).argmax(axis=1)
+    two = pick < K
+    jj = np.where(two, pick, 0)
+    ib = np.where(two, jj, K)
+    ma = np.where(two, MUI[jj, cols], ma1)
+    mb = np.where(two, MUJ[jj, cols], 0.0)
+    ia = np.where(two, i, ia1)
+    return _certify(G, h, d, W, WG, ia, ib, ma, mb, tol)
 
 
 def _stage2(
@@ -454,38 +508,55 @@ class _Problem:
         diagonal = bool(np.all(self.W == np.diag(np.diag(self.W))))
         kinds: list[tuple[int, float] | None] = [None] * r + [(k, sg) for k, sg, _ in self.sides]
         pairs = _pairs(kinds, diagonal) if m >= 2 else []
-        u_out = np.zeros((N, m))
+        u_out = np.zeros((m, N))
         cert_out = np.zeros(N, dtype=bool)
-        act_out = np.zeros((N, K), dtype=bool)
+        act_out = np.zeros((K, N), dtype=bool)
         inf_out = np.zeros(N, dtype=bool)
         rest: list[tuple[np.ndarray, ...]] = []
+        # constraint-major layout, once: rows (r, m, N) equilibrated, right-hand sides (r, N)
+        At = self.A.transpose(1, 2, 0).copy()  # copies: scaled in place below
+        bt = self.b.T.copy()
+        sc = np.abs(bt)
+        for k in range(m):
+            np.maximum(sc, np.abs(At[:, k]), out=sc)
+        sc[sc == 0.0] = 1.0
+        At /= sc[:, None, :]
+        bt /= sc
+        uct = np.ascontiguousarray(self.u_c.T)
+        dt = None if self.d is None else np.ascontiguousarray(self.d.T)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             for s0 in range(0, N, _CHUNK):
                 s1 = min(N, s0 + _CHUNK)
                 n = s1 - s0
-                A = self.A[s0:s1]
-                b = self.b[s0:s1]
-                sc = np.maximum(np.abs(A).max(axis=2), np.abs(b))
-                sc[sc == 0.0] = 1.0
                 G = np.zeros((K + 1, m, n))
                 h = np.zeros((K + 1, n))
-                G[:r] = (A / sc[:, :, None]).transpose(1, 2, 0)
-                h[:r] = (b / sc).T
-                uc = self.u_c[s0:s1]
+                G[:r] = At[:, :, s0:s1]
+                h[:r] = bt[:, s0:s1]
                 for j, (k, sign, lim) in enumerate(self.sides, start=r):
                     s = max(1.0, abs(lim))
                     G[j, k] = sign / s
-                    h[j] = sign * (lim - uc[:, k]) / s
-                d = np.zeros((m, n)) if self.d is None else np.ascontiguousarray(self.d[s0:s1].T)
+                    h[j] = sign * (lim - uct[k, s0:s1]) / s
+                d = np.zeros((m, n)) if dt is None else dt[:, s0:s1]
                 WG = G if ident else np.einsum("ik,jkn->jin", Winv, G)
-                u, cert, resid, best, v, diag, f1, mu1 = _stage1(G, h, d, self.W, WG, tol)
-                u_out[s0:s1] = u.T
+                u, cert, resid, best, v, diag, f1, mu1, ia1, ma1 = _stage1(G, h, d, self.W, WG, tol)
+                u_out[:, s0:s1] = u
                 cert_out[s0:s1] = cert
-                act_out[s0:s1] = (resid >= -tol).T
+                act_out[:, s0:s1] = resid >= -tol
                 if not cert.all() and pairs:
+                    keep = np.flatnonzero(~cert & (ia1 < K))
+                    if keep.size:  # the pairs with the stage-1 constraint, on the states left
+                        u15, c15, r15 = _stage15(
+                            G[:, :, keep], h[:, keep], d[:, keep], self.W, WG[:, :, keep], tol,
+                            best[keep], v[:, keep], diag[:, keep], ia1[keep], ma1[keep],
+                        )
+                        u_out[:, s0 + keep] = u15
+                        cert[keep] = c15
+                        cert_out[s0 + keep] = c15
+                        act_out[:, s0 + keep] = r15 >= -tol
                     keep = np.flatnonzero(~cert)
+                if not cert.all() and pairs:
                     rest.append((s0 + keep, G[:, :, keep], h[:, keep], d[:, keep], WG[:, :, keep],
-                                     best[keep], v[:, keep], diag[:, keep], f1[:, keep], mu1[:, keep]))
+                                 best[keep], v[:, keep], diag[:, keep], f1[:, keep], mu1[:, keep]))
             if rest:  # stage 2 on every state stage 1 did not settle, in large blocks
                 parts = [np.concatenate(x, axis=-1) for x in zip(*rest)]
                 idx_all = parts[0]
@@ -494,16 +565,16 @@ class _Problem:
                     G, h, d, WG, best, v, diag, f1, mu1 = (x[..., sl] for x in parts[1:])
                     u, cert, resid = _stage2(G, h, d, self.W, WG, tol, best, v, diag, f1, mu1, pairs)
                     ii = idx_all[sl]
-                    u_out[ii] = u.T
+                    u_out[:, ii] = u
                     cert_out[ii] = cert
-                    act_out[ii] = (resid >= -tol).T
+                    act_out[:, ii] = resid >= -tol
             bad = np.flatnonzero(~cert_out)
             if bad.size and self.limits is not None:
                 A, b = self.A[bad], self.b[bad]
                 sc = np.maximum(np.abs(A).max(axis=2), np.abs(b))
                 sc[sc == 0.0] = 1.0
                 inf_out[bad] = self._box_conflict(A / sc[:, :, None], b / sc, self.u_c[bad], tol)
-        return u_out, cert_out, act_out, inf_out
+        return np.ascontiguousarray(u_out.T), cert_out, np.ascontiguousarray(act_out.T), inf_out
 
     def _box_conflict(self, A: np.ndarray, b: np.ndarray, uc: np.ndarray, tol: float) -> np.ndarray:
         """States where some (equilibrated) row has ``min over the box of a u_b > b + tol``."""

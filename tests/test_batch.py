@@ -84,6 +84,37 @@ def test_matches_independent_enumeration_with_box(r):
         assert np.abs(sol.u_b[n] - ref).max() <= 1e-9 * max(1.0, np.abs(ref).max())
 
 
+@pytest.mark.parametrize("skip", ["stage15", "stage2"])
+def test_each_stage_alone_is_exact(monkeypatch, skip):
+    """With stage 1.5 refusing everything, stage 2 answers; with stage 2 refusing too, the Shield does."""
+
+    def refuse(f):
+        def g(*args):
+            u, cert, resid = f(*args)
+            return u, np.zeros_like(cert), resid
+
+        return g
+
+    monkeypatch.setattr(batch, "_stage15", refuse(batch._stage15))
+    if skip == "stage2":
+        monkeypatch.setattr(batch, "_stage2", refuse(batch._stage2))
+    rng = np.random.default_rng(21)
+    A, b, uc = feasible(rng, 150, 3)
+    sol = solve_batch(A, b, u_c=uc, input_limits=LIM)
+    two = sol.active.sum(axis=1) == 2
+    assert two.any()
+    if skip == "stage2":
+        assert not sol.batched[two].any()  # the single-step shield answered those
+    else:
+        assert sol.batched.all()
+    assert sol.ok.all()
+    lo, hi = np.array(LIM[0]), np.array(LIM[1])
+    tol = 1e-9 if skip == "stage15" else 1e-6  # casadi_daqp's stated tolerance for the fallback
+    for n in range(len(A)):
+        ref = exact(A[n], b[n], lo - uc[n], hi - uc[n])
+        assert np.abs(sol.u_b[n] - ref).max() <= tol * max(1.0, np.abs(ref).max())
+
+
 def test_every_active_set_size_occurs_and_active_flags_are_right():
     rng = np.random.default_rng(7)
     A, b, uc = feasible(rng, 2000, 4)
@@ -281,3 +312,14 @@ def test_bad_input_is_refused_before_work():
         bs.step(np.zeros((4, 3)), np.zeros((4, 2)), {"c": [0.0, 0.0]}, {})
     with pytest.raises(InvalidInputError):
         bs.step(np.zeros((4, 2)), np.zeros((4, 2)), {"c": [0.0, 0.0]}, {}, u_ref=np.zeros((4, 2)))
+
+
+@pytest.mark.parametrize("r", [1, 3])
+def test_inputs_are_left_untouched(r):
+    rng = np.random.default_rng(9)
+    A, b, uc = feasible(rng, 50, r)
+    b = np.ascontiguousarray(b)
+    copies = (A.copy(), b.copy(), uc.copy())
+    solve_batch(A, b, u_c=uc, input_limits=LIM)
+    solve_batch(A[:, 0, :], b[:, 0], u_c=uc)
+    assert all(np.array_equal(x, y) for x, y in zip((A, b, uc), copies))
