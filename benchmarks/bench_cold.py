@@ -4,7 +4,8 @@
     python benchmarks/bench_cold.py --readme     # also rewrites the README's cold-start rows
 
 Each case runs in a new ``python -c`` process (nothing cached in memory; the OS file cache is
-warm after the first run, as on a developer's machine) and reports, from inside it, the time
+warm after the first run, as on a developer's machine) and reports, from inside it, the CPU
+time (``time.process_time``: the shared machine's load inflates the wall clock, not this)
 of ``import hcbf_qp`` plus the imports the case needs, of building the row source and the
 :class:`~hcbf_qp.shield.Shield`, and of the first ``step``. The baseline is the closed-form
 shield of the paper's circle in the same run. Median over processes, with the min-max spread.
@@ -28,24 +29,24 @@ START, END = "<!-- bench_cold:start -->", "<!-- bench_cold:end -->"
 
 CIRCLE = """
 import time, json
-t0 = time.perf_counter()
+t0 = time.process_time()
 import hcbf_qp
 from hcbf_qp import region, shield
-t1 = time.perf_counter()
+t1 = time.process_time()
 law = region.circle().law(K=1.0, C=1.0, alpha_max=4.0)
 sh = shield.Shield(law, backend={backend!r}{limits})
-t2 = time.perf_counter()
+t2 = time.process_time()
 s = sh.step([0.0, 0.0], [-1.0, 0.0], {{"x_h": [1.0, 0.0], "alpha": 2.0}}, {{"x_h": [0.0, 0.0], "alpha": 0.0}})
-t3 = time.perf_counter()
+t3 = time.process_time()
 assert s.status.name == "OPTIMAL"
 print(json.dumps([t1 - t0, t2 - t1, t3 - t2]))
 """
 
 SIM = """
 import time, json
-t0 = time.perf_counter()
+t0 = time.process_time()
 import hcbf_qp.sim
-t1 = time.perf_counter()
+t1 = time.process_time()
 print(json.dumps([t1 - t0, 0.0, 0.0]))
 """
 
@@ -86,8 +87,8 @@ def main() -> None:
             f"{np.median(a[:, 2]) * 1e3:.1f} ms | {np.median(tot) * 1e3:.0f} ms "
             f"({tot.min() * 1e3:.0f}-{tot.max() * 1e3:.0f}) | {np.median(q):.2f} |"
         )
-    head = (f"`python benchmarks/bench_cold.py`: {args.runs} fresh processes per case, interleaved "
-            f"(load average {os.getloadavg()[0]:.1f} at the end).")
+    head = (f"`python benchmarks/bench_cold.py`: {args.runs} fresh processes per case, interleaved; "
+            f"CPU time inside each process (load average {os.getloadavg()[0]:.1f} at the end).")
     table = head + "\n\n" + "\n".join(lines) + "\n"
     print(table)
     title = "# Cold start (written by `benchmarks/bench_cold.py`)\n\n"
