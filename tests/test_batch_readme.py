@@ -9,7 +9,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize(("name", "doc"), [("bench_batch", "speed-batch.md"), ("bench_cold", "speed-cold.md")])
+@pytest.mark.parametrize(
+    ("name", "doc"), [("bench_batch", "speed-batch.md"), ("bench_cold", "speed-cold.md")]
+)
 def test_readme_block_is_the_benchmarks_table(name, doc):
     readme = (ROOT / "README.md").read_text()
     a = readme.index(f"<!-- {name}:start -->") + len(f"<!-- {name}:start -->")
