@@ -118,6 +118,12 @@ SCALED_RANGE: tuple[float, float] = (1e-290, 1e290)
 outside it (for the circle ``|x_h - x_a|`` below 1e-145 m or above 1e145 m) the law takes the
 extended-range decimal path."""
 _S_LO, _S_HI = SCALED_RANGE
+# Inside, below this ratio r = s/l the scale D = r^2 (3 + 2r) would leave the normal float64
+# range (or r itself underflow to 0, e.g. alpha^2 overflowing to l = inf): the law then takes
+# the extended-range path, which also decides activity exactly (I = D i need not be negligible
+# against Q there). Likewise when alpha / alpha_max underflows with alpha > 0.
+_R_LO = 1e-150
+_TINY = 2.2250738585072014e-308  # smallest normal float64
 
 
 def _sign(l: float, sign_of_zero: float) -> float:
@@ -379,15 +385,21 @@ def _scaled_terms(
     sign_of_zero: float,
     use_J: bool,
 ) -> tuple[float, float, float]:
-    """Return ``(D, q, j)`` of the scaled law (see the module docstring)."""
+    """Return ``(D, q, j)`` of the scaled law (see the module docstring).
+
+    ``j = inf`` (or NaN) tells the caller to take the extended-range path: ``J`` overflowed, or
+    (inside) ``D`` would leave the normal float64 range, or ``alpha / alpha_max`` underflowed.
+    """
+    if alpha > 0.0 and a < _TINY:
+        return 1.0, 0.0, _INF
     if l > 0.0:
         if s == 0.0:
             return 0.0, _INF, 0.0
         r = s / l
+        if r < _R_LO:  # also l = inf (alpha^2 overflowed): r = 0
+            return 1.0, 0.0, _INF
         t = 1.0 / (3.0 / r + 2.0)
         D = r * r * (3.0 + 2.0 * r)
-        if D == 0.0:
-            return 0.0, _INF, 0.0
         q = a * (K * (l * t) + C / D) + 4.0 * alpha * alpha_dot * t
         return D, q, 0.0
     sg = -1.0 if l < 0.0 else sign_of_zero
@@ -577,6 +589,11 @@ def proposed_law(
             ww = 4.0 * s  # = w.w exactly (scaling by 4 commutes with rounding)
             l = alpha * alpha - s
             a = alpha / alpha_max
+            if alpha > 0.0 and a < _TINY:  # alpha / alpha_max underflowed: exact path
+                return _law_general(
+                    x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max, f, g, activation,
+                    sign_of_zero, use_J,
+                )
             if l > 0.0:
                 j = 0.0
                 if s == 0.0:
@@ -584,9 +601,14 @@ def proposed_law(
                     q = _INF
                 else:
                     r = s / l
+                    if r < _R_LO:  # D leaves float64's normal range (or l = inf): exact path
+                        return _law_general(
+                            x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max, f, g,
+                            activation, sign_of_zero, use_J,
+                        )
                     t = 1.0 / (3.0 / r + 2.0)
                     D = r * r * (3.0 + 2.0 * r)
-                    q = _INF if D == 0.0 else a * (K * (l * t) + C / D) + 4.0 * alpha * alpha_dot * t
+                    q = a * (K * (l * t) + C / D) + 4.0 * alpha * alpha_dot * t
             elif l < 0.0:
                 D = 1.0
                 q = -(a * (K * s + C))
@@ -774,6 +796,7 @@ def _law_extended(
         ctx.traps[decimal.DivisionByZero] = True
         Dec = decimal.Decimal
         zero, one, two = Dec(0), Dec(1), Dec(2)
+        r = zero
         e = [Dec(h) - Dec(v) for h, v in zip(xh, xa)]
         s = sum((ek * ek for ek in e), zero)
         A = Dec(al)
@@ -811,9 +834,33 @@ def _law_extended(
             active = (i + j > q) if offset else (i > q)
         p = (tuple(float(wk) for wk in w), tuple(uc), al, ad, float(a), K, C)
         qf = math.inf if q is None else float(q)
+        if qf == 0.0 and q != 0:
+            qf = _keep_sign(q)  # type: ignore[arg-type]
+        # l saturates to +-inf where alpha^2 leaves float64 (the law's answer may still be
+        # representable); D may underflow to 0, then q = inf as in the float path
         fields = (_keep_sign(s), _keep_sign(l), float(D), float(i), qf, float(j))
-        if not all(_isfinite(v) for v in fields[:4]) or math.isnan(qf) or not _isfinite(fields[5]):
+        if (
+            not all(_isfinite(v) for v in (fields[0], fields[2], fields[3]))
+            or math.isnan(qf)
+            or not _isfinite(fields[5])
+        ):
             raise NumericalRangeError("I, Q or J (eq. 8-10)", "the inputs are too large for float64")
+        if fields[2] == 0.0 and l > 0 and s > 0:
+            fields = fields[:4] + (math.inf,) + fields[5:]  # as the float path: D underflowed
+        # the unscaled quantities, exactly (saturating to +-inf, never NaN)
+        if l > 0 and s > 0:
+            B = s * r * r
+            dBda = -4 * A * r * r * r
+            Qd = D * q  # type: ignore[operator]
+        elif l > 0:
+            B = dBda = zero
+            Qd = a * Cd
+        else:
+            B, dBda, Qd = s, zero, q
+        exact = (  # float() of a Decimal rounds correctly, to +-inf or +-0 beyond float64
+            float(B), float(D * i), float(Qd), float(D * j), float(dBda),
+            tuple(float(D * wk) for wk in w), float(D * D * ww),
+        )
         if active:
             if ww == 0:
                 raise _not_a_cbf(xa)
@@ -821,8 +868,67 @@ def _law_extended(
             ub = [float(c * wk) for wk in w]
             if not all(_isfinite(v) for v in ub):
                 raise NumericalRangeError("u_b", "the correction exceeds float64")
-            return LawResult(np.array(ub), True, *fields, p)
-        return LawResult(np.zeros(len(uc)), False, *fields, p)
+            return _ExactLawResult(np.array(ub), True, *fields, p, exact)
+        return _ExactLawResult(np.zeros(len(uc)), False, *fields, p, exact)
+
+
+class _ExactLawResult(LawResult):
+    """A :class:`LawResult` of the extended-range path: its unscaled quantities were computed
+    exactly (50 digits, unbounded exponent) and are stored, not derived from the float fields
+    (whose scale ``D`` may have underflowed to 0 or ``l`` saturated to ``inf``)."""
+
+    __slots__ = ("_exact",)
+
+    def __init__(
+        self,
+        u_b: np.ndarray,
+        active: bool,
+        s: float,
+        l: float,
+        scale: float,
+        i: float,
+        q: float,
+        j: float,
+        p: tuple[Any, ...],
+        exact: tuple[Any, ...],
+    ) -> None:
+        super().__init__(u_b, active, s, l, scale, i, q, j, p)
+        self._exact = exact  # (B, I, Q, J, dB_dalpha, LgB, LgB_norm2)
+
+    @property
+    def B(self) -> float:
+        """Eq. 6 (``inf`` where it exceeds float64)."""
+        return float(self._exact[0])
+
+    @property
+    def I(self) -> float:  # noqa: E743 - the paper's name
+        """Eq. 8, :math:`I`."""
+        return float(self._exact[1])
+
+    @property
+    def Q(self) -> float:
+        """Eq. 8, :math:`Q`."""
+        return float(self._exact[2])
+
+    @property
+    def J(self) -> float:
+        """Eq. 10."""
+        return float(self._exact[3])
+
+    @property
+    def dB_dalpha(self) -> float:
+        r""":math:`\partial B/\partial\alpha`."""
+        return float(self._exact[4])
+
+    @property
+    def LgB(self) -> np.ndarray:
+        r""":math:`L_g B`."""
+        return np.array(self._exact[5], dtype=np.float64)
+
+    @property
+    def LgB_norm2(self) -> float:
+        r""":math:`L_g B\,L_g B^\top`."""
+        return float(self._exact[6])
 
 
 # ---------------------------------------------------------------------------
@@ -900,7 +1006,7 @@ def human_assist_law(
     if not (_isfinite(I) and _isfinite(Q) and _isfinite(ww)):
         raise NumericalRangeError("I or Q (eq. 4)", "the inputs are too large")
     if I > Q:
-        if ww == 0.0:
+        if not any(lgb):  # (ww may underflow to 0 for a tiny, non-zero L_g B: rescaled below)
             raise NotACBFError("the law must act (I > Q) but L_g B = 0: the barrier is not a CBF here")
         u = _correction(lgb, ww, I - Q)
         if not all(_isfinite(v) for v in u):
@@ -1097,8 +1203,18 @@ class LawBatchResult:
         self._w = w  # ndarray, or a callable producing it (g = I: w = -2e)
         self._p = (u_c, alpha, alpha_dot, alpha_max, K, C)
 
+    _exact_rows: list[tuple[int, Any]] = []  # noqa: RUF012 - states of the extended path
+
     def __len__(self) -> int:
         return int(self.s.shape[0])
+
+    def _patch(self, arr: np.ndarray, name: str) -> np.ndarray:
+        """``arr`` with the states of the extended-range path replaced by their exact values."""
+        if self._exact_rows:
+            arr = np.array(arr, dtype=np.float64)
+            for k, r1 in self._exact_rows:
+                arr[k] = getattr(r1, name)
+        return arr
 
     @cached_property
     def inside(self) -> np.ndarray:
@@ -1117,7 +1233,8 @@ class LawBatchResult:
 
     @cached_property
     def _barrier(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return _barrier_arrays(self.s, self.l, self._p[1])
+        B, D, dBda = _barrier_arrays(self.s, self.l, self._p[1])
+        return self._patch(B, "B"), D, self._patch(dBda, "dB_dalpha")
 
     @property
     def B(self) -> np.ndarray:
@@ -1132,7 +1249,7 @@ class LawBatchResult:
     @cached_property
     def I(self) -> np.ndarray:  # noqa: E743 - the paper's name
         """Eq. 8, unscaled."""
-        return _smul_arr(self.scale, self.i)
+        return self._patch(_smul_arr(self.scale, self.i), "I")
 
     @cached_property
     def Q(self) -> np.ndarray:
@@ -1142,17 +1259,19 @@ class LawBatchResult:
         under = self.q == np.inf
         with np.errstate(over="ignore", invalid="ignore"):
             direct = (alpha / alpha_max) * (K * B + C) - _smul_arr(dBda, np.broadcast_to(alpha_dot, B.shape))
-        return np.where(under, direct, _smul_arr(self.scale, np.where(under, 0.0, self.q)))
+        return self._patch(
+            np.where(under, direct, _smul_arr(self.scale, np.where(under, 0.0, self.q))), "Q"
+        )
 
     @cached_property
     def J(self) -> np.ndarray:
         """Eq. 10, unscaled (zero inside)."""
-        return _smul_arr(self.scale, self.j)
+        return self._patch(_smul_arr(self.scale, self.j), "J")
 
     @cached_property
     def LgB(self) -> np.ndarray:
         r""":math:`L_g B = D w^\top`, shape (N, m)."""
-        return _smul_arr(self.scale[:, None], self.w)
+        return self._patch(_smul_arr(self.scale[:, None], self.w), "LgB")
 
 
 _CHUNK = 8192
@@ -1185,13 +1304,19 @@ def _law_kernel(
     """
     ub_o, act_o, l_o, D_o, q_o, j_o = out
     t1, t2, t3, t4, t5 = tmp[:5]
-    b1, b2 = tmp[5], tmp[6]
+    b1, b2, b3 = tmp[5], tmp[6], tmp[7]
     with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
         np.multiply(al, al, out=t1)
         np.subtract(t1, s, out=l_o)  # l = alpha^2 - s
         a = np.divide(al, am, out=t2)  # a = alpha / alpha_max
         ins = np.greater(l_o, 0.0, out=b1)
         r = np.divide(s, l_o, out=t3)  # r = s / l
+        # as the scalar form: D off float64's normal range (r < _R_LO, also l = inf) or
+        # alpha / alpha_max underflowed -> the extended path (s = 0 at the centre is regular)
+        np.less(r, _R_LO, out=b3)
+        b3 &= ins
+        b3 &= s > 0.0
+        b3 |= (a < _TINY) & (al > 0.0)
         t = np.divide(3.0, r, out=t4)
         np.add(t, 2.0, out=t)
         np.divide(1.0, t, out=t)  # t = 1 / (3/r + 2)
@@ -1240,6 +1365,8 @@ def _law_kernel(
     np.logical_not(ins, out=b1)
     D_o[b1] = 1.0
     ok &= regular
+    np.logical_not(b3, out=b3)
+    ok &= b3
     irregular = ~ok
     bad = act_o & (ww == 0.0) & ok
     if bad.any():
@@ -1368,7 +1495,7 @@ def proposed_law_batch(
         s, l, D, i, q, j = (np.empty(N) for _ in range(6))
     w_all = None if G is None else np.empty((N, m))
     c_max = min(N, _CHUNK)
-    tmp = [np.empty(c_max) for _ in range(5)] + [np.empty(c_max, dtype=bool) for _ in range(2)]
+    tmp = [np.empty(c_max) for _ in range(5)] + [np.empty(c_max, dtype=bool) for _ in range(3)]
     e_cols = [np.empty(c_max) for _ in range(n)]
     d_cols = [np.empty(c_max) for _ in range(n)]
     w_cols_g = None if G is None else [np.empty(c_max) for _ in range(m)]
@@ -1379,6 +1506,7 @@ def proposed_law_batch(
         return arr[k0:k1] if np.ndim(arr) >= 1 and np.shape(arr)[0] == N and N > 1 else arr
 
     offset = activation == "offset"
+    exact_rows: list[tuple[int, _ExactLawResult]] = []
     with np.errstate(over="ignore", invalid="ignore", under="ignore"):
         for k0 in range(0, N, _CHUNK):
             k1 = min(N, k0 + _CHUNK)
@@ -1472,6 +1600,8 @@ def proposed_law_batch(
                 s[kk], l[kk], D[kk], i[kk], q[kk], j[kk] = r1.s, r1.l, r1.scale, r1.i, r1.q, r1.j
                 if w_all is not None:
                     w_all[kk] = r1._p[0]
+                if isinstance(r1, _ExactLawResult):
+                    exact_rows.append((kk, r1))
 
     if G is None:
         def w_lazy() -> np.ndarray:
@@ -1483,8 +1613,12 @@ def proposed_law_batch(
     if out is not None:
         out.__dict__.clear()  # drop cached derived properties
         out.__init__(*args)  # type: ignore[misc]
-        return out
-    return LawBatchResult(*args)
+        res = out
+    else:
+        res = LawBatchResult(*args)
+    if exact_rows:
+        res._exact_rows = exact_rows
+    return res
 
 
 def _row(arr: Any, k: int) -> Any:
@@ -1518,11 +1652,21 @@ def beta_rate(alpha: Any, beta: Any, eps: Any) -> float:
         Filtered radius (m), ``>= 0``.
     eps : float
         Filter time constant (s), ``> 0``.
+
+    Raises
+    ------
+    NumericalRangeError
+        The rate exceeds float64 (``eps`` tiny against ``alpha - beta``).
     """
     a = as_float("alpha", alpha, nonnegative=True)
     b = as_float("beta", beta, nonnegative=True)
     ep = as_float("eps", eps, positive=True)
-    return (a - b) / ep
+    rate = (a - b) / ep
+    if not _isfinite(rate):
+        raise NumericalRangeError(
+            "beta_dot = (alpha - beta) / eps", f"eps = {ep!r} is too small for alpha - beta = {a - b!r}"
+        )
+    return rate
 
 
 def contraction_limit(
@@ -1622,6 +1766,8 @@ def limited_beta_rate(
             fast = False
         if fast:
             rate = (alpha - beta) / eps
+            if not _isfinite(rate):
+                return max(beta_rate(alpha, beta, eps), 0.0)  # raises NumericalRangeError
             e0 = h0 - a0
             e1 = h1 - a1
             ne = math.hypot(e0, e1)

@@ -671,3 +671,144 @@ def test_limited_beta_rate_fast_path_equals_general():
         paper.limited_beta_rate(0.5, 0.5, 0.1, [math.nan, 0.0], [0.0, 0.0], [0.0, 0.0])
     with pytest.raises(OutOfRangeError, match="eps"):
         paper.limited_beta_rate(0.5, 0.5, 0.0, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+
+
+# ---------------------------------------------------------------------------
+# extreme magnitudes (issue 10, item 7): the law's true value, exactly, or a typed error
+# ---------------------------------------------------------------------------
+
+
+def mp_terms(x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max, dps=50):
+    """Eqs. 6-10 as printed (2-D single integrator) in mpmath, unbounded exponent: an
+    independent reference for the unscaled B, I, Q, J and u_b (returned as mpf / floats)."""
+    with mpmath.workdps(dps):
+        mpf = mpmath.mpf
+        e = [mpf(h) - mpf(a) for h, a in zip(x_h, x_a)]
+        s = sum(ek * ek for ek in e)
+        al = mpf(alpha)
+        l = al * al - s
+        if l > 0:
+            B, dBds, dBda = s**3 / l**2, 3 * s**2 / l**2 + 2 * s**3 / l**3, -4 * al * s**3 / l**3
+        else:
+            B, dBds, dBda = s, mpf(1), mpf(0)
+        LgB = [-2 * dBds * ek for ek in e]  # g = I
+        I = sum(lg * mpf(u) for lg, u in zip(LgB, u_c)) + sum(2 * dBds * ek * mpf(v) for ek, v in zip(e, xh_dot))
+        sg = mpmath.sign(l)
+        Q = sg * (al / mpf(alpha_max)) * (mpf(K) * B + mpf(C)) - dBda * mpf(alpha_dot)
+        nrm2 = sum(v * v for v in LgB)
+        J = max(mpf(0), -sg * mpmath.sqrt(I**2 + nrm2**2))
+        ub = [-(I + J - Q) / nrm2 * v for v in LgB] if I > Q else [mpf(0), mpf(0)]
+        return dict(B=B, I=I, Q=Q, J=J, active=bool(I > Q), u_b=[float(v) for v in ub])
+
+
+def _close(got, ref, rel=1e-12):
+    ref = float(ref)  # rounds correctly, to 0 or inf beyond float64
+    return got == ref or abs(got - ref) <= rel * abs(ref)
+
+
+EXTREMES = [
+    # issue 10's reproducers: alpha^2 overflows (l = inf, r = s/l underflows to 0); Q is 1
+    dict(x_a=[0.0, 0.0], x_h=[1.0, 0.0], alpha=1e300, alpha_max=1e300, u_c=[-1.0, 0.0]),
+    # s underflows, D underflows: Q = alpha / alpha_max (K B + C) = 1e-100
+    dict(x_a=[0.0, 0.0], x_h=[1e-200, 0.0], alpha=1e-100, alpha_max=1.0, u_c=[-1.0, 0.0]),
+    # l overflows yet the law must act: I = D i = 6e60 > Q (a float-only shortcut says inactive)
+    dict(x_a=[0.0, 0.0], x_h=[1e100, 0.0], alpha=1e160, alpha_max=1e160, xh_dot=[1e200, 0.0], u_c=[0.0, 0.0]),
+    # r = s/l = 1e-160 (D subnormal) with a large rate
+    dict(x_a=[0.0, 0.0], x_h=[1e-30, 0.0], alpha=1e50, alpha_max=1e50, xh_dot=[1e290, 0.0], u_c=[0.0, 0.0]),
+    # alpha / alpha_max underflows to 0 at a tie I = 0: Q = -2e-330 < I, so the law acts (u_b = 2e)
+    dict(x_a=[0.0, 0.0], x_h=[1.0, 0.0], alpha=1e-320, alpha_max=1e10, u_c=[0.0, 0.0]),
+]
+
+
+@pytest.mark.parametrize("case", range(len(EXTREMES)))
+def test_extreme_magnitudes_match_high_precision(case):
+    kw = {**dict(alpha_dot=0.0, xh_dot=[0.0, 0.0], K=1.0, C=1.0), **EXTREMES[case]}
+    ref = mp_terms(**kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = paper.proposed_law(**kw)
+        general = paper.proposed_law(**{**kw, "K": 1, "C": 1})  # int gains: the validating path
+        batch = {k: (np.array([v]) if isinstance(v, list) and k == "x_a" else v) for k, v in kw.items()}
+        b = paper.proposed_law_batch(**batch)
+    assert r.active == ref["active"] == bool(b.active[0]) == general.active
+    scale = max(1.0, max(abs(v) for v in ref["u_b"]))
+    assert np.max(np.abs(r.u_b - ref["u_b"])) <= 1e-12 * scale
+    np.testing.assert_array_equal(b.u_b[0], r.u_b)
+    np.testing.assert_array_equal(general.u_b, r.u_b)
+    for name in ("B", "I", "Q", "J"):
+        got = getattr(r, name)
+        assert not math.isnan(got)
+        assert _close(got, ref[name]), (name, got, ref[name])
+        assert getattr(b, name)[0] == got, name  # the batch reports the same exact values
+    for name in ("s", "l", "scale", "i", "q", "j"):
+        assert getattr(b, name)[0] == getattr(r, name), name
+
+
+def test_issue_reproducers_exact_values():
+    """The three numbers of issue 10 item 7, by hand."""
+    r = law(alpha=1e300, alpha_max=1e300)
+    assert not r.active and r.u_b.tolist() == [0.0, 0.0] and r.Q == 1.0  # a (K B + C), B ~ 1e-1200
+    b = paper.proposed_law_batch(**{**BASE, "x_a": np.zeros((1, 2)), "alpha": 1e300, "alpha_max": 1e300})
+    assert not math.isnan(b.q[0]) and b.Q[0] == 1.0 and not b.active[0]
+    r = law(x_h=[1e-200, 0.0], alpha=1e-100, alpha_max=1.0)
+    assert r.Q == pytest.approx(1e-100, rel=1e-15)
+    b = paper.proposed_law_batch(**{**BASE, "x_a": np.zeros((1, 2)), "x_h": [1e-200, 0.0], "alpha": 1e-100,
+                                    "alpha_max": 1.0})
+    assert b.Q[0] == pytest.approx(1e-100, rel=1e-15)
+
+
+def test_extreme_rows_in_a_batch_equal_the_scalar_law():
+    """Extended-range states mixed into an ordinary batch: each row equals the scalar law."""
+    rng = np.random.default_rng(10)
+    kw = _random_batch(rng, 64)
+    for k, ex in enumerate(EXTREMES):
+        j = 5 + 11 * k
+        kw["x_a"][j], kw["x_h"][j] = ex["x_a"], ex["x_h"]
+        kw["u_c"][j] = ex["u_c"]
+        kw["xh_dot"][j] = ex.get("xh_dot", [0.0, 0.0])
+        kw["alpha"][j] = ex["alpha"]
+    kw["alpha_max"] = np.full(64, 1.5)
+    for k, ex in enumerate(EXTREMES):
+        kw["alpha_max"][5 + 11 * k] = ex["alpha_max"]
+    b = paper.proposed_law_batch(**kw)
+    for k in range(64):
+        one = {key: (v[k] if isinstance(v, np.ndarray) and v.ndim >= 1 else v) for key, v in kw.items()}
+        r = paper.proposed_law(**one)
+        np.testing.assert_array_equal(r.u_b, b.u_b[k])
+        assert r.active == b.active[k]
+        for name in ("Q", "I", "B", "J"):
+            assert getattr(r, name) == pytest.approx(getattr(b, name)[k], rel=1e-15, abs=0), (k, name)
+
+
+def test_closed_form_shield_refuses_overflowing_radius_with_a_typed_error():
+    from hcbf_qp.errors import NumericalRangeError
+    from hcbf_qp.region import circle
+    from hcbf_qp.shield import Shield
+
+    sh = Shield(circle().law(K=1.0, C=1.0, alpha_max=1e300), backend="closed_form")
+    with pytest.raises(NumericalRangeError, match="rescale"):  # was ZeroDivisionError
+        sh.step([0.0, 0.0], [-1.0, 0.0], {"x_h": [1.0, 0.0], "alpha": 1e300}, {"x_h": [0.0, 0.0], "alpha": 0.0})
+
+
+# ---------------------------------------------------------------------------
+# validation gaps (issue 10, item 9)
+# ---------------------------------------------------------------------------
+
+
+def test_beta_rate_overflow_is_typed():
+    from hcbf_qp.errors import NumericalRangeError
+
+    with pytest.raises(NumericalRangeError, match="eps"):
+        paper.beta_rate(1, 0.5, 1e-320)  # was inf
+    with pytest.raises(NumericalRangeError, match="eps"):
+        paper.limited_beta_rate(1.0, 0.5, 1e-320, [0.0, 0.0], [1.0, 0.0], [0.0, 0.0])
+    assert paper.beta_rate(1, 0.5, 1e-300) == pytest.approx(5e299, rel=1e-15)
+
+
+def test_human_assist_tiny_but_nonzero_LgB_is_solved():
+    # I = 1e-200 * 1e201 = 10 > Q = 2;  u = -(I - Q) / |LgB|^2 LgB = -8e200 e_1 (was "L_g B = 0")
+    r = paper.human_assist_law(LfB=0.0, LgB=[1e-200, 0.0], dB_dt=0.0, B=1.0, u_h=[1e201, 0.0], K=1.0, C=1.0)
+    assert r.active and r.u[0] == pytest.approx(-8e200, rel=1e-15) and r.u[1] == 0.0
+    assert r.I + 1e-200 * r.u[0] == pytest.approx(r.Q, rel=1e-14)  # B' = Q: the CBF condition is tight
+    with pytest.raises(NotACBFError):
+        paper.human_assist_law(LfB=5.0, LgB=[0.0, -0.0], dB_dt=0.0, B=0.5, u_h=[1.0, 1.0], K=1.0, C=1.0)
