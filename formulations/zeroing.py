@@ -25,7 +25,9 @@ from typing import Any, ClassVar
 
 import casadi as ca
 
+from hcbf_qp._validate import as_float
 from hcbf_qp.barrier import SymbolicBarrier
+from hcbf_qp.errors import OutOfRangeError
 from hcbf_qp.formulation import Context, FastZeroing, Formulation, circle_excursion, option_float
 
 
@@ -61,8 +63,19 @@ class Zeroing(Formulation):
         return circle_excursion(x_a, x_h, alpha)
 
     def params(self, ctx: Context) -> tuple[dict[str, Any], dict[str, Any]]:
-        """Centre and radius, with their rates."""
-        return {"x_h": ctx.x_h, "alpha": ctx.alpha}, {"x_h": ctx.xh_dot, "alpha": ctx.alpha_dot}
+        """Centre and radius, with their rates.
+
+        Raises
+        ------
+        OutOfRangeError
+            ``alpha < 0`` or ``alpha > alpha_max`` (as the paper's circle refuses them).
+        """
+        alpha = ctx.alpha
+        if not (type(alpha) is float and 0.0 <= alpha <= self.alpha_max):
+            alpha = as_float("alpha", alpha, nonnegative=True)
+            if alpha > self.alpha_max:
+                raise OutOfRangeError("alpha", ctx.alpha, f"alpha <= alpha_max = {self.alpha_max!r}")
+        return {"x_h": ctx.x_h, "alpha": alpha}, {"x_h": ctx.xh_dot, "alpha": ctx.alpha_dot}
 
 
 FORMULATION = Zeroing

@@ -846,7 +846,7 @@ def _law_extended(
         ):
             raise NumericalRangeError("I, Q or J (eq. 8-10)", "the inputs are too large for float64")
         if fields[2] == 0.0 and l > 0 and s > 0:
-            fields = fields[:4] + (math.inf,) + fields[5:]  # as the float path: D underflowed
+            fields = (*fields[:4], math.inf, *fields[5:])  # as the float path: D underflowed
         # the unscaled quantities, exactly (saturating to +-inf, never NaN)
         if l > 0 and s > 0:
             B = s * r * r
@@ -856,7 +856,7 @@ def _law_extended(
             B = dBda = zero
             Qd = a * Cd
         else:
-            B, dBda, Qd = s, zero, q
+            B, dBda, Qd = s, zero, q  # type: ignore[assignment]
         exact = (  # float() of a Decimal rounds correctly, to +-inf or +-0 beyond float64
             float(B), float(D * i), float(Qd), float(D * j), float(dBda),
             tuple(float(D * wk) for wk in w), float(D * D * ww),
@@ -873,9 +873,11 @@ def _law_extended(
 
 
 class _ExactLawResult(LawResult):
-    """A :class:`LawResult` of the extended-range path: its unscaled quantities were computed
-    exactly (50 digits, unbounded exponent) and are stored, not derived from the float fields
-    (whose scale ``D`` may have underflowed to 0 or ``l`` saturated to ``inf``)."""
+    """A :class:`LawResult` of the extended-range path, with its unscaled quantities stored.
+
+    They were computed exactly (50 digits, unbounded exponent), not derived from the float
+    fields (whose scale ``D`` may have underflowed to 0 or ``l`` saturated to ``inf``).
+    """
 
     __slots__ = ("_exact",)
 

@@ -692,7 +692,8 @@ def mp_terms(x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max, dps=50):
         else:
             B, dBds, dBda = s, mpf(1), mpf(0)
         LgB = [-2 * dBds * ek for ek in e]  # g = I
-        I = sum(lg * mpf(u) for lg, u in zip(LgB, u_c)) + sum(2 * dBds * ek * mpf(v) for ek, v in zip(e, xh_dot))
+        I = sum(lg * mpf(u) for lg, u in zip(LgB, u_c))
+        I += sum(2 * dBds * ek * mpf(v) for ek, v in zip(e, xh_dot))
         sg = mpmath.sign(l)
         Q = sg * (al / mpf(alpha_max)) * (mpf(K) * B + mpf(C)) - dBda * mpf(alpha_dot)
         nrm2 = sum(v * v for v in LgB)
@@ -787,7 +788,8 @@ def test_closed_form_shield_refuses_overflowing_radius_with_a_typed_error():
 
     sh = Shield(circle().law(K=1.0, C=1.0, alpha_max=1e300), backend="closed_form")
     with pytest.raises(NumericalRangeError, match="rescale"):  # was ZeroDivisionError
-        sh.step([0.0, 0.0], [-1.0, 0.0], {"x_h": [1.0, 0.0], "alpha": 1e300}, {"x_h": [0.0, 0.0], "alpha": 0.0})
+        sh.step([0.0, 0.0], [-1.0, 0.0], {"x_h": [1.0, 0.0], "alpha": 1e300},
+                {"x_h": [0.0, 0.0], "alpha": 0.0})
 
 
 # ---------------------------------------------------------------------------
