@@ -15,7 +15,15 @@ help and arguments; :func:`main` builds the parser from the registry. Adding a s
 
 Exit status: 0 success, 2 bad arguments or input (the error message names the argument),
 1 when a run did not show what it should (``reproduce --strict``; ``crosscheck`` when a route
-is outside its stated tolerance or failed).
+is outside its stated tolerance or failed; ``compare-formulations`` when every run raised),
+130 on Ctrl-C. :func:`main` gives every subcommand the same handling: a typed error of the
+package (or an ``OSError``) is one line on stderr and exit 2, Ctrl-C is one line
+(``interrupted``) and exit 130, never a traceback. Commands check their output paths before
+any work (:func:`hcbf_qp.atomic.check_writable_dir`, :func:`~hcbf_qp.atomic.check_writable_file`)
+and write their files atomically.
+
+Loading a formulation from a file, a module or an entry point (``--formulation``,
+``compare-formulations FORMULATION``) imports it, which runs its code: trusted code only.
 """
 
 from __future__ import annotations
@@ -96,7 +104,8 @@ def _nonnegative_int(text: str) -> int:
         "--formulation",
         default="circle",
         help="region formulation: a built-in name (circle, ellipse, per_axis, ...), a file my_shape.py "
-        "or module:attribute (default circle)",
+        "or module:attribute (default circle); a file or module is imported, which runs its code: "
+        "trusted code only",
     ),
     arg(
         "--backend",
@@ -125,8 +134,10 @@ def _nonnegative_int(text: str) -> int:
     arg("--strict", action="store_true", help="exit 1 unless the paper's findings hold for the cohort mean"),
 )
 def _reproduce(args: argparse.Namespace) -> int:
+    from .atomic import check_writable_dir
     from .sim.reproduce import CohortConfig, format_table1, reproduce
 
+    check_writable_dir(args.out, what="--out")  # before anything runs
     cfg = CohortConfig(
         operators=args.operators,
         seed=args.seed,
@@ -188,7 +199,8 @@ def _positive_float(text: str) -> float:
         help="cases from a JSON file: a list of objects with x_a, x_h, alpha, alpha_dot, xh_dot, u_c, "
              "K, C, alpha_max"),
     arg("--routes", nargs="+", default=None, metavar="ROUTE",
-        help="routes to run (default all): closed_form, batched, symbolic, shield:<backend>"),
+        help="routes to run: closed_form, batched, symbolic, shield:<backend> (default all installed "
+             "but the known-inaccurate shield:casadi_qpoases, which runs only when named)"),
     arg("--json", default=None, metavar="OUT", dest="json_out",
         help="write every route's name, tolerance and u_b per case (null where it failed) as JSON"),
     arg("--K", type=_positive_float, default=1.0, help="gain K of the random cases (default 1)"),
@@ -198,10 +210,11 @@ def _positive_float(text: str) -> float:
     arg("--no-progress", action="store_true", help="no progress bar on stderr"),
 )
 def _crosscheck(args: argparse.Namespace) -> int:
-    import json
-
+    from .atomic import check_writable_file, write_json
     from .crosscheck import crosscheck, load_cases, random_cases
 
+    if args.json_out:
+        check_writable_file(args.json_out, what="--json")  # before anything runs
     if args.file is not None:
         cases = load_cases(args.file)
     else:
@@ -209,9 +222,7 @@ def _crosscheck(args: argparse.Namespace) -> int:
     report = crosscheck(cases, args.routes, progress=not args.no_progress)
     print(report.table())
     if args.json_out:
-        from pathlib import Path
-
-        Path(args.json_out).write_text(json.dumps(report.to_json(), indent=1))
+        write_json(args.json_out, report.to_json())
         print(f"wrote {args.json_out}")
     if not report.ok:
         print("some routes are outside their stated tolerance or failed (see above)", file=sys.stderr)
@@ -224,7 +235,8 @@ def _crosscheck(args: argparse.Namespace) -> int:
     "run every formulation (or the chosen ones) on the same scenario with the same seeds and print a "
     "table: region exits, effort, tracking error, infeasible steps, solve time",
     arg("formulations", nargs="*", metavar="FORMULATION",
-        help="built-in names, files (my_shape.py) or module:attribute (default: every built-in)"),
+        help="built-in names, files (my_shape.py) or module:attribute (default: every built-in); a "
+             "file or module is imported, which runs its code: trusted code only"),
     arg("--scenario", default="pilot", choices=("pilot", "stress"),
         help="pilot: the simulated pilot experiment (default); stress: randomised adversarial episodes"),
     arg("--backend", default="auto",
@@ -247,9 +259,13 @@ def _crosscheck(args: argparse.Namespace) -> int:
 def _compare_formulations(args: argparse.Namespace) -> int:
     import json
 
-    from .compare import compare, default_formulations
+    from .atomic import check_writable_file, write_json
+    from .compare import check_backend_name, compare, default_formulations
     from .formulation import crosscheck_formulation
 
+    check_backend_name(args.backend)  # before anything runs
+    if args.json_out and args.json_out != "-":
+        check_writable_file(args.json_out, what="--json")
     names = list(args.formulations) or list(default_formulations())
     failed = False
     checks = []
@@ -282,9 +298,7 @@ def _compare_formulations(args: argparse.Namespace) -> int:
     else:
         print(res.table())
         if args.json_out:
-            from pathlib import Path
-
-            Path(args.json_out).write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+            write_json(args.json_out, doc)
             print(f"wrote {args.json_out}")
     print(f"wall time {wall:.1f} s", file=sys.stderr)
     for r in res.results:
@@ -292,13 +306,20 @@ def _compare_formulations(args: argparse.Namespace) -> int:
         failed |= bool(s["raised"]) or r.error is not None
         if args.scenario == "stress" and s["margin"] is not None and s["margin"] > 1.0:
             failed = True
+    if res.nothing_ran():
+        print("hcbf-qp compare-formulations: every run raised or was not run (see the table)",
+              file=sys.stderr)
+        return 1
     return 1 if (args.strict and failed) else 0
 
 
 def _build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     parser = argparse.ArgumentParser(
         prog="hcbf-qp", description="human-centred control barrier functions for shared control"
     )
+    parser.add_argument("--version", action="version", version=f"hcbf-qp {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for c in _COMMANDS.values():
         p = sub.add_parser(c.name, help=c.help, description=c.help)
@@ -308,18 +329,46 @@ def _build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_INTERRUPTED = 130
+"""Exit status on Ctrl-C (128 + SIGINT, as shells report it)."""
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``hcbf-qp`` console command; returns the exit status."""
-    parser = _build_parser()
-    args = parser.parse_args(argv)
-    if getattr(args, "_run", None) is None:
-        parser.print_help()
-        return 0
+    """Entry point of the ``hcbf-qp`` console command; returns the exit status.
+
+    Every subcommand runs under the same handling: a typed error of the package
+    (:class:`~hcbf_qp.errors.HcbfError`, e.g. a bad argument or an unwritable output path) or
+    an ``OSError`` is printed as one line, ``hcbf-qp COMMAND: error: ...``, with exit status 2;
+    Ctrl-C prints ``hcbf-qp COMMAND: interrupted`` and exits 130. Neither prints a traceback.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+    """
+    name = "hcbf-qp"
     try:
+        parser = _build_parser()
+        args = parser.parse_args(argv)
+        if getattr(args, "_run", None) is None:
+            parser.print_help()
+            return 0
+        name = f"hcbf-qp {args.command}"
         return int(args._run(args))
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except HcbfError as exc:
-        print(f"hcbf-qp {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except OSError as exc:  # e.g. the disk filled while writing: say so, not a traceback
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        print(f"{name}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":

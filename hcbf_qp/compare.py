@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from ._validate import as_float, check_choice
-from .errors import HcbfError, OutOfRangeError
+from .errors import HcbfError, OutOfRangeError, ShapeError, UnknownNameError
 from .formulation import (
     Context,
     Formulation,
@@ -70,6 +70,7 @@ __all__ = [
     "FormulationResult",
     "RunRecord",
     "StressConfig",
+    "check_backend_name",
     "compare",
     "default_formulations",
     "stress_episode",
@@ -78,6 +79,33 @@ __all__ = [
 SCENARIOS: tuple[str, ...] = ("pilot", "stress")
 PAPER = "paper"
 """Name of the reference row: the paper's closed form (:func:`hcbf_qp.paper.proposed_law`)."""
+
+
+def check_backend_name(backend: Any) -> str:
+    """``backend`` if it is ``"auto"`` or a known backend name, else a typed error listing them.
+
+    Whether a known backend is installed and suits each formulation is decided per formulation
+    (one that cannot use it is reported as not run); a name that is no backend at all is the
+    caller's error, raised before anything runs.
+
+    Parameters
+    ----------
+    backend : str
+        ``"auto"`` or a name of :data:`hcbf_qp.solvers.REGISTRY`.
+
+    Raises
+    ------
+    UnknownNameError
+        Not ``"auto"`` and not a known backend (the message lists the known ones).
+    """
+    from .solvers import REGISTRY
+
+    if not isinstance(backend, str):
+        raise ShapeError("backend", backend, "a backend name (str)")
+    known = ["auto", *(s.name for s in REGISTRY)]
+    if backend not in known:
+        raise UnknownNameError("backend", backend, "one of " + ", ".join(map(repr, known)))
+    return backend
 
 
 def default_formulations() -> tuple[str, ...]:
@@ -244,6 +272,10 @@ class Comparison:
     runs: int
     results: list[FormulationResult]
     config: dict[str, Any]
+
+    def nothing_ran(self) -> bool:
+        """No formulation (the paper's reference row aside) has a run that did not raise."""
+        return not any(r.ok_runs for r in self.results if r.name != PAPER)
 
     def table(self) -> str:
         """The plain-text table."""
@@ -832,6 +864,7 @@ def compare(
         A tqdm bar on stderr.
     """
     check_choice("scenario", scenario, SCENARIOS)
+    check_backend_name(backend)
     for name, v in (("operators", operators), ("episodes", episodes), ("jobs", jobs)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise OutOfRangeError(name, v, "an integer >= 1")

@@ -22,14 +22,23 @@ time per case, and the failures with their status. A route whose relative error 
 stated tolerance is *reported* (``within_tolerance`` false, and the command exits 1), never
 hidden.
 
-A case file is a JSON list of objects with the keys ``x_a, x_h, alpha, alpha_dot, xh_dot, u_c,
-K, C, alpha_max`` (vectors as lists).
+A case file is a UTF-8 JSON list of objects with the keys ``x_a, x_h, alpha, alpha_dot, xh_dot,
+u_c, K, C, alpha_max`` (vectors as lists of length 2: the paper's planar single integrator, the
+one every route implements). Anything else (not UTF-8, not JSON, nested deeper than
+:data:`MAX_DEPTH`, an integer of more than :data:`MAX_INT_DIGITS` digits, a wrong key, length or
+value) is a :class:`~hcbf_qp.errors.CaseFileError` naming the entry and the key, raised before
+any route runs.
+
+Routes known to be inaccurate (:data:`OPT_IN_ROUTES`: qpOASES' hot starts through CasADi) are
+left out of the default set and listed in the report as such; name them in ``routes`` to run
+them.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -44,17 +53,38 @@ from .errors import CaseFileError, HcbfError, InvalidInputError, UnknownNameErro
 
 __all__ = [
     "CASE_KEYS",
+    "MAX_DEPTH",
+    "MAX_INT_DIGITS",
+    "OPT_IN_ROUTES",
     "Case",
     "CrosscheckReport",
     "RouteResult",
     "available_routes",
     "crosscheck",
+    "default_routes",
     "load_cases",
     "random_cases",
 ]
 
 CASE_KEYS: tuple[str, ...] = ("x_a", "x_h", "alpha", "alpha_dot", "xh_dot", "u_c", "K", "C", "alpha_max")
 _VECTOR_KEYS = ("x_a", "x_h", "xh_dot", "u_c")
+
+CASE_DIM = 2
+"""Length of every vector of a case: the paper's planar single integrator (``f = 0``, ``g = I``)."""
+
+MAX_DEPTH = 16
+"""Deepest JSON nesting a case file may have (a case needs 3: list, object, vector)."""
+
+MAX_INT_DIGITS = 400
+"""Longest integer literal a case file may hold (more digits than any float64)."""
+
+OPT_IN_ROUTES: dict[str, str] = {
+    "shield:casadi_qpoases": (
+        "qpOASES through CasADi hot-starts every call from the previous QP and returns feasible "
+        "but non-optimal points on some sequences (docs/solvers.md, quirks)"
+    ),
+}
+"""Routes known to fall outside their stated tolerance: run only when named, with the reason."""
 
 SYMBOLIC_TOLERANCE = 1e-12
 """Stated tolerance of the symbolic route and of the closed-form shield (relative, see above)."""
@@ -122,7 +152,7 @@ class Case:
             )
             raise CaseFileError(where, sorted(map(str, data)), "the keys " + ", ".join(CASE_KEYS), detail)
         try:
-            x_a = as_float_list(f"{where}.x_a", data["x_a"])
+            x_a = as_float_list(f"{where}.x_a", data["x_a"], CASE_DIM)
             n = len(x_a)
             vals: dict[str, Any] = {
                 "x_a": tuple(x_a),
@@ -137,6 +167,10 @@ class Case:
             }
         except InvalidInputError as exc:
             detail = str(exc).split(f"expected {exc.expected}", 1)[-1].strip(" ()")
+            if exc.argument == f"{where}.x_a" and "length" in exc.expected:
+                detail = (detail + "; " if detail else "") + (
+                    "every route implements the paper's planar single integrator"
+                )
             raise CaseFileError(exc.argument, exc.value, exc.expected, detail) from exc
         if vals["alpha"] > vals["alpha_max"]:
             raise CaseFileError(f"{where}.alpha", vals["alpha"], f"alpha <= alpha_max = {vals['alpha_max']}")
@@ -223,22 +257,67 @@ def load_cases(path: str | Path) -> list[Case]:
     Raises
     ------
     CaseFileError
-        The file is missing or not JSON, not a list, or an entry is malformed (the message
-        names the entry and the key).
+        The file is missing, not UTF-8 or not JSON, nested deeper than :data:`MAX_DEPTH`, holds
+        an integer of more than :data:`MAX_INT_DIGITS` digits, is not a list, or an entry is
+        malformed (the message names the entry and the key), e.g. vectors not of length 2.
     """
     p = Path(path)
     try:
-        text = p.read_text()
+        raw = p.read_bytes()
     except OSError as exc:
-        raise CaseFileError("file", str(p), "a readable JSON file", str(exc)) from exc
+        raise CaseFileError("file", str(p), "a readable JSON file", exc.strerror or str(exc)) from exc
     try:
-        data = json.loads(text)
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        detail = f"byte {exc.start} is {raw[exc.start:exc.start + 1]!r}: {exc.reason}"
+        raise CaseFileError("file", str(p), "a UTF-8 text file", detail) from None
+    depth = _max_depth(text)
+    if depth > MAX_DEPTH:
+        raise CaseFileError(
+            "file", str(p), f"JSON nested at most {MAX_DEPTH} deep", f"nested {depth} deep"
+        )
+    try:
+        data = json.loads(text, parse_int=_parse_int)
     except json.JSONDecodeError as exc:
         where = f"line {exc.lineno}, column {exc.colno}: {exc.msg}"
-        raise CaseFileError("file", str(p), "valid JSON", where) from exc
+        raise CaseFileError("file", str(p), "valid JSON", where) from None
+    except _LongInteger as exc:
+        raise CaseFileError(
+            "file", str(p), f"integers of at most {MAX_INT_DIGITS} digits", f"one has {exc.digits}"
+        ) from None
+    except (RecursionError, ValueError) as exc:  # belt and braces: the checks above come first
+        raise CaseFileError("file", str(p), "a JSON file of cases", type(exc).__name__) from None
     if not isinstance(data, list) or not data:
         raise CaseFileError("file", str(p), "a non-empty JSON list of case objects")
     return [Case.from_mapping(d, f"cases[{i}]") for i, d in enumerate(data)]
+
+
+class _LongInteger(Exception):
+    def __init__(self, digits: int) -> None:
+        self.digits = digits
+        super().__init__(digits)
+
+
+def _parse_int(text: str) -> int:
+    digits = len(text.lstrip("-"))
+    if digits > MAX_INT_DIGITS:
+        raise _LongInteger(digits)
+    return int(text)
+
+
+def _max_depth(text: str) -> int:
+    """Deepest nesting of ``[``/``{`` outside strings (vectorised; no recursion)."""
+    bare = _STRING.sub("", text).encode("utf-8", "replace")
+    if not bare:
+        return 0
+    b = np.frombuffer(bare, dtype=np.uint8)
+    step = (np.isin(b, _OPEN).astype(np.int64) - np.isin(b, _CLOSE).astype(np.int64))
+    return int(max(0, np.cumsum(step).max()))
+
+
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
+_OPEN = np.frombuffer(b"[{", dtype=np.uint8)
+_CLOSE = np.frombuffer(b"]}", dtype=np.uint8)
 
 
 @dataclass
@@ -316,10 +395,14 @@ class CrosscheckReport:
         The cases, in the order of every route's ``u_b`` and ``status``.
     routes : list of RouteResult
         One per route, ``closed_form`` first.
+    left_out : dict of str to str
+        Installed routes of :data:`OPT_IN_ROUTES` not run (the default set leaves them out), with
+        the reason.
     """
 
     cases: list[Case]
     routes: list[RouteResult]
+    left_out: dict[str, str] = field(default_factory=dict)
 
     def table(self) -> str:
         """A plain-text table, one line per route."""
@@ -341,6 +424,9 @@ class CrosscheckReport:
                     shown = ", ".join(f"case {i}: {s}" for i, s in cases[:5])
                     more = f" (+{len(cases) - 5} more)" if len(cases) > 5 else ""
                     lines.append(f"{'':<22}   {label}: {shown}{more}")
+        for name, why in self.left_out.items():
+            lines.append(f"{name:<22} not run: known to be inaccurate ({why}); "
+                         f"opt in with --routes {name}")
         return "\n".join(lines)
 
     @property
@@ -355,6 +441,7 @@ class CrosscheckReport:
             "reference": "closed_form",
             "relative_error": "max_k |u_b - u_b_ref|_inf / max(1, |u_b_ref|_inf)",
             "routes": [r.to_json() for r in self.routes],
+            "left_out": [{"name": k, "reason": v} for k, v in self.left_out.items()],
         }
 
 
@@ -363,6 +450,11 @@ def available_routes() -> tuple[str, ...]:
     from . import solvers
 
     return ("closed_form", "batched", "symbolic", *(f"shield:{b}" for b in solvers.available_backends()))
+
+
+def default_routes() -> tuple[str, ...]:
+    """The routes run when none are named: :func:`available_routes` without :data:`OPT_IN_ROUTES`."""
+    return tuple(r for r in available_routes() if r not in OPT_IN_ROUTES)
 
 
 def _runner(name: str) -> tuple[Any, float]:
@@ -449,8 +541,9 @@ def crosscheck(
     cases : iterable of Case
         From :func:`random_cases` or :func:`load_cases`.
     routes : sequence of str, optional
-        Route names (:func:`available_routes`); default all. ``closed_form`` always runs
-        (it is the reference).
+        Route names (:func:`available_routes`); default :func:`default_routes` (all but the
+        known-inaccurate :data:`OPT_IN_ROUTES`, which the report lists as left out).
+        ``closed_form`` always runs (it is the reference).
     progress : bool
         Show a progress bar (tqdm, on stderr).
 
@@ -461,7 +554,8 @@ def crosscheck(
     cases = list(cases)
     if not cases:
         raise InvalidInputError("cases", cases, "at least one case")
-    names = list(available_routes() if routes is None else routes)
+    names = list(default_routes() if routes is None else routes)
+    left_out = {r: OPT_IN_ROUTES[r] for r in available_routes() if r in OPT_IN_ROUTES and r not in names}
     for nm in names:
         if nm not in ("closed_form", "batched", "symbolic") and not nm.startswith("shield:"):
             raise UnknownNameError("routes", nm, "one of " + ", ".join(available_routes()))
@@ -527,4 +621,4 @@ def crosscheck(
         results.append(RouteResult(nm, tol, u, st, tt, abs_e, rel_e))
     if bar is not None:
         bar.close()
-    return CrosscheckReport(cases, results)
+    return CrosscheckReport(cases, results, left_out)

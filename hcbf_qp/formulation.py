@@ -1125,11 +1125,23 @@ def _as_class(obj: Any, spec: str) -> type[Formulation]:
 
 
 def _load_path(path: Path, attr: str | None, spec: str) -> type[Formulation]:
+    """Import a formulation file (this runs its code: trusted files only).
+
+    The module is keyed on the file's resolved path *and* a hash of its contents, so an edited
+    file is imported afresh (a running notebook sees the edit) while an unchanged one is reused.
+    A file whose import raises anything (``SystemExit`` included) leaves nothing in
+    ``sys.modules``; ``KeyboardInterrupt`` propagates after the clean-up.
+    """
     if not path.is_file():
         raise InvalidInputError("formulation", spec, "an existing Python file", f"{path} not found")
     resolved = path.resolve()
-    digest = hashlib.sha1(str(resolved).encode()).hexdigest()[:10]
-    modname = f"hcbf_qp_user_formulations.{resolved.stem}_{digest}"
+    try:
+        source = resolved.read_bytes()
+    except OSError as exc:
+        raise InvalidInputError("formulation", spec, "a readable Python file", str(exc)) from exc
+    where = hashlib.sha1(str(resolved).encode()).hexdigest()[:10]
+    what = hashlib.sha1(source).hexdigest()[:10]
+    modname = f"hcbf_qp_user_formulations.{resolved.stem}_{where}_{what}"
     module = sys.modules.get(modname)
     if module is None:
         mspec = importlib.util.spec_from_file_location(modname, resolved)
@@ -1138,12 +1150,19 @@ def _load_path(path: Path, attr: str | None, spec: str) -> type[Formulation]:
         module = importlib.util.module_from_spec(mspec)
         sys.modules[modname] = module
         try:
-            mspec.loader.exec_module(module)
-        except Exception as exc:
-            del sys.modules[modname]
+            # compile what was hashed (not a re-read that may differ)
+            exec(compile(source, str(resolved), "exec"), module.__dict__)  # runs the file: trusted code only
+        except KeyboardInterrupt:
+            sys.modules.pop(modname, None)
+            raise
+        except BaseException as exc:  # SystemExit too: never leave a half-imported module
+            sys.modules.pop(modname, None)
             raise InvalidInputError(
                 "formulation", spec, "a Python file that imports cleanly", repr(exc)
             ) from exc
+        prefix = f"hcbf_qp_user_formulations.{resolved.stem}_{where}_"
+        for stale in [k for k in sys.modules if k.startswith(prefix) and k != modname]:
+            del sys.modules[stale]  # an earlier version of this file (its classes live on)
     return _from_module(module, attr, spec)
 
 
@@ -1163,12 +1182,18 @@ def load_formulation(spec: Any) -> type[Formulation]:
         A module or file defines ``FORMULATION = <its Formulation subclass>`` (or exactly one
         subclass).
 
+        **Loading a file, a module or an entry point runs its code** (as ``import`` does):
+        load only formulations you trust. A file is keyed on its path and the hash of its
+        contents, so an edited file is imported afresh in a running session; a file or module
+        whose import raises (``SystemExit`` included) is not left half-imported.
+
     Raises
     ------
     UnknownNameError
         Nothing of that name; the message lists the built-in and installed formulations.
     InvalidInputError
-        The file or module does not define a formulation, or fails to import.
+        The file or module does not define a formulation, or fails to import (any exception
+        its code raises, ``SystemExit`` included, is reported here).
     """
     if inspect.isclass(spec):
         return _as_class(spec, repr(spec))
@@ -1190,7 +1215,9 @@ def load_formulation(spec: Any) -> type[Formulation]:
     if text in eps:
         try:
             obj = eps[text].load()
-        except Exception as exc:
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # SystemExit too (the import system drops the module)
             raise InvalidInputError("formulation", spec, "an entry point that loads", repr(exc)) from exc
         if inspect.ismodule(obj):
             return _from_module(obj, None, spec)
@@ -1199,11 +1226,21 @@ def load_formulation(spec: Any) -> type[Formulation]:
         modname, _, attr2 = text.partition(":")
         try:
             module = importlib.import_module(modname)
-        except ImportError as exc:
+        except ModuleNotFoundError as exc:
+            if exc.name and not (modname == exc.name or modname.startswith(exc.name + ".")):
+                raise InvalidInputError(  # the module exists but one of its imports does not
+                    "formulation", spec, "a module that imports cleanly", repr(exc)
+                ) from exc
             raise UnknownNameError(
                 "formulation",
                 spec,
                 "a built-in (" + ", ".join(map(repr, builtins)) + ") or an importable module",
+            ) from exc
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # raised while importing (SystemExit too)
+            raise InvalidInputError(
+                "formulation", spec, "a module that imports cleanly", repr(exc)
             ) from exc
         return _from_module(module, attr2 or None, spec)
     raise UnknownNameError(
@@ -1338,6 +1375,32 @@ def random_contexts(form: Formulation, count: int, seed: int = 0) -> list[tuple[
             ctx.obstacle_radius = 0.5
         out.append((where, ctx))
     return out
+
+
+def _source_values(
+    form: Formulation, src: Any, p: Mapping[str, Any], r: Mapping[str, Any]
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The values and rates of one row source from ``form.params(ctx)``, or the shield's message.
+
+    A name the source needs and ``params(ctx)`` did not return raises the same
+    :class:`~hcbf_qp.errors.InvalidInputError` as :meth:`Shield.step` would (never a raw
+    ``KeyError``).
+    """
+    from .barrier import _missing
+
+    rate_names = tuple(getattr(src, "rate_names", None) or src.parameters)
+    if not isinstance(p, Mapping) or not isinstance(r, Mapping):
+        raise InvalidInputError(
+            "params(ctx)", (p, r), f"formulation {form.name!r} to return (params, rates) as two mappings"
+        )
+    _missing("params", p, src.parameters,
+             f"a value for every parameter of {src.name!r} from formulation {form.name!r}'s params(ctx): "
+             + ", ".join(src.parameters))
+    _missing("rates", r, rate_names,
+             f"a rate for every time-varying parameter of {src.name!r} from formulation "
+             f"{form.name!r}'s params(ctx): " + ", ".join(rate_names),
+             " (declare it constant if it does not vary)")
+    return {k: p[k] for k in src.parameters}, {k: r[k] for k in rate_names}
 
 
 def _barrier_value(source: Any, x: list[float], params: Mapping[str, Any]) -> float:
@@ -1557,8 +1620,7 @@ def check_derivatives(
         x = [float(v) for v in ctx.x_a]
         for src in srcs:
             inner = _inner(src)
-            ps = {k: p[k] for k in src.parameters}
-            rs = {k: r[k] for k in (getattr(src, "rate_names", None) or src.parameters)}
+            ps, rs = _source_values(form, src, p, r)
             own_p = src._back(ps) if isinstance(src, Renamed) else ps
             if isinstance(inner, RegionLaw):
                 reg = inner.region

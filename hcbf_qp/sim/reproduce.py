@@ -36,6 +36,7 @@ from .scenario import default_scenario
 
 __all__ = [
     "EXIT_MARGIN",
+    "OUTPUT_FILES",
     "PAPER_TABLE1",
     "CohortConfig",
     "CohortResult",
@@ -390,61 +391,113 @@ _CSV_FIELDS = (
 )
 
 
-def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: bool = True) -> list[FilePath]:
-    """Write ``metrics.json``, ``metrics.csv``, ``table1.txt`` and (optionally) the figures to ``out_dir``."""
-    out = FilePath(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    p = out / "metrics.json"
-    p.write_text(json.dumps(result.to_dict(), indent=2, sort_keys=True, allow_nan=False) + "\n")
-    written.append(p)
-    p = out / "metrics.csv"
-    cfg = result.config
-    with p.open("w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=_CSV_FIELDS)
-        wr.writeheader()
-        for key, runs in result.runs.items():
-            rule = "" if key == "simple_hsc" else (cfg.rate_limit if key == "proposed" else cfg.other_rule)
-            for i, r in enumerate(runs):
-                for area, m in r.areas.items():
-                    row = {
-                        "operator": i,
-                        "run": key,
-                        "controller": r.controller,
-                        "rate_limit": rule,
-                        "area": area,
-                        "finished": r.finished,
-                    }
-                    row.update({f: ("" if getattr(m, f) is None else getattr(m, f)) for f in _CSV_FIELDS[6:]})
-                    wr.writerow(row)
-    written.append(p)
-    p = out / "table1.txt"
-    p.write_text(format_table1(result) + "\n")
-    written.append(p)
-    if figures and result.logs:
-        from .. import plots
+OUTPUT_FILES: tuple[str, ...] = (
+    "metrics.json",
+    "metrics.csv",
+    "table1.txt",
+    "fig4_trajectories.png",
+    "fig5_region.png",
+    "fig6_inputs.png",
+)
+"""The files a run writes into its output folder (as one set: an earlier run's are replaced)."""
 
-        logs = result.logs
-        t = "representative operator (operator 0)"
-        figs = [
+
+def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: bool = True) -> list[FilePath]:
+    """Write ``metrics.json``, ``metrics.csv``, ``table1.txt`` and (optionally) the figures to ``out_dir``.
+
+    The files are written as one set (:class:`hcbf_qp.atomic.OutputSet`): into a staging folder
+    first, then moved in together, so an interrupt or an error while writing leaves the previous
+    run's set as it was, and a run without figures removes an earlier run's figures instead of
+    leaving them beside its new metrics.
+
+    Parameters
+    ----------
+    result : CohortResult
+        What :func:`run_cohort` returned.
+    out_dir : str or pathlib.Path
+        The output folder (created if needed).
+    figures : bool
+        Also write Figs. 4-6 (default True).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written, in the order of :data:`OUTPUT_FILES`.
+
+    Raises
+    ------
+    InvalidInputError
+        ``out_dir`` names a file, lies under one, or cannot be created or written.
+    """
+    from ..atomic import OutputSet
+
+    doc = json.dumps(result.to_dict(), indent=2, sort_keys=True, allow_nan=False) + "\n"
+    out = OutputSet(out_dir, replaces=OUTPUT_FILES)
+    try:
+        out.path("metrics.json").write_text(doc, encoding="utf-8")
+        cfg = result.config
+        with out.path("metrics.csv").open("w", newline="", encoding="utf-8") as fh:
+            wr = csv.DictWriter(fh, fieldnames=_CSV_FIELDS)
+            wr.writeheader()
+            for key, runs in result.runs.items():
+                rule = ("" if key == "simple_hsc"
+                        else cfg.rate_limit if key == "proposed" else cfg.other_rule)
+                for i, r in enumerate(runs):
+                    for area, m in r.areas.items():
+                        row = {
+                            "operator": i,
+                            "run": key,
+                            "controller": r.controller,
+                            "rate_limit": rule,
+                            "area": area,
+                            "finished": r.finished,
+                        }
+                        row.update(
+                            {f: ("" if getattr(m, f) is None else getattr(m, f)) for f in _CSV_FIELDS[6:]}
+                        )
+                        wr.writerow(row)
+        out.path("table1.txt").write_text(format_table1(result) + "\n", encoding="utf-8")
+        if figures and result.logs:
+            _write_figures(result, out)
+    except BaseException:  # KeyboardInterrupt too: the previous set stays as it was
+        out.discard()
+        raise
+    written = {p.name: p for p in out.commit()}
+    return [written[name] for name in OUTPUT_FILES if name in written]
+
+
+def _write_figures(result: CohortResult, out: Any) -> None:
+    """Figs. 4-6 of the representative operator into the staging folder ``out``."""
+    import matplotlib.pyplot as plt
+
+    from .. import plots
+
+    logs = result.logs
+    t = "representative operator (operator 0)"
+    makers = [
+        (
+            "fig4_trajectories.png",
+            lambda: plots.plot_trajectories(
+                {k: logs[k] for k in ("simple_hsc", "proposed") if k in logs}, f"Trajectories, {t}"
+            ),
+        )
+    ]
+    if "proposed" in logs:
+        makers.append(
+            ("fig5_region.png", lambda: plots.plot_region(logs["proposed"], f"Proposed method, {t}"))
+        )
+        makers.append(
             (
-                "fig4_trajectories.png",
-                plots.plot_trajectories(
-                    {k: logs[k] for k in ("simple_hsc", "proposed") if k in logs}, f"Trajectories, {t}"
-                ),
+                "fig6_inputs.png",
+                lambda: plots.plot_inputs(logs["proposed"], f"Inputs under the proposed method, {t}"),
             )
-        ]
-        if "proposed" in logs:
-            figs.append(("fig5_region.png", plots.plot_region(logs["proposed"], f"Proposed method, {t}")))
-            figs.append(
-                (
-                    "fig6_inputs.png",
-                    plots.plot_inputs(logs["proposed"], f"Inputs under the proposed method, {t}"),
-                )
-            )
-        for name, fig in figs:
-            written.append(plots.save_figure(fig, out / name))
-    return written
+        )
+    for name, make in makers:
+        fig = make()
+        try:
+            plots.save_figure(fig, out.path(name))
+        finally:
+            plt.close(fig)
 
 
 def reproduce(
@@ -477,6 +530,15 @@ def reproduce(
         As :func:`run_cohort`.
     list of pathlib.Path
         ``metrics.json``, ``metrics.csv``, ``table1.txt`` and the figures, as written.
+
+    Raises
+    ------
+    InvalidInputError
+        ``out_dir`` names a file, lies under one, or cannot be created or written: raised
+        before the cohort runs.
     """
+    from ..atomic import check_writable_dir
+
+    check_writable_dir(out_dir, what="out_dir")  # at once: never lose a run to a bad folder
     res = run_cohort(config, jobs=jobs, progress=progress)
     return res, write_results(res, out_dir, figures=figures)
