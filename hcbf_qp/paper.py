@@ -124,6 +124,7 @@ _S_LO, _S_HI = SCALED_RANGE
 # against Q there). Likewise when alpha / alpha_max underflows with alpha > 0.
 _R_LO = 1e-150
 _TINY = 2.2250738585072014e-308  # smallest normal float64
+_J_LO = 1.5e-154  # below it, J = sqrt(i^2 + (w.w)^2) lost digits to underflow: extended path
 
 
 def _sign(l: float, sign_of_zero: float) -> float:
@@ -402,10 +403,14 @@ def _scaled_terms(
         D = r * r * (3.0 + 2.0 * r)
         q = a * (K * (l * t) + C / D) + 4.0 * alpha * alpha_dot * t
         return D, q, 0.0
+    if s == 0.0 and alpha > 0.0:  # at the centre, alpha^2 underflowed to l = 0: inside in truth
+        return 1.0, 0.0, _INF
     sg = -1.0 if l < 0.0 else sign_of_zero
     q = -(a * (K * s + C)) if sg < 0.0 else 0.0  # sign(0) = 0 on the boundary unless told -1
     if use_J and sg < 0.0:
         j = _sqrt(i * i + ww * ww)  # may overflow to inf: the caller takes the extended path
+        if j < _J_LO:  # i^2 + w.w^2 underflowed: the extended path too
+            j = _INF
     else:
         j = 0.0
     return 1.0, q, j
@@ -613,12 +618,17 @@ def proposed_law(
                 D = 1.0
                 q = -(a * (K * s + C))
                 j = _sqrt(i * i + ww * ww)
-                if not _isfinite(j):
+                if not _J_LO <= j < _INF:  # i^2 + w.w^2 overflowed or underflowed: exact path
                     return _law_general(
                         x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max, f, g, activation,
                         sign_of_zero, use_J,
                     )
             else:
+                if s == 0.0 and alpha > 0.0:  # at the centre with alpha^2 underflowed: inside
+                    return _law_general(
+                        x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max, f, g, activation,
+                        sign_of_zero, use_J,
+                    )
                 D = 1.0
                 q = 0.0  # sign(0) = 0 on the boundary
                 j = 0.0
@@ -1319,6 +1329,7 @@ def _law_kernel(
         b3 &= ins
         b3 &= s > 0.0
         b3 |= (a < _TINY) & (al > 0.0)
+        b3 |= (l_o == 0.0) & (s == 0.0) & (al > 0.0)  # alpha^2 underflowed at the centre
         t = np.divide(3.0, r, out=t4)
         np.add(t, 2.0, out=t)
         np.divide(1.0, t, out=t)  # t = 1 / (3/r + 2)
@@ -1348,6 +1359,7 @@ def _law_kernel(
             np.multiply(ww, ww, out=t5)
             np.add(t3, t5, out=t3)
             np.sqrt(t3, out=j_o, where=neg)
+            b3 |= neg & (j_o < _J_LO)  # as the scalar form: J underflowed -> the extended path
         np.add(i, j_o, out=t3)  # i + j
         if offset:
             np.greater(t3, q_o, out=act_o)

@@ -843,14 +843,14 @@ class RegionLaw:
                 D = 0.0
                 q = _INF
             else:
-                r = s / l
-                if r < 1e-150:  # alpha^2 overflowed (l = inf) or dB/ds leaves float64 (issue 10)
+                if l == _INF:  # alpha^2 overflowed (issue 10): was a ZeroDivisionError below
                     raise NumericalRangeError(
-                        f"dB/ds of region {self.name!r}", f"s / l = {r!r}; rescale the units"
+                        f"l = alpha^2 - s of region {self.name!r}", f"alpha = {alpha!r}; rescale the units"
                     )
-                t = 1.0 / (3.0 / r + 2.0)
+                r = s / l
+                t = 1.0 / (3.0 / r + 2.0) if r > 0.0 else 0.0
                 D = r * r * (3.0 + 2.0 * r)
-                q = a * (K * (l * t) + C / D) + 4.0 * alpha * alpha_dot * t
+                q = _INF if D == 0.0 else a * (K * (l * t) + C / D) + 4.0 * alpha * alpha_dot * t
         else:
             D = 1.0
             sg = -1.0 if l < 0.0 else self.sign_of_zero

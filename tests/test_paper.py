@@ -9,7 +9,7 @@ import warnings
 import mpmath
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from hcbf_qp import paper
@@ -699,7 +699,7 @@ def mp_terms(x_a, x_h, alpha, alpha_dot, xh_dot, u_c, K, C, alpha_max, dps=50):
         nrm2 = sum(v * v for v in LgB)
         J = max(mpf(0), -sg * mpmath.sqrt(I**2 + nrm2**2))
         ub = [-(I + J - Q) / nrm2 * v for v in LgB] if I > Q else [mpf(0), mpf(0)]
-        return dict(B=B, I=I, Q=Q, J=J, active=bool(I > Q), u_b=[float(v) for v in ub])
+        return dict(B=B, I=I, Q=Q, J=J, l=l, active=bool(I > Q), u_b=[float(v) for v in ub])
 
 
 def _close(got, ref, rel=1e-12):
@@ -718,6 +718,10 @@ EXTREMES = [
     dict(x_a=[0.0, 0.0], x_h=[1e-30, 0.0], alpha=1e50, alpha_max=1e50, xh_dot=[1e290, 0.0], u_c=[0.0, 0.0]),
     # alpha / alpha_max underflows to 0 at a tie I = 0: Q = -2e-330 < I, so the law acts (u_b = 2e)
     dict(x_a=[0.0, 0.0], x_h=[1.0, 0.0], alpha=1e-320, alpha_max=1e10, u_c=[0.0, 0.0]),
+    # at the centre, alpha^2 = 1e-400 underflows to l = 0: still inside, Q = alpha/alpha_max C
+    dict(x_a=[0.0, 0.0], x_h=[0.0, 0.0], alpha=1e-200, alpha_max=1.0, u_c=[0.0, 0.0]),
+    # outside, (w.w)^2 underflows: J = |L_g B|^2 = 4e-198 dominates Q = -1e-200 in u_b
+    dict(x_a=[0.0, 0.0], x_h=[1e-99, 0.0], alpha=1e-100, alpha_max=1e100, u_c=[0.0, 0.0]),
 ]
 
 
@@ -734,6 +738,9 @@ def test_extreme_magnitudes_match_high_precision(case):
     assert r.active == ref["active"] == bool(b.active[0]) == general.active
     scale = max(1.0, max(abs(v) for v in ref["u_b"]))
     assert np.max(np.abs(r.u_b - ref["u_b"])) <= 1e-12 * scale
+    for got, want in zip(r.u_b, ref["u_b"]):  # relative too: these corrections may be tiny
+        assert _close(got, want), (got, want)
+    assert r.inside == (mp_terms(**kw)["l"] > 0)
     np.testing.assert_array_equal(b.u_b[0], r.u_b)
     np.testing.assert_array_equal(general.u_b, r.u_b)
     for name in ("B", "I", "Q", "J"):
@@ -761,18 +768,18 @@ def test_issue_reproducers_exact_values():
 def test_extreme_rows_in_a_batch_equal_the_scalar_law():
     """Extended-range states mixed into an ordinary batch: each row equals the scalar law."""
     rng = np.random.default_rng(10)
-    kw = _random_batch(rng, 64)
+    kw = _random_batch(rng, 96)
     for k, ex in enumerate(EXTREMES):
         j = 5 + 11 * k
         kw["x_a"][j], kw["x_h"][j] = ex["x_a"], ex["x_h"]
         kw["u_c"][j] = ex["u_c"]
         kw["xh_dot"][j] = ex.get("xh_dot", [0.0, 0.0])
         kw["alpha"][j] = ex["alpha"]
-    kw["alpha_max"] = np.full(64, 1.5)
+    kw["alpha_max"] = np.full(96, 1.5)
     for k, ex in enumerate(EXTREMES):
         kw["alpha_max"][5 + 11 * k] = ex["alpha_max"]
     b = paper.proposed_law_batch(**kw)
-    for k in range(64):
+    for k in range(96):
         one = {key: (v[k] if isinstance(v, np.ndarray) and v.ndim >= 1 else v) for key, v in kw.items()}
         r = paper.proposed_law(**one)
         np.testing.assert_array_equal(r.u_b, b.u_b[k])
@@ -814,3 +821,56 @@ def test_human_assist_tiny_but_nonzero_LgB_is_solved():
     assert r.I + 1e-200 * r.u[0] == pytest.approx(r.Q, rel=1e-14)  # B' = Q: the CBF condition is tight
     with pytest.raises(NotACBFError):
         paper.human_assist_law(LfB=5.0, LgB=[0.0, -0.0], dB_dt=0.0, B=0.5, u_h=[1.0, 1.0], K=1.0, C=1.0)
+
+
+def _log_uniform(lo, hi):
+    return st.floats(lo, hi).map(lambda e: 10.0**e)
+
+
+@st.composite
+def extreme_law_args(draw):
+    alpha_max = draw(_log_uniform(-150, 300))
+    alpha = alpha_max * draw(st.sampled_from([1.0, 0.5, 1e-3, 1e-100, 1e-200]))
+    scale = alpha * draw(_log_uniform(-170, 3))  # the distance |x_h - x_a| relative to alpha
+    ang = draw(st.floats(0, 6.283))
+    v = draw(_log_uniform(-200, 200))
+    return dict(
+        x_a=[0.0, 0.0], x_h=[scale * math.cos(ang), scale * math.sin(ang)], alpha=alpha,
+        alpha_dot=draw(st.floats(-1, 1)) * alpha, alpha_max=alpha_max,
+        xh_dot=[v * draw(st.floats(-1, 1)), v * draw(st.floats(-1, 1))],
+        u_c=[v * draw(st.floats(-1, 1)), v * draw(st.floats(-1, 1))],
+        K=draw(_log_uniform(-3, 3)), C=draw(_log_uniform(-3, 3)),
+    )
+
+
+@settings(max_examples=400, deadline=None)
+@given(extreme_law_args())
+def test_extreme_magnitudes_against_mpmath(kw):
+    """Any magnitude: the exact answer (mpmath, 50 digits) or a typed error, never NaN."""
+    from hcbf_qp.errors import NumericalRangeError
+
+    try:
+        r = paper.proposed_law(**kw)
+    except NumericalRangeError:
+        return  # a value the law needs is not representable (e.g. u_b itself)
+    ref = mp_terms(**kw)
+    # the sign of l and the switch I > Q at a tie within float64's rounding of the inputs' sums
+    # (not of their magnitudes) are decided by that rounding, as everywhere else
+    s_ref = sum(mpmath.mpf(h) ** 2 for h in kw["x_h"])
+    assume(abs(mpmath.mpf(kw["alpha"]) ** 2 - s_ref) > 1e-13 * s_ref)
+    assume(abs(ref["I"] - ref["Q"]) > 1e-12 * (abs(ref["I"]) + abs(ref["Q"])) or ref["I"] == ref["Q"])
+    batch = paper.proposed_law_batch(**{**kw, "x_a": np.zeros((1, 2))})
+    np.testing.assert_array_equal(batch.u_b[0], r.u_b)
+    assert r.active == ref["active"] == bool(batch.active[0])
+    scale = max(1.0, max(abs(v) for v in ref["u_b"]))
+    assert np.max(np.abs(r.u_b - ref["u_b"])) <= 1e-12 * scale
+    for name in ("B", "I", "Q", "J"):
+        got = getattr(r, name)
+        assert not math.isnan(got)
+        assert getattr(batch, name)[0] == got or getattr(batch, name)[0] == pytest.approx(got, rel=1e-15)
+        ref_v = float(ref[name])
+        if abs(ref_v) > 1e-290 and math.isfinite(ref_v):  # away from float64's edges
+            # B, I, Q, J carry 1/l^k: float64's l = alpha^2 - s has relative error eps (s + a^2)/|l|
+            l_ref = mpmath.mpf(kw["alpha"]) ** 2 - s_ref
+            cond = float((s_ref + mpmath.mpf(kw["alpha"]) ** 2) / abs(l_ref))
+            assert _close(got, ref_v, rel=1e-12 + 32 * 2.2e-16 * cond), (name, got, ref_v)
