@@ -60,6 +60,15 @@ scale exact and the reported ``B, I, Q`` from overflowing into NaN.) The unscale
 ``B`` at ``l = 1e-200``) they saturate to ``inf`` with the correct sign, never
 NaN.
 
+Where float64 cannot carry the scaled form (``s`` or ``w.w`` outside :data:`SCALED_RANGE`,
+``alpha^2`` overflowing so that ``l = inf``, the ratio ``r = s/l`` below 1e-150 so that ``D``
+would leave the normal range, ``alpha / alpha_max`` or ``J`` underflowing, ``alpha^2``
+underflowing at the centre), the law takes a 50-digit decimal path with an unbounded exponent:
+the activity and ``u_b`` are then exact, and the reported ``B, I, Q, J, LgB, dB_dalpha`` of such a
+state are its exact values rounded to float64 (``Q = 1`` at ``alpha = 1e300``, ``1e-100`` at
+``x_h = 1e-200, alpha = 1e-100``), while ``l`` saturates to ``inf`` and ``scale`` may underflow to
+0. Only a result that is itself not representable raises :class:`NumericalRangeError`.
+
 Choices where the paper is ambiguous are listed in ``docs/paper-notes.md``;
 the ones that change results have switches here (``activation``,
 ``sign_of_zero``, ``use_J``, and ``rule`` of :func:`contraction_limit`).

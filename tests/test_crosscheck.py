@@ -9,7 +9,14 @@ import pytest
 
 from hcbf_qp import paper, solvers
 from hcbf_qp.cli import main
-from hcbf_qp.crosscheck import CASE_KEYS, Case, available_routes, crosscheck, load_cases, random_cases
+from hcbf_qp.crosscheck import (
+    CASE_KEYS,
+    Case,
+    crosscheck,
+    default_routes,
+    load_cases,
+    random_cases,
+)
 from hcbf_qp.errors import CaseFileError, UnknownNameError
 
 
@@ -27,8 +34,10 @@ def test_random_cases_cover_inside_outside_boundary():
 
 def test_every_route_within_its_tolerance_on_the_default_cases():
     cases = random_cases(200, seed=0)
-    routes = [r for r in available_routes() if r != "shield:casadi_qpoases"]
-    report = crosscheck(cases, routes)
+    routes = list(default_routes())  # every installed route but the known-inaccurate opt-in ones
+    assert "shield:casadi_qpoases" not in routes
+    report = crosscheck(cases)
+    assert {r.name for r in report.routes} == set(routes)
     names = [r.name for r in report.routes]
     assert names[0] == "closed_form" and set(names) == set(routes)
     for r in report.routes:
