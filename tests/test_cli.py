@@ -380,6 +380,16 @@ def test_readme_crosscheck_passes_out_of_the_box(tmp_path, monkeypatch, capsys):
         assert {d["name"] for d in doc["left_out"]} == set(OPT_IN_ROUTES) & set(available_routes())
 
 
+def test_help_names_the_opt_in_routes(capsys):
+    from hcbf_qp.crosscheck import OPT_IN_ROUTES
+
+    with pytest.raises(SystemExit):
+        cli.main(["crosscheck", "--help"])
+    text = " ".join(capsys.readouterr().out.split()).replace("- ", "-")
+    for name in OPT_IN_ROUTES:
+        assert name in text
+
+
 def test_opt_in_route_runs_when_named():
     from hcbf_qp.crosscheck import OPT_IN_ROUTES, available_routes, crosscheck, default_routes, random_cases
 
