@@ -217,6 +217,23 @@ def test_hostile_case_files_are_typed_errors(tmp_path, capsys, content, match):
     _one_error_line(capsys.readouterr().err, "crosscheck")
 
 
+def test_crosscheck_file_at_extreme_magnitude(tmp_path, capsys):
+    """Issue 10 item 7 through ``crosscheck --file``: was a ZeroDivisionError traceback."""
+    p = tmp_path / "big.json"
+    p.write_text(json.dumps([{**ENTRY, "alpha": 1e300, "alpha_max": 1e300}]))
+    out = tmp_path / "cc.json"
+    code = cli.main(["crosscheck", "--file", str(p), "--routes", "batched", "symbolic", "shield:closed_form",
+                     "--json", str(out), "--no-progress"])
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err
+    routes = {r["name"]: r for r in json.loads(out.read_text())["routes"]}
+    assert routes["closed_form"]["u_b"] == [[0.0, 0.0]]  # Q = 1 > I = 0: inactive, exactly
+    assert routes["batched"]["u_b"] == [[0.0, 0.0]] and routes["batched"]["within_tolerance"]
+    # the float64-only routes refuse the radius with a typed error, reported per case
+    assert routes["symbolic"]["status"] == ["NumericalRangeError"]
+    assert code == 1
+
+
 def test_a_good_case_file_still_loads_with_a_bom_and_strings(tmp_path):
     from hcbf_qp.crosscheck import load_cases
 
