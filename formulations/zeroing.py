@@ -37,7 +37,7 @@ def h_disc(x: Any, x_h: Any, alpha: Any) -> Any:
 
 
 class Zeroing(Formulation):
-    """The textbook zeroing CBF h = alpha^2 - |x_h - x_a|^2 >= 0 with h' >= -gamma h."""
+    r"""The textbook zeroing CBF :math:`h = \alpha^2 - \|x_h - x_a\|^2`, :math:`\dot h \ge -\gamma h`."""
 
     name = "zeroing"
     n = 2

@@ -287,9 +287,9 @@ class LawResult:
         The scaled :math:`I/D`, :math:`Q/D`, :math:`J/D` (``q = inf`` when
         :math:`D` underflows to 0: the law is then certainly inactive).
 
-    Derived properties
-    ------------------
-    ``u_a`` (:math:`u_c + u_b`), ``w`` (:math:`L_gB^\top/D = -2g^\top e`), and
+    Notes
+    -----
+    Derived properties: ``u_a`` (:math:`u_c + u_b`), ``w`` (:math:`L_gB^\top/D = -2g^\top e`), and
     the unscaled ``B``, ``I``, ``Q``, ``J``, ``LgB``, ``LgB_norm2``,
     ``dB_dalpha``, which saturate to ``±inf`` where they leave float64, never NaN.
     """
