@@ -42,8 +42,12 @@ def _cluster_startup(workers: int) -> float:
     from distributed import Client, LocalCluster
 
     t0 = time.perf_counter()
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=40) as cl, Client(cl) as c:
+    with (
+        LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
+        ) as cl,
+        Client(cl) as c,
+    ):
         c.wait_for_workers(workers)
         dt = time.perf_counter() - t0
     return dt
@@ -53,7 +57,11 @@ def measure(points: int = 6, operators: int = 2, repeats: int = 2) -> dict:
     spec = _spec(points, operators)
     out: dict = {"points": points, "operators": operators, "conditions": 2, "repeats": repeats, "modes": {}}
     run_costs: list[float] = []
-    for mode, kw in (("inline", {"scheduler": "inline"}), ("local_1", {"workers": 1}), ("local_2", {"workers": 2})):
+    for mode, kw in (
+        ("inline", {"scheduler": "inline"}),
+        ("local_1", {"workers": 1}),
+        ("local_2", {"workers": 2}),
+    ):
         walls = []
         for _ in range(repeats):
             with tempfile.TemporaryDirectory() as tmp:
@@ -70,8 +78,11 @@ def measure(points: int = 6, operators: int = 2, repeats: int = 2) -> dict:
             "points_per_s": [points / w for w in walls],
             "median_points_per_s": points / statistics.median(walls),
         }
-        print(f"{mode:8s} wall {', '.join(f'{w:.2f}' for w in walls)} s -> "
-              f"{out['modes'][mode]['median_points_per_s']:.3f} points/s", file=sys.stderr)
+        print(
+            f"{mode:8s} wall {', '.join(f'{w:.2f}' for w in walls)} s -> "
+            f"{out['modes'][mode]['median_points_per_s']:.3f} points/s",
+            file=sys.stderr,
+        )
     out["startup_s"] = {f"local_{n}": _cluster_startup(n) for n in (1, 2)}
     base = out["modes"]["inline"]["median_points_per_s"]
     for m in out["modes"].values():
@@ -81,7 +92,13 @@ def measure(points: int = 6, operators: int = 2, repeats: int = 2) -> dict:
     total = 1000 * per_point / 64
     out["run_cost_s"] = run_cost
     out["run_cost_spread_s"] = [min(run_costs), max(run_costs)]
-    out["estimate"] = {"points": 1000, "operators": 32, "cores": 64, "per_point_s": per_point, "total_s": total}
+    out["estimate"] = {
+        "points": 1000,
+        "operators": 32,
+        "cores": 64,
+        "per_point_s": per_point,
+        "total_s": total,
+    }
     return out
 
 
@@ -94,15 +111,23 @@ def main() -> None:
     args = ap.parse_args()
     r = measure(args.points, args.operators, args.repeats)
     for mode, m in r["modes"].items():
-        print(f"{mode:8s} {m['median_points_per_s']:.3f} points/s (x{m['ratio_to_inline']:.2f} of in-process; "
-              f"runs {', '.join(f'{v:.3f}' for v in m['points_per_s'])})")
-    print(f"LocalCluster start-up: 1 worker {r['startup_s']['local_1']:.1f} s, "
-          f"2 workers {r['startup_s']['local_2']:.1f} s")
+        print(
+            f"{mode:8s} {m['median_points_per_s']:.3f} points/s (x{m['ratio_to_inline']:.2f} of in-process; "
+            f"runs {', '.join(f'{v:.3f}' for v in m['points_per_s'])})"
+        )
+    print(
+        f"LocalCluster start-up: 1 worker {r['startup_s']['local_1']:.1f} s, "
+        f"2 workers {r['startup_s']['local_2']:.1f} s"
+    )
     e = r["estimate"]
-    print(f"one simulated run (operator x condition, full task): median {r['run_cost_s']:.2f} s "
-          f"(range {r['run_cost_spread_s'][0]:.2f}-{r['run_cost_spread_s'][1]:.2f} s)")
-    print(f"estimate: {e['points']} points x {e['operators']} operators x 2 conditions on {e['cores']} cores "
-          f"= {e['per_point_s']:.0f} s per point x {e['points']} / {e['cores']} = {e['total_s'] / 60:.0f} min")
+    print(
+        f"one simulated run (operator x condition, full task): median {r['run_cost_s']:.2f} s "
+        f"(range {r['run_cost_spread_s'][0]:.2f}-{r['run_cost_spread_s'][1]:.2f} s)"
+    )
+    print(
+        f"estimate: {e['points']} points x {e['operators']} operators x 2 conditions on {e['cores']} cores "
+        f"= {e['per_point_s']:.0f} s per point x {e['points']} / {e['cores']} = {e['total_s'] / 60:.0f} min"
+    )
     if args.json:
         from hcbf_qp import atomic
 
