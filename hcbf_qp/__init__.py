@@ -12,6 +12,8 @@ Modules (imported lazily, so ``import hcbf_qp`` does not pay for CasADi):
   shapes and laws to compare with the paper's, loadable by name, and their comparison;
 * :mod:`hcbf_qp.crosscheck` -- every route against the closed form;
 * :mod:`hcbf_qp.sim` -- the simulated pilot experiment;
+* :mod:`hcbf_qp.stats`, :mod:`hcbf_qp.sweep` -- paired statistics; parameter sweeps on Dask and
+  the calibration of the operator model;
 * :mod:`hcbf_qp.errors` -- the exception tree.
 """
 
@@ -27,7 +29,7 @@ __version__ = "0.1.0"
 
 _LAZY = {
     "atomic", "barrier", "compare", "crosscheck", "dynamics", "formulation", "formulations", "fused", "paper",
-    "plots", "qp", "region", "shield", "sim", "solvers",
+    "plots", "qp", "region", "shield", "sim", "solvers", "stats", "sweep",
 }
 
 __all__ = ["HcbfError", "InvalidInputError", "__version__", "errors", *sorted(_LAZY)]

@@ -25,6 +25,12 @@ PUBLIC_MODULES = [
     "hcbf_qp.plots",
     "hcbf_qp.sim",
     "hcbf_qp.stats",
+    "hcbf_qp.sweep",
+    "hcbf_qp.sweep.spec",
+    "hcbf_qp.sweep.run",
+    "hcbf_qp.sweep.store",
+    "hcbf_qp.sweep.plot",
+    "hcbf_qp.sweep.calibrate",
 ]
 
 # **kwargs that forward to a validating callee (tested below to reject misspelled keys)

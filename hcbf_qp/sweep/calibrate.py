@@ -52,6 +52,7 @@ __all__ = [
     "LITERATURE_RANGES",
     "Calibration",
     "calibrate",
+    "load_target",
     "paper_target",
 ]
 
