@@ -194,8 +194,35 @@ class Calibration:
             "| parameter | range | fitted |",
             "|---|---|---|",
         ]
+        edge = []
         for k, (lo, hi) in self.parameters.items():
-            lines.append(f"| `{k}` | [{lo:g}, {hi:g}] | {self.best[k]:.4g} |")
+            v = self.best[k]
+            at = abs(v - lo) <= 0.02 * (hi - lo) or abs(hi - v) <= 0.02 * (hi - lo)
+            if at:
+                edge.append(k)
+            lines.append(
+                f"| `{k}` | [{lo:g}, {hi:g}] | {v:.4g}{' (at the edge of its range)' if at else ''} |"
+            )
+        lines += ["", f"The fitted {self.baseline} row (cohort seed {c['seed']}) against the target:", ""]
+        lines += ["| | " + " | ".join(f"{m} {a}" for m in self.target for a in self.target[m]) + " |"]
+        lines += ["|---|" + "---|" * sum(len(v) for v in self.target.values())]
+        lines += [
+            "| target | "
+            + " | ".join(f"{v:.4g}" for m in self.target for v in self.target[m].values())
+            + " |"
+        ]
+        lines += [
+            "| fitted | "
+            + " | ".join(f"{self.fitted_row[m][a]:.4g}" for m in self.target for a in self.target[m])
+            + " |"
+        ]
+        if edge:
+            lines += [
+                "",
+                "At the edge of its range: "
+                + ", ".join(f"`{k}`" for k in edge)
+                + " (the fit sits at a bound: the target may lie beyond what the range allows).",
+            ]
         hs = c["holdout_seeds"]
         lines += [
             "",
