@@ -1,7 +1,7 @@
 """Sweep throughput: points per second in one process, on a LocalCluster of 1 and of 2 workers,
 and an estimate for a 1,000-point sweep of 32-operator cohorts on a 64-core cluster.
 
-Run: ``python benchmarks/bench_sweep.py [--points 6] [--operators 2] [--repeats 2] [--json OUT]``.
+Run: ``python benchmarks/bench_sweep.py [--points 4] [--operators 2] [--repeats 2] [--json OUT]``.
 
 Each point is a cohort of ``--operators`` simulated operators on the full pilot task under the
 proposed method and simple HSC (2 runs per operator). Throughput is points over the wall time
@@ -53,8 +53,11 @@ def _cluster_startup(workers: int) -> float:
     return dt
 
 
-def measure(points: int = 6, operators: int = 2, repeats: int = 2) -> dict:
+def measure(points: int = 4, operators: int = 2, repeats: int = 2) -> dict:
+    import os
+
     spec = _spec(points, operators)
+    load0 = os.getloadavg()[0]
     out: dict = {"points": points, "operators": operators, "conditions": 2, "repeats": repeats, "modes": {}}
     run_costs: list[float] = []
     for mode, kw in (
@@ -83,6 +86,8 @@ def measure(points: int = 6, operators: int = 2, repeats: int = 2) -> dict:
             f"{out['modes'][mode]['median_points_per_s']:.3f} points/s",
             file=sys.stderr,
         )
+    out["load_average"] = [load0, os.getloadavg()[0]]
+    out["cpus"] = os.cpu_count()
     out["startup_s"] = {f"local_{n}": _cluster_startup(n) for n in (1, 2)}
     base = out["modes"]["inline"]["median_points_per_s"]
     for m in out["modes"].values():
@@ -104,7 +109,7 @@ def measure(points: int = 6, operators: int = 2, repeats: int = 2) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--points", type=int, default=6)
+    ap.add_argument("--points", type=int, default=4)
     ap.add_argument("--operators", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--json", default=None, metavar="OUT", help="write the figures as JSON")

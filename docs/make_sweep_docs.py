@@ -51,7 +51,9 @@ def _bench_text(r: dict) -> tuple[str, str]:
         f"each a cohort of {r['operators']} operators on the full task under both methods, "
         f"{r['repeats']} runs per mode (wall time, cluster start-up included; start-up alone "
         f"{r['startup_s']['local_1']:.1f} s for 1 worker, {r['startup_s']['local_2']:.1f} s for 2). "
-        "The machine is shared and loaded: back-to-back runs vary by 30 % or more."
+        f"The machine is shared: its 1-minute load average was {r['load_average'][0]:.1f} at the start and "
+        f"{r['load_average'][1]:.1f} at the end on {r['cpus']} CPUs, so every figure here is slowed by the "
+        "other work on it, and back-to-back runs vary by 30 % or more."
     )
     est = (
         f"One simulated run (an operator under one condition, the whole task) costs {r['run_cost_s']:.2f} s "

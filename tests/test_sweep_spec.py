@@ -302,3 +302,18 @@ def test_band_is_the_student_interval():
     # t_{0.975, 2} = 4.302652729911275 (tables), s = 1, n = 3
     assert m == 2.0 and hi - m == pytest.approx(4.302652729911275 / np.sqrt(3), rel=1e-9) and lo == 2 * m - hi
     assert band([5.0]) == (5.0, 5.0, 5.0)
+
+
+def test_unreachable_scheduler_is_a_typed_error(tmp_path):
+    pytest.importorskip("distributed")
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # closed again: nothing listens there
+    sp = _spec()
+    with pytest.raises(InvalidInputError, match="running Dask scheduler"):
+        run_sweep(sp, tmp_path, scheduler=f"tcp://127.0.0.1:{port}", progress=False)
+    with pytest.raises(InvalidInputError):
+        run_sweep(sp, tmp_path, scheduler="localhost:8786", progress=False)
+    assert not list((tmp_path / "points").glob("*.json"))

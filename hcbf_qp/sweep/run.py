@@ -233,6 +233,16 @@ class SweepRun:
         return s
 
 
+def _probe(address: str) -> None:
+    """Fail at once (``OSError``) when nothing listens at a ``tcp://HOST:PORT`` address."""
+    import socket
+    from urllib.parse import urlsplit
+
+    u = urlsplit(address)
+    if u.scheme in ("tcp", "tls") and u.hostname and u.port:
+        socket.create_connection((u.hostname, u.port), timeout=10).close()
+
+
 def _bar(total: int, progress: bool, desc: str) -> Any:
     if not progress or total == 0:
         return None
@@ -320,6 +330,15 @@ def run_sweep(
         raise InvalidInputError(
             "scheduler", scheduler, f"None, {INLINE!r} or a scheduler address tcp://HOST:PORT"
         )
+    try:
+        import pyarrow  # noqa: F401
+
+        if scheduler != INLINE:
+            import distributed  # noqa: F401
+    except ImportError as exc:
+        raise InvalidInputError(
+            "scheduler", scheduler, "the sweep extra installed: pip install 'hcbf-qp[sweep]'", str(exc)
+        ) from exc
     o = atomic.check_writable_dir(out, what="out")
     (o / "points").mkdir(exist_ok=True)
     points = sp.points()
@@ -355,7 +374,13 @@ def run_sweep(
                 )
                 client = Client(cluster)
             else:
-                client = Client(scheduler, timeout=30)
+                try:
+                    _probe(scheduler)
+                    client = Client(scheduler, timeout=30)
+                except (OSError, TimeoutError) as exc:
+                    raise InvalidInputError(
+                        "scheduler", scheduler, "the address of a running Dask scheduler", str(exc)
+                    ) from exc
             stream = _dask(todo, sp, client)
         for pt, rec, lost in stream:
             if rec is None:
