@@ -9,7 +9,8 @@ of :func:`hcbf_qp.sweep.run_sweep` into a fresh folder, cluster start-up include
 separately too); the in-process run (``scheduler="inline"``, no Dask) is the baseline measured
 in the same invocation, so the ratio is what Dask adds or gains on this machine. The estimate
 takes the median cost of one simulated run (one operator x one condition, from the point
-records' own timings in the in-process run), times 32 operators x 2 conditions per point x
+records' own timings in the in-process run; its CPU time, which the other load on a shared
+machine inflates far less than its wall time), times 32 operators x 2 conditions per point x
 1,000 points, over 64 cores: perfect scaling, one single-threaded worker per core, scheduler
 overhead (a few ms per task) and start-up ignored. It is an estimate, not a measurement.
 """
@@ -60,6 +61,7 @@ def measure(points: int = 4, operators: int = 2, repeats: int = 2) -> dict:
     load0 = os.getloadavg()[0]
     out: dict = {"points": points, "operators": operators, "conditions": 2, "repeats": repeats, "modes": {}}
     run_costs: list[float] = []
+    run_cpu: list[float] = []
     for mode, kw in (
         ("inline", {"scheduler": "inline"}),
         ("local_1", {"workers": 1}),
@@ -76,6 +78,7 @@ def measure(points: int = 4, operators: int = 2, repeats: int = 2) -> dict:
                     for key in res.computed:
                         rec = json.loads((Path(tmp) / "o" / "points" / f"{key}.json").read_text())
                         run_costs.append(rec["elapsed"] / (operators * 2))
+                        run_cpu.append(rec["cpu"] / (operators * 2))
         out["modes"][mode] = {
             "wall_s": walls,
             "points_per_s": [points / w for w in walls],
@@ -93,7 +96,9 @@ def measure(points: int = 4, operators: int = 2, repeats: int = 2) -> dict:
     for m in out["modes"].values():
         m["ratio_to_inline"] = m["median_points_per_s"] / base
     run_cost = statistics.median(run_costs)
-    per_point = run_cost * 32 * 2
+    cpu_cost = statistics.median(run_cpu)
+    out["run_cpu_s"] = cpu_cost
+    per_point = cpu_cost * 32 * 2
     total = 1000 * per_point / 64
     out["run_cost_s"] = run_cost
     out["run_cost_spread_s"] = [min(run_costs), max(run_costs)]
@@ -127,7 +132,7 @@ def main() -> None:
     e = r["estimate"]
     print(
         f"one simulated run (operator x condition, full task): median {r['run_cost_s']:.2f} s "
-        f"(range {r['run_cost_spread_s'][0]:.2f}-{r['run_cost_spread_s'][1]:.2f} s)"
+        f"(range {r['run_cost_spread_s'][0]:.2f}-{r['run_cost_spread_s'][1]:.2f} s), CPU {r['run_cpu_s']:.2f} s"
     )
     print(
         f"estimate: {e['points']} points x {e['operators']} operators x 2 conditions on {e['cores']} cores "

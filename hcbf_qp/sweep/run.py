@@ -162,12 +162,13 @@ def run_point(
         JSON-plain: ``key``, ``hcbf_qp`` (version), ``config``, ``rows`` (per operator x
         condition x area: the metrics of :class:`~hcbf_qp.sim.metrics.AreaMetrics`),
         ``differences`` (per condition x area x metric), ``error`` (None, or
-        ``"Type: message"`` with empty rows) and ``elapsed`` (s, wall clock: in the point's
-        file only, never in the tables).
+        ``"Type: message"`` with empty rows), ``elapsed`` and ``cpu`` (s, wall clock and this
+        process's CPU time: in the point's file only, never in the tables).
     """
     from .. import __version__
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     try:
         rows, diffs = _simulate_point(config, baseline, metrics)
         error = None
@@ -181,6 +182,7 @@ def run_point(
         "differences": diffs,
         "error": error,
         "elapsed": time.perf_counter() - t0,
+        "cpu": time.process_time() - c0,
     }
 
 
