@@ -132,7 +132,8 @@ def main() -> None:
     e = r["estimate"]
     print(
         f"one simulated run (operator x condition, full task): median {r['run_cost_s']:.2f} s "
-        f"(range {r['run_cost_spread_s'][0]:.2f}-{r['run_cost_spread_s'][1]:.2f} s), CPU {r['run_cpu_s']:.2f} s"
+        f"(range {r['run_cost_spread_s'][0]:.2f}-{r['run_cost_spread_s'][1]:.2f} s), "
+        f"CPU {r['run_cpu_s']:.2f} s"
     )
     print(
         f"estimate: {e['points']} points x {e['operators']} operators x 2 conditions on {e['cores']} cores "

@@ -59,9 +59,9 @@ def _bench_text(r: dict) -> tuple[str, str]:
         f"One simulated run (an operator under one condition, the whole task) took {r['run_cost_s']:.2f} s "
         f"of wall time here (median; {r['run_cost_spread_s'][0]:.2f}-{r['run_cost_spread_s'][1]:.2f} s) and "
         f"{r['run_cpu_s']:.2f} s of CPU. **Estimate**, not a measurement: a 1,000-point sweep of 32-operator "
-        f"cohorts under both methods is {r['run_cpu_s']:.2f} s x 64 runs = {e['per_point_s']:.0f} s of CPU per "
-        f"point x 1,000 points / 64 cores = about {e['total_s'] / 60:.0f} min on a dedicated 64-core cluster "
-        "(perfect scaling, one single-threaded worker per core, cores as fast as this machine's; Dask's "
+        f"cohorts under both methods is {r['run_cpu_s']:.2f} s x 64 runs = {e['per_point_s']:.0f} s of CPU "
+        f"per point x 1,000 points / 64 cores = about {e['total_s'] / 60:.0f} min on a dedicated 64-core "
+        "cluster (perfect scaling, one single-threaded worker per core, cores as fast as this machine's; Dask's "
         "per-task overhead of milliseconds is negligible next to a point)."
     )
     return f"{head}\n\n{table}\n\n{est}", f"{table}\n\n{est}"
