@@ -61,8 +61,8 @@ def _bench_text(r: dict) -> tuple[str, str]:
         f"{r['run_cpu_s']:.2f} s of CPU. **Estimate**, not a measurement: a 1,000-point sweep of 32-operator "
         f"cohorts under both methods is {r['run_cpu_s']:.2f} s x 64 runs = {e['per_point_s']:.0f} s of CPU "
         f"per point x 1,000 points / 64 cores = about {e['total_s'] / 60:.0f} min on a dedicated 64-core "
-        "cluster (perfect scaling, one single-threaded worker per core, cores as fast as this machine's; Dask's "
-        "per-task overhead of milliseconds is negligible next to a point)."
+        "cluster (perfect scaling, one single-threaded worker per core, cores as fast as this machine's; "
+        "Dask's per-task overhead of milliseconds is negligible next to a point)."
     )
     return f"{head}\n\n{table}\n\n{est}", f"{table}\n\n{est}"
 
