@@ -64,7 +64,18 @@ def _bench_text(r: dict) -> tuple[str, str]:
         "cluster (perfect scaling, one single-threaded worker per core, cores as fast as this machine's; "
         "Dask's per-task overhead of milliseconds is negligible next to a point)."
     )
-    return f"{head}\n\n{table}\n\n{est}", f"{table}\n\n{est}"
+    gain = m["local_2"]["median_points_per_s"] / m["local_1"]["median_points_per_s"]
+    scaling = (
+        "Two workers did not beat one here: the machine had no idle core for the second."
+        if m["local_2"]["median_points_per_s"] <= m["local_1"]["median_points_per_s"]
+        else f"Two workers gave x{gain:.2f} the throughput of one."
+    )
+    short_head = (
+        f"`python benchmarks/bench_sweep.py`: {r['points']} points of {r['operators']} operators on the full "
+        f"task under both methods, {r['repeats']} runs per mode, on the shared 2-core machine at a load "
+        f"average of {r['load_average'][0]:.1f}-{r['load_average'][1]:.1f}. {scaling}"
+    )
+    return f"{head} {scaling}\n\n{table}\n\n{est}", f"{short_head}\n\n{table}\n\n{est}"
 
 
 def _calibration_text(cal: object) -> tuple[str, str]:
@@ -105,6 +116,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-bench", action="store_true")
     ap.add_argument("--skip-calibration", action="store_true")
+    ap.add_argument("--bench-json", default=None, help="write the benchmark's figures here (JSON)")
+    ap.add_argument("--from-bench-json", default=None, help="use these figures instead of running it")
     args = ap.parse_args()
     readme, doc = ROOT / "README.md", ROOT / "docs" / "sweeps.md"
     if not args.skip_calibration:
@@ -115,12 +128,23 @@ def main() -> None:
         _splice(doc, "calibration", full)
         _splice(readme, "calibration", short)
         print(full)
-    if not args.skip_bench:
+    if args.from_bench_json:
+        import json
+
+        long, short = _bench_text(json.loads(Path(args.from_bench_json).read_text()))
+        _splice(doc, "sweep-bench", long)
+        _splice(readme, "sweep-bench", short)
+        print(long)
+    elif not args.skip_bench:
         spec = importlib.util.spec_from_file_location("bench_sweep", ROOT / "benchmarks" / "bench_sweep.py")
         mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
         sys.modules["bench_sweep"] = mod
         spec.loader.exec_module(mod)  # type: ignore[union-attr]
         r = mod.measure()
+        if args.bench_json:
+            from hcbf_qp import atomic
+
+            atomic.write_json(args.bench_json, r)
         long, short = _bench_text(r)
         _splice(doc, "sweep-bench", long)
         _splice(readme, "sweep-bench", short)
