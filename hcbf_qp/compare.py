@@ -277,6 +277,10 @@ class Comparison:
     results: list[FormulationResult]
     config: dict[str, Any]
 
+    def nothing_ran(self) -> bool:
+        """No formulation (the paper's reference row aside) has a run that did not raise."""
+        return not any(r.ok_runs for r in self.results if r.name != PAPER)
+
     def reference(self) -> str | None:
         """The row the others are compared against: ``circle`` if run, else ``paper``, else None."""
         names = [r.name for r in self.results if r.error is None and r.runs]
@@ -335,10 +339,6 @@ class Comparison:
                     d = paired_difference(a, b, label=f"{metric} {area}: {res.name} - {ref_name}", seed=0)
                     out[res.name][metric][area] = d.to_dict()
         return out
-
-    def nothing_ran(self) -> bool:
-        """No formulation (the paper's reference row aside) has a run that did not raise."""
-        return not any(r.ok_runs for r in self.results if r.name != PAPER)
 
     def table(self) -> str:
         """The plain-text table."""

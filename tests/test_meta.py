@@ -34,6 +34,12 @@ PUBLIC_MODULES = [
     "hcbf_qp.experiment.bench",
     "hcbf_qp.experiment.analysis",
     "hcbf_qp.experiment.commands",
+    "hcbf_qp.sweep",
+    "hcbf_qp.sweep.spec",
+    "hcbf_qp.sweep.run",
+    "hcbf_qp.sweep.store",
+    "hcbf_qp.sweep.plot",
+    "hcbf_qp.sweep.calibrate",
 ]
 
 # **kwargs that forward to a validating callee (tested below to reject misspelled keys)

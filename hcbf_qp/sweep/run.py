@@ -162,12 +162,13 @@ def run_point(
         JSON-plain: ``key``, ``hcbf_qp`` (version), ``config``, ``rows`` (per operator x
         condition x area: the metrics of :class:`~hcbf_qp.sim.metrics.AreaMetrics`),
         ``differences`` (per condition x area x metric), ``error`` (None, or
-        ``"Type: message"`` with empty rows) and ``elapsed`` (s, wall clock: in the point's
-        file only, never in the tables).
+        ``"Type: message"`` with empty rows), ``elapsed`` and ``cpu`` (s, wall clock and this
+        process's CPU time: in the point's file only, never in the tables).
     """
     from .. import __version__
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     try:
         rows, diffs = _simulate_point(config, baseline, metrics)
         error = None
@@ -181,6 +182,7 @@ def run_point(
         "differences": diffs,
         "error": error,
         "elapsed": time.perf_counter() - t0,
+        "cpu": time.process_time() - c0,
     }
 
 
@@ -231,6 +233,16 @@ class SweepRun:
             f"{len(self.errors)} raised, {len(self.lost)} lost; {self.elapsed:.1f} s"
         )
         return s
+
+
+def _probe(address: str) -> None:
+    """Fail at once (``OSError``) when nothing listens at a ``tcp://HOST:PORT`` address."""
+    import socket
+    from urllib.parse import urlsplit
+
+    u = urlsplit(address)
+    if u.scheme in ("tcp", "tls") and u.hostname and u.port:
+        socket.create_connection((u.hostname, u.port), timeout=10).close()
 
 
 def _bar(total: int, progress: bool, desc: str) -> Any:
@@ -320,6 +332,15 @@ def run_sweep(
         raise InvalidInputError(
             "scheduler", scheduler, f"None, {INLINE!r} or a scheduler address tcp://HOST:PORT"
         )
+    try:
+        import pyarrow  # noqa: F401
+
+        if scheduler != INLINE:
+            import distributed  # noqa: F401
+    except ImportError as exc:
+        raise InvalidInputError(
+            "scheduler", scheduler, "the sweep extra installed: pip install 'hcbf-qp[sweep]'", str(exc)
+        ) from exc
     o = atomic.check_writable_dir(out, what="out")
     (o / "points").mkdir(exist_ok=True)
     points = sp.points()
@@ -355,7 +376,13 @@ def run_sweep(
                 )
                 client = Client(cluster)
             else:
-                client = Client(scheduler, timeout=30)
+                try:
+                    _probe(scheduler)
+                    client = Client(scheduler, timeout=30)
+                except (OSError, TimeoutError) as exc:
+                    raise InvalidInputError(
+                        "scheduler", scheduler, "the address of a running Dask scheduler", str(exc)
+                    ) from exc
             stream = _dask(todo, sp, client)
         for pt, rec, lost in stream:
             if rec is None:
