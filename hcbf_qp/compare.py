@@ -36,7 +36,15 @@ Columns (per formulation, over its runs):
 * **infeasible** -- steps whose status is not ``OPTIMAL``, by status (``RELAXED``,
   ``FALLBACK``, ``OPTIMAL_INACCURATE``) and runs ended by a raised error (``raised``);
 * **solve** -- median and 99th percentile of ``Solution.total_time`` (us) over every step
-  (for ``paper``: the time of :func:`hcbf_qp.paper.proposed_law`).
+  (for ``paper``: the time of :func:`hcbf_qp.paper.proposed_law`);
+* **sampled-data columns** (issue 14): **exits>1nm** the exits deeper than
+  :data:`hcbf_qp.sim.metrics.EXIT_TOLERANCE` (1e-9 m; pilot: episodes while :math:`\alpha > 0`,
+  stress: transitions while :math:`\beta > 0`); **chatter** the total variation of the applied
+  input :math:`u_a` per second (m/s^2) and its power above 50 Hz ((m/s)^2), in Area B (pilot,
+  where the operator takes over) or over the episode (stress), mean per run
+  (:func:`hcbf_qp.sim.metrics.chatter`); **applied effort** :math:`\int\|u_a - u_c\|^2 dt`
+  (m^2/s, mean per run), the correction after the top-speed saturation, beside ``effort`` on the
+  law's :math:`u_b`.
 
 Nothing here is a wall-clock assertion; times are reported, not judged.
 """
@@ -77,6 +85,8 @@ __all__ = [
 
 SCENARIOS: tuple[str, ...] = ("pilot", "stress")
 PAPER = "paper"
+EXIT_TOLERANCE = 1e-9
+"""Depth (m) beyond which an exit counts in the ``exits>1nm`` column (as :mod:`hcbf_qp.sim.metrics`)."""
 """Name of the reference row: the paper's closed form (:func:`hcbf_qp.paper.proposed_law`)."""
 
 
@@ -128,6 +138,12 @@ class RunRecord:
         The error that ended the run and when (s).
     times : ndarray
         Every step's solve time (s).
+    exits_deep : int
+        Exits deeper than 1e-9 m (see the module docstring).
+    chatter_tv, chatter_hf : float
+        Chatter of :math:`u_a` in Area B (pilot) or the episode (stress): m/s^2, (m/s)^2.
+    effort_applied : float
+        :math:`\int\|u_a - u_c\|^2 dt` (m^2/s).
     """
 
     run: int
@@ -146,6 +162,10 @@ class RunRecord:
     error: str | None = None
     error_time: float | None = None
     times: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    exits_deep: int = 0
+    chatter_tv: float = 0.0
+    chatter_hf: float = 0.0
+    effort_applied: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (times left out: the row has their statistics)."""
@@ -221,6 +241,10 @@ class FormulationResult:
             "solve_median_us": float(np.median(t) * 1e6) if t.size else None,
             "solve_p99_us": float(np.percentile(t, 99) * 1e6) if t.size else None,
             "error": self.error,
+            "exits_deep": int(sum(r.exits_deep for r in runs)),
+            "chatter_tv": mean([r.chatter_tv for r in ok]),
+            "chatter_hf": mean([r.chatter_hf for r in ok]),
+            "effort_applied": mean([r.effort_applied for r in ok]),
         }
 
 
@@ -266,6 +290,9 @@ class Comparison:
             ("collisions", ">"),
             ("infeasible / handled", "<"),
             ("solve med/p99 [us]", ">"),
+            ("exits>1nm", ">"),
+            ("chatter TV/HF" + (" (B)" if pilot else ""), ">"),
+            ("applied effort", ">"),
         ]
         rows = []
         for res in self.results:
@@ -283,6 +310,9 @@ class Comparison:
                         "-",
                         "-",
                         "not run: " + res.error,
+                        "-",
+                        "-",
+                        "-",
                         "-",
                     ]
                 )
@@ -318,6 +348,9 @@ class Comparison:
                     str(s["collisions"]),
                     handled or "0",
                     med,
+                    str(s["exits_deep"]),
+                    "-" if s["chatter_tv"] is None else f"{_num(s['chatter_tv'])} / {_num(s['chatter_hf'])}",
+                    "-" if s["effort_applied"] is None else _num(s["effort_applied"]),
                 ]
             )
         widths = [max(len(c[0]), *(len(r[j]) for r in rows)) for j, c in enumerate(cols)]
@@ -345,6 +378,11 @@ class Comparison:
         lines.append(
             "infeasible / handled: steps not OPTIMAL by status, and runs ended by a raised error; solve: "
             "Solution.total_time over every step"
+        )
+        lines.append(
+            "exits>1nm: exits deeper than 1e-9 m; chatter: total variation of u_a per second [m/s2] / its "
+            "power above 50 Hz [(m/s)2]" + (" in Area B" if pilot else "")
+            + ", mean per run; applied effort: int |u_a - u_c|^2 dt [m2/s] (after saturation), mean per run"
         )
         return "\n".join(lines)
 
@@ -435,7 +473,8 @@ def _pilot_run(job: tuple[Any, ...]) -> RunRecord:
         rec.times = np.asarray(law.times)
         rec.statuses = dict(law.statuses) if law.statuses else {}
         return rec
-    m = compute_metrics(log, law).areas["all"]
+    metrics = compute_metrics(log, law)
+    m = metrics.areas["all"]
     rec.steps = len(log)
     rec.finished = bool(log.finished)
     rec.exits = int(m.exits or 0)
@@ -451,6 +490,11 @@ def _pilot_run(job: tuple[Any, ...]) -> RunRecord:
         rec.clearance = float((d - sc.obstacle.radius - sc.vehicle_radius)[log.t >= log.t_trigger].min())
     rec.times = np.asarray(law.times)
     rec.statuses = dict(law.statuses) if law.statuses else {"optimal": len(log)}
+    rec.exits_deep = int(m.exits_deep or 0)
+    rec.effort_applied = float(m.effort_applied)
+    mb = metrics.areas.get("B")
+    if mb is not None:
+        rec.chatter_tv, rec.chatter_hf = float(mb.chatter_tv), float(mb.chatter_hf)
     return rec
 
 
@@ -531,6 +575,7 @@ class StressLog:
     statuses: list[str]
     times: np.ndarray
     error: str | None = None
+    u_a: np.ndarray | None = None
 
 
 def _stress_inputs(seed: int, cfg: StressConfig, N: int) -> dict[str, Any]:
@@ -634,6 +679,7 @@ def stress_episode(
     X_h = np.zeros((N + 1, n))
     B = np.zeros(N + 1)
     U_b = np.zeros((N, n))
+    U_a = np.zeros((N, n))
     travel = np.zeros(N)
     axes_log = np.zeros((N + 1, n))
     X_a[0], X_h[0], B[0] = x_a, x_h, beta
@@ -693,6 +739,7 @@ def stress_episode(
         u_b = sol.u_b
         u_a = u_c + u_b
         U_b[k] = u_b
+        U_a[k] = u_a
         travel[k] = dt * (
             float(np.linalg.norm(u_a))
             + float(np.linalg.norm(u_h))
@@ -735,6 +782,7 @@ def stress_episode(
         statuses=statuses,
         times=np.asarray(times),
         error=error,
+        u_a=U_a[:steps],
     )
 
 
@@ -766,6 +814,14 @@ def stress_record(log: StressLog, run: int, cfg: StressConfig) -> RunRecord:
         d = np.sqrt(np.sum((log.x_a - log.obstacle) ** 2, axis=1)) - cfg.obstacle_radius - cfg.vehicle_radius
         rec.collisions = _episodes_of(d < 0.0)
         rec.clearance = float(d.min())
+        deep = (exc[1:] > EXIT_TOLERANCE) & (exc[:-1] <= EXIT_TOLERANCE) & pos
+        rec.exits_deep = int(np.count_nonzero(deep))
+        if log.u_a is not None:
+            from .sim.metrics import chatter
+
+            rec.chatter_tv, rec.chatter_hf = chatter(log.u_a, cfg.dt)
+            u_c = log.u_a - log.u_b
+            rec.effort_applied = float(np.sum((log.u_a - u_c) ** 2) * cfg.dt)
     st: dict[str, int] = {}
     for s in log.statuses:
         st[s] = st.get(s, 0) + 1

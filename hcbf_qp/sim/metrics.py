@@ -20,6 +20,16 @@ For a :class:`~hcbf_qp.sim.loop.SimLog` with samples :math:`k` (step ``dt``):
   ``max_excursion_any`` (m) the deepest at any sample with :math:`\beta > 0`, which adds
   the end of a squeeze (the gripper already shut, the region still contracting) and the
   manual mode (:math:`\beta \approx 0`).
+* **sampled-data figures** (added for issue 14; the fields above are unchanged):
+  ``exits_deep`` counts the exit episodes while :math:`\alpha > 0` deeper than
+  :data:`EXIT_TOLERANCE` (1e-9 m: rounding of a vehicle placed exactly on the boundary is not an
+  exit, anything else is); ``chatter_tv`` (m/s^2) the total variation of the applied input per
+  second, :math:`\sum_k\|u_{a,k+1} - u_{a,k}\| / T` over the area's consecutive samples;
+  ``chatter_hf`` ((m/s)^2) the power of :math:`u_a` above :data:`CHATTER_CUTOFF` (50 Hz), from
+  Welch's periodogram (:func:`scipy.signal.welch`, Hann windows of 256 samples, both axes
+  summed), i.e. the mean square of its content above 50 Hz; ``effort_applied`` (m^2/s)
+  :math:`\int\|u_a - u_c\|^2 dt`, the correction actually applied (after the top-speed
+  saturation), beside ``effort`` on the law's :math:`u_b`.
 
 Values are Python floats and ints; a quantity that does not apply is ``None`` (never NaN).
 """
@@ -36,7 +46,22 @@ import numpy as np
 from ..errors import InvalidInputError
 from .loop import SimLog
 
-__all__ = ["AreaMetrics", "RunMetrics", "cohort_summary", "compute_metrics", "summary_stats"]
+__all__ = [
+    "CHATTER_CUTOFF",
+    "EXIT_TOLERANCE",
+    "AreaMetrics",
+    "RunMetrics",
+    "chatter",
+    "cohort_summary",
+    "compute_metrics",
+    "summary_stats",
+]
+
+EXIT_TOLERANCE = 1e-9
+"""Depth (m) beyond which a sample outside the region counts in ``exits_deep``."""
+
+CHATTER_CUTOFF = 50.0
+"""Frequency (Hz) above which the power of :math:`u_a` counts as chatter."""
 
 
 @dataclass(frozen=True)
@@ -89,6 +114,14 @@ class AreaMetrics:
     min_clearance: float | None = None
     """Smallest gap between the vehicle's and the obstacle's surfaces after the obstacle
     started (m; negative while in contact), None if it never started within the block."""
+    exits_deep: int | None = None
+    """Exit episodes while alpha > 0 deeper than :data:`EXIT_TOLERANCE`; None without a region."""
+    chatter_tv: float = 0.0
+    """Total variation of :math:`u_a` per second over the area (m/s^2)."""
+    chatter_hf: float = 0.0
+    """Power of :math:`u_a` above :data:`CHATTER_CUTOFF` ((m/s)^2)."""
+    effort_applied: float = 0.0
+    """:math:`\\int\\|u_a - u_c\\|^2 dt` (m^2/s): the applied correction, after saturation."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +147,40 @@ class RunMetrics:
             "finished": self.finished,
             "areas": {k: asdict(v) for k, v in self.areas.items()},
         }
+
+
+def chatter(u: Any, dt: float) -> tuple[float, float]:
+    r"""``(total variation per second, power above 50 Hz)`` of an input series.
+
+    Parameters
+    ----------
+    u : array_like, shape (N, m)
+        Consecutive samples of an input (m/s).
+    dt : float
+        Sample period (s).
+
+    Returns
+    -------
+    (float, float)
+        :math:`\sum_k\|u_{k+1} - u_k\| / (N\,\Delta t)` (m/s^2) and the integral of Welch's
+        power spectral density above :data:`CHATTER_CUTOFF`, summed over the axes ((m/s)^2); both
+        0 for fewer than 2 samples (the power for fewer than 8).
+    """
+    from scipy.signal import welch
+
+    a = np.asarray(u, dtype=float)
+    if a.ndim == 1:
+        a = a[:, None]
+    N = a.shape[0]
+    if N < 2:
+        return 0.0, 0.0
+    tv = float(np.sum(np.sqrt(np.sum(np.diff(a, axis=0) ** 2, axis=1)))) / (N * dt)
+    if N < 8:
+        return tv, 0.0
+    f, pxx = welch(a, fs=1.0 / dt, nperseg=min(256, N), axis=0)
+    df = float(f[1] - f[0])
+    hf = float(np.sum(pxx[f > CHATTER_CUTOFF]) * df)
+    return tv, hf
 
 
 def _episodes(mask: np.ndarray) -> int:
@@ -159,6 +226,8 @@ def compute_metrics(log: SimLog, region_law: Any = None) -> RunMetrics:
         started = np.zeros(n, dtype=bool)
         contact = np.zeros(n, dtype=bool)
     ub2 = log.u_b[:, 0] ** 2 + log.u_b[:, 1] ** 2
+    corr = log.u_a - log.u_c
+    ua2 = corr[:, 0] ** 2 + corr[:, 1] ** 2
     exc: np.ndarray | None = None
     outside: np.ndarray | None = None
     outside_any: np.ndarray | None = None
@@ -182,8 +251,10 @@ def compute_metrics(log: SimLog, region_law: Any = None) -> RunMetrics:
             mx: float | None = float(exc[om].max()) if om.any() else 0.0
             oa = outside_any & mask
             mxa: float | None = float(exc[oa].max()) if oa.any() else 0.0
+            deep: int | None = _episodes(om & (exc > EXIT_TOLERANCE))
         else:
-            exits = exit_time = mx = mxa = None
+            exits = exit_time = mx = mxa = deep = None
+        tv, hf = chatter(log.u_a[mask], dt) if k else (0.0, 0.0)
         return AreaMetrics(
             rmse=rmse,
             time=float(t1 - t0),
@@ -199,6 +270,10 @@ def compute_metrics(log: SimLog, region_law: Any = None) -> RunMetrics:
             min_clearance=(
                 float(gap[started & mask].min()) if gap is not None and (started & mask).any() else None
             ),
+            exits_deep=deep,
+            chatter_tv=tv,
+            chatter_hf=hf,
+            effort_applied=float(np.sum(ua2[mask]) * dt),
         )
 
     areas: dict[str, AreaMetrics] = {}
@@ -233,6 +308,10 @@ _COHORT_FIELDS = (
     "exit_time",
     "max_excursion",
     "max_excursion_any",
+    "exits_deep",
+    "chatter_tv",
+    "chatter_hf",
+    "effort_applied",
 )
 
 
