@@ -71,6 +71,10 @@ from hcbf_qp.errors import OutOfRangeError, ShapeError, UnknownNameError
 from hcbf_qp.formulation import Context, Formulation, circle_excursion, option_float
 
 
+_ROUNDING = 1e-12
+"""An inner margin (m) that absorbs the rounding of ``x + dt u`` (a vehicle placed on the ball's edge)."""
+
+
 def _h_disc(x: Any, x_h: Any, alpha: Any) -> Any:
     import casadi as ca
 
@@ -187,7 +191,7 @@ class DiscreteCircle(Formulation):
         h = al - d
         a1 = min(max(al + dt * ad, 0.0), self.alpha_max)
         g = o["gamma"] if h >= 0.0 else o["gamma_out"]
-        rho = a1 - (1.0 - g * dt) * h
+        rho = a1 - (1.0 - g * dt) * h - _ROUNDING
         c = [float(v) - ek / dt for v, ek in zip(vh, e)]
         return c, rho / dt
 

@@ -1,0 +1,183 @@
+r"""The paper's law inside the circle; outside, its convergence to x_h sampled so that it never overshoots.
+
+Inside the region (:math:`l > 0`) this is eqs. 6-10 exactly (:func:`hcbf_qp.paper.proposed_law`).
+Outside (:math:`l \le 0`, :math:`B = s = d^2`, :math:`d = \|x_a - x_h\|`) the paper's law brings the
+vehicle to :math:`x_h` at the rate of eq. 13,
+
+.. math::
+
+    \dot B = I + L_gB\,u_b = \begin{cases} Q - J & I > Q\\ I & I \le Q\end{cases},\qquad
+    \dot d = \frac{\dot B}{2d},
+
+which near :math:`x_h` grows like :math:`|\hat e^\top(u_c - \dot x_h)| + \ldots` while :math:`d \to 0`:
+within one 2 ms step of relative motion the continuous correction crosses :math:`x_h` and comes
+back, every step (the +-1.5 m/s chatter of Fig. 6 in manual mode, :math:`\alpha = 0`). This
+formulation keeps the paper's rate but applies it to the *next sample*, capped at full convergence:
+
+.. math::
+
+    \|x_{a,k+1} - x_{h,k+1}\| \le \rho = \max\bigl(0,\ d_k + \Delta t\,\dot d_{paper}\bigr),
+
+a ball in :math:`u` (:mod:`hcbf_qp.discrete`), with the min-norm correction of :math:`u_c` onto
+it (and the speed disk :math:`\|u\| \le v`; beyond reach, full speed towards the next centre,
+status ``RELAXED``). What changes against eqs. 9-10: outside, :math:`u_b` is no longer the
+multiple of :math:`L_gB^\top` of eq. 9 with :math:`J` of eq. 10 but the smallest correction
+that makes the sampled distance to :math:`x_h` shrink as much as eq. 13 says, and never below
+zero: when :math:`\Delta t\,|\dot d_{paper}| \ge d_k` the vehicle lands on
+:math:`x_{h,k+1}` instead of passing it. Why it keeps the paper's intent: the proof of eq. 13 asks
+only that :math:`B` decrease, so that the state converges to the human's point when the region
+is gone; the sampled branch decreases :math:`B` at least at the paper's rate whenever that is
+reachable, reaches :math:`B = 0` in finite time, and then holds :math:`x_a = x_h`
+(:math:`u_a = \dot x_h`: the vehicle follows the operator exactly, which is what manual mode means),
+where the continuous branch chatters.
+
+Parameters: ``K``, ``C``, ``alpha_max`` as the circle; options ``dt`` (s, default 2 ms),
+``speed_limit`` (m/s, default 2; ``inf`` for none).
+
+When it helps: the paper's behaviour inside, a calm manual mode: with :math:`\alpha = 0` the
+vehicle settles on :math:`x_h` instead of chattering at 500 Hz.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, ClassVar
+
+import numpy as np
+
+from hcbf_qp import paper, region
+from hcbf_qp.discrete import BallShield, BallSolution, check_period
+from hcbf_qp.errors import OutOfRangeError, ShapeError, UnknownNameError
+from hcbf_qp.formulation import Context, Formulation
+from hcbf_qp.qp import Status
+
+_BACKENDS = ("closed_form",)
+
+
+class _NoOvershootShield:
+    """The paper's closed form inside; the sampled ball projection outside."""
+
+    def __init__(self, form: CircleNoOvershoot) -> None:
+        self.form = form
+        self.name = form.name
+        self.m = self.n = form.n
+        self.backend_name = "closed_form"
+        self.tolerance = 1e-12
+        self._last_rho = 0.0
+        self._ball = BallShield(self._ball_fn, m=form.n, n=form.n, speed_limit=form.options["speed_limit"],
+                                name=form.name)
+
+    def _ball_fn(self, x: Any, u_c: Any, params: Any, rates: Any) -> tuple[list[float], float]:
+        dt = self.form.options["dt"]
+        e = [a - b for a, b in zip(x, params["x_h"])]
+        return [float(v) - ek / dt for v, ek in zip(rates["x_h"], e)], self._last_rho / dt
+
+    def step(self, x: Any, u_c: Any, params: Any = None, rates: Any = None, *, u_h: Any = None) -> Any:
+        """One control step (see the module docstring).
+
+        Parameters
+        ----------
+        x : sequence of float
+            The vehicle (m).
+        u_c : sequence of float
+            The F-AC input (m/s).
+        params, rates : mapping
+            ``x_h``, ``alpha`` and their rates.
+        u_h : sequence of float, optional
+            Unused.
+        """
+        t0 = time.perf_counter()
+        f = self.form
+        r = paper.proposed_law(
+            x_a=x, x_h=params["x_h"], alpha=params["alpha"], alpha_dot=rates["alpha"], xh_dot=rates["x_h"],
+            u_c=u_c, K=f.K, C=f.C, alpha_max=f.alpha_max,
+        )
+        dt = f.options["dt"]
+        if r.l > 0.0:  # inside: the next sample inside the next region
+            a1 = float(params["alpha"]) + dt * float(rates["alpha"])
+            self._last_rho = min(max(a1, 0.0), f.alpha_max)
+        else:
+            d = math.sqrt(r.s)
+            if d > 0.0:  # outside D = 1: B' of the paper's closed loop, dd/dt = B'/(2d)
+                bdot = r.i + float(np.dot(r.w, r.u_b))
+                self._last_rho = max(0.0, d + dt * bdot / (2.0 * d))
+            else:
+                self._last_rho = 0.0
+        self._last_rho = max(0.0, self._last_rho - 1e-12)  # absorbs the rounding of x + dt u
+        ua = [a + b for a, b in zip(u_c, r.u_b.tolist())]
+        sol = self._ball.step(x, ua, params, rates)  # the least change of the paper's u_a
+        sol.u_b = sol.u_b + r.u_b
+        if r.active and not sol.active:
+            sol.active = ("region",)
+        sol.total_time = time.perf_counter() - t0
+        return sol
+
+
+class CircleNoOvershoot(Formulation):
+    """The paper's circle law with an outside branch that converges to x_h without crossing it in a step."""
+
+    name = "circle_no_overshoot"
+    n = 2
+    defaults: ClassVar[dict[str, Any]] = {"dt": 0.002, "speed_limit": 2.0}
+
+    def validate(self, options: dict[str, Any]) -> dict[str, Any]:
+        """``dt > 0``, ``speed_limit > 0`` (``inf``: none)."""
+        options["dt"] = check_period("dt", options["dt"])
+        v = options["speed_limit"]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(float(v)):
+            raise ShapeError("speed_limit", v, "a speed (m/s) > 0, or inf for none")
+        if not float(v) > 0.0:
+            raise OutOfRangeError("speed_limit", v, "a speed > 0 (m/s), or inf for none")
+        options["speed_limit"] = float(v)
+        return options
+
+    def barriers(self) -> list[Any]:
+        """The paper's row on the circle (its inside branch; used by derivative checks)."""
+        return [self.region_law(region.circle(self.dynamics, name=self.name))]
+
+    @property
+    def boundary_gain(self) -> None:
+        """``None``: the circle, the paper's derived contraction limit."""
+        return None
+
+    def supports(self, backend: str) -> bool:
+        """``closed_form`` only.
+
+        Parameters
+        ----------
+        backend : str
+            A backend name.
+        """
+        return backend in _BACKENDS
+
+    def backends(self) -> tuple[str, ...]:
+        """``("closed_form",)``."""
+        return _BACKENDS
+
+    def default_backend(self) -> str:
+        """``closed_form``."""
+        return "closed_form"
+
+    def shield(self, backend: str = "auto", **overrides: Any) -> Any:
+        """The two-branch shield, built once.
+
+        Parameters
+        ----------
+        backend : str
+            ``"auto"`` or ``"closed_form"``.
+        **overrides
+            None accepted.
+        """
+        if overrides:
+            raise UnknownNameError("overrides", sorted(overrides)[0], "no shield options for this formulation")
+        if backend not in ("auto", "closed_form"):
+            raise UnknownNameError("backend", backend, f"one of 'auto', 'closed_form' for formulation {self.name!r}")
+        return _NoOvershootShield(self)
+
+    def params(self, ctx: Context) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Centre and radius, with their rates."""
+        return {"x_h": ctx.x_h, "alpha": ctx.alpha}, {"x_h": ctx.xh_dot, "alpha": ctx.alpha_dot}
+
+
+FORMULATION = CircleNoOvershoot
