@@ -47,10 +47,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from hcbf_qp import paper, region
-from hcbf_qp.discrete import BallShield, BallSolution, check_period
+from hcbf_qp.discrete import BallShield, check_period
 from hcbf_qp.errors import OutOfRangeError, ShapeError, UnknownNameError
 from hcbf_qp.formulation import Context, Formulation
-from hcbf_qp.qp import Status
 
 _BACKENDS = ("closed_form",)
 
@@ -170,9 +169,9 @@ class CircleNoOvershoot(Formulation):
             None accepted.
         """
         if overrides:
-            raise UnknownNameError("overrides", sorted(overrides)[0], "no shield options for this formulation")
+            raise UnknownNameError("overrides", sorted(overrides)[0], "no shield options here")
         if backend not in ("auto", "closed_form"):
-            raise UnknownNameError("backend", backend, f"one of 'auto', 'closed_form' for formulation {self.name!r}")
+            raise UnknownNameError("backend", backend, f"one of 'auto', 'closed_form' for {self.name!r}")
         return _NoOvershootShield(self)
 
     def params(self, ctx: Context) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -70,7 +70,6 @@ from hcbf_qp.discrete import BALL_BACKENDS, BallShield, check_period
 from hcbf_qp.errors import OutOfRangeError, ShapeError, UnknownNameError
 from hcbf_qp.formulation import Context, Formulation, circle_excursion, option_float
 
-
 _ROUNDING = 1e-12
 """An inner margin (m) that absorbs the rounding of ``x + dt u`` (a vehicle placed on the ball's edge)."""
 
