@@ -128,7 +128,7 @@ class SampledMargin:
         if not isinstance(n, int):
             for o in (getattr(source, "barrier", None), getattr(source, "region", None)):
                 if isinstance(getattr(o, "n", None), int):
-                    n = o.n
+                    n = getattr(o, "n")  # noqa: B009 - o may be None
                     break
         self.n = n if isinstance(n, int) else None
         names = getattr(source, "rate_names", None)
@@ -197,10 +197,10 @@ class SampledMargin:
         params = dict(params or {})
         rates = dict(rates or {})
         if self.bound is not None:
-            M = float(self.bound(xl, ul, params, rates))
-            if not (math.isfinite(M) and M >= 0.0):
-                raise InvalidInputError("bound", M, "a finite bound >= 0 from the bound callable")
-            return [self.dt * M] * self.n_rows
+            M0 = float(self.bound(xl, ul, params, rates))
+            if not (math.isfinite(M0) and M0 >= 0.0):
+                raise InvalidInputError("bound", M0, "a finite bound >= 0 from the bound callable")
+            return [self.dt * M0] * self.n_rows
         base = self._raw(xl, ul, params, rates)
         Bu = self.input_bound + _norm(ul)
         M = [0.0] * len(base)
