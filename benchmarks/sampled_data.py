@@ -1,0 +1,172 @@
+"""Sampled-data safety at the paper's 2 ms step (issue 14): exits, chatter and Table 1 per formulation.
+
+Runs the pilot cohort (default 32 operators, seed 0) under the proposed controller with the paper's
+closed form and with each sampled-data formulation, and the stress scenario (default 32 episodes),
+and writes ``docs/sampled-data.md`` (tables only; the prose around them is in
+``docs/paper-notes.md``) and ``docs/sampled-data.json``::
+
+    python benchmarks/sampled_data.py                    # 32 operators, 32 episodes, 2 workers
+    python benchmarks/sampled_data.py --operators 4 --episodes 8 --out /tmp/sd.md
+
+Per formulation and area: RMSE and required time (mean +- sd over operators, as Table 1), exits
+deeper than 1e-9 m while alpha > 0, the deepest excursion, chatter of u_a (total variation per
+second, power above 50 Hz) and effort on u_b and on the applied correction u_a - u_c.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hcbf_qp.atomic import OutputSet, write_text
+from hcbf_qp.compare import compare
+from hcbf_qp.sim.controllers import Proposed
+from hcbf_qp.sim.loop import simulate
+from hcbf_qp.sim.metrics import compute_metrics
+from hcbf_qp.sim.operator import SimulatedOperator
+from hcbf_qp.sim.operator_params import operator_streams, sample_operators
+from hcbf_qp.sim.region_law import CircleClosedForm, FormulationLaw
+from hcbf_qp.sim.scenario import default_scenario
+
+PILOT = ("paper", "discrete_circle", "circle_no_overshoot", "zeroing", "zeroing_sampled")
+STRESS = ("circle", "discrete_circle", "circle_no_overshoot", "zeroing", "zeroing_sampled")
+AREAS = ("A", "B", "C", "all")
+
+
+def _job(args: tuple[str, int, Any, Any]) -> dict[str, Any]:
+    name, i, op, seed = args
+    law: Any = CircleClosedForm() if name == "paper" else FormulationLaw(name, "auto")
+    log = simulate(SimulatedOperator(op), Proposed(law), scenario=default_scenario(), seed=seed)
+    m = compute_metrics(log, law)
+    st = dict(getattr(law, "statuses", {}) or {})
+    return {"name": name, "operator": i, "areas": {k: vars(v) for k, v in m.areas.items()}, "statuses": st,
+            "finished": bool(log.finished)}
+
+
+def _ms(vals: list[float], fmt: str = "{:.3f}") -> str:
+    a = np.asarray(vals, dtype=float)
+    sd = float(np.std(a, ddof=1)) if a.size > 1 else 0.0
+    return f"{fmt.format(float(a.mean()))} ± {fmt.format(sd)}"
+
+
+def _num(v: float) -> str:
+    if v == 0.0:
+        return "0"
+    return f"{v:.3g}" if abs(v) >= 1e-3 else f"{v:.2e}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--operators", type=int, default=32)
+    p.add_argument("--episodes", type=int, default=32)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "sampled-data.md"))
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    t0 = time.perf_counter()
+    ops = sample_operators(a.operators, a.seed)
+    streams = operator_streams(a.operators, a.seed)
+    work = [(name, i, ops[i], streams[i][1]) for name in PILOT for i in range(a.operators)]
+    with ProcessPoolExecutor(max_workers=a.jobs) as ex:
+        runs = list(ex.map(_job, work))
+    t_pilot = time.perf_counter() - t0
+    stress = compare(list(STRESS), scenario="stress", episodes=a.episodes, seed=a.seed, jobs=a.jobs)
+    wall = time.perf_counter() - t0
+
+    by: dict[str, list[dict[str, Any]]] = {n: [r for r in runs if r["name"] == n] for n in PILOT}
+    lines = [
+        "# Sampled-data safety at 2 ms: measured",
+        "",
+        f"Written by `python benchmarks/sampled_data.py --operators {a.operators} --episodes {a.episodes} "
+        f"--seed {a.seed}` ({wall:.0f} s on {a.jobs} workers); the reasoning is in "
+        "[paper-notes.md](paper-notes.md#sampled-data-safety-at-the-2-ms-step). Do not edit by hand.",
+        "",
+        f"## Pilot, {a.operators} operators (proposed controller, derived contraction limit)",
+        "",
+        "Exits: episodes deeper than 1e-9 m outside the region while alpha > 0, summed over the operators "
+        "(in brackets: any depth > 0); deepest: the largest excursion while alpha > 0 (mm); chatter: total "
+        "variation of u_a per second (m/s^2) and its power above 50 Hz ((m/s)^2) in Area B, mean over the "
+        "operators; effort: int |u_b|^2 dt and int |u_a - u_c|^2 dt (applied, after saturation), "
+        "m^2/s, mean.",
+        "",
+        "| formulation | exits > 1e-9 m [any] | deepest [mm] | chatter B TV [m/s^2] "
+        "| chatter B > 50 Hz [(m/s)^2] | effort u_b | effort applied | steps not OPTIMAL |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    summary: dict[str, Any] = {}
+    for n in PILOT:
+        rs = by[n]
+        al = [r["areas"]["all"] for r in rs]
+        B = [r["areas"]["B"] for r in rs]
+        s = {
+            "exits_deep": int(sum(x["exits_deep"] for x in al)),
+            "exits_any": int(sum(x["exits"] for x in al)),
+            "deepest_mm": 1e3 * max(x["max_excursion"] for x in al),
+            "chatter_tv_B": float(np.mean([x["chatter_tv"] for x in B])),
+            "chatter_hf_B": float(np.mean([x["chatter_hf"] for x in B])),
+            "effort": float(np.mean([x["effort"] for x in al])),
+            "effort_applied": float(np.mean([x["effort_applied"] for x in al])),
+            "not_optimal": int(sum(v for r in rs for k, v in r["statuses"].items() if k != "optimal")),
+            "finished": int(sum(r["finished"] for r in rs)),
+        }
+        summary[n] = s
+        lines.append(
+            f"| `{n}` | {s['exits_deep']} [{s['exits_any']}] | {s['deepest_mm']:.3f} "
+            f"| {_num(s['chatter_tv_B'])} | {_num(s['chatter_hf_B'])} | {_num(s['effort'])} "
+            f"| {_num(s['effort_applied'])} | {s['not_optimal']} |"
+        )
+    ref = summary["paper"]["chatter_tv_B"]
+    lines += ["", "Chatter of u_a in Area B against the paper's law (total variation per second):", ""]
+    for n in PILOT[1:]:
+        r = ref / max(summary[n]["chatter_tv_B"], 1e-300)
+        lines.append(f"* `{n}`: {r:.0f} times lower" if r >= 1 else f"* `{n}`: {1 / r:.1f} times higher")
+    lines += ["", "### Table 1 per formulation (mean ± sd over the operators)", ""]
+    lines.append("| formulation | area | RMSE [m] | time [s] |")
+    lines.append("|---|---|---|---|")
+    for n in PILOT:
+        for ar in AREAS:
+            xs = [r["areas"][ar] for r in by[n]]
+            lines.append(
+                f"| `{n}` | {ar} | {_ms([x['rmse'] for x in xs])} "
+                f"| {_ms([x['time'] for x in xs], '{:.2f}')} |"
+            )
+    lines += [
+        "",
+        f"## Stress scenario, {a.episodes} episodes",
+        "",
+        "Exits: inside-to-outside transitions deeper than 1e-9 m while beta > 0 (any depth > 0 in "
+        "brackets); deepest while beta > 0 (mm); chatter over the episode.",
+        "",
+        "| formulation | exits > 1e-9 m [any] | deepest [mm] | chatter TV [m/s^2] | effort u_b "
+        "| steps not OPTIMAL | raised |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    st_sum: dict[str, Any] = {}
+    for res in stress.results:
+        s = res.summary()
+        st_sum[res.name] = s
+        nopt = sum(s["not_optimal"].values())
+        lines.append(
+            f"| `{res.name}` | {s['exits_deep']} [{s['exits']}] | {1e3 * s['deepest_m']:.3f} | "
+            f"{_num(s['chatter_tv'] or 0.0)} | {_num(s['effort'] or 0.0)} | {nopt} | {len(s['raised'])} |"
+        )
+    lines += ["", f"Pilot part {t_pilot:.0f} s, total {wall:.0f} s.", ""]
+    doc = {"config": vars(a), "pilot": summary, "pilot_runs": runs, "stress": st_sum, "wall_s": wall}
+    with OutputSet(out.parent) as outs:
+        write_text(outs.path(out.name), "\n".join(lines))
+        write_text(outs.path(out.with_suffix(".json").name), json.dumps(doc, indent=1, default=float) + "\n")
+    print("\n".join(lines))
+    print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
