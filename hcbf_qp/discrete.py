@@ -246,7 +246,7 @@ class BallShield:
         self.name = name
         self.backend_name = backend
         self.row_names = ("ball",) if v == math.inf else ("ball", "speed")
-        self.tolerance = 1e-12 if backend == "closed_form" else 1e-7
+        self.tolerance = 1e-12 if backend == "closed_form" else 1e-5  # Clarabel, as hcbf_qp.solvers.clarabel_
         self._socp: Any = None
         if backend == "clarabel_socp":
             self._socp = self._build_socp()
@@ -348,6 +348,10 @@ class BallShield:
         else:
             got = project_two_balls(uc, c, R, [0.0] * self.m, v)
             u = got if got is not None else ([ck * (v / nc) for ck in c] if nc > 0.0 else [0.0] * self.m)
+        if v < math.inf:  # the speed disk is the vehicle's: clamp the last rounding (~1e-12 relative)
+            nu = _sqrt(sum(a * a for a in u))
+            if nu > v:
+                u = [a * (v / nu) for a in u]
         ub = [a - b for a, b in zip(u, uc)]
         for val in ub:
             if not math.isfinite(val):
