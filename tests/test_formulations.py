@@ -81,7 +81,9 @@ def test_every_required_formulation_is_built_in_and_documented():
         form = cls()
         assert form.description and form.row_count >= 1 and form.backends()
         assert set(form.needs) <= set(F.CONTEXT_GROUPS)
-        assert form.supports("closed_form") == (form.row_count == 1 and name not in ("input_limited",))
+        assert form.supports("closed_form") == (
+            form.row_count == 1 and name not in ("input_limited",) and not form.shield_options().get("input_limits")
+        )
 
 
 def test_unknown_names_and_options_list_what_exists():

@@ -98,6 +98,15 @@ class AreaMetrics:
     min_clearance : float or None
         Smallest gap between the vehicle's and the obstacle's surfaces after the obstacle
         started (m; negative while in contact); None if it never started within the block.
+    exits_deep : int or None
+        Exit episodes while :math:`\alpha > 0` deeper than :data:`EXIT_TOLERANCE` (1e-9 m); None
+        without a region.
+    chatter_tv : float
+        Total variation of :math:`u_a` per second over the area (m/s^2).
+    chatter_hf : float
+        Power of :math:`u_a` above :data:`CHATTER_CUTOFF` (50 Hz), ((m/s)^2).
+    effort_applied : float
+        :math:`\int\|u_a - u_c\|^2 dt` (m^2/s): the correction applied after saturation.
     """
 
     rmse: float
