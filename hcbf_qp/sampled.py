@@ -61,8 +61,8 @@ __all__ = ["SampledMargin", "circle_zeroing_bound"]
 
 
 def _norm(v: Any) -> float:
-    a = np.atleast_1d(np.asarray(v, dtype=float))
-    return float(np.sqrt(np.sum(a * a)))
+    """Euclidean norm without overflow (``math.hypot``)."""
+    return math.hypot(*(float(t) for t in np.atleast_1d(np.asarray(v, dtype=float)).ravel()))
 
 
 class SampledMargin:
@@ -346,7 +346,7 @@ def circle_zeroing_bound(
         V = _norm(rates["x_h"]) if centre_speed is None else float(centre_speed)
         A = abs(float(rates["alpha"])) if alpha_speed is None else float(alpha_speed)
         al = float(params["alpha"])
-        d = _norm(np.asarray(x, dtype=float) - np.asarray(params["x_h"], dtype=float))
+        d = math.hypot(*(float(a) - float(b) for a, b in zip(x, params["x_h"])))
         W = U + V
         return 2 * A * A + 2 * W * W + 2 * g * ((al + T * A) * A + (d + T * W) * W)
 

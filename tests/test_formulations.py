@@ -82,7 +82,9 @@ def test_every_required_formulation_is_built_in_and_documented():
         assert form.description and form.row_count >= 1 and form.backends()
         assert set(form.needs) <= set(F.CONTEXT_GROUPS)
         assert form.supports("closed_form") == (
-            form.row_count == 1 and name not in ("input_limited",) and not form.shield_options().get("input_limits")
+            form.row_count == 1
+            and name not in ("input_limited",)
+            and not form.shield_options().get("input_limits")
         )
 
 
