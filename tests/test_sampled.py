@@ -279,3 +279,18 @@ def test_small_cohort_zero_exits_and_less_chatter():
         assert s[n]["chatter_tv"] * 10 <= s["paper"]["chatter_tv"]
     assert s["paper"]["effort_applied"] <= s["paper"]["effort"] + 1e-9
     assert "exits>1nm" in res.table()
+
+
+def test_a_sampled_formulation_refuses_a_loop_at_another_period():
+    from hcbf_qp.errors import InvalidInputError
+    from hcbf_qp.sim.controllers import Proposed
+    from hcbf_qp.sim.loop import simulate
+    from hcbf_qp.sim.operator import ScriptedOperator
+    from hcbf_qp.sim.region_law import FormulationLaw
+
+    law = FormulationLaw("discrete_circle", "auto")
+    with pytest.raises(InvalidInputError, match="discrete_circle"):
+        simulate(ScriptedOperator(), Proposed(law), dt=0.004, t_max=0.1)
+    law1 = FormulationLaw("discrete_circle", "auto", dt=0.001)  # its own period: accepted
+    log = simulate(ScriptedOperator(), Proposed(law1), dt=0.001, t_max=0.1)
+    assert len(log) == 101

@@ -396,7 +396,7 @@ class FormulationLaw:
         z = [0.0] * form.n
         self._ctx = Context(x_a=z, x_h=z, xh_dot=z, alpha=0.0, alpha_dot=0.0, u_c=z, u_h=z)
         self._tol = 0.0 if self.backend == "closed_form" else 10.0 * float(self.shield.tolerance)
-        self.reset(0.002)
+        self.reset(float(form.options.get("dt", 0.002)))
 
     def reset(self, dt: float) -> None:
         """Start a run: step counter, context tracker, statistics and the recorded context.
@@ -407,6 +407,9 @@ class FormulationLaw:
             Control step (s).
         """
         self._dt = as_float("dt", dt, positive=True)
+        own = self.form.options.get("dt")  # a sampled-data formulation's period must be the loop's
+        if own is not None and abs(float(own) - self._dt) > 1e-12 * self._dt:
+            raise InvalidInputError("dt", dt, f"the period of formulation {self.form.name!r}, dt = {own!r} s")
         if self.tracker is not None:
             self.tracker.reset(self._dt)
         self._counts: dict[Any, int] = {}
