@@ -1,41 +1,50 @@
-r"""The paper's law inside the circle; outside, its convergence to x_h sampled so that it never overshoots.
+r"""The paper's law, its sampled step capped: inside the next region, outside converging without overshoot.
 
-Inside the region (:math:`l > 0`) this is eqs. 6-10 exactly (:func:`hcbf_qp.paper.proposed_law`).
-Outside (:math:`l \le 0`, :math:`B = s = d^2`, :math:`d = \|x_a - x_h\|`) the paper's law brings the
-vehicle to :math:`x_h` at the rate of eq. 13,
+Inside the region (:math:`l > 0`) the correction is eqs. 6-10 (:func:`hcbf_qp.paper.proposed_law`),
+unchanged wherever its step keeps the next sample inside the next region; otherwise the least change
+of the paper's applied input :math:`u_p = u_c + u_b^{paper}` that does. Outside (:math:`l \le 0`,
+:math:`B = s = d^2`, :math:`d = \|x_a - x_h\|`) the paper's law brings the vehicle to :math:`x_h`
+at the rate of eq. 13,
 
 .. math::
 
     \dot B = I + L_gB\,u_b = \begin{cases} Q - J & I > Q\\ I & I \le Q\end{cases},\qquad
-    \dot d = \frac{\dot B}{2d},
+    \dot d_{paper} = \frac{\dot B}{2d},
 
-which near :math:`x_h` grows like :math:`|\hat e^\top(u_c - \dot x_h)| + \ldots` while :math:`d \to 0`:
-within one 2 ms step of relative motion the continuous correction crosses :math:`x_h` and comes
-back, every step (the +-1.5 m/s chatter of Fig. 6 in manual mode, :math:`\alpha = 0`). This
-formulation keeps the paper's rate but applies it to the *next sample*, capped at full convergence:
+which near :math:`x_h` grows without bound while :math:`d \to 0` (:math:`J \ge |I|`): within one
+2 ms step of relative motion the continuous correction crosses :math:`x_h` and comes back, every
+step (the +-1.5 m/s chatter of Fig. 6 in manual mode, :math:`\alpha = 0`). Here the paper's rate
+is applied to the *next sample*, capped at full convergence. Both branches are one ball in
+:math:`u` (:mod:`hcbf_qp.discrete`), :math:`\|x_{a,k+1} - x_{h,k+1}\| \le \rho`, with
 
 .. math::
 
-    \|x_{a,k+1} - x_{h,k+1}\| \le \rho = \max\bigl(0,\ d_k + \Delta t\,\dot d_{paper}\bigr),
+    \rho = \alpha_{k+1}\ (l > 0),\qquad
+    \rho = \max\bigl(0,\ \min(d_k + \Delta t\,\dot d_{paper},\
+    d_k + \alpha_{k+1} - \alpha_k)\bigr)\ (l \le 0),
 
-a ball in :math:`u` (:mod:`hcbf_qp.discrete`), with the min-norm correction of :math:`u_c` onto
-it (and the speed disk :math:`\|u\| \le v`; beyond reach, full speed towards the next centre,
-status ``RELAXED``). What changes against eqs. 9-10: outside, :math:`u_b` is no longer the
-multiple of :math:`L_gB^\top` of eq. 9 with :math:`J` of eq. 10 but the smallest correction
-that makes the sampled distance to :math:`x_h` shrink as much as eq. 13 says, and never below
-zero: when :math:`\Delta t\,|\dot d_{paper}| \ge d_k` the vehicle lands on
-:math:`x_{h,k+1}` instead of passing it. Why it keeps the paper's intent: the proof of eq. 13 asks
-only that :math:`B` decrease, so that the state converges to the human's point when the region
-is gone; the sampled branch decreases :math:`B` at least at the paper's rate whenever that is
-reachable, reaches :math:`B = 0` in finite time, and then holds :math:`x_a = x_h`
-(:math:`u_a = \dot x_h`: the vehicle follows the operator exactly, which is what manual mode means),
-where the continuous branch chatters.
+and :math:`u = ` the projection of :math:`u_p` onto that ball and the speed disk
+:math:`\|u\| \le v` (beyond reach: full speed towards the next centre, status ``RELAXED``).
+
+What changes against eqs. 9-10: outside, :math:`u_b` is no longer the multiple of
+:math:`L_gB^\top` of eq. 9 with :math:`J` of eq. 10 but the least change of it that makes the
+*sampled* distance to :math:`x_h` shrink as eq. 13 says, never below zero (when
+:math:`\Delta t\,|\dot d_{paper}| \ge d_k` the vehicle lands on :math:`x_{h,k+1}` instead of
+passing it) and never falling further behind a contracting boundary. Why it keeps the paper's
+intent: the proof of eq. 13 asks only that :math:`B` decrease, so that the state converges to the
+human's point when the region is gone; the sampled branch decreases :math:`B` at the paper's rate
+whenever that is reachable, reaches :math:`B = 0` in finite time, and then holds :math:`x_a = x_h`
+(:math:`u_a = \dot x_h`: the vehicle follows the operator exactly, which is what manual mode
+means), where the continuous branch chatters. Like ``discrete_circle`` it declares
+``boundary_gain = 1`` (the conservative contraction limit), under which the inside cap is always
+reachable within the speed limit.
 
 Parameters: ``K``, ``C``, ``alpha_max`` as the circle; options ``dt`` (s, default 2 ms),
 ``speed_limit`` (m/s, default 2; ``inf`` for none).
 
-When it helps: the paper's behaviour inside, a calm manual mode: with :math:`\alpha = 0` the
-vehicle settles on :math:`x_h` instead of chattering at 500 Hz.
+When it helps: the paper's law and its feel inside, no leak of one step at the boundary, and a
+calm manual mode: with :math:`\alpha = 0` the vehicle settles on :math:`x_h` instead of chattering
+at 500 Hz.
 """
 
 from __future__ import annotations
@@ -93,14 +102,16 @@ class _NoOvershootShield:
             u_c=u_c, K=f.K, C=f.C, alpha_max=f.alpha_max,
         )
         dt = f.options["dt"]
+        al = float(params["alpha"])
+        a1 = min(max(al + dt * float(rates["alpha"]), 0.0), f.alpha_max)
         if r.l > 0.0:  # inside: the next sample inside the next region
-            a1 = float(params["alpha"]) + dt * float(rates["alpha"])
-            self._last_rho = min(max(a1, 0.0), f.alpha_max)
+            self._last_rho = a1
         else:
             d = math.sqrt(r.s)
             if d > 0.0:  # outside D = 1: B' of the paper's closed loop, dd/dt = B'/(2d)
                 bdot = r.i + float(np.dot(r.w, r.u_b))
-                self._last_rho = max(0.0, d + dt * bdot / (2.0 * d))
+                # at the paper's rate, never crossing x_h, and never falling further behind the boundary
+                self._last_rho = max(0.0, min(d + dt * bdot / (2.0 * d), d + (a1 - al)))
             else:
                 self._last_rho = 0.0
         self._last_rho = max(0.0, self._last_rho - 1e-12)  # absorbs the rounding of x + dt u
@@ -136,9 +147,19 @@ class CircleNoOvershoot(Formulation):
         return [self.region_law(region.circle(self.dynamics, name=self.name))]
 
     @property
-    def boundary_gain(self) -> None:
-        """``None``: the circle, the paper's derived contraction limit."""
-        return None
+    def boundary_gain(self) -> float:
+        """1: the conservative contraction limit, under which the inside cap is always reachable."""
+        return 1.0
+
+    def guaranteed_speed(self, v_max: float) -> float:
+        """``min(v_max, speed_limit)`` (m/s).
+
+        Parameters
+        ----------
+        v_max : float
+            The vehicle's top speed (m/s).
+        """
+        return min(float(v_max), self.options["speed_limit"])
 
     def supports(self, backend: str) -> bool:
         """``closed_form`` only.

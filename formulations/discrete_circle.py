@@ -41,10 +41,11 @@ What it guarantees, exactly (rounding aside), for a moving, resizing region:
   paper's derived limit the best reachable distance may exceed :math:`\alpha_{k+1}` by up to
   :math:`\Delta t^2\|\dot x_{h\perp}\|^2/(2(\|e_k\| - \Delta t\|\dot x_h\|))`: second order, the
   tangential motion of the centre.)
-* If the rates change during the step (a centre accelerating at :math:`a_h`, a size at
-  :math:`\ddot\alpha`), the next sample can miss by at most
-  :math:`\tfrac12\Delta t^2(\|a_h\| + |\ddot\alpha|)` (0.2 um at 0.1 m/s^2 per ms... i.e.
-  2e-6 m per 1 m/s^2 at 2 ms): tighten ``gamma`` or add that to the margin.
+* If the rates change during the step (a centre accelerating at up to :math:`a_h`, a size at
+  :math:`\ddot\alpha`), the prediction of the next centre and size misses by at most
+  :math:`\tfrac12\Delta t^2(a_h + |\ddot\alpha|)` (2 um per 1 m/s^2 at 2 ms), and so does the
+  next sample: an inner margin of that size (subtract it from :math:`\rho`) restores the
+  guarantee.
 
 Between samples the vehicle moves on a straight line and the region's centre too, with its radius
 changing linearly; since :math:`\|x_a(t) - x_h(t)\|` is convex in time and :math:`\alpha(t)` is
