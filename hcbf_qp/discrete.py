@@ -268,7 +268,7 @@ class BallShield:
         s = clarabel.DefaultSettings()
         s.verbose = False
         s.presolve_enable = False  # keep the structure fixed so that q and b can be updated
-        s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-10
+        s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-9  # tighter stalls on thin lenses (AlmostSolved)
         self._b = np.zeros(A.shape[0])
         if self.v < math.inf:
             self._b[m + 1] = self.v
@@ -276,7 +276,7 @@ class BallShield:
         solver = clarabel.DefaultSolver(P, np.zeros(m), A, self._b.copy(), cones, s)
         return solver
 
-    def _solve_socp(self, uc: list[float], c: list[float], R: float) -> list[float]:
+    def _solve_socp(self, uc: list[float], c: list[float], R: float) -> tuple[list[float], Status]:
         from .solvers.clarabel_ import STATUS_MAP
 
         m = self.m
@@ -288,12 +288,12 @@ class BallShield:
         self._socp.update(q=q, b=b)
         res = self._socp.solve()
         st = STATUS_MAP.get(str(res.status), Status.SOLVER_ERROR)
-        if st is not Status.OPTIMAL:
+        if st not in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):  # AlmostSolved: returned, and said so
             raise SolverError(
                 f"{self.name}: clarabel_socp returned {res.status} for the ball projection", status=st,
                 backend="clarabel_socp",
             )
-        return [float(v) for v in res.x]
+        return [float(v) for v in res.x], st
 
     # -- per step -----------------------------------------------------------------
 
@@ -344,7 +344,10 @@ class BallShield:
             # the two balls touch in one point (full speed towards c): exact, no projection needed
             u = [ck * (v / nc) for ck in c] if nc > v else list(c)
         elif self._socp is not None:
-            u = self._solve_socp(uc, c, R)
+            u, st = self._solve_socp(uc, c, R)
+            if st is Status.OPTIMAL_INACCURATE:  # a nearly tangent pair of balls (a thin lens)
+                status = st
+                msg = "clarabel_socp: AlmostSolved (a nearly degenerate intersection)"
         else:
             got = project_two_balls(uc, c, R, [0.0] * self.m, v)
             u = got if got is not None else ([ck * (v / nc) for ck in c] if nc > 0.0 else [0.0] * self.m)

@@ -1747,8 +1747,8 @@ def check_backends(
     results = {b: BackendCheck(b, float(shields[b].tolerance), 0, 0.0) for b in names}
     for _, ctx in cases:
         p, r = form.params(ctx)
-        prob = shields[names[0]].build(ctx.x_a, ctx.u_c, p, r)
-        exact = _exact_qp(prob)
+        sh0 = shields[names[0]]  # not a QP (a ball shield: no build()): the first backend is the reference
+        exact = _exact_qp(sh0.build(ctx.x_a, ctx.u_c, p, r)) if hasattr(sh0, "build") else None
         ref: np.ndarray | None = None if exact is None else exact[: form.dynamics.m]
         ref_status: str | None = None
         for b in names:
