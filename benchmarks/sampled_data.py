@@ -62,34 +62,48 @@ def _num(v: float) -> str:
     return f"{v:.3g}" if abs(v) >= 1e-3 else f"{v:.2e}"
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--operators", type=int, default=32)
-    p.add_argument("--episodes", type=int, default=32)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "sampled-data.md"))
-    a = p.parse_args(argv)
-    out = Path(a.out)
-    t0 = time.perf_counter()
-    ops = sample_operators(a.operators, a.seed)
-    streams = operator_streams(a.operators, a.seed)
-    work = [(name, i, ops[i], streams[i][1]) for name in PILOT for i in range(a.operators)]
-    with ProcessPoolExecutor(max_workers=a.jobs) as ex:
-        runs = list(ex.map(_job, work))
-    t_pilot = time.perf_counter() - t0
-    stress = compare(list(STRESS), scenario="stress", episodes=a.episodes, seed=a.seed, jobs=a.jobs)
-    wall = time.perf_counter() - t0
+def summary_rows(doc: dict[str, Any]) -> list[str]:
+    """The README's summary table (header included), from the JSON this script writes."""
+    out = [
+        "| formulation | exits > 1e-9 m, pilot / stress | deepest [mm], pilot / stress "
+        "| Area B chatter [m/s^2] | RMSE all [m] | time all [s] |",
+        "|---|---|---|---|---|---|",
+    ]
+    stress_name = {"paper": "circle"}
+    for n in PILOT:
+        s = doc["pilot"][n]
+        st = doc["stress"][stress_name.get(n, n)]
+        al = [r["areas"]["all"] for r in doc["pilot_runs"] if r["name"] == n]
+        out.append(
+            f"| `{n}` | {s['exits_deep']} / {st['exits_deep']} "
+            f"| {s['deepest_mm']:.2f} / {1e3 * st['deepest_m']:.2f} "
+            f"| {_num(s['chatter_tv_B'])} | {np.mean([x['rmse'] for x in al]):.3f} "
+            f"| {np.mean([x['time'] for x in al]):.2f} |"
+        )
+    return out
 
+
+def render(doc: dict[str, Any]) -> list[str]:
+    """The Markdown of ``docs/sampled-data.md`` from the JSON this script writes."""
+    a = doc["config"]
+    runs = doc["pilot_runs"]
+    summary = doc["pilot"]
     by: dict[str, list[dict[str, Any]]] = {n: [r for r in runs if r["name"] == n] for n in PILOT}
     lines = [
         "# Sampled-data safety at 2 ms: measured",
         "",
-        f"Written by `python benchmarks/sampled_data.py --operators {a.operators} --episodes {a.episodes} "
-        f"--seed {a.seed}` ({wall:.0f} s on {a.jobs} workers); the reasoning is in "
+        "Written by `python benchmarks/sampled_data.py "
+        f"--operators {a['operators']} --episodes {a['episodes']} --seed {a['seed']}` "
+        f"({doc['wall_s']:.0f} s on {a['jobs']} workers, a shared machine); the reasoning is in "
         "[paper-notes.md](paper-notes.md#sampled-data-safety-at-the-2-ms-step). Do not edit by hand.",
         "",
-        f"## Pilot, {a.operators} operators (proposed controller, derived contraction limit)",
+        "## Summary (in the README)",
+        "",
+        "The paper's law is the `paper` row (its closed form; the stress scenario runs it as `circle`).",
+        "",
+        *summary_rows(doc),
+        "",
+        f"## Pilot, {a['operators']} operators (proposed controller, derived contraction limit)",
         "",
         "Exits: episodes deeper than 1e-9 m outside the region while alpha > 0, summed over the operators "
         "(in brackets: any depth > 0); deepest: the largest excursion while alpha > 0 (mm); chatter: total "
@@ -101,23 +115,8 @@ def main(argv: list[str] | None = None) -> int:
         "| chatter B > 50 Hz [(m/s)^2] | effort u_b | effort applied | steps not OPTIMAL |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    summary: dict[str, Any] = {}
     for n in PILOT:
-        rs = by[n]
-        al = [r["areas"]["all"] for r in rs]
-        B = [r["areas"]["B"] for r in rs]
-        s = {
-            "exits_deep": int(sum(x["exits_deep"] for x in al)),
-            "exits_any": int(sum(x["exits"] for x in al)),
-            "deepest_mm": 1e3 * max(x["max_excursion"] for x in al),
-            "chatter_tv_B": float(np.mean([x["chatter_tv"] for x in B])),
-            "chatter_hf_B": float(np.mean([x["chatter_hf"] for x in B])),
-            "effort": float(np.mean([x["effort"] for x in al])),
-            "effort_applied": float(np.mean([x["effort_applied"] for x in al])),
-            "not_optimal": int(sum(v for r in rs for k, v in r["statuses"].items() if k != "optimal")),
-            "finished": int(sum(r["finished"] for r in rs)),
-        }
-        summary[n] = s
+        s = summary[n]
         lines.append(
             f"| `{n}` | {s['exits_deep']} [{s['exits_any']}] | {s['deepest_mm']:.3f} "
             f"| {_num(s['chatter_tv_B'])} | {_num(s['chatter_hf_B'])} | {_num(s['effort'])} "
@@ -140,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
             )
     lines += [
         "",
-        f"## Stress scenario, {a.episodes} episodes",
+        f"## Stress scenario, {a['episodes']} episodes",
         "",
         "Exits: inside-to-outside transitions deeper than 1e-9 m while beta > 0 (any depth > 0 in "
         "brackets); deepest while beta > 0 (mm); chatter over the episode.",
@@ -149,23 +148,74 @@ def main(argv: list[str] | None = None) -> int:
         "| steps not OPTIMAL | raised |",
         "|---|---|---|---|---|---|---|",
     ]
-    st_sum: dict[str, Any] = {}
-    for res in stress.results:
-        s = res.summary()
-        st_sum[res.name] = s
+    for name in STRESS:
+        s = doc["stress"][name]
         nopt = sum(s["not_optimal"].values())
         lines.append(
-            f"| `{res.name}` | {s['exits_deep']} [{s['exits']}] | {1e3 * s['deepest_m']:.3f} | "
+            f"| `{name}` | {s['exits_deep']} [{s['exits']}] | {1e3 * s['deepest_m']:.3f} | "
             f"{_num(s['chatter_tv'] or 0.0)} | {_num(s['effort'] or 0.0)} | {nopt} | {len(s['raised'])} |"
         )
-    lines += ["", f"Pilot part {t_pilot:.0f} s, total {wall:.0f} s.", ""]
-    doc = {"config": vars(a), "pilot": summary, "pilot_runs": runs, "stress": st_sum, "wall_s": wall}
+    pilot_s = doc.get("pilot_s")
+    head = f"Pilot part {pilot_s:.0f} s, total " if pilot_s else "Total "
+    lines += ["", head + f"{doc['wall_s']:.0f} s.", ""]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--operators", type=int, default=32)
+    p.add_argument("--episodes", type=int, default=32)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "sampled-data.md"))
+    p.add_argument("--render", action="store_true", help="only rewrite the Markdown from the existing JSON")
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    if a.render:
+        doc = json.loads(out.with_suffix(".json").read_text())
+    else:
+        doc = run(a)
+    lines = render(doc)
     with OutputSet(out.parent) as outs:
         write_text(outs.path(out.name), "\n".join(lines))
-        write_text(outs.path(out.with_suffix(".json").name), json.dumps(doc, indent=1, default=float) + "\n")
+        if not a.render:
+            text = json.dumps(doc, indent=1, default=float) + "\n"
+            write_text(outs.path(out.with_suffix(".json").name), text)
     print("\n".join(lines))
     print(f"wrote {out}", file=sys.stderr)
     return 0
+
+
+def run(a: argparse.Namespace) -> dict[str, Any]:
+    """Run the cohort and the stress episodes; the JSON document."""
+    t0 = time.perf_counter()
+    ops = sample_operators(a.operators, a.seed)
+    streams = operator_streams(a.operators, a.seed)
+    work = [(name, i, ops[i], streams[i][1]) for name in PILOT for i in range(a.operators)]
+    with ProcessPoolExecutor(max_workers=a.jobs) as ex:
+        runs = list(ex.map(_job, work))
+    t_pilot = time.perf_counter() - t0
+    stress = compare(list(STRESS), scenario="stress", episodes=a.episodes, seed=a.seed, jobs=a.jobs)
+    wall = time.perf_counter() - t0
+    summary: dict[str, Any] = {}
+    for n in PILOT:
+        rs = [r for r in runs if r["name"] == n]
+        al = [r["areas"]["all"] for r in rs]
+        B = [r["areas"]["B"] for r in rs]
+        summary[n] = {
+            "exits_deep": int(sum(x["exits_deep"] for x in al)),
+            "exits_any": int(sum(x["exits"] for x in al)),
+            "deepest_mm": 1e3 * max(x["max_excursion"] for x in al),
+            "chatter_tv_B": float(np.mean([x["chatter_tv"] for x in B])),
+            "chatter_hf_B": float(np.mean([x["chatter_hf"] for x in B])),
+            "effort": float(np.mean([x["effort"] for x in al])),
+            "effort_applied": float(np.mean([x["effort_applied"] for x in al])),
+            "not_optimal": int(sum(v for r in rs for k, v in r["statuses"].items() if k != "optimal")),
+            "finished": int(sum(r["finished"] for r in rs)),
+        }
+    cfg = {k: getattr(a, k) for k in ("operators", "episodes", "seed", "jobs")}
+    return {"config": cfg, "pilot": summary, "pilot_runs": runs,
+            "stress": {r.name: r.summary() for r in stress.results}, "pilot_s": t_pilot, "wall_s": wall}
 
 
 if __name__ == "__main__":
