@@ -294,3 +294,27 @@ def test_a_sampled_formulation_refuses_a_loop_at_another_period():
     law1 = FormulationLaw("discrete_circle", "auto", dt=0.001)  # its own period: accepted
     log = simulate(ScriptedOperator(), Proposed(law1), dt=0.001, t_max=0.1)
     assert len(log) == 101
+
+
+def test_the_readme_and_docs_figures_are_the_benchmarks():
+    """The README's sampled-data table is the one benchmarks/sampled_data.py wrote (from its JSON)."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("sampled_data_bench", root / "benchmarks/sampled_data.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    doc = json.loads((root / "docs" / "sampled-data.json").read_text())
+    rows = mod.summary_rows(doc)
+    readme = (root / "README.md").read_text()
+    md = (root / "docs" / "sampled-data.md").read_text()
+    for line in rows:
+        assert line in readme and line in md, line
+    assert "\n".join(mod.render(doc)) == md  # the Markdown is the JSON rendered, untouched
+    # the claims of the README and the issue: no deep exit for the discrete-time CBF, 10x less chatter
+    assert doc["pilot"]["discrete_circle"]["exits_deep"] == 0
+    assert doc["stress"]["discrete_circle"]["exits_deep"] == 0
+    assert doc["config"]["operators"] >= 32 and doc["config"]["episodes"] >= 32
+    assert doc["pilot"]["discrete_circle"]["chatter_tv_B"] * 10 <= doc["pilot"]["paper"]["chatter_tv_B"]
