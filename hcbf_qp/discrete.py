@@ -268,7 +268,7 @@ class BallShield:
         s = clarabel.DefaultSettings()
         s.verbose = False
         s.presolve_enable = False  # keep the structure fixed so that q and b can be updated
-        s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-9  # tighter stalls on thin lenses (AlmostSolved)
+        s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-10  # thin lenses may end AlmostSolved: reported
         self._b = np.zeros(A.shape[0])
         if self.v < math.inf:
             self._b[m + 1] = self.v

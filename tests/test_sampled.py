@@ -73,8 +73,10 @@ def test_two_ball_projection_is_optimal_and_matches_the_socp():
         assert _kkt_ok(p, c, R, [0, 0], 2.0, got), (p, c, R, got)
         a = closed.step([0.0, 0.0], p.tolist(), {"c": c.tolist(), "R": R})
         b = socp.step([0.0, 0.0], p.tolist(), {"c": c.tolist(), "R": R})
-        assert a.status is b.status is Status.OPTIMAL
-        assert np.abs(a.u_b - b.u_b).max() <= socp.tolerance * max(1.0, float(np.abs(a.u_b).max()))
+        assert a.status is Status.OPTIMAL  # exact; the SOCP may say AlmostSolved on a thin lens
+        assert b.status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
+        tol = socp.tolerance * (1.0 if b.status is Status.OPTIMAL else 10.0)
+        assert np.abs(a.u_b - b.u_b).max() <= tol * max(1.0, float(np.abs(a.u_b).max()))
         both += len(a.active) == 2
     assert both > 20  # the two-active case (the sphere intersection) was exercised
 

@@ -43,7 +43,7 @@ def test_excursion_is_distance_outside_the_circle():
 
 def test_factory_errors_list_what_exists():
     with pytest.raises(
-        UnknownNameError, match=r"formulation='hexagon': expected one of 'circle', 'circle_no_j', 'ellipse'"
+        UnknownNameError, match=r"formulation='hexagon': expected one of 'circle', 'circle_no_j', .*'ellipse'"
     ):
         rl.make_region_law("hexagon")
     with pytest.raises(
