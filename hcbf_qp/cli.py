@@ -315,7 +315,6 @@ def _compare_formulations(args: argparse.Namespace) -> int:
     return 1 if (args.strict and failed) else 0
 
 
-
 @command(
     "experiment",
     "the human-in-the-loop bench (docs/bench.md): 'run' participants on an SDL joystick, 'analyze DIR' "
