@@ -168,14 +168,20 @@ class InfeasibleError(SolverError):
 
 
 class SolverNotAvailableError(SolverError, ImportError):
-    """A backend is known but its Python package is not installed."""
+    """A backend is known but its Python package is not installed, or is installed but broken."""
 
-    def __init__(self, backend: str, install: str) -> None:
+    def __init__(self, backend: str, install: str, cause: str = "") -> None:
         self.install = install
-        super().__init__(
-            f"backend {backend!r} is not installed: install it with `{install}`",
-            backend=backend,
-        )
+        self.cause = cause
+        if cause:
+            text = (f"backend {backend!r} is installed but cannot be loaded ({cause}): "
+                    f"reinstall it with `{install}`")
+        else:
+            text = f"backend {backend!r} is not installed: install it with `{install}`"
+        super().__init__(text, backend=backend)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.backend, self.install, self.cause))
 
 
 class CompilerNotAvailableError(HcbfError, ImportError):

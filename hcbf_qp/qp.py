@@ -18,13 +18,13 @@ with :math:`P` symmetric positive semidefinite. A built problem can be printed
 without any of our backends. :func:`diagnose_infeasibility` names the rows and bounds
 that conflict when no :math:`x` satisfies them all.
 
-Dual convention (the one of ``qpsolvers``): row multipliers :math:`z \ge 0`, box
-multipliers :math:`z_{box}` negative where a lower bound is active and positive where
-an upper bound is active, so that at an optimum
+Dual convention (the one of ``qpsolvers``): row multipliers :math:`z \ge 0`, equality
+multipliers :math:`y` of either sign, box multipliers :math:`z_{box}` negative where a
+lower bound is active and positive where an upper bound is active, so that at an optimum
 
 .. math::
 
-    P x + q + G^\top z + z_{box} = 0 .
+    P x + q + G^\top z + A^\top y + z_{box} = 0 .
 """
 
 from __future__ import annotations
@@ -113,6 +113,9 @@ _HAS_X = frozenset({Status.OPTIMAL, Status.OPTIMAL_INACCURATE, Status.RELAXED, S
 class QPStructure(NamedTuple):
     """What a persistent workspace depends on: sizes and which bounds are finite.
 
+    (Rows with ``h = +inf`` count in ``r``: backends never see them, see
+    :func:`hcbf_qp.solvers.base.prepare`.)
+
     Two problems with equal structures differ only in numbers, so a solver workspace
     set up for one can be updated in place for the other.
     """
@@ -125,6 +128,8 @@ class QPStructure(NamedTuple):
     """Per variable, whether its lower bound is finite (empty without ``lb``)."""
     ub_finite: tuple[bool, ...]
     """Per variable, whether its upper bound is finite (empty without ``ub``)."""
+    me: int = 0
+    """Number of equality rows."""
 
     @property
     def has_bounds(self) -> bool:
@@ -138,10 +143,25 @@ _F64 = np.dtype(np.float64)
 _SMALL = 64  # arrays up to this size are checked with Python floats (faster than numpy calls)
 
 
-def _array(name: str, value: Any, ndim: int | tuple[int, ...], finite: bool, expect: str) -> np.ndarray:
-    """Return a read-only float64 copy of ``value`` with ``ndim`` dimensions (validated)."""
+def _is_sparse(value: Any) -> bool:
+    """Whether ``value`` is a scipy.sparse matrix or array (duck-typed: scipy is not imported)."""
+    return type(value).__module__.startswith("scipy.sparse") and hasattr(value, "toarray")
+
+
+def _array(name: str, value: Any, ndim: int | tuple[int, ...], finite: bool, expect: str,
+           column: bool = False) -> np.ndarray:
+    """Return a read-only float64 copy of ``value`` with ``ndim`` dimensions (validated).
+
+    A scipy.sparse matrix is densified; with ``column`` an ``(n, 1)`` array is accepted as
+    the vector of shape ``(n,)`` (the shapes qpsolvers takes).
+    """
     if type(value) is np.ndarray and value.dtype is _F64:
         arr = value.copy()
+    elif _is_sparse(value):
+        try:
+            arr = np.array(value.toarray(), dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ShapeError(name, value, expect, "a sparse matrix of non-real data") from exc
     else:
         if isinstance(value, (bool, np.bool_, str, bytes)):
             raise ShapeError(name, value, expect)
@@ -152,6 +172,8 @@ def _array(name: str, value: Any, ndim: int | tuple[int, ...], finite: bool, exp
         if raw.dtype.kind not in "fiu":
             raise ShapeError(name, value, expect, f"got dtype {raw.dtype}")
         arr = np.array(raw, dtype=np.float64)
+    if column and arr.ndim == 2 and arr.shape[1] == 1:
+        arr = arr.reshape(-1)
     if arr.ndim not in ((ndim,) if isinstance(ndim, int) else ndim):
         raise ShapeError(name, value, expect, f"got shape {arr.shape}")
     if arr.size <= _SMALL:
@@ -184,26 +206,27 @@ def _fmt(v: float) -> str:
 
 @dataclass(frozen=True, eq=False, repr=False, init=False)
 class QPProblem:
-    r"""A small dense convex QP, validated when built.
+    r"""A convex QP, validated when built (small and dense: sparse input is densified).
 
     .. math::
 
         \min_x\ \tfrac12 x^\top P x + q^\top x \quad\text{s.t.}\quad
-        G x \le h,\quad lb \le x \le ub
+        G x \le h,\quad A x = b,\quad lb \le x \le ub
 
     Parameters
     ----------
-    P : array_like, shape (k, k)
+    P : array_like or scipy.sparse matrix, shape (k, k)
         Symmetric positive semidefinite cost matrix (finite). Asymmetry up to
         :data:`SYMMETRY_TOLERANCE` is accepted and removed by symmetrising.
-    q : array_like, shape (k,)
+    q : array_like, shape (k,) or (k, 1)
         Cost vector (finite).
-    G : array_like, shape (r, k), optional
+    G : array_like or scipy.sparse matrix, shape (r, k), optional
         Row matrix (finite). A 1-D ``G`` of length ``k`` is one row; zero rows
         (``r = 0``) mean no rows. Given together with ``h``.
-    h : array_like, shape (r,), optional
-        Row right-hand sides (finite).
-    lb, ub : array_like, shape (k,), optional
+    h : array_like, shape (r,) or (r, 1), optional
+        Row right-hand sides: finite, or ``+inf`` for a row that never binds (such rows
+        are kept in the problem, dropped before any backend, and get multiplier 0).
+    lb, ub : array_like, shape (k,) or (k, 1), optional
         Bounds; entries may be ``-inf`` (``lb``) and ``+inf`` (``ub``), never NaN, with
         ``lb <= ub``.
     row_names : sequence of str, optional
@@ -211,23 +234,32 @@ class QPProblem:
     var_names : sequence of str, optional
         One distinct name per variable (default ``x0, x1, ...``). Bounds are named
         ``lb[<var>]`` and ``ub[<var>]``.
+    A : array_like or scipy.sparse matrix, shape (m_e, k), optional
+        Equality rows ``A x = b`` (finite; keyword only, qpsolvers' name). A 1-D ``A`` of
+        length ``k`` is one row. Given together with ``b``.
+    b : array_like, shape (m_e,) or (m_e, 1), optional
+        Equality right-hand sides (finite).
+    eq_names : sequence of str, optional
+        One distinct name per equality row (default ``eq0, eq1, ...``), distinct from the
+        row names.
 
     Raises
     ------
     ShapeError
         Wrong shapes, non-real data, names of the wrong count.
     NonFiniteInputError
-        NaN or inf in ``P``, ``q``, ``G``, ``h``; NaN in ``lb``, ``ub``.
+        NaN or inf in ``P``, ``q``, ``G``, ``A``, ``b``; NaN in ``h``, ``lb``, ``ub``.
     OutOfRangeError
-        ``lb > ub``, ``lb = +inf`` or ``ub = -inf`` somewhere.
+        ``lb > ub``, ``lb = +inf``, ``ub = -inf`` or ``h = -inf`` somewhere.
     InvalidInputError
         ``P`` not symmetric or not positive semidefinite (up to tolerance); ``G``
-        without ``h`` or the converse; duplicate names.
+        without ``h``, ``A`` without ``b``, or the converse; duplicate names.
 
     Notes
     -----
     The stored arrays are read-only float64 copies: the problem cannot change after
-    validation.
+    validation. Sparse ``P``, ``G``, ``A`` are stored dense (:attr:`sparse_input` records
+    that they came sparse; backends that take sparse matrices get them in CSC form).
     """
 
     P: np.ndarray
@@ -238,9 +270,15 @@ class QPProblem:
     ub: np.ndarray | None = None
     row_names: tuple[str, ...] = ()
     var_names: tuple[str, ...] = ()
+    A: np.ndarray | None = None
+    b: np.ndarray | None = None
+    eq_names: tuple[str, ...] = ()
     _w: tuple[Any, ...] = field(default=(), init=False, repr=False, compare=False)
+    _e: tuple[Any, ...] = field(default=(None, None), init=False, repr=False, compare=False)
     _k: int = field(default=0, init=False, repr=False, compare=False)
     _r: int = field(default=0, init=False, repr=False, compare=False)
+    _me: int = field(default=0, init=False, repr=False, compare=False)
+    _sparse: bool = field(default=False, init=False, repr=False, compare=False)
 
     def __init__(
         self,
@@ -252,11 +290,16 @@ class QPProblem:
         ub: Any = None,
         row_names: Sequence[str] = (),
         var_names: Sequence[str] = (),
+        *,
+        A: Any = None,
+        b: Any = None,
+        eq_names: Sequence[str] = (),
     ) -> None:
-        qv = _array("q", q, 1, True, "a real vector of shape (k,)")
+        qv = _array("q", q, 1, True, "a real vector of shape (k,)", column=True)
         k = qv.shape[0]
         if k == 0:
             raise ShapeError("q", q, "a non-empty real vector")
+        sparse = _is_sparse(P) or _is_sparse(G) or _is_sparse(A)
         Pv = _array("P", P, 2, True, f"a real matrix of shape ({k}, {k})")
         if Pv.shape != (k, k):
             raise ShapeError("P", P, f"a real matrix of shape ({k}, {k})", f"got shape {Pv.shape}")
@@ -266,37 +309,43 @@ class QPProblem:
             raise InvalidInputError(
                 missing, None, f"an array since {given} is given (rows are G x <= h, both or neither)"
             )
+        if (A is None) != (b is None):
+            given, missing = ("A", "b") if b is None else ("b", "A")
+            raise InvalidInputError(
+                missing, None, f"an array since {given} is given (equalities are A x = b, both or neither)"
+            )
         Gv = hv = None
         if G is not None:
-            Gv = _array("G", G, (1, 2), True, f"a real matrix of shape (r, {k})")
-            if Gv.ndim == 1:
-                Gv = Gv.reshape(1, -1)
-            if Gv.shape[1] != k:
-                raise ShapeError("G", G, f"a real matrix of shape (r, {k})", f"got shape {Gv.shape}")
-            r = Gv.shape[0]
-            hv = _array("h", h, (0, 1), True, f"a real vector of shape ({r},)")
-            if hv.ndim == 0:
-                hv = hv.reshape(1)
-            if hv.shape != (r,):
-                raise ShapeError("h", h, f"a real vector of shape ({r},)", f"got shape {hv.shape}")
-            if r == 0:
-                Gv = hv = None
+            Gv, hv = _rows("G", G, "h", h, k, finite_rhs=False)
+            if hv is not None and -math.inf in hv.tolist():
+                raise OutOfRangeError(
+                    "h", h, "entries > -inf (a row G x <= -inf never holds; +inf for no row)"
+                )
         r = 0 if Gv is None else Gv.shape[0]
+        Av = bv = None
+        if A is not None:
+            Av, bv = _rows("A", A, "b", b, k, finite_rhs=True)
+        me = 0 if Av is None else Av.shape[0]
         lbv = ubv = None
         if lb is not None:
-            lbv = _array("lb", lb, 1, False, f"a real vector of shape ({k},)")
+            lbv = _array("lb", lb, 1, False, f"a real vector of shape ({k},)", column=True)
             if lbv.shape != (k,):
                 raise ShapeError("lb", lb, f"a real vector of shape ({k},)", f"got shape {lbv.shape}")
             if math.inf in lbv.tolist():
                 raise OutOfRangeError("lb", lb, "entries < +inf (use -inf for no lower bound)")
         if ub is not None:
-            ubv = _array("ub", ub, 1, False, f"a real vector of shape ({k},)")
+            ubv = _array("ub", ub, 1, False, f"a real vector of shape ({k},)", column=True)
             if ubv.shape != (k,):
                 raise ShapeError("ub", ub, f"a real vector of shape ({k},)", f"got shape {ubv.shape}")
             if -math.inf in ubv.tolist():
                 raise OutOfRangeError("ub", ub, "entries > -inf (use +inf for no upper bound)")
         vnames = _names("var_names", var_names, k, "x")
         rnames = _names("row_names", row_names, r, "row")
+        enames = _names("eq_names", eq_names, me, "eq")
+        if me and r and set(enames) & set(rnames):
+            dup = sorted(set(enames) & set(rnames))
+            raise InvalidInputError("eq_names", eq_names, "names distinct from row_names",
+                                    f"shared: {', '.join(dup)}")
         if lbv is not None and ubv is not None and any(a > b for a, b in zip(lbv.tolist(), ubv.tolist())):
             i = int(np.argmax(lbv > ubv))
             raise OutOfRangeError(
@@ -312,9 +361,15 @@ class QPProblem:
         d["ub"] = ubv
         d["row_names"] = rnames
         d["var_names"] = vnames
+        d["A"] = Av
+        d["b"] = bv
+        d["eq_names"] = enames
         d["_w"] = (Pv, qv, Gv, hv, lbv, ubv)
+        d["_e"] = (Av, bv)
         d["_k"] = k
         d["_r"] = r
+        d["_me"] = me
+        d["_sparse"] = sparse
 
     @classmethod
     def _trusted(
@@ -327,32 +382,47 @@ class QPProblem:
         ub: np.ndarray | None,
         row_names: tuple[str, ...] = (),
         var_names: tuple[str, ...] = (),
+        A: np.ndarray | None = None,
+        b: np.ndarray | None = None,
+        eq_names: tuple[str, ...] = (),
+        copy: bool = True,
     ) -> QPProblem:
         """A problem from data the caller guarantees valid: no checks, read-only copies.
 
-        The caller guarantees float64 arrays of the right shapes, finite, a symmetric PSD
-        ``P`` and ``lb <= ub``. For the shield's control-loop path, which builds its data
-        itself; anything else uses the constructor.
+        The caller guarantees float64 arrays of the right shapes, finite (``h`` may hold
+        ``+inf``), a symmetric PSD ``P`` and ``lb <= ub``. For the shield's control-loop
+        path, which builds its data itself, and for the backends' prepared problems
+        (``copy=False``: arrays the caller made and never writes again); anything else uses
+        the constructor.
         """
         self = object.__new__(cls)
         k = q.shape[0]
         r = 0 if G is None else G.shape[0]
+        me = 0 if A is None else A.shape[0]
         arrs = []
-        for a in (P, q, G, h, lb, ub):
+        for a in (P, q, G, h, lb, ub, A, b):
             if a is not None:
-                a = a.copy()
+                if copy:
+                    a = a.copy()
                 a.setflags(write=False)
             arrs.append(a)
         if r == 0:
             arrs[2] = arrs[3] = None
+        if me == 0:
+            arrs[6] = arrs[7] = None
         d = self.__dict__
-        d["P"], d["q"], d["G"], d["h"], d["lb"], d["ub"] = arrs
-        d["row_names"] = row_names or tuple(f"row{i}" for i in range(r))
-        d["var_names"] = var_names or tuple(f"x{i}" for i in range(k))
-        d["_w"] = tuple(arrs)
+        d["P"], d["q"], d["G"], d["h"], d["lb"], d["ub"], d["A"], d["b"] = arrs
+        d["row_names"] = row_names or _names("row_names", (), r, "row")
+        d["var_names"] = var_names or _names("var_names", (), k, "x")
+        d["eq_names"] = eq_names or _names("eq_names", (), me, "eq")
+        d["_w"] = tuple(arrs[:6])
+        d["_e"] = (arrs[6], arrs[7])
         d["_k"] = k
         d["_r"] = r
+        d["_me"] = me
+        d["_sparse"] = False
         return self
+
 
     # -- sizes and structure -------------------------------------------------------
 
@@ -363,16 +433,26 @@ class QPProblem:
 
     @property
     def r(self) -> int:
-        """Number of rows of ``G`` (0 without rows)."""
+        """Number of rows of ``G`` (0 without rows), those with ``h = +inf`` included."""
         return self._r
+
+    @property
+    def me(self) -> int:
+        """Number of equality rows of ``A`` (0 without equalities)."""
+        return self._me
+
+    @property
+    def sparse_input(self) -> bool:
+        """Whether ``P``, ``G`` or ``A`` was given as a scipy.sparse matrix."""
+        return self._sparse
 
     @cached_property
     def structure(self) -> QPStructure:
-        """The structure signature ``(k, r, lb_finite, ub_finite)`` (see :class:`QPStructure`)."""
+        """The structure signature ``(k, r, lb_finite, ub_finite, me)`` (see :class:`QPStructure`)."""
         _, _, _, _, lb, ub = self._w
         lbf = () if lb is None else tuple(bool(v) for v in np.isfinite(lb))
         ubf = () if ub is None else tuple(bool(v) for v in np.isfinite(ub))
-        return QPStructure(self.k, self.r, lbf, ubf)
+        return QPStructure(self.k, self.r, lbf, ubf, self._me)
 
     @property
     def has_finite_bounds(self) -> bool:
@@ -428,7 +508,8 @@ class QPProblem:
 
         .. math::
 
-            \max\bigl(0,\ \max_i (G x - h)_i,\ \max_j (lb - x)_j,\ \max_j (x - ub)_j\bigr)
+            \max\bigl(0,\ \max_i (G x - h)_i,\ \max_l |A x - b|_l,\
+                      \max_j (lb - x)_j,\ \max_j (x - ub)_j\bigr)
 
         Parameters
         ----------
@@ -495,6 +576,9 @@ class QPProblem:
             res = max(res, max(map(operator.sub, lb.tolist(), xs)))
         if ub is not None:
             res = max(res, max(map(operator.sub, xs, ub.tolist())))
+        A, b = self._e
+        if A is not None:
+            res = max(res, float(np.abs(A @ x - b).max()))
         if not (_isfinite(obj) and _isfinite(res)):
             return math.nan, math.nan
         return obj, res
@@ -541,8 +625,9 @@ class QPProblem:
         Returns
         -------
         tuple of str
-            Row names (violated rows included), then ``lb[<var>]`` and ``ub[<var>]`` of the
-            active bounds, in variable order.
+            Row names (violated rows included; never a row with ``h = +inf``), the equality
+            names (always active), then ``lb[<var>]`` and ``ub[<var>]`` of the active bounds,
+            in variable order.
 
         Raises
         ------
@@ -559,7 +644,9 @@ class QPProblem:
         out: list[str] = []
         if G is not None and h is not None:
             g = G @ xv - h
-            out += [n for n, gi, hi in zip(self.row_names, g, h) if gi >= -tol * max(1.0, abs(hi))]
+            out += [n for n, gi, hi in zip(self.row_names, g, h)
+                    if hi < math.inf and gi >= -tol * max(1.0, abs(hi))]
+        out += list(self.eq_names)
         for bound, tag in ((lb, "lb"), (ub, "ub")):
             if bound is not None:
                 out += [
@@ -574,30 +661,43 @@ class QPProblem:
     def to_qpsolvers(self) -> qpsolvers.Problem:
         """Return the problem as a new :class:`qpsolvers.Problem` (writable copies).
 
-        Bounds whose entries are all infinite are passed as ``None``.
+        Bounds whose entries are all infinite are passed as ``None``; rows with
+        ``h = +inf`` are left out (so the row count can be smaller than :attr:`r`).
         """
         return self._to_qpsolvers(copy=True)
 
-    def _to_qpsolvers(self, copy: bool) -> qpsolvers.Problem:
+    def _to_qpsolvers(self, copy: bool, sparse: bool = False) -> qpsolvers.Problem:
         """``qpsolvers.Problem`` on copies (``copy=True``) or on the read-only arrays.
 
-        Some backends (DAQP, quadprog: Cython memoryviews) fail on read-only arrays.
+        Some backends (DAQP, quadprog: Cython memoryviews) fail on read-only arrays. With
+        ``sparse``, ``P``, ``G`` and ``A`` are passed as CSC matrices (for the backends that
+        take them, when the problem came sparse).
         """
         Problem = _QPSOLVERS_PROBLEM[0] if _QPSOLVERS_PROBLEM else _load_qpsolvers_problem()
         P, q, G, h, lb, ub = self._w
+        A, b = self._e
         if lb is not None or ub is not None:
             s = self.structure
             if lb is not None and not any(s.lb_finite):
                 lb = None
             if ub is not None and not any(s.ub_finite):
                 ub = None
+        if h is not None and math.inf in h.tolist():
+            keep = h < math.inf
+            G, h = (G[keep], h[keep]) if keep.any() else (None, None)
         if copy:
-            return Problem(
-                P.copy(), q.copy(),
-                None if G is None else G.copy(), None if h is None else h.copy(),
-                lb=None if lb is None else lb.copy(), ub=None if ub is None else ub.copy(),
-            )
-        return Problem(P, q, G, h, lb=lb, ub=ub)
+            P, q = P.copy(), q.copy()
+            G, h = (None, None) if G is None else (G.copy(), h.copy())  # type: ignore[union-attr]
+            A, b = (None, None) if A is None else (A.copy(), b.copy())  # type: ignore[union-attr]
+            lb = None if lb is None else lb.copy()
+            ub = None if ub is None else ub.copy()
+        if sparse:
+            import scipy.sparse as spa
+
+            P = spa.csc_matrix(P)
+            G = None if G is None else spa.csc_matrix(G)
+            A = None if A is None else spa.csc_matrix(A)
+        return Problem(P, q, G, h, A, b, lb=lb, ub=ub)
 
     # -- printing ------------------------------------------------------------------
 
@@ -607,8 +707,9 @@ class QPProblem:
         names = self.var_names
         lines = [
             f"QPProblem: {self.k} variable{'s' if self.k != 1 else ''} ({', '.join(names)}), "
-            f"{self.r} row{'s' if self.r != 1 else ''}, {len(self.bound_names)} finite bound"
-            f"{'s' if len(self.bound_names) != 1 else ''}",
+            f"{self.r} row{'s' if self.r != 1 else ''}, "
+            + (f"{self.me} equalit{'ies' if self.me != 1 else 'y'}, " if self.me else "")
+            + f"{len(self.bound_names)} finite bound{'s' if len(self.bound_names) != 1 else ''}",
             "minimise 1/2 x'Px + q'x with",
         ]
         for i, n in enumerate(names):
@@ -618,6 +719,12 @@ class QPProblem:
             width = max(len(n) for n in self.row_names)
             for n, gi, hi in zip(self.row_names, G, h):
                 lines.append(f"  {n:<{width}} : {_linear(gi, names)} <= {_fmt(hi)}")
+        A, b = self._e
+        if A is not None and b is not None:
+            lines.append("equalities")
+            width = max(len(n) for n in self.eq_names)
+            for n, ai, bi in zip(self.eq_names, A, b):
+                lines.append(f"  {n:<{width}} : {_linear(ai, names)} = {_fmt(bi)}")
         lines.append("bounds")
         for j, n in enumerate(names):
             lo = -math.inf if lb is None else lb[j]
@@ -638,7 +745,8 @@ class QPProblem:
         return self.describe()
 
     def __repr__(self) -> str:
-        return f"<QPProblem k={self.k} r={self.r} rows={self.row_names!r} bounds={self.bound_names!r}>"
+        eq = f" eqs={self.eq_names!r}" if self._me else ""
+        return f"<QPProblem k={self.k} r={self.r} rows={self.row_names!r}{eq} bounds={self.bound_names!r}>"
 
 
 def _linear(coeffs: np.ndarray, names: tuple[str, ...]) -> str:
@@ -651,6 +759,25 @@ def _linear(coeffs: np.ndarray, names: tuple[str, ...]) -> str:
         sign = "-" if c < 0 else ("+" if i else "")
         out.append(f"{sign}{' ' if i else ''}{_fmt(abs(c))} {n}")
     return " ".join(out)
+
+
+def _rows(mname: str, M: Any, vname: str, v: Any, k: int, finite_rhs: bool
+          ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Validate a row block ``M x (<= or =) v``: ``(M, v)`` read-only, or ``(None, None)`` if empty."""
+    Mv = _array(mname, M, (1, 2), True, f"a real matrix of shape (r, {k})")
+    if Mv.ndim == 1:
+        Mv = Mv.reshape(1, -1)
+    if Mv.shape[1] != k:
+        raise ShapeError(mname, M, f"a real matrix of shape (r, {k})", f"got shape {Mv.shape}")
+    n = Mv.shape[0]
+    vv = _array(vname, v, (0, 1), finite_rhs, f"a real vector of shape ({n},)", column=True)
+    if vv.ndim == 0:
+        vv = vv.reshape(1)
+    if vv.shape != (n,):
+        raise ShapeError(vname, v, f"a real vector of shape ({n},)", f"got shape {vv.shape}")
+    if n == 0:
+        return None, None
+    return Mv, vv
 
 
 _DEFAULT_NAMES: dict[tuple[str, int], tuple[str, ...]] = {}
@@ -735,6 +862,8 @@ class QPSolution:
     z_box : ndarray or None
         Bound multipliers (shape (k,), < 0 at an active lower bound, > 0 at an
         active upper bound) where the backend gives them.
+    y : ndarray or None
+        Equality multipliers (shape (m_e,), any sign) for a problem with equalities.
     iterations : int or None
         Backend iterations, when reported.
     setup_time, solve_time : float
@@ -761,6 +890,7 @@ class QPSolution:
     primal_residual: float | None = None
     message: str = ""
     extras: dict[str, Any] = field(default_factory=dict)
+    y: np.ndarray | None = None
 
 
 # ---------------------------------------------------------------------------
@@ -776,9 +906,15 @@ def _constraint_system(problem: QPProblem) -> tuple[np.ndarray, np.ndarray, tupl
     rhs: list[np.ndarray] = []
     names: list[str] = []
     if G is not None and h is not None:
-        blocks.append(G)
-        rhs.append(h)
-        names += problem.row_names
+        keep = np.flatnonzero(h < math.inf)
+        blocks.append(G[keep])
+        rhs.append(h[keep])
+        names += [problem.row_names[i] for i in keep]
+    A, b = problem._e
+    if A is not None and b is not None:
+        blocks += [A, -A]
+        rhs += [b, -b]
+        names += list(problem.eq_names) * 2
     eye = np.eye(k)
     for bound, sign, tag in ((lb, -1.0, "lb"), (ub, 1.0, "ub")):
         if bound is None:
@@ -819,8 +955,9 @@ def diagnose_infeasibility(problem: QPProblem) -> tuple[str, ...]:
     Returns
     -------
     tuple of str
-        Row names and bound names (``lb[<var>]``, ``ub[<var>]``), rows first, in the
-        problem's order.
+        Row names, equality names and bound names (``lb[<var>]``, ``ub[<var>]``), rows
+        first, in the problem's order. (An equality enters as its two inequalities; its
+        name is given once.)
 
     Notes
     -----
@@ -872,4 +1009,4 @@ def diagnose_infeasibility(problem: QPProblem) -> tuple[str, ...]:
         trial = [j for j in keep if j != i]
         if not _feasible(A[trial], b[trial]):
             keep = trial
-    return tuple(names[i] for i in sorted(keep))
+    return tuple(dict.fromkeys(names[i] for i in sorted(keep)))

@@ -211,14 +211,30 @@ def get_backend(name: str, **options: Any) -> Backend:
     Raises
     ------
     UnknownNameError
-        Unknown ``name`` (the message lists the known ones).
+        Unknown ``name`` (the message lists the known ones), or an unknown option name.
+    InvalidInputError
+        An option value the solver refuses (found by one solve of a one-variable problem,
+        made only when options are given): refused here, not at the first step.
     SolverNotAvailableError
-        Known but not installed (the message gives the install command).
+        Known but not installed (the message gives the install command), or installed
+        but broken: importing it or building it raised ``OSError``/``ImportError`` (the
+        message names the backend and the cause).
     """
     spec = _spec(name)
     if not is_available(name):
         raise SolverNotAvailableError(name, spec.install)
-    module = importlib.import_module(spec.module, __name__)
-    cls = getattr(module, spec.cls)
-    return cls(**options)  # type: ignore[no-any-return]
+    try:
+        for mod in spec.requires:  # the native libraries load here, not at the first step
+            importlib.import_module(mod)
+        module = importlib.import_module(spec.module, __name__)
+        cls = getattr(module, spec.cls)
+        backend = cls(**options)
+    except (OSError, ImportError) as exc:  # installed but broken (a missing .so, a bad wheel)
+        if isinstance(exc, SolverNotAvailableError):
+            raise
+        raise SolverNotAvailableError(
+            name, spec.install, cause=f"{type(exc).__name__}: {exc}"
+        ) from exc
+    backend._probe_options(options)
+    return backend  # type: ignore[no-any-return]
 

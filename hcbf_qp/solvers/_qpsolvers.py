@@ -14,8 +14,10 @@ import warnings
 from collections.abc import Hashable
 from typing import Any, ClassVar
 
+import numpy as np
+
 from ..qp import QPProblem, QPSolution, Status
-from .base import Backend, exception_message, failure, finish, warm_start_vector
+from .base import Backend, exception_message, failure, result
 
 __all__ = ["QpsolversBackend"]
 
@@ -34,6 +36,9 @@ class QpsolversBackend(Backend):
     emits_warnings: ClassVar[bool] = False
     """Whether qpsolvers' wrapper warns on failure (then warnings are caught: the
     status says it all)."""
+    accepts_sparse: ClassVar[bool] = False
+    """Whether the solver takes scipy.sparse matrices: a problem given sparse is then
+    handed on in CSC form (dense backends get the dense arrays)."""
 
     def native_status(self, sol: Any, problem: QPProblem, caught: list[Any]) -> Hashable:
         """Read the native status from the ``qpsolvers.Solution`` (key of ``STATUS_MAP``).
@@ -48,24 +53,24 @@ class QpsolversBackend(Backend):
         return None
 
     def prepare(self, problem: QPProblem) -> Any:
-        """The ``qpsolvers.Problem`` handed to the solver."""
-        return problem._to_qpsolvers(copy=self.writable_arrays)
+        """The ``qpsolvers.Problem`` handed to the solver.
 
-    def postprocess(self, problem: QPProblem, sol: Any) -> tuple[Any, Any, Any]:
-        """``(x, z, z_box)`` from the qpsolvers solution (hook for backends that adapt)."""
+        CSC matrices for sparse input when the solver takes them.
+        """
+        sparse = self.accepts_sparse and problem._sparse
+        return problem._to_qpsolvers(copy=self.writable_arrays, sparse=sparse)
+
+    def postprocess(self, problem: QPProblem, sol: Any) -> tuple[Any, Any, Any, Any]:
+        """``(x, z, z_box, y)`` from the qpsolvers solution (hook for backends that adapt)."""
         bounded = (problem.lb is not None or problem.ub is not None) and problem.has_finite_bounds
-        return sol.x, sol.z if problem.r else None, sol.z_box if bounded else None
+        return (sol.x, sol.z if problem.r else None, sol.z_box if bounded else None,
+                sol.y if problem.me else None)
 
-    def solve(self, problem: QPProblem, *, warm_start: Any = None) -> QPSolution:
+    def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
         """Solve ``problem`` with one ``qpsolvers.solve_problem`` call (see :class:`Backend`)."""
         solve_problem = _solve_problem()
-        if type(problem) is not QPProblem or self.requires_definite:
-            self.check(problem)
-        x0 = None
-        if warm_start is not None:
-            x0 = warm_start_vector(problem, warm_start)  # validated even when ignored
-            if not self.uses_warm_start:
-                x0 = None
+        if not self.uses_warm_start:
+            x0 = None
         t0 = _perf()
         qp = self.prepare(problem)
         caught: list[Any] = []
@@ -98,9 +103,9 @@ class QpsolversBackend(Backend):
                 self, Status.SOLVER_ERROR, f"unmapped native status {native!r}",
                 setup_time=setup, solve_time=solve, extras=extras,
             )
-        x, z, z_box = self.postprocess(problem, sol)
-        return finish(
-            self, problem, status, x, z=z, z_box=z_box, iterations=self.iterations(sol),
+        x, z, z_box, y = self.postprocess(problem, sol)
+        return result(
+            self, problem, status, x, z=z, z_box=z_box, y=y, iterations=self.iterations(sol),
             setup_time=setup, solve_time=solve, message=str(native), extras=extras,
         )
 

@@ -1,11 +1,20 @@
-r"""The contract every QP backend fulfils, and the helpers that enforce it.
+r"""The contract every QP backend fulfils, and the one place where its answers are judged.
 
 A backend is a class with four class attributes (:attr:`Backend.name`,
 :attr:`Backend.tolerance`, :attr:`Backend.persistent`, :attr:`Backend.description`), a
 ``STATUS_MAP`` from its native status onto :class:`~hcbf_qp.qp.Status`, and one method,
-:meth:`Backend.solve`, with one signature for all backends.
+:meth:`Backend._solve`, that calls the solver on a prepared problem. The public
+:meth:`Backend.solve` is the same for every backend:
 
-The rules (enforced by :func:`finish` and :func:`failure`, tested for every backend):
+1. check the problem and the warm start (typed errors, before any work);
+2. :func:`~hcbf_qp.solvers.prepare.prepare` it: rows with ``h = +inf`` and far rows
+   dropped, rows and objective normalised by powers of two;
+3. ``_solve`` the prepared problem (the backend's own code, returning the raw answer
+   through :func:`result`); when far rows were dropped and the answer violates one,
+   solve again with every finite row;
+4. :func:`finish`: map the multipliers back to the original problem, and judge the verdict.
+
+The rules of :func:`finish` (tested for every backend):
 
 * a backend never raises for a solver-side failure: it returns a
   :class:`~hcbf_qp.qp.QPSolution` with ``found=False`` and the mapped status (an
@@ -15,10 +24,22 @@ The rules (enforced by :func:`finish` and :func:`failure`, tested for every back
   problem outside its class (:class:`~hcbf_qp.errors.UnsupportedProblemError`);
 * ``x`` is returned only with a status that carries one (:attr:`Status.has_x`), and is
   always finite;
-* a backend that claims ``OPTIMAL`` but whose ``x`` violates a row or bound by more than
-  :math:`10\,\text{tolerance}\,\max(1, \max|G|)` is downgraded to ``OPTIMAL_INACCURATE``
-  (message says so), or to ``INFEASIBLE`` when a zero row ``0 x <= h < 0`` is present
-  (CasADi's DAQP plugin was seen returning success on such a problem).
+* an answer of an interior-point, ADMM or augmented-Lagrangian backend is first
+  *polished* (:func:`~hcbf_qp.solvers.verdict.polish`: the KKT system solved on the
+  guessed active set), kept when its KKT violation is smaller; an active-set or exact
+  backend's answer is polished only when it fails the certificate (DAQP's multipliers on a
+  semidefinite ``P`` carry its proximal regularisation, ~1e-6), and kept if it then passes;
+* ``OPTIMAL`` stays ``OPTIMAL`` only when the answer violates no row, equality or bound by
+  more than :math:`10\,\text{tolerance}\,\max(1, \|x\|_\infty)\max(1, \max|G|, \max|A|)`
+  and its KKT violation (:func:`~hcbf_qp.solvers.verdict.kkt_violation`, relative to the
+  problem's own scale) is at most :math:`10\,\text{tolerance}`; otherwise it becomes
+  ``OPTIMAL_INACCURATE`` and the message says why (``INFEASIBLE`` when a zero row
+  ``0 x <= h < 0`` is present). A polished ``OPTIMAL_INACCURATE`` that passes both tests
+  becomes ``OPTIMAL``;
+* ``INFEASIBLE`` is checked with a phase-one LP and ``DUAL_INFEASIBLE`` with ``P``'s
+  definiteness and an LP over its null space (:mod:`~hcbf_qp.solvers.verdict`); a refuted
+  verdict becomes ``NUMERICAL_ERROR`` with the reason in the message and
+  ``extras["refuted"]`` naming the false verdict.
 """
 
 from __future__ import annotations
@@ -33,13 +54,19 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import ShapeError, UnknownNameError, UnsupportedProblemError
+from ..errors import InvalidInputError, ShapeError, UnknownNameError, UnsupportedProblemError
 from ..qp import _HAS_X, QPProblem, QPSolution, Status
+from .prepare import Prepared, prepare
+from .verdict import kkt_violation, polish, refute_infeasible, refute_unbounded
 
-__all__ = ["DISCARD", "KINDS", "Backend", "failure", "finish", "kkt_violation", "quiet_stdout"]
+__all__ = [
+    "DISCARD", "KINDS", "Backend", "failure", "finish", "kkt_violation", "quiet_stdout", "result",
+]
 
 KINDS: tuple[str, ...] = ("exact", "active-set", "interior-point", "augmented-Lagrangian", "ADMM")
 """Algorithm families of the backends."""
+
+_POLISHED_KINDS = frozenset({"interior-point", "augmented-Lagrangian", "ADMM"})
 
 _isfinite = math.isfinite
 _F64 = np.dtype(np.float64)
@@ -53,14 +80,17 @@ class Backend(abc.ABC):
     **options
         Backend settings, merged over the backend's ``DEFAULT_OPTIONS``. Names are
         checked against :meth:`option_names` (a misspelled key raises
-        :class:`~hcbf_qp.errors.UnknownNameError` instead of being ignored).
+        :class:`~hcbf_qp.errors.UnknownNameError` instead of being ignored);
+        :func:`~hcbf_qp.solvers.get_backend` also checks the values, by one solve of a
+        one-variable problem when any option is given (a value the solver refuses raises
+        :class:`~hcbf_qp.errors.InvalidInputError` there, not at the first step).
     """
 
     name: ClassVar[str]
     """Registry name of the backend."""
     tolerance: ClassVar[float]
-    """Stated accuracy of ``x``: max abs error against the exact answer on well-scaled
-    problems, verified by the tests on every reference problem."""
+    """Stated accuracy of ``x``: max abs error against the exact answer, verified by the
+    tests on every reference problem and on the battery of ``tests/test_qp_battery.py``."""
     persistent: ClassVar[bool] = False
     """Whether the backend keeps a solver workspace between calls."""
     description: ClassVar[str]
@@ -69,10 +99,8 @@ class Backend(abc.ABC):
     """One of :data:`KINDS`."""
     requires_definite: ClassVar[bool] = False
     """Whether ``P`` must be positive definite (otherwise PSD is enough)."""
-    verify_kkt: ClassVar[bool] = False
-    """Check every ``OPTIMAL`` answer against the KKT conditions with the returned duals
-    (:func:`kkt_violation`) and downgrade it to ``OPTIMAL_INACCURATE`` when they fail:
-    for backends seen returning wrong answers as optimal (HiGHS)."""
+    supports_equalities: ClassVar[bool] = True
+    """Whether ``A x = b`` rows are accepted (all but the closed form)."""
     STATUS_MAP: ClassVar[Mapping[Any, Status]] = {}
     """Native status (name or code) -> :class:`~hcbf_qp.qp.Status`."""
     DEFAULT_OPTIONS: ClassVar[Mapping[str, Any]] = {}
@@ -87,6 +115,25 @@ class Backend(abc.ABC):
                         "options", key, f"a {self.name} setting: one of " + ", ".join(sorted(known))
                     )
         self.options: dict[str, Any] = {**self.DEFAULT_OPTIONS, **options}
+
+    def _probe_options(self, options: Mapping[str, Any]) -> None:
+        """Solve ``min x^2 - 2x, x <= 0.5`` once; a SOLVER_ERROR means the options are bad.
+
+        Called by :func:`~hcbf_qp.solvers.get_backend` (the way backends are built) when
+        options were given; the workspace of a persistent backend is dropped afterwards.
+        """
+        if not options:
+            return
+        probe = QPProblem([[2.0]], [-2.0], [[1.0]], [0.5], lb=[-1.0], ub=[1.0])
+        sol = self.solve(probe)
+        reset = getattr(self, "reset", None)
+        if callable(reset):
+            reset()
+        if sol.status is Status.SOLVER_ERROR:
+            raise InvalidInputError(
+                "options", dict(options), f"settings {self.name!r} accepts",
+                f"the solver refused them: {sol.message[:300]}",
+            )
 
     @classmethod
     def option_names(cls) -> frozenset[str] | None:
@@ -117,7 +164,12 @@ class Backend(abc.ABC):
             raise UnsupportedProblemError(
                 "problem", problem, f"P positive definite for backend {self.name!r}",
                 "P is only semidefinite; use a backend that accepts semidefinite P "
-                "(osqp, clarabel, piqp, proxqp, highs)",
+                "(osqp, clarabel, piqp, proxqp, daqp_native)",
+            )
+        if problem._me and not self.supports_equalities:
+            raise UnsupportedProblemError(
+                "problem", problem, f"no equality rows for backend {self.name!r}",
+                f"{problem._me} equality row(s); use any other backend",
             )
 
     def supports(self, problem: QPProblem) -> bool:
@@ -144,9 +196,8 @@ class Backend(abc.ABC):
             return False
         return True
 
-    @abc.abstractmethod
     def solve(self, problem: QPProblem, *, warm_start: Any = None) -> QPSolution:
-        """Solve ``problem``.
+        """Solve ``problem`` (prepared, solved, judged: see the module notes).
 
         Parameters
         ----------
@@ -159,6 +210,39 @@ class Backend(abc.ABC):
         -------
         QPSolution
             Never raises for a solver-side failure: see the status.
+
+        Raises
+        ------
+        ShapeError
+            ``problem`` is not a :class:`QPProblem`, or a bad ``warm_start``.
+        UnsupportedProblemError
+            The problem is outside the backend's class.
+        """
+        self.check(problem)
+        x0 = warm_start_vector(problem, warm_start)
+        prep = prepare(problem)
+        raw = self._solve(prep.problem, x0)
+        if prep.far is not None and not (
+            raw.status is Status.INFEASIBLE or (raw.found and raw.x is not None and prep.far_rows_hold(raw.x))
+        ):
+            first = raw
+            prep = prepare(problem, screen=False)
+            raw = self._solve(prep.problem, x0)
+            raw.setup_time += first.setup_time
+            raw.solve_time += first.solve_time
+            raw.extras["far_rows_rechecked"] = True
+        return finish(self, problem, raw, prep)
+
+    @abc.abstractmethod
+    def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
+        """Call the solver on the prepared ``problem``; return :func:`result` or :func:`failure`.
+
+        Parameters
+        ----------
+        problem : QPProblem
+            The prepared problem (finite rows only, normalised).
+        x0 : ndarray or None
+            The validated warm start.
         """
 
     def __repr__(self) -> str:
@@ -190,7 +274,7 @@ def _is_definite(problem: QPProblem) -> bool:
 
 
 def warm_start_vector(problem: QPProblem, warm_start: Any) -> np.ndarray | None:
-    """Validate a warm start: ``None`` or a finite float64 vector of shape (k,)."""
+    """Validate a warm start: ``None`` or a finite float64 vector of shape (k,) or (k, 1)."""
     if warm_start is None:
         return None
     k = problem.k
@@ -198,6 +282,8 @@ def warm_start_vector(problem: QPProblem, warm_start: Any) -> np.ndarray | None:
         arr = np.array(warm_start, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ShapeError("warm_start", warm_start, f"a real vector of shape ({k},)") from exc
+    if arr.shape == (k, 1):
+        arr = arr.reshape(-1)
     if arr.shape != (k,):
         raise ShapeError("warm_start", warm_start, f"a real vector of shape ({k},)", f"got shape {arr.shape}")
     if not np.isfinite(arr).all():
@@ -211,12 +297,13 @@ def _finite_or_none(v: Any) -> np.ndarray | None:
     if v is None:
         return None
     arr = v if type(v) is np.ndarray and v.dtype is _F64 else np.asarray(v, dtype=np.float64)
-    if arr.size and not all(map(_isfinite, arr.ravel().tolist())):
+    arr = arr.reshape(-1)
+    if arr.size and not all(map(_isfinite, arr.tolist())):
         return None
     return arr
 
 
-def finish(
+def result(
     backend: Backend,
     problem: QPProblem,
     status: Status,
@@ -224,105 +311,151 @@ def finish(
     *,
     z: Any = None,
     z_box: Any = None,
+    y: Any = None,
     iterations: int | None = None,
     setup_time: float = 0.0,
     solve_time: float = 0.0,
     message: str = "",
     extras: dict[str, Any] | None = None,
 ) -> QPSolution:
-    """Build the :class:`QPSolution` of a completed backend call, enforcing the rules.
+    """The raw answer of a backend's :meth:`Backend._solve` (judged later by :func:`finish`).
 
-    ``x`` (and the duals) are kept only when ``status.has_x``; a non-finite ``x`` (or an
-    objective beyond float64) turns the status into ``NUMERICAL_ERROR``; an ``OPTIMAL``
-    whose residual exceeds ten times the stated tolerance (scaled by ``max(1, max|G|)``)
-    becomes ``OPTIMAL_INACCURATE``. Non-finite duals are dropped (None).
+    ``x`` and the duals are kept as given (``x`` only with a status that carries one);
+    ``found`` says whether an ``x`` came back.
     """
-    if extras is None:
-        extras = {}
+    keep = status in _HAS_X and x is not None
+    return QPSolution(
+        keep, x if keep else None, status, backend.name, None, z if keep else None, z_box if keep else None,
+        iterations, setup_time, solve_time, None, message, {} if extras is None else extras,
+        y if keep else None,
+    )
+
+
+def _join(message: str, more: str) -> str:
+    return f"{message}; {more}" if message else more
+
+
+def finish(backend: Backend, problem: QPProblem, raw: QPSolution, prep: Prepared | None = None) -> QPSolution:
+    """Judge a backend's raw answer to (the prepared form of) ``problem`` (module notes).
+
+    Parameters
+    ----------
+    backend : Backend
+        The backend that answered (its tolerance and kind are used).
+    problem : QPProblem
+        The caller's problem: every test is made on it.
+    raw : QPSolution
+        The backend's answer to ``prep.problem`` (from :func:`result` or :func:`failure`).
+    prep : Prepared, optional
+        How ``problem`` was prepared (default: unchanged).
+
+    Returns
+    -------
+    QPSolution
+        ``x`` finite or None; multipliers of ``problem``; status judged.
+    """
+    if prep is None:
+        prep = Prepared(problem, problem)
     name = backend.name
+    status, message, extras = raw.status, raw.message, raw.extras
+    it, st, so = raw.iterations, raw.setup_time, raw.solve_time
+    if prep.changed:
+        extras["prepared"] = prep.describe()
     if status not in _HAS_X:
-        return QPSolution(False, None, status, name, None, None, None, iterations, setup_time, solve_time,
-                          None, message, extras)
+        reason = None
+        if status is Status.INFEASIBLE:
+            reason = (_zero_row_conflict(problem) is None and refute_infeasible(problem)) or None
+        elif status is Status.DUAL_INFEASIBLE:
+            reason = refute_unbounded(problem)
+        if reason:
+            extras["refuted"] = status.value
+            message = _join(message, f"claimed {status.value} but refuted: {reason}")
+            status = Status.NUMERICAL_ERROR
+        return QPSolution(False, None, status, name, None, None, None, it, st, so, None, message, extras)
+    x = raw.x
     if x is None:
-        return QPSolution(False, None, Status.NUMERICAL_ERROR, name, None, None, None, iterations, setup_time,
-                          solve_time, None, f"{message}: backend returned no x".lstrip(": "), extras)
+        return QPSolution(False, None, Status.NUMERICAL_ERROR, name, None, None, None, it, st, so, None,
+                          _join(message, "backend returned no x"), extras)
     if type(x) is np.ndarray and x.dtype is _F64 and x.ndim == 1:
         xv = x
     else:
         xv = np.asarray(x, dtype=np.float64).reshape(-1)
     if xv.shape[0] != problem.k:
-        return QPSolution(False, None, Status.NUMERICAL_ERROR, name, None, None, None, iterations, setup_time,
-                          solve_time, None,
+        return QPSolution(False, None, Status.NUMERICAL_ERROR, name, None, None, None, it, st, so, None,
                           f"backend returned x of shape {xv.shape}, expected ({problem.k},)", extras)
     obj, res = problem._evaluate(xv)
     if res != res:  # NaN: x (or the objective) not finite
-        return QPSolution(False, None, Status.NUMERICAL_ERROR, name, None, None, None, iterations, setup_time,
-                          solve_time, None,
-                          (f"{message}; " if message else "") + "backend returned non-finite x", extras)
+        return QPSolution(False, None, Status.NUMERICAL_ERROR, name, None, None, None, it, st, so, None,
+                          _join(message, "backend returned non-finite x"), extras)
+    zs, zbs, ys = _finite_or_none(raw.z), _finite_or_none(raw.z_box), _finite_or_none(raw.y)
+    polished = False
+    if backend.kind in _POLISHED_KINDS:
+        pp = prep.problem
+        cand = polish(pp, xv, zs, zbs, ys)
+        if cand is not None:
+            before = kkt_violation(pp, xv, zs, zbs, ys)
+            after = kkt_violation(pp, *cand[:3], cand[3])
+            if not after > before or before != before:  # smaller, or the original had no duals
+                xv, zs, zbs, ys = cand
+                obj, res = problem._evaluate(xv)
+                polished = res == res
+                extras["polished"] = True
+    zv, zbv, yv = prep.unmap(zs, zbs, ys)
+    if status is Status.OPTIMAL or (polished and status is Status.OPTIMAL_INACCURATE):
+        claimed = status
+        status, why = _certify(backend, problem, xv, res, zv, zbv, yv)
+        if status is Status.OPTIMAL_INACCURATE and not polished:  # rescue: polish, certify again
+            cand = polish(prep.problem, xv, zs, zbs, ys)
+            if cand is not None:
+                xp = cand[0]
+                objp, resp = problem._evaluate(xp)
+                if resp == resp:
+                    zp, zbp, yp = prep.unmap(*cand[1:3], cand[3])
+                    status_p, _ = _certify(backend, problem, xp, resp, zp, zbp, yp)
+                    if status_p is Status.OPTIMAL:
+                        xv, zv, zbv, yv, obj, res = xp, zp, zbp, yp, objp, resp
+                        status, why = status_p, "polished on the active set and certified"
+                        extras["polished"] = True
+        if status is Status.INFEASIBLE:
+            return QPSolution(False, None, Status.INFEASIBLE, name, None, None, None, it, st, so, None,
+                              _join(message, why), extras)
+        if status is Status.OPTIMAL and claimed is Status.OPTIMAL_INACCURATE:
+            message = _join(message, "polished on the active set and certified")
+        elif why and (claimed is Status.OPTIMAL or status is Status.OPTIMAL):
+            message = _join(message, why)
+        elif claimed is Status.OPTIMAL_INACCURATE:
+            status = claimed
+    return QPSolution(True, xv, status, name, obj, zv, zbv, it, st, so, res, message, extras, yv)
+
+
+def _certify(
+    backend: Backend, problem: QPProblem, x: np.ndarray, res: float,
+    z: np.ndarray | None, z_box: np.ndarray | None, y: np.ndarray | None,
+) -> tuple[Status, str]:
+    """``(OPTIMAL, "")`` when ``x`` passes the primal and KKT tests, else the downgrade and why."""
     limit = 10.0 * backend.tolerance
-    if res > limit and status is Status.OPTIMAL:
-        G = problem.G
+    L = max(1.0, float(np.abs(x).max()))
+    if res > limit * L:
         zero = _zero_row_conflict(problem)
         if zero is not None:
-            return QPSolution(False, None, Status.INFEASIBLE, name, None, None, None, iterations, setup_time,
-                              solve_time, None,
-                              (f"{message}; " if message else "")
-                              + f"backend claimed optimal but row {zero!r} is 0 <= h < 0", extras)
+            return Status.INFEASIBLE, f"backend claimed optimal but row {zero!r} is 0 <= h < 0"
+        G, A = problem.G, problem.A
         scale = 1.0 if G is None else max(1.0, float(np.abs(G).max()))
-        if res > limit * scale:
-            status = Status.OPTIMAL_INACCURATE
-            message = (f"{message}; " if message else "") + (
+        if A is not None:
+            scale = max(scale, float(np.abs(A).max()))
+        if res > limit * L * scale:
+            return Status.OPTIMAL_INACCURATE, (
                 f"claimed optimal but violates a constraint by {res:.3g} "
-                f"> 10 * tolerance * max(1, max|G|) = {limit * scale:.3g}"
+                f"> 10 * tolerance * max(1, |x|) * max(1, max|G|, max|A|) = {limit * L * scale:.3g}"
             )
-    zv, zbv = _finite_or_none(z), _finite_or_none(z_box)
-    if backend.verify_kkt and status is Status.OPTIMAL:
-        viol = kkt_violation(problem, xv, zv, zbv)
-        if not viol <= 10.0 * backend.tolerance:
-            status = Status.OPTIMAL_INACCURATE
-            message = (f"{message}; " if message else "") + (
-                f"claimed optimal but the KKT conditions fail by {viol:.3g} (relative)"
-            )
-    return QPSolution(True, xv, status, name, obj, zv, zbv, iterations, setup_time, solve_time, res, message,
-                      extras)
-
-
-def kkt_violation(problem: QPProblem, x: np.ndarray, z: np.ndarray | None, z_box: np.ndarray | None) -> float:
-    r"""Relative violation of stationarity and dual feasibility at ``(x, z, z_box)``.
-
-    .. math::
-
-        \frac{\max\bigl(\|P x + q + G^\top z + z_{box}\|_\infty,\ \max(0, -z)\bigr)}
-              {\max(1, \|q\|_\infty, \|P x\|_\infty, \max|G|\,\|z\|_\infty, \|z_{box}\|_\infty)}
-
-    plus complementarity of the rows, :math:`\max_i |z_i (G x - h)_i|` (a multiplier on an
-    inactive row: an optimum of some other problem), and the sign rule of ``z_box`` (negative
-    only at an active lower bound, positive only at an active upper bound, to 1e-9). NaN when
-    duals needed for the test are missing.
-    """
-    P, q, G, h, lb, ub = problem._w
-    Px = P @ x
-    g = Px + q
-    scale = max(1.0, float(np.abs(q).max()), float(np.abs(Px).max()))
-    worst = 0.0
-    if G is not None:
-        if z is None:
-            return math.nan
-        g = g + G.T @ z
-        scale = max(scale, float(np.abs(G).max() * np.abs(z).max()))
-        worst = max(worst, float(-z.min()))
-        worst = max(worst, float(np.abs(z * (G @ x - h)).max()))
-    if problem.has_finite_bounds:
-        if z_box is None:
-            return math.nan
-        g = g + z_box
-        scale = max(scale, float(np.abs(z_box).max()))
-        lo = np.full(problem.k, -np.inf) if lb is None else lb
-        hi = np.full(problem.k, np.inf) if ub is None else ub
-        tol = 1e-9 * np.maximum(1.0, np.abs(x))
-        worst = max(worst, float(np.max(np.where(x - lo > tol, -z_box, 0.0), initial=0.0)))
-        worst = max(worst, float(np.max(np.where(hi - x > tol, z_box, 0.0), initial=0.0)))
-    return max(worst, float(np.abs(g).max())) / scale
+    viol = kkt_violation(problem, x, z, z_box, y)
+    if viol != viol:
+        return Status.OPTIMAL_INACCURATE, "claimed optimal but the backend gave no multipliers to certify it"
+    if viol > limit:
+        return Status.OPTIMAL_INACCURATE, (
+            f"claimed optimal but the KKT conditions fail by {viol:.3g} (relative) > 10 * tolerance"
+        )
+    return Status.OPTIMAL, ""
 
 
 def _zero_row_conflict(problem: QPProblem) -> str | None:

@@ -27,6 +27,10 @@ rule of :func:`~hcbf_qp.solvers.base.finish` turns into INFEASIBLE.
 
 Duals: CasADi's ``lam_a`` (rows) and ``lam_x`` (bounds) follow the qpsolvers sign
 convention (positive at an active upper bound, negative at an active lower bound).
+
+Equality rows ``A x = b`` are rows of the conic's ``a`` after ``G`` with ``lba = uba = b``
+(both plugins treat equal bounds as an equality natively); the structure is then
+``(k, r, m_e)``.
 """
 
 from __future__ import annotations
@@ -46,9 +50,8 @@ from .base import (
     Backend,
     exception_message,
     failure,
-    finish,
     quiet_stdout,
-    warm_start_vector,
+    result,
 )
 from .daqp_ import STATUS_MAP as _DAQP_STATUS_MAP
 
@@ -94,14 +97,18 @@ QPOASES_STATUS_MAP: dict[Hashable, Status] = {
 class _Workspace:
     """A conic Function for ``(k, r)`` bound to numpy buffers."""
 
-    def __init__(self, plugin: str, k: int, r: int, options: Mapping[str, Any], quiet: bool) -> None:
+    def __init__(
+        self, plugin: str, k: int, r: int, options: Mapping[str, Any], quiet: bool, me: int = 0
+    ) -> None:
         import casadi
 
-        self.key = (k, r)
+        self.key = (k, r, me)
+        self.r0 = r
         quiet_ctx = quiet_stdout() if quiet else contextlib.nullcontext()
+        r = r + me
         with quiet_ctx:
             self.fn = casadi.conic(
-                f"hcbf_{plugin}_{k}x{r}", plugin,
+                f"hcbf_{plugin}_{k}x{r}" + (f"e{me}" if me else ""), plugin,
                 {"h": casadi.Sparsity.dense(k, k), "a": casadi.Sparsity.dense(r, k)},
                 {**options, "error_on_fail": True},
             )
@@ -130,11 +137,17 @@ class _Workspace:
     def load(self, problem: QPProblem) -> None:
         """Copy the numbers of ``problem`` into the input buffers."""
         P, q, G, h, lb, ub = problem._w
+        A, b = problem._e
         self.h[:] = P.reshape(-1)  # symmetric: row- and column-major agree
         self.g[:] = q
+        r0 = self.r0
         if G is not None:
-            self.a_mat[:] = G.T
-            self.uba[:] = h
+            self.a_mat[:, :r0] = G.T
+            self.uba[:r0] = h
+        if A is not None:
+            self.a_mat[:, r0:] = A.T
+            self.uba[r0:] = b
+            self.lba[r0:] = b
         if lb is None:
             self.lbx[:] = -np.inf
         else:
@@ -191,19 +204,17 @@ class _CasadiConicBackend(Backend):
                 status = Status.OPTIMAL_INACCURATE
         return native, status
 
-    def solve(self, problem: QPProblem, *, warm_start: Any = None) -> QPSolution:
+    def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
         """Solve through the buffered conic of ``problem``'s structure."""
-        self.check(problem)
-        x0 = warm_start_vector(problem, warm_start)  # validated even when ignored
         if not self.uses_warm_start:
             x0 = None
         t0 = _perf()
         ws = self._ws
         resetup = False
         try:
-            if ws is None or ws.key != (problem.k, problem.r):
+            if ws is None or ws.key != (problem.k, problem.r, problem.me):
                 self._ws = None
-                ws = _Workspace(self.plugin, problem.k, problem.r, self.options, self.quiet_setup)
+                ws = _Workspace(self.plugin, problem.k, problem.r, self.options, self.quiet_setup, problem.me)
                 self._ws = ws
                 self.setups += 1
                 resetup = True
@@ -238,8 +249,10 @@ class _CasadiConicBackend(Backend):
             return failure(self, Status.SOLVER_ERROR, exception_message(exc), extras={"exception": exc})
         t2 = _perf()
         extras = {"native_status": self.success_status, "setups": self.setups, "resetup": resetup}
-        return finish(
-            self, problem, Status.OPTIMAL, ws.x.copy(), z=ws.lam_a.copy() if problem.r else None,
+        r0 = problem.r
+        return result(
+            self, problem, Status.OPTIMAL, ws.x.copy(), z=ws.lam_a[:r0].copy() if r0 else None,
+            y=ws.lam_a[r0:].copy() if problem.me else None,
             z_box=ws.lam_x.copy() if problem.has_finite_bounds else None,
             setup_time=t1 - t0, solve_time=t2 - t1, message=str(self.success_status), extras=extras,
         )
@@ -275,10 +288,9 @@ class CasadiQpoasesBackend(_CasadiConicBackend):
     persistent: ClassVar[bool] = True
     quiet_setup: ClassVar[bool] = True
     quiet_calls: ClassVar[bool] = True
-    verify_kkt: ClassVar[bool] = True
-    """CasADi hot-starts qpOASES from the previous QP; after a row with a stale multiplier it
-    can return a feasible, non-optimal point as success: every answer is checked (KKT with
-    complementarity) and such a point is reported OPTIMAL_INACCURATE."""
+    # CasADi hot-starts qpOASES from the previous QP; after a row with a stale multiplier it
+    # can return a feasible, non-optimal point as success: the certificate of every answer
+    # (KKT with complementarity, base.finish) reports such a point OPTIMAL_INACCURATE.
     description: ClassVar[str] = (
         "qpOASES online active set through a CasADi conic via Function.buffer(); its C prints "
         "(banner at setup, ERROR lines on failure) are silenced"

@@ -70,6 +70,7 @@ class ClarabelBackend(QpsolversBackend):
         "~190 us per call"
     )
     emits_warnings: ClassVar[bool] = True
+    accepts_sparse: ClassVar[bool] = True
     STATUS_MAP: ClassVar[dict[Hashable, Status]] = STATUS_MAP
     DEFAULT_OPTIONS: ClassVar[dict[str, Any]] = DEFAULT_OPTIONS
 
@@ -81,18 +82,18 @@ class ClarabelBackend(QpsolversBackend):
         return frozenset(n for n in dir(clarabel.DefaultSettings()) if not n.startswith("_")) - {"default"}
 
     def prepare(self, problem: QPProblem) -> Any:
-        """Add the vacuous row ``0 x <= 1`` to problems without rows or finite bounds."""
-        if problem.r or problem.has_finite_bounds:
-            return problem._to_qpsolvers(copy=False)
+        """Add the vacuous row ``0 x <= 1`` to problems without rows, equalities or finite bounds."""
+        if problem.r or problem.me or problem.has_finite_bounds:
+            return super().prepare(problem)
         from qpsolvers import Problem
 
         return Problem(problem.P, problem.q, np.zeros((1, problem.k)), np.ones(1))
 
-    def postprocess(self, problem: QPProblem, sol: Any) -> tuple[Any, Any, Any]:
+    def postprocess(self, problem: QPProblem, sol: Any) -> tuple[Any, Any, Any, Any]:
         """Drop the vacuous row's multiplier."""
-        if problem.r or problem.has_finite_bounds:
+        if problem.r or problem.me or problem.has_finite_bounds:
             return super().postprocess(problem, sol)
-        return sol.x, None, None
+        return sol.x, None, None, None
 
     def native_status(self, sol: Any, problem: QPProblem, caught: list[Any]) -> Hashable:
         """``str(extras['status'])``."""

@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
 from ..errors import UnsupportedProblemError
 from ..qp import QPProblem, QPSolution, Status
-from .base import Backend, failure, warm_start_vector
+from .base import Backend, failure, result
 
 __all__ = ["STATUS_MAP", "ClosedFormBackend"]
 
@@ -70,27 +70,23 @@ class ClosedFormBackend(Backend):
         """No options."""
         return frozenset()
 
+    supports_equalities: ClassVar[bool] = False
+
     def check(self, problem: QPProblem) -> None:
-        """Raise unless ``problem`` has ``P`` definite, <= 1 row and no finite bounds."""
+        """Raise unless ``problem`` has ``P`` definite, <= 1 finite row, no equality and no finite bound."""
         super().check(problem)
-        if problem.r > 1:
-            raise _unsupported(problem, f"{problem.r} rows")
+        h = problem.h
+        r = 0 if h is None else sum(1 for v in h.tolist() if v < math.inf)
+        if r > 1:
+            raise _unsupported(problem, f"{r} rows")
         if problem.has_finite_bounds:
             raise _unsupported(problem, f"finite bounds {', '.join(problem.bound_names)}")
 
-    def solve(self, problem: QPProblem, *, warm_start: Any = None) -> QPSolution:
-        """Solve exactly (``warm_start`` is accepted and ignored)."""
+    def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
+        """Solve exactly (``x0`` is not needed)."""
         t0 = _perf()
-        if type(problem) is not QPProblem:
-            self.check(problem)  # raises ShapeError for non-problems
-        if warm_start is not None:
-            warm_start_vector(problem, warm_start)  # validated, not needed
-        P, q, G, h, lb, ub = problem._w
+        P, q, G, h, _, _ = problem._w
         k = q.shape[0]
-        if (G is not None and G.shape[0] > 1) or (
-            (lb is not None or ub is not None) and problem.has_finite_bounds
-        ):
-            self.check(problem)  # raises UnsupportedProblemError with the reason
         if k <= 2:
             out = self._solve_small(problem, P, q, G, h, k)
         else:
@@ -109,9 +105,9 @@ class ClosedFormBackend(Backend):
                 self, Status.INFEASIBLE, "zero row with h < 0: 0 <= h fails", solve_time=t1 - t0,
                 extras={"native_status": outcome},
             )
-        return QPSolution(
-            True, x, Status.OPTIMAL, "closed_form", obj, z, None, 0, 0.0, t1 - t0, res, outcome,
-            {"native_status": outcome},
+        return result(
+            self, problem, Status.OPTIMAL, x, z=z, iterations=0, solve_time=t1 - t0, message=outcome,
+            extras={"native_status": outcome},
         )
 
     @staticmethod

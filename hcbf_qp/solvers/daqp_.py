@@ -25,7 +25,7 @@ import numpy as np
 from ..qp import QPProblem, Status
 from ._qpsolvers import QpsolversBackend
 
-__all__ = ["DAQP_INF", "DEFAULT_OPTIONS", "STATUS_MAP", "DaqpBackend", "daqp_data"]
+__all__ = ["DAQP_EQUALITY", "DAQP_INF", "DEFAULT_OPTIONS", "STATUS_MAP", "DaqpBackend", "daqp_data"]
 
 STATUS_MAP: dict[Hashable, Status] = {
     1: Status.OPTIMAL,  # EXIT_OPTIMAL
@@ -53,16 +53,23 @@ def daqp_option_names() -> frozenset[str]:
     return frozenset(daqp.Model().settings)
 
 
+DAQP_EQUALITY = 5
+"""DAQP's sense flag of an equality row (``ACTIVE | IMMUTABLE``): native, never two rows."""
+
+
 def daqp_data(problem: QPProblem) -> tuple[np.ndarray, ...]:
-    """``(H, f, A, bupper, blower, sense)`` in DAQP's layout: bounds first, then rows.
+    """``(H, f, A, bupper, blower, sense)`` in DAQP's layout: bounds, rows, then equalities.
 
     Every variable gets a bound entry (``+/-1e30`` where infinite) so that the layout
-    depends only on ``(k, r)``.
+    depends only on ``(k, r, m_e)``; an equality row has ``bupper = blower = b`` and sense
+    :data:`DAQP_EQUALITY`. (Rows with ``h = +inf`` never reach here: see
+    :mod:`~hcbf_qp.solvers.prepare`.)
     """
     P, q, G, h, lb, ub = problem._w
-    k, r = problem.k, problem.r
-    bu = np.empty(k + r)
-    bl = np.empty(k + r)
+    Ae, be = problem._e
+    k, r, me = problem.k, problem.r, problem.me
+    bu = np.empty(k + r + me)
+    bl = np.empty(k + r + me)
     if ub is None:
         bu[:k] = DAQP_INF
     else:
@@ -72,10 +79,17 @@ def daqp_data(problem: QPProblem) -> tuple[np.ndarray, ...]:
     else:
         np.maximum(lb, -DAQP_INF, out=bl[:k])
     if r:
-        bu[k:] = h
-    bl[k:] = -DAQP_INF
-    A = G.copy() if G is not None else np.zeros((0, k))
-    return P.copy(), q.copy(), A, bu, bl, np.zeros(k + r, dtype=np.intc)
+        bu[k:k + r] = h
+    bl[k:k + r] = -DAQP_INF
+    sense = np.zeros(k + r + me, dtype=np.intc)
+    blocks = [G] if G is not None else []
+    if me:
+        bu[k + r:] = be
+        bl[k + r:] = be
+        sense[k + r:] = DAQP_EQUALITY
+        blocks.append(Ae)
+    A = np.vstack(blocks) if blocks else np.zeros((0, k))
+    return P.copy(), q.copy(), A, bu, bl, sense
 
 
 class DaqpBackend(QpsolversBackend):

@@ -1,10 +1,11 @@
 r"""DAQP through its own Python API (``daqp.Model``): a persistent workspace.
 
-A ``daqp.Model`` is set up once per structure ``(k, r)`` and updated in place
+A ``daqp.Model`` is set up once per structure ``(k, r, m_e)`` and updated in place
 (``Model.update``) for every later problem with the same structure; DAQP then starts
 from the previous active set. ``H`` and ``A`` are passed to ``update`` only when they
 changed. The layout is DAQP's: ``k`` simple bounds first (``+/-1e30`` where absent,
-so the layout depends only on ``(k, r)``), then the ``r`` rows.
+so the layout depends only on ``(k, r, m_e)``), then the ``r`` rows, then the ``m_e``
+equality rows (DAQP's native equality: sense ``ACTIVE | IMMUTABLE``, ``blower = bupper``).
 
 Options: ``primal_tol = 1e-12`` (as :mod:`~hcbf_qp.solvers.daqp_`), same ``STATUS_MAP``.
 ``warm_start`` is ignored: the previous active set is the warm start.
@@ -18,8 +19,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..qp import QPProblem, QPSolution, Status
-from .base import Backend, exception_message, failure, finish, warm_start_vector
-from .daqp_ import DAQP_INF, DEFAULT_OPTIONS, STATUS_MAP, daqp_option_names
+from .base import Backend, exception_message, failure, result
+from .daqp_ import DAQP_EQUALITY, DAQP_INF, DEFAULT_OPTIONS, STATUS_MAP, daqp_option_names
 
 __all__ = ["DEFAULT_OPTIONS", "STATUS_MAP", "DaqpNativeBackend"]
 
@@ -32,14 +33,16 @@ class _Workspace:
     def __init__(self, problem: QPProblem, options: dict[str, Any]) -> None:
         import daqp
 
-        k, r = problem.k, problem.r
-        self.key = (k, r)
+        k, r, me = problem.k, problem.r, problem.me
+        self.key = (k, r, me)
         self.H = np.array(problem.P)
         self.f = np.array(problem.q)
-        self.A = np.array(problem.G) if r else np.zeros((0, k))
-        self.bu = np.empty(k + r)
-        self.bl = np.full(k + r, -DAQP_INF)
-        self.sense = np.zeros(k + r, dtype=np.intc)
+        blocks = [m for m in (problem.G, problem.A) if m is not None]
+        self.A = np.vstack(blocks) if blocks else np.zeros((0, k))
+        self.bu = np.empty(k + r + me)
+        self.bl = np.full(k + r + me, -DAQP_INF)
+        self.sense = np.zeros(k + r + me, dtype=np.intc)
+        self.sense[k + r:] = DAQP_EQUALITY
         self._fill_bounds(problem)
         self.model = daqp.Model()
         if options:
@@ -48,10 +51,10 @@ class _Workspace:
         """Exit flag of the last setup/update (< 0: DAQP refused the data, e.g. -1 for a
         zero row with h < 0 detected while forming the LDP; the model must be set up again)."""
         self.P_list = problem.P.tolist()
-        self.G_list = problem.G.tolist() if problem.G is not None else None
+        self.G_list = self.A.tolist() if r + me else None
 
     def _fill_bounds(self, problem: QPProblem) -> None:
-        k, r = self.key
+        k, r, me = self.key
         bu, bl = self.bu, self.bl
         if problem.ub is None:
             bu[:k] = DAQP_INF
@@ -62,7 +65,10 @@ class _Workspace:
         else:
             np.maximum(problem.lb, -DAQP_INF, out=bl[:k])
         if r:
-            bu[k:] = problem.h
+            bu[k:k + r] = problem.h
+        if me:
+            bu[k + r:] = problem.b
+            self.bl[k + r:] = problem.b
 
     def update(self, problem: QPProblem) -> None:
         """Load the numbers of ``problem`` (same structure) into the model."""
@@ -74,10 +80,15 @@ class _Workspace:
             self.H[:] = problem.P
             H = self.H
             self.P_list = P_list
-        if self.key[1]:
-            G_list = problem.G.tolist()  # type: ignore[union-attr]
+        _, r, me = self.key
+        if r + me:
+            if me:
+                M = problem.A if not r else np.vstack([problem.G, problem.A])  # type: ignore[list-item]
+            else:
+                M = problem.G
+            G_list = M.tolist()  # type: ignore[union-attr]
             if G_list != self.G_list:
-                self.A[:] = problem.G
+                self.A[:] = M
                 A = self.A
                 self.G_list = G_list
         self.flag = int(self.model.update(H=H, f=self.f, A=A, bupper=self.bu, blower=self.bl))
@@ -112,16 +123,16 @@ class DaqpNativeBackend(Backend):
         """Drop the workspace (the next call sets up a new one)."""
         self._ws = None
 
-    def solve(self, problem: QPProblem, *, warm_start: Any = None) -> QPSolution:
-        """Solve, updating the model in place when ``(k, r)`` is unchanged."""
-        self.check(problem)
-        if warm_start is not None:
-            warm_start_vector(problem, warm_start)  # validated; the previous active set is the warm start
+    def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
+        """Solve, updating the model in place when ``(k, r, m_e)`` is unchanged.
+
+        ``x0`` is unused: the previous active set is the warm start.
+        """
         t0 = _perf()
         ws = self._ws
         resetup = False
         try:
-            if ws is None or ws.key != (problem.k, problem.r):
+            if ws is None or ws.key != (problem.k, problem.r, problem.me):
                 self._ws = None
                 ws = _Workspace(problem, self.options)
                 self._ws = ws
@@ -147,11 +158,12 @@ class DaqpNativeBackend(Backend):
         if status is None:
             return failure(self, Status.SOLVER_ERROR, f"unmapped native status {native!r}",
                            setup_time=t1 - t0, solve_time=t2 - t1, extras=extras)
-        k = problem.k
+        k, r = problem.k, problem.r
         lam = info["lam"]
-        z = lam[k:] if problem.r and lam is not None else None
+        z = lam[k:k + r] if r and lam is not None else None
+        y = lam[k + r:] if problem.me and lam is not None else None
         z_box = lam[:k] if lam is not None and problem.has_finite_bounds else None
-        return finish(
-            self, problem, status, x, z=z, z_box=z_box, iterations=int(info["iterations"]),
+        return result(
+            self, problem, status, x, z=z, z_box=z_box, y=y, iterations=int(info["iterations"]),
             setup_time=t1 - t0, solve_time=t2 - t1, message=f"exit flag {native}", extras=extras,
         )

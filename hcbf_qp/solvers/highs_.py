@@ -31,7 +31,7 @@ Quirks found
   instead of ``(1e-4, 0)``, reported ``kOptimal``; and a row with a tiny coefficient
   (``P = I``, ``q = (0, 1)``, row ``1.2e-7 x0 + x1 <= 0``) gave ``x = (0, 0)`` instead of
   ``(0, -1)``, also ``kOptimal``. This backend therefore checks every optimal answer
-  against the KKT conditions with HiGHS' duals (``verify_kkt``) and reports a failing
+  against the KKT conditions with HiGHS' duals (as every backend's, in ``base.finish``) and reports a failing
   one as OPTIMAL_INACCURATE. Stated tolerance 1e-3 (what passes that check); on
   problems without tiny coefficients or right-hand sides HiGHS is exact to ~1e-12
   with the regularisation off.
@@ -111,7 +111,11 @@ def _native_model_status(problem: QPProblem, options: dict[str, Any]) -> str:
     import scipy.sparse as spa
 
     P, q, G, h, lb, ub = problem._w
-    k, r = problem.k, problem.r
+    Ae, be = problem._e
+    if Ae is not None and be is not None:  # equalities: rows with row_lower = row_upper = b
+        G = Ae if G is None else np.vstack([G, Ae])
+        h = be if h is None else np.concatenate([h, be])
+    k, r = problem.k, (0 if G is None else G.shape[0])
     inf = highspy.kHighsInf
     lp = highspy.HighsLp()
     lp.num_col_ = k
@@ -122,6 +126,8 @@ def _native_model_status(problem: QPProblem, options: dict[str, Any]) -> str:
     if r and G is not None and h is not None:
         A = spa.csc_matrix(G)
         lp.row_lower_ = np.full(r, -inf)
+        if problem.me:
+            lp.row_lower_[problem.r:] = be
         lp.row_upper_ = np.array(h)
         lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
         lp.a_matrix_.start_ = A.indptr
@@ -155,7 +161,7 @@ class HighsBackend(QpsolversBackend):
     kind: ClassVar[str] = "active-set"
     tolerance: ClassVar[float] = 1e-3
     requires_definite: ClassVar[bool] = True
-    verify_kkt: ClassVar[bool] = True
+    accepts_sparse: ClassVar[bool] = True
     description: ClassVar[str] = (
         "HiGHS active-set QP via qpsolvers, regularisation off, tolerances 1e-10; "
         "P must be positive definite; ~850 us per call"

@@ -20,6 +20,8 @@ import sys
 from collections.abc import Hashable
 from typing import Any, ClassVar
 
+import numpy as np
+
 from ..qp import QPProblem, QPSolution, Status
 from ._qpsolvers import QpsolversBackend
 from .base import DISCARD
@@ -79,6 +81,7 @@ class OsqpBackend(QpsolversBackend):
     )
     uses_warm_start: ClassVar[bool] = True
     emits_warnings: ClassVar[bool] = True
+    accepts_sparse: ClassVar[bool] = True
     STATUS_MAP: ClassVar[dict[Hashable, Status]] = STATUS_MAP
     DEFAULT_OPTIONS: ClassVar[dict[str, Any]] = DEFAULT_OPTIONS
 
@@ -100,11 +103,11 @@ class OsqpBackend(QpsolversBackend):
         """``info.iter``."""
         return int(sol.extras["info"].iter)
 
-    def solve(self, problem: QPProblem, *, warm_start: Any = None) -> QPSolution:
+    def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
         """Solve with ``sys.stdout`` discarded (OSQP's polishing message)."""
         saved = sys.stdout
         sys.stdout = DISCARD  # type: ignore[assignment]
         try:
-            return super().solve(problem, warm_start=warm_start)
+            return super()._solve(problem, x0)
         finally:
             sys.stdout = saved

@@ -7,9 +7,15 @@ OSQP then warm-starts from the previous primal-dual pair. A new structure (other
 ``k``, ``r``, or bounds appearing/disappearing) triggers a new setup, counted in
 ``extras["setups"]``.
 
-The constraint matrix is :math:`A = [G; I]` (the identity only when the problem has
-bounds, with :math:`\pm\infty` where a bound is absent), stored with a *dense*
-sparsity pattern (explicit zeros kept) so that any new ``G`` fits the same pattern.
+The constraint matrix is :math:`[G; A; I]` (equality rows with ``l = u = b``, OSQP's
+native equality; the identity only when the problem has bounds, with :math:`\pm\infty`
+where a bound is absent), stored with a *dense* sparsity pattern (explicit zeros kept) so
+that any new ``G`` fits the same pattern.
+
+Why it once ran to ``MAX_ITER`` (issue 10, item 8): the shield's relaxed QP puts the l1
+penalty ``q = 1e4`` of its slack beside ``P = 2``; ADMM at ``eps = 1e-9`` did not converge
+in 20000 iterations from a cold start. Scaled by the objective normalisation every backend
+now gets (:mod:`~hcbf_qp.solvers.prepare`, ``q`` to 1), it converges in about 3000.
 
 Options as :mod:`~hcbf_qp.solvers.osqp_` (eps 1e-9, polishing), and the same
 ``STATUS_MAP``. OSQP's polishing message on ``sys.stdout`` is discarded.
@@ -24,7 +30,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..qp import QPProblem, QPSolution, Status
-from .base import Backend, exception_message, failure, finish, warm_start_vector
+from .base import Backend, exception_message, failure, result
 from .osqp_ import DEFAULT_OPTIONS as _QPSOLVERS_OPTIONS
 from .osqp_ import DISCARD, STATUS_MAP, osqp_option_names, osqp_status_names
 
@@ -43,9 +49,11 @@ class _Workspace:
         import osqp
         import scipy.sparse as spa
 
-        k, r = problem.k, problem.r
-        self.key = (k, r, problem.lb is not None or problem.ub is not None)
-        with_bounds = self.key[2]
+        k, r0, me = problem.k, problem.r, problem.me
+        self.key = _key(problem)
+        with_bounds = self.key[3]
+        r = r0 + me  # rows of [G; A]
+        self.r0 = r0
         m = r + (k if with_bounds else 0)
         # P: upper triangle, dense pattern, column by column
         rows, cols = [], []
@@ -68,7 +76,7 @@ class _Workspace:
         self.Ax = np.ones(k * per_col)
         self.Ax_view = self.Ax.reshape(k, per_col)  # row j = column j of A
         if r:
-            self.Ax_view[:, :r] = problem.G.T  # type: ignore[union-attr]
+            self.Ax_view[:, :r] = _rows(problem).T
         A_csc = spa.csc_matrix(
             (self.Ax.copy(), np.array(indices, dtype=np.int64), np.arange(k + 1) * per_col), shape=(m, k)
         )
@@ -79,7 +87,7 @@ class _Workspace:
         self.q = np.array(problem.q)
         self._fill_bounds(problem)
         self.solver.setup(P=P_csc, q=self.q.copy(), A=A_csc, l=self.l.copy(), u=self.u.copy(), **options)
-        self.G_list = None if problem.G is None else problem.G.tolist()
+        self.G_list = _rows(problem).tolist() if r else None
         self.P_list = problem.P.tolist()
         raw = getattr(self.solver, "_solver", None)
         self.raw = raw if fast_path and all(
@@ -87,11 +95,15 @@ class _Workspace:
         ) else None
 
     def _fill_bounds(self, problem: QPProblem) -> None:
-        r = problem.r
+        r0, me = problem.r, problem.me
+        r = r0 + me
         inf = self.inf
-        if r and problem.h is not None:
-            np.minimum(problem.h, inf, out=self.u[:r])
-        if self.key[2]:
+        if r0 and problem.h is not None:
+            np.minimum(problem.h, inf, out=self.u[:r0])
+        if me and problem.b is not None:
+            self.u[r0:r] = problem.b
+            self.l[r0:r] = problem.b
+        if self.key[3]:
             if problem.lb is None:
                 self.l[r:] = -inf
             else:
@@ -111,10 +123,12 @@ class _Workspace:
             self.Px[:] = problem.P[self.P_rows, self.P_cols]
             Px = self.Px
             self.P_list = P_list
-        if problem.r:
-            G_list = problem.G.tolist()  # type: ignore[union-attr]
+        r = problem.r + problem.me
+        if r:
+            M = _rows(problem)
+            G_list = M.tolist()
             if G_list != self.G_list:
-                self.Ax_view[:, : problem.r] = problem.G.T  # type: ignore[union-attr]
+                self.Ax_view[:, :r] = M.T
                 Ax = self.Ax
                 self.G_list = G_list
         raw = self.raw
@@ -141,6 +155,19 @@ class _Workspace:
         res = self.solver.solve(raise_error=False)
         info = res.info
         return int(info.status_val), int(info.iter), int(info.status_polish), np.array(res.x), np.array(res.y)
+
+
+def _key(problem: QPProblem) -> tuple[int, int, int, bool]:
+    """Workspace structure: ``(k, r, m_e, with_bounds)``."""
+    return (problem.k, problem.r, problem.me, problem.lb is not None or problem.ub is not None)
+
+
+def _rows(problem: QPProblem) -> np.ndarray:
+    """``[G; A]`` (either may be absent)."""
+    G, A = problem.G, problem.A
+    if A is None:
+        return G if G is not None else np.zeros((0, problem.k))
+    return A if G is None else np.vstack([G, A])
 
 
 class OsqpNativeBackend(Backend):
@@ -177,17 +204,15 @@ class OsqpNativeBackend(Backend):
         """Drop the workspace (the next call sets up a new one)."""
         self._ws = None
 
-    def solve(self, problem: QPProblem, *, warm_start: Any = None) -> QPSolution:
+    def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
         """Solve, updating the workspace in place when the structure is unchanged."""
-        self.check(problem)
-        x0 = warm_start_vector(problem, warm_start)
         t0 = _perf()
         ws = self._ws
         resetup = False
         saved = sys.stdout
         sys.stdout = DISCARD  # type: ignore[assignment]
         try:
-            key = (problem.k, problem.r, problem.lb is not None or problem.ub is not None)
+            key = _key(problem)
             if ws is None or ws.key != key:
                 ws = self._ws = None
                 ws = _Workspace(problem, self.options, self.fast_path)
@@ -213,10 +238,11 @@ class OsqpNativeBackend(Backend):
         if status is None:
             return failure(self, Status.SOLVER_ERROR, f"unmapped native status {native!r}",
                            setup_time=t1 - t0, solve_time=t2 - t1, extras=extras)
-        m_rows = problem.r
-        z = y[:m_rows] if m_rows else None
-        z_box = y[m_rows:] if problem.has_finite_bounds else None
-        return finish(
-            self, problem, status, x, z=z, z_box=z_box, iterations=iters,
+        r0, me = problem.r, problem.me
+        z = y[:r0] if r0 else None
+        ye = y[r0:r0 + me] if me else None
+        z_box = y[r0 + me:] if problem.has_finite_bounds else None
+        return result(
+            self, problem, status, x, z=z, z_box=z_box, y=ye, iterations=iters,
             setup_time=t1 - t0, solve_time=t2 - t1, message=str(native), extras=extras,
         )

@@ -77,15 +77,13 @@ class PiqpBackend(QpsolversBackend):
         """``info.iter``."""
         return int(sol.extras["info"].iter)
 
-    def solve(self, problem: QPProblem, *, warm_start: Any = None) -> QPSolution:
+    def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
         """Solve; PIQP's C note on rows with ``|h| >= 1e30`` (it drops them) is silenced.
 
         PIQP writes "h_l[i] and h_u[i] are both close to -/+ infinity ..." to the C ``stderr``
         for such rows; only then does the call run with the standard descriptors silenced
         (a file-descriptor swap, too slow for every call).
         """
-        if type(problem) is not QPProblem:  # the base class raises the typed error
-            return super().solve(problem, warm_start=warm_start)
         w = problem._w
         huge = any(
             a is not None and a.size and float(np.abs(np.where(np.isfinite(a), a, 0.0)).max()) >= _PIQP_INF
@@ -93,8 +91,8 @@ class PiqpBackend(QpsolversBackend):
         )
         if huge:
             with quiet_stdout(), _quiet_stderr():
-                return super().solve(problem, warm_start=warm_start)
-        return super().solve(problem, warm_start=warm_start)
+                return super()._solve(problem, x0)
+        return super()._solve(problem, x0)
 
 
 @contextlib.contextmanager

@@ -29,6 +29,8 @@ from __future__ import annotations
 from collections.abc import Hashable
 from typing import Any, ClassVar
 
+import numpy as np
+
 from ..qp import QPProblem, QPSolution, Status, diagnose_infeasibility
 from ._qpsolvers import QpsolversBackend
 
@@ -73,6 +75,7 @@ class ProxqpBackend(QpsolversBackend):
         "ProxQP proximal augmented Lagrangian (dense) via qpsolvers, eps 1e-11 + gap check; "
         "handles semidefinite P; ~46 us per call"
     )
+    accepts_sparse: ClassVar[bool] = True
     STATUS_MAP: ClassVar[dict[Hashable, Status]] = STATUS_MAP
     DEFAULT_OPTIONS: ClassVar[dict[str, Any]] = DEFAULT_OPTIONS
 
@@ -89,9 +92,9 @@ class ProxqpBackend(QpsolversBackend):
         """``info.iter``."""
         return int(sol.extras["info"].iter)
 
-    def solve(self, problem: QPProblem, *, warm_start: Any = None) -> QPSolution:
+    def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
         """Solve; an infeasibility claim is verified, and re-solved if false (module notes)."""
-        out = super().solve(problem, warm_start=warm_start)
+        out = super()._solve(problem, x0)
         if out.extras.get("native_status") != "PROXQP_PRIMAL_INFEASIBLE" or diagnose_infeasibility(problem):
             return out
         saved_options, saved_map = self.options, self.STATUS_MAP
@@ -100,7 +103,7 @@ class ProxqpBackend(QpsolversBackend):
             **saved_map, "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE": Status.OPTIMAL,
         }
         try:
-            retry = super().solve(problem)
+            retry = super()._solve(problem, None)
         finally:
             self.options, self.STATUS_MAP = saved_options, saved_map  # type: ignore[misc]
         retry.extras["false_infeasibility"] = True

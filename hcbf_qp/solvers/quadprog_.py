@@ -71,10 +71,15 @@ class QuadprogBackend(QpsolversBackend):
                 idx = np.flatnonzero(np.isfinite(bound))
                 rows.append(sign * eye[idx])
                 rhs.append(sign * bound[idx])
+        Ae, be = problem._e
+        meq = problem.me
+        if meq:  # quadprog's equalities are its first meq constraints (native, never two rows)
+            rows.insert(0, -Ae)
+            rhs.insert(0, -be)
         C = np.vstack(rows) if rows else np.zeros((0, problem.k))
         b = np.concatenate(rhs) if rhs else np.zeros(0)
         try:
-            quadprog.solve_qp(np.array(P), -np.array(q), -C.T.copy(), -b, 0)
+            quadprog.solve_qp(np.array(P), -np.array(q), -C.T.copy(), -b, meq)
         except ValueError as exc:
             text = str(exc)
             return "inconsistent" if "inconsistent" in text or "no solution" in text else text

@@ -1,0 +1,353 @@
+r"""Independent checks of a backend's verdict, and the active-set polish of an answer.
+
+Used by :func:`~hcbf_qp.solvers.base.finish` for every backend, in one place:
+
+* :func:`kkt_violation`: how far ``(x, z, y, z_box)`` is from satisfying the KKT
+  conditions, relative to the problem's own scale (the optimality half of the check of an
+  ``OPTIMAL`` claim).
+* :func:`refute_infeasible`: a phase-one LP (HiGHS through :func:`scipy.optimize.linprog`)
+  looks for a point meeting every row, equality and bound; a point that our own residual
+  accepts refutes an ``INFEASIBLE`` claim.
+* :func:`refute_unbounded`: the objective is unbounded below on a non-empty feasible set
+  iff some recession direction :math:`d` (``G d <= 0``, ``A d = 0``, ``d_j >= 0`` where
+  ``lb_j`` is finite, ``d_j <= 0`` where ``ub_j`` is) has :math:`P d = 0` and
+  :math:`q^\top d < 0`. ``P`` positive definite refutes a ``DUAL_INFEASIBLE`` claim at
+  once; otherwise an LP over the null space of ``P`` looks for such a ``d``.
+* :func:`polish`: guess the active set from an approximate answer (a multiplier larger
+  than its slack), solve the equality-constrained KKT system on it, and return the result
+  if it is primal feasible with multipliers of the right sign: interior-point, ADMM and
+  augmented-Lagrangian answers become exact where the guess is right.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..qp import QPProblem
+
+__all__ = ["kkt_violation", "polish", "refute_infeasible", "refute_unbounded"]
+
+_TINY = 1e-300
+_POLISH_TOL = 1e-10
+_INF = math.inf
+
+
+def _length_scale(problem: QPProblem, x: np.ndarray) -> float:
+    """``max(1, |x|_inf)``: the unit in which primal residuals and slacks are measured."""
+    return max(1.0, float(np.abs(x).max()))
+
+
+def kkt_violation(
+    problem: QPProblem,
+    x: np.ndarray,
+    z: np.ndarray | None,
+    z_box: np.ndarray | None,
+    y: np.ndarray | None = None,
+) -> float:
+    r"""Relative violation of stationarity, dual sign and complementarity at ``(x, z, y, z_box)``.
+
+    The largest of
+
+    * stationarity :math:`\|P x + q + G^\top z + A^\top y + z_{box}\|_\infty / S` with
+      :math:`S = \max(\|q\|_\infty, \max|P|\, L, \|P x\|_\infty, \| |G|^\top |z| \|_\infty,
+      \| |A|^\top |y| \|_\infty, \|z_{box}\|_\infty)` and :math:`L = \max(1, \|x\|_\infty)`
+      (no absolute floor on :math:`S`: scaling the objective by any factor leaves the
+      measure unchanged);
+    * dual sign :math:`\max(0, -z_i) / Z` with :math:`Z = \max(\|z\|_\infty,
+      \|z_{box}\|_\infty, S / \max_i \|G_i\|_\infty)`;
+    * complementarity :math:`|z_i| (h_i - G_i x)_+ / (S\, L\, \|G_i\|_\infty)` for the rows and
+      likewise for each bound (``z_box`` negative: lower bound, positive: upper bound); a
+      nonzero multiplier on an absent (infinite) bound or row counts as :math:`|z| / Z`.
+
+    Rows with ``h = +inf`` must have multiplier 0. NaN when duals needed for the test are
+    missing. 0 for the exact answer, in any scaling of the objective and of each row.
+    """
+    P, q, G, h, lb, ub = problem._w
+    A, b = problem._e
+    k = problem.k
+    Px = P @ x
+    g = Px + q
+    L = _length_scale(problem, x)
+    S = max(float(np.abs(q).max()), float(np.abs(Px).max()), float(np.abs(P).max()) * L)
+    mults: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (multiplier >= 0, slack, row norm)
+    signs: list[np.ndarray] = []
+    zmax = 0.0
+    gnorm = 0.0
+    if G is not None and h is not None:
+        if z is None:
+            return math.nan
+        g = g + G.T @ z
+        S = max(S, float((np.abs(G).T @ np.abs(z)).max()))
+        zmax = max(zmax, float(np.abs(z).max()))
+        norms = np.abs(G).max(axis=1)
+        gnorm = float(norms.max())
+        with np.errstate(invalid="ignore"):
+            slack = h - G @ x
+        mults.append((np.maximum(z, 0.0), slack, norms))
+        signs.append(z)
+    if A is not None and b is not None:
+        if y is None:
+            return math.nan
+        g = g + A.T @ y
+        S = max(S, float((np.abs(A).T @ np.abs(y)).max()))
+    if problem.has_finite_bounds:
+        if z_box is None:
+            return math.nan
+        g = g + z_box
+        S = max(S, float(np.abs(z_box).max()))
+        zmax = max(zmax, float(np.abs(z_box).max()))
+        lo = np.full(k, -_INF) if lb is None else lb
+        hi = np.full(k, _INF) if ub is None else ub
+        ones = np.ones(k)
+        mults.append((np.maximum(-z_box, 0.0), x - lo, ones))
+        mults.append((np.maximum(z_box, 0.0), hi - x, ones))
+    S = max(S, _TINY)
+    Z = max(zmax, S / max(gnorm, 1.0), _TINY)
+    worst = float(np.abs(g).max()) / S
+    for s in signs:
+        worst = max(worst, float(np.max(-s, initial=0.0)) / Z)
+    for m, slack, norms in mults:
+        if not m.any():
+            continue
+        absent = ~np.isfinite(slack)
+        if absent.any():
+            worst = max(worst, float(m[absent].max(initial=0.0)) / Z)
+        fin = ~absent
+        if fin.any():
+            with np.errstate(over="ignore", invalid="ignore"):
+                comp = m[fin] * np.maximum(slack[fin], 0.0) / (S * L * np.maximum(norms[fin], _TINY))
+            worst = max(worst, float(np.nan_to_num(comp, nan=np.inf).max()))
+    return worst
+
+
+# -- verdicts --------------------------------------------------------------------------
+
+
+def _stack(problem: QPProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None,
+                                        list[tuple[float | None, float | None]]]:
+    """Finite rows scaled to unit max-norm, equalities likewise, and the bounds for linprog."""
+    _, _, G, h, lb, ub = problem._w
+    A, b = problem._e
+    k = problem.k
+    if G is not None and h is not None:
+        keep = np.isfinite(h)
+        Gk, hk = G[keep], h[keep]
+        n = np.abs(Gk).max(axis=1)
+        n = np.where(n > 0.0, n, 1.0)
+        Gk, hk = Gk / n[:, None], hk / n
+    else:
+        Gk, hk = np.zeros((0, k)), np.zeros(0)
+    Ak = bk = None
+    if A is not None and b is not None:
+        n = np.abs(A).max(axis=1)
+        n = np.where(n > 0.0, n, 1.0)
+        Ak, bk = A / n[:, None], b / n
+    lo = [None] * k if lb is None else [None if not math.isfinite(v) else v for v in lb.tolist()]
+    hi = [None] * k if ub is None else [None if not math.isfinite(v) else v for v in ub.tolist()]
+    return Gk, hk, Ak, bk, list(zip(lo, hi))
+
+
+def refute_infeasible(problem: QPProblem) -> str | None:
+    """Why an INFEASIBLE claim on ``problem`` is false, or None when it may be true.
+
+    A phase-one LP (HiGHS dual simplex, rows and equalities scaled to unit max-norm) looks
+    for a feasible point; the claim is refuted only when the LP's point meets every row,
+    equality and bound of the *original* problem to ``1e-9 max(1, |x|)`` (our own residual,
+    not the LP's tolerance).
+    """
+    from scipy.optimize import linprog
+
+    Gk, hk, Ak, bk, bounds = _stack(problem)
+    k = problem.k
+    if Gk.shape[0] == 0 and Ak is None and all(lo is None or hi is None or lo <= hi for lo, hi in bounds):
+        return "the problem has no finite rows or equalities and its bounds are consistent"
+    res = linprog(np.zeros(k), A_ub=Gk if Gk.shape[0] else None, b_ub=hk if Gk.shape[0] else None,
+                  A_eq=Ak, b_eq=bk, bounds=bounds, method="highs")
+    if res.status != 0 or res.x is None:
+        return None
+    xf = np.asarray(res.x, dtype=np.float64)
+    viol = problem._residual(xf)
+    if viol == viol and viol <= 1e-9 * _length_scale(problem, xf):
+        return f"a phase-one LP found a point meeting every constraint to {viol:.1e}"
+    return None
+
+
+def _null_space(P: np.ndarray) -> tuple[np.ndarray, float]:
+    """Orthonormal basis of the (numerical) null space of ``P``, and ``lambda_min(P)``."""
+    w, V = np.linalg.eigh(P)
+    scale = max(float(np.abs(w).max()), _TINY)
+    return V[:, w <= 1e-9 * scale], float(w[0])
+
+
+def refute_unbounded(problem: QPProblem) -> str | None:
+    r"""Why a DUAL_INFEASIBLE (unbounded) claim on ``problem`` is false, or None.
+
+    ``P`` positive definite (:math:`\lambda_{min} > 10^{-9} \max|\lambda|`) refutes it;
+    otherwise the LP :math:`\min (N^\top q)^\top w` over recession directions
+    :math:`d = N w`, :math:`|w| \le 1` (``N`` a basis of the null space of ``P``) refutes it
+    when its optimum is :math:`\ge -10^{-9} \|q\|`: no direction of descent exists, so the
+    objective is bounded below on any feasible set.
+    """
+    from scipy.optimize import linprog
+
+    P, q, G, h, lb, ub = problem._w
+    A, _ = problem._e
+    N, lam = _null_space(P)
+    if N.shape[1] == 0:
+        return f"P is positive definite (smallest eigenvalue {lam:.3g}): the objective is bounded below"
+    c = N.T @ q
+    rows = []
+    if G is not None and h is not None:
+        keep = np.isfinite(h)
+        if keep.any():
+            rows.append(G[keep] @ N)
+    k = problem.k
+    eye = np.eye(k)
+    if lb is not None:
+        idx = np.flatnonzero(np.isfinite(lb))
+        if idx.size:
+            rows.append(-eye[idx] @ N)
+    if ub is not None:
+        idx = np.flatnonzero(np.isfinite(ub))
+        if idx.size:
+            rows.append(eye[idx] @ N)
+    A_ub = np.vstack(rows) if rows else None
+    b_ub = np.zeros(A_ub.shape[0]) if A_ub is not None else None
+    A_eq = (A @ N) if A is not None else None
+    b_eq = np.zeros(A_eq.shape[0]) if A_eq is not None else None
+    res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=[(-1.0, 1.0)] * N.shape[1],
+                  method="highs")
+    if res.status != 0:
+        return None
+    qn = max(float(np.abs(q).max()), _TINY)
+    if res.fun >= -1e-9 * qn:
+        return (f"no direction of descent along which the constraints recede (LP optimum {res.fun:.2g} "
+                f"over the {N.shape[1]}-dimensional null space of P): the objective is bounded below")
+    return None
+
+
+# -- polish ----------------------------------------------------------------------------
+
+
+def polish(
+    problem: QPProblem,
+    x: np.ndarray,
+    z: np.ndarray | None,
+    z_box: np.ndarray | None,
+    y: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None] | None:
+    r"""An exact answer on the active set guessed from ``(x, z, z_box)``, or None.
+
+    A row (bound) is taken active when its multiplier exceeds its slack, both in the
+    problem's units (the backends see normalised problems, :mod:`~hcbf_qp.solvers.prepare`),
+    or, without multipliers, when its slack is below ``1e-7 max(1, |x|)``. On that set the
+    KKT system
+
+    .. math::
+
+        \begin{bmatrix} P_{FF} & C_F^\top \\ C_F & 0 \end{bmatrix}
+        \begin{bmatrix} x_F \\ \lambda \end{bmatrix} =
+        \begin{bmatrix} -q_F - P_{FB} x_B \\ d - C_B x_B \end{bmatrix},
+        \qquad C = \begin{bmatrix} G_I \\ A \end{bmatrix},\ d = \begin{bmatrix} h_I \\ b \end{bmatrix}
+
+    (variables at active bounds fixed, ``B``; free ones ``F``) is solved by least squares.
+    The result is returned only when it is finite, meets every row, equality and bound to
+    ``1e-10 max(1, |x|)`` relative, and its row and bound multipliers have the right sign
+    (to ``1e-10`` of their scale); the caller compares its KKT violation with the original's.
+    """
+    P, q, G, h, lb, ub = problem._w
+    A, b = problem._e
+    k = problem.k
+    L = _length_scale(problem, x)
+    act_tol = 1e-7 * L
+    if G is not None and h is not None:
+        slack = h - G @ x
+        if z is not None:
+            act = (z > slack) & np.isfinite(h)
+        else:
+            act = (slack <= act_tol) & np.isfinite(h)
+        I = np.flatnonzero(act)
+    else:
+        I = np.zeros(0, dtype=int)
+    lo = np.full(k, -_INF) if lb is None else lb
+    hi = np.full(k, _INF) if ub is None else ub
+    if z_box is not None:
+        fix_lo = np.isfinite(lo) & (-z_box > x - lo)
+        fix_hi = np.isfinite(hi) & (z_box > hi - x) & ~fix_lo
+    else:
+        fix_lo = np.isfinite(lo) & (x - lo <= act_tol)
+        fix_hi = np.isfinite(hi) & (hi - x <= act_tol) & ~fix_lo
+    fixed = fix_lo | fix_hi
+    xB = np.where(fix_lo, lo, np.where(fix_hi, hi, 0.0))
+    F = np.flatnonzero(~fixed)
+    blocks_C = []
+    blocks_d = []
+    if I.size:
+        blocks_C.append(G[I])  # type: ignore[index]
+        blocks_d.append(h[I])  # type: ignore[index]
+    if A is not None and b is not None:
+        blocks_C.append(A)
+        blocks_d.append(b)
+    C = np.vstack(blocks_C) if blocks_C else np.zeros((0, k))
+    d = np.concatenate(blocks_d) if blocks_d else np.zeros(0)
+    nF, nC = F.size, C.shape[0]
+    xs = xB.copy()
+    lam = np.zeros(nC)
+    if nF or nC:
+        K = np.zeros((nF + nC, nF + nC))
+        K[:nF, :nF] = P[np.ix_(F, F)]
+        K[:nF, nF:] = C[:, F].T
+        K[nF:, :nF] = C[:, F]
+        rhs = np.concatenate([-q[F] - P[np.ix_(F, np.flatnonzero(fixed))] @ xB[fixed], d - C @ xB])
+        try:
+            sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        except np.linalg.LinAlgError:
+            return None
+        if not np.isfinite(sol).all():
+            return None
+        xs[F] = sol[:nF]
+        lam = sol[nF:]
+    # multipliers
+    zi = lam[: I.size]
+    yv = lam[I.size:] if A is not None else None
+    zn = None
+    if G is not None:
+        zn = np.zeros(G.shape[0])
+        zn[I] = zi
+    grad = P @ xs + q
+    if zn is not None and G is not None:
+        grad = grad + G.T @ zn
+    if yv is not None and A is not None:
+        grad = grad + A.T @ yv
+    zb = None
+    if problem.has_finite_bounds:
+        zb = np.where(fixed, -grad, 0.0)
+    elif fixed.any():  # pragma: no cover - no finite bound can be fixed
+        return None
+    # acceptance: primal feasible, signs right
+    viol = problem._residual(xs)
+    limit = _POLISH_TOL * max(L, _length_scale(problem, xs)) * max(1.0, _row_scale(problem))
+    if not (viol == viol and viol <= limit):
+        return None
+    dscale = max(float(np.abs(lam).max(initial=0.0)), float(np.abs(grad).max()), float(np.abs(q).max()),
+                 _TINY)
+    if zi.size and float(zi.min()) < -_POLISH_TOL * dscale:
+        return None
+    if zb is not None:
+        if (fix_lo & (zb > _POLISH_TOL * dscale)).any() or (fix_hi & (zb < -_POLISH_TOL * dscale)).any():
+            return None
+    if zn is not None:
+        zn = np.maximum(zn, 0.0)
+    return xs, zn, zb, yv
+
+
+def _row_scale(problem: QPProblem) -> float:
+    G, A = problem.G, problem.A
+    m = 1.0
+    if G is not None:
+        m = max(m, float(np.abs(G).max()))
+    if A is not None:
+        m = max(m, float(np.abs(A).max()))
+    return m
