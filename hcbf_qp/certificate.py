@@ -1,0 +1,574 @@
+r"""The answer check every route shares: a scale-relative KKT certificate of one QP answer.
+
+For the convex QP
+
+.. math::
+
+    \min_x\ \tfrac12 x^\top P x + q^\top x \quad\text{s.t.}\quad
+    G x \le h,\quad A x = b,\quad lb \le x \le ub
+
+a point :math:`x` with multipliers :math:`z` (rows, :math:`z \ge 0`), :math:`y` (equalities,
+free) and :math:`z_{box}` (bounds: :math:`z_{box,i} > 0` only at an upper bound,
+:math:`< 0` only at a lower one) is optimal exactly when the four KKT conditions hold:
+
+primal feasibility
+    :math:`\max_j \frac{(G_j x - h_j)_+}{\max(\|G_j\|_\infty, |h_j|)}`,
+    :math:`\max_i \frac{|A_i x - b_i|}{\max(\|A_i\|_\infty, |b_i|)}` and
+    :math:`\frac{(lb_i - x_i)_+}{\max(1, |lb_i|)}`, :math:`\frac{(x_i - ub_i)_+}{\max(1, |ub_i|)}`
+    (each row in its own units: the equilibration of the shield's rows);
+stationarity
+    :math:`\|P x + q + G^\top z + A^\top y + z_{box}\|_\infty / S`;
+dual sign
+    :math:`\max_j (-z_j)_+ \|G_j\|_\infty / S`, and :math:`|z_{box,i}| / S` for a bound
+    multiplier pushing against a side without a bound;
+complementarity
+    :math:`\max_j \frac{|z_j| \|G_j\|_\infty}{S} \cdot \frac{(h_j - G_j x)_+}{\max(\|G_j\|_\infty, |h_j|)}`
+    and the same for the bounds (a multiplier on a slack constraint: the optimum of another
+    problem);
+
+with the gradient scale
+
+.. math::
+
+    S = \max\bigl(\|P x\|_\infty,\ \|q\|_\infty,\ \max_j |z_j| \|G_j\|_\infty,\
+        \max_i |y_i| \|A_i\|_\infty,\ \|z_{box}\|_\infty,\ \max|P|\bigr)
+
+(``1`` when all of these are zero). Every term of :math:`S` is in the objective's units, so a
+positive factor on :math:`P` and :math:`q` (which does not move the minimiser and scales the
+multipliers by the same factor) leaves all four residuals, and the verdict, unchanged; the
+last term (:math:`\max|P|` times a unit step in :math:`x`) keeps the test meaningful where
+the answer and the gradient are both zero, in line with a backend's tolerance being a bound
+on the error of :math:`x`.
+
+When the multipliers are not given (the closed form, a kernel that returns only ``x``) they
+are recovered on the near-active set (rows and bounds whose relative slack is at most
+``active_tol``, every equality): least squares first; where that gives a negative row
+multiplier, non-negative least squares. A recovered set whose only defect is the sign is
+reported as a dual-sign failure, not a stationarity one. An answer is accepted (``ok``)
+when all four residuals are at most ``tol``.
+
+Rows with :math:`h_j = +\infty` are absent (a multiplier on one counts as complementarity).
+Sparse ``G``/``A``/``P`` (anything with ``toarray``) are densified: the check is meant for
+the small problems of a shield step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from .errors import InvalidInputError, ShapeError
+
+__all__ = ["Certificate", "certify", "certify_problem"]
+
+_INF = math.inf
+
+
+class Certificate(NamedTuple):
+    """The verdict on one answer of a QP (frozen; see the module docstring for the maths).
+
+    Attributes
+    ----------
+    ok : bool
+        All four residuals are at most ``tol``.
+    primal, stationarity, dual_sign, complementarity : float
+        The scaled residuals (dimensionless, 0 at an exact optimum).
+    tol : float
+        The tolerance the residuals were held to.
+    scale : float
+        The gradient scale :math:`S` used.
+    reason : str
+        ``""`` when ``ok``, else what failed (the part, the worst row or variable, the values).
+    z : tuple of float
+        Row multipliers used (given or recovered), one per row of ``G``.
+    y : tuple of float
+        Equality multipliers used, one per row of ``A``.
+    z_box : tuple of float
+        Bound multipliers used, one per variable.
+    recovered : bool
+        The multipliers were recovered (not given).
+    active : tuple of int
+        Rows of ``G`` holding with equality (relative slack in ``[-tol, tol]``).
+    active_lower, active_upper : tuple of int
+        Variables at their lower / upper bound (relative distance at most ``tol``).
+    """
+
+    ok: bool
+    primal: float
+    stationarity: float
+    dual_sign: float
+    complementarity: float
+    tol: float
+    scale: float
+    reason: str
+    z: tuple[float, ...]
+    y: tuple[float, ...]
+    z_box: tuple[float, ...]
+    recovered: bool
+    active: tuple[int, ...]
+    active_lower: tuple[int, ...]
+    active_upper: tuple[int, ...]
+
+
+def _dense(name: str, value: Any, ndim: int) -> np.ndarray:
+    if hasattr(value, "toarray"):
+        value = value.toarray()
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(name, value, "a real array") from exc
+    if ndim == 2 and arr.ndim == 1:
+        arr = arr.reshape(1, -1)
+    if arr.ndim != ndim:
+        raise ShapeError(name, value, f"a real array of {ndim} dimension(s)", f"got shape {arr.shape}")
+    if np.isnan(arr).any():
+        raise InvalidInputError(name, value, "no NaN")
+    return arr
+
+
+def certify(
+    P: Any,
+    q: Any,
+    G: Any = None,
+    h: Any = None,
+    A: Any = None,
+    b: Any = None,
+    lb: Any = None,
+    ub: Any = None,
+    *,
+    x: Any,
+    z: Any = None,
+    y: Any = None,
+    z_box: Any = None,
+    tol: float,
+    active_tol: float | None = None,
+) -> Certificate:
+    r"""Certify ``x`` (with its multipliers, or recovered ones) as an optimum of the QP.
+
+    Parameters
+    ----------
+    P : array_like, shape (k, k)
+        The cost matrix (dense, or sparse with ``toarray``).
+    q : array_like, shape (k,)
+        The cost vector.
+    G : array_like, shape (r, k), optional
+        Inequality rows :math:`G x \le h`.
+    h : array_like, shape (r,), optional
+        Their right-hand sides; ``+inf`` drops a row.
+    A : array_like, shape (e, k), optional
+        Equality rows :math:`A x = b`.
+    b : array_like, shape (e,), optional
+        Their right-hand sides (finite).
+    lb, ub : array_like, shape (k,), optional
+        Bounds (``-inf`` / ``+inf`` for none).
+    x : array_like, shape (k,)
+        The answer to certify.
+    z : array_like, shape (r,), optional
+        Row multipliers (:math:`\ge 0`).
+    y : array_like, shape (e,), optional
+        Equality multipliers (free sign).
+    z_box : array_like, shape (k,), optional
+        Bound multipliers, ``z_ub - z_lb`` (positive at an active upper bound).
+    tol : float
+        Each scaled residual must be at most this (e.g. ten times a backend's tolerance).
+    active_tol : float, optional
+        Relative slack below which a constraint takes part in recovering multipliers;
+        default :math:`\min(10^{-2}, \max(\sqrt{tol}, 10\,tol))`.
+
+    Returns
+    -------
+    Certificate
+        The residuals and the verdict. Missing multipliers (any of those the problem needs)
+        are all recovered together.
+
+    Raises
+    ------
+    ShapeError
+        Inconsistent shapes.
+    InvalidInputError
+        NaN anywhere, ``tol`` not positive, ``G`` without ``h`` (or ``A`` without ``b``).
+    """
+    tol_f = float(tol)
+    if not tol_f > 0.0 or not math.isfinite(tol_f):
+        raise InvalidInputError("tol", tol, "a finite tolerance > 0")
+    xv = _dense("x", x, 1)
+    k = xv.shape[0]
+    if not np.isfinite(xv).all():
+        raise InvalidInputError("x", x, "a finite answer")
+    Pv = _dense("P", P, 2)
+    qv = _dense("q", q, 1)
+    if Pv.shape != (k, k) or qv.shape != (k,):
+        raise ShapeError("P", P, f"P of shape ({k}, {k}) and q of shape ({k},)",
+                         f"got {Pv.shape}, {qv.shape}")
+    rows: list[list[float]] = []
+    hs: list[float] = []
+    if (G is None) != (h is None):
+        raise InvalidInputError("G" if G is None else "h", None, "G and h given together")
+    if G is not None:
+        Gv = _dense("G", G, 2)
+        hv = _dense("h", h, 1).reshape(-1)
+        if Gv.shape[0] and (Gv.shape[1] != k or hv.shape != (Gv.shape[0],)):
+            raise ShapeError("G", G, f"G of shape (r, {k}) and h of shape (r,)",
+                             f"got {Gv.shape}, {hv.shape}")
+        rows = Gv.tolist() if Gv.shape[0] else []
+        hs = hv.tolist() if Gv.shape[0] else []
+    eq: list[list[float]] = []
+    bs: list[float] = []
+    if (A is None) != (b is None):
+        raise InvalidInputError("A" if A is None else "b", None, "A and b given together")
+    if A is not None:
+        Av = _dense("A", A, 2)
+        bv = _dense("b", b, 1).reshape(-1)
+        if Av.shape[0] and (Av.shape[1] != k or bv.shape != (Av.shape[0],)):
+            raise ShapeError("A", A, f"A of shape (e, {k}) and b of shape (e,)",
+                             f"got {Av.shape}, {bv.shape}")
+        eq = Av.tolist() if Av.shape[0] else []
+        bs = bv.tolist() if Av.shape[0] else []
+    lbl = None if lb is None else _dense("lb", lb, 1).tolist()
+    ubl = None if ub is None else _dense("ub", ub, 1).tolist()
+    for nm, v in (("lb", lbl), ("ub", ubl)):
+        if v is not None and len(v) != k:
+            raise ShapeError(nm, v, f"a vector of shape ({k},)")
+    zl = None if z is None else _dense("z", z, 1).tolist()
+    yl = None if y is None else _dense("y", y, 1).tolist()
+    zbl = None if z_box is None else _dense("z_box", z_box, 1).tolist()
+    for nm, v, n in (("z", zl, len(rows)), ("y", yl, len(eq)), ("z_box", zbl, k)):
+        if v is not None and len(v) != n:
+            raise ShapeError(nm, v, f"a vector of shape ({n},)")
+    return _certify_lists(Pv.tolist(), qv.tolist(), xv.tolist(), rows, hs, eq, bs, lbl, ubl, zl, yl, zbl,
+                          tol_f, active_tol)
+
+
+def certify_problem(
+    problem: Any,
+    x: Any,
+    z: Any = None,
+    z_box: Any = None,
+    *,
+    y: Any = None,
+    tol: float,
+    active_tol: float | None = None,
+) -> Certificate:
+    """:func:`certify` applied to a :class:`~hcbf_qp.qp.QPProblem` (or anything with its fields).
+
+    Parameters
+    ----------
+    problem : QPProblem
+        Read through ``P, q, G, h, lb, ub`` and, where present, ``A, b``.
+    x : array_like, shape (k,)
+        The answer.
+    z, z_box : array_like, optional
+        Row and bound multipliers (recovered when missing).
+    y : array_like, optional
+        Equality multipliers.
+    tol : float
+        The tolerance of each scaled residual.
+    active_tol : float, optional
+        As in :func:`certify`.
+
+    Returns
+    -------
+    Certificate
+    """
+    return certify(
+        problem.P, problem.q, problem.G, problem.h, getattr(problem, "A", None), getattr(problem, "b", None),
+        problem.lb, problem.ub, x=x, z=z, y=y, z_box=z_box, tol=tol, active_tol=active_tol,
+    )
+
+
+def _norm(row: Sequence[float]) -> float:
+    s = 0.0
+    for v in row:
+        if v > s:
+            s = v
+        elif -v > s:
+            s = -v
+    return s
+
+
+def _recover(
+    g: list[float],
+    normals: list[list[float]],
+    free: int,
+    scale0: float,
+    tol: float,
+) -> tuple[list[float], list[float] | None]:
+    """Multipliers ``lam`` (the first ``free`` unsigned, the rest >= 0) with g + N^T lam ~ 0.
+
+    Returns ``(lam, lam_ls)``: the chosen multipliers, and the least-squares ones when the
+    only defect of the non-negative fit is the sign (else None).
+    """
+    n = len(normals)
+    if n == 0:
+        return [], None
+    if n == 1:
+        nv = normals[0]
+        nn = 0.0
+        gn = 0.0
+        for a, c in zip(nv, g):
+            nn += a * a
+            gn += a * c
+        lam = -gn / nn if nn > 0.0 else 0.0
+        if lam >= 0.0 or free:
+            return [lam], None
+        return [0.0], [lam]
+    N = np.array(normals)
+    gv = np.array(g)
+    ls = np.linalg.lstsq(N.T, -gv, rcond=None)[0]
+    if (ls[free:] >= 0.0).all():
+        return [float(v) for v in ls], None
+    from scipy.optimize import nnls
+
+    # free multipliers split as y = y+ - y-; the rest non-negative
+    M = np.hstack([N[:free].T, -N[:free].T, N[free:].T]) if free else N.T
+    sol = nnls(M, -gv)[0]
+    lv = np.concatenate([sol[:free] - sol[free : 2 * free], sol[2 * free :]]) if free else sol
+    res = float(np.abs(gv + N.T @ lv).max())
+    sc = max(scale0, float(np.max(np.abs(lv) * np.abs(N).max(axis=1))))
+    if res <= tol * sc:
+        return [float(v) for v in lv], None
+    res_ls = float(np.abs(gv + N.T @ ls).max())
+    sc_ls = max(scale0, float(np.max(np.abs(ls) * np.abs(N).max(axis=1))))
+    return [float(v) for v in lv], ([float(v) for v in ls] if res_ls <= tol * sc_ls else None)
+
+
+def _certify_lists(
+    P: list[list[float]],
+    q: list[float],
+    x: list[float],
+    G: list[list[float]],
+    h: list[float],
+    A: list[list[float]],
+    b: list[float],
+    lb: list[float] | None,
+    ub: list[float] | None,
+    z: list[float] | None,
+    y: list[float] | None,
+    z_box: list[float] | None,
+    tol: float,
+    active_tol: float | None = None,
+) -> Certificate:
+    """The certificate on plain lists, trusted (no validation): the shield's hot path.
+
+    Same arguments and result as :func:`certify`, every array a list of floats (``G``, ``A``
+    lists of rows; empty lists for no rows; ``lb``/``ub`` None for no bounds).
+    """
+    k = len(x)
+    r = len(G)
+    e = len(A)
+    act_tol = min(1e-2, max(math.sqrt(tol), 10.0 * tol)) if active_tol is None else active_tol
+    # -- primal feasibility, and the relative slacks ------------------------------------
+    primal = 0.0
+    where = ""
+    gn = [_norm(row) for row in G]
+    slack: list[float] = []
+    for j in range(r):
+        hj = h[j]
+        if hj == _INF:
+            slack.append(_INF)
+            continue
+        acc = -hj
+        for a, v in zip(G[j], x):
+            acc += a * v
+        sc = gn[j]
+        if hj > sc:
+            sc = hj
+        elif -hj > sc:
+            sc = -hj
+        if sc == 0.0:
+            sc = 1.0
+        s = -acc / sc
+        slack.append(s)
+        if -s > primal:
+            primal = -s
+            where = f"row {j}"
+    an = [_norm(row) for row in A]
+    for i in range(e):
+        acc = -b[i]
+        for a, v in zip(A[i], x):
+            acc += a * v
+        sc = max(an[i], abs(b[i]))
+        if sc == 0.0:
+            sc = 1.0
+        v = abs(acc) / sc
+        if v > primal:
+            primal = v
+            where = f"equality {i}"
+    lo_sl: list[float] = [_INF] * k
+    up_sl: list[float] = [_INF] * k
+    if lb is not None:
+        for i in range(k):
+            lo = lb[i]
+            if lo > -_INF:
+                s = (x[i] - lo) / (lo if lo > 1.0 else (-lo if lo < -1.0 else 1.0))
+                lo_sl[i] = s
+                if -s > primal:
+                    primal = -s
+                    where = f"lower bound of x{i}"
+    if ub is not None:
+        for i in range(k):
+            hi = ub[i]
+            if hi < _INF:
+                s = (hi - x[i]) / (hi if hi > 1.0 else (-hi if hi < -1.0 else 1.0))
+                up_sl[i] = s
+                if -s > primal:
+                    primal = -s
+                    where = f"upper bound of x{i}"
+    # -- the gradient and its floor scale --------------------------------------------------
+    g = []
+    scale0 = 0.0
+    pmax = 0.0
+    for Prow, qi in zip(P, q):
+        acc = qi
+        for pij, xj in zip(Prow, x):
+            acc += pij * xj
+            if pij > pmax:
+                pmax = pij
+            elif -pij > pmax:
+                pmax = -pij
+        g.append(acc)
+        d = acc - qi  # (P x)_i
+        if d > scale0:
+            scale0 = d
+        elif -d > scale0:
+            scale0 = -d
+        if qi > scale0:
+            scale0 = qi
+        elif -qi > scale0:
+            scale0 = -qi
+    if pmax > scale0:
+        scale0 = pmax
+    # -- multipliers: given, or recovered on the near-active set ----------------------------
+    recovered = (r > 0 and z is None) or (e > 0 and y is None) or (
+        z_box is None and (lb is not None or ub is not None)
+    )
+    sign_only: list[float] | None = None
+    if recovered:
+        normals: list[list[float]] = list(A)
+        idx: list[tuple[int, int]] = []  # (kind, index): 0 row, 1 lower, 2 upper
+        for j in range(r):
+            if slack[j] <= act_tol:
+                normals.append(G[j])
+                idx.append((0, j))
+        for i in range(k):
+            if lo_sl[i] <= act_tol:
+                nv = [0.0] * k
+                nv[i] = -1.0
+                normals.append(nv)
+                idx.append((1, i))
+            if up_sl[i] <= act_tol:
+                nv = [0.0] * k
+                nv[i] = 1.0
+                normals.append(nv)
+                idx.append((2, i))
+        lam, sign_only = _recover(g, normals, e, scale0 if scale0 > 0.0 else 1.0, tol)
+        if sign_only is not None:
+            lam = sign_only
+        yv = lam[:e]
+        zv = [0.0] * r
+        zb = [0.0] * k
+        for (kind, i), lv in zip(idx, lam[e:]):
+            if kind == 0:
+                zv[i] = lv
+            elif kind == 1:
+                zb[i] -= lv
+            else:
+                zb[i] += lv
+    else:
+        zv = list(z) if z is not None else [0.0] * r
+        yv = list(y) if y is not None else [0.0] * e
+        zb = list(z_box) if z_box is not None else [0.0] * k
+    # -- stationarity, dual sign, complementarity ------------------------------------------
+    scale = scale0
+    res = list(g)
+    for j in range(r):
+        zj = zv[j]
+        if zj != 0.0:
+            t = abs(zj) * gn[j]
+            if t > scale:
+                scale = t
+            for i, a in enumerate(G[j]):
+                res[i] += zj * a
+    for j in range(e):
+        yj = yv[j]
+        if yj != 0.0:
+            t = abs(yj) * an[j]
+            if t > scale:
+                scale = t
+            for i, a in enumerate(A[j]):
+                res[i] += yj * a
+    for i in range(k):
+        zi = zb[i]
+        if zi != 0.0:
+            if abs(zi) > scale:
+                scale = abs(zi)
+            res[i] += zi
+    if not scale > 0.0:
+        scale = 1.0
+    stat = max((abs(v) for v in res), default=0.0) / scale
+    stat_where = ""
+    if res:
+        stat_where = f"x{max(range(k), key=lambda i: abs(res[i]))}"
+    dual = 0.0
+    dual_where = ""
+    comp = 0.0
+    comp_where = ""
+    for j in range(r):
+        zj = zv[j]
+        if zj == 0.0:
+            continue
+        t = abs(zj) * gn[j] / scale
+        if zj < 0.0 and t > dual:
+            dual = t
+            dual_where = f"row {j}"
+        s = slack[j]
+        c = t if s == _INF else (t * s if s > 0.0 else 0.0)
+        if c > comp:
+            comp = c
+            comp_where = f"row {j}"
+    for i in range(k):
+        zi = zb[i]
+        if zi == 0.0:
+            continue
+        t = abs(zi) / scale
+        s = up_sl[i] if zi > 0.0 else lo_sl[i]
+        if s == _INF:  # a multiplier against a side without a bound
+            if t > dual:
+                dual = t
+                dual_where = f"{'upper' if zi > 0.0 else 'lower'} bound of x{i} (none)"
+        elif s > 0.0 and t * s > comp:
+            comp = t * s
+            comp_where = f"{'upper' if zi > 0.0 else 'lower'} bound of x{i}"
+    parts = []
+    if not primal <= tol:
+        parts.append(f"primal feasibility {primal:.3g} at {where}")
+    if not stat <= tol:
+        parts.append(f"stationarity {stat:.3g} at {stat_where}")
+    if not dual <= tol:
+        rec = " (recovered multipliers)" if recovered else ""
+        parts.append(f"dual sign {dual:.3g} at {dual_where}{rec}")
+    if not comp <= tol:
+        parts.append(f"complementarity {comp:.3g} at {comp_where}")
+    reason = ""
+    if parts:
+        reason = "; ".join(parts) + f" (relative; tolerance {tol:.3g})"
+    return Certificate(
+        not parts,
+        primal,
+        stat,
+        dual,
+        comp,
+        tol,
+        scale,
+        reason,
+        tuple(zv),
+        tuple(yv),
+        tuple(zb),
+        recovered,
+        tuple(j for j in range(r) if -tol <= slack[j] <= tol),
+        tuple(i for i in range(k) if -tol <= lo_sl[i] <= tol),
+        tuple(i for i in range(k) if -tol <= up_sl[i] <= tol),
+    )

@@ -1,0 +1,264 @@
+"""The certificate alone: exact optima pass, injected wrong answers fail for the right reason,
+and a positive factor on the objective never changes a verdict."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from hcbf_qp.certificate import Certificate, certify, certify_problem
+from hcbf_qp.errors import InvalidInputError, ShapeError
+from hcbf_qp.qp import QPProblem, Status
+from hcbf_qp.solvers.reference import reference_problems
+
+TOL = 1e-9
+
+
+def exact_qp(P, q, G, h):
+    """Independent exact solve of min 1/2 x'Px + q'x s.t. Gx <= h by active-set enumeration.
+
+    Returns (x, z): the KKT point (P definite, small r), multipliers z >= 0.
+    """
+    k, r = len(q), len(h)
+    best = None
+    for size in range(0, min(k, r) + 1):
+        for S in itertools.combinations(range(r), size):
+            S = list(S)
+            GS = G[S]
+            K = np.block([[P, GS.T], [GS, np.zeros((size, size))]])
+            rhs = np.concatenate([-q, h[S]])
+            try:
+                sol = np.linalg.solve(K, rhs)
+            except np.linalg.LinAlgError:
+                continue
+            x, zS = sol[:k], sol[k:]
+            if (G @ x <= h + 1e-12).all() and (zS >= -1e-12).all():
+                z = np.zeros(r)
+                z[S] = np.maximum(zS, 0.0)
+                best = (x, z)
+                break
+        if best is not None:
+            break
+    assert best is not None
+    return best
+
+
+def random_qp(rng, k=3, r=4):
+    M = rng.normal(size=(k, k))
+    P = M @ M.T + 0.5 * np.eye(k)
+    q = rng.normal(size=k)
+    G = rng.normal(size=(r, k))
+    h = G @ rng.normal(size=k) + np.abs(rng.normal(size=r)) * 0.3  # feasible by construction
+    return P, q, G, h
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_exact_optimum_passes_with_given_and_recovered_multipliers(seed):
+    rng = np.random.default_rng(seed)
+    P, q, G, h = random_qp(rng)
+    x, z = exact_qp(P, q, G, h)
+    given = certify(P, q, G, h, x=x, z=z, tol=TOL)
+    rec = certify(P, q, G, h, x=x, tol=TOL)
+    assert given.ok, given.reason
+    assert rec.ok, rec.reason
+    assert not given.recovered and rec.recovered
+    assert given.reason == "" == rec.reason
+    np.testing.assert_allclose(rec.z, z, atol=1e-8 * max(1.0, np.abs(z).max()))
+    assert set(given.active) == set(np.flatnonzero(z > 1e-9)) | set(given.active)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_injected_wrong_answers_fail_for_their_reason(seed):
+    rng = np.random.default_rng(100 + seed)
+    P, q, G, h = random_qp(rng)
+    x, z = exact_qp(P, q, G, h)
+    # infeasible: pushed across its nearest row by 2e-3 of the row's scale
+    j = int(np.argmax(G @ x - h))
+    sc = max(np.abs(G[j]).max(), abs(h[j]))
+    xb = x + (h[j] + 2e-3 * sc - G[j] @ x) * G[j] / (G[j] @ G[j])
+    c = certify(P, q, G, h, x=xb, tol=1e-6)
+    assert not c.ok and c.primal >= 2e-3 * (1 - 1e-9) and "primal feasibility" in c.reason
+    # a multiplier of the wrong sign on a row (x exact)
+    zb = z.copy()
+    zb[1] = -0.5
+    c = certify(P, q, G, h, x=x, z=zb, tol=TOL)
+    assert not c.ok and c.dual_sign > TOL and "dual sign" in c.reason
+    # a multiplier on a row that does not hold with equality: complementarity
+    slackest = int(np.argmax(h - G @ x))
+    zc = z.copy()
+    zc[slackest] += 1.0
+    c = certify(P, q, G, h, x=x, z=zc, tol=TOL)
+    assert not c.ok and c.complementarity > TOL and "complementarity" in c.reason
+    # the given multipliers do not match x: stationarity
+    c = certify(P, q, G, h, x=x, z=np.zeros_like(z) if z.any() else z + 0.0, tol=TOL)
+    if z.any():
+        assert not c.ok and c.stationarity > TOL and "stationarity" in c.reason
+
+
+def test_feasible_but_suboptimal_fails_stationarity():
+    # min |x - (2, 0)|^2 s.t. x0 <= 1: the optimum is (1, 0); (0, 0) is feasible, interior
+    P, q = 2 * np.eye(2), np.array([-4.0, 0.0])
+    G, h = np.array([[1.0, 0.0]]), np.array([1.0])
+    assert certify(P, q, G, h, x=[1.0, 0.0], tol=TOL).ok
+    c = certify(P, q, G, h, x=[0.0, 0.0], tol=TOL)
+    assert not c.ok and c.stationarity == pytest.approx(1.0) and c.recovered
+    # feasible, on the row, but off along it: the row's multiplier cannot fix the x1 gradient
+    c = certify(P, q, G, h, x=[1.0, 0.3], tol=TOL)
+    assert not c.ok and "stationarity" in c.reason and "x1" in c.reason
+
+
+def test_pushed_onto_an_input_limit_for_no_reason_fails():
+    # min |x|^2 with -1 <= x <= 1: optimum 0; x = (1, 0) sits on a bound that is not needed
+    P, q = 2 * np.eye(2), np.zeros(2)
+    lb, ub = -np.ones(2), np.ones(2)
+    assert certify(P, q, lb=lb, ub=ub, x=[0.0, 0.0], tol=TOL).ok
+    c = certify(P, q, lb=lb, ub=ub, x=[1.0, 0.0], tol=TOL)
+    # the least-squares multiplier pulls the upper bound (z_box0 = -2): a lower-bound multiplier
+    # at x0 = 1, two units from its bound
+    assert not c.ok and c.stationarity == 0.0 and c.complementarity == pytest.approx(2.0)
+    assert c.z_box == (-2.0, 0.0) and "complementarity" in c.reason
+    assert c.active_upper == (0,)
+    # the same with a bound multiplier given of the wrong sign
+    c = certify(P, q, lb=lb, ub=ub, x=[1.0, 0.0], z_box=[-2.0, 0.0], tol=TOL)
+    assert not c.ok
+    # a bound multiplier where there is no bound
+    c = certify(P, q, lb=[-1.0, -np.inf], ub=[1.0, np.inf], x=[0.0, 0.0], z_box=[0.0, 1.0], tol=TOL)
+    assert not c.ok and "dual sign" in c.reason and "(none)" in c.reason
+
+
+def test_limit_that_binds_is_accepted_with_recovered_multiplier():
+    # min |x - (3, 0)|^2, x0 <= 1 as a bound: z_box0 = 4
+    P, q = 2 * np.eye(2), np.array([-6.0, 0.0])
+    c = certify(P, q, lb=[-1.0, -1.0], ub=[1.0, 1.0], x=[1.0, 0.0], tol=TOL)
+    assert c.ok, c.reason
+    assert c.z_box == pytest.approx((4.0, 0.0)) and c.active_upper == (0,)
+    c = certify(P, q, lb=[-1.0, -1.0], ub=[1.0, 1.0], x=[1.0, 0.0], z_box=[4.0, 0.0], tol=TOL)
+    assert c.ok and not c.recovered
+
+
+@pytest.mark.parametrize("weight", [1e-8, 1e-4, 1.0, 1e4, 1e8, 1e12])
+@pytest.mark.parametrize("seed", range(6))
+def test_positive_factor_on_the_objective_leaves_the_verdict(weight, seed):
+    rng = np.random.default_rng(200 + seed)
+    P, q, G, h = random_qp(rng)
+    lb, ub = -np.full(3, 2.0), np.full(3, 2.0)
+    x, z = exact_qp(P, q, G, h)
+    answers = [
+        (x, z),  # exact
+        (x + 1e-4, z),  # a little off
+        (x * 0.5, None),  # suboptimal, recovered multipliers
+        (x, -z - 0.1),  # wrong sign
+    ]
+    for xa, za in answers:
+        zb = None if za is None else np.zeros(3)
+        base = certify(P, q, G, h, lb=lb, ub=ub, x=xa, z=za, z_box=zb, tol=1e-6)
+        sc = certify(weight * P, weight * q, G, h, lb=lb, ub=ub, x=xa, z=None if za is None else weight * za,
+                     z_box=zb, tol=1e-6)
+        assert sc.ok == base.ok
+        for f in ("primal", "stationarity", "dual_sign", "complementarity"):
+            assert getattr(sc, f) == pytest.approx(getattr(base, f), rel=1e-6, abs=1e-14), f
+        assert sc.scale == pytest.approx(weight * base.scale, rel=1e-9)
+
+
+def test_zero_row_with_negative_h_is_infeasible_whatever_x():
+    P, q = np.eye(2), np.zeros(2)
+    G, h = np.zeros((1, 2)), np.array([-0.5])
+    c = certify(P, q, G, h, x=[0.0, 0.0], tol=1e-6)
+    assert not c.ok and c.primal == pytest.approx(1.0) and "row 0" in c.reason
+    assert c.active == ()  # a violated row is not listed as active
+
+
+def test_equalities_have_free_multipliers():
+    # min |x|^2 s.t. x0 + x1 = 2: x = (1, 1), y = -2 (free sign)
+    P, q = 2 * np.eye(2), np.zeros(2)
+    A, b = np.array([[1.0, 1.0]]), np.array([2.0])
+    c = certify(P, q, A=A, b=b, x=[1.0, 1.0], tol=TOL)
+    assert c.ok and c.y == pytest.approx((-2.0,))
+    assert certify(P, q, A=A, b=b, x=[1.0, 1.0], y=[-2.0], tol=TOL).ok
+    # x0 + x1 = -2: y = +2, also fine
+    assert certify(P, q, A=A, b=-b, x=[-1.0, -1.0], y=[2.0], tol=TOL).ok
+    c = certify(P, q, A=A, b=b, x=[2.0, 0.0], tol=TOL)  # feasible, not optimal
+    assert not c.ok and "stationarity" in c.reason
+    c = certify(P, q, A=A, b=b, x=[1.0, 0.9], tol=TOL)  # infeasible
+    assert not c.ok and "equality 0" in c.reason
+
+
+def test_equality_and_rows_with_nnls_recovery():
+    # min |x - (2, 2, 2)|^2 s.t. x0 + x1 + x2 = 3, x0 <= 0.5, x1 <= 0.5 (and a redundant copy)
+    P, q = 2 * np.eye(3), -4.0 * np.ones(3)
+    A, b = np.ones((1, 3)), np.array([3.0])
+    G = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 1.0, 0]])
+    h = np.array([0.5, 0.5, 0.5])
+    x = np.array([0.5, 0.5, 2.0])  # x2 = 2, y = 0; rows 0,1 with z = 3 (shared by the copy)
+    c = certify(P, q, G, h, A, b, x=x, tol=TOL)
+    assert c.ok, c.reason
+    assert min(c.z) >= 0.0 and c.z[0] == pytest.approx(3.0) and c.z[1] + c.z[2] == pytest.approx(3.0)
+
+
+def test_infinite_h_drops_the_row_and_a_multiplier_on_it_is_caught():
+    P, q = 2 * np.eye(2), np.zeros(2)
+    G, h = np.array([[1.0, 0.0], [0.0, 1.0]]), np.array([np.inf, 1.0])
+    assert certify(P, q, G, h, x=[0.0, 0.0], tol=TOL).ok
+    c = certify(P, q, G, h, x=[0.0, 0.0], z=[1e-3, 0.0], tol=TOL)
+    assert not c.ok  # stationarity (the multiplier has nothing to balance) and complementarity
+    assert c.complementarity > TOL
+
+
+def test_sparse_input_equals_dense():
+    rng = np.random.default_rng(7)
+    P, q, G, h = random_qp(rng)
+    x, _ = exact_qp(P, q, G, h)
+    d = certify(P, q, G, h, x=x, tol=TOL)
+    s = certify(sp.csc_matrix(P), q, sp.csr_matrix(G), h, x=x, tol=TOL)
+    assert d == s
+
+
+def test_reference_problems_certified():
+    for ref in reference_problems():
+        if ref.status is not Status.OPTIMAL:
+            continue
+        c = certify_problem(ref.problem, np.array(ref.x), tol=1e-9)
+        assert c.ok, (ref.name, c.reason)
+
+
+def test_certify_problem_reads_the_fields():
+    prob = QPProblem(2 * np.eye(2), [0.0, 0.0], [[1.0, 1.0]], [-1.0], lb=[-5, -5], ub=[5, 5])
+    c = certify_problem(prob, [-0.5, -0.5], tol=TOL)
+    assert isinstance(c, Certificate) and c.ok and c.active == (0,)
+    assert not certify_problem(prob, [0.0, 0.0], tol=TOL).ok
+
+
+def test_bad_input_is_refused():
+    P, q = np.eye(2), np.zeros(2)
+    with pytest.raises(InvalidInputError):
+        certify(P, q, x=[0.0, 0.0], tol=0.0)
+    with pytest.raises(InvalidInputError):
+        certify(P, q, x=[math.nan, 0.0], tol=1e-6)
+    with pytest.raises(InvalidInputError):
+        certify(P, q, G=[[1.0, 0.0]], x=[0.0, 0.0], tol=1e-6)
+    with pytest.raises(ShapeError):
+        certify(P, q, x=[0.0, 0.0, 0.0], tol=1e-6)
+    with pytest.raises(ShapeError):
+        certify(P, q, [[1.0, 0.0]], [1.0], x=[0.0, 0.0], z=[1.0, 2.0], tol=1e-6)
+
+
+def test_wrong_sign_on_a_corner_is_named_a_dual_sign_failure():
+    # min |x|^2 s.t. x0 <= 1, x1 <= 1: optimum 0; the corner (1, 1) balances only with z = -2
+    P, q = 2 * np.eye(2), np.zeros(2)
+    G, h = np.eye(2), np.ones(2)
+    c = certify(P, q, G, h, x=[1.0, 1.0], tol=TOL)
+    assert not c.ok and c.recovered and c.stationarity < TOL
+    assert c.dual_sign == pytest.approx(1.0) and "dual sign" in c.reason
+    assert c.z == pytest.approx((-2.0, -2.0))
+    # a corner that does bind: min |x - (3, 3)|^2, z = (4, 4)
+    c = certify(P, -6.0 * np.ones(2), G, h, x=[1.0, 1.0], tol=TOL)
+    assert c.ok and c.z == pytest.approx((4.0, 4.0)) and c.active == (0, 1)
+    # a redundant third row through the corner: LS is underdetermined, NNLS finds z >= 0
+    G3, h3 = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]), np.array([1.0, 1.0, 2.0])
+    c = certify(P, -6.0 * np.ones(2), G3, h3, x=[1.0, 1.0], tol=TOL)
+    assert c.ok, c.reason
+    assert min(c.z) >= 0.0
