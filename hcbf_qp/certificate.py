@@ -314,7 +314,7 @@ def _recover(
         lam = -gn / nn if nn > 0.0 else 0.0
         if lam >= 0.0 or free:
             return [lam], None
-        return [0.0], [lam]
+        return [0.0], _sign_only(g, nv, lam, scale0, tol)
     N = np.array(normals)
     gv = np.array(g)
     ls = np.linalg.lstsq(N.T, -gv, rcond=None)[0]
@@ -508,10 +508,16 @@ def _certify_lists(
             res[i] += zi
     if not scale > 0.0:
         scale = 1.0
-    stat = max((abs(v) for v in res), default=0.0) / scale
-    stat_where = ""
-    if res:
-        stat_where = f"x{max(range(k), key=lambda i: abs(res[i]))}"
+    worst = 0.0
+    wi = 0
+    for i, v in enumerate(res):
+        if v > worst:
+            worst = v
+            wi = i
+        elif -v > worst:
+            worst = -v
+            wi = i
+    stat = worst / scale
     dual = 0.0
     dual_where = ""
     comp = 0.0
@@ -542,21 +548,18 @@ def _certify_lists(
         elif s > 0.0 and t * s > comp:
             comp = t * s
             comp_where = f"{'upper' if zi > 0.0 else 'lower'} bound of x{i}"
-    parts = []
-    if not primal <= tol:
-        parts.append(f"primal feasibility {primal:.3g} at {where}")
-    if not stat <= tol:
-        parts.append(f"stationarity {stat:.3g} at {stat_where}")
-    if not dual <= tol:
-        rec = " (recovered multipliers)" if recovered else ""
-        parts.append(f"dual sign {dual:.3g} at {dual_where}{rec}")
-    if not comp <= tol:
-        parts.append(f"complementarity {comp:.3g} at {comp_where}")
-    reason = ""
-    if parts:
-        reason = "; ".join(parts) + f" (relative; tolerance {tol:.3g})"
+    reason = _reason(primal, where, stat, wi, dual, dual_where, comp, comp_where, recovered, tol)
+    act: tuple[int, ...] = ()
+    for j in range(r):
+        if -tol <= slack[j] <= tol:
+            act += (j,)
+    alo: tuple[int, ...] = ()
+    aup: tuple[int, ...] = ()
+    if lb is not None or ub is not None:
+        alo = tuple(i for i in range(k) if -tol <= lo_sl[i] <= tol)
+        aup = tuple(i for i in range(k) if -tol <= up_sl[i] <= tol)
     return Certificate(
-        not parts,
+        not reason,
         primal,
         stat,
         dual,
@@ -568,7 +571,152 @@ def _certify_lists(
         tuple(yv),
         tuple(zb),
         recovered,
-        tuple(j for j in range(r) if -tol <= slack[j] <= tol),
-        tuple(i for i in range(k) if -tol <= lo_sl[i] <= tol),
-        tuple(i for i in range(k) if -tol <= up_sl[i] <= tol),
+        act,
+        alo,
+        aup,
     )
+
+
+def _reason(
+    primal: float, where: str, stat: float, wi: int, dual: float, dual_where: str, comp: float,
+    comp_where: str, recovered: bool, tol: float,
+) -> str:
+    """What failed, worst place first per part; ``""`` when every residual is within ``tol``."""
+    parts = []
+    if not primal <= tol:
+        parts.append(f"primal feasibility {primal:.3g} at {where}")
+    if not stat <= tol:
+        parts.append(f"stationarity {stat:.3g} at x{wi}")
+    if not dual <= tol:
+        rec = " (recovered multipliers)" if recovered else ""
+        parts.append(f"dual sign {dual:.3g} at {dual_where}{rec}")
+    if not comp <= tol:
+        parts.append(f"complementarity {comp:.3g} at {comp_where}")
+    return "; ".join(parts) + f" (relative; tolerance {tol:.3g})" if parts else ""
+
+
+def _sign_only(g: list[float], nv: list[float], lam: float, scale0: float, tol: float) -> list[float] | None:
+    """``[lam]`` when the one-normal fit with a negative ``lam`` is stationary and ``0`` is not."""
+    w0 = 0.0
+    w1 = 0.0
+    for a, c in zip(nv, g):
+        if abs(c) > w0:
+            w0 = abs(c)
+        t = c + lam * a
+        if abs(t) > w1:
+            w1 = abs(t)
+    if w0 <= tol * scale0:
+        return None
+    sc = scale0
+    t = -lam * _norm(nv)
+    if t > sc:
+        sc = t
+    return [lam] if w1 <= tol * sc else None
+
+
+def _certify_row(
+    P: list[list[float]],
+    q: list[float],
+    x: list[float],
+    a: list[float],
+    b: float,
+    z: float | None,
+    tol: float,
+) -> Certificate:
+    """:func:`_certify_lists` for one row ``a x <= b`` (finite ``b``), no equalities, no bounds.
+
+    The shield's closed form and one-row kernel and fused steps; the same arithmetic in the
+    same order as the general routine, so that the two agree bit for bit (tested).
+    """
+    k = len(x)
+    acc = -b
+    for ak, v in zip(a, x):
+        acc += ak * v
+    gn = _norm(a)
+    sc = gn
+    if b > sc:
+        sc = b
+    elif -b > sc:
+        sc = -b
+    if sc == 0.0:
+        sc = 1.0
+    s = -acc / sc
+    primal = -s if -s > 0.0 else 0.0
+    g = []
+    scale0 = 0.0
+    pmax = 0.0
+    for Prow, qi in zip(P, q):
+        acc = qi
+        for pij, xj in zip(Prow, x):
+            acc += pij * xj
+            if pij > pmax:
+                pmax = pij
+            elif -pij > pmax:
+                pmax = -pij
+        g.append(acc)
+        d = acc - qi
+        if d > scale0:
+            scale0 = d
+        elif -d > scale0:
+            scale0 = -d
+        if qi > scale0:
+            scale0 = qi
+        elif -qi > scale0:
+            scale0 = -qi
+    if pmax > scale0:
+        scale0 = pmax
+    recovered = z is None
+    if z is None:
+        lam = 0.0
+        if s <= min(1e-2, max(math.sqrt(tol), 10.0 * tol)):
+            nn = 0.0
+            gg = 0.0
+            for ak, c in zip(a, g):
+                nn += ak * ak
+                gg += ak * c
+            lam = -gg / nn if nn > 0.0 else 0.0
+            if lam < 0.0 and _sign_only(g, a, lam, scale0 if scale0 > 0.0 else 1.0, tol) is None:
+                lam = 0.0
+    else:
+        lam = z
+    scale = scale0
+    worst = 0.0
+    wi = 0
+    if lam != 0.0:
+        t = abs(lam) * gn
+        if t > scale:
+            scale = t
+        for i in range(k):
+            v = g[i] + lam * a[i]
+            if v > worst:
+                worst = v
+                wi = i
+            elif -v > worst:
+                worst = -v
+                wi = i
+    else:
+        for i in range(k):
+            v = g[i]
+            if v > worst:
+                worst = v
+                wi = i
+            elif -v > worst:
+                worst = -v
+                wi = i
+    if not scale > 0.0:
+        scale = 1.0
+    stat = worst / scale
+    dual = 0.0
+    comp = 0.0
+    if lam != 0.0:
+        t = abs(lam) * gn / scale
+        if lam < 0.0:
+            dual = t
+        if s > 0.0:
+            comp = t * s
+    ok = primal <= tol and stat <= tol and dual <= tol and comp <= tol
+    reason = "" if ok else _reason(primal, "row 0", stat, wi, dual, "row 0", comp, "row 0", recovered, tol)
+    return tuple.__new__(Certificate, (
+        ok, primal, stat, dual, comp, tol, scale, reason, (lam,), (), (0.0,) * k, recovered,
+        (0,) if -tol <= s <= tol else (), (), (),
+    ))

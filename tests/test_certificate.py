@@ -262,3 +262,24 @@ def test_wrong_sign_on_a_corner_is_named_a_dual_sign_failure():
     c = certify(P, -6.0 * np.ones(2), G3, h3, x=[1.0, 1.0], tol=TOL)
     assert c.ok, c.reason
     assert min(c.z) >= 0.0
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_one_row_fast_path_equals_the_general_routine(seed):
+    from hcbf_qp.certificate import _certify_lists, _certify_row
+
+    rng = np.random.default_rng(300 + seed)
+    k = int(rng.integers(1, 4))
+    M = rng.normal(size=(k, k))
+    P = (M @ M.T + 0.1 * np.eye(k)) * 10.0 ** rng.uniform(-6, 6)
+    q = rng.normal(size=k) * float(np.abs(P).max()) * rng.integers(0, 2)
+    a = rng.normal(size=k) * rng.integers(0, 2, size=k) * 10.0 ** rng.uniform(-3, 3)
+    b = float(rng.normal()) * 10.0 ** rng.uniform(-3, 3)
+    x, z = exact_qp(P, q, a.reshape(1, -1), np.array([b])) if a.any() or b >= 0 else (np.zeros(k), np.zeros(1))
+    for xa in (x, x + rng.normal(size=k) * 1e-6, x * 0.9, -x):
+        for za in (None, float(z[0]), -1.0, 0.0):
+            fast = _certify_row(P.tolist(), q.tolist(), xa.tolist(), a.tolist(), b, za, 1e-7)
+            full = _certify_lists(P.tolist(), q.tolist(), xa.tolist(), [a.tolist()], [b], [], [],
+                                  [-np.inf] * k, [np.inf] * k, None if za is None else [za], None,
+                                  None if za is None else [0.0] * k, 1e-7)
+            assert fast == full
