@@ -275,7 +275,8 @@ def test_one_row_fast_path_equals_the_general_routine(seed):
     q = rng.normal(size=k) * float(np.abs(P).max()) * rng.integers(0, 2)
     a = rng.normal(size=k) * rng.integers(0, 2, size=k) * 10.0 ** rng.uniform(-3, 3)
     b = float(rng.normal()) * 10.0 ** rng.uniform(-3, 3)
-    x, z = exact_qp(P, q, a.reshape(1, -1), np.array([b])) if a.any() or b >= 0 else (np.zeros(k), np.zeros(1))
+    feasible = a.any() or b >= 0
+    x, z = exact_qp(P, q, a.reshape(1, -1), np.array([b])) if feasible else (np.zeros(k), np.zeros(1))
     for xa in (x, x + rng.normal(size=k) * 1e-6, x * 0.9, -x):
         for za in (None, float(z[0]), -1.0, 0.0):
             fast = _certify_row(P.tolist(), q.tolist(), xa.tolist(), a.tolist(), b, za, 1e-7)
