@@ -545,15 +545,37 @@ def test_proxqp_ignores_warm_start_with_box_rows():
         assert np.abs(sol.x - np.array(ref.x)).max() <= b.tolerance
 
 
-def test_kkt_violation_detects_wrong_answers():
-    from hcbf_qp.solvers.base import kkt_violation
+def test_finish_judges_injected_answers_with_the_certificate():
+    """finish() downgrades a wrong OPTIMAL whatever the backend said (answers injected)."""
+    from hcbf_qp.solvers.base import failure, finish, result
 
     ref = get_reference("row_and_box")
     p, x = ref.problem, np.array(ref.x)
-    assert kkt_violation(p, x, np.array(ref.z), np.array(ref.z_box)) <= 1e-15
-    assert kkt_violation(p, x, np.array([0.0]), np.array(ref.z_box)) > 0.1  # wrong row dual
-    assert kkt_violation(p, x, np.array(ref.z), -np.array(ref.z_box)) > 0.1  # wrong sign at ub
-    assert math.isnan(kkt_violation(p, x, None, np.array(ref.z_box)))  # duals missing
+    b = get_backend("daqp_native")
+    ok = finish(b, p, result(b, p, Status.OPTIMAL, x, z=np.array(ref.z), z_box=np.array(ref.z_box)))
+    assert ok.status is Status.OPTIMAL, ok.message
+    for z, zb, why in (
+        (np.array([0.0]), np.array(ref.z_box), "stationarity"),  # wrong row dual
+        (np.array(ref.z), -np.array(ref.z_box), "dual"),  # wrong sign at the bound
+    ):
+        bad = finish(b, p, result(b, p, Status.OPTIMAL, x, z=z, z_box=zb))
+        assert bad.status is Status.OPTIMAL_INACCURATE and "certificate fails" in bad.message, bad.message
+    # feasible but suboptimal x, multipliers recovered by the certificate: still caught
+    sub = finish(b, p, result(b, p, Status.OPTIMAL, x + np.array([-0.3, -0.3])))
+    assert sub.status is Status.OPTIMAL_INACCURATE
+    # an infeasible x with no multipliers: the polish rescue finds the optimum on the active
+    # set the certificate's failure leaves (the bounds x is pushed through) or it is downgraded
+    far = finish(b, p, result(b, p, Status.OPTIMAL, x + 10.0))
+    if far.status is Status.OPTIMAL:
+        assert far.extras.get("polished") and np.abs(far.x - x).max() <= 1e-12
+    else:
+        assert far.status is Status.OPTIMAL_INACCURATE and "primal" in far.message
+    far2 = finish(b, p, result(b, p, Status.OPTIMAL, x + np.array([0.5, -2.0]), z=np.array([0.0]),
+                                 z_box=np.zeros(2)))
+    assert far2.status is Status.OPTIMAL_INACCURATE, far2.message
+    # failures pass through with their status, no x
+    f = finish(b, p, failure(b, Status.MAX_ITER, "injected"))
+    assert f.status is Status.MAX_ITER and f.x is None
 
 
 def test_proxqp_false_infeasibility_is_refuted():

@@ -24,18 +24,20 @@ The rules of :func:`finish` (tested for every backend):
   problem outside its class (:class:`~hcbf_qp.errors.UnsupportedProblemError`);
 * ``x`` is returned only with a status that carries one (:attr:`Status.has_x`), and is
   always finite;
-* an answer of an interior-point, ADMM or augmented-Lagrangian backend is first
-  *polished* (:func:`~hcbf_qp.solvers.verdict.polish`: the KKT system solved on the
-  guessed active set), kept when its KKT violation is smaller; an active-set or exact
-  backend's answer is polished only when it fails the certificate (DAQP's multipliers on a
-  semidefinite ``P`` carry its proximal regularisation, ~1e-6), and kept if it then passes;
-* ``OPTIMAL`` stays ``OPTIMAL`` only when the answer violates no row, equality or bound by
-  more than :math:`10\,\text{tolerance}\,\max(1, \|x\|_\infty)\max(1, \max|G|, \max|A|)`
-  and its KKT violation (:func:`~hcbf_qp.solvers.verdict.kkt_violation`, relative to the
-  problem's own scale) is at most :math:`10\,\text{tolerance}`; otherwise it becomes
-  ``OPTIMAL_INACCURATE`` and the message says why (``INFEASIBLE`` when a zero row
-  ``0 x <= h < 0`` is present). A polished ``OPTIMAL_INACCURATE`` that passes both tests
-  becomes ``OPTIMAL``;
+* an answer of an interior-point backend is first *polished*
+  (:func:`~hcbf_qp.solvers.verdict.polish`: the KKT system solved on the guessed active
+  set), kept when its certificate residuals are smaller (PIQP was 3.8e-6 off on a
+  5-variable problem with a weakly active bound, and passed the certificate at ten times
+  its tolerance); any other backend's answer is polished only when it fails the
+  certificate (DAQP's multipliers on a semidefinite ``P`` carry its proximal
+  regularisation, ~1e-6), and kept if it then passes;
+* ``OPTIMAL`` stays ``OPTIMAL`` only when the certificate
+  (:func:`hcbf_qp.certificate.certify`: primal feasibility, stationarity, dual sign and
+  complementarity, each relative to the problem's own scale) accepts the answer at ten
+  times the backend's stated tolerance; otherwise it becomes ``OPTIMAL_INACCURATE`` and the
+  message gives the certificate's reason (``INFEASIBLE`` when a zero row ``0 x <= h < 0``
+  is violated). A polished ``OPTIMAL_INACCURATE`` that the certificate accepts becomes
+  ``OPTIMAL``;
 * ``INFEASIBLE`` is checked with a phase-one LP and ``DUAL_INFEASIBLE`` with ``P``'s
   definiteness and an LP over its null space (:mod:`~hcbf_qp.solvers.verdict`); a refuted
   verdict becomes ``NUMERICAL_ERROR`` with the reason in the message and
@@ -54,19 +56,22 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ..certificate import Certificate, _certify_lists
 from ..errors import InvalidInputError, ShapeError, UnknownNameError, UnsupportedProblemError
 from ..qp import _HAS_X, QPProblem, QPSolution, Status
 from .prepare import Prepared, prepare
-from .verdict import kkt_violation, polish, refute_infeasible, refute_unbounded
+from .verdict import polish, refute_infeasible, refute_unbounded
 
 __all__ = [
-    "DISCARD", "KINDS", "Backend", "failure", "finish", "kkt_violation", "quiet_stdout", "result",
+    "DISCARD", "KINDS", "Backend", "failure", "finish", "quiet_stdout", "result",
 ]
 
 KINDS: tuple[str, ...] = ("exact", "active-set", "interior-point", "augmented-Lagrangian", "ADMM")
 """Algorithm families of the backends."""
 
-_POLISHED_KINDS = frozenset({"interior-point", "augmented-Lagrangian", "ADMM"})
+_POLISHED_KINDS = frozenset({"interior-point"})
+"""Kinds whose every answer is polished before the certificate (others: only to rescue one
+the certificate refuses)."""
 
 _isfinite = math.isfinite
 _F64 = np.dtype(np.float64)
@@ -101,6 +106,10 @@ class Backend(abc.ABC):
     """Whether ``P`` must be positive definite (otherwise PSD is enough)."""
     supports_equalities: ClassVar[bool] = True
     """Whether ``A x = b`` rows are accepted (all but the closed form)."""
+    screen_far_rows: ClassVar[bool] = False
+    """Whether far rows are dropped before the solve (:mod:`~hcbf_qp.solvers.prepare`): for
+    interior-point backends, which struggle with them; the others keep them (a persistent
+    workspace would be set up again each time the set of far rows changed)."""
     STATUS_MAP: ClassVar[Mapping[Any, Status]] = {}
     """Native status (name or code) -> :class:`~hcbf_qp.qp.Status`."""
     DEFAULT_OPTIONS: ClassVar[Mapping[str, Any]] = {}
@@ -220,7 +229,7 @@ class Backend(abc.ABC):
         """
         self.check(problem)
         x0 = warm_start_vector(problem, warm_start)
-        prep = prepare(problem)
+        prep = prepare(problem, screen=self.screen_far_rows)
         raw = self._solve(prep.problem, x0)
         if prep.far is not None and not (
             raw.status is Status.INFEASIBLE or (raw.found and raw.x is not None and prep.far_rows_hold(raw.x))
@@ -393,9 +402,10 @@ def finish(backend: Backend, problem: QPProblem, raw: QPSolution, prep: Prepared
         pp = prep.problem
         cand = polish(pp, xv, zs, zbs, ys)
         if cand is not None:
-            before = kkt_violation(pp, xv, zs, zbs, ys)
-            after = kkt_violation(pp, *cand[:3], cand[3])
-            if not after > before or before != before:  # smaller, or the original had no duals
+            tol = 10.0 * backend.tolerance
+            before = _residual_of(pp, (xv, zs, zbs, ys), tol)
+            after = _residual_of(pp, cand, tol)
+            if not after > before:
                 xv, zs, zbs, ys = cand
                 obj, res = problem._evaluate(xv)
                 polished = res == res
@@ -428,34 +438,47 @@ def finish(backend: Backend, problem: QPProblem, raw: QPSolution, prep: Prepared
     return QPSolution(True, xv, status, name, obj, zv, zbv, it, st, so, res, message, extras, yv)
 
 
+def _cert(problem: QPProblem, x: np.ndarray, z: Any, z_box: Any, y: Any, tol: float) -> Certificate:
+    """:func:`hcbf_qp.certificate.certify` on a validated problem (its trusted list entry point)."""
+    P, q, G, h, lb, ub = problem._w
+    A, b = problem._e
+    return _certify_lists(
+        P.tolist(), q.tolist(), x.tolist(),
+        [] if G is None else G.tolist(), [] if h is None else h.tolist(),
+        [] if A is None else A.tolist(), [] if b is None else b.tolist(),
+        None if lb is None else lb.tolist(), None if ub is None else ub.tolist(),
+        None if z is None else np.asarray(z, dtype=np.float64).tolist(),
+        None if y is None else np.asarray(y, dtype=np.float64).tolist(),
+        None if z_box is None else np.asarray(z_box, dtype=np.float64).tolist(),
+        tol,
+    )
+
+
 def _certify(
     backend: Backend, problem: QPProblem, x: np.ndarray, res: float,
     z: np.ndarray | None, z_box: np.ndarray | None, y: np.ndarray | None,
 ) -> tuple[Status, str]:
-    """``(OPTIMAL, "")`` when ``x`` passes the primal and KKT tests, else the downgrade and why."""
-    limit = 10.0 * backend.tolerance
-    L = max(1.0, float(np.abs(x).max()))
-    if res > limit * L:
+    """``(OPTIMAL, "")`` when the certificate accepts ``x``, else the downgrade and why.
+
+    The certificate (:func:`hcbf_qp.certificate.certify`) is held to ten times the backend's
+    stated tolerance; missing multipliers are recovered by it. A claimed optimum violating a
+    zero row ``0 x <= h < 0`` is INFEASIBLE.
+    """
+    cert = _cert(problem, x, z, z_box, y, 10.0 * backend.tolerance)
+    if cert.ok:
+        return Status.OPTIMAL, ""
+    if res > 0.0:
         zero = _zero_row_conflict(problem)
         if zero is not None:
             return Status.INFEASIBLE, f"backend claimed optimal but row {zero!r} is 0 <= h < 0"
-        G, A = problem.G, problem.A
-        scale = 1.0 if G is None else max(1.0, float(np.abs(G).max()))
-        if A is not None:
-            scale = max(scale, float(np.abs(A).max()))
-        if res > limit * L * scale:
-            return Status.OPTIMAL_INACCURATE, (
-                f"claimed optimal but violates a constraint by {res:.3g} "
-                f"> 10 * tolerance * max(1, |x|) * max(1, max|G|, max|A|) = {limit * L * scale:.3g}"
-            )
-    viol = kkt_violation(problem, x, z, z_box, y)
-    if viol != viol:
-        return Status.OPTIMAL_INACCURATE, "claimed optimal but the backend gave no multipliers to certify it"
-    if viol > limit:
-        return Status.OPTIMAL_INACCURATE, (
-            f"claimed optimal but the KKT conditions fail by {viol:.3g} (relative) > 10 * tolerance"
-        )
-    return Status.OPTIMAL, ""
+    return Status.OPTIMAL_INACCURATE, f"claimed optimal but the certificate fails: {cert.reason}"
+
+
+def _residual_of(problem: QPProblem, cand: tuple[Any, ...], tol: float) -> float:
+    """The largest of the certificate's four residuals for ``(x, z, z_box, y)``."""
+    x, z, z_box, y = cand
+    c = _cert(problem, x, z, z_box, y, tol)
+    return max(c.primal, c.stationarity, c.dual_sign, c.complementarity)
 
 
 def _zero_row_conflict(problem: QPProblem) -> str | None:

@@ -64,6 +64,7 @@ class ClarabelBackend(QpsolversBackend):
     name: ClassVar[str] = "clarabel"
     solver: ClassVar[str] = "clarabel"
     kind: ClassVar[str] = "interior-point"
+    screen_far_rows: ClassVar[bool] = True
     tolerance: ClassVar[float] = 1e-5
     description: ClassVar[str] = (
         "Clarabel interior point via qpsolvers, tolerances 1e-12; handles semidefinite P; "

@@ -54,6 +54,7 @@ class PiqpBackend(QpsolversBackend):
     name: ClassVar[str] = "piqp"
     solver: ClassVar[str] = "piqp"
     kind: ClassVar[str] = "interior-point"
+    screen_far_rows: ClassVar[bool] = True
     tolerance: ClassVar[float] = 1e-6
     description: ClassVar[str] = (
         "PIQP proximal interior point via qpsolvers, eps 1e-12; handles semidefinite P; ~27 us per call"

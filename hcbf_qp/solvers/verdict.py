@@ -1,10 +1,8 @@
 r"""Independent checks of a backend's verdict, and the active-set polish of an answer.
 
-Used by :func:`~hcbf_qp.solvers.base.finish` for every backend, in one place:
+Used by :func:`~hcbf_qp.solvers.base.finish` for every backend, in one place, beside the
+optimality certificate (:mod:`hcbf_qp.certificate`):
 
-* :func:`kkt_violation`: how far ``(x, z, y, z_box)`` is from satisfying the KKT
-  conditions, relative to the problem's own scale (the optimality half of the check of an
-  ``OPTIMAL`` claim).
 * :func:`refute_infeasible`: a phase-one LP (HiGHS through :func:`scipy.optimize.linprog`)
   looks for a point meeting every row, equality and bound; a point that our own residual
   accepts refutes an ``INFEASIBLE`` claim.
@@ -27,7 +25,7 @@ import numpy as np
 
 from ..qp import QPProblem
 
-__all__ = ["kkt_violation", "polish", "refute_infeasible", "refute_unbounded"]
+__all__ = ["polish", "refute_infeasible", "refute_unbounded"]
 
 _TINY = 1e-300
 _POLISH_TOL = 1e-10
@@ -37,89 +35,6 @@ _INF = math.inf
 def _length_scale(problem: QPProblem, x: np.ndarray) -> float:
     """``max(1, |x|_inf)``: the unit in which primal residuals and slacks are measured."""
     return max(1.0, float(np.abs(x).max()))
-
-
-def kkt_violation(
-    problem: QPProblem,
-    x: np.ndarray,
-    z: np.ndarray | None,
-    z_box: np.ndarray | None,
-    y: np.ndarray | None = None,
-) -> float:
-    r"""Relative violation of stationarity, dual sign and complementarity at ``(x, z, y, z_box)``.
-
-    The largest of
-
-    * stationarity :math:`\|P x + q + G^\top z + A^\top y + z_{box}\|_\infty / S` with
-      :math:`S = \max(\|q\|_\infty, \max|P|\, L, \|P x\|_\infty, \| |G|^\top |z| \|_\infty,
-      \| |A|^\top |y| \|_\infty, \|z_{box}\|_\infty)` and :math:`L = \max(1, \|x\|_\infty)`
-      (no absolute floor on :math:`S`: scaling the objective by any factor leaves the
-      measure unchanged);
-    * dual sign :math:`\max(0, -z_i) / Z` with :math:`Z = \max(\|z\|_\infty,
-      \|z_{box}\|_\infty, S / \max_i \|G_i\|_\infty)`;
-    * complementarity :math:`|z_i| (h_i - G_i x)_+ / (S\, L\, \|G_i\|_\infty)` for the rows and
-      likewise for each bound (``z_box`` negative: lower bound, positive: upper bound); a
-      nonzero multiplier on an absent (infinite) bound or row counts as :math:`|z| / Z`.
-
-    Rows with ``h = +inf`` must have multiplier 0. NaN when duals needed for the test are
-    missing. 0 for the exact answer, in any scaling of the objective and of each row.
-    """
-    P, q, G, h, lb, ub = problem._w
-    A, b = problem._e
-    k = problem.k
-    Px = P @ x
-    g = Px + q
-    L = _length_scale(problem, x)
-    S = max(float(np.abs(q).max()), float(np.abs(Px).max()), float(np.abs(P).max()) * L)
-    mults: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (multiplier >= 0, slack, row norm)
-    signs: list[np.ndarray] = []
-    zmax = 0.0
-    gnorm = 0.0
-    if G is not None and h is not None:
-        if z is None:
-            return math.nan
-        g = g + G.T @ z
-        S = max(S, float((np.abs(G).T @ np.abs(z)).max()))
-        zmax = max(zmax, float(np.abs(z).max()))
-        norms = np.abs(G).max(axis=1)
-        gnorm = float(norms.max())
-        with np.errstate(invalid="ignore"):
-            slack = h - G @ x
-        mults.append((np.maximum(z, 0.0), slack, norms))
-        signs.append(z)
-    if A is not None and b is not None:
-        if y is None:
-            return math.nan
-        g = g + A.T @ y
-        S = max(S, float((np.abs(A).T @ np.abs(y)).max()))
-    if problem.has_finite_bounds:
-        if z_box is None:
-            return math.nan
-        g = g + z_box
-        S = max(S, float(np.abs(z_box).max()))
-        zmax = max(zmax, float(np.abs(z_box).max()))
-        lo = np.full(k, -_INF) if lb is None else lb
-        hi = np.full(k, _INF) if ub is None else ub
-        ones = np.ones(k)
-        mults.append((np.maximum(-z_box, 0.0), x - lo, ones))
-        mults.append((np.maximum(z_box, 0.0), hi - x, ones))
-    S = max(S, _TINY)
-    Z = max(zmax, S / max(gnorm, 1.0), _TINY)
-    worst = float(np.abs(g).max()) / S
-    for s in signs:
-        worst = max(worst, float(np.max(-s, initial=0.0)) / Z)
-    for m, slack, norms in mults:
-        if not m.any():
-            continue
-        absent = ~np.isfinite(slack)
-        if absent.any():
-            worst = max(worst, float(m[absent].max(initial=0.0)) / Z)
-        fin = ~absent
-        if fin.any():
-            with np.errstate(over="ignore", invalid="ignore"):
-                comp = m[fin] * np.maximum(slack[fin], 0.0) / (S * L * np.maximum(norms[fin], _TINY))
-            worst = max(worst, float(np.nan_to_num(comp, nan=np.inf).max()))
-    return worst
 
 
 # -- verdicts --------------------------------------------------------------------------
@@ -255,7 +170,7 @@ def polish(
     (variables at active bounds fixed, ``B``; free ones ``F``) is solved by least squares.
     The result is returned only when it is finite, meets every row, equality and bound to
     ``1e-10 max(1, |x|)`` relative, and its row and bound multipliers have the right sign
-    (to ``1e-10`` of their scale); the caller compares its KKT violation with the original's.
+    (to ``1e-10`` of their scale); the caller compares its certificate with the original's.
     """
     P, q, G, h, lb, ub = problem._w
     A, b = problem._e
