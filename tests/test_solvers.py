@@ -551,31 +551,34 @@ def test_finish_judges_injected_answers_with_the_certificate():
 
     ref = get_reference("row_and_box")
     p, x = ref.problem, np.array(ref.x)
+    z, zb = np.array(ref.z), np.array(ref.z_box)
     b = get_backend("daqp_native")
-    ok = finish(b, p, result(b, p, Status.OPTIMAL, x, z=np.array(ref.z), z_box=np.array(ref.z_box)))
-    assert ok.status is Status.OPTIMAL, ok.message
-    for z, zb, why in (
-        (np.array([0.0]), np.array(ref.z_box), "stationarity"),  # wrong row dual
-        (np.array(ref.z), -np.array(ref.z_box), "dual"),  # wrong sign at the bound
-    ):
-        bad = finish(b, p, result(b, p, Status.OPTIMAL, x, z=z, z_box=zb))
+
+    def judge(xi, zi=None, zbi=None, polishing=False):
+        return finish(b, p, result(b, p, Status.OPTIMAL, xi, z=zi, z_box=zbi), polishing=polishing)
+
+    assert judge(x, z, zb).status is Status.OPTIMAL
+    wrong = (
+        (x, np.array([0.0]), zb, "stationarity"),  # wrong row multiplier
+        (x, z, -zb, "sign"),  # wrong sign at the bound
+        (x + np.array([-0.3, -0.3]), None, None, ""),  # feasible, suboptimal (multipliers recovered)
+        (x + 10.0, None, None, "primal"),  # infeasible
+    )
+    for xi, zi, zbi, part in wrong:
+        bad = judge(xi, zi, zbi)
         assert bad.status is Status.OPTIMAL_INACCURATE and "certificate fails" in bad.message, bad.message
-    # feasible but suboptimal x, multipliers recovered by the certificate: still caught
-    sub = finish(b, p, result(b, p, Status.OPTIMAL, x + np.array([-0.3, -0.3])))
-    assert sub.status is Status.OPTIMAL_INACCURATE
-    # an infeasible x with no multipliers: the polish rescue finds the optimum on the active
-    # set the certificate's failure leaves (the bounds x is pushed through) or it is downgraded
-    far = finish(b, p, result(b, p, Status.OPTIMAL, x + 10.0))
-    if far.status is Status.OPTIMAL:
-        assert far.extras.get("polished") and np.abs(far.x - x).max() <= 1e-12
-    else:
-        assert far.status is Status.OPTIMAL_INACCURATE and "primal" in far.message
-    far2 = finish(b, p, result(b, p, Status.OPTIMAL, x + np.array([0.5, -2.0]), z=np.array([0.0]),
-                                 z_box=np.zeros(2)))
-    assert far2.status is Status.OPTIMAL_INACCURATE, far2.message
+        assert part in bad.message
+        # with polishing on, the rescue either finds the exact optimum and multipliers or leaves
+        # the downgrade: never an OPTIMAL that is not the optimum
+        out = judge(xi, zi, zbi, polishing=True)
+        if out.status is Status.OPTIMAL:
+            assert out.extras.get("polished") and np.abs(out.x - x).max() <= 1e-12
+            assert np.abs(out.z - z).max() <= 1e-12 and np.abs(out.z_box - zb).max() <= 1e-12
+        else:
+            assert out.status is Status.OPTIMAL_INACCURATE
     # failures pass through with their status, no x
-    f = finish(b, p, failure(b, Status.MAX_ITER, "injected"))
-    assert f.status is Status.MAX_ITER and f.x is None
+    f = finish(b, p, failure(b, Status.TIME_LIMIT, "injected"))
+    assert f.status is Status.TIME_LIMIT and f.x is None
 
 
 def test_proxqp_false_infeasibility_is_refuted():

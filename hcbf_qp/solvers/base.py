@@ -41,7 +41,13 @@ The rules of :func:`finish` (tested for every backend):
 * ``INFEASIBLE`` is checked with a phase-one LP and ``DUAL_INFEASIBLE`` with ``P``'s
   definiteness and an LP over its null space (:mod:`~hcbf_qp.solvers.verdict`); a refuted
   verdict becomes ``NUMERICAL_ERROR`` with the reason in the message and
-  ``extras["refuted"]`` naming the false verdict.
+  ``extras["refuted"]`` naming the false verdict;
+* ``MAX_ITER``, ``NUMERICAL_ERROR`` and ``SOLVER_ERROR`` (no verdict), and a claimed optimum that is not even
+  primal feasible, become ``INFEASIBLE`` (``DUAL_INFEASIBLE``) when the same LPs prove it,
+  with ``extras["confirmed"]`` and the proof in the message (DAQP reports inconsistent
+  equalities as exit flag -6, ProxQP runs to its iteration limit on some infeasible and
+  unbounded problems, qpsolvers' DAQP and HiGHS returned an ``x`` for inconsistent
+  equalities).
 """
 
 from __future__ import annotations
@@ -60,7 +66,7 @@ from ..certificate import Certificate, _certify_lists
 from ..errors import InvalidInputError, ShapeError, UnknownNameError, UnsupportedProblemError
 from ..qp import _HAS_X, QPProblem, QPSolution, Status
 from .prepare import Prepared, prepare
-from .verdict import polish, refute_infeasible, refute_unbounded
+from .verdict import confirm_infeasible, confirm_unbounded, polish, refute_infeasible, refute_unbounded
 
 __all__ = [
     "DISCARD", "KINDS", "Backend", "failure", "finish", "quiet_stdout", "result",
@@ -72,6 +78,9 @@ KINDS: tuple[str, ...] = ("exact", "active-set", "interior-point", "augmented-La
 _POLISHED_KINDS = frozenset({"interior-point"})
 """Kinds whose every answer is polished before the certificate (others: only to rescue one
 the certificate refuses)."""
+
+_UNDECIDED = frozenset({Status.MAX_ITER, Status.NUMERICAL_ERROR, Status.SOLVER_ERROR})
+"""Failures without a verdict: checked for a proven infeasibility or unboundedness."""
 
 _isfinite = math.isfinite
 _F64 = np.dtype(np.float64)
@@ -344,7 +353,14 @@ def _join(message: str, more: str) -> str:
     return f"{message}; {more}" if message else more
 
 
-def finish(backend: Backend, problem: QPProblem, raw: QPSolution, prep: Prepared | None = None) -> QPSolution:
+def finish(
+    backend: Backend,
+    problem: QPProblem,
+    raw: QPSolution,
+    prep: Prepared | None = None,
+    *,
+    polishing: bool = True,
+) -> QPSolution:
     """Judge a backend's raw answer to (the prepared form of) ``problem`` (module notes).
 
     Parameters
@@ -357,6 +373,9 @@ def finish(backend: Backend, problem: QPProblem, raw: QPSolution, prep: Prepared
         The backend's answer to ``prep.problem`` (from :func:`result` or :func:`failure`).
     prep : Prepared, optional
         How ``problem`` was prepared (default: unchanged).
+    polishing : bool
+        Polish answers (module notes); ``False`` judges the raw answer alone (for tests that
+        inject answers).
 
     Returns
     -------
@@ -376,6 +395,15 @@ def finish(backend: Backend, problem: QPProblem, raw: QPSolution, prep: Prepared
             reason = (_zero_row_conflict(problem) is None and refute_infeasible(problem)) or None
         elif status is Status.DUAL_INFEASIBLE:
             reason = refute_unbounded(problem)
+        elif status in _UNDECIDED:
+            proof = confirm_infeasible(problem)
+            verdict = Status.INFEASIBLE
+            if proof is None and not _is_definite(problem):
+                proof, verdict = confirm_unbounded(problem), Status.DUAL_INFEASIBLE
+            if proof:
+                extras["confirmed"] = verdict.value
+                return QPSolution(False, None, verdict, name, None, None, None, it, st, so, None,
+                                  _join(message, f"{status.value}, but {proof}"), extras)
         if reason:
             extras["refuted"] = status.value
             message = _join(message, f"claimed {status.value} but refuted: {reason}")
@@ -398,7 +426,7 @@ def finish(backend: Backend, problem: QPProblem, raw: QPSolution, prep: Prepared
                           _join(message, "backend returned non-finite x"), extras)
     zs, zbs, ys = _finite_or_none(raw.z), _finite_or_none(raw.z_box), _finite_or_none(raw.y)
     polished = False
-    if backend.kind in _POLISHED_KINDS:
+    if polishing and backend.kind in _POLISHED_KINDS:
         pp = prep.problem
         cand = polish(pp, xv, zs, zbs, ys)
         if cand is not None:
@@ -414,7 +442,15 @@ def finish(backend: Backend, problem: QPProblem, raw: QPSolution, prep: Prepared
     if status is Status.OPTIMAL or (polished and status is Status.OPTIMAL_INACCURATE):
         claimed = status
         status, why = _certify(backend, problem, xv, res, zv, zbv, yv)
-        if status is Status.OPTIMAL_INACCURATE and not polished:  # rescue: polish, certify again
+        big = res > 10.0 * backend.tolerance * max(1.0, float(np.abs(xv).max()))
+        if status is Status.OPTIMAL_INACCURATE and big:
+            proof = confirm_infeasible(problem)
+            if proof:
+                extras["confirmed"] = Status.INFEASIBLE.value
+                why = f"claimed optimal with a residual of {res:.3g}, but {proof}"
+                return QPSolution(False, None, Status.INFEASIBLE, name, None, None, None, it, st, so, None,
+                                  _join(message, why), extras)
+        if polishing and status is Status.OPTIMAL_INACCURATE and not polished:  # rescue: polish, re-certify
             cand = polish(prep.problem, xv, zs, zbs, ys)
             if cand is not None:
                 xp = cand[0]

@@ -11,6 +11,9 @@ optimality certificate (:mod:`hcbf_qp.certificate`):
   ``lb_j`` is finite, ``d_j <= 0`` where ``ub_j`` is) has :math:`P d = 0` and
   :math:`q^\top d < 0`. ``P`` positive definite refutes a ``DUAL_INFEASIBLE`` claim at
   once; otherwise an LP over the null space of ``P`` looks for such a ``d``.
+* :func:`confirm_infeasible`, :func:`confirm_unbounded`: the same LPs the other way round,
+  for a backend that stopped without a verdict (``MAX_ITER``, ``NUMERICAL_ERROR``) or
+  whose claimed optimum is not even feasible: the proven verdict replaces it.
 * :func:`polish`: guess the active set from an approximate answer (a multiplier larger
   than its slack), solve the equality-constrained KKT system on it, and return the result
   if it is primal feasible with multipliers of the right sign: interior-point, ADMM and
@@ -25,10 +28,11 @@ import numpy as np
 
 from ..qp import QPProblem
 
-__all__ = ["polish", "refute_infeasible", "refute_unbounded"]
+__all__ = ["confirm_infeasible", "confirm_unbounded", "polish", "refute_infeasible", "refute_unbounded"]
 
 _TINY = 1e-300
 _POLISH_TOL = 1e-10
+_POLISH_ROUNDS = 4
 _INF = math.inf
 
 
@@ -89,29 +93,36 @@ def refute_infeasible(problem: QPProblem) -> str | None:
     return None
 
 
-def _null_space(P: np.ndarray) -> tuple[np.ndarray, float]:
-    """Orthonormal basis of the (numerical) null space of ``P``, and ``lambda_min(P)``."""
-    w, V = np.linalg.eigh(P)
-    scale = max(float(np.abs(w).max()), _TINY)
-    return V[:, w <= 1e-9 * scale], float(w[0])
+def confirm_infeasible(problem: QPProblem) -> str | None:
+    """Why ``problem`` is infeasible (the phase-one LP proves it), or None.
 
-
-def refute_unbounded(problem: QPProblem) -> str | None:
-    r"""Why a DUAL_INFEASIBLE (unbounded) claim on ``problem`` is false, or None.
-
-    ``P`` positive definite (:math:`\lambda_{min} > 10^{-9} \max|\lambda|`) refutes it;
-    otherwise the LP :math:`\min (N^\top q)^\top w` over recession directions
-    :math:`d = N w`, :math:`|w| \le 1` (``N`` a basis of the null space of ``P``) refutes it
-    when its optimum is :math:`\ge -10^{-9} \|q\|`: no direction of descent exists, so the
-    objective is bounded below on any feasible set.
+    For a backend that stopped without a verdict (``MAX_ITER``, ``NUMERICAL_ERROR``) or
+    claimed an optimum its certificate refutes on primal feasibility: HiGHS' LP declaring the
+    rows, equalities and bounds (scaled as in :func:`refute_infeasible`) infeasible.
     """
+    from scipy.optimize import linprog
+
+    Gk, hk, Ak, bk, bounds = _stack(problem)
+    if any(lo is not None and hi is not None and lo > hi for lo, hi in bounds):  # pragma: no cover
+        return "a lower bound exceeds its upper bound"
+    if Gk.shape[0] == 0 and Ak is None:
+        return None
+    res = linprog(np.zeros(problem.k), A_ub=Gk if Gk.shape[0] else None, b_ub=hk if Gk.shape[0] else None,
+                  A_eq=Ak, b_eq=bk, bounds=bounds, method="highs")
+    if res.status == 2:
+        return "a phase-one LP (HiGHS) finds the rows, equalities and bounds infeasible"
+    return None
+
+
+def _descent_direction(problem: QPProblem) -> tuple[float, int] | None:
+    """``(LP optimum, null-space dimension)`` of the recession-direction LP, or None if P is definite."""
     from scipy.optimize import linprog
 
     P, q, G, h, lb, ub = problem._w
     A, _ = problem._e
-    N, lam = _null_space(P)
+    N, _ = _null_space(P)
     if N.shape[1] == 0:
-        return f"P is positive definite (smallest eigenvalue {lam:.3g}): the objective is bounded below"
+        return None
     c = N.T @ q
     rows = []
     if G is not None and h is not None:
@@ -136,10 +147,49 @@ def refute_unbounded(problem: QPProblem) -> str | None:
                   method="highs")
     if res.status != 0:
         return None
-    qn = max(float(np.abs(q).max()), _TINY)
-    if res.fun >= -1e-9 * qn:
-        return (f"no direction of descent along which the constraints recede (LP optimum {res.fun:.2g} "
-                f"over the {N.shape[1]}-dimensional null space of P): the objective is bounded below")
+    return float(res.fun), int(N.shape[1])
+
+
+def confirm_unbounded(problem: QPProblem) -> str | None:
+    """Why ``problem`` is unbounded below (a feasible point and a recession direction of descent), or None."""
+    found = _descent_direction(problem)
+    if found is None:
+        return None
+    fun, dim = found
+    qn = max(float(np.abs(problem.q).max()), _TINY)
+    if fun < -1e-6 * qn and refute_infeasible(problem) is not None:
+        return (f"the constraints are feasible and recede along a direction of descent in the "
+                f"{dim}-dimensional null space of P (LP optimum {fun:.3g})")
+    return None
+
+
+def _null_space(P: np.ndarray) -> tuple[np.ndarray, float]:
+    """Orthonormal basis of the (numerical) null space of ``P``, and ``lambda_min(P)``."""
+    w, V = np.linalg.eigh(P)
+    scale = max(float(np.abs(w).max()), _TINY)
+    return V[:, w <= 1e-9 * scale], float(w[0])
+
+
+def refute_unbounded(problem: QPProblem) -> str | None:
+    r"""Why a DUAL_INFEASIBLE (unbounded) claim on ``problem`` is false, or None.
+
+    ``P`` positive definite (:math:`\lambda_{min} > 10^{-9} \max|\lambda|`) refutes it;
+    otherwise the LP :math:`\min (N^\top q)^\top w` over recession directions
+    :math:`d = N w`, :math:`|w| \le 1` (``N`` a basis of the null space of ``P``) refutes it
+    when its optimum is :math:`\ge -10^{-9} \|q\|`: no direction of descent exists, so the
+    objective is bounded below on any feasible set.
+    """
+    found = _descent_direction(problem)
+    if found is None:
+        _, lam = _null_space(problem.P)
+        if lam > 0.0:
+            return f"P is positive definite (smallest eigenvalue {lam:.3g}): the objective is bounded below"
+        return None
+    fun, dim = found
+    qn = max(float(np.abs(problem.q).max()), _TINY)
+    if fun >= -1e-9 * qn:
+        return (f"no direction of descent along which the constraints recede (LP optimum {fun:.2g} "
+                f"over the {dim}-dimensional null space of P): the objective is bounded below")
     return None
 
 
@@ -168,12 +218,13 @@ def polish(
         \qquad C = \begin{bmatrix} G_I \\ A \end{bmatrix},\ d = \begin{bmatrix} h_I \\ b \end{bmatrix}
 
     (variables at active bounds fixed, ``B``; free ones ``F``) is solved by least squares.
-    The result is returned only when it is finite, meets every row, equality and bound to
+    Up to four rounds correct the guess as an active-set method would (a row or bound with a
+    multiplier of the wrong sign leaves the set, a violated one enters). The result is
+    returned only when it is finite, meets every row, equality and bound to
     ``1e-10 max(1, |x|)`` relative, and its row and bound multipliers have the right sign
     (to ``1e-10`` of their scale); the caller compares its certificate with the original's.
     """
-    P, q, G, h, lb, ub = problem._w
-    A, b = problem._e
+    _, _, G, h, lb, ub = problem._w
     k = problem.k
     L = _length_scale(problem, x)
     act_tol = 1e-7 * L
@@ -194,14 +245,61 @@ def polish(
     else:
         fix_lo = np.isfinite(lo) & (x - lo <= act_tol)
         fix_hi = np.isfinite(hi) & (hi - x <= act_tol) & ~fix_lo
+    r = 0 if G is None else G.shape[0]
+    in_set = np.zeros(r, dtype=bool)
+    in_set[I] = True
+    limit_scale = max(1.0, _row_scale(problem))
+    for _ in range(_POLISH_ROUNDS):
+        out = _kkt_on(problem, np.flatnonzero(in_set), fix_lo, fix_hi)
+        if out is None:
+            return None
+        xs, zn, zb, yv, dscale = out
+        Lx = max(L, _length_scale(problem, xs))
+        ptol = _POLISH_TOL * Lx * limit_scale
+        dtol = _POLISH_TOL * dscale
+        changed = False
+        if G is not None and h is not None and zn is not None:
+            drop = in_set & (zn < -dtol)
+            add = ~in_set & np.isfinite(h) & (G @ xs - h > ptol)
+            if drop.any() or add.any():
+                in_set = (in_set & ~drop) | add
+                changed = True
+        if zb is not None:
+            wrong_lo = fix_lo & (zb > dtol)
+            wrong_hi = fix_hi & (zb < -dtol)
+            viol_lo = ~fix_lo & ~fix_hi & np.isfinite(lo) & (lo - xs > ptol)
+            viol_hi = ~fix_lo & ~fix_hi & np.isfinite(hi) & (xs - hi > ptol)
+            if wrong_lo.any() or wrong_hi.any() or viol_lo.any() or viol_hi.any():
+                fix_lo = (fix_lo & ~wrong_lo) | viol_lo
+                fix_hi = (fix_hi & ~wrong_hi) | viol_hi
+                changed = True
+        if not changed:
+            viol = problem._residual(xs)
+            if not (viol == viol and viol <= ptol):
+                return None
+            if zn is not None:
+                zn = np.maximum(zn, 0.0)
+            return xs, zn, zb, yv
+    return None
+
+
+def _kkt_on(
+    problem: QPProblem, I: np.ndarray, fix_lo: np.ndarray, fix_hi: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None, float] | None:
+    """Solve the KKT system with rows ``I`` active and the given bounds fixed (see :func:`polish`)."""
+    P, q, G, h, lb, ub = problem._w
+    A, b = problem._e
+    k = problem.k
+    lo = np.full(k, -_INF) if lb is None else lb
+    hi = np.full(k, _INF) if ub is None else ub
     fixed = fix_lo | fix_hi
     xB = np.where(fix_lo, lo, np.where(fix_hi, hi, 0.0))
     F = np.flatnonzero(~fixed)
     blocks_C = []
     blocks_d = []
-    if I.size:
-        blocks_C.append(G[I])  # type: ignore[index]
-        blocks_d.append(h[I])  # type: ignore[index]
+    if I.size and G is not None and h is not None:
+        blocks_C.append(G[I])
+        blocks_d.append(h[I])
     if A is not None and b is not None:
         blocks_C.append(A)
         blocks_d.append(b)
@@ -224,9 +322,9 @@ def polish(
             return None
         xs[F] = sol[:nF]
         lam = sol[nF:]
-    # multipliers
-    zi = lam[: I.size]
-    yv = lam[I.size:] if A is not None else None
+    nI = I.size
+    zi = lam[:nI]
+    yv = lam[nI:] if A is not None else None
     zn = None
     if G is not None:
         zn = np.zeros(G.shape[0])
@@ -239,23 +337,9 @@ def polish(
     zb = None
     if problem.has_finite_bounds:
         zb = np.where(fixed, -grad, 0.0)
-    elif fixed.any():  # pragma: no cover - no finite bound can be fixed
-        return None
-    # acceptance: primal feasible, signs right
-    viol = problem._residual(xs)
-    limit = _POLISH_TOL * max(L, _length_scale(problem, xs)) * max(1.0, _row_scale(problem))
-    if not (viol == viol and viol <= limit):
-        return None
-    dscale = max(float(np.abs(lam).max(initial=0.0)), float(np.abs(grad).max()), float(np.abs(q).max()),
-                 _TINY)
-    if zi.size and float(zi.min()) < -_POLISH_TOL * dscale:
-        return None
-    if zb is not None:
-        if (fix_lo & (zb > _POLISH_TOL * dscale)).any() or (fix_hi & (zb < -_POLISH_TOL * dscale)).any():
-            return None
-    if zn is not None:
-        zn = np.maximum(zn, 0.0)
-    return xs, zn, zb, yv
+    dscale = max(float(np.abs(lam).max(initial=0.0)), float(np.abs(q).max()),
+                 float(np.abs(zb).max()) if zb is not None else 0.0, _TINY)
+    return xs, zn, zb, yv, dscale
 
 
 def _row_scale(problem: QPProblem) -> float:
