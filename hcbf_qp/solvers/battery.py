@@ -415,8 +415,8 @@ def battery(seed: int = 2026, heavy: bool = False) -> tuple[BatteryProblem, ...]
             k = int(rng.integers(2, 40))
             r = int(rng.integers(1, 2 * k))
             me = int(rng.integers(0, max(1, k // 3)))
-            add(constructed(rng, f"heavy_{j}", k, r, me=me, bounds=bool(j % 2), weakly=j % 3 == 0,
-                            inf_rows=j % 4 == 0, tags=("heavy",)))
+            add(constructed(rng, f"heavy_{j}", k, r, me=me, bounds=bool(j % 2), weakly=int(j % 3 == 0),
+                            inf_rows=2 * int(j % 4 == 0), tags=("heavy",)))
         for k, r, me in ((300, 100, 10), (500, 250, 30)):
             add(constructed(rng, f"heavy_large_{k}", k, r, me=me, bounds=True, density=0.02,
                             tags=("heavy", "large")))
