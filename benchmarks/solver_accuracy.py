@@ -46,7 +46,7 @@ from hcbf_qp.solvers.battery import battery
 from hcbf_qp.solvers.reference import reference_problems
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from solver_sweep import random_problem  # noqa: E402
+from solver_sweep import random_problem
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "solvers.md"
 START, END = "<!-- accuracy-table:start -->", "<!-- accuracy-table:end -->"
@@ -98,7 +98,7 @@ def main() -> None:
         other: Counter[str] = Counter()
         verdict_inf: Counter[str] = Counter()
         verdict_unb: Counter[str] = Counter()
-        for cname, p, status, x, z in cases:
+        for _, p, status, x, z in cases:
             if not be.supports(p):
                 continue
             with warnings.catch_warnings():
