@@ -52,6 +52,11 @@ DOC = Path(__file__).resolve().parent.parent / "docs" / "solvers.md"
 START, END = "<!-- accuracy-table:start -->", "<!-- accuracy-table:end -->"
 
 
+def rel(a: np.ndarray, b: np.ndarray) -> float:
+    """``max |a - b| / max(1, max |b|)``."""
+    return float(np.abs(a - b).max() / max(1.0, float(np.abs(b).max())))
+
+
 def derived(worst: float) -> float:
     """The smallest power of ten >= 10 * worst, at least 1e-12."""
     if not worst > 0.0:
@@ -108,9 +113,9 @@ def main() -> None:
                 tot += 1
                 if sol.status is Status.OPTIMAL:
                     opt += 1
-                    worst = max(worst, float(np.abs(sol.x - x).max() / max(1.0, float(np.abs(x).max()))))
+                    worst = max(worst, rel(sol.x, x))
                     if z is not None and sol.z is not None:
-                        worst_z = max(worst_z, float(np.abs(sol.z - z).max() / max(1.0, float(np.abs(z).max()))))
+                        worst_z = max(worst_z, rel(sol.z, z))
                 else:
                     other[sol.status.name] += 1
             else:
