@@ -140,3 +140,30 @@ def test_backend_on_the_battery(name):
 @pytest.mark.parametrize("name", BACKENDS)
 def test_backend_on_the_heavy_battery(name):
     _run(name, [p for p in battery(heavy=True) if p.name.startswith("heavy_")])
+
+
+def test_documented_tolerances_are_the_backends():
+    """docs/solvers.md: the accuracy table (written by benchmarks/solver_accuracy.py) and the
+    backend table state each backend's own tolerance, and the data support it."""
+    from pathlib import Path
+
+    from hcbf_qp.solvers import REGISTRY
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "solvers.md").read_text(encoding="utf-8")
+    start, end = text.index("<!-- accuracy-table:start -->"), text.index("<!-- accuracy-table:end -->")
+    rows = {}
+    for line in text[start:end].splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) >= 9 and cells[0].startswith("`"):
+            rows[cells[0].strip("`")] = cells
+    stated = {s.name: s.tolerance for s in REGISTRY}
+    assert set(rows) >= set(BACKENDS)
+    for name, cells in rows.items():
+        assert float(cells[1]) == stated[name], name
+        assert "too small" not in cells[8], name
+        assert float(cells[8].split()[0]) <= stated[name], name  # supported by data <= stated
+        assert cells[7] == "0", name  # no x on an infeasible or unbounded problem
+    for s in REGISTRY:  # the backend table near the top
+        assert f"| `{s.name}` |" in text
+        line = next(ln for ln in text.splitlines() if ln.startswith(f"| `{s.name}` |") and "|---" not in ln)
+        assert f"| {s.tolerance:g} |" in line, s.name

@@ -634,19 +634,28 @@ def test_qpoases_hot_start_never_passes_a_wrong_answer_as_optimal():
     from hcbf_qp.region import circle
     from hcbf_qp.shield import Shield
 
+    from hcbf_qp.solvers.base import finish
+    from hcbf_qp.solvers.prepare import prepare
+
     sh = Shield(circle().law(K=1.0, C=1.0, alpha_max=2.0), backend="closed_form")
     be = get_backend("casadi_qpoases")
     exact = get_backend("closed_form")
-    wrong = flagged = 0
+    wrong = flagged = rescued = 0
     for c in random_cases(1000, seed=0):
         prob = sh.build(list(c.x_a), list(c.u_c), {"x_h": list(c.x_h), "alpha": c.alpha},
                         {"x_h": list(c.xh_dot), "alpha": c.alpha_dot})
         ref = exact.solve(prob).x
-        sol = be.solve(prob)
-        if sol.x is not None and np.abs(sol.x - ref).max() > 1e-6 * max(1.0, np.abs(ref).max()):
+        scale = 1e-6 * max(1.0, np.abs(ref).max())
+        prep = prepare(prob, screen=False)
+        raw = finish(be, prob, be._solve(prep.problem, None), prep, polishing=False)  # the bare answer
+        if raw.x is not None and np.abs(raw.x - ref).max() > scale:
             wrong += 1
-            assert sol.status is not Status.OPTIMAL, (c, sol.x, ref)
+            assert raw.status is not Status.OPTIMAL, (c, raw.x, ref)
             flagged += 1
+            sol = finish(be, prob, be._solve(prep.problem, None), prep)  # with the rescue polish
+            if sol.status is Status.OPTIMAL:
+                assert np.abs(sol.x - ref).max() <= scale and sol.extras.get("polished")
+                rescued += 1
     assert wrong == flagged
     if wrong == 0:
         pytest.skip("qpOASES no longer shows its hot-start error on this sequence (update docs/solvers.md)")

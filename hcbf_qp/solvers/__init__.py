@@ -115,7 +115,7 @@ REGISTRY: tuple[BackendSpec, ...] = (
                 'pip install "hcbf-qp[proxsuite]"', "augmented-Lagrangian", 1e-6,
                 summary="proximal augmented Lagrangian; warm start ignored (see quirks)"),
     BackendSpec("clarabel", ".clarabel_", "ClarabelBackend", ("qpsolvers", "clarabel"), _CORE,
-                "interior-point", 1e-5, summary="interior point with infeasibility certificates"),
+                "interior-point", 1e-6, summary="interior point with infeasibility certificates"),
     BackendSpec("osqp", ".osqp_", "OsqpBackend", ("qpsolvers", "osqp"), _CORE, "ADMM", 1e-6,
                 summary="one-off solves; reference for osqp_native"),
     BackendSpec("highs", ".highs_", "HighsBackend", ("qpsolvers", "highspy"),

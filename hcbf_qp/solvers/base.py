@@ -251,6 +251,21 @@ class Backend(abc.ABC):
             raw.extras["far_rows_rechecked"] = True
         return finish(self, problem, raw, prep)
 
+    def polish_wanted(self, raw: QPSolution) -> bool:
+        """Whether ``raw`` is polished before the certificate (interior-point backends).
+
+        Parameters
+        ----------
+        raw : QPSolution
+            The backend's raw answer.
+
+        Returns
+        -------
+        bool
+            Other backends' answers are polished only when the certificate refuses them.
+        """
+        return self.kind in _POLISHED_KINDS
+
     @abc.abstractmethod
     def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
         """Call the solver on the prepared ``problem``; return :func:`result` or :func:`failure`.
@@ -426,7 +441,7 @@ def finish(
                           _join(message, "backend returned non-finite x"), extras)
     zs, zbs, ys = _finite_or_none(raw.z), _finite_or_none(raw.z_box), _finite_or_none(raw.y)
     polished = False
-    if polishing and backend.kind in _POLISHED_KINDS:
+    if polishing and backend.polish_wanted(raw):
         pp = prep.problem
         cand = polish(pp, xv, zs, zbs, ys)
         if cand is not None:

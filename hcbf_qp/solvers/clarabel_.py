@@ -8,7 +8,9 @@ random two-variable one-row QPs (worst 3e-5; the reported ~1e-4 on ~1 in 1000), 
 with a huge ``b``, as the paper's CBF row near the region's centre; see
 ``benchmarks/solver_sweep.py``); at 1e-10 none failed, the worst error was 1.6e-8, and
 the worst on the reference problems 4.9e-6 (degenerate ``redundant_rows``; a *weakly
-active* row, active with a zero multiplier, costs about 1e-6): hence the stated 1e-5.
+active* row, active with a zero multiplier, costs about 1e-6). Since every interior-point answer
+is polished on its active set (:func:`hcbf_qp.solvers.verdict.polish`), the worst error on
+the battery and sweeps of ``benchmarks/solver_accuracy.py`` is 9e-11: stated 1e-6 (was 1e-5).
 Tighter (1e-14) is worse: ``AlmostSolved`` with errors up to 5e-4 and
 ``InsufficientProgress`` on 1 % of random problems.
 
@@ -65,7 +67,7 @@ class ClarabelBackend(QpsolversBackend):
     solver: ClassVar[str] = "clarabel"
     kind: ClassVar[str] = "interior-point"
     screen_far_rows: ClassVar[bool] = True
-    tolerance: ClassVar[float] = 1e-5
+    tolerance: ClassVar[float] = 1e-6
     description: ClassVar[str] = (
         "Clarabel interior point via qpsolvers, tolerances 1e-12; handles semidefinite P; "
         "~190 us per call"

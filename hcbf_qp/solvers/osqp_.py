@@ -103,6 +103,11 @@ class OsqpBackend(QpsolversBackend):
         """``info.iter``."""
         return int(sol.extras["info"].iter)
 
+    def polish_wanted(self, raw: QPSolution) -> bool:
+        """When OSQP's own polishing failed or was not run (``status_polish`` not 1 or 2)."""
+        info = (raw.extras.get("qpsolvers_extras") or {}).get("info")
+        return getattr(info, "status_polish", None) not in (1, 2)
+
     def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
         """Solve with ``sys.stdout`` discarded (OSQP's polishing message)."""
         saved = sys.stdout

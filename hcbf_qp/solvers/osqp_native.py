@@ -204,6 +204,10 @@ class OsqpNativeBackend(Backend):
         """Drop the workspace (the next call sets up a new one)."""
         self._ws = None
 
+    def polish_wanted(self, raw: QPSolution) -> bool:
+        """When OSQP's own polishing failed or was not run (``status_polish`` not 1 or 2)."""
+        return raw.extras.get("status_polish") not in (1, 2)
+
     def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
         """Solve, updating the workspace in place when the structure is unchanged."""
         t0 = _perf()
