@@ -633,7 +633,6 @@ def test_qpoases_hot_start_never_passes_a_wrong_answer_as_optimal():
     from hcbf_qp.crosscheck import random_cases
     from hcbf_qp.region import circle
     from hcbf_qp.shield import Shield
-
     from hcbf_qp.solvers.base import finish
     from hcbf_qp.solvers.prepare import prepare
 

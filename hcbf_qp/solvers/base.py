@@ -237,7 +237,14 @@ class Backend(abc.ABC):
             The problem is outside the backend's class.
         """
         self.check(problem)
-        x0 = warm_start_vector(problem, warm_start)
+        return self._run(problem, warm_start_vector(problem, warm_start), True, checked=True)
+
+    def _run(
+        self, problem: QPProblem, x0: np.ndarray | None, certify: bool, checked: bool = False
+    ) -> QPSolution:
+        """:meth:`solve` after the warm start is validated; ``certify`` as in :func:`finish`."""
+        if not checked:
+            self.check(problem)
         prep = prepare(problem, screen=self.screen_far_rows)
         raw = self._solve(prep.problem, x0)
         if prep.far is not None and not (
@@ -249,7 +256,7 @@ class Backend(abc.ABC):
             raw.setup_time += first.setup_time
             raw.solve_time += first.solve_time
             raw.extras["far_rows_rechecked"] = True
-        return finish(self, problem, raw, prep)
+        return finish(self, problem, raw, prep, polishing=certify, certify=certify)
 
     def polish_wanted(self, raw: QPSolution) -> bool:
         """Whether ``raw`` is polished before the certificate (interior-point backends).
@@ -375,6 +382,7 @@ def finish(
     prep: Prepared | None = None,
     *,
     polishing: bool = True,
+    certify: bool = True,
 ) -> QPSolution:
     """Judge a backend's raw answer to (the prepared form of) ``problem`` (module notes).
 
@@ -391,6 +399,9 @@ def finish(
     polishing : bool
         Polish answers (module notes); ``False`` judges the raw answer alone (for tests that
         inject answers).
+    certify : bool
+        Judge an ``OPTIMAL`` with the certificate; ``False`` only for a caller that certifies
+        the answer itself with the same rows (the shield's kernel path, :mod:`.kernel`).
 
     Returns
     -------
@@ -454,7 +465,7 @@ def finish(
                 polished = res == res
                 extras["polished"] = True
     zv, zbv, yv = prep.unmap(zs, zbs, ys)
-    if status is Status.OPTIMAL or (polished and status is Status.OPTIMAL_INACCURATE):
+    if certify and (status is Status.OPTIMAL or (polished and status is Status.OPTIMAL_INACCURATE)):
         claimed = status
         status, why = _certify(backend, problem, xv, res, zv, zbv, yv)
         big = res > 10.0 * backend.tolerance * max(1.0, float(np.abs(xv).max()))

@@ -158,7 +158,9 @@ class ProblemKernel(QPKernel):
         """Build the problem (trusted: the caller wrote valid data) and call the backend.
 
         Persistent backends keep their own workspace across calls. Bounds whose entries
-        are all infinite are left out.
+        are all infinite are left out. The backend prepares the problem and checks its
+        failure verdicts as in :meth:`Backend.solve`, but an ``OPTIMAL`` is not certified (nor
+        polished) here: the caller certifies ``x`` with the rows it wrote (the shield does).
         """
         t0 = _perf()
         try:
@@ -170,7 +172,7 @@ class ProblemKernel(QPKernel):
             )
         except Exception as exc:  # pragma: no cover - data the caller wrote is not a valid QP
             return Status.NUMERICAL_ERROR, None, exception_message(exc), _perf() - t0
-        sol = self.backend.solve(problem)
+        sol = self.backend._run(problem, None, False)  # the shield certifies x with its own rows
         x = sol.x.tolist() if sol.x is not None and sol.status.has_x else None
         return sol.status, x, sol.message, sol.solve_time
 
