@@ -165,5 +165,5 @@ def test_documented_tolerances_are_the_backends():
         assert cells[7] == "0", name  # no x on an infeasible or unbounded problem
     for s in REGISTRY:  # the backend table near the top
         assert f"| `{s.name}` |" in text
-        line = next(ln for ln in text.splitlines() if ln.startswith(f"| `{s.name}` |") and "|---" not in ln)
-        assert f"| {s.tolerance:g} |" in line, s.name
+        line = next(ln for ln in text.splitlines() if ln.startswith(f"| `{s.name}` |"))
+        assert float(line.strip("|").split("|")[2]) == s.tolerance, s.name
