@@ -279,6 +279,10 @@ class ControlAffine:
         )
         self._ev = _Buffered(self.function)
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle (and deep-copy) as the serialised ``x -> (f, g)`` Function; rebuilt symbolically."""
+        return (_control_affine_from, (self.function.serialize(), self.n, self.m, self.name))
+
     # -- evaluation ---------------------------------------------------------
 
     def _eval(self, x: Any) -> np.ndarray:
@@ -439,6 +443,14 @@ def from_callables(
         argument; a bad dimension or name.
     """
     return ControlAffine.from_callables(f, g, n, m, name=name)
+
+
+def _control_affine_from(data: str, n: int, m: int, name: str) -> ControlAffine:
+    """The :class:`ControlAffine` of a serialised ``x -> [f; vec(g)]`` Function (unpickling)."""
+    fn = ca.Function.deserialize(data)
+    x = _sx_state(n)
+    fg = fn(x)
+    return ControlAffine(x, fg[:n], ca.reshape(fg[n:], n, m), name=name)
 
 
 def single_integrator(n: int = 2) -> ControlAffine:

@@ -20,6 +20,7 @@ the natural built-in so that generic ``except ValueError`` code keeps working:
         ├── InfeasibleError                  carries .rows (names of the rows in conflict)
         └── SolverNotAvailableError (ImportError)  carries the install command
     CompilerNotAvailableError (ImportError)      no C compiler for CasADi's JIT (batch evaluation)
+    CopyError (TypeError)                        an object that cannot be copied or pickled (says why)
 
 Warnings derive from :class:`HcbfWarning` (a ``UserWarning``). The package never
 prints and never uses ``assert`` for validation.
@@ -33,6 +34,7 @@ __all__ = [
     "BarrierDefinitionError",
     "CaseFileError",
     "CompilerNotAvailableError",
+    "CopyError",
     "HcbfError",
     "HcbfWarning",
     "InfeasibleError",
@@ -192,3 +194,11 @@ class CompilerNotAvailableError(HcbfError, ImportError):
 
 class HcbfWarning(UserWarning):
     """Root of every warning emitted by hcbf-qp."""
+
+
+class CopyError(HcbfError, TypeError):
+    """An object cannot be deep-copied or pickled.
+
+    E.g. a lambda as a region function (pickle), or a row source that holds CasADi graphs and
+    no recipe to rebuild them; the message says which and what to do instead.
+    """

@@ -10,7 +10,8 @@ compiles, once, an MX Function that chains
    :math:`a = w`, :math:`b = q - i - j[\text{active}]`, or the unscaled row where :math:`D = 0`),
    with the row equilibrated by :math:`\max(\max|a|, |b|)`,
 3. the QP :math:`\min \|u_b - d\|_W^2` s.t. :math:`\hat a u_b \le \hat b`,
-   :math:`u_{min} - u_c \le u_b \le u_{max} - u_c` (the conic node),
+   :math:`u_{min} - u_c \le u_b \le u_{max} - u_c` (the conic node), whose answer and
+   multipliers the shield certifies (:mod:`hcbf_qp.certificate`),
 
 and binds it to numpy buffers with ``Function.buffer()``: a step is one ``struct`` pack, one
 trigger and one unpack. The arithmetic of step 2 is :meth:`~hcbf_qp.region.RegionLaw._scaled`'s
@@ -68,21 +69,16 @@ class FusedRegionQP:
         Input limits on the applied input.
     reference : bool
         ``True`` for :math:`\min\|u_c + u_b - u_{ref}\|_W^2` (``u_ref`` an input).
-    tolerance : float
-        The backend's stated tolerance (the check allows ten times it).
     quiet_setup, quiet_calls : bool
         Silence the plugin's C output while building (qpOASES prints a banner) and during
         calls (its error lines reach Python's ``sys.stdout``).
 
-    The optimality check of the shield (feasibility of the row and the bounds, stationarity
-    :math:`2W(u_b - d) + \lambda \hat a + \lambda_x = 0`, :math:`\lambda \ge 0`,
-    complementarity, all to ten times ``tolerance``) is part of the graph.
+    The answer is not checked here: the shield hands it, with the conic's multipliers, to the
+    certificate (:mod:`hcbf_qp.certificate`) like every other route's.
 
-    Calling it returns the output tuple ``x (m), feasible, optimal, row active, lower-bound
-    active (m), upper-bound active (m), row violation, relative stationarity residual,
-    relative multiplier, relative complementarity, a (m), b, flag`` (offsets in
-    :attr:`layout`; ``a, b`` the barrier's own row), or ``None`` when the step must take the
-    general path.
+    Calling it returns the output tuple ``x (m), lam_a, lam_x (m), a_hat (m), b_hat, a (m),
+    b, flag`` (the equilibrated row the conic solved, then the barrier's own row; offsets in
+    :attr:`layout`), or ``None`` when the step must take the general path.
     """
 
     def __init__(
@@ -93,7 +89,6 @@ class FusedRegionQP:
         W: np.ndarray,
         limits: tuple[tuple[float, ...], tuple[float, ...]] | None,
         reference: bool,
-        tolerance: float,
         quiet_setup: bool = False,
         quiet_calls: bool = False,
     ) -> None:
@@ -184,59 +179,8 @@ class FusedRegionQP:
             f"{law.name}_fused_row", [zs],
             [ah.T, bh, g, lbx, ubx, ca.vertcat(row_a, row_b, regular)],
         )
-        # -- the optimality check in SX: feasibility of the row and the bounds, stationarity
-        # 2 W (u_b - d) + lam_a a_hat + lam_x = 0, complementarity, lam_a >= 0 ------------
-        xs_ = ca.SX.sym("x", m)
-        lam_s = ca.SX.sym("lam")
-        lamx_s = ca.SX.sym("lam_x", m)
-        ahs = ca.SX.sym("a_hat", 1, m)
-        bhs = ca.SX.sym("b_hat")
-        rest = ca.SX.sym("rest", m + 2)
-        z2 = ca.SX.sym("z", nin)
-        uc2 = z2[nz - m : nz]
-        d2 = (z2[nz + 2 :] - uc2) if reference else ca.SX.zeros(m)
-        tol = 10.0 * float(tolerance)
-        grad = 2.0 * ca.mtimes(Ws, xs_ - d2)
-        gscale = ca.fmax(1.0, ca.mmax(ca.fabs(grad)))
-        resid = ca.mmax(ca.fabs(grad + lam_s * ahs.T + lamx_s))
-        rviol = ca.mtimes(ahs, xs_) - bhs
-        bviol = ca.SX.zeros(1)
-        low_act = ca.SX.zeros(m)
-        up_act = ca.SX.zeros(m)
-        if limits is not None:
-            u = uc2 + xs_
-            terms = []
-            lows = []
-            ups = []
-            for k in range(m):
-                lo, hi = float(limits[0][k]), float(limits[1][k])
-                if lo > -np.inf:
-                    los = max(1.0, abs(lo))
-                    terms.append((lo - u[k]) / los)
-                    lows.append(u[k] - lo <= tol * los)
-                else:
-                    lows.append(ca.SX(0.0))
-                if hi < np.inf:
-                    his = max(1.0, abs(hi))
-                    terms.append((u[k] - hi) / his)
-                    ups.append(hi - u[k] <= tol * his)
-                else:
-                    ups.append(ca.SX(0.0))
-            if terms:
-                bviol = ca.mmax(ca.vertcat(*terms))
-            low_act = ca.vertcat(*lows)
-            up_act = ca.vertcat(*ups)
-        feasible = ca.fmax(rviol, bviol) <= tol
-        optimal = (
-            (resid <= tol * gscale) * (lam_s >= -tol * gscale) * (ca.fabs(lam_s * rviol) <= tol * gscale)
-        )
-        row_active = (rviol >= -tol) + (lam_s > tol * gscale) > 0
-        check = ca.Function(
-            f"{law.name}_fused_check", [xs_, lam_s, lamx_s, ahs, bhs, rest, z2],
-            [ca.vertcat(xs_, feasible, optimal, row_active, low_act, up_act, rviol, resid / gscale,
-                        lam_s / gscale, ca.fabs(lam_s * rviol) / gscale, rest)],
-        )
-        # -- the MX graph: post -> conic -> check, three call nodes --------------------
+        # -- the MX graph: post -> conic, two call nodes; the outputs are checked by the
+        # certificate (hcbf_qp.certificate), the same one every other route uses ---------------
         zm = ca.MX.sym("zm", nin)
         ah_m, bh_m, g_m, lbx_m, ubx_m, rest_m = post(zm)
         with _quiet(quiet_setup):
@@ -246,7 +190,7 @@ class FusedRegionQP:
                 {**options, "error_on_fail": True},
             )
         sol = qp(h=ca.DM(2.0 * W), g=g_m, a=ah_m, lba=-ca.inf, uba=bh_m, lbx=lbx_m, ubx=ubx_m)
-        out = check(sol["x"], sol["lam_a"], sol["lam_x"], ah_m, bh_m, rest_m, zm)
+        out = ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], ah_m.T, bh_m, rest_m)
         with _quiet(quiet_setup):
             self.function = ca.Function(f"{law.name}_fused_step", [zm], [out])
         self._zin = np.zeros(self.function.nnz_in(0))
@@ -269,10 +213,8 @@ class FusedRegionQP:
         self._plain = not self._theta and not self._theta_rates
         self._quiet_calls = quiet_calls
         self.last_time = 0.0
-        # the output layout: x (m), feasible, optimal, row active, lower-bound active (m),
-        # upper-bound active (m), row violation, relative stationarity residual, relative
-        # multiplier, relative complementarity, a (m), b, flag
-        self.layout = (m, m + 3, 2 * m + 3, 3 * m + 7)
+        # the output layout: x (m), lam_a, lam_x (m), a_hat (m), b_hat, a (m), b, flag
+        self.layout = (m, m + 1, 2 * m + 1, 3 * m + 1, 3 * m + 2)
 
     def __call__(
         self, x: list[float], u_c: list[float], params: dict[str, Any], rates: dict[str, Any],

@@ -92,6 +92,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ._recipe import check_picklable, deepcopy_recipe, rebuild
 from ._validate import as_float, as_float_list, check_choice
 from .barrier import (
     ConstraintRow,
@@ -430,6 +431,11 @@ class Region:
     ) -> None:
         sys = _as_system("dynamics", dynamics)
         self.name = _check_name("name", name)
+        constant = tuple(constant) if not isinstance(constant, str) else constant
+        self._recipe: tuple[Any, tuple[Any, ...], dict[str, Any]] = (
+            Region, (s, dynamics),
+            {"center_dim": center_dim, "theta": theta, "constant": constant, "name": name},
+        )
         self.dynamics = sys
         self.n = sys.n
         self.m = sys.m
@@ -669,6 +675,15 @@ class Region:
             self, K=K, C=C, alpha_max=alpha_max, activation=activation, sign_of_zero=sign_of_zero, use_J=use_J
         )
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle as the recipe that built the region (see :mod:`hcbf_qp._recipe`)."""
+        check_picklable(f"Region {self.name!r}", self._recipe)
+        return (rebuild, self._recipe)
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Region:
+        out: Region = deepcopy_recipe(f"Region {self.name!r}", self._recipe, memo)
+        return out
+
     def __repr__(self) -> str:
         return (
             f"Region(name={self.name!r}, n={self.n}, m={self.m}, center_dim={self.center_dim}, "
@@ -726,6 +741,10 @@ class RegionLaw:
         if not isinstance(use_J, (bool, np.bool_)):
             raise ShapeError("use_J", use_J, "a bool")
         self.use_J = bool(use_J)
+        self._recipe: tuple[Any, tuple[Any, ...], dict[str, Any]] = (RegionLaw, (region,), {
+            "K": self.K, "C": self.C, "alpha_max": self.alpha_max, "activation": self.activation,
+            "sign_of_zero": self.sign_of_zero, "use_J": self.use_J,
+        })
         self.name = region.name
         self.m = region.m
         self.n_rows = 1
@@ -742,6 +761,15 @@ class RegionLaw:
         self._pack = struct.Struct(f"{ev.z.shape[0]}d").pack_into
         self._unpack = struct.Struct(f"{ev.out.shape[0]}d").unpack_from
         self._run = ev.run
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle as the recipe (the region and the gains); nothing compiled is copied."""
+        check_picklable(f"RegionLaw {self.name!r}", self._recipe)
+        return (rebuild, self._recipe)
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> RegionLaw:
+        out: RegionLaw = deepcopy_recipe(f"RegionLaw {self.name!r}", self._recipe, memo)
+        return out
 
     @property
     def parameters(self) -> Mapping[str, int]:
@@ -1177,4 +1205,6 @@ def circle(
     def s(x_a: Any, x_h: Any) -> Any:
         return ca.sumsqr(x_h - x_a[idx])
 
-    return Region(s, sys, center_dim=d, name=name)
+    reg = Region(s, sys, center_dim=d, name=name)
+    reg._recipe = (circle, (dynamics,), {"position": position, "name": name})  # picklable: no local s
+    return reg

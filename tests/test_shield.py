@@ -350,6 +350,11 @@ def test_infeasible_relax_keeps_hard_rows_and_limits():
     assert viol == pytest.approx(sol.slack["obstacle"], abs=1e-5)
     assert sol.infeasible_rows and "obstacle" in sol.infeasible_rows
     sig = sol.slack["obstacle"]
+    rho = sh._relax_kernel.slack_weights[list(sh._relax_kernel.slack_rows).index(1)]  # the derived weight
+    assert sol.slack_penalty == pytest.approx(rho * (sig + 1e-6 * sig**2), rel=1e-9)
+    fixed = infeasible_setup(infeasible="relax", hard=("circle",), relax_weight=1e4)
+    sol = two_row_step(fixed, **infeasible_args())
+    sig = sol.slack["obstacle"]
     assert sol.slack_penalty == pytest.approx(1e4 * (sig + 1e-6 * sig**2), rel=1e-9)
 
 
@@ -416,7 +421,7 @@ def test_wrong_answer_is_reported_inaccurate():
     c = dict(x_a=[0.0, 0.0], x_h=[1.0, 0.0], alpha=1.5, alpha_dot=0.0, xh_dot=[0.0, 0.0], u_c=[-1.0, 0.0])
     sh = _faulty(Shield(LAW, backend=QP_BACKENDS[0]), (Status.OPTIMAL, [0.0, 0.0], "lies", 0.0))
     sol = step(sh, c)
-    assert sol.status is Status.OPTIMAL_INACCURATE and "violates" in sol.message
+    assert sol.status is Status.OPTIMAL_INACCURATE and "primal feasibility" in sol.message
 
 
 # ---------------------------------------------------------------------------
