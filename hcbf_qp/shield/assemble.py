@@ -51,11 +51,14 @@ class Layout(NamedTuple):
     Wl : list of list of float
         ``W`` as lists (the per-step arithmetic).
     w_max : float
-        The largest eigenvalue of ``W``.
+        The largest eigenvalue of ``W``: the objective's scale.
     row_names : tuple of str
         One name per row.
     limits : InputLimits or None
         The input limits.
+    Wn, Wnl : ndarray and its lists
+        ``W / w_max``: the normalised weight the backends see (the minimiser and the verdict do
+        not change; the backend's tolerances then mean the same at every scale of ``W``).
     """
 
     m: int
@@ -65,6 +68,8 @@ class Layout(NamedTuple):
     w_max: float
     row_names: tuple[str, ...]
     limits: InputLimits | None
+    Wn: np.ndarray
+    Wnl: list[list[float]]
 
 
 def row_scale(a: Any, b: float) -> float:
@@ -147,7 +152,7 @@ def make_kernel(
     ns = len(slack_rows)
     kern = _make(backend, m + ns, lay.r)
     kern.P[:] = 0.0
-    kern.P[:m, :m] = 2.0 * lay.W
+    kern.P[:m, :m] = 2.0 * lay.Wn  # normalised: the objective divided by w_max
     kern.q[:] = 0.0
     kern.G[:] = 0.0
     for col, j in enumerate(slack_rows):
@@ -158,7 +163,7 @@ def make_kernel(
     kern.ub[:m] = _INF
     kern.slack_rows = slack_rows  # type: ignore[attr-defined]
     kern.slack_kind = kind  # type: ignore[attr-defined]
-    set_weights(kern, m, [weights[lay.row_names[j]] for j in slack_rows])
+    set_weights(kern, lay, [weights[lay.row_names[j]] for j in slack_rows])
     kern.row_pack = None  # type: ignore[attr-defined]
     G = kern.G
     if lay.r == 1 and ns == 0 and G.base is not None and G[0].flags["C_CONTIGUOUS"] and m == G.shape[1]:
@@ -167,14 +172,20 @@ def make_kernel(
     return kern
 
 
-def set_weights(kern: Any, m: int, weights: list[float]) -> None:
-    """Write the slacks' penalty weights into a kernel's ``P`` and ``q`` (and their list copies)."""
+def set_weights(kern: Any, lay: Layout, weights: list[float]) -> None:
+    """Write the slacks' penalty weights into a kernel's ``P`` and ``q`` (and their list copies).
+
+    Divided by ``lay.w_max`` like the rest of the objective; ``kern.slack_weights`` keeps the
+    weights themselves (the penalty reported in :attr:`Solution.slack_penalty`).
+    """
+    m = lay.m
     for col, rho in enumerate(weights):
+        rn = rho / lay.w_max
         if kern.slack_kind == "l2":
-            kern.P[m + col, m + col] = 2.0 * rho
+            kern.P[m + col, m + col] = 2.0 * rn
         else:
-            kern.P[m + col, m + col] = 2.0 * L1_REG * rho
-            kern.q[m + col] = rho
+            kern.P[m + col, m + col] = 2.0 * L1_REG * rn
+            kern.q[m + col] = rn
     kern.slack_weights = list(weights)
     kern.P_list = kern.P.tolist()  # for the certificate
     kern.q_list = kern.q.tolist()  # updated by load (reference objective)
@@ -249,7 +260,7 @@ def load(kern: Any, lay: Layout, rows: list[tuple[list[float], float]], ul: list
             G[j, m + col] = -1.0 / row_scale(a, b)
     if uref is not None:
         d = [c - r for c, r in zip(ul, uref)]
-        Wl = lay.Wl
+        Wl = lay.Wnl
         for i in range(m):
             acc = 0.0
             for wik, dk in zip(Wl[i], d):

@@ -59,7 +59,7 @@ def relax(sh: Any, rv: Rows, ul: list[float], uref: list[float] | None, u_h: Any
     if sh.relax_weight is None:  # the default: from the step's own scale
         idx = kern.slack_rows
         derived = relax_weights(sh._layout, rv, idx, ul, uref)
-        set_weights(kern, sh.m, [sh.soft.get(sh.row_names[j], w) for j, w in zip(idx, derived)])
+        set_weights(kern, sh._layout, [sh.soft.get(sh.row_names[j], w) for j, w in zip(idx, derived)])
     load(kern, sh._layout, rv, ul, uref)
     res = kern.solve_raw()
     if res[1] is not None:

@@ -263,7 +263,10 @@ class Shield:
             self.limits = None
 
         w_max = float(np.linalg.eigvalsh(self.W)[-1])
-        self._layout = Layout(m, self.r, self.W, self._Wl, w_max, self.row_names, self.limits)
+        Wn = self.W / w_max
+        self._layout = Layout(m, self.r, self.W, self._Wl, w_max, self.row_names, self.limits, Wn,
+                              Wn.tolist())
+        self._Pn_list = (2.0 * Wn).tolist()  # the Hessian the backends see (normalised)
 
         # backend
         from .. import solvers
@@ -325,7 +328,8 @@ class Shield:
         limits = None if self.limits is None else (self.limits.lower, self.limits.upper)
         be = self._backend
         return FusedRegionQP(
-            self.sources[0], be.plugin, dict(be.options), self.W, limits, self.objective == "reference",
+            self.sources[0], be.plugin, dict(be.options), self._layout.Wn, limits,
+            self.objective == "reference",
             quiet_setup=be.quiet_setup, quiet_calls=be.quiet_calls,
         )
 

@@ -124,14 +124,14 @@ def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | No
     ah = list(o[2 * m + 1 : 3 * m + 1])
     bh = o[3 * m + 1]
     q = sh._q0 if uref is None else [2.0 * sum(w * (c - r) for w, c, r in zip(row, ul, uref))
-                                     for row in sh._Wl]
+                                     for row in sh._layout.Wnl]
     lim = sh.limits
     if lim is None:
-        cert = _certify_row(sh._P_list, q, x, ah, bh, lam, sh._tol)
+        cert = _certify_row(sh._Pn_list, q, x, ah, bh, lam, sh._tol)
     else:
         lb = [lo - c for lo, c in zip(lim.lower, ul)]
         ubd = [hi - c for hi, c in zip(lim.upper, ul)]
-        cert = _certify_lists(sh._P_list, q, x, [ah], [bh], [], [], lb, ubd, [lam], None,
+        cert = _certify_lists(sh._Pn_list, q, x, [ah], [bh], [], [], lb, ubd, [lam], None,
                               list(o[m + 1 : 2 * m + 1]), sh._tol)
     status, message = status_of(cert, "fused")
     if lim is None:
