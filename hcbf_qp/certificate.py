@@ -622,17 +622,23 @@ def _certify_row(
     b: float,
     z: float | None,
     tol: float,
+    pmax: float | None = None,
 ) -> Certificate:
     """:func:`_certify_lists` for one row ``a x <= b`` (finite ``b``), no equalities, no bounds.
 
     The shield's closed form and one-row kernel and fused steps; the same arithmetic in the
-    same order as the general routine, so that the two agree bit for bit (tested).
+    same order as the general routine, so that the two agree bit for bit (tested). ``pmax``
+    is ``max|P|`` when the caller knows it (a shield's constant Hessian).
     """
     k = len(x)
     acc = -b
+    gn = 0.0
     for ak, v in zip(a, x):
         acc += ak * v
-    gn = _norm(a)
+        if ak > gn:
+            gn = ak
+        elif -ak > gn:
+            gn = -ak
     sc = gn
     if b > sc:
         sc = b
@@ -642,17 +648,20 @@ def _certify_row(
         sc = 1.0
     s = -acc / sc
     primal = -s if -s > 0.0 else 0.0
+    if pmax is None:
+        pmax = 0.0
+        for Prow in P:
+            for pij in Prow:
+                if pij > pmax:
+                    pmax = pij
+                elif -pij > pmax:
+                    pmax = -pij
     g = []
     scale0 = 0.0
-    pmax = 0.0
     for Prow, qi in zip(P, q):
         acc = qi
         for pij, xj in zip(Prow, x):
             acc += pij * xj
-            if pij > pmax:
-                pmax = pij
-            elif -pij > pmax:
-                pmax = -pij
         g.append(acc)
         d = acc - qi
         if d > scale0:

@@ -78,6 +78,14 @@ def row_scale(a: Any, b: float) -> float:
     Rows are divided by it before a QP backend sees them, which leaves the feasible set
     unchanged and keeps far-inactive rows (huge ``b`` at small ``a``, e.g. near the region's
     centre) from stalling interior-point solvers.
+
+    Parameters
+    ----------
+    a : sequence of float
+        The row's coefficients.
+    b : float
+        The row's right-hand side.
+
     """
     sc = b if b > 0.0 else -b
     for ak in a:
@@ -89,7 +97,13 @@ def row_scale(a: Any, b: float) -> float:
 
 
 def zero_row(rows: list[tuple[list[float], float]]) -> int | None:
-    """The index of a row ``0 . u_b <= b`` with ``b < 0`` (infeasible whatever ``u_b``), else None."""
+    """The index of a row ``0 . u_b <= b`` with ``b < 0`` (infeasible whatever ``u_b``), else None.
+
+    Parameters
+    ----------
+    rows : list of (list of float, float)
+        The step's rows ``(a, b)`` as the barriers gave them.
+    """
     for j, (a, b) in enumerate(rows):
         if b < 0.0:
             for ak in a:
@@ -105,6 +119,12 @@ def floats_fast(v: Any) -> list[float] | None:
 
     Always a copy: a :class:`~hcbf_qp.shield.Solution` keeps it, so that the caller may reuse
     their list. None sends the value to the validating path.
+
+    Parameters
+    ----------
+    v : Any
+        The value given for a vector.
+
     """
     t = type(v)
     if t is list and len(v) == 2:
@@ -210,6 +230,20 @@ def relax_weights(
     relaxed answer meets the limits before it gives up on a row (with input in newtons and a
     row in m/s^2 the weight is about :math:`10^{10}`, where a fixed :math:`10^4` let a car
     brake by 5 N instead of 4.9 kN).
+
+    Parameters
+    ----------
+    lay : Layout
+        The shield's layout.
+    rows : list of (list of float, float)
+        The step's rows ``(a, b)`` as the barriers gave them.
+    idx : tuple of int
+        The slacked rows, in the kernel's order.
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+
     """
     m = lay.m
     e_box = 0.0
@@ -241,7 +275,21 @@ def relax_weights(
 
 def load(kern: Any, lay: Layout, rows: list[tuple[list[float], float]], ul: list[float],
          uref: list[float] | None) -> None:
-    """Write the step's numbers (rows equilibrated, bounds, reference) into a kernel's arrays."""
+    """Write the step's numbers (rows equilibrated, bounds, reference) into a kernel's arrays.
+
+    Parameters
+    ----------
+    kern : QPKernel
+        The workspace to fill (or that was solved).
+    lay : Layout
+        The shield's layout.
+    rows : list of (list of float, float)
+        The step's rows ``(a, b)`` as the barriers gave them.
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    """
     m = lay.m
     if kern.row_pack is not None:  # one row, contiguous in the conic's buffer
         a, b = rows[0]

@@ -29,7 +29,27 @@ def on_infeasible(
     sh: Any, rv: Rows, ul: list[float], uref: list[float] | None, u_h: Any, status: Status, message: str,
     solve_time: float,
 ) -> Solution:
-    """The ``infeasible`` policy: raise (naming the conflict), relax, or apply the human's input."""
+    """The ``infeasible`` policy: raise (naming the conflict), relax, or apply the human's input.
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step (its options, workspaces and names).
+    rv : list of (list of float, float)
+        The step's rows ``(a, b)`` as the barriers gave them.
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    u_h : array_like or None
+        The human's input (the ``"human"`` policies apply it).
+    status : Status
+        What the backend reported.
+    message : str
+        The backend's message (the reason, in the Solution's message).
+    solve_time : float
+        Seconds in the backend.
+    """
     policy = sh.infeasible
     if policy == "relax":
         return relax(sh, rv, ul, uref, u_h, message)
@@ -46,7 +66,23 @@ def on_infeasible(
 
 
 def relax(sh: Any, rv: Rows, ul: list[float], uref: list[float] | None, u_h: Any, message: str) -> Solution:
-    """Solve the relaxed QP (a slack on every non-hard row); RELAXED, or the certificate's verdict."""
+    """Solve the relaxed QP (a slack on every non-hard row); RELAXED, or the certificate's verdict.
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step (its options, workspaces and names).
+    rv : list of (list of float, float)
+        The step's rows ``(a, b)`` as the barriers gave them.
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    u_h : array_like or None
+        The human's input (the ``"human"`` policies apply it).
+    message : str
+        The backend's message (the reason, in the Solution's message).
+    """
     if not sh._relax_idx:
         rows = sh._diagnose(sh._assemble(sh._named(rv), ul, uref))
         raise InfeasibleError(
@@ -91,7 +127,27 @@ def human(
     sh: Any, rv: Rows, ul: list[float], uref: list[float] | None, u_h: Any, status: Status, message: str,
     solve_time: float,
 ) -> Solution:
-    """Apply the human's input ``u_h`` clipped to the limits (status FALLBACK)."""
+    """Apply the human's input ``u_h`` clipped to the limits (status FALLBACK).
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step (its options, workspaces and names).
+    rv : list of (list of float, float)
+        The step's rows ``(a, b)`` as the barriers gave them.
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    u_h : array_like or None
+        The human's input (the ``"human"`` policies apply it).
+    status : Status
+        What the backend reported.
+    message : str
+        The backend's message (the reason, in the Solution's message).
+    solve_time : float
+        Seconds in the backend.
+    """
     if u_h is None:
         raise InvalidInputError("u_h", None, "the human's input: the 'human' policy applies it")
     uh = as_float_list("u_h", u_h, sh.m)
@@ -106,7 +162,27 @@ def on_failure(
     sh: Any, rv: Rows, ul: list[float], uref: list[float] | None, u_h: Any, status: Status, message: str,
     solve_time: float,
 ) -> Solution:
-    """The ``on_failure`` policy for a backend failure other than infeasibility."""
+    """The ``on_failure`` policy for a backend failure other than infeasibility.
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step (its options, workspaces and names).
+    rv : list of (list of float, float)
+        The step's rows ``(a, b)`` as the barriers gave them.
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    u_h : array_like or None
+        The human's input (the ``"human"`` policies apply it).
+    status : Status
+        What the backend reported.
+    message : str
+        The backend's message (the reason, in the Solution's message).
+    solve_time : float
+        Seconds in the backend.
+    """
     if sh.on_failure == "human":
         return human(sh, rv, ul, uref, u_h, status, f"backend failed ({status.name}: {message})", solve_time)
     raise SolverError(
@@ -117,7 +193,21 @@ def on_failure(
 
 
 def on_inaccurate(sh: Any, sol: Solution, ul: list[float], uref: list[float] | None, u_h: Any) -> Solution:
-    """The ``on_inaccurate`` policy for an answer the certificate rejected (not called for "accept")."""
+    """The ``on_inaccurate`` policy for an answer the certificate rejected (not called for "accept").
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step (its options, workspaces and names).
+    sol : Solution
+        The answer the certificate rejected.
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    u_h : array_like or None
+        The human's input (the ``"human"`` policies apply it).
+    """
     if sh.on_inaccurate == "raise":
         raise SolverError(
             f"{sh.name}: backend {sh.backend_name!r} returned an inaccurate answer: {sol.message}",

@@ -132,8 +132,8 @@ class Shield:
     sources' bound buffers, the kernels, the fused Function), so concurrent answers equal
     sequential ones. Calls on one shield are serialised; for parallel throughput build one
     shield per thread (they share nothing but the row sources, so give each its own sources
-    too: a source shared by two shields stepped at once is not protected). The lock costs
-    about 0.1 us a step (``benchmarks/bench_shield.py``).
+    too: a source shared by two shields stepped at once is not protected). The lock's cost is
+    part of the step time ``benchmarks/bench_shield.py`` reports.
 
     **Copies.** ``copy.deepcopy`` and ``pickle`` rebuild the shield from what built it (the
     constructor's arguments; the compiled workspaces are never copied). Its row sources must
@@ -267,6 +267,8 @@ class Shield:
         self._layout = Layout(m, self.r, self.W, self._Wl, w_max, self.row_names, self.limits, Wn,
                               Wn.tolist())
         self._Pn_list = (2.0 * Wn).tolist()  # the Hessian the backends see (normalised)
+        self._pmax = float(np.abs(2.0 * self.W).max())  # max|P|, for the certificate's scale
+        self._pmax_n = float(np.abs(2.0 * Wn).max())
 
         # backend
         from .. import solvers

@@ -28,7 +28,15 @@ _INACCURATE = Status.OPTIMAL_INACCURATE
 
 
 def status_of(cert: Certificate, message: str) -> tuple[Status, str]:
-    """``OPTIMAL`` and the message, or ``OPTIMAL_INACCURATE`` and the certificate's reason added."""
+    """``OPTIMAL`` and the message, or ``OPTIMAL_INACCURATE`` and the certificate's reason added.
+
+    Parameters
+    ----------
+    cert : Certificate
+        The certificate of ``x``.
+    message : str
+        The backend's message (the reason, in the Solution's message).
+    """
     if cert.ok:
         return _OPTIMAL, message
     return _INACCURATE, (f"{message}; " if message else "") + f"claimed optimal but is not: {cert.reason}"
@@ -81,7 +89,29 @@ def kernel(
     sh: Any, kern: Any, res: Any, cert: Certificate, rv: list[tuple[list[float], float]], ul: list[float],
     uref: list[float] | None, policy: str, backend: str,
 ) -> Solution:
-    """The Solution of a kernel's answer ``res = (status, x, message, solve_time)`` and its certificate."""
+    """The Solution of a kernel's answer ``res = (status, x, message, solve_time)`` and its certificate.
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step (its options, workspaces and names).
+    kern : QPKernel
+        The workspace to fill (or that was solved).
+    res : tuple
+        The kernel's ``(status, x, message, solve_time)``.
+    cert : Certificate
+        The certificate of ``x``.
+    rv : list of (list of float, float)
+        The step's rows ``(a, b)`` as the barriers gave them.
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    policy : str
+        ``""`` or ``"relax"``: the policy whose QP was solved.
+    backend : str
+        The backend's name (for the Solution).
+    """
     backend_status, x, message, solve_time = res
     m = sh.m
     names = sh.row_names
@@ -106,9 +136,27 @@ def closed_form(
     sh: Any, ub: list[float], lam: float, rv: list[tuple[list[float], float]], ul: list[float],
     q: list[float], uref: list[float] | None,
 ) -> Solution:
-    """The Solution of the closed form's ``u_b`` and multiplier ``lam``, certified like any other."""
+    r"""The Solution of the closed form's ``u_b`` and multiplier ``lam``, certified like any other.
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step (its options, workspaces and names).
+    ub : list of float
+        The closed form's correction :math:`u_b`.
+    lam : float
+        Its multiplier :math:`\lambda \ge 0`.
+    rv : list of (list of float, float)
+        The step's rows ``(a, b)`` as the barriers gave them.
+    ul : list of float
+        The nominal input :math:`u_c`.
+    q : list of float
+        The objective's linear term :math:`-2Wd`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    """
     a, b = rv[0]
-    cert = _certify_row(sh._P_list, q, ub, a, b, lam, sh._tol)
+    cert = _certify_row(sh._P_list, q, ub, a, b, lam, sh._tol, sh._pmax)
     status, message = status_of(cert, "")
     active: tuple[str, ...] = sh._row0 if cert.active else ()
     return Solution(np.array(ub), status, active, {}, 0.0, "closed_form", _OPTIMAL, 0.0, rv, "", message, sh,
@@ -116,7 +164,19 @@ def closed_form(
 
 
 def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution:
-    """The Solution of a fused step's outputs (x, multipliers, the equilibrated and the own row)."""
+    """The Solution of a fused step's outputs (x, multipliers, the equilibrated and the own row).
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step (its options, workspaces and names).
+    o : tuple of float
+        The fused Function's outputs (:attr:`hcbf_qp.fused.FusedRegionQP.layout`).
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    """
     f = sh._fused
     m = f.m
     x = list(o[:m])
@@ -127,7 +187,7 @@ def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | No
                                      for row in sh._layout.Wnl]
     lim = sh.limits
     if lim is None:
-        cert = _certify_row(sh._Pn_list, q, x, ah, bh, lam, sh._tol)
+        cert = _certify_row(sh._Pn_list, q, x, ah, bh, lam, sh._tol, sh._pmax_n)
     else:
         lb = [lo - c for lo, c in zip(lim.lower, ul)]
         ubd = [hi - c for hi, c in zip(lim.upper, ul)]
