@@ -15,7 +15,7 @@ SI = dynamics.single_integrator(2)
 DEG = ZeroingBarrier(SymbolicBarrier(lambda x: x[0] ** 2 - 1.0, SI, name="deg"))  # 0 . u <= -1 at 0
 OK = ZeroingBarrier(SymbolicBarrier(lambda x: 4.0 - x[0] ** 2 - x[1] ** 2, SI, name="ok"))  # holds at 0
 LIM = InputLimits.symmetric(2.0, 2)
-BACKEND = [b for b in solvers.available_backends() if b != "closed_form"][0]
+BACKEND = next(b for b in solvers.available_backends() if b != "closed_form")
 ARGS = ([0.0, 0.0], [0.0, 0.0])
 
 
@@ -40,6 +40,7 @@ def test_relaxed_qp_failure_meets_on_failure(status):
     assert sol.status is Status.FALLBACK and sol.backend_status is status
     assert sol.u.tolist() == [0.5, -2.0]  # clipped to the limits
     assert sol.solve_time == 0.25 and "relaxed QP: it gave up" in sol.message and sol.policy == "human"
+    assert sol.slack == {} and sol.slack_penalty == 0.0 and sol.active == () and sol.backend == "policy:human"
 
 
 def test_relaxed_qp_infeasible_raises_with_its_status_and_the_conflict():
