@@ -22,7 +22,8 @@ ARGS = ([0.0, 0.0], [0.0, 0.0])
 def test_relaxed_message_names_only_the_relaxed_rows_with_their_slack():
     sol = Shield([DEG, OK], input_limits=LIM, infeasible="relax", backend=BACKEND).step(*ARGS)
     assert sol.status is Status.RELAXED and sol.backend_status is Status.INFEASIBLE
-    assert sol.slack["ok"] == pytest.approx(0.0, abs=1e-9) and sol.slack["deg"] == pytest.approx(1.0, rel=1e-6)
+    assert sol.slack["ok"] == pytest.approx(0.0, abs=1e-9)
+    assert sol.slack["deg"] == pytest.approx(1.0, rel=1e-6)
     assert "relaxed: deg by 1" in sol.message and "ok by" not in sol.message
     assert sol.message.startswith("infeasible (")
 
@@ -71,5 +72,7 @@ def test_inaccurate_policies_on_a_rejected_answer():
     sol = liar(Shield(OK, backend=BACKEND, on_inaccurate="human")).step(*ARGS, u_h=[0.1, 0.2])
     assert sol.status is Status.FALLBACK and sol.backend_status is Status.OPTIMAL_INACCURATE
     assert sol.u.tolist() == [0.1, 0.2] and sol.solve_time == 0.5 and "inaccurate answer" in sol.message
+    (row,) = sol.rows  # the step's own row, kept by the fallback
+    assert row.name == "ok" and row.a == (0.0, 0.0) and row.b == pytest.approx(4.0)
     sol = liar(Shield(OK, backend=BACKEND)).step(*ARGS)
     assert sol.status is Status.OPTIMAL_INACCURATE and sol.u_b.tolist() == [0.7, 0.0]
