@@ -76,3 +76,16 @@ def test_inaccurate_policies_on_a_rejected_answer():
     assert row.name == "ok" and row.a == (0.0, 0.0) and row.b == pytest.approx(4.0)
     sol = liar(Shield(OK, backend=BACKEND)).step(*ARGS)
     assert sol.status is Status.OPTIMAL_INACCURATE and sol.u_b.tolist() == [0.7, 0.0]
+
+
+@pytest.mark.parametrize("order", [(OK, DEG), (DEG, OK)])
+def test_relaxed_active_set_names_rows_and_input_bounds_only(order):
+    sol = Shield(list(order), input_limits=LIM, infeasible="relax", backend=BACKEND).step(*ARGS)
+    assert sol.status is Status.RELAXED
+    allowed = {"deg", "ok", "u_min[0]", "u_min[1]", "u_max[0]", "u_max[1]"}
+    assert set(sol.active) <= allowed  # a slack at zero is not an input bound
+    assert "deg" in sol.active  # relaxed: holds with equality, by its slack
+    # no limits: the slack's own bound is still certified (sigma >= 0), u_b free
+    sol = Shield(list(order), infeasible="relax", backend=BACKEND).step(*ARGS)
+    assert sol.status is Status.RELAXED and set(sol.active) <= {"deg", "ok"}
+    assert sol.slack["deg"] == pytest.approx(1.0, rel=1e-6)

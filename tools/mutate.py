@@ -28,7 +28,8 @@ from pathlib import Path
 import pytest
 
 DEFAULT_MODULES = ("hcbf_qp.certificate", "hcbf_qp.shield.verdict", "hcbf_qp.shield.policies")
-DEFAULT_TESTS = ("tests/test_certificate.py", "tests/test_shield_trust.py", "tests/test_shield.py")
+DEFAULT_TESTS = ("tests/test_certificate.py", "tests/test_shield_policies.py", "tests/test_shield_trust.py",
+                 "tests/test_shield.py")
 
 _CMP_SWAP = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq,
              ast.NotEq: ast.Eq, ast.Is: ast.IsNot, ast.IsNot: ast.Is, ast.In: ast.NotIn, ast.NotIn: ast.In}
@@ -147,6 +148,7 @@ def main() -> int:
     ap.add_argument("--tests", nargs="*", default=list(DEFAULT_TESTS))
     ap.add_argument("--limit", type=int, default=0, help="at most this many mutants per module (0: all)")
     ap.add_argument("--start", type=int, default=0, help="first mutant index per module")
+    ap.add_argument("--only", type=int, nargs="*", default=None, help="just these mutant indices (one module)")
     args = ap.parse_args()
     sys.path.insert(0, str(Path.cwd()))
     if not _run_tests(args.tests):
@@ -165,7 +167,7 @@ def main() -> int:
         saved = {n: f.__code__ for n, f in funcs.items()}
         stop = counter.count if not args.limit else min(counter.count, args.start + args.limit)
         print(f"{modname}: {counter.count} mutation points; running {args.start}..{stop - 1}", flush=True)
-        for i in range(args.start, stop):
+        for i in (args.only if args.only is not None else range(args.start, stop)):
             mut = _Mutator(i)
             new_tree = ast.fix_missing_locations(mut.visit(copy.deepcopy(tree)))
             if mut.applied is None:
