@@ -148,7 +148,7 @@ def main() -> int:
     ap.add_argument("--tests", nargs="*", default=list(DEFAULT_TESTS))
     ap.add_argument("--limit", type=int, default=0, help="at most this many mutants per module (0: all)")
     ap.add_argument("--start", type=int, default=0, help="first mutant index per module")
-    ap.add_argument("--only", type=int, nargs="*", default=None, help="just these mutant indices (one module)")
+    ap.add_argument("--only", type=int, nargs="*", default=None, help="these mutant indices only")
     args = ap.parse_args()
     sys.path.insert(0, str(Path.cwd()))
     if not _run_tests(args.tests):
