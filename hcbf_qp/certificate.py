@@ -145,6 +145,7 @@ def certify(
     z_box: Any = None,
     tol: float,
     active_tol: float | None = None,
+    hl: Any = None,
 ) -> Certificate:
     r"""Certify ``x`` (with its multipliers, or recovered ones) as an optimum of the QP.
 
@@ -177,6 +178,11 @@ def certify(
     active_tol : float, optional
         Relative slack below which a constraint takes part in recovering multipliers;
         default :math:`\min(10^{-2}, \max(\sqrt{tol}, 10\,tol))`.
+    hl : array_like, shape (r,), optional
+        Lower row bounds, :math:`hl \le G x \le h` (``-inf`` for none). Each two-sided row is
+        certified as the two rows :math:`G_j x \le h_j` and :math:`-G_j x \le -hl_j`; its
+        multiplier :math:`z_j` is then free in sign (positive at the upper side, negative at
+        the lower), and a reason's ``row r + j`` is row ``j``'s lower side.
 
     Returns
     -------
@@ -238,8 +244,22 @@ def certify(
     for nm, v, n in (("z", zl, len(rows)), ("y", yl, len(eq)), ("z_box", zbl, k)):
         if v is not None and len(v) != n:
             raise ShapeError(nm, v, f"a vector of shape ({n},)")
-    return _certify_lists(Pv.tolist(), qv.tolist(), xv.tolist(), rows, hs, eq, bs, lbl, ubl, zl, yl, zbl,
-                          tol_f, active_tol)
+    if hl is None:
+        return _certify_lists(Pv.tolist(), qv.tolist(), xv.tolist(), rows, hs, eq, bs, lbl, ubl, zl, yl, zbl,
+                              tol_f, active_tol)
+    hlv = _dense("hl", hl, 1).reshape(-1).tolist()
+    r = len(rows)
+    if len(hlv) != r:
+        raise ShapeError("hl", hl, f"a vector of shape ({r},)")
+    if _INF in hlv or any(lo > hi for lo, hi in zip(hlv, hs)):
+        raise InvalidInputError("hl", hl, "lower row bounds < +inf and <= h")
+    rows2 = rows + [[-a for a in row] for row in rows]
+    hs2 = hs + [-v for v in hlv]
+    z2 = None if zl is None else [v if v > 0.0 else 0.0 for v in zl] + [-v if v < 0.0 else 0.0 for v in zl]
+    c = _certify_lists(Pv.tolist(), qv.tolist(), xv.tolist(), rows2, hs2, eq, bs, lbl, ubl, z2, yl, zbl,
+                       tol_f, active_tol)
+    return c._replace(z=tuple(c.z[j] - c.z[r + j] for j in range(r)),
+                      active=tuple(sorted({j % r for j in c.active})) if r else ())
 
 
 def certify_problem(

@@ -284,3 +284,20 @@ def test_one_row_fast_path_equals_the_general_routine(seed):
                                   [-np.inf] * k, [np.inf] * k, None if za is None else [za], None,
                                   None if za is None else [0.0] * k, 1e-7)
             assert fast == full
+
+
+def test_two_sided_rows_have_signed_multipliers():
+    # min |x - (3, -3)|^2 s.t. -1 <= x0 + 0 x1 <= 1 and -1 <= x1 <= 1 (as rows): x = (1, -1), z = (4, -4)
+    P, q = 2 * np.eye(2), np.array([-6.0, 6.0])
+    G, h, hl = np.eye(2), np.ones(2), -np.ones(2)
+    c = certify(P, q, G, h, hl=hl, x=[1.0, -1.0], tol=TOL)
+    assert c.ok and c.z == pytest.approx((4.0, -4.0)) and c.active == (0, 1)
+    assert certify(P, q, G, h, hl=hl, x=[1.0, -1.0], z=[4.0, -4.0], tol=TOL).ok
+    c = certify(P, q, G, h, hl=hl, x=[1.0, -1.0], z=[4.0, 4.0], tol=TOL)  # pushes at the wrong side
+    assert not c.ok
+    c = certify(P, q, G, h, hl=hl, x=[1.0, -1.2], tol=TOL)  # below the lower side
+    assert not c.ok and "row 3" in c.reason  # row r + 1: row 1's lower side
+    # a lower side of -inf is no row; the upper side still binds
+    assert certify(P, q, G, h, hl=[-np.inf, -1.0], x=[1.0, -1.0], tol=TOL).ok
+    with pytest.raises(InvalidInputError):
+        certify(P, q, G, h, hl=[2.0, -1.0], x=[1.0, -1.0], tol=TOL)
