@@ -7,6 +7,7 @@ Modules (imported lazily, so ``import hcbf_qp`` does not pay for CasADi):
   (CasADi) control-affine systems, barriers with automatic Lie derivatives, and the paper's
   construction as a transform of any region function;
 * :mod:`hcbf_qp.qp`, :mod:`hcbf_qp.solvers` -- the QP types and the backends;
+  :mod:`hcbf_qp.certificate` -- the scale-relative KKT check behind every answer;
 * :mod:`hcbf_qp.shield` -- the CBF-QP shield (and :mod:`hcbf_qp.fused`, its compiled step);
 * :mod:`hcbf_qp.formulation`, :mod:`hcbf_qp.formulations`, :mod:`hcbf_qp.compare` -- region
   shapes and laws to compare with the paper's, loadable by name, and their comparison;
@@ -26,8 +27,8 @@ from .errors import HcbfError, InvalidInputError
 __version__ = "0.1.0"
 
 _LAZY = {
-    "atomic", "barrier", "compare", "crosscheck", "dynamics", "formulation", "formulations", "fused", "paper",
-    "plots", "qp", "region", "shield", "sim", "solvers",
+    "atomic", "barrier", "certificate", "compare", "crosscheck", "dynamics", "formulation", "formulations",
+    "fused", "paper", "plots", "qp", "region", "shield", "sim", "solvers",
 }
 
 __all__ = ["HcbfError", "InvalidInputError", "__version__", "errors", *sorted(_LAZY)]

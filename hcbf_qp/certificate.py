@@ -120,8 +120,8 @@ def _dense(name: str, value: Any, ndim: int) -> np.ndarray:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ShapeError(name, value, "a real array") from exc
-    if ndim == 2 and arr.ndim == 1:
-        arr = arr.reshape(1, -1)
+    if arr.ndim == ndim - 1:  # one row as a vector, one number as a vector
+        arr = arr.reshape(1, -1) if ndim == 2 else arr.reshape(1)
     if arr.ndim != ndim:
         raise ShapeError(name, value, f"a real array of {ndim} dimension(s)", f"got shape {arr.shape}")
     if np.isnan(arr).any():

@@ -301,3 +301,39 @@ def test_two_sided_rows_have_signed_multipliers():
     assert certify(P, q, G, h, hl=[-np.inf, -1.0], x=[1.0, -1.0], tol=TOL).ok
     with pytest.raises(InvalidInputError):
         certify(P, q, G, h, hl=[2.0, -1.0], x=[1.0, -1.0], tol=TOL)
+
+
+def test_one_row_as_a_vector_and_scalar_h():
+    P, q = 2 * np.eye(2), np.zeros(2)
+    c = certify(P, q, np.array([1.0, 1.0]), -1.0, x=[-0.5, -0.5], tol=TOL)
+    assert c.ok and c.z == pytest.approx((1.0,)) and c.active == (0,)
+    c = certify(P, q, [1.0, 1.0], [-1.0], x=[-0.5, -0.4], tol=TOL)
+    assert not c.ok and "row 0" in c.reason
+    c = certify(P, q, A=[1.0, -1.0], b=0.0, x=[0.0, 0.0], tol=TOL)  # one equality as a vector
+    assert c.ok and c.y == pytest.approx((0.0,))
+    with pytest.raises(ShapeError):
+        certify(P, q, np.ones((1, 1, 2)), [1.0], x=[0.0, 0.0], tol=TOL)
+    with pytest.raises(ShapeError):
+        certify(P, q, [[1.0, 0.0, 0.0]], [1.0], x=[0.0, 0.0], tol=TOL)
+    with pytest.raises(ShapeError):
+        certify(P, q, [[1.0, 0.0]], [1.0, 2.0], x=[0.0, 0.0], tol=TOL)
+    with pytest.raises(ShapeError):
+        certify(P, q, A=[[1.0, 0.0]], b=[1.0, 2.0], x=[0.0, 0.0], tol=TOL)
+    with pytest.raises(ShapeError):
+        certify(P, q, lb=[0.0], x=[0.0, 0.0], tol=TOL)
+    with pytest.raises(ShapeError):
+        certify(np.eye(3), q, x=[0.0, 0.0], tol=TOL)
+    with pytest.raises(ShapeError):
+        certify(P, q, x=[[0.0, 0.0]], tol=TOL)
+    with pytest.raises(ShapeError):
+        certify(P, q, x=["a", 0.0], tol=TOL)
+    with pytest.raises(InvalidInputError):
+        certify(P, q, x=[np.inf, 0.0], tol=TOL)
+    with pytest.raises(InvalidInputError):
+        certify(P, q, x=[0.0, 0.0], tol=np.inf)
+    with pytest.raises(InvalidInputError):
+        certify(P, q, A=[[1.0, 0.0]], x=[0.0, 0.0], tol=TOL)
+    with pytest.raises(InvalidInputError):
+        certify(P, [np.nan, 0.0], x=[0.0, 0.0], tol=TOL)
+    # empty G (no rows) is no rows
+    assert certify(P, q, np.zeros((0, 2)), np.zeros(0), x=[0.0, 0.0], tol=TOL).ok
