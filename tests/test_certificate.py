@@ -337,3 +337,106 @@ def test_one_row_as_a_vector_and_scalar_h():
         certify(P, [np.nan, 0.0], x=[0.0, 0.0], tol=TOL)
     # empty G (no rows) is no rows
     assert certify(P, q, np.zeros((0, 2)), np.zeros(0), x=[0.0, 0.0], tol=TOL).ok
+
+
+# ---------------------------------------------------------------------------
+# residuals by hand: each formula of the module docstring, exact values
+# ---------------------------------------------------------------------------
+
+
+def _residuals(c):
+    return c.primal, c.stationarity, c.dual_sign, c.complementarity
+
+
+def test_row_residuals_by_hand():
+    # P = 2I, x = (1, -1): Px = (2, -2). Row 0: 2*1 - 1 = 1 > 0, scale max(2, 1) = 2 -> 0.5.
+    # Row 1: -1 - 5 = -6, slack 6 / max(1, 5) = 1.2. z = (-0.5, 0.25): S = max(2, 0, 1, 0.25, 2) = 2;
+    # res = (2 - 1, -2 + 0.25) -> 1.75 / 2 = 0.875 at x1; dual 0.5 * 2 / 2 = 0.5 at row 0;
+    # complementarity 0.25 * 1 / 2 * 1.2 = 0.15 at row 1.
+    c = certify(2 * np.eye(2), [0.0, 0.0], [[2.0, 0.0], [0.0, 1.0]], [1.0, 5.0], x=[1.0, -1.0], z=[-0.5, 0.25],
+                tol=1e-3)
+    assert _residuals(c) == pytest.approx((0.5, 0.875, 0.5, 0.15), rel=1e-12)
+    assert c.scale == 2.0 and not c.ok
+    assert "primal feasibility 0.5 at row 0" in c.reason and "stationarity 0.875 at x1" in c.reason
+    assert "dual sign 0.5 at row 0" in c.reason and "complementarity 0.15 at row 1" in c.reason
+    assert "(recovered" not in c.reason and "tolerance 0.001" in c.reason
+    # |h| > |G| and h < 0: G = (1, 0), h = -4, x0 = -3: (-3 + 4) / 4 = 0.25
+    c = certify(2 * np.eye(2), [0.0, 0.0], [[1.0, 0.0]], [-4.0], x=[-3.0, 0.0], z=[0.0], tol=1e-3)
+    assert c.primal == pytest.approx(0.25, rel=1e-12)
+    # the gradient scale takes |q|: q = (10, 0), x = 0: S = max(0, 10, 2) = 10, stationarity 1
+    c = certify(2 * np.eye(2), [10.0, 0.0], x=[0.0, 0.0], tol=1e-3)
+    assert c.scale == 10.0 and c.stationarity == pytest.approx(1.0) and "at x0" in c.reason
+    # and |Px| when it is largest: x = (0, 30): S = 60, res = 60 -> 1 at x1
+    c = certify(2 * np.eye(2), [1.0, 0.0], x=[0.0, 30.0], tol=1e-3)
+    assert c.scale == 60.0 and c.stationarity == pytest.approx(1.0) and "at x1" in c.reason
+    # a zero row with h = 0 holds (scale 1), and is active
+    c = certify(2 * np.eye(2), [0.0, 0.0], [[0.0, 0.0]], [0.0], x=[0.0, 0.0], tol=1e-9)
+    assert c.ok and c.active == (0,)
+
+
+def test_equality_residuals_by_hand():
+    # A = (1, 1), b = 4, x = (1, 1): |2 - 4| / max(1, 4) = 0.5; y = 2: S = max(2, 2, 2) = 2,
+    # res = (2 + 2, 2 + 2): 2.0
+    c = certify(2 * np.eye(2), [0.0, 0.0], A=[[1.0, 1.0]], b=[4.0], x=[1.0, 1.0], y=[2.0], tol=1e-3)
+    assert _residuals(c) == pytest.approx((0.5, 2.0, 0.0, 0.0), rel=1e-12)
+    assert "at equality 0" in c.reason
+    # |b| < |A|: A = (4, 0), b = 1, x = (0.5, 0): |2 - 1| / 4 = 0.25
+    c = certify(2 * np.eye(2), [0.0, 0.0], A=[[4.0, 0.0]], b=[1.0], x=[0.5, 0.0], y=[0.0], tol=1e-3)
+    assert c.primal == pytest.approx(0.25, rel=1e-12)
+    # a zero equality row with b = 0 holds
+    assert certify(2 * np.eye(2), [0.0, 0.0], A=[[0.0, 0.0]], b=[0.0], x=[0.0, 0.0], tol=1e-9).ok
+
+
+def test_bound_residuals_by_hand():
+    P, q = 2 * np.eye(2), [0.0, 0.0]
+    lb, ub = [-5.0, -0.5], [5.0, 0.25]
+    # x = (-5.5, 0.5): lower 0 by 0.5 / 5 = 0.1; upper 1 by 0.25 / 1 = 0.25 (the worst)
+    c = certify(P, q, lb=lb, ub=ub, x=[-5.5, 0.5], z_box=[0.0, 0.0], tol=1e-3)
+    assert c.primal == pytest.approx(0.25, rel=1e-12) and "upper bound of x1" in c.reason
+    c = certify(P, q, lb=lb, ub=ub, x=[-5.6, 0.3], z_box=[0.0, 0.0], tol=1e-3)
+    assert c.primal == pytest.approx(0.12, rel=1e-12) and "lower bound of x0" in c.reason
+    # bounds beyond +-1 on the other side: lb = 2, x = 1.5: 0.25; ub = -2, x = -1.5: 0.25
+    c = certify(P, q, lb=[2.0, -np.inf], ub=[np.inf, -2.0], x=[1.5, -1.9], z_box=[0.0, 0.0], tol=1e-3)
+    assert c.primal == pytest.approx(0.25, rel=1e-12) and "lower bound of x0" in c.reason
+    c = certify(P, q, lb=[2.0, -np.inf], ub=[np.inf, -2.0], x=[2.1, -1.5], z_box=[0.0, 0.0], tol=1e-3)
+    assert c.primal == pytest.approx(0.25, rel=1e-12) and "upper bound of x1" in c.reason
+    # multipliers on slack bounds: x = (-4, 0): lower slack 1/5 = 0.2, upper slack 0.25 / 1;
+    # z_box = (-1, 3): Px = (-8, 0), S = max(8, 3, 2) = 8; res = (-9, 3) -> 1.125 at x0;
+    # complementarity max(1/8 * 0.2, 3/8 * 0.25) = 0.09375 at the upper bound of x1
+    c = certify(P, q, lb=lb, ub=ub, x=[-4.0, 0.0], z_box=[-1.0, 3.0], tol=1e-3)
+    assert _residuals(c) == pytest.approx((0.0, 1.125, 0.0, 0.09375), rel=1e-12)
+    assert c.scale == 8.0 and "complementarity 0.0938 at upper bound of x1" in c.reason
+    c = certify(P, q, lb=lb, ub=ub, x=[-4.0, 0.0], z_box=[-3.0, 0.5], tol=1e-3)  # the lower one worse
+    assert c.complementarity == pytest.approx(3 / 8 * 0.2, rel=1e-12) and "lower bound of x0" in c.reason
+    # a multiplier against a side without a bound: |z| / S, S = max(0, 0.5, 2) = 2
+    for zb, side in ((0.5, "upper"), (-0.5, "lower")):
+        c = certify(P, q, lb=[-np.inf, -1.0], ub=[np.inf, 1.0], x=[0.0, 0.0], z_box=[zb, 0.0], tol=1e-3)
+        assert c.dual_sign == pytest.approx(0.25) and f"{side} bound of x0 (none)" in c.reason
+    # active bounds, exactly on and within tol, not when violated
+    c = certify(P, q, lb=[-1.0, -1.0], ub=[1.0, 1.0], x=[1.0, -1.0 - 1e-12], z_box=[-2.0, 2.0], tol=1e-9)
+    assert c.active_upper == (0,) and c.active_lower == (1,)
+    c = certify(P, q, lb=[-1.0, -1.0], ub=[1.0, 1.0], x=[1.0, -1.1], z_box=[-2.0, 2.0], tol=1e-9)
+    assert c.active_lower == ()
+
+
+def test_near_active_threshold_for_recovery():
+    # min |x - (2, 0)|^2, x0 <= 1; tol 1e-6: default active_tol = min(1e-2, max(1e-3, 1e-5)) = 1e-3
+    P, q, G, h = 2 * np.eye(2), [-4.0, 0.0], [[1.0, 0.0]], [1.0]
+    c = certify(P, q, G, h, x=[1.0 - 5e-4, 0.0], tol=1e-6)  # slack 5e-4: near-active, z = 2.001
+    assert c.z == pytest.approx((2.001,)) and c.scale == 4.0
+    assert c.stationarity == pytest.approx(0.0, abs=1e-15)
+    assert c.complementarity == pytest.approx(2.001 / 4 * 5e-4, rel=1e-9)
+    c = certify(P, q, G, h, x=[1.0 - 5e-3, 0.0], tol=1e-6)  # slack 5e-3: not near-active, z = 0
+    assert c.z == (0.0,) and c.stationarity == pytest.approx(2.01 / 4, rel=1e-12)
+    c = certify(P, q, G, h, x=[1.0 - 5e-3, 0.0], tol=1e-6, active_tol=1e-2)
+    assert c.z == pytest.approx((2.01,)) and c.complementarity == pytest.approx(2.01 / 4 * 5e-3, rel=1e-9)
+    # a loose tolerance caps the threshold at 1e-2
+    c = certify(P, q, G, h, x=[1.0 - 2e-2, 0.0], tol=0.5)
+    assert c.z == (0.0,)
+    c = certify(P, q, G, h, x=[1.0 - 5e-3, 0.0], tol=0.5)
+    assert c.z != (0.0,)
+    # bounds near-active the same way
+    c = certify(P, q, lb=[-5.0, -5.0], ub=[1.0, 5.0], x=[1.0 - 5e-4, 0.0], tol=1e-6)
+    assert c.z_box == pytest.approx((2.001, 0.0))
+    c = certify(P, [4.0, 0.0], lb=[-1.0, -5.0], ub=[5.0, 5.0], x=[-1.0 + 5e-4, 0.0], tol=1e-6)
+    assert c.z_box == pytest.approx((-2.001, 0.0))
