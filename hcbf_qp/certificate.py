@@ -498,8 +498,8 @@ def _certify_lists(
             else:
                 zb[i] += lv
     else:
-        zv = list(z) if z is not None else [0.0] * r
-        yv = list(y) if y is not None else [0.0] * e
+        zv = [] if z is None else list(z)  # None only without rows (else recovered)
+        yv = [] if y is None else list(y)  # None only without equalities
         zb = list(z_box) if z_box is not None else [0.0] * k
     # -- stationarity, dual sign, complementarity ------------------------------------------
     scale = scale0

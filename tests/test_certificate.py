@@ -353,8 +353,8 @@ def test_row_residuals_by_hand():
     # Row 1: -1 - 5 = -6, slack 6 / max(1, 5) = 1.2. z = (-0.5, 0.25): S = max(2, 0, 1, 0.25, 2) = 2;
     # res = (2 - 1, -2 + 0.25) -> 1.75 / 2 = 0.875 at x1; dual 0.5 * 2 / 2 = 0.5 at row 0;
     # complementarity 0.25 * 1 / 2 * 1.2 = 0.15 at row 1.
-    c = certify(2 * np.eye(2), [0.0, 0.0], [[2.0, 0.0], [0.0, 1.0]], [1.0, 5.0], x=[1.0, -1.0], z=[-0.5, 0.25],
-                tol=1e-3)
+    c = certify(2 * np.eye(2), [0.0, 0.0], [[2.0, 0.0], [0.0, 1.0]], [1.0, 5.0], x=[1.0, -1.0],
+                z=[-0.5, 0.25], tol=1e-3)
     assert _residuals(c) == pytest.approx((0.5, 0.875, 0.5, 0.15), rel=1e-12)
     assert c.scale == 2.0 and not c.ok
     assert "primal feasibility 0.5 at row 0" in c.reason and "stationarity 0.875 at x1" in c.reason
