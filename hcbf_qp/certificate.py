@@ -120,8 +120,8 @@ def _dense(name: str, value: Any, ndim: int) -> np.ndarray:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ShapeError(name, value, "a real array") from exc
-    if ndim == 2 and arr.ndim == 1:
-        arr = arr.reshape(1, -1)
+    if arr.ndim == ndim - 1:  # one row as a vector, one number as a vector
+        arr = arr.reshape(1, -1) if ndim == 2 else arr.reshape(1)
     if arr.ndim != ndim:
         raise ShapeError(name, value, f"a real array of {ndim} dimension(s)", f"got shape {arr.shape}")
     if np.isnan(arr).any():
@@ -145,6 +145,7 @@ def certify(
     z_box: Any = None,
     tol: float,
     active_tol: float | None = None,
+    hl: Any = None,
 ) -> Certificate:
     r"""Certify ``x`` (with its multipliers, or recovered ones) as an optimum of the QP.
 
@@ -177,6 +178,11 @@ def certify(
     active_tol : float, optional
         Relative slack below which a constraint takes part in recovering multipliers;
         default :math:`\min(10^{-2}, \max(\sqrt{tol}, 10\,tol))`.
+    hl : array_like, shape (r,), optional
+        Lower row bounds, :math:`hl \le G x \le h` (``-inf`` for none). Each two-sided row is
+        certified as the two rows :math:`G_j x \le h_j` and :math:`-G_j x \le -hl_j`; its
+        multiplier :math:`z_j` is then free in sign (positive at the upper side, negative at
+        the lower), and a reason's ``row r + j`` is row ``j``'s lower side.
 
     Returns
     -------
@@ -238,8 +244,22 @@ def certify(
     for nm, v, n in (("z", zl, len(rows)), ("y", yl, len(eq)), ("z_box", zbl, k)):
         if v is not None and len(v) != n:
             raise ShapeError(nm, v, f"a vector of shape ({n},)")
-    return _certify_lists(Pv.tolist(), qv.tolist(), xv.tolist(), rows, hs, eq, bs, lbl, ubl, zl, yl, zbl,
-                          tol_f, active_tol)
+    if hl is None:
+        return _certify_lists(Pv.tolist(), qv.tolist(), xv.tolist(), rows, hs, eq, bs, lbl, ubl, zl, yl, zbl,
+                              tol_f, active_tol)
+    hlv = _dense("hl", hl, 1).reshape(-1).tolist()
+    r = len(rows)
+    if len(hlv) != r:
+        raise ShapeError("hl", hl, f"a vector of shape ({r},)")
+    if _INF in hlv or any(lo > hi for lo, hi in zip(hlv, hs)):
+        raise InvalidInputError("hl", hl, "lower row bounds < +inf and <= h")
+    rows2 = rows + [[-a for a in row] for row in rows]
+    hs2 = hs + [-v for v in hlv]
+    z2 = None if zl is None else [v if v > 0.0 else 0.0 for v in zl] + [-v if v < 0.0 else 0.0 for v in zl]
+    c = _certify_lists(Pv.tolist(), qv.tolist(), xv.tolist(), rows2, hs2, eq, bs, lbl, ubl, z2, yl, zbl,
+                       tol_f, active_tol)
+    return c._replace(z=tuple(c.z[j] - c.z[r + j] for j in range(r)),
+                      active=tuple(sorted({j % r for j in c.active})) if r else ())
 
 
 def certify_problem(
@@ -478,8 +498,8 @@ def _certify_lists(
             else:
                 zb[i] += lv
     else:
-        zv = list(z) if z is not None else [0.0] * r
-        yv = list(y) if y is not None else [0.0] * e
+        zv = [] if z is None else list(z)  # None only without rows (else recovered)
+        yv = [] if y is None else list(y)  # None only without equalities
         zb = list(z_box) if z_box is not None else [0.0] * k
     # -- stationarity, dual sign, complementarity ------------------------------------------
     scale = scale0
@@ -622,17 +642,23 @@ def _certify_row(
     b: float,
     z: float | None,
     tol: float,
+    pmax: float | None = None,
 ) -> Certificate:
     """:func:`_certify_lists` for one row ``a x <= b`` (finite ``b``), no equalities, no bounds.
 
     The shield's closed form and one-row kernel and fused steps; the same arithmetic in the
-    same order as the general routine, so that the two agree bit for bit (tested).
+    same order as the general routine, so that the two agree bit for bit (tested). ``pmax``
+    is ``max|P|`` when the caller knows it (a shield's constant Hessian).
     """
     k = len(x)
     acc = -b
+    gn = 0.0
     for ak, v in zip(a, x):
         acc += ak * v
-    gn = _norm(a)
+        if ak > gn:
+            gn = ak
+        elif -ak > gn:
+            gn = -ak
     sc = gn
     if b > sc:
         sc = b
@@ -642,17 +668,20 @@ def _certify_row(
         sc = 1.0
     s = -acc / sc
     primal = -s if -s > 0.0 else 0.0
+    if pmax is None:
+        pmax = 0.0
+        for Prow in P:
+            for pij in Prow:
+                if pij > pmax:
+                    pmax = pij
+                elif -pij > pmax:
+                    pmax = -pij
     g = []
     scale0 = 0.0
-    pmax = 0.0
     for Prow, qi in zip(P, q):
         acc = qi
         for pij, xj in zip(Prow, x):
             acc += pij * xj
-            if pij > pmax:
-                pmax = pij
-            elif -pij > pmax:
-                pmax = -pij
         g.append(acc)
         d = acc - qi
         if d > scale0:
