@@ -643,12 +643,15 @@ def _certify_row(
     z: float | None,
     tol: float,
     pmax: float | None = None,
+    pdiag: list[float] | None = None,
 ) -> Certificate:
     """:func:`_certify_lists` for one row ``a x <= b`` (finite ``b``), no equalities, no bounds.
 
     The shield's closed form and one-row kernel and fused steps; the same arithmetic in the
     same order as the general routine, so that the two agree bit for bit (tested). ``pmax``
-    is ``max|P|`` when the caller knows it (a shield's constant Hessian).
+    is ``max|P|`` when the caller knows it (a shield's constant Hessian); ``pdiag`` the
+    diagonal of ``P`` when ``P`` is diagonal (then ``P`` is not read: the same gradient
+    without the zero products).
     """
     k = len(x)
     acc = -b
@@ -678,10 +681,13 @@ def _certify_row(
                     pmax = -pij
     g = []
     scale0 = 0.0
-    for Prow, qi in zip(P, q):
-        acc = qi
-        for pij, xj in zip(Prow, x):
-            acc += pij * xj
+    for i, qi in enumerate(q):
+        if pdiag is None:
+            acc = qi
+            for pij, xj in zip(P[i], x):
+                acc += pij * xj
+        else:
+            acc = qi + pdiag[i] * x[i]
         g.append(acc)
         d = acc - qi
         if d > scale0:

@@ -280,6 +280,10 @@ def test_one_row_fast_path_equals_the_general_routine(seed):
     for xa in (x, x + rng.normal(size=k) * 1e-6, x * 0.9, -x):
         for za in (None, float(z[0]), -1.0, 0.0):
             fast = _certify_row(P.tolist(), q.tolist(), xa.tolist(), a.tolist(), b, za, 1e-7)
+            Pd = np.diag(np.diag(P))  # the diagonal shortcut, on the diagonal part of P
+            diag = _certify_row(Pd.tolist(), q.tolist(), xa.tolist(), a.tolist(), b, za, 1e-7,
+                                float(np.abs(Pd).max()), np.diag(P).tolist())
+            assert diag == _certify_row(Pd.tolist(), q.tolist(), xa.tolist(), a.tolist(), b, za, 1e-7)
             full = _certify_lists(P.tolist(), q.tolist(), xa.tolist(), [a.tolist()], [b], [], [],
                                   [-np.inf] * k, [np.inf] * k, None if za is None else [za], None,
                                   None if za is None else [0.0] * k, 1e-7)

@@ -269,6 +269,8 @@ class Shield:
         self._Pn_list = (2.0 * Wn).tolist()  # the Hessian the backends see (normalised)
         self._pmax = float(np.abs(2.0 * self.W).max())  # max|P|, for the certificate's scale
         self._pmax_n = float(np.abs(2.0 * Wn).max())
+        self._pdiag = (2.0 * np.diag(self.W)).tolist() if self._W_diag else None  # diagonal P: a shortcut
+        self._pdiag_n = (2.0 * np.diag(Wn)).tolist() if self._W_diag else None
 
         # backend
         from .. import solvers

@@ -156,7 +156,7 @@ def closed_form(
         The reference input (``objective="reference"``), else None.
     """
     a, b = rv[0]
-    cert = _certify_row(sh._P_list, q, ub, a, b, lam, sh._tol, sh._pmax)
+    cert = _certify_row(sh._P_list, q, ub, a, b, lam, sh._tol, sh._pmax, sh._pdiag)
     status, message = status_of(cert, "")
     active: tuple[str, ...] = sh._row0 if cert.active else ()
     return Solution(np.array(ub), status, active, {}, 0.0, "closed_form", _OPTIMAL, 0.0, rv, "", message, sh,
@@ -187,7 +187,7 @@ def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | No
                                      for row in sh._layout.Wnl]
     lim = sh.limits
     if lim is None:
-        cert = _certify_row(sh._Pn_list, q, x, ah, bh, lam, sh._tol, sh._pmax_n)
+        cert = _certify_row(sh._Pn_list, q, x, ah, bh, lam, sh._tol, sh._pmax_n, sh._pdiag_n)
     else:
         lb = [lo - c for lo, c in zip(lim.lower, ul)]
         ubd = [hi - c for hi, c in zip(lim.upper, ul)]
