@@ -9,10 +9,13 @@ Modules (imported lazily, so ``import hcbf_qp`` does not pay for CasADi):
 * :mod:`hcbf_qp.qp`, :mod:`hcbf_qp.solvers` -- the QP types and the backends;
   :mod:`hcbf_qp.certificate` -- the scale-relative KKT check behind every answer;
 * :mod:`hcbf_qp.shield` -- the CBF-QP shield (and :mod:`hcbf_qp.fused`, its compiled step);
+* :mod:`hcbf_qp.batch` -- the shield over N states at once, each state certified;
 * :mod:`hcbf_qp.formulation`, :mod:`hcbf_qp.formulations`, :mod:`hcbf_qp.compare` -- region
   shapes and laws to compare with the paper's, loadable by name, and their comparison;
 * :mod:`hcbf_qp.crosscheck` -- every route against the closed form;
 * :mod:`hcbf_qp.sim` -- the simulated pilot experiment;
+* :mod:`hcbf_qp.stats`, :mod:`hcbf_qp.sweep` -- paired statistics; parameter sweeps on Dask and
+  the calibration of the operator model;
 * :mod:`hcbf_qp.errors` -- the exception tree.
 """
 
@@ -27,8 +30,8 @@ from .errors import HcbfError, InvalidInputError
 __version__ = "0.1.0"
 
 _LAZY = {
-    "atomic", "barrier", "certificate", "compare", "crosscheck", "dynamics", "formulation", "formulations",
-    "fused", "paper", "plots", "qp", "region", "shield", "sim", "solvers",
+    "atomic", "barrier", "batch", "certificate", "compare", "crosscheck", "dynamics", "formulation",
+    "formulations", "fused", "paper", "plots", "qp", "region", "shield", "sim", "solvers", "stats", "sweep",
 }
 
 __all__ = ["HcbfError", "InvalidInputError", "__version__", "errors", *sorted(_LAZY)]

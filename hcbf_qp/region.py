@@ -871,8 +871,12 @@ class RegionLaw:
                 D = 0.0
                 q = _INF
             else:
+                if l == _INF:  # alpha^2 overflowed (issue 10): was a ZeroDivisionError below
+                    raise NumericalRangeError(
+                        f"l = alpha^2 - s of region {self.name!r}", f"alpha = {alpha!r}; rescale the units"
+                    )
                 r = s / l
-                t = 1.0 / (3.0 / r + 2.0)
+                t = 1.0 / (3.0 / r + 2.0) if r > 0.0 else 0.0
                 D = r * r * (3.0 + 2.0 * r)
                 q = _INF if D == 0.0 else a * (K * (l * t) + C / D) + 4.0 * alpha * alpha_dot * t
         else:
