@@ -444,3 +444,20 @@ def test_near_active_threshold_for_recovery():
     assert c.z_box == pytest.approx((2.001, 0.0))
     c = certify(P, [4.0, 0.0], lb=[-1.0, -5.0], ub=[5.0, 5.0], x=[-1.0 + 5e-4, 0.0], tol=1e-6)
     assert c.z_box == pytest.approx((-2.001, 0.0))
+
+
+def test_nnls_recovery_with_free_equality_multipliers():
+    # min |x - (1, 1)|^2 s.t. x0 + x1 = 0, x0 <= 0, -x1 <= 0: x = 0 with y = 2, z = 0. The
+    # least-squares multipliers (y, z) = (4/3, 2/3, -2/3) have a wrong sign; NNLS (y split in
+    # two) finds the valid ones.
+    P, q = 2 * np.eye(2), [-2.0, -2.0]
+    G, h, A, b = [[1.0, 0.0], [0.0, -1.0]], [0.0, 0.0], [[1.0, 1.0]], [0.0]
+    c = certify(P, q, G, h, A, b, x=[0.0, 0.0], tol=1e-9)
+    assert c.ok, c.reason
+    assert c.y == pytest.approx((2.0,), abs=1e-9) and c.z == pytest.approx((0.0, 0.0), abs=1e-9)
+    # q = (-2, 6): along the feasible direction (-1, 1) the gradient rises (g.d = 8): optimal
+    c = certify(P, [-2.0, 6.0], G, h, A, b, x=[0.0, 0.0], tol=1e-9)
+    assert c.ok and min(c.z) >= 0.0
+    # q = (2, -2): g.d = -4, x = 0 is not optimal (x = (-t, t) improves)
+    c = certify(P, [2.0, -2.0], G, h, A, b, x=[0.0, 0.0], tol=1e-9)
+    assert not c.ok and c.recovered
