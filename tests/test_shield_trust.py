@@ -352,3 +352,20 @@ def test_relax_weight_default_is_scale_free():
         out.append(sol.u[0] * unit)
     assert out == pytest.approx([-brake] * 3, rel=1e-6)
     assert math.isfinite(out[0])
+
+
+@pytest.mark.parametrize("limits", [None, InputLimits.symmetric(5.0, 2)])
+def test_fused_and_closed_form_solutions_report_the_rows_and_no_slack(limits):
+    routes = [Shield(LAW, backend="closed_form")] if limits is None else []
+    if "casadi_daqp" in AVAILABLE:
+        routes.append(Shield(LAW, backend="casadi_daqp", input_limits=limits))
+    general = Shield(LAW, backend=QP_BACKENDS[0], input_limits=limits)
+    general._fused = None
+    ref = run(general)
+    for sh in routes:
+        sol = run(sh)
+        assert sol.slack == {} and sol.slack_penalty == 0.0
+        (row,) = sol.rows
+        (want,) = ref.rows
+        assert row.name == want.name and row.a == pytest.approx(want.a, rel=1e-12) and row.b == pytest.approx(
+            want.b, rel=1e-12)
