@@ -365,6 +365,8 @@ def test_fused_and_closed_form_solutions_report_the_rows_and_no_slack(limits):
     for sh in routes:
         sol = run(sh)
         assert sol.slack == {} and sol.slack_penalty == 0.0
+        if sh.backend_name == "closed_form":
+            assert sol.solve_time == 0.0 and sol.backend_status is Status.OPTIMAL
         (row,) = sol.rows
         (want,) = ref.rows
         assert row.name == want.name and row.a == pytest.approx(want.a, rel=1e-12) and row.b == pytest.approx(
