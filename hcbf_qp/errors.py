@@ -20,6 +20,7 @@ the natural built-in so that generic ``except ValueError`` code keeps working:
         ├── InfeasibleError                  carries .rows (names of the rows in conflict)
         └── SolverNotAvailableError (ImportError)  carries the install command
     CompilerNotAvailableError (ImportError)      no C compiler for CasADi's JIT (batch evaluation)
+    CopyError (TypeError)                        an object that cannot be copied or pickled (says why)
 
 Warnings derive from :class:`HcbfWarning` (a ``UserWarning``). The package never
 prints and never uses ``assert`` for validation.
@@ -33,6 +34,7 @@ __all__ = [
     "BarrierDefinitionError",
     "CaseFileError",
     "CompilerNotAvailableError",
+    "CopyError",
     "HcbfError",
     "HcbfWarning",
     "InfeasibleError",
@@ -168,14 +170,20 @@ class InfeasibleError(SolverError):
 
 
 class SolverNotAvailableError(SolverError, ImportError):
-    """A backend is known but its Python package is not installed."""
+    """A backend is known but its Python package is not installed, or is installed but broken."""
 
-    def __init__(self, backend: str, install: str) -> None:
+    def __init__(self, backend: str, install: str, cause: str = "") -> None:
         self.install = install
-        super().__init__(
-            f"backend {backend!r} is not installed: install it with `{install}`",
-            backend=backend,
-        )
+        self.cause = cause
+        if cause:
+            text = (f"backend {backend!r} is installed but cannot be loaded ({cause}): "
+                    f"reinstall it with `{install}`")
+        else:
+            text = f"backend {backend!r} is not installed: install it with `{install}`"
+        super().__init__(text, backend=backend)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.backend, self.install, self.cause))
 
 
 class CompilerNotAvailableError(HcbfError, ImportError):
@@ -192,3 +200,11 @@ class CompilerNotAvailableError(HcbfError, ImportError):
 
 class HcbfWarning(UserWarning):
     """Root of every warning emitted by hcbf-qp."""
+
+
+class CopyError(HcbfError, TypeError):
+    """An object cannot be deep-copied or pickled.
+
+    E.g. a lambda as a region function (pickle), or a row source that holds CasADi graphs and
+    no recipe to rebuild them; the message says which and what to do instead.
+    """

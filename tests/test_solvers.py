@@ -545,15 +545,40 @@ def test_proxqp_ignores_warm_start_with_box_rows():
         assert np.abs(sol.x - np.array(ref.x)).max() <= b.tolerance
 
 
-def test_kkt_violation_detects_wrong_answers():
-    from hcbf_qp.solvers.base import kkt_violation
+def test_finish_judges_injected_answers_with_the_certificate():
+    """finish() downgrades a wrong OPTIMAL whatever the backend said (answers injected)."""
+    from hcbf_qp.solvers.base import failure, finish, result
 
     ref = get_reference("row_and_box")
     p, x = ref.problem, np.array(ref.x)
-    assert kkt_violation(p, x, np.array(ref.z), np.array(ref.z_box)) <= 1e-15
-    assert kkt_violation(p, x, np.array([0.0]), np.array(ref.z_box)) > 0.1  # wrong row dual
-    assert kkt_violation(p, x, np.array(ref.z), -np.array(ref.z_box)) > 0.1  # wrong sign at ub
-    assert math.isnan(kkt_violation(p, x, None, np.array(ref.z_box)))  # duals missing
+    z, zb = np.array(ref.z), np.array(ref.z_box)
+    b = get_backend("daqp_native")
+
+    def judge(xi, zi=None, zbi=None, polishing=False):
+        return finish(b, p, result(b, p, Status.OPTIMAL, xi, z=zi, z_box=zbi), polishing=polishing)
+
+    assert judge(x, z, zb).status is Status.OPTIMAL
+    wrong = (
+        (x, np.array([0.0]), zb, "stationarity"),  # wrong row multiplier
+        (x, z, -zb, "sign"),  # wrong sign at the bound
+        (x + np.array([-0.3, -0.3]), None, None, ""),  # feasible, suboptimal (multipliers recovered)
+        (x + 10.0, None, None, "primal"),  # infeasible
+    )
+    for xi, zi, zbi, part in wrong:
+        bad = judge(xi, zi, zbi)
+        assert bad.status is Status.OPTIMAL_INACCURATE and "certificate fails" in bad.message, bad.message
+        assert part in bad.message
+        # with polishing on, the rescue either finds the exact optimum and multipliers or leaves
+        # the downgrade: never an OPTIMAL that is not the optimum
+        out = judge(xi, zi, zbi, polishing=True)
+        if out.status is Status.OPTIMAL:
+            assert out.extras.get("polished") and np.abs(out.x - x).max() <= 1e-12
+            assert np.abs(out.z - z).max() <= 1e-12 and np.abs(out.z_box - zb).max() <= 1e-12
+        else:
+            assert out.status is Status.OPTIMAL_INACCURATE
+    # failures pass through with their status, no x
+    f = finish(b, p, failure(b, Status.TIME_LIMIT, "injected"))
+    assert f.status is Status.TIME_LIMIT and f.x is None
 
 
 def test_proxqp_false_infeasibility_is_refuted():
@@ -608,20 +633,28 @@ def test_qpoases_hot_start_never_passes_a_wrong_answer_as_optimal():
     from hcbf_qp.crosscheck import random_cases
     from hcbf_qp.region import circle
     from hcbf_qp.shield import Shield
+    from hcbf_qp.solvers.base import finish
+    from hcbf_qp.solvers.prepare import prepare
 
     sh = Shield(circle().law(K=1.0, C=1.0, alpha_max=2.0), backend="closed_form")
     be = get_backend("casadi_qpoases")
     exact = get_backend("closed_form")
-    wrong = flagged = 0
+    wrong = flagged = rescued = 0
     for c in random_cases(1000, seed=0):
         prob = sh.build(list(c.x_a), list(c.u_c), {"x_h": list(c.x_h), "alpha": c.alpha},
                         {"x_h": list(c.xh_dot), "alpha": c.alpha_dot})
         ref = exact.solve(prob).x
-        sol = be.solve(prob)
-        if sol.x is not None and np.abs(sol.x - ref).max() > 1e-6 * max(1.0, np.abs(ref).max()):
+        scale = 1e-6 * max(1.0, np.abs(ref).max())
+        prep = prepare(prob, screen=False)
+        raw = finish(be, prob, be._solve(prep.problem, None), prep, polishing=False)  # the bare answer
+        if raw.x is not None and np.abs(raw.x - ref).max() > scale:
             wrong += 1
-            assert sol.status is not Status.OPTIMAL, (c, sol.x, ref)
+            assert raw.status is not Status.OPTIMAL, (c, raw.x, ref)
             flagged += 1
+            sol = finish(be, prob, be._solve(prep.problem, None), prep)  # with the rescue polish
+            if sol.status is Status.OPTIMAL:
+                assert np.abs(sol.x - ref).max() <= scale and sol.extras.get("polished")
+                rescued += 1
     assert wrong == flagged
     if wrong == 0:
         pytest.skip("qpOASES no longer shows its hot-start error on this sequence (update docs/solvers.md)")

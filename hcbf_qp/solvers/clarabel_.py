@@ -8,7 +8,9 @@ random two-variable one-row QPs (worst 3e-5; the reported ~1e-4 on ~1 in 1000), 
 with a huge ``b``, as the paper's CBF row near the region's centre; see
 ``benchmarks/solver_sweep.py``); at 1e-10 none failed, the worst error was 1.6e-8, and
 the worst on the reference problems 4.9e-6 (degenerate ``redundant_rows``; a *weakly
-active* row, active with a zero multiplier, costs about 1e-6): hence the stated 1e-5.
+active* row, active with a zero multiplier, costs about 1e-6). Since every interior-point answer
+is polished on its active set (:func:`hcbf_qp.solvers.verdict.polish`), the worst error on
+the battery and sweeps of ``benchmarks/solver_accuracy.py`` is 9e-11: stated 1e-6 (was 1e-5).
 Tighter (1e-14) is worse: ``AlmostSolved`` with errors up to 5e-4 and
 ``InsufficientProgress`` on 1 % of random problems.
 
@@ -64,12 +66,14 @@ class ClarabelBackend(QpsolversBackend):
     name: ClassVar[str] = "clarabel"
     solver: ClassVar[str] = "clarabel"
     kind: ClassVar[str] = "interior-point"
-    tolerance: ClassVar[float] = 1e-5
+    screen_far_rows: ClassVar[bool] = True
+    tolerance: ClassVar[float] = 1e-6
     description: ClassVar[str] = (
         "Clarabel interior point via qpsolvers, tolerances 1e-12; handles semidefinite P; "
         "~190 us per call"
     )
     emits_warnings: ClassVar[bool] = True
+    accepts_sparse: ClassVar[bool] = True
     STATUS_MAP: ClassVar[dict[Hashable, Status]] = STATUS_MAP
     DEFAULT_OPTIONS: ClassVar[dict[str, Any]] = DEFAULT_OPTIONS
 
@@ -81,18 +85,18 @@ class ClarabelBackend(QpsolversBackend):
         return frozenset(n for n in dir(clarabel.DefaultSettings()) if not n.startswith("_")) - {"default"}
 
     def prepare(self, problem: QPProblem) -> Any:
-        """Add the vacuous row ``0 x <= 1`` to problems without rows or finite bounds."""
-        if problem.r or problem.has_finite_bounds:
-            return problem._to_qpsolvers(copy=False)
+        """Add the vacuous row ``0 x <= 1`` to problems without rows, equalities or finite bounds."""
+        if problem.r or problem.me or problem.has_finite_bounds:
+            return super().prepare(problem)
         from qpsolvers import Problem
 
         return Problem(problem.P, problem.q, np.zeros((1, problem.k)), np.ones(1))
 
-    def postprocess(self, problem: QPProblem, sol: Any) -> tuple[Any, Any, Any]:
+    def postprocess(self, problem: QPProblem, sol: Any) -> tuple[Any, Any, Any, Any]:
         """Drop the vacuous row's multiplier."""
-        if problem.r or problem.has_finite_bounds:
+        if problem.r or problem.me or problem.has_finite_bounds:
             return super().postprocess(problem, sol)
-        return sol.x, None, None
+        return sol.x, None, None, None
 
     def native_status(self, sol: Any, problem: QPProblem, caught: list[Any]) -> Hashable:
         """``str(extras['status'])``."""
