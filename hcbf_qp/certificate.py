@@ -652,8 +652,19 @@ def _certify_row(
     is ``max|P|`` when the caller knows it (a shield's constant Hessian); ``pdiag`` the
     diagonal of ``P`` when ``P`` is diagonal (then ``P`` is not read: the same gradient
     without the zero products).
+
+    Two inputs, both given (the shield's steps): the same arithmetic unrolled, in the same
+    order; an answer it does not accept is recomputed by the loop below, which words the
+    reason.
     """
     k = len(x)
+    if k == 2 and z is not None and pdiag is not None and pmax is not None:
+        primal, stat, dual, comp, scale, s = _residuals2(q, x, a, b, z, pmax, pdiag)
+        if primal <= tol and stat <= tol and dual <= tol and comp <= tol:
+            return tuple.__new__(Certificate, (
+                True, primal, stat, dual, comp, tol, scale, "", (z,), (), (0.0, 0.0), False,
+                (0,) if -tol <= s <= tol else (), (), (),
+            ))
     acc = -b
     gn = 0.0
     for ak, v in zip(a, x):
@@ -755,3 +766,87 @@ def _certify_row(
         ok, primal, stat, dual, comp, tol, scale, reason, (lam,), (), (0.0,) * k, recovered,
         (0,) if -tol <= s <= tol else (), (), (),
     ))
+
+
+def _residuals2(
+    q: Sequence[float], x: Sequence[float], a: Sequence[float], b: float, z: float, pmax: float,
+    pdiag: Sequence[float],
+) -> tuple[float, float, float, float, float, float]:
+    """``(primal, stationarity, dual_sign, complementarity, scale, s)`` of :func:`_certify_row`.
+
+    For two inputs, a diagonal ``P`` (``pdiag``, ``pmax = max|P|``) and a given multiplier
+    ``z``: the loop's arithmetic unrolled, in the same order (so the same bits; ``s`` is the
+    row's relative slack). The shield's closed form and fused steps call it directly, and
+    build a :class:`Certificate` (with :func:`_certify_row`) only for an answer it rejects.
+    No ``abs()``: the comparisons, like the loop's, give +0.0 and never -0.0.
+    """
+    x0, x1 = x
+    a0, a1 = a
+    acc = -b + a0 * x0 + a1 * x1
+    gn = 0.0
+    if a0 > gn:
+        gn = a0
+    elif -a0 > gn:
+        gn = -a0
+    if a1 > gn:
+        gn = a1
+    elif -a1 > gn:
+        gn = -a1
+    sc = gn
+    if b > sc:
+        sc = b
+    elif -b > sc:
+        sc = -b
+    if sc == 0.0:
+        sc = 1.0
+    s = -acc / sc
+    q0, q1 = q
+    g0 = q0 + pdiag[0] * x0
+    g1 = q1 + pdiag[1] * x1
+    scale = pmax  # max(|P x|, |q|, max|P|), as the loop's (0 when all are 0)
+    t = g0 - q0
+    if t > scale:
+        scale = t
+    elif -t > scale:
+        scale = -t
+    if q0 > scale:
+        scale = q0
+    elif -q0 > scale:
+        scale = -q0
+    t = g1 - q1
+    if t > scale:
+        scale = t
+    elif -t > scale:
+        scale = -t
+    if q1 > scale:
+        scale = q1
+    elif -q1 > scale:
+        scale = -q1
+    dual = 0.0
+    comp = 0.0
+    if z != 0.0:
+        zabs = z if z > 0.0 else -z
+        t = zabs * gn
+        if t > scale:
+            scale = t
+        g0 += z * a0
+        g1 += z * a1
+        if not scale > 0.0:
+            scale = 1.0
+        t = t / scale
+        if z < 0.0:
+            dual = t
+        if s > 0.0:
+            comp = t * s
+    elif not scale > 0.0:
+        scale = 1.0
+    worst = 0.0
+    if g0 > worst:
+        worst = g0
+    elif -g0 > worst:
+        worst = -g0
+    if g1 > worst:
+        worst = g1
+    elif -g1 > worst:
+        worst = -g1
+    return (-s if -s > 0.0 else 0.0), worst / scale, dual, comp, scale, s

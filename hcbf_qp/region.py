@@ -958,25 +958,40 @@ class RegionLaw:
                 0.0 <= alpha <= self.alpha_max and _isfinite(alpha_dot)
             ):
                 raise TypeError
-            vals = x + _floats(params["x_h"])
-            if len(vals) != self._n_xh_end:
-                raise ValueError  # a wrong length must not shift the packing: the validating path
-            for k, dim in self._theta_dims:
-                v = _floats(params[k])
-                if len(v) != dim:
+            xh = params["x_h"]
+            xhd = rates["x_h"]
+            cd = self.region.center_dim
+            if (  # no shape parameters, lists of floats of the right lengths (the circle): packed as is
+                not self._theta_dims and not self._theta_rate_dims and type(xh) is list and type(xhd) is list
+                and len(xh) == cd and len(xhd) == cd and len(x) + cd == self._n_xh_end
+            ):
+                for v in xh:
+                    if type(v) is not float:
+                        raise TypeError
+                for v in xhd:
+                    if type(v) is not float:
+                        raise TypeError
+                self._pack(self._z_mv, 0, *x, *xh, *xhd, *u_c)  # struct.error on a wrong count
+            else:
+                vals = x + _floats(xh)
+                if len(vals) != self._n_xh_end:
+                    raise ValueError  # a wrong length must not shift the packing: the validating path
+                for k, dim in self._theta_dims:
+                    v = _floats(params[k])
+                    if len(v) != dim:
+                        raise ValueError
+                    vals += v
+                v = _floats(xhd)
+                if len(v) != cd:
                     raise ValueError
                 vals += v
-            v = _floats(rates["x_h"])
-            if len(v) != self.region.center_dim:
-                raise ValueError
-            vals += v
-            for k, dim in self._theta_rate_dims:
-                v = _floats(rates[k])
-                if len(v) != dim:
-                    raise ValueError
-                vals += v
-            vals += u_c
-            self._pack(self._z_mv, 0, *vals)  # struct.error on a wrong count
+                for k, dim in self._theta_rate_dims:
+                    v = _floats(rates[k])
+                    if len(v) != dim:
+                        raise ValueError
+                    vals += v
+                vals += u_c
+                self._pack(self._z_mv, 0, *vals)  # struct.error on a wrong count
             self._run()
             o = self._unpack(self._out_mv)
             s, l, D, i, q, j, w, _, active = self._scaled(o, alpha, alpha_dot)

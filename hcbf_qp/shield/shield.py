@@ -168,6 +168,9 @@ class Shield:
             infeasible=infeasible, on_failure=on_failure, on_inaccurate=on_inaccurate, name=name,
         ))
         self._lock = threading.RLock()
+        # bound once: an explicit acquire/release costs about half a `with` block per step
+        self._acquire = self._lock.acquire
+        self._release = self._lock.release
         sources = (barriers,) if hasattr(barriers, "rows") else tuple(barriers)
         if not sources:
             raise InvalidInputError("barriers", barriers, "at least one row source")
@@ -529,43 +532,42 @@ class Shield:
             Its own copies of the inputs (the caller may reuse their lists).
         """
         t0 = _perf()
-        with self._lock:
-            sol = self._step(x, u_c, params, rates, u_ref, u_h)
+        self._acquire()  # the lock, without a `with` block (the step's fixed cost is a budget, issue #10)
+        try:
+            xl = floats_fast(x)
+            if xl is None or (self.n is not None and len(xl) != self.n):
+                xl = as_float_list("x", x, self.n)
+            ul = floats_fast(u_c)
+            if ul is None or len(ul) != self.m:
+                ul = as_float_list("u_c", u_c, self.m)
+            if u_ref is None and self._min_norm:
+                uref = None
+            else:
+                uref = self._u_ref(u_ref)
+            plain = type(params) is dict and type(rates) is dict
+            fused = self._fused
+            sol = None
+            if fused is not None and plain:
+                res = fused(xl, ul, params, rates, uref)
+                if res is not None:
+                    sol = verdict.fused(self, res, ul, uref)
+            if sol is None:
+                fast = self._fast_rows
+                if fast is not None and plain:
+                    rows = fast(xl, ul, params, rates)
+                    if len(rows) != 1:
+                        rows = self._rows(xl, ul, params, rates)
+                else:
+                    rows = self._rows(xl, ul, params, rates)
+                if self._closed:
+                    sol = self._closed_form(rows, ul, uref, u_h)
+                else:
+                    sol = self._qp(rows, ul, uref, u_h)
+            if sol.status is _INACCURATE and self.on_inaccurate != "accept":
+                sol = policies.on_inaccurate(self, sol, ul, uref, u_h)
+        finally:
+            self._release()
         sol.total_time = _perf() - t0
-        return sol
-
-    def _step(self, x: Any, u_c: Any, params: Any, rates: Any, u_ref: Any, u_h: Any) -> Solution:
-        xl = floats_fast(x)
-        if xl is None or (self.n is not None and len(xl) != self.n):
-            xl = as_float_list("x", x, self.n)
-        ul = floats_fast(u_c)
-        if ul is None or len(ul) != self.m:
-            ul = as_float_list("u_c", u_c, self.m)
-        if u_ref is None and self._min_norm:
-            uref = None
-        else:
-            uref = self._u_ref(u_ref)
-        fused = self._fused
-        if fused is not None and type(params) is dict and type(rates) is dict:
-            res = fused(xl, ul, params, rates, uref)
-            if res is not None:
-                sol = verdict.fused(self, res, ul, uref)
-                if sol.status is _INACCURATE and self.on_inaccurate != "accept":
-                    sol = policies.on_inaccurate(self, sol, ul, uref, u_h)
-                return sol
-        fast = self._fast_rows
-        if fast is not None and type(params) is dict and type(rates) is dict:
-            rows = fast(xl, ul, params, rates)
-            if len(rows) != 1:
-                rows = self._rows(xl, ul, params, rates)
-        else:
-            rows = self._rows(xl, ul, params, rates)
-        if self._closed:
-            sol = self._closed_form(rows, ul, uref, u_h)
-        else:
-            sol = self._qp(rows, ul, uref, u_h)
-        if sol.status is _INACCURATE and self.on_inaccurate != "accept":
-            sol = policies.on_inaccurate(self, sol, ul, uref, u_h)
         return sol
 
     # -- the two solve paths -------------------------------------------------

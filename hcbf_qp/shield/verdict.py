@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..certificate import Certificate, _certify_lists, _certify_row
+from ..certificate import Certificate, _certify_lists, _certify_row, _residuals2
 from ..qp import Status
 from .assemble import L1_REG
 from .solution import Solution
@@ -23,6 +23,7 @@ from .solution import Solution
 __all__ = ["closed_form", "fused", "kernel", "kernel_certificate", "status_of"]
 
 _INF = math.inf
+_array = np.array
 _OPTIMAL = Status.OPTIMAL
 _INACCURATE = Status.OPTIMAL_INACCURATE
 
@@ -156,11 +157,20 @@ def closed_form(
         The reference input (``objective="reference"``), else None.
     """
     a, b = rv[0]
-    cert = _certify_row(sh._P_list, q, ub, a, b, lam, sh._tol, sh._pmax, sh._pdiag)
-    status, message = status_of(cert, "")
-    active: tuple[str, ...] = sh._row0 if cert.active else ()
-    return Solution(np.array(ub), status, active, {}, 0.0, "closed_form", _OPTIMAL, 0.0, rv, "", message, sh,
-                    ul, uref)
+    pdiag = sh._pdiag
+    if pdiag is not None and len(ub) == 2:  # the certificate's residuals, without its record
+        tol = sh._tol
+        primal, stat, dual, comp, _, s = _residuals2(q, ub, a, b, lam, sh._pmax, pdiag)
+        if primal <= tol and stat <= tol and dual <= tol and comp <= tol:  # _certify_row's verdict
+            return Solution(_array(ub), _OPTIMAL, sh._row0 if -tol <= s <= tol else (), {}, 0.0,
+                            "closed_form", _OPTIMAL, 0.0, rv, "", "", sh, ul, uref)
+    cert = _certify_row(sh._P_list, q, ub, a, b, lam, sh._tol, sh._pmax, pdiag)
+    if cert.ok:
+        status, message = _OPTIMAL, ""
+    else:
+        status, message = status_of(cert, "")
+    return Solution(_array(ub), status, sh._row0 if cert.active else (), {}, 0.0, "closed_form", _OPTIMAL,
+                    0.0, rv, "", message, sh, ul, uref)
 
 
 def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution:
@@ -179,28 +189,38 @@ def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | No
     """
     f = sh._fused
     m = f.m
-    x = list(o[:m])
+    x = o[:m]
     lam = o[m]
-    ah = list(o[2 * m + 1 : 3 * m + 1])
+    ah = o[2 * m + 1 : 3 * m + 1]
     bh = o[3 * m + 1]
     q = sh._q0 if uref is None else [2.0 * sum(w * (c - r) for w, c, r in zip(row, ul, uref))
                                      for row in sh._layout.Wnl]
     lim = sh.limits
     if lim is None:
-        cert = _certify_row(sh._Pn_list, q, x, ah, bh, lam, sh._tol, sh._pmax_n, sh._pdiag_n)
-    else:
-        lb = [lo - c for lo, c in zip(lim.lower, ul)]
-        ubd = [hi - c for hi, c in zip(lim.upper, ul)]
-        cert = _certify_lists(sh._Pn_list, q, x, [ah], [bh], [], [], lb, ubd, [lam], None,
-                              list(o[m + 1 : 2 * m + 1]), sh._tol)
+        ka = 3 * m + 2
+        pdiag = sh._pdiag_n
+        if pdiag is not None and m == 2:  # the certificate's residuals, without its record
+            tol = sh._tol
+            primal, stat, dual, comp, _, s = _residuals2(q, x, ah, bh, lam, sh._pmax_n, pdiag)
+            if primal <= tol and stat <= tol and dual <= tol and comp <= tol:  # _certify_row's verdict
+                return Solution(_array(x), _OPTIMAL, sh._row0 if -tol <= s <= tol else (), {}, 0.0,
+                                sh.backend_name, _OPTIMAL, f.last_time, [(list(o[ka : ka + m]), o[ka + m])],
+                                "", "fused", sh, ul, uref)
+        cert = _certify_row(sh._Pn_list, q, x, ah, bh, lam, sh._tol, sh._pmax_n, pdiag)
+        if cert.ok:
+            status, message = _OPTIMAL, "fused"
+        else:
+            status, message = status_of(cert, "fused")
+        return Solution(_array(x), status, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
+                        _OPTIMAL, f.last_time, [(list(o[ka : ka + m]), o[ka + m])], "", message, sh, ul, uref)
+    lb = [lo - c for lo, c in zip(lim.lower, ul)]
+    ubd = [hi - c for hi, c in zip(lim.upper, ul)]
+    cert = _certify_lists(sh._Pn_list, q, list(x), [list(ah)], [bh], [], [], lb, ubd, [lam], None,
+                          list(o[m + 1 : 2 * m + 1]), sh._tol)
     status, message = status_of(cert, "fused")
-    if lim is None:
-        active: tuple[str, ...] = sh._row0 if cert.active else ()
-    else:
-        act = list(sh._row0) if cert.active else []
-        act += [f"u_min[{i}]" for i in cert.active_lower]
-        act += [f"u_max[{i}]" for i in cert.active_upper]
-        active = tuple(act)
+    act = list(sh._row0) if cert.active else []
+    act += [f"u_min[{i}]" for i in cert.active_lower]
+    act += [f"u_max[{i}]" for i in cert.active_upper]
     ka = 3 * m + 2
-    return Solution(np.array(x), status, active, {}, 0.0, sh.backend_name, _OPTIMAL, f.last_time,
+    return Solution(_array(x), status, tuple(act), {}, 0.0, sh.backend_name, _OPTIMAL, f.last_time,
                     [(list(o[ka : ka + m]), o[ka + m])], "", message, sh, ul, uref)
