@@ -290,6 +290,33 @@ def test_one_row_fast_path_equals_the_general_routine(seed):
             assert fast == full
 
 
+@pytest.mark.parametrize("seed", range(40))
+def test_two_input_residuals_equal_the_loop_bit_for_bit(seed):
+    # _residuals2 (the shield's closed form and fused steps read it without a Certificate) against
+    # the general routine on the same diagonal problem: every residual, the scale and the slack
+    from hcbf_qp.certificate import _certify_lists, _residuals2
+
+    rng = np.random.default_rng(900 + seed)
+    pd = np.abs(rng.normal(size=2)) * 10.0 ** rng.uniform(-6, 6) + 1e-9
+    q = (rng.normal(size=2) * pd.max() * rng.integers(0, 2)).tolist()
+    a = (rng.normal(size=2) * rng.integers(0, 2, size=2) * 10.0 ** rng.uniform(-3, 3)).tolist()
+    b = float(rng.normal()) * 10.0 ** rng.uniform(-3, 3) * rng.integers(0, 2)
+    P = np.diag(pd)
+    feasible = any(a) or b >= 0
+    x, z = exact_qp(P, np.array(q), np.array([a]), np.array([b])) if feasible else (np.zeros(2), np.zeros(1))
+    for xa in (x, x + rng.normal(size=2) * 1e-6, x * 0.9, -x, np.array([0.0, -0.0])):
+        for za in (float(z[0]), -1.0, 0.0, -0.0, 1e300):
+            primal, stat, dual, comp, scale, s = _residuals2(q, xa.tolist(), a, b, za, float(pd.max()),
+                                                             pd.tolist())
+            full = _certify_lists(P.tolist(), q, xa.tolist(), [a], [b], [], [], None, None, [za], None, None,
+                                  1e-7)
+            got = (primal, stat, dual, comp, scale)
+            want = (full.primal, full.stationarity, full.dual_sign, full.complementarity, full.scale)
+            assert [math.copysign(1.0, v) for v in got] == [math.copysign(1.0, v) for v in want]
+            assert got == want
+            assert ((-1e-7 <= s <= 1e-7) == (full.active == (0,)))
+
+
 def test_two_sided_rows_have_signed_multipliers():
     # min |x - (3, -3)|^2 s.t. -1 <= x0 + 0 x1 <= 1 and -1 <= x1 <= 1 (as rows): x = (1, -1), z = (4, -4)
     P, q = 2 * np.eye(2), np.array([-6.0, 6.0])
