@@ -769,15 +769,16 @@ def _certify_row(
 
 
 def _residuals2(
-    q: Sequence[float], x: Sequence[float], a: Sequence[float], b: float, z: float, pmax: float,
+    q: Sequence[float] | None, x: Sequence[float], a: Sequence[float], b: float, z: float, pmax: float,
     pdiag: Sequence[float],
 ) -> tuple[float, float, float, float, float, float]:
     """``(primal, stationarity, dual_sign, complementarity, scale, s)`` of :func:`_certify_row`.
 
     For two inputs, a diagonal ``P`` (``pdiag``, ``pmax = max|P|``) and a given multiplier
     ``z``: the loop's arithmetic unrolled, in the same order (so the same bits; ``s`` is the
-    row's relative slack). The shield's closed form and fused steps call it directly, and
-    build a :class:`Certificate` (with :func:`_certify_row`) only for an answer it rejects.
+    row's relative slack). ``q=None`` is a zero linear term (the min-norm objective). The
+    shield's closed form and fused steps call it directly, and build a :class:`Certificate`
+    (with :func:`_certify_row`) only for an answer it rejects.
     No ``abs()``: the comparisons, like the loop's, give +0.0 and never -0.0.
     """
     x0, x1 = x
@@ -800,28 +801,40 @@ def _residuals2(
     if sc == 0.0:
         sc = 1.0
     s = -acc / sc
-    q0, q1 = q
-    g0 = q0 + pdiag[0] * x0
-    g1 = q1 + pdiag[1] * x1
     scale = pmax  # max(|P x|, |q|, max|P|), as the loop's (0 when all are 0)
-    t = g0 - q0
-    if t > scale:
-        scale = t
-    elif -t > scale:
-        scale = -t
-    if q0 > scale:
-        scale = q0
-    elif -q0 > scale:
-        scale = -q0
-    t = g1 - q1
-    if t > scale:
-        scale = t
-    elif -t > scale:
-        scale = -t
-    if q1 > scale:
-        scale = q1
-    elif -q1 > scale:
-        scale = -q1
+    if q is None:  # q = 0: g = P x (0.0 + v differs from v only in the sign of a zero, never read)
+        g0 = pdiag[0] * x0
+        g1 = pdiag[1] * x1
+        if g0 > scale:
+            scale = g0
+        elif -g0 > scale:
+            scale = -g0
+        if g1 > scale:
+            scale = g1
+        elif -g1 > scale:
+            scale = -g1
+    else:
+        q0, q1 = q
+        g0 = q0 + pdiag[0] * x0
+        g1 = q1 + pdiag[1] * x1
+        t = g0 - q0
+        if t > scale:
+            scale = t
+        elif -t > scale:
+            scale = -t
+        if q0 > scale:
+            scale = q0
+        elif -q0 > scale:
+            scale = -q0
+        t = g1 - q1
+        if t > scale:
+            scale = t
+        elif -t > scale:
+            scale = -t
+        if q1 > scale:
+            scale = q1
+        elif -q1 > scale:
+            scale = -q1
     dual = 0.0
     comp = 0.0
     if z != 0.0:

@@ -315,6 +315,8 @@ def test_two_input_residuals_equal_the_loop_bit_for_bit(seed):
             assert [math.copysign(1.0, v) for v in got] == [math.copysign(1.0, v) for v in want]
             assert got == want
             assert ((-1e-7 <= s <= 1e-7) == (full.active == (0,)))
+            if not any(q):  # q = None: the zero linear term, the same bits
+                assert _residuals2(None, xa.tolist(), a, b, za, float(pd.max()), pd.tolist()) == (*got, s)
 
 
 def test_two_sided_rows_have_signed_multipliers():

@@ -596,11 +596,7 @@ class Shield:
             if aa > 0.0:
                 c = b / aa
                 ub = [c * ak for ak in a]
-                ok = _isfinite(c)
-                for v in ub:
-                    if not _isfinite(v):
-                        ok = False
-                if ok:
+                if _isfinite(c) and _isfinite(sum(ub)):  # no inf/NaN (a huge finite sum: the loop below)
                     return verdict.closed_form(self, ub, -2.0 * c, rows, ul, self._q0, uref)
         d = [0.0] * m if uref is None else [r - c for r, c in zip(uref, ul)]
         if self._W_diag:

@@ -160,7 +160,8 @@ def closed_form(
     pdiag = sh._pdiag
     if pdiag is not None and len(ub) == 2:  # the certificate's residuals, without its record
         tol = sh._tol
-        primal, stat, dual, comp, _, s = _residuals2(q, ub, a, b, lam, sh._pmax, pdiag)
+        primal, stat, dual, comp, _, s = _residuals2(None if uref is None else q, ub, a, b, lam, sh._pmax,
+                                                     pdiag)
         if primal <= tol and stat <= tol and dual <= tol and comp <= tol:  # _certify_row's verdict
             return Solution(_array(ub), _OPTIMAL, sh._row0 if -tol <= s <= tol else (), {}, 0.0,
                             "closed_form", _OPTIMAL, 0.0, rv, "", "", sh, ul, uref)
@@ -201,7 +202,8 @@ def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | No
         pdiag = sh._pdiag_n
         if pdiag is not None and m == 2:  # the certificate's residuals, without its record
             tol = sh._tol
-            primal, stat, dual, comp, _, s = _residuals2(q, x, ah, bh, lam, sh._pmax_n, pdiag)
+            primal, stat, dual, comp, _, s = _residuals2(None if uref is None else q, x, ah, bh, lam,
+                                                         sh._pmax_n, pdiag)
             if primal <= tol and stat <= tol and dual <= tol and comp <= tol:  # _certify_row's verdict
                 return Solution(_array(x), _OPTIMAL, sh._row0 if -tol <= s <= tol else (), {}, 0.0,
                                 sh.backend_name, _OPTIMAL, f.last_time, [(list(o[ka : ka + m]), o[ka + m])],
