@@ -615,7 +615,9 @@ def _reason(
     return "; ".join(parts) + f" (relative; tolerance {tol:.3g})" if parts else ""
 
 
-def _sign_only(g: list[float], nv: list[float], lam: float, scale0: float, tol: float) -> list[float] | None:
+def _sign_only(
+    g: list[float], nv: Sequence[float], lam: float, scale0: float, tol: float
+) -> list[float] | None:
     """``[lam]`` when the one-normal fit with a negative ``lam`` is stationary and ``0`` is not."""
     w0 = 0.0
     w1 = 0.0
@@ -637,8 +639,8 @@ def _sign_only(g: list[float], nv: list[float], lam: float, scale0: float, tol: 
 def _certify_row(
     P: list[list[float]],
     q: list[float],
-    x: list[float],
-    a: list[float],
+    x: Sequence[float],
+    a: Sequence[float],
     b: float,
     z: float | None,
     tol: float,
