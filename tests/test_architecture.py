@@ -28,21 +28,25 @@ def test_every_module_has_a_layer():
 
 
 def test_reference_law_imports_nothing_symbolic():
-    deps = import_graph(ROOT)["hcbf_qp.paper"]
-    assert {layer_of(d).name for d in deps} <= {"base"}, deps
+    graph = import_graph(ROOT)
+    modules = [m for m in graph if m == "hcbf_qp.paper" or m.startswith("hcbf_qp.paper.")]
+    assert {"hcbf_qp.paper", "hcbf_qp.paper.law", "hcbf_qp.paper.batch"} <= set(modules), modules
+    for m in modules:
+        outside = {d for d in graph[m] if not d.startswith("hcbf_qp.paper")}
+        assert {layer_of(d).name for d in outside} <= {"base"}, (m, outside)
 
 
 def test_check_catches_planted_violations(tmp_path):
     for folder in ("hcbf_qp", "formulations"):
         shutil.copytree(ROOT / folder, tmp_path / folder, ignore=shutil.ignore_patterns("__pycache__"))
     assert violations(tmp_path) == []
-    paper = tmp_path / "hcbf_qp" / "paper.py"
-    paper.write_text(paper.read_text() + "\n\ndef _late():\n    from .barrier import SymbolicBarrier\n")
+    paper = tmp_path / "hcbf_qp" / "paper" / "law.py"
+    paper.write_text(paper.read_text() + "\n\ndef _late():\n    from ..barrier import SymbolicBarrier\n")
     qp = tmp_path / "hcbf_qp" / "qp.py"
     qp.write_text(qp.read_text() + "\nfrom hcbf_qp import paper as _p\n")
     (tmp_path / "hcbf_qp" / "stray.py").write_text("from .shield import Shield\n")
     found = violations(tmp_path)
-    up = "hcbf_qp.paper (reference law) imports hcbf_qp.barrier"
+    up = "hcbf_qp.paper.law (reference law) imports hcbf_qp.barrier"
     assert any(up in v and "up a layer" in v for v in found)
     assert any("hcbf_qp.qp (QP layer) imports hcbf_qp.paper" in v and "sibling" in v for v in found)
     assert any(v.startswith("hcbf_qp.stray: no layer claims it") for v in found)
