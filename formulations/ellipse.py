@@ -42,8 +42,6 @@ from hcbf_qp.formulation import (
     option_bool,
     option_float,
     option_pair,
-    superellipse_excursion,
-    superellipse_min_curvature_radius,
 )
 from hcbf_qp.region import Region
 
@@ -137,6 +135,8 @@ class Ellipse(Formulation):
 
     def excursion(self, x_a: Any, x_h: Any, alpha: Any, **fields: Any) -> np.ndarray:
         """Euclidean distance outside the (super)ellipse (m; inside a lower bound of the depth)."""
+        from hcbf_qp.formulations.superellipse import superellipse_excursion  # p = 2 is its case
+
         u, v, al, axes = self._local(x_a, x_h, alpha, fields)
         return superellipse_excursion(u, v, al, axes, self.p)
 
@@ -154,6 +154,8 @@ class Ellipse(Formulation):
         """Smallest radius of curvature of the shape with axes (1, ratio)."""
         if self.p == 2.0:
             return ratio**2
+        from hcbf_qp.formulations.superellipse import superellipse_min_curvature_radius
+
         cache = self.__dict__.setdefault("_rc_cache", {})
         out = np.empty(len(ratio))
         for k, r in enumerate(np.round(ratio, 3)):

@@ -24,13 +24,119 @@ contraction limit) grows with p.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import casadi as ca
+import numpy as np
 from hcbf_qp.formulations.ellipse import Ellipse
 
 from hcbf_qp.barrier import guard
 from hcbf_qp.errors import OutOfRangeError
+
+
+def _superellipse_polar(phi: np.ndarray, ax: np.ndarray, ay: np.ndarray, p: float) -> np.ndarray:
+    """Radius of the unit superellipse ``|x/ax|^p + |y/ay|^p = 1`` in direction ``phi``."""
+    c = np.abs(np.cos(phi)) / ax
+    s = np.abs(np.sin(phi)) / ay
+    if p == 2.0:
+        return 1.0 / np.hypot(c, s)
+    m = np.maximum(c, s)
+    return 1.0 / (m * ((c / m) ** p + (s / m) ** p) ** (1.0 / p))
+
+
+def superellipse_min_curvature_radius(axes: Sequence[float], p: float) -> float:
+    r"""Smallest radius of curvature (m) of :math:`|x/a_x|^p + |y/a_y|^p = 1`.
+
+    For ``p = 2`` the ellipse's :math:`\min(a)^2/\max(a)`; otherwise from the parametrisation
+    :math:`x = a_x\cos^{2/p}\tau`, :math:`y = a_y\sin^{2/p}\tau` on a fine grid of the
+    first quadrant (the curve is symmetric), to about 1e-6 relative.
+
+    Parameters
+    ----------
+    axes : (float, float)
+        Half-axes :math:`a_x, a_y` (m).
+    p : float
+        The norm, ``>= 2``.
+    """
+    ax, ay = float(axes[0]), float(axes[1])
+    if p == 2.0:
+        return min(ax, ay) ** 2 / max(ax, ay)
+    tau = np.linspace(1e-6, math.pi / 2 - 1e-6, 200001)
+    q = 2.0 / p
+    c, s = np.cos(tau), np.sin(tau)
+    x = ax * c**q
+    y = ay * s**q
+    # analytic derivatives of the parametrisation
+    x1 = -ax * q * c ** (q - 1) * s
+    y1 = ay * q * s ** (q - 1) * c
+    x2 = ax * q * ((q - 1) * c ** (q - 2) * s * s - c**q)
+    y2 = ay * q * ((q - 1) * s ** (q - 2) * c * c - s**q)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        kap = np.abs(x1 * y2 - y1 * x2) / (x1 * x1 + y1 * y1) ** 1.5
+    kap = kap[np.isfinite(kap)]
+    del x, y
+    return float(1.0 / kap.max())
+
+
+def superellipse_excursion(u: Any, v: Any, alpha: Any, axes: Any = (1.0, 1.0), p: float = 2.0) -> np.ndarray:
+    r"""Distance outside the region :math:`|u/(a_x\alpha)|^p + |v/(a_y\alpha)|^p < 1` (m).
+
+    ``u, v`` are the offsets of the vehicle from the centre in the region's own axes. Outside,
+    the exact Euclidean distance to the boundary (the nearest boundary point found by a polar
+    search refined twice, to about 1e-9 m); inside (``<= 0``) the lower bound
+    :math:`-(\alpha - \rho)\min(a_x, a_y)` of the depth, with :math:`\rho` the scaled p-norm.
+    ``p = 2`` is an ellipse; ``p = 2`` with equal axes the circle.
+
+    Parameters
+    ----------
+    u, v : array_like, shape (N,)
+        Offsets along and across the region's axes (m).
+    alpha : array_like, shape (N,) or float
+        Region size (m).
+    axes : array_like, shape (2,) or (N, 2)
+        Radii per unit alpha.
+    p : float
+        The norm, ``>= 2``.
+    """
+    U = np.atleast_1d(np.asarray(u, dtype=float))
+    V = np.atleast_1d(np.asarray(v, dtype=float))
+    al = np.broadcast_to(np.asarray(alpha, dtype=float), U.shape)
+    A = np.asarray(axes, dtype=float)
+    axv = np.broadcast_to(A[..., 0], U.shape)
+    ayv = np.broadcast_to(A[..., 1], U.shape)
+    au = np.abs(U) / axv
+    av = np.abs(V) / ayv
+    mx = np.maximum(au, av)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = np.where(
+            mx > 0.0,
+            mx * ((au / np.where(mx > 0, mx, 1.0)) ** p + (av / np.where(mx > 0, mx, 1.0)) ** p) ** (1.0 / p),
+            0.0,
+        )
+    out = -(al - rho) * np.minimum(axv, ayv)
+    idx = np.flatnonzero(rho > al)
+    if idx.size:
+        pu, pv = U[idx], V[idx]
+        a, bx, by = al[idx], axv[idx], ayv[idx]
+        if p == 2.0 and np.all(bx == by):  # circle: exact in closed form
+            out[idx] = np.hypot(pu, pv) - a * bx
+        else:
+            center = np.arctan2(pv, pu)
+            half = np.full(idx.size, math.pi)
+            best = center
+            for M in (721, 61, 61, 61):
+                grid = np.linspace(-1.0, 1.0, M)
+                phi = best[:, None] + half[:, None] * grid[None, :]
+                r = a[:, None] * _superellipse_polar(phi, bx[:, None], by[:, None], p)
+                d2 = (pu[:, None] - r * np.cos(phi)) ** 2 + (pv[:, None] - r * np.sin(phi)) ** 2
+                k = np.argmin(d2, axis=1)
+                best = phi[np.arange(idx.size), k]
+                dmin = np.sqrt(d2[np.arange(idx.size), k])
+                half = half * 2.0 / (M - 1)
+            out[idx] = dmin
+    return out
 
 
 class Superellipse(Ellipse):

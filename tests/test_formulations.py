@@ -451,7 +451,9 @@ def test_load_from_a_file_a_module_and_an_entry_point(tmp_path, monkeypatch):
         def load(self):
             return cls
 
-    monkeypatch.setattr(F, "_entry_points", lambda: {"from_a_package": EP()})
+    import hcbf_qp.formulation.loader as loader
+
+    monkeypatch.setattr(loader, "_entry_points", lambda: {"from_a_package": EP()})
     assert F.load_formulation("from_a_package") is cls
     assert "from_a_package" in F.available_formulations()
     bad = tmp_path / "nothing.py"
@@ -481,7 +483,10 @@ def test_superellipse_excursion_is_the_euclidean_distance():
     ax, p = (1.3, 0.8), 6.0
     exc = F.superellipse_excursion(pts[:, 0], pts[:, 1], 1.0, ax, p)
     phi = np.linspace(0, 2 * math.pi, 200001)
-    r = F._superellipse_polar(phi, ax[0], ax[1], p)
+    from hcbf_qp.formulations import superellipse
+
+    assert F.superellipse_excursion is superellipse.superellipse_excursion  # the old name still works
+    r = superellipse._superellipse_polar(phi, ax[0], ax[1], p)
     bx, by = r * np.cos(phi), r * np.sin(phi)
     for (x, y), e in zip(pts, exc):
         if e > 0:

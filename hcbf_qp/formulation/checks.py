@@ -1,0 +1,514 @@
+r"""The checks of a formulation: derivatives by finite differences, backends by the exact answer.
+
+Finite differences of every derivative its rows use, and every
+backend's answer against the exact QP answer (the machinery of the cross-check,
+:mod:`hcbf_qp.crosscheck`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import HcbfError, InvalidInputError
+from .base import Context, Formulation
+from .contexts import random_contexts
+from .loader import make_formulation
+from .sources import Renamed
+
+__all__ = [
+    "BackendCheck",
+    "DerivativeCheck",
+    "FormulationCheck",
+    "check_backends",
+    "check_derivatives",
+    "crosscheck_formulation",
+]
+
+
+def _source_values(
+    form: Formulation, src: Any, p: Mapping[str, Any], r: Mapping[str, Any]
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The values and rates of one row source from ``form.params(ctx)``, or the shield's message.
+
+    A name the source needs and ``params(ctx)`` did not return raises the same
+    :class:`~hcbf_qp.errors.InvalidInputError` as :meth:`Shield.step` would (never a raw
+    ``KeyError``).
+    """
+    from ..barrier import _missing
+
+    rate_names = tuple(getattr(src, "rate_names", None) or src.parameters)
+    if not isinstance(p, Mapping) or not isinstance(r, Mapping):
+        raise InvalidInputError(
+            "params(ctx)", (p, r), f"formulation {form.name!r} to return (params, rates) as two mappings"
+        )
+    _missing("params", p, src.parameters,
+             f"a value for every parameter of {src.name!r} from formulation {form.name!r}'s params(ctx): "
+             + ", ".join(src.parameters))
+    _missing("rates", r, rate_names,
+             f"a rate for every time-varying parameter of {src.name!r} from formulation "
+             f"{form.name!r}'s params(ctx): " + ", ".join(rate_names),
+             " (declare it constant if it does not vary)")
+    return {k: p[k] for k in src.parameters}, {k: r[k] for k in rate_names}
+
+
+def _barrier_value(source: Any, x: list[float], params: Mapping[str, Any]) -> float:
+    """The barrier value (B or h) of one row source at ``x`` for ``params`` (its own names)."""
+    from ..barrier import GrowthBarrier, ZeroingBarrier
+    from ..region import RegionLaw
+
+    if isinstance(source, Renamed):
+        return _barrier_value(source.source, x, source._back(params))
+    if isinstance(source, RegionLaw):
+        reg = source.region
+        theta = {k: params[k] for k in reg.theta}
+        return reg.barrier(x, params["x_h"], params["alpha"], theta).B
+    if isinstance(source, (ZeroingBarrier, GrowthBarrier)):
+        return source.barrier.value(x, {k: params[k] for k in source.parameters})
+    raise InvalidInputError("source", source, "a RegionLaw, ZeroingBarrier, GrowthBarrier or Renamed of one")
+
+
+
+def _inner(source: Any) -> Any:
+    return source.source if isinstance(source, Renamed) else source
+
+
+def _predicted_rate(source: Any, row: Any, u_b: np.ndarray, params: Mapping[str, Any]) -> float | None:
+    r"""The barrier's rate implied by its row for the correction ``u_b``; None where not defined.
+
+    RegionLaw (scaled row):
+    :math:`\dot B = \mathrm{sign}(l)(\alpha/\alpha_{max})(KB + C) + D(a u_b - b - j[\cdot])`;
+    zeroing: :math:`\dot h = b - \gamma h - a u_b`; growth: :math:`\dot B = Q - b + a u_b`.
+    """
+    from ..barrier import GrowthBarrier, ZeroingBarrier
+    from ..region import RegionLaw
+
+    src = _inner(source)
+    au = float(np.dot(row.a, u_b))
+    info = row.info
+    if isinstance(src, RegionLaw):
+        if info["q"] == math.inf or info["l"] == 0.0:
+            return None
+        alpha = float(params["alpha"])
+        sg = 1.0 if info["l"] > 0 else -1.0
+        jact = info["j"] if info["active"] else 0.0
+        return sg * (alpha / src.alpha_max) * (src.K * info["B"] + src.C) + info["scale"] * (
+            au - row.b - jact
+        )
+    if isinstance(src, ZeroingBarrier):
+        return row.b - src.gamma * info["h"] - au
+    if isinstance(src, GrowthBarrier):
+        return info["Q"] - row.b + au
+    return None
+
+
+@dataclass
+class DerivativeCheck:
+    """Finite-difference check of one quantity: the largest relative error over the cases.
+
+    Attributes
+    ----------
+    quantity : str
+        ``"<row>: <derivative>"``.
+    cases : int
+        Cases checked.
+    max_rel_error : float
+        The largest relative error.
+    tolerance : float
+    """
+
+    quantity: str
+    cases: int
+    max_rel_error: float
+    tolerance: float
+
+    @property
+    def ok(self) -> bool:
+        """Within tolerance (and at least one case checked)."""
+        return self.cases > 0 and self.max_rel_error <= self.tolerance
+
+
+@dataclass
+class BackendCheck:
+    r"""One backend against the exact QP answer (or the reference backend where relaxed).
+
+    Attributes
+    ----------
+    backend : str
+    tolerance : float
+        The backend's stated tolerance.
+    cases : int
+        Cases compared.
+    max_rel_error : float
+        Largest :math:`\|u_b - u_b^*\|_\infty / \max(1, \|u_b^*\|_\infty)`.
+    statuses : dict of str to int
+        Steps per status.
+    failures : list of str
+        What went wrong, case by case.
+    """
+
+    backend: str
+    tolerance: float
+    cases: int
+    max_rel_error: float
+    statuses: dict[str, int] = field(default_factory=dict)
+    failures: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """No failure and within 100 times the stated tolerance (the shield's own check is 10x)."""
+        return not self.failures and self.max_rel_error <= 100.0 * self.tolerance
+
+
+@dataclass
+class FormulationCheck:
+    """Outcome of :func:`crosscheck_formulation`.
+
+    Attributes
+    ----------
+    formulation : str
+    derivatives : list of DerivativeCheck
+    backends : list of BackendCheck
+    """
+
+    formulation: str
+    derivatives: list[DerivativeCheck]
+    backends: list[BackendCheck]
+
+    @property
+    def ok(self) -> bool:
+        """Every derivative and backend check passed."""
+        return all(d.ok for d in self.derivatives) and all(b.ok for b in self.backends)
+
+    def table(self) -> str:
+        """Plain-text report."""
+        lines = [
+            f"cross-check of formulation {self.formulation!r}",
+            "",
+            "finite differences (central, relative error):",
+        ]
+        for d in self.derivatives:
+            lines.append(
+                f"  {d.quantity:<34} {d.cases:5d} cases  max {d.max_rel_error:9.2e}  tol {d.tolerance:7.1e}  "
+                + ("ok" if d.ok else "FAILED")
+            )
+        lines += ["", "backends (relative error of u_b against the exact QP answer):"]
+        for b in self.backends:
+            st = ", ".join(f"{k} {v}" for k, v in sorted(b.statuses.items()))
+            lines.append(
+                f"  {b.backend:<16} {b.cases:5d} cases  max {b.max_rel_error:9.2e}  tol {b.tolerance:7.1e}  "
+                f"[{st}]  " + ("ok" if b.ok else "FAILED")
+            )
+            for msg in b.failures[:3]:
+                lines.append(f"      {msg}")
+        lines += ["", "verdict: " + ("ok" if self.ok else "FAILED")]
+        return "\n".join(lines)
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON types."""
+        return {
+            "formulation": self.formulation,
+            "ok": self.ok,
+            "derivatives": [dict(vars(d), ok=d.ok) for d in self.derivatives],
+            "backends": [dict(vars(b), ok=b.ok) for b in self.backends],
+        }
+
+
+def check_derivatives(
+    form: Formulation, contexts: Iterable[tuple[str, Context]], *, h: float = 1e-6, tolerance: float = 1e-5
+) -> list[DerivativeCheck]:
+    r"""Central finite differences of every derivative a formulation's rows use.
+
+    Per row source and case:
+
+    * ``<row>: dB/dx, dB/dp`` -- the compiled gradients (:meth:`hcbf_qp.region.Region.barrier`
+      for the paper's construction: :math:`\partial B/\partial x_a`, :math:`\partial B/\partial x_h`,
+      :math:`\partial B/\partial\alpha`, :math:`\partial B/\partial\theta`;
+      :meth:`~hcbf_qp.barrier.SymbolicBarrier.evaluate` for zeroing rows) against differences of
+      the barrier value;
+    * ``<row>: B' along the motion`` -- the rate the row implies for a random correction
+      :math:`u_b` (:func:`_predicted_rate`) against the difference of the barrier along
+      :meth:`Context.advanced` with :math:`\dot x_a = f + g(u_c + u_b)` and the formulation's
+      own ``params``: this checks the context-to-rates mapping too.
+
+    Cases within 5 % of the boundary (:math:`|l| < 0.05\alpha^2`: B jumps at the boundary and
+    varies like :math:`1/l^2` inside it) and at :math:`x_a = x_h` are skipped for the differences.
+
+    Parameters
+    ----------
+    form : Formulation
+    contexts : iterable of (str, Context)
+        From :func:`random_contexts`.
+    h : float
+        Difference step (relative to ``max(1, |value|)``; s for the motion).
+    tolerance : float
+        The largest relative error accepted.
+
+    Returns
+    -------
+    list of DerivativeCheck
+        One per row and quantity, in the rows' order.
+    """
+    from ..barrier import GrowthBarrier, ZeroingBarrier
+    from ..region import RegionLaw
+
+    srcs = form.sources
+    errs: dict[str, list[float]] = {}
+    rng = np.random.default_rng(12345)
+
+    def rel(a: float, b: float, scale: float) -> float:
+        # relative to the larger value, floored at 1e-3 of the case's gradient scale (components
+        # that vanish, e.g. d|u|^p/du at u = 0, are compared with the gradient's size)
+        return abs(a - b) / max(abs(a), abs(b), scale, 1e-300)
+
+    for _, ctx in contexts:
+        p, r = form.params(ctx)
+        x = [float(v) for v in ctx.x_a]
+        for src in srcs:
+            inner = _inner(src)
+            ps, rs = _source_values(form, src, p, r)
+            own_p = src._back(ps) if isinstance(src, Renamed) else ps
+            if isinstance(inner, RegionLaw):
+                reg = inner.region
+                theta = {k: own_p[k] for k in reg.theta}
+                bv = reg.barrier(x, own_p["x_h"], own_p["alpha"], theta)
+                if abs(bv.l) < 0.05 * float(own_p["alpha"]) ** 2 + 1e-4 or bv.s < 1e-8:
+                    continue  # B jumps at the boundary and varies like 1/l^2 next to it
+                scale = 1e-3 * (float(np.abs(bv.dB_dx_a).max()) + abs(bv.B))
+
+                def B(
+                    xa: Any = None,
+                    xh: Any = None,
+                    al: Any = None,
+                    th: Any = None,
+                    _reg: Any = reg,
+                    _p: Any = own_p,
+                    _x: Any = x,
+                    _t: Any = theta,
+                ) -> float:
+                    return _reg.barrier(
+                        _x if xa is None else xa,
+                        _p["x_h"] if xh is None else xh,
+                        _p["alpha"] if al is None else al,
+                        _t if th is None else th,
+                    ).B
+
+                q = f"{src.name}: dB/dx_a"
+                for k in range(len(x)):
+                    hk = h * max(1.0, abs(x[k]))
+                    xp = list(x)
+                    xm = list(x)
+                    xp[k] += hk
+                    xm[k] -= hk
+                    errs.setdefault(q, []).append(rel((B(xa=xp) - B(xa=xm)) / (2 * hk), bv.dB_dx_a[k], scale))
+                xh0 = [float(v) for v in own_p["x_h"]]
+                q = f"{src.name}: dB/dx_h"
+                for k in range(len(xh0)):
+                    hk = h * max(1.0, abs(xh0[k]))
+                    hp = list(xh0)
+                    hm = list(xh0)
+                    hp[k] += hk
+                    hm[k] -= hk
+                    errs.setdefault(q, []).append(rel((B(xh=hp) - B(xh=hm)) / (2 * hk), bv.dB_dx_h[k], scale))
+                al = float(own_p["alpha"])
+                if al > 2 * h:
+                    fd = (B(al=al + h) - B(al=al - h)) / (2 * h)
+                    errs.setdefault(f"{src.name}: dB/dalpha", []).append(rel(fd, bv.dB_dalpha, scale))
+                for name, dim in reg.theta.items():
+                    val = np.atleast_1d(np.asarray(theta[name], dtype=float))
+                    for k in range(dim):
+                        hk = h * max(1.0, abs(val[k]))
+                        tp = dict(theta)
+                        tm = dict(theta)
+                        vp = val.copy()
+                        vm = val.copy()
+                        vp[k] += hk
+                        vm[k] -= hk
+                        tp[name] = vp.tolist() if dim > 1 else float(vp[0])
+                        tm[name] = vm.tolist() if dim > 1 else float(vm[0])
+                        fd = (B(th=tp) - B(th=tm)) / (2 * hk)
+                        errs.setdefault(f"{src.name}: dB/d{name}", []).append(
+                            rel(fd, bv.dB_dtheta[name][k], scale)
+                        )
+            elif isinstance(inner, (ZeroingBarrier, GrowthBarrier)):
+                bar = inner.barrier
+                own_r = src._back(rs) if isinstance(src, Renamed) else rs
+                ev = bar.evaluate(x, own_p, {k: own_r[k] for k in bar.varying})
+                scale = 1e-3 * (float(np.abs(ev.dB_dx).max()) + abs(ev.B))
+                q = f"{src.name}: dh/dx"
+                for k in range(len(x)):
+                    hk = h * max(1.0, abs(x[k]))
+                    xp = list(x)
+                    xm = list(x)
+                    xp[k] += hk
+                    xm[k] -= hk
+                    fd = (bar.value(xp, own_p) - bar.value(xm, own_p)) / (2 * hk)
+                    errs.setdefault(q, []).append(rel(fd, ev.dB_dx[k], scale))
+                for name, dim in bar.parameters.items():
+                    val = np.atleast_1d(np.asarray(own_p[name], dtype=float))
+                    for k in range(dim):
+                        hk = h * max(1.0, abs(val[k]))
+                        vp = val.copy()
+                        vm = val.copy()
+                        vp[k] += hk
+                        vm[k] -= hk
+                        pp = dict(own_p)
+                        pm = dict(own_p)
+                        pp[name] = vp.tolist() if dim > 1 else float(vp[0])
+                        pm[name] = vm.tolist() if dim > 1 else float(vm[0])
+                        fd = (bar.value(x, pp) - bar.value(x, pm)) / (2 * hk)
+                        errs.setdefault(f"{src.name}: dh/d{name}", []).append(
+                            rel(fd, ev.dB_dp[name][k], scale)
+                        )
+            else:
+                continue
+            # B' along the motion for a random correction
+            rows = src.rows(x, list(ctx.u_c), ps, rs)
+            u_b = rng.normal(size=src.m)
+            pred = _predicted_rate(src, rows[0], u_b, own_p)
+            if pred is None:
+                continue
+            u = np.asarray(ctx.u_c, dtype=float) + u_b
+            xdot = form.dynamics.xdot(x, u).tolist()
+            vals = []
+            for sgn in (1.0, -1.0):
+                c2 = ctx.advanced(sgn * h, xdot)
+                p2, _ = form.params(c2)
+                vals.append(
+                    _barrier_value(src, [float(v) for v in c2.x_a], {k: p2[k] for k in src.parameters})
+                )
+            fd = (vals[0] - vals[1]) / (2 * h)
+            B0 = _barrier_value(src, x, ps)
+            errs.setdefault(f"{src.name}: B' along the motion", []).append(
+                rel(fd, pred, 1e-3 * (abs(B0) + 1e-6))
+            )
+    order = [s.name for s in srcs]
+    keys = sorted(errs, key=lambda q: order.index(q.split(":", 1)[0]) if q.split(":", 1)[0] in order else 0)
+    return [DerivativeCheck(q, len(errs[q]), float(max(errs[q])), tolerance) for q in keys]
+
+
+def _exact_qp(problem: Any) -> np.ndarray | None:
+    """Exact solution of a tiny QP by enumerating active sets (None when infeasible)."""
+    P = np.asarray(problem.P)
+    q = np.asarray(problem.q)
+    k = P.shape[0]
+    A = [np.asarray(problem.G)] if problem.r else []
+    b = [np.asarray(problem.h)] if problem.r else []
+    lb = np.asarray(problem.lb)
+    ub = np.asarray(problem.ub)
+    eye = np.eye(k)
+    for i in range(k):
+        if ub[i] < math.inf:
+            A.append(eye[i : i + 1])
+            b.append(ub[i : i + 1])
+        if lb[i] > -math.inf:
+            A.append(-eye[i : i + 1])
+            b.append(-lb[i : i + 1])
+    Am = np.vstack(A) if A else np.zeros((0, k))
+    bm = np.concatenate(b) if b else np.zeros(0)
+    best: tuple[float, np.ndarray] | None = None
+    scale = 1.0 + float(np.abs(bm).max()) if bm.size else 1.0
+    for size in range(0, min(k, Am.shape[0]) + 1):
+        for S in itertools.combinations(range(Am.shape[0]), size):
+            idx = list(S)
+            AS = Am[idx]
+            M = np.block([[P, AS.T], [AS, np.zeros((size, size))]])
+            rhs = np.concatenate([-q, bm[idx]])
+            try:
+                sol = np.linalg.solve(M, rhs)
+            except np.linalg.LinAlgError:
+                continue
+            x, lam = sol[:k], sol[k:]
+            if np.all(Am @ x <= bm + 1e-10 * scale) and np.all(lam >= -1e-10 * scale):
+                val = 0.5 * x @ P @ x + q @ x
+                if best is None or val < best[0] - 1e-14 * (1 + abs(val)):
+                    best = (val, x)
+    return None if best is None else best[1]
+
+
+def check_backends(
+    form: Formulation, contexts: Iterable[tuple[str, Context]], backends: Sequence[str] | None = None
+) -> list[BackendCheck]:
+    r"""Every backend's ``u_b`` against the exact QP answer, case by case.
+
+    The exact answer enumerates the active sets of the step's built QP
+    (:meth:`~hcbf_qp.shield.Shield.build`). Where the QP is infeasible there is no exact answer:
+    every backend must then report the same policy outcome (status), and ``u_b`` is compared with
+    the first backend's. Each backend must stay within 100 times its stated tolerance, relative to
+    :math:`\max(1, \|u_b\|_\infty)`.
+
+    Parameters
+    ----------
+    form : Formulation
+    contexts : iterable of (str, Context)
+        From :func:`random_contexts`.
+    backends : sequence of str, optional
+        Default every installed backend that supports the formulation.
+
+    Returns
+    -------
+    list of BackendCheck
+    """
+    names = list(form.backends() if backends is None else backends)
+    shields = {b: form.shield(b) for b in names}
+    cases = list(contexts)
+    results = {b: BackendCheck(b, float(shields[b].tolerance), 0, 0.0) for b in names}
+    for _, ctx in cases:
+        p, r = form.params(ctx)
+        prob = shields[names[0]].build(ctx.x_a, ctx.u_c, p, r)
+        exact = _exact_qp(prob)
+        ref: np.ndarray | None = None if exact is None else exact[: form.dynamics.m]
+        ref_status: str | None = None
+        for b in names:
+            res = results[b]
+            try:
+                sol = shields[b].step(ctx.x_a, ctx.u_c, p, r, u_h=ctx.u_h)
+            except HcbfError as exc:
+                st = type(exc).__name__
+                res.statuses[st] = res.statuses.get(st, 0) + 1
+                if exact is not None:
+                    res.failures.append(f"{type(exc).__name__}: {exc}")
+                elif ref_status is None:
+                    ref_status = st
+                elif st != ref_status:
+                    res.failures.append(f"raised {st}, the first backend gave {ref_status}")
+                continue
+            st = sol.status.value
+            res.statuses[st] = res.statuses.get(st, 0) + 1
+            if exact is None:
+                if ref is None:
+                    ref, ref_status = sol.u_b, st
+                    continue
+                if st != ref_status:
+                    res.failures.append(f"status {st}, the first backend gave {ref_status}")
+                    continue
+            res.cases += 1
+            assert ref is not None
+            err = float(np.abs(sol.u_b - ref).max()) / max(1.0, float(np.abs(ref).max()))
+            res.max_rel_error = max(res.max_rel_error, err)
+    return [results[b] for b in names]
+
+
+def crosscheck_formulation(
+    spec: Any, *, cases: int = 60, seed: int = 0, backends: Sequence[str] | None = None, **kwargs: Any
+) -> FormulationCheck:
+    """Finite differences of every derivative and every backend's answer for one formulation.
+
+    Parameters
+    ----------
+    spec : str, Formulation subclass or Formulation
+        As :func:`load_formulation`; ``kwargs`` (gains and options) build it.
+    cases : int
+        Random contexts (:func:`random_contexts`).
+    seed : int
+    backends : sequence of str, optional
+        Default every installed backend that supports the formulation.
+    """
+    form = make_formulation(spec, **kwargs)
+    ctxs = random_contexts(form, cases, seed)
+    return FormulationCheck(form.name, check_derivatives(form, ctxs), check_backends(form, ctxs, backends))
