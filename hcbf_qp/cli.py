@@ -192,34 +192,57 @@ def _positive_float(text: str) -> float:
 
 @command(
     "crosscheck",
-    "compare the closed form, the symbolic route and every QP backend on the paper's law",
-    arg("--cases", type=_positive_int, default=1000, help="random cases (default 1000)"),
+    "cross-check a formulation (default the paper's circle): every route and backend against the "
+    "reference (the closed form for the circle, else the exact QP answer), finite differences of "
+    "every derivative",
+    arg("formulation", nargs="?", default=None, metavar="FORMULATION",
+        help="a built-in name, a file (my_shape.py) or module:attribute (default: circle, against the "
+             "closed form); a file or module is imported, which runs its code: trusted code only"),
+    arg("--cases", type=_positive_int, default=None,
+        help="random cases (default 1000 for the circle, 60 for another formulation)"),
     arg("--seed", type=_nonnegative_int, default=0, help="seed of the random cases (default 0)"),
     arg("--file", default=None, metavar="CASES.json",
         help="cases from a JSON file: a list of objects with x_a, x_h, alpha, alpha_dot, xh_dot, u_c, "
-             "K, C, alpha_max"),
+             "K, C, alpha_max (the circle), or with the Context fields the formulation needs"),
     arg("--routes", nargs="+", default=None, metavar="ROUTE",
         help="routes to run: closed_form, batched, symbolic, shield:<backend> (default all installed "
-             "but the known-inaccurate shield:casadi_qpoases, which runs only when named)"),
+             "but the known-inaccurate shield:casadi_qpoases, which runs only when named; another "
+             "formulation: shield:<backend> for the backends that support it)"),
     arg("--json", default=None, metavar="OUT", dest="json_out",
-        help="write every route's name, tolerance and u_b per case (null where it failed) as JSON"),
-    arg("--K", type=_positive_float, default=1.0, help="gain K of the random cases (default 1)"),
-    arg("--C", type=_positive_float, default=1.0, help="gain C of the random cases (default 1)"),
-    arg("--alpha-max", type=_positive_float, default=2.0, dest="alpha_max",
-        help="alpha_max of the random cases in m (default 2)"),
+        help="write every route's name, tolerance and u_b per case (null where it failed), and the "
+             "finite differences, as JSON"),
+    arg("--K", type=_positive_float, default=None,
+        help="gain K (default 1 for the circle's random cases, else the formulation's own)"),
+    arg("--C", type=_positive_float, default=None,
+        help="gain C (default 1 for the circle's random cases, else the formulation's own)"),
+    arg("--alpha-max", type=_positive_float, default=None, dest="alpha_max",
+        help="alpha_max in m (default 2 for the circle's random cases, else the formulation's own)"),
     arg("--no-progress", action="store_true", help="no progress bar on stderr"),
 )
 def _crosscheck(args: argparse.Namespace) -> int:
     from .atomic import check_writable_file, write_json
-    from .crosscheck import crosscheck, load_cases, random_cases
+    from .crosscheck import crosscheck, load_cases, load_contexts, random_cases
 
     if args.json_out:
         check_writable_file(args.json_out, what="--json")  # before anything runs
-    if args.file is not None:
-        cases = load_cases(args.file)
+    circle = args.formulation in (None, "circle")
+    gains = {k: v for k, v in (("K", args.K), ("C", args.C), ("alpha_max", args.alpha_max)) if v is not None}
+    if circle:
+        if args.file is not None:
+            cases = load_cases(args.file)
+        else:
+            kw = {"K": 1.0, "C": 1.0, "alpha_max": 2.0, **gains}
+            cases = random_cases(1000 if args.cases is None else args.cases, args.seed, **kw)
+        report = crosscheck(cases, args.routes, progress=not args.no_progress)
     else:
-        cases = random_cases(args.cases, args.seed, K=args.K, C=args.C, alpha_max=args.alpha_max)
-    report = crosscheck(cases, args.routes, progress=not args.no_progress)
+        from .formulation import make_formulation, random_contexts
+
+        form = make_formulation(args.formulation, **gains)
+        if args.file is not None:
+            ctxs = load_contexts(args.file, form)
+        else:
+            ctxs = random_contexts(form, 60 if args.cases is None else args.cases, args.seed)
+        report = crosscheck(ctxs, args.routes, formulation=form)
     print(report.table())
     if args.json_out:
         write_json(args.json_out, report.to_json())
@@ -261,7 +284,8 @@ def _compare_formulations(args: argparse.Namespace) -> int:
 
     from .atomic import check_writable_file, write_json
     from .compare import check_backend_name, compare, default_formulations
-    from .formulation import crosscheck_formulation
+    from .crosscheck import crosscheck
+    from .formulation import make_formulation, random_contexts
 
     check_backend_name(args.backend)  # before anything runs
     if args.json_out and args.json_out != "-":
@@ -271,7 +295,8 @@ def _compare_formulations(args: argparse.Namespace) -> int:
     checks = []
     if args.crosscheck:
         for name in names:
-            chk = crosscheck_formulation(name, cases=args.cases, seed=args.seed)
+            form = make_formulation(name)
+            chk = crosscheck(random_contexts(form, args.cases, args.seed), formulation=form)
             checks.append(chk)
             failed |= not chk.ok
             if args.json_out != "-":

@@ -32,6 +32,22 @@ any route runs.
 Routes known to be inaccurate (:data:`OPT_IN_ROUTES`: qpOASES' hot starts through CasADi) are
 left out of the default set and listed in the report as such; name them in ``routes`` to run
 them.
+
+Any formulation
+---------------
+The same check runs on any formulation (``crosscheck(cases, formulation=spec)``, ``hcbf-qp
+crosscheck my_shape.py``): a built-in name, a file or ``module:attribute``, loaded by
+:func:`hcbf_qp.formulation.load_formulation`. The paper's closed form is the reference where it
+applies, the circle (the default, above); for any other formulation the cases are
+:class:`~hcbf_qp.formulation.Context` objects (:func:`hcbf_qp.formulation.random_contexts`, or a
+JSON file of contexts, :func:`load_contexts`), the routes are ``shield:<backend>`` for every
+installed backend that supports it, and the reference (``exact_qp``) is the exact answer of each
+step's built QP by enumeration of its active sets (where the QP is infeasible the policy decides:
+every route must then agree with the first one, :func:`hcbf_qp.formulation.run_backends`). A
+route's tolerance there is 100 times the backend's stated one (the shield's own certificate
+allows 10 times). Every report, the circle's too, also carries central finite differences of
+every derivative the formulation's rows use (:func:`hcbf_qp.formulation.check_derivatives`),
+and its verdict requires them within their tolerance: one JSON contract (:meth:`CrosscheckReport.to_json`).
 """
 
 from __future__ import annotations
@@ -53,6 +69,8 @@ from .errors import CaseFileError, HcbfError, InvalidInputError, UnknownNameErro
 
 __all__ = [
     "CASE_KEYS",
+    "CONTEXT_KEYS",
+    "FD_RANGE",
     "MAX_DEPTH",
     "MAX_INT_DIGITS",
     "OPT_IN_ROUTES",
@@ -63,6 +81,7 @@ __all__ = [
     "crosscheck",
     "default_routes",
     "load_cases",
+    "load_contexts",
     "random_cases",
 ]
 
@@ -85,6 +104,11 @@ OPT_IN_ROUTES: dict[str, str] = {
     ),
 }
 """Routes known to fall outside their stated tolerance: run only when named, with the reason."""
+
+FD_RANGE: tuple[float, float] = (1e-4, 1e4)
+"""Scales (m, m/s, and the gains) at which the circle's cases also get finite differences: a case
+with a magnitude above the upper end, a radius below the lower one (but not 0) or gains outside
+it is checked by every route, not by differences of step 1e-6 (the report counts the cases)."""
 
 SYMBOLIC_TOLERANCE = 1e-12
 """Stated tolerance of the symbolic route and of the closed-form shield (relative, see above)."""
@@ -261,6 +285,11 @@ def load_cases(path: str | Path) -> list[Case]:
         an integer of more than :data:`MAX_INT_DIGITS` digits, is not a list, or an entry is
         malformed (the message names the entry and the key), e.g. vectors not of length 2.
     """
+    return [Case.from_mapping(d, f"cases[{i}]") for i, d in enumerate(_read_json_list(path))]
+
+
+def _read_json_list(path: str | Path) -> list[Any]:
+    """The non-empty JSON list of a case file, or a :class:`CaseFileError` saying what is wrong."""
     p = Path(path)
     try:
         raw = p.read_bytes()
@@ -289,7 +318,83 @@ def load_cases(path: str | Path) -> list[Case]:
         raise CaseFileError("file", str(p), "a JSON file of cases", type(exc).__name__) from None
     if not isinstance(data, list) or not data:
         raise CaseFileError("file", str(p), "a non-empty JSON list of case objects")
-    return [Case.from_mapping(d, f"cases[{i}]") for i, d in enumerate(data)]
+    return data
+
+
+CONTEXT_KEYS: tuple[str, ...] = ("x_a", "x_h", "xh_dot", "alpha", "alpha_dot", "u_c")
+"""The keys every context of a formulation's case file has (:func:`load_contexts`); the optional
+groups a formulation needs (``u_h``, ``path_angle``, ``obstacle``, ...) are further keys."""
+
+
+def load_contexts(path: str | Path, formulation: Any) -> list[tuple[str, Any]]:
+    """A formulation's cases from a JSON file: a list of objects with :class:`Context` fields.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file: a non-empty JSON list of objects, each with :data:`CONTEXT_KEYS` and the fields
+        of the optional groups the formulation needs (:attr:`~hcbf_qp.formulation.Formulation.needs`),
+        vectors of the formulation's dimension ``n``; no other keys. Read with the same guards as
+        :func:`load_cases` (UTF-8, :data:`MAX_DEPTH`, :data:`MAX_INT_DIGITS`).
+    formulation : str, Formulation subclass or Formulation
+        As :func:`hcbf_qp.formulation.make_formulation` (built with its defaults if not built).
+
+    Returns
+    -------
+    list of (str, Context)
+        ``("file", ctx)`` in file order, as :func:`hcbf_qp.formulation.random_contexts` gives.
+
+    Raises
+    ------
+    CaseFileError
+        The file is unreadable or malformed, or an entry lacks a key, has an unknown one, a wrong
+        length or a non-finite value (the message names the entry and the key).
+    """
+    from dataclasses import fields as dc_fields
+
+    from .formulation import Context, Formulation, make_formulation
+
+    form = formulation if isinstance(formulation, Formulation) else make_formulation(formulation)
+    known = [f.name for f in dc_fields(Context)]
+    need = list(CONTEXT_KEYS) + [f for f in form.fields_needed if f not in CONTEXT_KEYS]
+    vectors = {"x_a", "x_h", "xh_dot", "u_c", "u_h", "obstacle", "obstacle_velocity", "alpha_axes",
+               "alpha_axes_dot"}
+    out: list[tuple[str, Any]] = []
+    for i, d in enumerate(_read_json_list(path)):
+        where = f"cases[{i}]"
+        if not isinstance(d, Mapping):
+            raise CaseFileError(where, d, "an object with keys " + ", ".join(need))
+        missing = [k for k in need if k not in d]
+        extra = [k for k in d if k not in known]
+        if missing or extra:
+            detail = "; ".join(
+                q for q in (
+                    "missing " + ", ".join(missing) if missing else "",
+                    "unknown " + ", ".join(map(str, extra)) if extra else "",
+                ) if q
+            )
+            raise CaseFileError(where, sorted(map(str, d)), "the keys " + ", ".join(need)
+                                + " (and any other Context field)", detail)
+        vals: dict[str, Any] = {}
+        try:
+            for k, v in d.items():
+                if v is None:
+                    vals[k] = None
+                elif k in vectors:
+                    vals[k] = as_float_list(f"{where}.{k}", v, form.n)
+                else:
+                    vals[k] = as_float(f"{where}.{k}", v, nonnegative=k in ("alpha", "obstacle_radius"))
+        except InvalidInputError as exc:
+            raise CaseFileError(exc.argument, exc.value, exc.expected) from exc
+        if vals["alpha"] > form.alpha_max:
+            raise CaseFileError(f"{where}.alpha", vals["alpha"], f"alpha <= alpha_max = {form.alpha_max}")
+        ctx = Context(**vals)
+        try:
+            form.check_context(ctx)
+        except InvalidInputError as exc:
+            raise CaseFileError(where, exc.value, exc.expected) from exc
+        out.append(("file", ctx))
+    return out
 
 
 class _LongInteger(Exception):
@@ -340,8 +445,12 @@ class RouteResult:
         Seconds per case, in case order (NaN where the route gave no answer; for the batch,
         the batch time divided evenly). Shields and laws are built before the timing starts.
     max_abs_error, max_rel_error : float
-        Largest absolute and relative (module docstring) error of ``u_b`` against the closed
-        form over the answered cases.
+        Largest absolute and relative (module docstring) error of ``u_b`` against the reference
+        over the answered cases.
+    failed : list of bool, optional
+        Per case, whether giving no answer there is a failure. ``None`` (the circle): every case
+        without an answer is one. A formulation's route sets it: where the QP is infeasible and
+        the policy raises on every route alike, no answer is the agreed outcome.
     """
 
     name: str
@@ -351,10 +460,13 @@ class RouteResult:
     times: np.ndarray = field(repr=False)
     max_abs_error: float = 0.0
     max_rel_error: float = 0.0
+    failed: list[bool] | None = None
 
     @property
     def failures(self) -> int:
-        """Cases where the route gave no answer."""
+        """Cases where the route failed (gave no answer, unless that was the agreed outcome)."""
+        if self.failed is not None:
+            return sum(self.failed)
         return sum(1 for u in self.u_b if u is None)
 
     @property
@@ -387,29 +499,45 @@ class RouteResult:
 
 @dataclass
 class CrosscheckReport:
-    """All routes on the same cases; the reference is ``closed_form``.
+    """All routes on the same cases against one reference, and the finite differences.
 
     Attributes
     ----------
-    cases : list of Case
-        The cases, in the order of every route's ``u_b`` and ``status``.
+    cases : list of Case or list of Context
+        The cases (the circle's :class:`Case`, another formulation's contexts), in the order of
+        every route's ``u_b`` and ``status``.
     routes : list of RouteResult
-        One per route, ``closed_form`` first.
+        One per route (the circle: ``closed_form`` first).
     left_out : dict of str to str
         Installed routes of :data:`OPT_IN_ROUTES` not run (the default set leaves them out), with
         the reason.
+    formulation : str
+        The formulation's name (``"circle"``: the paper's, against its closed form).
+    reference : str
+        ``"closed_form"`` (the circle) or ``"exact_qp"`` (the exact answer of each step's QP).
+    derivatives : list of DerivativeCheck
+        Finite differences of every derivative the formulation's rows use
+        (:func:`hcbf_qp.formulation.check_derivatives`).
+    backends : list of BackendCheck or None
+        Another formulation: the summaries of :func:`hcbf_qp.formulation.check_backends`.
     """
 
-    cases: list[Case]
+    cases: list[Any]
     routes: list[RouteResult]
     left_out: dict[str, str] = field(default_factory=dict)
+    formulation: str = "circle"
+    reference: str = "closed_form"
+    derivatives: list[Any] = field(default_factory=list)
+    backends: list[Any] | None = None
 
     def table(self) -> str:
-        """A plain-text table, one line per route."""
+        """A plain-text table, one line per route, then the finite differences."""
         head = (f"{'route':<22} {'tolerance':>9} {'max abs err':>11} {'max rel err':>11} "
                 f"{'median us':>9} {'p99 us':>8} {'failures':>8} {'flagged':>7}  verdict")
-        lines = [f"cross-check of {len(self.cases)} cases against the closed form (relative error: "
-                 "|du_b|_inf / max(1, |u_b|_inf))", head, "-" * len(head)]
+        against = ("the closed form" if self.reference == "closed_form"
+                   else "the exact QP answer (active sets; infeasible: the first route)")
+        lines = [f"cross-check of formulation {self.formulation!r}: {len(self.cases)} cases against "
+                 f"{against} (relative error: |du_b|_inf / max(1, |u_b|_inf))", head, "-" * len(head)]
         for r in self.routes:
             t = r.times * 1e6
             ok = np.isfinite(t).any()
@@ -427,22 +555,43 @@ class CrosscheckReport:
         for name, why in self.left_out.items():
             lines.append(f"{name:<22} not run: known to be inaccurate ({why}); "
                          f"opt in with --routes {name}")
+        if self.derivatives:
+            lines += ["", "finite differences of every derivative (central, relative error):"]
+            for d in self.derivatives:
+                lines.append(
+                    f"  {d.quantity:<34} {d.cases:5d} cases  max {d.max_rel_error:9.2e}  "
+                    f"tol {d.tolerance:7.1e}  " + ("ok" if d.ok else "FAILED")
+                )
         return "\n".join(lines)
 
     @property
     def ok(self) -> bool:
-        """Every route within its tolerance."""
-        return all(r.within_tolerance for r in self.routes)
+        """Every route within its tolerance and every finite-difference check passed."""
+        return all(r.within_tolerance for r in self.routes) and all(d.ok for d in self.derivatives)
 
     def to_json(self) -> dict[str, Any]:
-        """The report as plain JSON types."""
-        return {
+        """The report as plain JSON types (one contract for every formulation).
+
+        ``formulation``, ``cases``, ``reference`` (``"closed_form"`` or ``"exact_qp"``),
+        ``relative_error``, ``routes`` (each :meth:`RouteResult.to_json`), ``left_out``,
+        ``derivatives`` (quantity, cases, max_rel_error, tolerance, ok) and ``ok``; a formulation
+        other than the circle adds ``backends``, the summaries of
+        :func:`hcbf_qp.formulation.check_backends` (the fields ``compare-formulations
+        --crosscheck`` wrote).
+        """
+        out: dict[str, Any] = {
+            "formulation": self.formulation,
             "cases": len(self.cases),
-            "reference": "closed_form",
+            "reference": self.reference,
             "relative_error": "max_k |u_b - u_b_ref|_inf / max(1, |u_b_ref|_inf)",
             "routes": [r.to_json() for r in self.routes],
             "left_out": [{"name": k, "reason": v} for k, v in self.left_out.items()],
+            "derivatives": [dict(vars(d), ok=d.ok) for d in self.derivatives],
+            "ok": self.ok,
         }
+        if self.backends is not None:
+            out["backends"] = [dict(vars(b), ok=b.ok) for b in self.backends]
+        return out
 
 
 def available_routes() -> tuple[str, ...]:
@@ -532,28 +681,45 @@ def _batched(cases: Sequence[Case]) -> tuple[list[list[float] | None], list[str]
 
 
 def crosscheck(
-    cases: Iterable[Case], routes: Sequence[str] | None = None, *, progress: bool = False
+    cases: Iterable[Any],
+    routes: Sequence[str] | None = None,
+    *,
+    formulation: Any = None,
+    progress: bool = False,
 ) -> CrosscheckReport:
-    """Run every route on every case and compare with the closed form.
+    """Run every route on every case and compare with the reference; check every derivative.
 
     Parameters
     ----------
-    cases : iterable of Case
-        From :func:`random_cases` or :func:`load_cases`.
+    cases : iterable of Case, or of Context / (str, Context) for a formulation
+        The circle: from :func:`random_cases` or :func:`load_cases`. Another formulation: from
+        :func:`hcbf_qp.formulation.random_contexts` or :func:`load_contexts`.
     routes : sequence of str, optional
-        Route names (:func:`available_routes`); default :func:`default_routes` (all but the
-        known-inaccurate :data:`OPT_IN_ROUTES`, which the report lists as left out).
-        ``closed_form`` always runs (it is the reference).
+        Route names. The circle: :func:`available_routes`, default :func:`default_routes` (all
+        but the known-inaccurate :data:`OPT_IN_ROUTES`, which the report lists as left out);
+        ``closed_form`` always runs (it is the reference). Another formulation:
+        ``shield:<backend>`` for backends that support it, default all of them but
+        :data:`OPT_IN_ROUTES`.
+    formulation : str, Formulation subclass or Formulation, optional
+        ``None`` or ``"circle"``: the paper's circle against its closed form (each case its own
+        ``K, C, alpha_max``). Anything else: that formulation (a built-in name, ``my_shape.py``,
+        ``module:attribute``, a class or a built instance, as
+        :func:`hcbf_qp.formulation.make_formulation`) against the exact QP answer.
     progress : bool
-        Show a progress bar (tqdm, on stderr).
+        Show a progress bar (tqdm, on stderr; the circle's routes).
 
     Returns
     -------
     CrosscheckReport
     """
+    if formulation is not None and not (isinstance(formulation, str) and formulation == "circle"):
+        return _crosscheck_formulation(cases, routes, formulation)
     cases = list(cases)
     if not cases:
         raise InvalidInputError("cases", cases, "at least one case")
+    for i, c in enumerate(cases):
+        if not isinstance(c, Case):
+            raise InvalidInputError(f"cases[{i}]", c, "a Case (random_cases, load_cases) for the circle")
     names = list(default_routes() if routes is None else routes)
     left_out = {r: OPT_IN_ROUTES[r] for r in available_routes() if r in OPT_IN_ROUTES and r not in names}
     for nm in names:
@@ -621,4 +787,72 @@ def crosscheck(
         results.append(RouteResult(nm, tol, u, st, tt, abs_e, rel_e))
     if bar is not None:
         bar.close()
-    return CrosscheckReport(cases, results, left_out)
+    return CrosscheckReport(cases, results, left_out, derivatives=_circle_derivatives(cases))
+
+
+def _circle_derivatives(cases: Sequence[Case]) -> list[Any]:
+    """Finite differences of the circle formulation's derivatives at the cases (per gain set)."""
+    from .formulation import Context, check_derivatives, make_formulation
+
+    groups: dict[tuple[float, float, float], list[tuple[str, Any]]] = {}
+    for c in cases:
+        mags = [abs(v) for v in (*c.x_a, *c.x_h, *c.xh_dot, *c.u_c, c.alpha_dot, c.alpha)]
+        if max(mags) > FD_RANGE[1] or 0.0 < c.alpha < FD_RANGE[0] or not all(
+            FD_RANGE[0] <= v <= FD_RANGE[1] for v in (c.K, c.C, c.alpha_max)
+        ):
+            continue  # a difference step of 1e-6 is meaningless (or overflows) at such scales
+        ctx = Context(x_a=list(c.x_a), x_h=list(c.x_h), xh_dot=list(c.xh_dot), alpha=c.alpha,
+                      alpha_dot=c.alpha_dot, u_c=list(c.u_c))
+        groups.setdefault((c.K, c.C, c.alpha_max), []).append(("case", ctx))
+    merged: dict[str, Any] = {}
+    for (K, C, am), ctxs in groups.items():
+        form = make_formulation("circle", K=K, C=C, alpha_max=am)
+        for d in check_derivatives(form, ctxs):
+            m = merged.get(d.quantity)
+            if m is None:
+                merged[d.quantity] = d
+            else:
+                m.cases += d.cases
+                m.max_rel_error = max(m.max_rel_error, d.max_rel_error)
+    return list(merged.values())
+
+
+def _crosscheck_formulation(
+    cases: Iterable[Any], routes: Sequence[str] | None, spec: Any
+) -> CrosscheckReport:
+    """Every backend's shield of one formulation against the exact QP answer, and its derivatives."""
+    from .formulation import Context, Formulation, check_derivatives, make_formulation, run_backends
+
+    form = spec if isinstance(spec, Formulation) else make_formulation(spec)
+    ctxs: list[tuple[str, Any]] = []
+    for i, c in enumerate(cases):
+        ctx = c[1] if isinstance(c, tuple) and len(c) == 2 else c
+        if not isinstance(ctx, Context):
+            raise InvalidInputError(
+                f"cases[{i}]", c, f"a Context (or (str, Context)) for formulation {form.name!r}"
+            )
+        form.check_context(ctx)
+        ctxs.append(("case", ctx) if ctx is c else (str(c[0]), ctx))
+    if not ctxs:
+        raise InvalidInputError("cases", ctxs, "at least one case")
+    supported = [f"shield:{b}" for b in form.backends()]
+    names = list(r for r in supported if r not in OPT_IN_ROUTES) if routes is None else list(routes)
+    for nm in names:
+        if nm not in supported:
+            raise UnknownNameError(
+                "routes", nm, f"a route of formulation {form.name!r}: " + ", ".join(supported)
+            )
+    if not names:
+        raise InvalidInputError("routes", routes, "at least one route")
+    left_out = {r: OPT_IN_ROUTES[r] for r in supported if r in OPT_IN_ROUTES and r not in names}
+    derivatives = check_derivatives(form, ctxs)  # first: its messages name the formulation's params
+    runs = run_backends(form, ctxs, [nm.split(":", 1)[1] for nm in names])
+    results = []
+    for nm, run in zip(names, runs):
+        abs_e = max((e for e in run.abs_errors if e is not None), default=0.0)
+        results.append(RouteResult(nm, 100.0 * run.check.tolerance, run.u_b, run.status, run.times, abs_e,
+                                   run.check.max_rel_error, run.failed))
+    return CrosscheckReport(
+        [c for _, c in ctxs], results, left_out, formulation=form.name, reference="exact_qp",
+        derivatives=derivatives, backends=[run.check for run in runs],
+    )

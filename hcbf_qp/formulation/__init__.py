@@ -70,8 +70,9 @@ Every public name below is importable from :mod:`hcbf_qp.formulation` itself.
 * :mod:`~hcbf_qp.formulation.loader` -- :func:`load_formulation`, :func:`make_formulation`,
   :func:`builtin_formulations`, :func:`available_formulations`;
 * :mod:`~hcbf_qp.formulation.contexts` -- :func:`random_contexts`;
-* :mod:`~hcbf_qp.formulation.checks` -- :func:`check_derivatives`, :func:`check_backends` and their
-  results (the machinery of :mod:`hcbf_qp.crosscheck`, the one cross-check of any formulation).
+* :mod:`~hcbf_qp.formulation.checks` -- :func:`check_derivatives`, :func:`check_backends`,
+  :func:`run_backends` and their results (the machinery of :mod:`hcbf_qp.crosscheck`, the one
+  cross-check of any formulation).
 
 The superellipse's geometry (:func:`superellipse_excursion`,
 :func:`superellipse_min_curvature_radius`) lives with its formulation in
@@ -94,11 +95,13 @@ from .base import (
 )
 from .checks import (
     BackendCheck,
+    BackendRun,
     DerivativeCheck,
     FormulationCheck,
     check_backends,
     check_derivatives,
     crosscheck_formulation,
+    run_backends,
 )
 from .contexts import random_contexts
 from .geometry import box_excursion, circle_excursion, limited_rate
@@ -116,6 +119,7 @@ __all__ = [
     "ENTRY_POINT_GROUP",
     "PREFERRED_QP_BACKENDS",
     "BackendCheck",
+    "BackendRun",
     "Context",
     "DerivativeCheck",
     "FastZeroing",
@@ -137,6 +141,7 @@ __all__ = [
     "option_float",
     "option_pair",
     "random_contexts",
+    "run_backends",
     "superellipse_excursion",
     "superellipse_min_curvature_radius",
 ]

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,11 +25,13 @@ from .sources import Renamed
 
 __all__ = [
     "BackendCheck",
+    "BackendRun",
     "DerivativeCheck",
     "FormulationCheck",
     "check_backends",
     "check_derivatives",
     "crosscheck_formulation",
+    "run_backends",
 ]
 
 
@@ -237,7 +241,8 @@ def check_derivatives(
       own ``params``: this checks the context-to-rates mapping too.
 
     Cases within 5 % of the boundary (:math:`|l| < 0.05\alpha^2`: B jumps at the boundary and
-    varies like :math:`1/l^2` inside it) and at :math:`x_a = x_h` are skipped for the differences.
+    varies like :math:`1/l^2` inside it) and at :math:`x_a = x_h` are skipped for the differences, and
+    the motion's difference where a step of it would take the radius below 0.
 
     Parameters
     ----------
@@ -371,8 +376,8 @@ def check_derivatives(
             rows = src.rows(x, list(ctx.u_c), ps, rs)
             u_b = rng.normal(size=src.m)
             pred = _predicted_rate(src, rows[0], u_b, own_p)
-            if pred is None:
-                continue
+            if pred is None or ctx.alpha < h * abs(ctx.alpha_dot):
+                continue  # (a difference step would take the radius below 0)
             u = np.asarray(ctx.u_c, dtype=float) + u_b
             xdot = form.dynamics.xdot(x, u).tolist()
             vals = []
@@ -454,10 +459,70 @@ def check_backends(
     -------
     list of BackendCheck
     """
+    return [run.check for run in run_backends(form, contexts, backends)]
+
+
+@dataclass
+class BackendRun:
+    r"""One backend's answers case by case (what :func:`check_backends` and the cross-check report).
+
+    Attributes
+    ----------
+    check : BackendCheck
+        The summary :func:`check_backends` returns.
+    u_b : list of (list of float or None)
+        Per case, the backend's correction, or None where it raised or its status differed from
+        the first backend's where the QP is infeasible.
+    status : list of str
+        Per case, ``"ok"`` (optimal), the status the step reported, the error it raised, or the
+        disagreement with the first backend.
+    times : ndarray
+        Seconds per :meth:`~hcbf_qp.shield.Shield.step` (NaN where it raised).
+    abs_errors : list of (float or None)
+        Per case, :math:`\|u_b - u_b^*\|_\infty` against the exact answer (or the first backend's);
+        None where not compared.
+    failed : list of bool
+        Per case, whether it is one of ``check.failures`` (a raise where the QP has an exact
+        answer, or a disagreement with the first backend where it has none).
+    """
+
+    check: BackendCheck
+    u_b: list[list[float] | None]
+    status: list[str]
+    times: np.ndarray
+    abs_errors: list[float | None]
+    failed: list[bool]
+
+
+def run_backends(
+    form: Formulation, contexts: Iterable[tuple[str, Context]], backends: Sequence[str] | None = None
+) -> list[BackendRun]:
+    """Step every backend's shield on every case and compare with the exact QP answer.
+
+    The comparison of :func:`check_backends` (which returns the summaries), with each case's
+    answer, status and step time kept.
+
+    Parameters
+    ----------
+    form : Formulation
+    contexts : iterable of (str, Context)
+        From :func:`random_contexts`.
+    backends : sequence of str, optional
+        Default every installed backend that supports the formulation.
+
+    Returns
+    -------
+    list of BackendRun
+        One per backend, in the given order.
+    """
     names = list(form.backends() if backends is None else backends)
     shields = {b: form.shield(b) for b in names}
     cases = list(contexts)
     results = {b: BackendCheck(b, float(shields[b].tolerance), 0, 0.0) for b in names}
+    per: dict[str, tuple[list[Any], list[str], list[float], list[float | None], list[bool]]] = {
+        b: ([], [], [], [], []) for b in names
+    }
+    clock = time.perf_counter
     for _, ctx in cases:
         p, r = form.params(ctx)
         prob = shields[names[0]].build(ctx.x_a, ctx.u_c, p, r)
@@ -466,10 +531,17 @@ def check_backends(
         ref_status: str | None = None
         for b in names:
             res = results[b]
+            us, sts, ts, errs, bad = per[b]
+            nfail = len(res.failures)
+            t0 = clock()
             try:
                 sol = shields[b].step(ctx.x_a, ctx.u_c, p, r, u_h=ctx.u_h)
             except HcbfError as exc:
+                ts.append(math.nan)
+                us.append(None)
+                errs.append(None)
                 st = type(exc).__name__
+                sts.append(st)
                 res.statuses[st] = res.statuses.get(st, 0) + 1
                 if exact is not None:
                     res.failures.append(f"{type(exc).__name__}: {exc}")
@@ -477,27 +549,49 @@ def check_backends(
                     ref_status = st
                 elif st != ref_status:
                     res.failures.append(f"raised {st}, the first backend gave {ref_status}")
+                bad.append(len(res.failures) > nfail)
                 continue
+            ts.append(clock() - t0)
             st = sol.status.value
             res.statuses[st] = res.statuses.get(st, 0) + 1
             if exact is None:
                 if ref is None:
                     ref, ref_status = sol.u_b, st
+                    us.append(sol.u_b.tolist())
+                    sts.append("ok" if st == "optimal" else st)
+                    errs.append(0.0)
+                    bad.append(False)
                     continue
                 if st != ref_status:
                     res.failures.append(f"status {st}, the first backend gave {ref_status}")
+                    us.append(None)
+                    sts.append(f"status {st}, the first backend gave {ref_status}")
+                    errs.append(None)
+                    bad.append(True)
                     continue
             res.cases += 1
             assert ref is not None
-            err = float(np.abs(sol.u_b - ref).max()) / max(1.0, float(np.abs(ref).max()))
+            d = float(np.abs(sol.u_b - ref).max())
+            err = d / max(1.0, float(np.abs(ref).max()))
             res.max_rel_error = max(res.max_rel_error, err)
-    return [results[b] for b in names]
+            us.append(sol.u_b.tolist())
+            sts.append("ok" if st == "optimal" else st)
+            errs.append(d)
+            bad.append(False)
+    return [
+        BackendRun(results[b], per[b][0], per[b][1], np.array(per[b][2]), per[b][3], per[b][4]) for b in names
+    ]
 
 
 def crosscheck_formulation(
     spec: Any, *, cases: int = 60, seed: int = 0, backends: Sequence[str] | None = None, **kwargs: Any
 ) -> FormulationCheck:
-    """Finite differences of every derivative and every backend's answer for one formulation.
+    """Deprecated alias: finite differences of every derivative and every backend's answer.
+
+    .. deprecated:: 0.2
+        Use :func:`hcbf_qp.crosscheck.crosscheck` with ``formulation=spec`` (the same checks, the
+        closed form as the reference for the circle, one JSON contract); this returns the old
+        :class:`FormulationCheck` for a release.
 
     Parameters
     ----------
@@ -509,6 +603,12 @@ def crosscheck_formulation(
     backends : sequence of str, optional
         Default every installed backend that supports the formulation.
     """
+    warnings.warn(
+        "crosscheck_formulation is deprecated: use hcbf_qp.crosscheck.crosscheck(cases, formulation=spec) "
+        "(or `hcbf-qp crosscheck FORMULATION`), the one cross-check of every formulation",
+        DeprecationWarning,
+        stacklevel=2,
+    )
     form = make_formulation(spec, **kwargs)
     ctxs = random_contexts(form, cases, seed)
     return FormulationCheck(form.name, check_derivatives(form, ctxs), check_backends(form, ctxs, backends))
