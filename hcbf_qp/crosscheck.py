@@ -562,6 +562,7 @@ class CrosscheckReport:
                     f"  {d.quantity:<34} {d.cases:5d} cases  max {d.max_rel_error:9.2e}  "
                     f"tol {d.tolerance:7.1e}  " + ("ok" if d.ok else "FAILED")
                 )
+        lines += ["", "verdict: " + ("ok" if self.ok else "FAILED")]
         return "\n".join(lines)
 
     @property
