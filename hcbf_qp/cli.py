@@ -1,7 +1,8 @@
 """The ``hcbf-qp`` command.
 
 Subcommands: ``reproduce`` (the pilot experiment), ``crosscheck`` (every route against the
-closed form), ``compare-formulations`` (every formulation on the same scenario).
+closed form), ``compare-formulations`` (every formulation on the same scenario), ``sweep``
+(parameter sweeps on Dask) and ``calibrate`` (fit the operator model on the baseline).
 
 Each subcommand is one function decorated with :func:`command`, which declares its name,
 help and arguments; :func:`main` builds the parser from the registry. Adding a subcommand
@@ -336,6 +337,81 @@ def _compare_formulations(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 1
     return 1 if (args.strict and failed) else 0
+
+
+@command(
+    "sweep",
+    "run a parameter sweep of the pilot experiment from a TOML spec on Dask (resumable; tidy Parquet/CSV)",
+    arg("spec", metavar="SPEC.toml", help="the sweep spec (docs/sweeps.md)"),
+    arg("--out", default=None, metavar="DIR", help="output folder (default sweeps/<spec name>)"),
+    arg("--scheduler", default=None, metavar="ADDRESS",
+        help="a running Dask scheduler tcp://HOST:PORT, or 'inline' for this process (default: an "
+             "embedded LocalCluster)"),
+    arg("--workers", type=_positive_int, default=None, help="LocalCluster worker processes (default: CPUs)"),
+    arg("--retry-errors", action="store_true", help="run again the points whose earlier run raised"),
+    arg("--plot", action="store_true", help="also draw each axis against each metric with confidence bands"),
+    arg("--no-progress", action="store_true", help="no progress bar on stderr"),
+)
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep.run import run_sweep
+    from .sweep.spec import load_spec
+
+    spec = load_spec(args.spec)
+    out = args.out if args.out is not None else f"sweeps/{spec.name}"
+    res = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers,
+                    progress=not args.no_progress, retry_errors=args.retry_errors)
+    print(res.summary())
+    for key, err in res.errors.items():
+        print(f"point {key} raised: {err}")
+    for key, err in res.lost.items():
+        print(f"point {key} not finished (run again to resume): {err}")
+    if args.plot:
+        from .sweep.plot import plot_sweep
+
+        res.files += plot_sweep(res.out, spec)
+    print(f"wrote {res.out}: " + ", ".join(f.name for f in res.files))
+    return 0 if res.complete and not res.errors else 1
+
+
+@command(
+    "calibrate",
+    "fit operator-model parameters (within their literature ranges) to the simple-HSC row of Table 1, "
+    "then predict the proposed method's row on held-out cohorts",
+    arg("--out", default="calibration", metavar="DIR", help="output folder (default calibration/)"),
+    arg("--parameters", nargs="+", default=None, metavar="NAME",
+        help="parameters to fit (default: joystick.K_L nominal.K_rel nominal.K_tight nominal.T_p "
+             "nominal.remnant_deg nominal.speed_frac_C)"),
+    arg("--target", default=None, metavar="TARGET.json",
+        help="target table {metric: {area: value}} of simple HSC (default: the paper's)"),
+    arg("--samples", type=_positive_int, default=24, help="Latin-hypercube points (default 24)"),
+    arg("--refine", type=_nonnegative_int, default=12, help="refinement points around the best (default 12)"),
+    arg("--operators", type=_positive_int, default=8, help="cohort size per point (default 8)"),
+    arg("--seed", type=_nonnegative_int, default=0, help="cohort seed of the fit (default 0)"),
+    arg("--holdout-seeds", type=_nonnegative_int, nargs="+", default=[1, 2, 3, 4], dest="holdout_seeds",
+        help="cohort seeds of the held-out prediction (default 1 2 3 4)"),
+    arg("--scheduler", default=None, metavar="ADDRESS", help="as for sweep (default: a LocalCluster)"),
+    arg("--workers", type=_positive_int, default=None, help="LocalCluster worker processes"),
+    arg("--no-progress", action="store_true", help="no progress bars on stderr"),
+)
+def _calibrate(args: argparse.Namespace) -> int:
+    from .sweep.calibrate import DEFAULT_PARAMETERS, calibrate, load_target
+
+    cal = calibrate(
+        args.out,
+        parameters=args.parameters or DEFAULT_PARAMETERS,
+        target=load_target(args.target) if args.target else None,
+        samples=args.samples,
+        refine=args.refine,
+        operators=args.operators,
+        seed=args.seed,
+        holdout_seeds=args.holdout_seeds,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        progress=not args.no_progress,
+    )
+    print(cal.report())
+    print(f"\nwrote {args.out}/calibration.json, {args.out}/calibration.md")
+    return 0
 
 
 def _build_parser() -> argparse.ArgumentParser:
