@@ -172,6 +172,7 @@ def test_times_align_with_the_cases_and_exclude_construction(monkeypatch):
     from hcbf_qp.errors import SolverError
 
     real = cc._runner
+    events: list[str] = []
 
     def runner(name):
         if name != "shield:flaky":
@@ -179,11 +180,16 @@ def test_times_align_with_the_cases_and_exclude_construction(monkeypatch):
         fn, _ = real("shield:closed_form")
 
         def flaky(c):
+            events.append("case")
             if c.alpha > 1.0:
                 raise SolverError("injected", backend="flaky")
             return fn(c)
 
-        flaky.prepare = fn.prepare
+        def prepare(*a, **k):
+            events.append("prepare")
+            return fn.prepare(*a, **k)
+
+        flaky.prepare = prepare
         return flaky, 1e-12
 
     monkeypatch.setattr(cc, "_runner", runner)
@@ -191,6 +197,5 @@ def test_times_align_with_the_cases_and_exclude_construction(monkeypatch):
     r = crosscheck(cases, ["shield:flaky"]).routes[1]
     assert r.times.shape == (40,)
     assert all(np.isnan(t) == (u is None) for t, u in zip(r.times, r.u_b))
-    # the first case is timed like the others (the shield was built before timing)
-    ok = r.times[np.isfinite(r.times)]
-    assert ok[0] < 20 * np.median(ok)
+    # the shield was built (prepare) before the first timed case, not inside its timing
+    assert events[0] == "prepare" and events.count("prepare") == 1 and events.count("case") == 40, events
