@@ -32,3 +32,23 @@ def test_ci_installs_as_the_readme_says_and_runs_its_test_command():
     pip = re.search(r"pip install [^&]+", install_and_run).group(0).strip()
     assert pip in ci, (pip, ci)
     assert test in ci.splitlines()[-1] or any(line.strip() == test for line in ci.splitlines())
+
+
+def test_every_package_is_listed_for_the_wheel():
+    """pyproject's explicit package list names every folder of hcbf_qp with an __init__.py.
+
+    A package missing there installs in editable mode (the tests pass) but is absent from the
+    wheel; CI's wheel check would fail late, this test fails at once.
+    """
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for p in (ROOT / "hcbf_qp").rglob("__init__.py")
+        if "__pycache__" not in p.parts
+    }
+    assert found <= listed, f"add to [tool.setuptools] packages: {sorted(found - listed)}"
+    assert "hcbf_qp.formulations" in listed
