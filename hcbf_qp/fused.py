@@ -73,6 +73,8 @@ class FusedRegionQP:
         Silence the plugin's C output while building (qpOASES prints a banner) and during
         calls (its error lines reach Python's ``sys.stdout``).
 
+    Notes
+    -----
     The answer is not checked here: the shield hands it, with the conic's multipliers, to the
     certificate (:mod:`hcbf_qp.certificate`) like every other route's.
 

@@ -61,6 +61,8 @@ class Solution:
     total_time : float
         Seconds for the whole step (barrier evaluation, QP, this object).
 
+    Notes
+    -----
     Properties: ``u`` (the applied input :math:`u_c + u_b`), ``slack`` (dict: the slack
     of every softened or relaxed row, in its row's units), ``slack_penalty`` (the penalty
     term's value :math:`\sum_j \rho_j\phi(\sigma_j)`), ``backend_status`` (what the
