@@ -65,6 +65,7 @@ import casadi as ca
 import numpy as np
 
 from ._validate import as_array, as_float, as_float_list, check_choice
+from .classk import Linear, as_class_k
 from .dynamics import (
     ControlAffine,
     _as_sx,
@@ -84,6 +85,7 @@ from .errors import (
     InvalidInputError,
     NotACBFError,
     NumericalRangeError,
+    RelativeDegreeError,
     ShapeError,
     UnknownNameError,
 )
@@ -1117,6 +1119,33 @@ def _dot(a: list[float], b: list[float]) -> float:
     return acc
 
 
+def _check_first_order(barrier: Any, row: str) -> None:
+    """Refuse a first-order row on a barrier whose ``L_g B`` vanishes identically (issue 16).
+
+    Decided once per barrier (cached on it) by :func:`hcbf_qp.reldeg.relative_degree`.
+    """
+    if not isinstance(barrier, SymbolicBarrier):
+        return
+    r = getattr(barrier, "_relative_degree", None)
+    if r is None:
+        from .reldeg import relative_degree
+
+        sys = barrier.dynamics
+        syms = [v for k, v in barrier.symbols.items() if k != "x"]
+        r = relative_degree(barrier.expr, sys.x, sys.f_sym, sys.g_sym, syms)[:2]
+        barrier._relative_degree = r
+    if r[0] != 1:
+        deg = f"relative degree {r[0]}" if r[0] else f"no input in its first {barrier.n} derivatives"
+        raise RelativeDegreeError(
+            "barrier",
+            barrier.name,
+            "a barrier whose L_g B is not identically zero for a first-order row",
+            f"L_g B = 0 identically ({r[1]}) on system {barrier.dynamics.name!r}: {deg}; "
+            f"a {row} would never correct anything. Use hcbf_qp.hocbf.HighOrderBarrier(barrier)"
+            + (f" (order {r[0]})" if r[0] else ""),
+        )
+
+
 class _BarrierRows:
     """What the zeroing and growth rows share: the compiled barrier, its name, its parameters."""
 
@@ -1127,6 +1156,7 @@ class _BarrierRows:
     def _bind(self, barrier: SymbolicBarrier, name: str | None) -> None:
         if not isinstance(barrier, SymbolicBarrier):
             raise ShapeError("barrier", barrier, "a hcbf_qp.barrier.SymbolicBarrier")
+        _check_first_order(barrier, type(self).__name__)
         self.barrier = barrier
         self.name = barrier.name if name is None else _check_name("name", name)
         self.m = barrier.m
@@ -1201,15 +1231,24 @@ class ZeroingBarrier(_BarrierRows):
     ----------
     barrier : SymbolicBarrier
         The compiled :math:`h`.
-    gamma : float
-        Class-K gain :math:`\gamma > 0` (1/s).
+    gamma : float or hcbf_qp.classk.ClassK
+        Class-K gain :math:`\gamma > 0` (1/s) of :math:`\kappa(h) = \gamma h`, or any
+        :class:`~hcbf_qp.classk.ClassK` (the row then has :math:`\kappa(h)` in place of
+        :math:`\gamma h`; a :class:`~hcbf_qp.classk.Linear` gives the same numbers as its gain).
     name : str, optional
         Row name; default the barrier's name.
+
+    Raises
+    ------
+    RelativeDegreeError
+        :math:`L_g h` vanishes identically (relative degree > 1): use
+        :class:`hcbf_qp.hocbf.HighOrderBarrier`.
     """
 
-    def __init__(self, barrier: SymbolicBarrier, gamma: float = 1.0, *, name: str | None = None) -> None:
+    def __init__(self, barrier: SymbolicBarrier, gamma: Any = 1.0, *, name: str | None = None) -> None:
         self._bind(barrier, name)
-        self.gamma = as_float("gamma", gamma, positive=True)
+        self.class_k = as_class_k("gamma", gamma)
+        self.gamma: float | None = self.class_k.gain if isinstance(self.class_k, Linear) else None
 
     @classmethod
     def from_function(
@@ -1269,7 +1308,8 @@ class ZeroingBarrier(_BarrierRows):
         h = o[0]
         lf = o[L.o_dx.stop]
         dt = o[-1]
-        b = lf + _dot(lg, uc) + dt + self.gamma * h
+        kh = self.gamma * h if self.gamma is not None else self.class_k(h)
+        b = lf + _dot(lg, uc) + dt + kh
         if not _isfinite(b):
             raise NumericalRangeError(f"b of row {self.name!r}", "the terms are too large")
         return ConstraintRow(
@@ -1277,7 +1317,7 @@ class ZeroingBarrier(_BarrierRows):
             b,
             self.name,
             h,
-            {"h": h, "LfB": lf, "LgB": np.array(lg), "dB_dt": dt, "gamma": self.gamma},
+            {"h": h, "LfB": lf, "LgB": np.array(lg), "dB_dt": dt, "gamma": self.gamma, "kappa": kh},
         )
 
     def row_values(
@@ -1298,7 +1338,8 @@ class ZeroingBarrier(_BarrierRows):
         try:
             o = self._fast.terms(x, params, rates)
             lg = o[self._fast._o_lg]
-            b = o[self._fast._o_lf] + _dot(lg, u_c) + o[-1] + self.gamma * o[0]
+            kh = self.gamma * o[0] if self.gamma is not None else self.class_k(o[0])
+            b = o[self._fast._o_lf] + _dot(lg, u_c) + o[-1] + kh
             if not _isfinite(b):
                 raise ValueError
         except (KeyError, TypeError, ValueError):
@@ -1307,7 +1348,8 @@ class ZeroingBarrier(_BarrierRows):
         return [([-v for v in lg], b)]
 
     def __repr__(self) -> str:
-        return f"ZeroingBarrier(name={self.name!r}, gamma={self.gamma!r}, barrier={self.barrier!r})"
+        k = self.gamma if self.gamma is not None else self.class_k
+        return f"ZeroingBarrier(name={self.name!r}, gamma={k!r}, barrier={self.barrier!r})"
 
 
 class GrowthBarrier(_BarrierRows):
@@ -1331,6 +1373,12 @@ class GrowthBarrier(_BarrierRows):
         Gains of Definition 1, both ``> 0``.
     name : str, optional
         Row name; default the barrier's name.
+
+    Raises
+    ------
+    RelativeDegreeError
+        :math:`L_g B` vanishes identically (relative degree > 1): use
+        :class:`hcbf_qp.hocbf.HighOrderBarrier` with ``growth=(K, C)``.
     """
 
     def __init__(self, barrier: SymbolicBarrier, K: float, C: float, *, name: str | None = None) -> None:

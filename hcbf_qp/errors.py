@@ -13,6 +13,7 @@ the natural built-in so that generic ``except ValueError`` code keeps working:
     │   ├── UnknownNameError                 unknown backend, formulation, option value
     │   ├── CaseFileError                    malformed JSON case file
     │   ├── BarrierDefinitionError           a symbolic barrier/dynamics that cannot be built
+    │   │   └── RelativeDegreeError          a first-order row on a barrier with L_g h = 0 identically
     │   └── UnsupportedProblemError          a backend given a problem outside its class
     ├── NumericalRangeError (ArithmeticError) a finite input whose result leaves float64
     ├── NotACBFError (ArithmeticError)       the CBF condition cannot be met: L_g B = 0 and I > Q
@@ -41,6 +42,7 @@ __all__ = [
     "NotACBFError",
     "NumericalRangeError",
     "OutOfRangeError",
+    "RelativeDegreeError",
     "ShapeError",
     "SolverError",
     "SolverNotAvailableError",
@@ -107,6 +109,15 @@ class CaseFileError(InvalidInputError):
 
 class BarrierDefinitionError(InvalidInputError):
     """A symbolic barrier, region or dynamics definition cannot be built (shapes, symbols)."""
+
+
+class RelativeDegreeError(BarrierDefinitionError):
+    """A first-order barrier row on a barrier whose ``L_g h`` vanishes identically.
+
+    The input does not enter :math:`\\dot h` (relative degree > 1, e.g. a position barrier on
+    a double integrator), so a first-order row can never correct anything. The message names the
+    relative degree found and the fix: :class:`hcbf_qp.hocbf.HighOrderBarrier`.
+    """
 
 
 class UnsupportedProblemError(InvalidInputError):
