@@ -1,0 +1,247 @@
+r"""Control Lyapunov functions as shield rows: the CLF-CBF-QP.
+
+A CLF :math:`V(x, p) \ge 0` asks :math:`\dot V \le -\kappa(V)`: with
+:math:`u = u_c + u_b` and a slack :math:`\delta \ge 0` that lets safety win when the two
+conflict,
+
+.. math::
+
+    L_g V\,u_b - \delta \le -\bigl(L_f V + L_g V\,u_c + \partial V/\partial t + \kappa(V)\bigr),
+
+i.e. a :class:`~hcbf_qp.barrier.ConstraintRow` ``a = L_g V``, ``b = -(...)`` that the shield
+softens: pass ``soft={clf.name: weight}`` to :class:`~hcbf_qp.shield.Shield` (or build it with
+:func:`clf_cbf_shield`), and the shield's QP is the CLF-CBF-QP of Ames et al. (2014)
+
+.. math::
+
+    \min_{u_b,\,\delta}\ \|u_b - d\|_W^2 + \rho\,\delta^2\quad\text{s.t. the CLF row, the barrier
+    rows, the input limits}.
+
+(CBF-CLF-Helper, ``ctrlCbfClfQp``, writes :math:`\tfrac12 u^\top H u + \tfrac12 p\,\delta^2`
+with a free-signed slack; at the optimum the slack is non-negative, so the problems are the
+same with :math:`W = H/2`, :math:`\rho = p/2`.) :mod:`hcbf_qp.examples.acc` reproduces its
+adaptive-cruise-control demo.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ._validate import as_float, as_float_list
+from .barrier import ConstraintRow, SymbolicBarrier, _dot, _FastRow
+from .classk import Linear, as_class_k
+from .dynamics import _check_name
+from .errors import NumericalRangeError, RelativeDegreeError, ShapeError
+
+__all__ = ["LyapunovRow", "clf_cbf_shield"]
+
+_isfinite = math.isfinite
+
+
+class LyapunovRow:
+    r"""The CLF row :math:`\dot V \le -\kappa(V) + \delta` of a :class:`~hcbf_qp.barrier.SymbolicBarrier` :math:`V`.
+
+    Parameters
+    ----------
+    clf : SymbolicBarrier
+        :math:`V(x, p)` (a non-negative function, zero at the goal).
+    rate : float or ClassK
+        :math:`\kappa` (a number is a linear rate :math:`\lambda > 0`, 1/s).
+    name : str, optional
+        Row name; default the CLF's name. Soften it in the shield with ``soft={name: weight}``.
+
+    Raises
+    ------
+    RelativeDegreeError
+        :math:`L_g V` vanishes identically: the input cannot decrease :math:`V` directly (use a
+        CLF of relative degree one, e.g. on the velocity error).
+    """
+
+    n_rows = 1
+
+    def __init__(self, clf: SymbolicBarrier, rate: Any = 1.0, *, name: str | None = None) -> None:
+        if not isinstance(clf, SymbolicBarrier):
+            raise ShapeError("clf", clf, "a hcbf_qp.barrier.SymbolicBarrier")
+        from .barrier import _check_first_order
+
+        try:
+            _check_first_order(clf, "LyapunovRow")
+        except RelativeDegreeError as exc:
+            raise RelativeDegreeError(
+                "clf", clf.name, "a CLF whose L_g V is not identically zero", exc.args[0]
+            ) from exc
+        self.clf = clf
+        self.name = clf.name if name is None else _check_name("name", name)
+        self.m = clf.m
+        self.n = clf.n
+        self.class_k = as_class_k("rate", rate)
+        self.rate: float | None = self.class_k.gain if isinstance(self.class_k, Linear) else None
+        self._fast = _FastRow(clf)
+
+    @property
+    def parameters(self) -> Mapping[str, int]:
+        """The CLF's parameters (name -> dimension)."""
+        return self.clf.parameters
+
+    @property
+    def rate_names(self) -> tuple[str, ...]:
+        """The CLF's time-varying parameters, whose rates :meth:`rows` needs."""
+        return tuple(self.clf.varying)
+
+    def _row(self, o: list[float], lg: list[float], lf: float, uc: list[float]) -> tuple[list[float], float]:
+        V = o[0]
+        kv = self.rate * V if self.rate is not None else self.class_k(V)
+        b = -(lf + _dot(lg, uc) + o[-1] + kv)
+        return list(lg), b
+
+    def row(
+        self,
+        x: Any,
+        u_c: Any,
+        params: Mapping[str, Any] | None = None,
+        rates: Mapping[str, Any] | None = None,
+    ) -> ConstraintRow:
+        r"""The row ``L_g V u_b <= -(L_f V + L_g V u_c + dV/dt + kappa(V))`` at ``x``.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state.
+        u_c : array_like, shape (m,)
+            The nominal input (``0`` for a plain CLF-CBF-QP on :math:`u`).
+        params : mapping of str to array_like, optional
+            A value for every parameter of the CLF.
+        rates : mapping of str to array_like, optional
+            The rates of its time-varying parameters.
+
+        Returns
+        -------
+        ConstraintRow
+            ``value`` is :math:`V`; ``info`` holds ``V``, ``LfV``, ``LgV``, ``dV_dt``.
+
+        Raises
+        ------
+        InvalidInputError
+            A missing, unknown or malformed argument.
+        NumericalRangeError
+            A term is not finite at this state.
+        """
+        bar = self.clf
+        o = bar._run(bar._pack(x, params, rates, True))
+        uc = as_float_list("u_c", u_c, self.m)
+        L = bar._layout
+        lg = o[L.o_lg]
+        lf = o[L.o_dx.stop]
+        a, b = self._row(o, lg, lf, uc)
+        if not _isfinite(b):
+            raise NumericalRangeError(f"b of row {self.name!r}", "the terms are too large")
+        return ConstraintRow(
+            np.array(a), b, self.name, o[0], {"V": o[0], "LfV": lf, "LgV": np.array(lg), "dV_dt": o[-1]}
+        )
+
+    def rows(
+        self,
+        x: Any,
+        u_c: Any,
+        params: Mapping[str, Any] | None = None,
+        rates: Mapping[str, Any] | None = None,
+    ) -> tuple[ConstraintRow, ...]:
+        """``(row(...),)``: the :class:`~hcbf_qp.barrier.RowSource` interface.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state.
+        u_c : array_like, shape (m,)
+            The nominal input.
+        params : mapping of str to array_like, optional
+            As :meth:`row`.
+        rates : mapping of str to array_like, optional
+            As :meth:`row`.
+        """
+        return (self.row(x, u_c, params, rates),)
+
+    def row_values(
+        self, x: list[float], u_c: list[float], params: Mapping[str, Any], rates: Mapping[str, Any]
+    ) -> list[tuple[list[float], float]]:
+        """The row as ``[(a, b)]`` with plain floats (the shield's per-step path; same numbers as :meth:`row`).
+
+        Parameters
+        ----------
+        x, u_c : list of float
+            State and nominal input.
+        params, rates : mapping of str to float or list of float
+            As :meth:`row`.
+        """
+        try:
+            o = self._fast.terms(x, params, rates)
+            a, b = self._row(o, o[self._fast._o_lg], o[self._fast._o_lf], u_c)
+            if not _isfinite(b):
+                raise ValueError
+        except (KeyError, TypeError, ValueError):
+            row = self.row(x, u_c, params, rates)
+            return [(row.a.tolist(), row.b)]
+        return [(a, b)]
+
+    def __repr__(self) -> str:
+        k = self.rate if self.rate is not None else self.class_k
+        return f"LyapunovRow(name={self.name!r}, rate={k!r}, clf={self.clf!r})"
+
+
+def clf_cbf_shield(
+    clf: LyapunovRow,
+    barriers: Sequence[Any],
+    *,
+    slack_weight: float,
+    weight: Any = None,
+    input_limits: Any = None,
+    objective: str = "min_norm",
+    backend: str = "auto",
+    name: str = "clf_cbf_qp",
+) -> Any:
+    r"""A :class:`~hcbf_qp.shield.Shield` that is the CLF-CBF-QP: the CLF row softened, the barriers hard.
+
+    Parameters
+    ----------
+    clf : LyapunovRow
+        The Lyapunov row.
+    barriers : sequence of RowSource
+        The safety rows (kept hard: never relaxed).
+    slack_weight : float
+        :math:`\rho > 0` of :math:`\rho\,\delta^2` (in 1 / (row units)^2 relative to the
+        objective).
+    weight : float or array_like, optional
+        :math:`W` of :math:`\|u_b - d\|_W^2` (e.g. :math:`1/m^2` for a force input).
+    input_limits : InputLimits or (lower, upper), optional
+        Limits on the applied input.
+    objective : {"min_norm", "reference"}
+        As :class:`~hcbf_qp.shield.Shield`.
+    backend : str
+        As :class:`~hcbf_qp.shield.Shield`.
+    name : str
+        The shield's name.
+
+    Returns
+    -------
+    Shield
+    """
+    from .shield import Shield
+
+    if not isinstance(clf, LyapunovRow):
+        raise ShapeError("clf", clf, "a hcbf_qp.clf.LyapunovRow")
+    rho = as_float("slack_weight", slack_weight, positive=True)
+    srcs = [clf, *barriers]
+    return Shield(
+        srcs,
+        objective=objective,  # type: ignore[arg-type]
+        weight=weight,
+        input_limits=input_limits,
+        soft={clf.name: rho},
+        hard=tuple(s.name for s in barriers),
+        backend=backend,
+        name=name,
+    )
