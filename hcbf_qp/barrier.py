@@ -604,6 +604,11 @@ class SymbolicBarrier:
         self.parameters = dict(spec)
         self.constant = const
         self.varying = tuple(k for k in spec if k not in const)
+        for k in self.varying:  # the rate of k is named k_dot (issue 16: was a raw CasADi RuntimeError)
+            if f"{k}_dot" in spec:
+                raise BarrierDefinitionError(
+                    "params", f"{k}_dot", f"a name other than {k}_dot (the rate of {k!r} is named so)"
+                )
         x = sys.x
         syms = {k: ca.SX.sym(k, d) for k, d in spec.items()}
         expr = _as_sx("fn", _call_user("fn", fn, x, **syms), 1, 1)

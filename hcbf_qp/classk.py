@@ -33,7 +33,7 @@ Shapes
 :class:`Custom` ``fn``
     The user's CasADi ``Function`` (one scalar in, one scalar out) or Python callable over a
     scalar ``SX``; checked at construction: :math:`\kappa(0) = 0` and strictly increasing on a
-    probe grid over :math:`[-10^3, 10^3]`.
+    probe grid over :math:`[-100, 100]`.
 """
 
 from __future__ import annotations
@@ -210,7 +210,7 @@ class Rational(ClassK):
         return self.gain * e / (1.0 + ca.fabs(e) / self.scale)
 
 
-_PROBE = np.concatenate([-np.logspace(3, -6, 40), [0.0], np.logspace(-6, 3, 40)])
+_PROBE = np.concatenate([-np.logspace(2, -6, 40), [0.0], np.logspace(-6, 2, 40)])
 
 
 class Custom(ClassK):
@@ -263,7 +263,7 @@ class Custom(ClassK):
         self._compile()
         vals = np.array([float(self.function(v)) for v in _PROBE])
         if not np.isfinite(vals).all():
-            raise BarrierDefinitionError("fn", fn, "a finite kappa on [-1e3, 1e3]", "NaN or inf on the probe grid")
+            raise BarrierDefinitionError("fn", fn, "a finite kappa on [-100, 100]", "NaN or inf on the probe grid")
         if vals[40] != 0.0:
             raise BarrierDefinitionError("fn", fn, "kappa(0) = 0", f"kappa(0) = {vals[40]!r}")
         if not (np.diff(vals) > 0).all():

@@ -11,7 +11,8 @@ it. :func:`identically_zero` decides :math:`L_g(\cdot) \equiv 0` in two steps:
    structural or numeric zero (``is_zero``) or it depends on none of the inputs
    (``casadi.depends_on``) and evaluates to 0;
 2. a numerical probe as a guard: the expression at 24 seeded random points of the inputs
-   (standard normal and ten times that). A structurally non-zero expression that is 0 at every
+   (standard normal: moderate magnitudes, where rounding stays near the machine epsilon of
+   the terms; e.g. :math:`\cosh^2` of a large argument would drown the identity). A structurally non-zero expression that is 0 at every
    finite probe, to rounding relative to the size of its terms, is an identity that
    simplification missed (e.g. :math:`\cosh^2 - \sinh^2 - 1`) and counts as zero; a
    structural zero that is non-zero at a probe would be a CasADi defect and raises.
@@ -73,9 +74,8 @@ def identically_zero(
     rng = np.random.default_rng(_SEED)
     finite = 0
     nonzero = False
-    for k in range(_N_PROBE):
-        scale = 1.0 if k < _N_PROBE // 2 else 10.0
-        args = [rng.standard_normal(v.numel()) * scale for v in ins]
+    for _ in range(_N_PROBE):
+        args = [rng.standard_normal(v.numel()) for v in ins]
         with np.errstate(all="ignore"):
             res = fn(*args)
         val = np.asarray(res[0]).ravel()
