@@ -121,14 +121,14 @@ def region_at(episode: str, t: float) -> dict[str, object]:
 def build(
     kind: str = "zeroing", params: RovParameters = BLUEROV2_HEAVY, *, margin: float = 0.0, backend: str = "auto"
 ) -> tuple:
-    """The ROV, the barrier, its high-order row and the shield (thrust limits as input limits).
+    r"""The ROV, the barrier, its high-order row and the shield (thrust limits as input limits).
 
     Parameters
     ----------
     kind : {"zeroing", "growth"}
         The construction (module docstring).
     margin : float
-        ``"zeroing"`` only: :math:`h = \alpha^2 - \|x_h - p\|^2 - \text{margin}` (m^2), room for
+        ``"zeroing"`` only: :math:`h = \alpha^2 - \|x_h - p\|^2 - \mathrm{margin}` (m^2), room for
         the gap between the continuous-time guarantee and a sampled, held input.
     params : RovParameters
         The vehicle.
