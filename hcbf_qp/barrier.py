@@ -57,6 +57,7 @@ eqs. 2-4), :class:`hcbf_qp.region.RegionLaw` the paper's eq. 9.
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol, runtime_checkable
@@ -1124,6 +1125,9 @@ def _dot(a: list[float], b: list[float]) -> float:
     return acc
 
 
+_RELATIVE_DEGREE: weakref.WeakKeyDictionary[Any, tuple[int, str]] = weakref.WeakKeyDictionary()
+
+
 def _check_first_order(barrier: Any, row: str) -> None:
     """Refuse a first-order row on a barrier whose ``L_g B`` vanishes identically (issue 16).
 
@@ -1131,14 +1135,14 @@ def _check_first_order(barrier: Any, row: str) -> None:
     """
     if not isinstance(barrier, SymbolicBarrier):
         return
-    r = getattr(barrier, "_relative_degree", None)
+    r = _RELATIVE_DEGREE.get(barrier)
     if r is None:
         from .reldeg import relative_degree
 
         sys = barrier.dynamics
         syms = [v for k, v in barrier.symbols.items() if k != "x"]
         r = relative_degree(barrier.expr, sys.x, sys.f_sym, sys.g_sym, syms)[:2]
-        barrier._relative_degree = r
+        _RELATIVE_DEGREE[barrier] = r
     if r[0] != 1:
         deg = f"relative degree {r[0]}" if r[0] else f"no input in its first {barrier.n} derivatives"
         raise RelativeDegreeError(

@@ -240,7 +240,9 @@ class Custom(ClassK):
         self.smooth = bool(smooth)
         if isinstance(fn, ca.Function):
             if fn.n_in() != 1 or fn.n_out() != 1 or fn.nnz_in(0) != 1 or fn.nnz_out(0) != 1:
-                raise BarrierDefinitionError("fn", fn, "a casadi.Function with one scalar input and one scalar output")
+                raise BarrierDefinitionError(
+                    "fn", fn, "a casadi.Function with one scalar input and one scalar output"
+                )
             self._user: Any = fn
         elif callable(fn):
             self._user = fn
@@ -251,25 +253,34 @@ class Custom(ClassK):
             e = ca.SX(self._user(h))
         except Exception as exc:  # the user's code: report what failed, chained
             raise BarrierDefinitionError(
-                "fn", fn, "a function callable on a scalar casadi.SX", f"it raised {type(exc).__name__}: {exc}"
+                "fn",
+                fn,
+                "a function callable on a scalar casadi.SX",
+                f"it raised {type(exc).__name__}: {exc}",
             ) from exc
         if e.shape != (1, 1):
             raise BarrierDefinitionError("fn", fn, "a scalar result", f"got shape {e.shape}")
         probe = ca.Function("kappa_probe", [h], [e], {"allow_free": True})
         if probe.has_free():
-            raise BarrierDefinitionError("fn", fn, "an expression in its argument only", "it has free symbols")
+            raise BarrierDefinitionError(
+                "fn", fn, "an expression in its argument only", "it has free symbols"
+            )
         self._expr_h = h
         self._expr = e
         self._compile()
         vals = np.array([float(self.function(v)) for v in _PROBE])
         if not np.isfinite(vals).all():
-            raise BarrierDefinitionError("fn", fn, "a finite kappa on [-100, 100]", "NaN or inf on the probe grid")
+            raise BarrierDefinitionError(
+                "fn", fn, "a finite kappa on [-100, 100]", "NaN or inf on the probe grid"
+            )
         if vals[40] != 0.0:
             raise BarrierDefinitionError("fn", fn, "kappa(0) = 0", f"kappa(0) = {vals[40]!r}")
         if not (np.diff(vals) > 0).all():
             k = int(np.argmin(np.diff(vals) > 0))
             raise BarrierDefinitionError(
-                "fn", fn, "a strictly increasing kappa",
+                "fn",
+                fn,
+                "a strictly increasing kappa",
                 f"kappa({_PROBE[k]!r}) = {vals[k]!r} >= kappa({_PROBE[k + 1]!r}) = {vals[k + 1]!r}",
             )
 
@@ -285,14 +296,14 @@ class Custom(ClassK):
 
 
 def as_class_k(argument: str, value: Any) -> ClassK:
-    """``value`` as a :class:`ClassK`: a positive number is a :class:`Linear` gain.
+    r"""``value`` as a :class:`ClassK`: a positive number is a :class:`Linear` gain.
 
     Parameters
     ----------
     argument : str
         The argument's name, for the error message.
     value : float or ClassK
-        A gain :math:`\\gamma > 0` or a class-K object.
+        A gain :math:`\gamma > 0` or a class-K object.
 
     Returns
     -------
@@ -306,5 +317,7 @@ def as_class_k(argument: str, value: Any) -> ClassK:
     if isinstance(value, ClassK):
         return value
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ShapeError(argument, value, "a positive gain or a hcbf_qp.classk.ClassK (Linear, Power, Rational, Custom)")
+        raise ShapeError(
+            argument, value, "a positive gain or a hcbf_qp.classk.ClassK (Linear, Power, Rational, Custom)"
+        )
     return Linear(as_float(argument, value, positive=True))

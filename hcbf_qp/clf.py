@@ -43,7 +43,7 @@ _isfinite = math.isfinite
 
 
 class LyapunovRow:
-    r"""The CLF row :math:`\dot V \le -\kappa(V) + \delta` of a :class:`~hcbf_qp.barrier.SymbolicBarrier` :math:`V`.
+    r"""The CLF row :math:`\dot V \le -\kappa(V) + \delta` of a barrier object :math:`V`.
 
     Parameters
     ----------
@@ -168,7 +168,7 @@ class LyapunovRow:
     def row_values(
         self, x: list[float], u_c: list[float], params: Mapping[str, Any], rates: Mapping[str, Any]
     ) -> list[tuple[list[float], float]]:
-        """The row as ``[(a, b)]`` with plain floats (the shield's per-step path; same numbers as :meth:`row`).
+        """The row as ``[(a, b)]`` with plain floats: the shield's per-step path, the numbers of :meth:`row`.
 
         Parameters
         ----------

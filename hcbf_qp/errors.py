@@ -112,9 +112,9 @@ class BarrierDefinitionError(InvalidInputError):
 
 
 class RelativeDegreeError(BarrierDefinitionError):
-    """A first-order barrier row on a barrier whose ``L_g h`` vanishes identically.
+    r"""A first-order barrier row on a barrier whose ``L_g h`` vanishes identically.
 
-    The input does not enter :math:`\\dot h` (relative degree > 1, e.g. a position barrier on
+    The input does not enter :math:`\dot h` (relative degree > 1, e.g. a position barrier on
     a double integrator), so a first-order row can never correct anything. The message names the
     relative degree found and the fix: :class:`hcbf_qp.hocbf.HighOrderBarrier`.
     """

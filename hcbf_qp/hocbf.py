@@ -32,7 +32,8 @@ radius). Each time derivative then brings one more derivative of :math:`p`:
 
 .. math::
 
-    \dot e = \frac{\partial e}{\partial x}(f + g u) + \sum_k\sum_{j} \frac{\partial e}{\partial p_k^{(j)}}\,p_k^{(j+1)},
+    \dot e = \frac{\partial e}{\partial x}(f + g u)
+        + \sum_k\sum_{j} \frac{\partial e}{\partial p_k^{(j)}}\,p_k^{(j+1)},
 
 so :math:`\psi_i` depends on :math:`p, \dot p, \dots, p^{(i)}` and the row on :math:`p^{(r)}`.
 For every time-varying parameter ``p`` of the barrier the high-order barrier therefore takes
@@ -176,7 +177,10 @@ class HighOrderBarrier:
                 K, C = growth
             except (TypeError, ValueError) as exc:
                 raise ShapeError("growth", growth, "a pair (K, C)") from exc
-            self.growth = (as_float("growth[0] (K)", K, positive=True), as_float("growth[1] (C)", C, positive=True))
+            self.growth = (
+                as_float("growth[0] (K)", K, positive=True),
+                as_float("growth[1] (C)", C, positive=True),
+            )
         sys = barrier.dynamics
         x = sys.x
         base = {k: v for k, v in barrier.symbols.items() if k != "x"}
@@ -218,13 +222,16 @@ class HighOrderBarrier:
         )
         if r == 0:
             raise BarrierDefinitionError(
-                "barrier", barrier.name,
+                "barrier",
+                barrier.name,
                 f"a barrier whose input enters one of its first {top} time derivatives",
                 f"L_g of the chain vanishes identically up to order {top} on system {sys.name!r}",
             )
         if order is not None and int(order) != r:
             raise BarrierDefinitionError(
-                "order", order, f"the detected relative degree {r}",
+                "order",
+                order,
+                f"the detected relative degree {r}",
                 f"L_g vanishes identically up to order {r - 1} and not at order {r}",
             )
         self.order = r
@@ -235,8 +242,11 @@ class HighOrderBarrier:
             ks = [as_class_k(f"class_k[{i}]", v) for i, v in enumerate(class_k)]
             if len(ks) != n_k:
                 raise BarrierDefinitionError(
-                    "class_k", class_k, f"{n_k} class-K function(s) (relative degree {r}"
-                    + (", growth form" if self.growth else "") + ") or one for all",
+                    "class_k",
+                    class_k,
+                    f"{n_k} class-K function(s) (relative degree {r}"
+                    + (", growth form" if self.growth else "")
+                    + ") or one for all",
                     f"got {len(ks)}",
                 )
         else:
@@ -244,7 +254,9 @@ class HighOrderBarrier:
         for i, kap in enumerate(ks[:-1]):
             if not kap.smooth:
                 raise BarrierDefinitionError(
-                    "class_k", kap, "smooth class-K functions at the inner orders (they are differentiated)",
+                    "class_k",
+                    kap,
+                    "smooth class-K functions at the inner orders (they are differentiated)",
                     f"order {i + 1 + (self.growth is not None)} of {r} is {kap.name}",
                 )
         self.class_ks: tuple[ClassK | None, ...] = ((None,) if self.growth is not None else ()) + tuple(ks)
@@ -259,14 +271,15 @@ class HighOrderBarrier:
             lf, tdot, lg = drift(psi[-1])
             scale = ca.norm_2(ca.jacobian(psi[-1], x).T) * ca.norm_fro(sys.g_sym)
             if not identically_zero(lg, [x, *inputs], scale):  # pragma: no cover - r says so
-                raise BarrierDefinitionError("barrier", barrier.name, "a chain without the input below order r")
+                raise BarrierDefinitionError(
+                    "barrier", barrier.name, "a chain without the input below order r"
+                )
             if i == 1 and self.growth is not None:
                 Kg, Cg = self.growth
                 psi.append(Kg * psi[0] + Cg - (lf + tdot))
             else:
-                kap = self.class_ks[i - 1]
-                assert kap is not None
-                psi.append(lf + tdot + kap.sx(psi[-1]))
+                ki = ks[i - 1 - (self.growth is not None)]
+                psi.append(lf + tdot + ki.sx(psi[-1]))
         lf, tdot, lg = drift(psi[-1])
         self.psi = psi
         # parameters and rates
@@ -291,13 +304,9 @@ class HighOrderBarrier:
         self._rdims = tuple((k, params[k]) for k in rates)
         # the last class-K: in Python for a linear one (the first-order numbers), else symbolic
         last = self.class_ks[-1]
-        if self.growth is not None and r == 1:
-            Kg, Cg = self.growth
-            kap_out = ca.SX(0)
-        elif isinstance(last, Linear):
+        if last is None or isinstance(last, Linear):  # growth at order 1, or linear: in Python
             kap_out = ca.SX(0)
         else:
-            assert last is not None
             kap_out = last.sx(psi[-1])
         self._last_gain = last.gain if isinstance(last, Linear) else None
         z = ca.vertcat(x, *syms.values(), *rates.values())
@@ -347,8 +356,11 @@ class HighOrderBarrier:
         if len(pm) != len(self._pdims) or any(k not in pm for k, _ in self._pdims):
             _check_keys("params", pm, self.parameters, f"the parameters of high-order barrier {self.name!r}")
             _missing(
-                "params", pm, self.parameters,
-                f"a value for every parameter of high-order barrier {self.name!r}: " + ", ".join(self.parameters),
+                "params",
+                pm,
+                self.parameters,
+                f"a value for every parameter of high-order barrier {self.name!r}: "
+                + ", ".join(self.parameters),
                 " (the derivatives of a time-varying parameter are parameters; see hcbf_qp.hocbf)",
             )
         for k, d in self._pdims:
@@ -358,14 +370,18 @@ class HighOrderBarrier:
             for k in rm:
                 if k not in self.rate_symbols:
                     raise UnknownNameError(
-                        "rates", k,
+                        "rates",
+                        k,
                         "one of the rates of high-order barrier "
                         f"{self.name!r} (the order-{self.order} derivatives, named for the highest "
                         "derivative parameter): " + (", ".join(self.rate_names) or "(none)"),
                     )
             _missing(
-                "rates", rm, self.rate_names,
-                f"a rate for every highest derivative parameter of {self.name!r}: " + ", ".join(self.rate_names),
+                "rates",
+                rm,
+                self.rate_names,
+                f"a rate for every highest derivative parameter of {self.name!r}: "
+                + ", ".join(self.rate_names),
             )
         for k, d in self._rdims:
             vals += _vals(f"rates[{k!r}]", rm[k], d)
@@ -380,14 +396,26 @@ class HighOrderBarrier:
             bad = next(i for i, v in enumerate(o) if not _isfinite(v))
             r = self.order
             what = (
-                f"psi_{bad}" if bad < r else ("L_f psi" if bad == r else "d psi/dt" if bad == r + 1
-                                              else "L_g psi" if bad < r + 2 + self.m else "kappa_r")
+                f"psi_{bad}"
+                if bad < r
+                else (
+                    "L_f psi"
+                    if bad == r
+                    else "d psi/dt"
+                    if bad == r + 1
+                    else "L_g psi"
+                    if bad < r + 2 + self.m
+                    else "kappa_r"
+                )
             )
-            raise NumericalRangeError(f"{what} of high-order barrier {self.name!r}", "NaN or inf at this state")
+            raise NumericalRangeError(
+                f"{what} of high-order barrier {self.name!r}", "NaN or inf at this state"
+            )
         return o
 
-    def psi_values(self, x: Any, params: Mapping[str, Any] | None = None, rates: Mapping[str, Any] | None = None
-                   ) -> np.ndarray:
+    def psi_values(
+        self, x: Any, params: Mapping[str, Any] | None = None, rates: Mapping[str, Any] | None = None
+    ) -> np.ndarray:
         r"""The chain :math:`\psi_0, \dots, \psi_{r-1}` at a state (for monitoring and initial checks).
 
         Parameters
@@ -467,8 +495,17 @@ class HighOrderBarrier:
             raise NumericalRangeError(f"b of row {self.name!r}", "the terms are too large")
         r = self.order
         return ConstraintRow(
-            np.array(a), b, self.name, o[0],
-            {"psi": np.array(o[:r]), "LfB": o[r], "dB_dt": o[r + 1], "LgB": np.array(o[self._o_lg]), "order": r},
+            np.array(a),
+            b,
+            self.name,
+            o[0],
+            {
+                "psi": np.array(o[:r]),
+                "LfB": o[r],
+                "dB_dt": o[r + 1],
+                "LgB": np.array(o[self._o_lg]),
+                "order": r,
+            },
         )
 
     def rows(

@@ -12,10 +12,11 @@ it. :func:`identically_zero` decides :math:`L_g(\cdot) \equiv 0` in two steps:
    (``casadi.depends_on``) and evaluates to 0;
 2. a numerical probe as a guard: the expression at 24 seeded random points of the inputs
    (standard normal: moderate magnitudes, where rounding stays near the machine epsilon of
-   the terms; e.g. :math:`\cosh^2` of a large argument would drown the identity). A structurally non-zero expression that is 0 at every
-   finite probe, to rounding relative to the size of its terms, is an identity that
-   simplification missed (e.g. :math:`\cosh^2 - \sinh^2 - 1`) and counts as zero; a
-   structural zero that is non-zero at a probe would be a CasADi defect and raises.
+   the terms; e.g. :math:`\cosh^2` of a large argument would drown the identity). A
+   structurally non-zero expression that is 0 at every finite probe, to rounding relative to
+   the size of its terms, is an identity that simplification missed (e.g.
+   :math:`\cosh^2 - \sinh^2 - 1`) and counts as zero; a structural zero that is non-zero at a
+   probe would be a CasADi defect and raises.
 
 Everything here runs at construction only.
 """
@@ -37,7 +38,7 @@ _SEED = 16
 def identically_zero(
     expr: Any, inputs: Sequence[Any], scale: Any = None
 ) -> Literal["", "structural", "numerical"]:
-    """Whether the SX ``expr`` vanishes identically in the symbols ``inputs``.
+    r"""Whether the SX ``expr`` vanishes identically in the symbols ``inputs``.
 
     Parameters
     ----------
@@ -47,7 +48,7 @@ def identically_zero(
         Every symbol ``expr`` may depend on (state, parameters, rates).
     scale : casadi.SX, optional
         A non-negative scalar expression of the size of the terms that cancel (for
-        :math:`L_g h = \\partial h/\\partial x\\, g`: :math:`\\|\\partial h/\\partial x\\|\\,\\|g\\|`); the
+        :math:`L_g h = \partial h/\partial x\, g`: :math:`\|\partial h/\partial x\|\,\|g\|`); the
         probe counts a value as zero when it is within :math:`10^{-10}` of it (rounding of an
         unsimplified identity). Default: exact zeros only. The test is relative, so a barrier in
         any units gets the same answer.

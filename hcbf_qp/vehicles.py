@@ -53,14 +53,14 @@ __all__ = ["ACC_PARAMETERS", "BLUEROV2_HEAVY", "AccParameters", "RovParameters",
 
 @dataclass(frozen=True)
 class RovParameters:
-    """Planar ROV coefficients (SI units; see the module docstring for the source).
+    r"""Planar ROV coefficients (SI units; see the module docstring for the source).
 
     Attributes
     ----------
     mass : float
         Rigid-body mass, kg.
     added_mass : (float, float)
-        :math:`X_{\\dot u}, Y_{\\dot v}`, kg (as positive numbers).
+        :math:`X_{\dot u}, Y_{\dot v}`, kg (as positive numbers).
     linear_drag : (float, float)
         :math:`X_u, Y_v`, N s/m.
     quadratic_drag : (float, float)
@@ -83,7 +83,9 @@ class RovParameters:
         return ((-self.thrust_max[0], -self.thrust_max[1]), self.thrust_max)
 
     def top_speed(self, axis: int = 0) -> float:
-        """The steady speed at full thrust on ``axis`` (m/s): the root of :math:`X_u v + X_{u|u|} v^2 = \\tau_{max}`.
+        r"""The steady speed at full thrust on ``axis`` (m/s).
+
+        The positive root of :math:`X_u v + X_{u|u|} v^2 = \tau_{max}`.
 
         Parameters
         ----------
@@ -137,7 +139,7 @@ def rov_2d(params: RovParameters = BLUEROV2_HEAVY) -> ControlAffine:
 
 @dataclass(frozen=True)
 class AccParameters:
-    """Adaptive cruise control (Ames et al. 2014, Table 1; CBF-CLF-Helper's demo values).
+    r"""Adaptive cruise control (Ames et al. 2014, Table 1; CBF-CLF-Helper's demo values).
 
     Attributes
     ----------
@@ -155,7 +157,7 @@ class AccParameters:
         Time headway, s.
     ca, cd : float
         Acceleration and deceleration limits as fractions of g (input bounds
-        :math:`-c_d m g \\le u \\le c_a m g`).
+        :math:`-c_d m g \le u \le c_a m g`).
     """
 
     m: float = 1650.0

@@ -61,7 +61,9 @@ def test_linear_keeps_first_order_numbers_bit_for_bit():
     assert z.row_values(ARGS[0], ARGS[1], ARGS[2], ARGS[3]) == [(a1.a.tolist(), a1.b)]
 
 
-@pytest.mark.parametrize("kappa", [Power(2.0, 0.5), Power(1.5, 3.0), Rational(4.0, 0.1), Custom(lambda e: ca.sinh(e))])
+@pytest.mark.parametrize(
+    "kappa", [Power(2.0, 0.5), Power(1.5, 3.0), Rational(4.0, 0.1), Custom(lambda e: ca.sinh(e))]
+)
 def test_row_equality_gives_hdot_equal_minus_kappa(kappa):
     """On the row's boundary, h' = -kappa(h) (finite differences along the motion)."""
     h = disc()

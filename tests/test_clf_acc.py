@@ -88,7 +88,7 @@ def test_injected_wrong_answer_is_caught():
     """The independent check can fail: a perturbed u is not the helper's optimum."""
     x = np.array([0.0, 20.0, 100.0])
     z, _ = helper_qp(x)
-    car, V, h, shield = acc.build()
+    shield = acc.build()[3]
     sol = shield.step(x.tolist(), [0.0], {}, {})
     assert sol.u_b[0] == pytest.approx(z[0], abs=1e-3)
     assert not (sol.u_b[0] + 1.0 == pytest.approx(z[0], abs=1e-3))

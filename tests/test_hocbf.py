@@ -16,9 +16,7 @@ from hcbf_qp.vehicles import rov_2d
 
 
 def obstacle(sys, d=2):
-    return SymbolicBarrier(
-        lambda x, c, r: ca.sumsqr(x[:d] - c) - r**2, sys, {"c": d, "r": 1}, name="obs"
-    )
+    return SymbolicBarrier(lambda x, c, r: ca.sumsqr(x[:d] - c) - r**2, sys, {"c": d, "r": 1}, name="obs")
 
 
 # -- the refusal of a first-order row ------------------------------------------------------
@@ -88,11 +86,18 @@ def test_order_two_row_by_hand():
 def _fd_psi(hb, x, xdot, p, pdot, s):
     """psi at (x + s xdot, p + s pdot): a first-order step along the motion."""
     xx = np.array(x) + s * np.array(xdot)
-    pp = {k: np.atleast_1d(np.array(v, float)) + s * np.atleast_1d(np.array(pdot[k], float)) for k, v in p.items()}
-    return hb.psi_values(xx, {k: v.tolist() for k, v in pp.items()}, {k: [0.0] * hb.parameters[k] for k in hb.rate_names})
+    pp = {
+        k: np.atleast_1d(np.array(v, float)) + s * np.atleast_1d(np.array(pdot[k], float))
+        for k, v in p.items()
+    }
+    return hb.psi_values(
+        xx, {k: v.tolist() for k, v in pp.items()}, {k: [0.0] * hb.parameters[k] for k in hb.rate_names}
+    )
 
 
-@pytest.mark.parametrize("kappas", [[1.0, 2.0], [Rational(2.0, 0.5), Power(3.0, 0.5)], [Power(1.0, 2.0), Linear(0.7)]])
+@pytest.mark.parametrize(
+    "kappas", [[1.0, 2.0], [Rational(2.0, 0.5), Power(3.0, 0.5)], [Power(1.0, 2.0), Linear(0.7)]]
+)
 def test_chain_is_the_time_derivative(kappas):
     """psi_1 - kappa_1(psi_0) = d psi_0/dt, and on the row psi_1' = -kappa_2(psi_1) (finite differences)."""
     sys = dynamics.double_integrator(2)
@@ -117,7 +122,10 @@ def test_order_one_equals_the_first_order_rows():
     for kappa in (2.0, Rational(2.0, 0.3)):
         hb = HighOrderBarrier(h, kappa)
         assert hb.order == 1 and hb.rate_names == ("c", "r") and hb.parameters == h.parameters
-        a, b = hb.row([0.5, -0.4], [0.2, 0.1], p, r), ZeroingBarrier(h, kappa).row([0.5, -0.4], [0.2, 0.1], p, r)
+        a, b = (
+            hb.row([0.5, -0.4], [0.2, 0.1], p, r),
+            ZeroingBarrier(h, kappa).row([0.5, -0.4], [0.2, 0.1], p, r),
+        )
         assert a.a.tolist() == pytest.approx(b.a.tolist(), rel=1e-12)
         assert a.b == pytest.approx(b.b, rel=1e-12)
     B = SymbolicBarrier(lambda x, c, r: ca.sumsqr(x - c) / r, si, {"c": 2, "r": 1}, name="B")
@@ -141,7 +149,9 @@ def test_growth_order_two_by_hand():
 
 
 def test_order_three_and_derivative_names():
-    tri = dynamics.from_callables(lambda x: [x[1], x[2], 0.0], lambda x: [[0.0], [0.0], [1.0]], 3, 1, name="tri")
+    tri = dynamics.from_callables(
+        lambda x: [x[1], x[2], 0.0], lambda x: [[0.0], [0.0], [1.0]], 3, 1, name="tri"
+    )
     h = SymbolicBarrier(lambda x, c: x[0] - c, tri, {"c": 1}, name="wall")
     hb = HighOrderBarrier.from_poles(h, [1.0, 2.0, 3.0])
     assert hb.order == 3
@@ -166,7 +176,11 @@ def test_refusals():
     with pytest.raises(BarrierDefinitionError, match="2 class-K"):
         HighOrderBarrier(obstacle(sys), [1.0, 2.0, 3.0])
     clash = SymbolicBarrier(
-        lambda x, c, c_ddot: ca.sumsqr(x[:2] - c) - c_ddot, sys, {"c": 2, "c_ddot": 1}, constant=["c_ddot"], name="b"
+        lambda x, c, c_ddot: ca.sumsqr(x[:2] - c) - c_ddot,
+        sys,
+        {"c": 2, "c_ddot": 1},
+        constant=["c_ddot"],
+        name="b",
     )
     with pytest.raises(BarrierDefinitionError, match="c_ddot"):
         HighOrderBarrier(clash)
@@ -185,8 +199,12 @@ def test_rov_relative_degree_and_row():
     rov = rov_2d()
     hb = HighOrderBarrier(obstacle(rov), [2.0, 2.0])
     assert hb.order == 2
-    row = hb.row([1.5, 0.2, 0.3, -0.1], [10.0, 0.0], {"c": [0.0, 0.0], "c_dot": [0.0, 0.0], "r": 1.0,
-                 "r_dot": 0.0}, {"c_dot": [0.0, 0.0], "r_dot": 0.0})
+    row = hb.row(
+        [1.5, 0.2, 0.3, -0.1],
+        [10.0, 0.0],
+        {"c": [0.0, 0.0], "c_dot": [0.0, 0.0], "r": 1.0, "r_dot": 0.0},
+        {"c_dot": [0.0, 0.0], "r_dot": 0.0},
+    )
     Mx, My = 13.5 + 6.36, 13.5 + 7.12
     assert row.a.tolist() == pytest.approx([-2 * 1.5 / Mx, -2 * 0.2 / My], rel=1e-14)
 

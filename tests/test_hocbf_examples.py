@@ -38,7 +38,7 @@ def test_di_rows_and_answers_by_hand(di_trace):
     n_active = 0
     for st in di_trace.steps:
         a, b = di_row_by_hand(st.x, st.u_c, st.t)
-        (ra, rb), = st.rows
+        ((ra, rb),) = st.rows
         assert ra == pytest.approx(a.tolist(), rel=1e-12, abs=1e-12)
         assert rb == pytest.approx(b, rel=1e-10, abs=1e-10)
         lo, hi = -di.U_MAX - st.u_c, di.U_MAX - st.u_c
@@ -64,7 +64,9 @@ def uni_rows_by_hand(x, uc, t):
     px, py, psi = x
     L = uni.LOOKAHEAD
     q = np.array([px + L * math.cos(psi), py + L * math.sin(psi)])
-    dq_du = np.array([[math.cos(psi), -L * math.sin(psi)], [math.sin(psi), L * math.cos(psi)]])  # d q'/d[v, w]
+    dq_du = np.array(
+        [[math.cos(psi), -L * math.sin(psi)], [math.sin(psi), L * math.cos(psi)]]
+    )  # d q'/d[v, w]
     rows = []
     for i in (1, 2):
         c, cd = np.array(o[f"c{i}"]), np.array(o[f"c{i}_rate"])

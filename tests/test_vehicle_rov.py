@@ -38,7 +38,7 @@ def test_model_by_hand():
 def test_lie_derivatives_match_finite_differences():
     """L_f and L_g of the region's l on the ROV, against central differences of the model."""
     sys = rov_2d()
-    _, h, hb, _ = rov.build("zeroing")
+    h = rov.build("zeroing")[1]
     x = np.array([0.3, -0.2, 0.25, -0.4])
     p = {"x_h": [0.1, 0.05], "alpha": 0.8}
     ev = h.evaluate(x, p, {"x_h": [0.0, 0.0], "alpha": 0.0})
@@ -84,7 +84,7 @@ def test_pilot_steps_against_an_independent_solution(pilot):
         o = rov.region_at("pilot", st.t)
         a, b = zeroing_row_by_hand(st.x, st.u_c, o)
         b -= rov.POLES[0] * rov.POLES[1] * rov.MARGIN  # h carries the margin: k2 k1 (-margin) in b
-        (ra, rb), = st.rows
+        ((ra, rb),) = st.rows
         assert ra == pytest.approx(a.tolist(), rel=1e-12, abs=1e-15)
         assert rb == pytest.approx(b, rel=1e-10, abs=1e-10)
         G = np.vstack([a, np.eye(2), -np.eye(2)])

@@ -79,8 +79,15 @@ class Trace:
     h_fine: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
 
-def rk4_hold(sys: ControlAffine, x: np.ndarray, u: np.ndarray, dt: float, substeps: int,
-             monitor: Callable[[float, np.ndarray], Any] | None = None, t0: float = 0.0) -> np.ndarray:
+def rk4_hold(
+    sys: ControlAffine,
+    x: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    substeps: int,
+    monitor: Callable[[float, np.ndarray], Any] | None = None,
+    t0: float = 0.0,
+) -> np.ndarray:
     """Integrate ``sys`` from ``x`` over ``dt`` with ``u`` held, by ``substeps`` RK4 steps.
 
     Parameters
@@ -130,7 +137,12 @@ def record(t: float, x: Any, u_c: Any, sol: Any) -> StepRecord:
     """
     rows = [(list(r.a), float(r.b)) for r in sol.rows]
     return StepRecord(
-        t=t, x=np.array(x, dtype=float), u_c=np.array(u_c, dtype=float), rows=rows,
-        row_names=tuple(r.name for r in sol.rows), u_b=np.array(sol.u_b, dtype=float),
-        slack=dict(sol.slack), status=sol.status.name,
+        t=t,
+        x=np.array(x, dtype=float),
+        u_c=np.array(u_c, dtype=float),
+        rows=rows,
+        row_names=tuple(r.name for r in sol.rows),
+        u_b=np.array(sol.u_b, dtype=float),
+        slack=dict(sol.slack),
+        status=sol.status.name,
     )

@@ -96,7 +96,7 @@ def run(
         ``h`` has ``"cbf"`` and ``"clf"`` (the values of :math:`h` and :math:`V`).
     """
     car, V, h, shield = build(params, backend=backend)
-    N = int(round(duration / dt))
+    N = round(duration / dt)
     xs = np.zeros((N + 1, 3))
     us = np.zeros((N, 1))
     hs = np.zeros(N + 1)
@@ -124,7 +124,9 @@ def main() -> None:
     print(f"ACC CLF-CBF-QP, {len(tr.steps)} steps of {tr.t[1]:.3f} s")
     print(f"  min h = {tr.h['cbf'].min():.4f} (>= 0: the gap rule holds)")
     print(f"  final v = {tr.x[-1, 1]:.3f} m/s (lead {ACC_PARAMETERS.v0} m/s), gap z = {tr.x[-1, 2]:.3f} m")
-    print(f"  u in [{tr.u.min():.1f}, {tr.u.max():.1f}] N (limits +/- {ACC_PARAMETERS.input_limits()[1]:.1f} N)")
+    print(
+        f"  u in [{tr.u.min():.1f}, {tr.u.max():.1f}] N (limits +/- {ACC_PARAMETERS.input_limits()[1]:.1f} N)"
+    )
 
 
 if __name__ == "__main__":

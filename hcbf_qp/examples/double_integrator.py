@@ -12,6 +12,7 @@ as rates. The nominal input is a PD law to a goal behind the obstacle.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -29,11 +30,11 @@ U_MAX = 2.0  # m/s^2
 GOAL = np.array([4.0, 0.2])
 
 
-def obstacle_at(t: float) -> dict[str, np.ndarray]:
-    """The obstacle's centre and radius and their first two derivatives at time ``t``.
+def obstacle_at(t: float) -> dict[str, Any]:
+    r"""The obstacle's centre and radius and their first two derivatives at time ``t``.
 
-    The centre moves across the path, :math:`c = (2 + 0.3\\sin(0.5 t),\\ -0.8 + 0.25 t)`, and
-    the radius breathes, :math:`r = 0.6 + 0.1\\sin t` (all analytic, so the derivatives are exact).
+    The centre moves across the path, :math:`c = (2 + 0.3\sin(0.5 t),\ -0.8 + 0.25 t)`, and
+    the radius breathes, :math:`r = 0.6 + 0.1\sin t` (all analytic, so the derivatives are exact).
 
     Parameters
     ----------
@@ -86,7 +87,12 @@ def nominal(x: np.ndarray) -> np.ndarray:
 
 
 def run(
-    *, dt: float = 0.01, duration: float = 8.0, substeps: int = 4, backend: str = "auto", shielded: bool = True
+    *,
+    dt: float = 0.01,
+    duration: float = 8.0,
+    substeps: int = 4,
+    backend: str = "auto",
+    shielded: bool = True,
 ) -> Trace:
     """The closed loop from rest at the origin.
 
@@ -109,8 +115,8 @@ def run(
     Trace
         ``h["obstacle"]`` at the samples, ``h_fine["obstacle"]`` between them.
     """
-    sys, h, hb, shield = build(backend=backend)
-    N = int(round(duration / dt))
+    sys, h, _, shield = build(backend=backend)
+    N = round(duration / dt)
     x = np.zeros(4)
     xs, us, hs, fine, steps = [x], [], [], [], []
 
@@ -136,8 +142,12 @@ def run(
         xs.append(x)
     hs.append(hval(N * dt, x))
     return Trace(
-        t=np.arange(N + 1) * dt, x=np.array(xs), u=np.array(us), h={"obstacle": np.array(hs)},
-        steps=steps, h_fine={"obstacle": np.array(fine)},
+        t=np.arange(N + 1) * dt,
+        x=np.array(xs),
+        u=np.array(us),
+        h={"obstacle": np.array(hs)},
+        steps=steps,
+        h_fine={"obstacle": np.array(fine)},
     )
 
 
@@ -145,7 +155,10 @@ def main() -> None:
     """Run and print a summary."""
     tr = run()
     print(f"double integrator, HOCBF order 2, {len(tr.steps)} steps")
-    print(f"  min h = {tr.h['obstacle'].min():.5f} at the samples, {tr.h_fine['obstacle'].min():.5f} between them")
+    print(
+        f"  min h = {tr.h['obstacle'].min():.5f} at the samples, "
+        f"{tr.h_fine['obstacle'].min():.5f} between them"
+    )
     print(f"  final position {tr.x[-1, :2].round(3).tolist()} (goal {GOAL.tolist()})")
 
 

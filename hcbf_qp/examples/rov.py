@@ -93,14 +93,32 @@ def region_at(episode: str, t: float) -> dict[str, object]:
         xh = [0.15 * t, 0.8 * math.sin(0.2 * t)]
         xhd = [0.15, 0.16 * math.cos(0.2 * t)]
         xhdd = [0.0, -0.032 * math.sin(0.2 * t)]
-        al, ald, aldd = 0.75 + 0.2 * math.sin(0.35 * t), 0.07 * math.cos(0.35 * t), -0.0245 * math.sin(0.35 * t)
+        al, ald, aldd = (
+            0.75 + 0.2 * math.sin(0.35 * t),
+            0.07 * math.cos(0.35 * t),
+            -0.0245 * math.sin(0.35 * t),
+        )
         tgt = [xh[0] + 1.5 * math.cos(0.4 * t), xh[1] + 1.5 * math.sin(0.4 * t)]
-        return {"x_h": xh, "x_h_dot": xhd, "x_h_ddot": xhdd, "alpha": al, "alpha_dot": ald,
-                "alpha_ddot": aldd, "target": tgt}
+        return {
+            "x_h": xh,
+            "x_h_dot": xhd,
+            "x_h_ddot": xhdd,
+            "alpha": al,
+            "alpha_dot": ald,
+            "alpha_ddot": aldd,
+            "target": tgt,
+        }
     if episode == "shrink":
         r, rd, rdd = _ramp(t, 2.0, 2.0)
-        return {"x_h": [0.0, 0.0], "x_h_dot": [0.0, 0.0], "x_h_ddot": [0.0, 0.0], "alpha": 1.0 - 0.6 * r,
-                "alpha_dot": -0.6 * rd, "alpha_ddot": -0.6 * rdd, "target": [2.0, 0.3]}
+        return {
+            "x_h": [0.0, 0.0],
+            "x_h_dot": [0.0, 0.0],
+            "x_h_ddot": [0.0, 0.0],
+            "alpha": 1.0 - 0.6 * r,
+            "alpha_dot": -0.6 * rd,
+            "alpha_ddot": -0.6 * rdd,
+            "target": [2.0, 0.3],
+        }
     if episode == "dash":
         # velocity 0.5 r(t): position is the integral of the ramp
         if t <= 1.0:
@@ -110,16 +128,34 @@ def region_at(episode: str, t: float) -> dict[str, object]:
         else:
             px = 0.25 + 0.5 * (t - 2.0)
         r, rd, _ = _ramp(t, 1.0, 1.0)
-        return {"x_h": [px, 0.0], "x_h_dot": [0.5 * r, 0.0], "x_h_ddot": [0.5 * rd, 0.0], "alpha": 0.6,
-                "alpha_dot": 0.0, "alpha_ddot": 0.0, "target": [0.0, 0.0]}
+        return {
+            "x_h": [px, 0.0],
+            "x_h_dot": [0.5 * r, 0.0],
+            "x_h_ddot": [0.5 * rd, 0.0],
+            "alpha": 0.6,
+            "alpha_dot": 0.0,
+            "alpha_ddot": 0.0,
+            "target": [0.0, 0.0],
+        }
     if episode == "push":
-        return {"x_h": [0.0, 0.0], "x_h_dot": [0.0, 0.0], "x_h_ddot": [0.0, 0.0], "alpha": 0.8,
-                "alpha_dot": 0.0, "alpha_ddot": 0.0, "push": [200.0, 150.0]}
+        return {
+            "x_h": [0.0, 0.0],
+            "x_h_dot": [0.0, 0.0],
+            "x_h_ddot": [0.0, 0.0],
+            "alpha": 0.8,
+            "alpha_dot": 0.0,
+            "alpha_ddot": 0.0,
+            "push": [200.0, 150.0],
+        }
     raise ValueError(episode)
 
 
 def build(
-    kind: str = "zeroing", params: RovParameters = BLUEROV2_HEAVY, *, margin: float = 0.0, backend: str = "auto"
+    kind: str = "zeroing",
+    params: RovParameters = BLUEROV2_HEAVY,
+    *,
+    margin: float = 0.0,
+    backend: str = "auto",
 ) -> tuple:
     r"""The ROV, the barrier, its high-order row and the shield (thrust limits as input limits).
 
@@ -142,7 +178,9 @@ def build(
     rov = rov_2d(params)
     if kind == "zeroing":
         h = SymbolicBarrier(
-            lambda x, x_h, alpha: alpha**2 - ca.sumsqr(x_h - x[:2]) - margin, rov, {"x_h": 2, "alpha": 1},
+            lambda x, x_h, alpha: alpha**2 - ca.sumsqr(x_h - x[:2]) - margin,
+            rov,
+            {"x_h": 2, "alpha": 1},
             name="region",
         )
         hb = HighOrderBarrier(h, list(POLES))
@@ -167,7 +205,7 @@ def run(
     backend: str = "auto",
     shielded: bool = True,
 ) -> Trace:
-    """One episode in closed loop, from rest at the region's centre.
+    r"""One episode in closed loop, from rest at the region's centre.
 
     Parameters
     ----------
@@ -191,14 +229,14 @@ def run(
     Returns
     -------
     Trace
-        ``h["l"]``: :math:`l = \\alpha^2 - \\|x_h - p\\|^2` at the samples (``h_fine["l"]`` between
-        them; :math:`l \\ge 0` is "inside the region"), ``h["psi1"]``: the first auxiliary barrier.
+        ``h["l"]``: :math:`l = \alpha^2 - \|x_h - p\|^2` at the samples (``h_fine["l"]`` between
+        them; :math:`l \ge 0` is "inside the region"), ``h["psi1"]``: the first auxiliary barrier.
     """
-    rov, h, hb, shield = build(kind, margin=margin, backend=backend)
+    rov, _, hb, shield = build(kind, margin=margin, backend=backend)
     T = EPISODES[episode] if duration is None else duration
-    N = int(round(T / dt))
-    p0 = region_at(episode, 0.0)["x_h"]
-    x = np.array([*p0, 0.0, 0.0])  # type: ignore[list-item]
+    N = round(T / dt)
+    p0 = np.asarray(region_at(episode, 0.0)["x_h"], dtype=float)
+    x = np.concatenate([p0, [0.0, 0.0]])
     lim = BLUEROV2_HEAVY.thrust_max
     xs, us, ls, psi1, fine, steps = [x], [], [], [], [], []
 
@@ -229,8 +267,12 @@ def run(
         xs.append(x)
     ls.append(lval(N * dt, x))
     return Trace(
-        t=np.arange(N + 1) * dt, x=np.array(xs), u=np.array(us), h={"l": np.array(ls), "psi1": np.array(psi1)},
-        steps=steps, h_fine={"l": np.array(fine)},
+        t=np.arange(N + 1) * dt,
+        x=np.array(xs),
+        u=np.array(us),
+        h={"l": np.array(ls), "psi1": np.array(psi1)},
+        steps=steps,
+        h_fine={"l": np.array(fine)},
     )
 
 

@@ -41,8 +41,10 @@ def obstacles_at(t: float) -> dict[str, list[float]]:
         Time, s.
     """
     return {
-        "c1": [2.0, -1.0 + 0.3 * t], "c1_rate": [0.0, 0.3],
-        "c2": [3.8 - 0.1 * t, 0.9 * math.sin(0.5 * t)], "c2_rate": [-0.1, 0.45 * math.cos(0.5 * t)],
+        "c1": [2.0, -1.0 + 0.3 * t],
+        "c1_rate": [0.0, 0.3],
+        "c2": [3.8 - 0.1 * t, 0.9 * math.sin(0.5 * t)],
+        "c2_rate": [-0.1, 0.45 * math.cos(0.5 * t)],
     }
 
 
@@ -70,12 +72,14 @@ def build(*, backend: str = "auto") -> tuple:
         return SymbolicBarrier(fn, sys, {f"c{i}": 2}, name=f"obstacle{i}")
 
     bars = [make(1), make(2)]
-    shield = Shield([ZeroingBarrier(b, GAMMA) for b in bars], input_limits=LIMITS, backend=backend, name="unicycle")
+    shield = Shield(
+        [ZeroingBarrier(b, GAMMA) for b in bars], input_limits=LIMITS, backend=backend, name="unicycle"
+    )
     return sys, bars, shield
 
 
 def nominal(x: np.ndarray) -> np.ndarray:
-    """Head for the goal: :math:`v = \\min(1, |e|)`, :math:`\\omega = 2\\,\\mathrm{wrap}(\\angle e - \\psi)`.
+    r"""Head for the goal: :math:`v = \min(1, |e|)`, :math:`\omega = 2\,\mathrm{wrap}(\angle e - \psi)`.
 
     Parameters
     ----------
@@ -108,7 +112,7 @@ def run(*, dt: float = 0.02, duration: float = 12.0, substeps: int = 4, backend:
         ``h["obstacle1"]``, ``h["obstacle2"]`` at the samples.
     """
     sys, bars, shield = build(backend=backend)
-    N = int(round(duration / dt))
+    N = round(duration / dt)
     x = np.zeros(3)
     xs, us, steps = [x], [], []
     hs: dict[str, list[float]] = {b.name: [] for b in bars}
@@ -133,7 +137,10 @@ def run(*, dt: float = 0.02, duration: float = 12.0, substeps: int = 4, backend:
         xs.append(x)
     monitor(N * dt, x)
     return Trace(
-        t=np.arange(N + 1) * dt, x=np.array(xs), u=np.array(us), h={k: np.array(v) for k, v in hs.items()},
+        t=np.arange(N + 1) * dt,
+        x=np.array(xs),
+        u=np.array(us),
+        h={k: np.array(v) for k, v in hs.items()},
         steps=steps,
     )
 
