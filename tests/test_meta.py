@@ -24,6 +24,17 @@ PUBLIC_MODULES = [
     "hcbf_qp.compare",
     "hcbf_qp.plots",
     "hcbf_qp.sim",
+    # issue 16
+    "hcbf_qp.classk",
+    "hcbf_qp.reldeg",
+    "hcbf_qp.hocbf",
+    "hcbf_qp.clf",
+    "hcbf_qp.vehicles",
+    "hcbf_qp.examples.acc",
+    "hcbf_qp.examples.double_integrator",
+    "hcbf_qp.examples.unicycle",
+    "hcbf_qp.examples.rov",
+    "hcbf_qp.examples._loop",
 ]
 
 # **kwargs that forward to a validating callee (tested below to reject misspelled keys)

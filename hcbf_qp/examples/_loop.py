@@ -65,10 +65,12 @@ class Trace:
     u : ndarray, shape (N, m)
         Applied inputs (held over each period).
     h : dict of str to ndarray
-        Monitored barrier values at the samples (and, with ``fine``, at every RK4 substep in
-        ``h_fine``).
+        Monitored barrier values at the samples.
     steps : list of StepRecord
         Every step's QP data.
+    h_fine : dict of str to ndarray
+        Monitored values at every RK4 substep (between the samples), where the example records
+        them.
     """
 
     t: np.ndarray
