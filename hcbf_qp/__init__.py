@@ -6,6 +6,9 @@ Modules (imported lazily, so ``import hcbf_qp`` does not pay for CasADi):
 * :mod:`hcbf_qp.dynamics`, :mod:`hcbf_qp.barrier`, :mod:`hcbf_qp.region` -- symbolic
   (CasADi) control-affine systems, barriers with automatic Lie derivatives, and the paper's
   construction as a transform of any region function;
+* :mod:`hcbf_qp.hocbf`, :mod:`hcbf_qp.classk`, :mod:`hcbf_qp.clf`, :mod:`hcbf_qp.reldeg`,
+  :mod:`hcbf_qp.vehicles`, :mod:`hcbf_qp.examples` -- high-order barriers, class-K functions,
+  CLF rows, relative degree, vehicles beyond the single integrator, the classic examples;
 * :mod:`hcbf_qp.qp`, :mod:`hcbf_qp.solvers` -- the QP types and the backends;
 * :mod:`hcbf_qp.shield` -- the CBF-QP shield (and :mod:`hcbf_qp.fused`, its compiled step);
 * :mod:`hcbf_qp.formulation`, :mod:`hcbf_qp.formulations`, :mod:`hcbf_qp.compare` -- region
@@ -28,6 +31,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "atomic", "barrier", "compare", "crosscheck", "dynamics", "formulation", "formulations", "fused", "paper",
     "plots", "qp", "region", "shield", "sim", "solvers",
+    "classk", "clf", "examples", "hocbf", "reldeg", "vehicles",  # issue 16
 }
 
 __all__ = ["HcbfError", "InvalidInputError", "__version__", "errors", *sorted(_LAZY)]

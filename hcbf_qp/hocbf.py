@@ -65,7 +65,7 @@ import casadi as ca
 import numpy as np
 
 from ._validate import as_float, as_float_list
-from .barrier import ConstraintRow, SymbolicBarrier, _as_mapping, _check_keys, _missing, _vals
+from .barrier import ConstraintRow, SymbolicBarrier, _as_mapping, _check_keys, _float_vals, _missing, _vals
 from .classk import ClassK, Linear, as_class_k
 from .dynamics import _Buffered, _check_name
 from .errors import (
@@ -529,6 +529,42 @@ class HighOrderBarrier:
             As :meth:`row`.
         """
         return (self.row(x, u_c, params, rates),)
+
+    def row_values(
+        self, x: list[float], u_c: list[float], params: Mapping[str, Any], rates: Mapping[str, Any]
+    ) -> list[tuple[list[float], float]]:
+        """The row as ``[(a, b)]`` with plain floats: the shield's per-step path, the numbers of :meth:`row`.
+
+        Plain floats are packed straight into the bound buffers; anything unusual (a missing or
+        extra name, a wrong length, a non-float, a non-finite result) takes the validating
+        :meth:`row`, which raises the typed error.
+
+        Parameters
+        ----------
+        x, u_c : list of float
+            State and nominal input (the shield validates them).
+        params, rates : mapping of str to float or list of float
+            As :meth:`row`.
+        """
+        try:
+            if len(params) != len(self._pdims) or len(rates) != len(self._rdims) or len(x) != self.n:
+                raise KeyError
+            vals = list(x)
+            for k, d in self._pdims:
+                vals += _float_vals(params[k], d)
+            for k, d in self._rdims:
+                vals += _float_vals(rates[k], d)
+            ev = self._ev
+            ev.z[:] = vals
+            ev.run()
+            o: list[float] = ev.out.tolist()
+            a, b, _ = self._b(o, u_c)
+            if not _isfinite(sum(o) + b):
+                raise ValueError
+        except (KeyError, TypeError, ValueError):
+            row = self.row(x, u_c, params, rates)
+            return [(row.a.tolist(), row.b)]
+        return [(a, b)]
 
     def __repr__(self) -> str:
         return (

@@ -214,3 +214,16 @@ def test_rate_name_clash_is_a_clear_error():
     sys = dynamics.double_integrator(2)
     with pytest.raises(BarrierDefinitionError, match="c_dot"):
         SymbolicBarrier(lambda x, c, c_dot: ca.sumsqr(x[:2] - c) - c_dot, sys, {"c": 2, "c_dot": 1}, name="b")
+
+
+def test_fast_path_is_the_validated_row_bit_for_bit():
+    hb = HighOrderBarrier(obstacle(dynamics.double_integrator(2)), [Rational(2.0, 0.5), Power(1.0, 0.5)])
+    row = hb.row(X, UC, P, R)
+    assert hb.row_values(X, UC, P, R) == [(row.a.tolist(), row.b)]
+    # anything unusual takes the validating path and its typed error
+    with pytest.raises(InvalidInputError):
+        hb.row_values(X, UC, {**P, "r": float("nan")}, R)
+    with pytest.raises(InvalidInputError):
+        hb.row_values(X, UC, {k: v for k, v in P.items() if k != "r"}, R)
+    ints = {**P, "r": 1}  # an int is not a float: the validating path accepts it
+    assert hb.row_values(X, UC, ints, R) == [(row.a.tolist(), row.b)]
