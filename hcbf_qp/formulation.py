@@ -1387,7 +1387,7 @@ def _predicted_rate(source: Any, row: Any, u_b: np.ndarray, params: Mapping[str,
             au - row.b - jact
         )
     if isinstance(src, ZeroingBarrier):
-        return row.b - src.gamma * info["h"] - au
+        return row.b - info["kappa"] - au  # kappa(h): gamma h for a linear class-K (issue 16)
     if isinstance(src, GrowthBarrier):
         return info["Q"] - row.b + au
     return None

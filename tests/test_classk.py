@@ -29,7 +29,10 @@ def test_values_by_hand():
     assert Rational(3.0, 2.0)(-1e12) == pytest.approx(-6.0, rel=1e-9)  # bounded by gain * scale
     k = Custom(lambda e: ca.atan(e) + e, name="atan_plus")
     assert k(1.0) == pytest.approx(np.arctan(1.0) + 1.0, rel=1e-15)
-    F = ca.Function("k", [ca.MX.sym("h")], [ca.MX.sym("h") * 0 + 1])  # constant 1: kappa(0) != 0
+    hm = ca.MX.sym("h")
+    good = Custom(ca.Function("k", [hm], [hm**3 + 2 * hm]), name="cubic")  # an MX-built Function
+    assert good(0.5) == pytest.approx(0.125 + 1.0, rel=1e-15) and good.sx(ca.SX(2.0)).is_constant()
+    F = ca.Function("k", [hm], [hm * 0 + 1])  # constant 1: kappa(0) != 0
     with pytest.raises(BarrierDefinitionError):
         Custom(F)
     with pytest.raises(BarrierDefinitionError, match="kappa\\(0\\) = 0"):

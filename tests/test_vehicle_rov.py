@@ -113,3 +113,32 @@ def test_sampled_data_gap_shrinks_with_the_period():
     v2 = rov.run("zeroing", "pilot", dt=0.005, duration=28.0).h_fine["l"].min()
     assert -0.003 < v1 < 0.0 and v2 < 0.0
     assert v2 / v1 == pytest.approx(0.5, abs=0.1)  # first order in dt
+
+
+def test_growth_chain_on_the_papers_barrier_by_finite_differences():
+    """psi_1 = K B + C - B' for eq. 6 on the ROV with a moving, resizing region; the row's psi_1'."""
+    rv, B, hb, _ = rov.build("growth")
+    K, C, k2 = rov.GROWTH
+    x = np.array([0.3, -0.1, 0.2, 0.15])
+    p = {"x_h": [0.05, 0.02], "x_h_dot": [0.1, -0.05], "alpha": 0.9, "alpha_dot": -0.04}
+    r = {"x_h_dot": [0.02, 0.03], "alpha_dot": 0.01}
+    u = np.array([20.0, -15.0])
+    row = hb.row(x, [0.0, 0.0], p, r)
+    xd = rv.xdot(x, u)
+    eps = 1e-6
+
+    def at(s):
+        pp = {
+            "x_h": (np.array(p["x_h"]) + s * np.array(p["x_h_dot"])).tolist(),
+            "x_h_dot": (np.array(p["x_h_dot"]) + s * np.array(r["x_h_dot"])).tolist(),
+            "alpha": p["alpha"] + s * p["alpha_dot"],
+            "alpha_dot": p["alpha_dot"] + s * r["alpha_dot"],
+        }
+        return hb.psi_values(x + s * xd, pp, r)
+
+    d = (at(eps) - at(-eps)) / (2 * eps)
+    psi = row.info["psi"]
+    assert psi[0] == pytest.approx(B.value(x, {"x_h": p["x_h"], "alpha": p["alpha"]}), rel=1e-14)
+    assert psi[1] == pytest.approx(K * psi[0] + C - d[0], rel=1e-7)
+    # psi_1' along the motion = drift + L_g psi_1 u, with a = -L_g psi_1, b = drift + k2 psi_1 (u_c = 0)
+    assert d[1] == pytest.approx(row.b - k2 * psi[1] - float(row.a @ u), rel=1e-6)
