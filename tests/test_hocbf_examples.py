@@ -102,3 +102,21 @@ def test_unicycle_closed_loop(uni_trace):
     for v in uni_trace.h.values():
         assert v.min() > 0.0
     assert np.linalg.norm(uni_trace.x[-1, :2] - uni.GOAL) < 0.1
+
+
+def test_unicycle_lie_derivatives_match_finite_differences():
+    """State-dependent g(x): L_f h + L_g h u + dh/dt against central differences along the motion."""
+    sys, bars, _ = uni.build()
+    b = bars[0]
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x = rng.normal(size=3)
+        u = rng.normal(size=2)
+        c, cd = rng.normal(size=2), rng.normal(size=2)
+        ev = b.evaluate(x, {"c1": c}, {"c1": cd})
+        xd = sys.xdot(x, u)
+        eps = 1e-6
+        fd = (b.value(x + eps * xd, {"c1": c + eps * cd}) - b.value(x - eps * xd, {"c1": c - eps * cd})) / (
+            2 * eps
+        )
+        assert fd == pytest.approx(ev.B_dot(u), rel=1e-8, abs=1e-9)
