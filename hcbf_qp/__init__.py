@@ -31,7 +31,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "atomic", "barrier", "compare", "crosscheck", "dynamics", "formulation", "formulations", "fused", "paper",
     "plots", "qp", "region", "shield", "sim", "solvers",
-    "classk", "clf", "examples", "hocbf", "reldeg", "vehicles",  # issue 16
+    "classk", "clf", "examples", "hocbf", "reldeg", "rows", "vehicles",  # issue 16
 }
 
 __all__ = ["HcbfError", "InvalidInputError", "__version__", "errors", *sorted(_LAZY)]

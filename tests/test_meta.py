@@ -35,6 +35,7 @@ PUBLIC_MODULES = [
     "hcbf_qp.examples.unicycle",
     "hcbf_qp.examples.rov",
     "hcbf_qp.examples._loop",
+    "hcbf_qp.rows",
 ]
 
 # **kwargs that forward to a validating callee (tested below to reject misspelled keys)
