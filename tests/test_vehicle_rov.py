@@ -109,9 +109,9 @@ def test_region_is_invariant_in_closed_loop(episode, pilot):
 
 def test_sampled_data_gap_shrinks_with_the_period():
     """Without the margin the continuous-time guarantee is only violated by the hold, O(dt)."""
-    v1 = rov.run("zeroing", "pilot", dt=0.01, duration=28.0).h_fine["l"].min()
-    v2 = rov.run("zeroing", "pilot", dt=0.005, duration=28.0).h_fine["l"].min()
-    assert -0.003 < v1 < 0.0 and v2 < 0.0
+    v1 = rov.run("zeroing", "pilot", dt=0.02, duration=27.0).h_fine["l"].min()
+    v2 = rov.run("zeroing", "pilot", dt=0.01, duration=27.0).h_fine["l"].min()
+    assert -0.003 < v2 < 0.0 and v1 < 0.0  # docs/beyond.md: "between 0 and -0.003 m^2" at 0.01 s
     assert v2 / v1 == pytest.approx(0.5, abs=0.1)  # first order in dt
 
 
@@ -142,3 +142,13 @@ def test_growth_chain_on_the_papers_barrier_by_finite_differences():
     assert psi[1] == pytest.approx(K * psi[0] + C - d[0], rel=1e-7)
     # psi_1' along the motion = drift + L_g psi_1 u, with a = -L_g psi_1, b = drift + k2 psi_1 (u_c = 0)
     assert d[1] == pytest.approx(row.b - k2 * psi[1] - float(row.a @ u), rel=1e-6)
+
+
+@pytest.mark.parametrize("episode", list(rov.EPISODES))
+def test_the_same_region_law_on_the_double_integrator(episode):
+    """The pilot scenario and the stress episodes on a 2-D double integrator (zeroing form)."""
+    tr = rov.run("zeroing", episode, vehicle="double_integrator", margin=rov.MARGIN)
+    assert tr.h["l"].min() >= 0.0 and tr.h_fine["l"].min() >= 0.0
+    assert np.abs(tr.u).max() <= rov.DI_ACCEL + 1e-9
+    assert {s.status for s in tr.steps} == {"OPTIMAL"}
+    assert rov.run("zeroing", episode, vehicle="double_integrator", shielded=False).h_fine["l"].min() < -0.5

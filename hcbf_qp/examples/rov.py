@@ -20,7 +20,11 @@ forms (``kind``):
     :math:`B(t) \le (B_0 + C/K)e^{Kt} - C/K`: finite at every finite time, but a nominal input
     that keeps pushing drives :math:`B` up exponentially, and the sampled-data gap of
     :math:`\psi_1` grows with it, so :math:`K` is kept small (``GROWTH``; with :math:`K = 1` the
-    30 s pilot episode reaches :math:`B \approx 10^5` and an infeasible step).
+    30 s pilot episode reaches :math:`B \approx 10^5` and an infeasible step). On the double
+    integrator (no drag) it is infeasible in the ``pilot``, ``shrink`` and ``push`` episodes:
+    :math:`B = s^3/l^2` is flat near the centre, so the row has almost no authority
+    (:math:`L_g\psi_1 \propto \partial B/\partial p`) until the vehicle is already fast, and
+    the deceleration it then asks for exceeds the limits. The zeroing form has no such flat spot.
 
 Both need the centre's velocity and acceleration and the radius's rate and second derivative:
 ``x_h_dot``, ``alpha_dot`` are parameters and their rates are :math:`\ddot x_h`,
@@ -41,18 +45,32 @@ Both need the centre's velocity and acceleration and the radius's rate and secon
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from ..barrier import SymbolicBarrier
+from ..dynamics import double_integrator
 from ..hocbf import HighOrderBarrier
 from ..region import circle
 from ..shield import Shield
 from ..vehicles import BLUEROV2_HEAVY, RovParameters, rov_2d
 from ._loop import Trace, record, rk4_hold
 
-__all__ = ["EPISODES", "GROWTH", "KINDS", "MARGIN", "POLES", "build", "main", "region_at", "run"]
+__all__ = [
+    "DI_ACCEL",
+    "EPISODES",
+    "GROWTH",
+    "KINDS",
+    "MARGIN",
+    "POLES",
+    "VEHICLES",
+    "build",
+    "main",
+    "region_at",
+    "run",
+]
 
 POLES = (1.5, 3.0)  # k1, k2 (1/s)
 GROWTH = (0.1, 0.01, 3.0)  # K (1/s), C (m^2/s), k2 (1/s)
@@ -60,6 +78,18 @@ MARGIN = 0.005  # m^2: the zeroing form's allowance for the sampled-data gap at 
 KINDS = ("zeroing", "growth")
 EPISODES = {"pilot": 30.0, "shrink": 8.0, "dash": 8.0, "push": 6.0}
 KP, KD = 60.0, 40.0  # the autonomy's PD gains (N/m, N s/m)
+VEHICLES = ("rov", "double_integrator")
+DI_ACCEL = 4.0  # m/s^2: the double integrator's limit (the ROV's full thrust gives about 5.7 at rest)
+DI_MASS = 20.0  # kg: the double integrator's nominal is the ROV's PD divided by this (about M_x)
+
+
+def _vehicle(vehicle: str, params: RovParameters) -> tuple[Any, tuple[Any, Any], float]:
+    """The plant, its input limits and the nominal's scale (1 for the ROV, 1/DI_MASS for the DI)."""
+    if vehicle == "rov":
+        return rov_2d(params), params.input_limits(), 1.0
+    if vehicle == "double_integrator":
+        return double_integrator(2), ((-DI_ACCEL, -DI_ACCEL), (DI_ACCEL, DI_ACCEL)), 1.0 / DI_MASS
+    raise ValueError(vehicle)
 
 
 def _ramp(t: float, t0: float, T: float) -> tuple[float, float, float]:
@@ -154,6 +184,7 @@ def build(
     kind: str = "zeroing",
     params: RovParameters = BLUEROV2_HEAVY,
     *,
+    vehicle: str = "rov",
     margin: float = 0.0,
     backend: str = "auto",
 ) -> tuple:
@@ -167,7 +198,10 @@ def build(
         ``"zeroing"`` only: :math:`h = \alpha^2 - \|x_h - p\|^2 - \mathrm{margin}` (m^2), room for
         the gap between the continuous-time guarantee and a sampled, held input.
     params : RovParameters
-        The vehicle.
+        The ROV's coefficients.
+    vehicle : {"rov", "double_integrator"}
+        The plant: the ROV, or a 2-D double integrator (acceleration limits ``DI_ACCEL``) for
+        the same region law and episodes.
     backend : str
         The shield's QP backend.
 
@@ -175,7 +209,7 @@ def build(
     -------
     (ControlAffine, SymbolicBarrier, HighOrderBarrier, Shield)
     """
-    rov = rov_2d(params)
+    rov, limits, _ = _vehicle(vehicle, params)
     if kind == "zeroing":
         h = SymbolicBarrier(
             lambda x, x_h, alpha: alpha**2 - ca.sumsqr(x_h - x[:2]) - margin,
@@ -190,7 +224,7 @@ def build(
         hb = HighOrderBarrier(h, k2, growth=(K, C), name="region")
     else:
         raise ValueError(kind)
-    shield = Shield(hb, input_limits=params.input_limits(), backend=backend, name=f"rov_{kind}")
+    shield = Shield(hb, input_limits=limits, backend=backend, name=f"{vehicle}_{kind}")
     return rov, h, hb, shield
 
 
@@ -198,6 +232,7 @@ def run(
     kind: str = "zeroing",
     episode: str = "pilot",
     *,
+    vehicle: str = "rov",
     dt: float = 0.01,
     duration: float | None = None,
     substeps: int = 4,
@@ -213,6 +248,8 @@ def run(
         The construction.
     episode : str
         One of :data:`EPISODES`.
+    vehicle : {"rov", "double_integrator"}
+        As :func:`build`.
     dt : float
         Control period, s.
     duration : float, optional
@@ -232,12 +269,12 @@ def run(
         ``h["l"]``: :math:`l = \alpha^2 - \|x_h - p\|^2` at the samples (``h_fine["l"]`` between
         them; :math:`l \ge 0` is "inside the region"), ``h["psi1"]``: the first auxiliary barrier.
     """
-    rov, _, hb, shield = build(kind, margin=margin, backend=backend)
+    rov, _, hb, shield = build(kind, vehicle=vehicle, margin=margin, backend=backend)
+    _, (lo, hi), scale = _vehicle(vehicle, BLUEROV2_HEAVY)
     T = EPISODES[episode] if duration is None else duration
     N = round(T / dt)
     p0 = np.asarray(region_at(episode, 0.0)["x_h"], dtype=float)
     x = np.concatenate([p0, [0.0, 0.0]])
-    lim = BLUEROV2_HEAVY.thrust_max
     xs, us, ls, psi1, fine, steps = [x], [], [], [], [], []
 
     def lval(t: float, xx: np.ndarray) -> float:
@@ -251,16 +288,16 @@ def run(
         params = {"x_h": o["x_h"], "x_h_dot": o["x_h_dot"], "alpha": o["alpha"], "alpha_dot": o["alpha_dot"]}
         rates = {"x_h_dot": o["x_h_ddot"], "alpha_dot": o["alpha_ddot"]}
         if "push" in o:
-            uc = np.array(o["push"], dtype=float)
+            uc = scale * np.array(o["push"], dtype=float)
         else:
-            uc = KP * (np.asarray(o["target"]) - x[:2]) - KD * x[2:]
+            uc = scale * (KP * (np.asarray(o["target"]) - x[:2]) - KD * x[2:])
         if shielded:
             sol = shield.step(x.tolist(), uc.tolist(), params, rates)
             steps.append(record(t, x, uc, sol))
             u = np.array(sol.u)
             psi1.append(float(hb.psi_values(x, params, rates)[1]))
         else:
-            u = np.clip(uc, [-lim[0], -lim[1]], lim)
+            u = np.clip(uc, lo, hi)
         us.append(u)
         ls.append(lval(t, x))
         x = rk4_hold(rov, x, u, dt, substeps, lambda tt, xx: fine.append(lval(tt, xx)), t)
@@ -278,14 +315,16 @@ def run(
 
 def main() -> None:
     """Run every episode with both constructions and print the smallest inside margin."""
-    for kind, margin in (("zeroing", 0.0), ("zeroing", MARGIN), ("growth", 0.0)):
-        for ep in EPISODES:
-            tr = run(kind, ep, margin=margin)
-            free = run(kind, ep, shielded=False)
-            print(
-                f"{kind:8s} margin {margin:.3f} {ep:7s} min l = {tr.h_fine['l'].min():+.5f} m^2 (unshielded "
-                f"{free.h_fine['l'].min():+.5f}), |u| <= {np.abs(tr.u).max():.1f} N"
-            )
+    for vehicle in VEHICLES:
+        forms = (("zeroing", 0.0), ("zeroing", MARGIN)) + ((("growth", 0.0),) if vehicle == "rov" else ())
+        for kind, margin in forms:
+            for ep in EPISODES:
+                tr = run(kind, ep, vehicle=vehicle, margin=margin)
+                free = run(kind, ep, vehicle=vehicle, shielded=False)
+                print(
+                    f"{vehicle:17s} {kind:7s} margin {margin:.3f} {ep:6s} l >= {tr.h_fine['l'].min():+.5f} "
+                    f"m^2 (unshielded {free.h_fine['l'].min():+.5f}), max |u| = {np.abs(tr.u).max():.1f}"
+                )
 
 
 if __name__ == "__main__":
