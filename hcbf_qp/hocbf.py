@@ -67,7 +67,7 @@ import numpy as np
 from ._validate import as_float, as_float_list
 from .barrier import ConstraintRow, SymbolicBarrier, _as_mapping, _check_keys, _float_vals, _missing, _vals
 from .classk import ClassK, Linear, as_class_k
-from .dynamics import _Buffered, _check_name
+from .dynamics import _Buffered, _check_dim, _check_name
 from .errors import (
     BarrierDefinitionError,
     NumericalRangeError,
@@ -185,7 +185,9 @@ class HighOrderBarrier:
         x = sys.x
         base = {k: v for k, v in barrier.symbols.items() if k != "x"}
         varying = barrier.varying
-        top = sys.n if max_order is None else int(max_order)
+        top = sys.n if max_order is None else _check_dim("max_order", max_order)
+        if order is not None:
+            _check_dim("order", order)
         # derivative symbols p^(j), created on demand by the time derivative
         chain_syms: dict[str, list[Any]] = {k: [base[k]] for k in varying}
         inputs: list[Any] = list(base.values())  # grows with the derivative symbols

@@ -227,3 +227,22 @@ def test_fast_path_is_the_validated_row_bit_for_bit():
         hb.row_values(X, UC, {k: v for k, v in P.items() if k != "r"}, R)
     ints = {**P, "r": 1}  # an int is not a float: the validating path accepts it
     assert hb.row_values(X, UC, ints, R) == [(row.a.tolist(), row.b)]
+
+
+def test_order_arguments_are_validated():
+    h = obstacle(dynamics.double_integrator(2))
+    for bad in (0, -1, 1.5, "2", True):
+        with pytest.raises(InvalidInputError):
+            HighOrderBarrier(h, order=bad)
+        with pytest.raises(InvalidInputError):
+            HighOrderBarrier(h, max_order=bad)
+    with pytest.raises(BarrierDefinitionError, match="up to order 1"):
+        HighOrderBarrier(h, max_order=1)
+    with pytest.raises(InvalidInputError):
+        HighOrderBarrier(h, growth=(1.0,))
+    with pytest.raises(InvalidInputError):
+        HighOrderBarrier(h, growth=(1.0, -1.0))
+    with pytest.raises(InvalidInputError):
+        HighOrderBarrier("h")  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError):
+        HighOrderBarrier.from_poles(h, 2.0)  # type: ignore[arg-type]
