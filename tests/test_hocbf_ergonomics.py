@@ -49,3 +49,46 @@ def test_scalar_inputs():
     assert scalar_input("u_c", 3.5, 2) == 3.5  # left for the shield's own validation
     with pytest.raises(InvalidInputError):
         scalar_input("u_c", True, 1)
+
+
+# -- in the shield ---------------------------------------------------------------------------
+
+
+def test_shield_takes_a_bare_barrier():
+    from hcbf_qp.shield import Shield
+
+    b = disc(SI, "bare")
+    with pytest.warns(HcbfWarning, match="ZeroingBarrier"):
+        sh = Shield(b)
+    ref = Shield(ZeroingBarrier(b, 1.0))
+    args = ([0.3, 0.2], [-1.0, 0.5], {"c": [0.0, 0.0]}, {"c": [0.1, 0.0]})
+    assert sh.step(*args).u_b.tolist() == ref.step(*args).u_b.tolist()
+    with pytest.warns(HcbfWarning, match="HighOrderBarrier"):
+        sh2 = Shield([disc(DI, "bare2")], input_limits=(-5.0, 5.0))
+    assert sh2.sources[0].order == 2
+
+
+def test_shield_refuses_a_silent_parameter_collision():
+    from hcbf_qp.shield import Shield
+
+    a, b = ZeroingBarrier(disc(SI, "a")), ZeroingBarrier(disc(SI, "b"))
+    with pytest.raises(InvalidInputError, match="'a' and 'b' both name a parameter 'c'"):
+        Shield([a, b])
+    sh = Shield([a, b], shared=("c",))  # the same quantity on purpose
+    sol = sh.step([0.3, 0.2], [-1.0, 0.5], {"c": [0.0, 0.0]}, {"c": [0.0, 0.0]})
+    assert sol.status.name == "OPTIMAL"
+
+
+def test_shield_scalar_inputs_for_one_input():
+    from hcbf_qp.examples import acc
+    from hcbf_qp.shield import Shield
+
+    shield = acc.build()[3]
+    x = [0.0, 20.0, 100.0]
+    assert shield.step(x, 0.0, {}, {}).u_b.tolist() == shield.step(x, [0.0], {}, {}).u_b.tolist()
+    si1 = dynamics.single_integrator(1)
+    wall = ZeroingBarrier(SymbolicBarrier(lambda x: 1.0 - x[0], si1, name="wall"))
+    ref = Shield(wall, objective="reference", input_limits=(-1.0, 1.0))
+    assert ref.step([0.5], 0.0, u_ref=3.0).u.tolist() == ref.step([0.5], [0.0], u_ref=[3.0]).u.tolist()
+    with pytest.raises(InvalidInputError):
+        ref.step([0.5], True)
