@@ -10,6 +10,7 @@ Modules (imported lazily, so ``import hcbf_qp`` does not pay for CasADi):
   :mod:`hcbf_qp.vehicles`, :mod:`hcbf_qp.examples` -- high-order barriers, class-K functions,
   CLF rows, relative degree, vehicles beyond the single integrator, the classic examples;
 * :mod:`hcbf_qp.qp`, :mod:`hcbf_qp.solvers` -- the QP types and the backends;
+  :mod:`hcbf_qp.certificate` -- the scale-relative KKT check behind every answer;
 * :mod:`hcbf_qp.shield` -- the CBF-QP shield (and :mod:`hcbf_qp.fused`, its compiled step);
 * :mod:`hcbf_qp.formulation`, :mod:`hcbf_qp.formulations`, :mod:`hcbf_qp.compare` -- region
   shapes and laws to compare with the paper's, loadable by name, and their comparison;
@@ -29,8 +30,8 @@ from .errors import HcbfError, InvalidInputError
 __version__ = "0.1.0"
 
 _LAZY = {
-    "atomic", "barrier", "compare", "crosscheck", "dynamics", "formulation", "formulations", "fused", "paper",
-    "plots", "qp", "region", "shield", "sim", "solvers",
+    "atomic", "barrier", "certificate", "compare", "crosscheck", "dynamics", "formulation", "formulations",
+    "fused", "paper", "plots", "qp", "region", "shield", "sim", "solvers",
     "classk", "clf", "examples", "hocbf", "reldeg", "rows", "vehicles",  # issue 16
 }
 
