@@ -929,7 +929,8 @@ class Formulation:
                 + ("" if self.supports("closed_form") else " (its shield is not one unconstrained row)"),
             )
         opts = {**self.shield_options(), **overrides}
-        return Shield(list(self.sources), backend=backend, name=self.name, **opts)
+        # the sources share x_h, alpha, ... by design (issue 16 refuses unshared collisions)
+        return Shield(list(self.sources), backend=backend, name=self.name, shared="all", **opts)
 
     def check_context(self, ctx: Context) -> None:
         """Raise :class:`~hcbf_qp.errors.InvalidInputError` if a needed context field is missing.

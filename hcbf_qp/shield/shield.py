@@ -32,6 +32,7 @@ from ..errors import (
     UnsupportedProblemError,
 )
 from ..qp import QPProblem, Status, diagnose_infeasibility
+from ..rows import as_row_source, check_parameter_names, scalar_input
 from . import policies, verdict
 from .assemble import Layout, assemble, floats_fast, load, make_kernel, zero_row
 from .limits import InputLimits
@@ -76,7 +77,9 @@ class Shield:
     ----------
     barriers : RowSource or sequence of RowSource
         The row sources (distinct names). Each gives ``n_rows`` rows (default 1); a
-        source with several rows names them ``name[k]``.
+        source with several rows names them ``name[k]``. A bare
+        :class:`~hcbf_qp.barrier.SymbolicBarrier` is wrapped in the row its relative degree
+        calls for, with a warning saying which (:func:`hcbf_qp.rows.as_row_source`).
     m : int, optional
         Input dimension; default the sources' common ``m``.
     objective : {"min_norm", "reference"}
@@ -115,11 +118,16 @@ class Shield:
         human's input (status ``FALLBACK``).
     name : str
         For messages.
+    shared : sequence of str or "all"
+        Parameter names that several sources may declare, one value reaching all of them (e.g.
+        the region's centre seen by two rows); any other name declared twice is refused
+        (:func:`hcbf_qp.rows.check_parameter_names`). ``"all"`` shares every name.
 
     Raises
     ------
     InvalidInputError
-        Inconsistent sources, unknown row names in ``soft`` / ``hard``, bad weights.
+        Inconsistent sources, unknown row names in ``soft`` / ``hard``, bad weights, a parameter
+        name declared by two sources and not ``shared``.
     UnsupportedProblemError
         ``backend="closed_form"`` with more than one row, input limits or slack.
     SolverNotAvailableError
@@ -160,15 +168,20 @@ class Shield:
         on_failure: str = "raise",
         on_inaccurate: str = "accept",
         name: str = "shield",
+        shared: Any = (),
     ) -> None:
-        self._recipe = (barriers, dict(
+        self._recipe = (barriers, dict(shared=shared,
             m=m, objective=objective, weight=weight, input_limits=input_limits, soft=soft, hard=hard,
             slack_kind=slack_kind, relax_weight=relax_weight, backend=backend,
             backend_options=backend_options,
             infeasible=infeasible, on_failure=on_failure, on_inaccurate=on_inaccurate, name=name,
         ))
         self._lock = threading.RLock()
-        sources = (barriers,) if hasattr(barriers, "rows") else tuple(barriers)
+        from ..barrier import SymbolicBarrier
+
+        if hasattr(barriers, "rows") or isinstance(barriers, SymbolicBarrier):
+            barriers = (barriers,)
+        sources = tuple(as_row_source(s) for s in barriers)  # issue 16: a bare barrier, wrapped
         if not sources:
             raise InvalidInputError("barriers", barriers, "at least one row source")
         for src in sources:
@@ -226,6 +239,7 @@ class Shield:
         self.hard = hard_t
 
         # parameters: every source's names, and which source takes which
+        self.shared = check_parameter_names(sources, shared)  # issue 16: no silent collision
         self._param_names = tuple(dict.fromkeys(k for s in sources for k in s.parameters))
         self._rate_names = tuple(dict.fromkeys(k for s in sources for k in _rate_names(s)))
         self._src_params = [tuple(s.parameters) for s in sources]
@@ -451,6 +465,8 @@ class Shield:
         InvalidInputError
             A missing, unknown or malformed argument (the message names it).
         """
+        if self.m == 1:  # issue 16: plain numbers for a one-input system
+            u_c, u_ref = scalar_input("u_c", u_c, 1), scalar_input("u_ref", u_ref, 1)
         with self._lock:
             xl, ul = self._vectors(x, u_c)
             rows = self._rows(xl, ul, params, rates)
@@ -533,6 +549,9 @@ class Shield:
         return sol
 
     def _step(self, x: Any, u_c: Any, params: Any, rates: Any, u_ref: Any, u_h: Any) -> Solution:
+        if self.m == 1:  # issue 16: plain numbers for a one-input system
+            u_c, u_ref, u_h = (scalar_input("u_c", u_c, 1), scalar_input("u_ref", u_ref, 1),
+                               scalar_input("u_h", u_h, 1))
         xl = floats_fast(x)
         if xl is None or (self.n is not None and len(xl) != self.n):
             xl = as_float_list("x", x, self.n)
