@@ -15,7 +15,7 @@ DOC = pathlib.Path(__file__).resolve().parents[1] / "docs" / "beyond.md"
 def test_code_blocks_run_and_print_what_the_page_says():
     text = DOC.read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
-    assert len(blocks) >= 4
+    assert len(blocks) >= 5
     ns: dict = {}
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
@@ -25,7 +25,9 @@ def test_code_blocks_run_and_print_what_the_page_says():
     assert "relative degree 2" in lines[0] and "HighOrderBarrier(barrier) (order 2)" in lines[0]
     assert lines[1] == "2 {'c': 2, 'c_dot': 2, 'r': 1, 'r_dot': 1} ('c_dot', 'r_dot')"
     assert float(lines[3]) == pytest.approx(1.6, rel=1e-15)
-    assert lines[4] == "True"
+    assert lines[4].startswith("HighOrderBarrier | Shield: 'obstacle' is a bare SymbolicBarrier")
+    assert "'o1' and 'o2' both name a parameter 'c'" in lines[5] and "shared=('c',)" in lines[5]
+    assert lines[6] == "True"
 
 
 def test_numbers_on_the_page_are_the_codes():
