@@ -40,10 +40,11 @@ LAYERS: tuple[Layer, ...] = (
         2,
         (
             "hcbf_qp.dynamics", "hcbf_qp.barrier", "hcbf_qp.region", "hcbf_qp.classk", "hcbf_qp.hocbf",
-            "hcbf_qp.clf", "hcbf_qp.vehicles", "hcbf_qp.symbolic",
+            "hcbf_qp.clf", "hcbf_qp.vehicles", "hcbf_qp.symbolic", "hcbf_qp.reldeg",
         ),
     ),
-    Layer("shield", 3, ("hcbf_qp.shield", "hcbf_qp.fused", "hcbf_qp.batch", "hcbf_qp.sampled")),
+    Layer("shield", 3, ("hcbf_qp.shield", "hcbf_qp.fused", "hcbf_qp.batch", "hcbf_qp.sampled",
+                        "hcbf_qp.rows")),
     Layer("formulations", 4, ("hcbf_qp.formulation", "hcbf_qp.formulations", "hcbf_qp.crosscheck")),
     Layer("simulator", 5, ("hcbf_qp.sim", "hcbf_qp.plots", "hcbf_qp.stats", "hcbf_qp.examples")),
     Layer("studies", 6, ("hcbf_qp.compare", "hcbf_qp.experiment", "hcbf_qp.sweep")),

@@ -9,8 +9,8 @@ conflict,
     L_g V\,u_b - \delta \le -\bigl(L_f V + L_g V\,u_c + \partial V/\partial t + \kappa(V)\bigr),
 
 i.e. a :class:`~hcbf_qp.barrier.ConstraintRow` ``a = L_g V``, ``b = -(...)`` that the shield
-softens: pass ``soft={clf.name: weight}`` to :class:`~hcbf_qp.shield.Shield` (or build it with
-:func:`clf_cbf_shield`), and the shield's QP is the CLF-CBF-QP of Ames et al. (2014)
+softens: pass ``soft={clf.name: weight}`` to :class:`~hcbf_qp.shield.Shield` (the barrier rows
+stay hard), and the shield's QP is the CLF-CBF-QP of Ames et al. (2014)
 
 .. math::
 
@@ -26,18 +26,18 @@ adaptive-cruise-control demo.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from ._validate import as_float, as_float_list
+from ._validate import as_float_list
 from .barrier import ConstraintRow, SymbolicBarrier, _dot, _FastRow
 from .classk import Linear, as_class_k
 from .dynamics import _check_name
 from .errors import NumericalRangeError, RelativeDegreeError, ShapeError
 
-__all__ = ["LyapunovRow", "clf_cbf_shield"]
+__all__ = ["LyapunovRow"]
 
 _isfinite = math.isfinite
 
@@ -191,57 +191,3 @@ class LyapunovRow:
         k = self.rate if self.rate is not None else self.class_k
         return f"LyapunovRow(name={self.name!r}, rate={k!r}, clf={self.clf!r})"
 
-
-def clf_cbf_shield(
-    clf: LyapunovRow,
-    barriers: Sequence[Any],
-    *,
-    slack_weight: float,
-    weight: Any = None,
-    input_limits: Any = None,
-    objective: str = "min_norm",
-    backend: str = "auto",
-    name: str = "clf_cbf_qp",
-) -> Any:
-    r"""A :class:`~hcbf_qp.shield.Shield` that is the CLF-CBF-QP: the CLF row softened, the barriers hard.
-
-    Parameters
-    ----------
-    clf : LyapunovRow
-        The Lyapunov row.
-    barriers : sequence of RowSource
-        The safety rows (kept hard: never relaxed).
-    slack_weight : float
-        :math:`\rho > 0` of :math:`\rho\,\delta^2` (in 1 / (row units)^2 relative to the
-        objective).
-    weight : float or array_like, optional
-        :math:`W` of :math:`\|u_b - d\|_W^2` (e.g. :math:`1/m^2` for a force input).
-    input_limits : InputLimits or (lower, upper), optional
-        Limits on the applied input.
-    objective : {"min_norm", "reference"}
-        As :class:`~hcbf_qp.shield.Shield`.
-    backend : str
-        As :class:`~hcbf_qp.shield.Shield`.
-    name : str
-        The shield's name.
-
-    Returns
-    -------
-    Shield
-    """
-    from .shield import Shield
-
-    if not isinstance(clf, LyapunovRow):
-        raise ShapeError("clf", clf, "a hcbf_qp.clf.LyapunovRow")
-    rho = as_float("slack_weight", slack_weight, positive=True)
-    srcs = [clf, *barriers]
-    return Shield(
-        srcs,
-        objective=objective,  # type: ignore[arg-type]
-        weight=weight,
-        input_limits=input_limits,
-        soft={clf.name: rho},
-        hard=tuple(s.name for s in barriers),
-        backend=backend,
-        name=name,
-    )

@@ -8,7 +8,7 @@ from _kkt import kkt_solve
 
 from hcbf_qp import dynamics
 from hcbf_qp.barrier import SymbolicBarrier
-from hcbf_qp.clf import LyapunovRow, clf_cbf_shield
+from hcbf_qp.clf import LyapunovRow
 from hcbf_qp.errors import RelativeDegreeError, ShapeError
 from hcbf_qp.examples import acc
 from hcbf_qp.vehicles import ACC_PARAMETERS as P
@@ -114,7 +114,7 @@ def test_lyapunov_refuses_relative_degree_two():
     with pytest.raises(RelativeDegreeError, match="relative degree 2"):
         LyapunovRow(V)
     with pytest.raises(ShapeError):
-        clf_cbf_shield("not a row", [], slack_weight=1.0)  # type: ignore[arg-type]
+        LyapunovRow("not a barrier")  # type: ignore[arg-type]
 
 
 def test_clf_with_time_varying_target():

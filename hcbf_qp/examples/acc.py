@@ -19,7 +19,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..barrier import SymbolicBarrier, ZeroingBarrier
-from ..clf import LyapunovRow, clf_cbf_shield
+from ..clf import LyapunovRow
+from ..shield import Shield
 from ..vehicles import ACC_PARAMETERS, AccParameters, acc_car
 from ._loop import Trace, record, rk4_hold
 
@@ -52,10 +53,9 @@ def build(params: AccParameters = ACC_PARAMETERS, *, backend: str = "auto") -> t
         lambda x: x[2] - P.T_h * x[1] - 0.5 * (P.v0 - x[1]) ** 2 / (P.cd * P.g), car, name="cbf"
     )
     H = 2.0 / P.m**2
-    shield = clf_cbf_shield(
-        LyapunovRow(V, CLF_RATE),
-        [ZeroingBarrier(h, CBF_RATE)],
-        slack_weight=SLACK_P / 2.0,
+    shield = Shield(
+        [LyapunovRow(V, CLF_RATE), ZeroingBarrier(h, CBF_RATE)],
+        soft={"clf": SLACK_P / 2.0},  # the CLF row carries the slack; the CBF row is hard
         weight=H / 2.0,
         input_limits=P.input_limits(),
         backend=backend,
