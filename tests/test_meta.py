@@ -44,6 +44,18 @@ PUBLIC_MODULES = [
     "hcbf_qp.sweep.store",
     "hcbf_qp.sweep.plot",
     "hcbf_qp.sweep.calibrate",
+    # issue 16
+    "hcbf_qp.classk",
+    "hcbf_qp.reldeg",
+    "hcbf_qp.hocbf",
+    "hcbf_qp.clf",
+    "hcbf_qp.vehicles",
+    "hcbf_qp.examples.acc",
+    "hcbf_qp.examples.double_integrator",
+    "hcbf_qp.examples.unicycle",
+    "hcbf_qp.examples.rov",
+    "hcbf_qp.examples._loop",
+    "hcbf_qp.rows",
 ]
 
 # **kwargs that forward to a validating callee (tested below to reject misspelled keys)
