@@ -56,13 +56,16 @@ def on_infeasible(
     if policy == "human":
         return human(sh, rv, ul, uref, u_h, status, f"infeasible ({message}): the human input applied",
                      solve_time)
-    rows = sh._diagnose(sh._assemble(sh._named(rv), ul, uref))
+    rows = _conflict(sh, rv, ul, uref)
     raise InfeasibleError(
         f"{sh.name}: the QP is infeasible ({message}); conflicting: {', '.join(rows) or '(none found)'}",
-        rows=rows,
-        status=Status.INFEASIBLE,
-        backend=sh.backend_name,
+        rows=rows, status=Status.INFEASIBLE, backend=sh.backend_name,
     )
+
+
+def _conflict(sh: Any, rv: Rows, ul: list[float], uref: list[float] | None) -> tuple[str, ...]:
+    """The rows and bounds in conflict at this step (:func:`hcbf_qp.qp.diagnose_infeasibility`)."""
+    return sh._diagnose(sh._assemble(sh._named(rv), ul, uref))
 
 
 def relax(sh: Any, rv: Rows, ul: list[float], uref: list[float] | None, u_h: Any, message: str) -> Solution:
@@ -84,12 +87,10 @@ def relax(sh: Any, rv: Rows, ul: list[float], uref: list[float] | None, u_h: Any
         The backend's message (the reason, in the Solution's message).
     """
     if not sh._relax_idx:
-        rows = sh._diagnose(sh._assemble(sh._named(rv), ul, uref))
+        rows = _conflict(sh, rv, ul, uref)
         raise InfeasibleError(
             f"{sh.name}: infeasible and every row is hard; conflicting: {', '.join(rows)}",
-            rows=rows,
-            status=Status.INFEASIBLE,
-            backend=sh.backend_name,
+            rows=rows, status=Status.INFEASIBLE, backend=sh.backend_name,
         )
     kern = sh._relax_kernel  # built with the shield (never inside the control loop)
     if sh.relax_weight is None:  # the default: from the step's own scale
@@ -113,13 +114,11 @@ def relax(sh: Any, rv: Rows, ul: list[float], uref: list[float] | None, u_h: Any
         return sol
     if res[0] is not Status.INFEASIBLE:  # the relaxed QP itself failed: a solver failure
         return on_failure(sh, rv, ul, uref, u_h, res[0], f"relaxed QP: {res[2]}", res[3])
-    rows = sh._diagnose(sh._assemble(sh._named(rv), ul, uref))
+    rows = _conflict(sh, rv, ul, uref)
     raise InfeasibleError(
         f"{sh.name}: infeasible even with every non-hard row relaxed; the hard rows conflict "
         f"with the input limits: {', '.join(rows)}",
-        rows=rows,
-        status=res[0],
-        backend=kern.backend.name,
+        rows=rows, status=res[0], backend=kern.backend.name,
     )
 
 
