@@ -50,9 +50,10 @@ LAYERS: tuple[Layer, ...] = (
          "hcbf_qp.rows"),
     ),
     Layer("formulations", 4, ("hcbf_qp.formulation", "hcbf_qp.formulations", "hcbf_qp.crosscheck")),
-    Layer("simulator", 5, ("hcbf_qp.sim", "hcbf_qp.plots", "hcbf_qp.stats", "hcbf_qp.examples")),
-    Layer("studies", 6, ("hcbf_qp.compare", "hcbf_qp.experiment", "hcbf_qp.sweep")),
-    Layer("command line", 7, ("hcbf_qp.cli", "hcbf_qp.__main__")),
+    Layer("figures and statistics", 5, ("hcbf_qp.plots", "hcbf_qp.stats")),
+    Layer("simulator", 6, ("hcbf_qp.sim", "hcbf_qp.examples")),
+    Layer("studies", 7, ("hcbf_qp.compare", "hcbf_qp.experiment", "hcbf_qp.sweep")),
+    Layer("command line", 8, ("hcbf_qp.cli", "hcbf_qp.__main__")),
 )
 
 
