@@ -76,24 +76,23 @@ def command(
     return deco
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from exc
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return v
+def _int_at_least(low: int, expected: str) -> Callable[[str], int]:
+    """An argparse ``type``: an integer ``>= low``, else "expected {expected}, got ..."."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from exc
+        if v < low:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return v
+
+    return parse
 
 
-def _nonnegative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from exc
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return v
+_positive_int = _int_at_least(1, "a positive integer")
+_nonnegative_int = _int_at_least(0, "an integer >= 0")
 
 
 @command(
@@ -328,11 +327,7 @@ def _compare_formulations(args: argparse.Namespace) -> int:
             write_json(args.json_out, doc)
             print(f"wrote {args.json_out}")
     print(f"wall time {wall:.1f} s", file=sys.stderr)
-    for r in res.results:
-        s = r.summary()
-        failed |= bool(s["raised"]) or r.error is not None
-        if args.scenario == "stress" and s["margin"] is not None and s["margin"] > 1.0:
-            failed = True
+    failed |= bool(res.problems())
     if res.nothing_ran():
         print("hcbf-qp compare-formulations: every run raised or was not run (see the table)",
               file=sys.stderr)

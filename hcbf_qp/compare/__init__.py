@@ -67,7 +67,7 @@ from .pilot import _pilot_run, _TimedPaper
 from .records import EXIT_TOLERANCE, PAPER, FormulationResult, RunRecord
 from .run import SCENARIOS, _stress_run, check_backend_name, compare, default_formulations
 from .stress import StressConfig, StressLog, _stress_inputs, stress_episode
-from .stress_metrics import _episodes_of, stress_record
+from .stress_metrics import stress_record
 from .table import _diff_line, _num, format_table
 
 __all__ = [
@@ -84,4 +84,4 @@ __all__ = [
 
 # names of the single-module hcbf_qp/compare.py that are not in __all__, kept importable from here
 _KEPT = (EXIT_TOLERANCE, PAPER, StressLog, format_table, stress_record, _TimedPaper, _diff_line,
-         _episodes_of, _num, _pilot_run, _stress_inputs, _stress_run)
+         _num, _pilot_run, _stress_inputs, _stress_run)

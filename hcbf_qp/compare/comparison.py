@@ -43,6 +43,28 @@ class Comparison:
         """No formulation (the paper's reference row aside) has a run that did not raise."""
         return not any(r.ok_runs for r in self.results if r.name != PAPER)
 
+    def problems(self) -> list[str]:
+        """What ``hcbf-qp compare-formulations --strict`` exits 1 for, one line each.
+
+        A formulation that was not run, a run ended by a raised error, and (stress) an exit
+        deeper than one step of relative motion (``margin > 1``: the sampled-data bound broken).
+
+        Returns
+        -------
+        list of str
+            Empty when there is nothing to report.
+        """
+        out = []
+        for r in self.results:
+            s = r.summary()
+            if r.error is not None:
+                out.append(f"{r.name}: not run ({r.error})")
+            for e in s["raised"]:
+                out.append(f"{r.name}: run {e['run']} raised ({e['error']})")
+            if self.scenario == "stress" and s["margin"] is not None and s["margin"] > 1.0:
+                out.append(f"{r.name}: an exit of {s['margin']:.2f} steps of relative motion (margin > 1)")
+        return out
+
     def reference(self) -> str | None:
         """The row the others are compared against: ``circle`` if run, else ``paper``, else None."""
         names = [r.name for r in self.results if r.error is None and r.runs]

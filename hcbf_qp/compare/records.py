@@ -18,7 +18,11 @@ __all__ = ["EXIT_TOLERANCE", "PAPER", "FormulationResult", "RunRecord"]
 PAPER = "paper"
 """Name of the reference row: the paper's closed form (:func:`hcbf_qp.paper.proposed_law`)."""
 EXIT_TOLERANCE = 1e-9
-"""Depth (m) beyond which an exit counts in the ``exits>1nm`` column (as :mod:`hcbf_qp.sim.metrics`)."""
+"""Depth (m) beyond which an exit counts in the ``exits>1nm`` column.
+
+The simulator's :data:`hcbf_qp.sim.metrics.EXIT_TOLERANCE`, which the records are computed
+with; repeated here so that importing :mod:`hcbf_qp.compare` does not import the simulator
+(``tests/test_compare_golden.py`` checks the two are equal)."""
 
 
 @dataclass

@@ -78,7 +78,35 @@ class StressConfig:
 
 @dataclass
 class StressLog:
-    """Time series of one stress episode (N steps; N + 1 states)."""
+    r"""Time series of one stress episode (N steps; N + 1 states).
+
+    Attributes
+    ----------
+    t : ndarray (N + 1,)
+        Time (s).
+    x_a, x_h, ref : ndarray (N + 1, n)
+        Vehicle, region centre and the F-AC's reference (m).
+    beta : ndarray (N + 1,)
+        The filtered radius (m); with driven radii, the larger of them.
+    u_b : ndarray (N, n)
+        The law's correction (m/s).
+    travel : ndarray (N,)
+        One step of relative motion :math:`\delta_k` (m), the scale of ``margin``.
+    excursion : ndarray (N + 1,)
+        How far the vehicle is outside the region (m; <= 0 inside).
+    feature : ndarray (N + 1,)
+        The region's smallest radius of curvature (m).
+    obstacle : ndarray (N + 1, n)
+        The pursuing obstacle's centre (m).
+    statuses : list of str
+        Each step's shield status.
+    times : ndarray (N,)
+        Each step's solve time (s).
+    error : str or None
+        The error that ended the episode early, if one did (then N is the steps run).
+    u_a : ndarray (N, n) or None
+        The applied input :math:`u_c + u_b` (m/s).
+    """
 
     t: np.ndarray
     x_a: np.ndarray

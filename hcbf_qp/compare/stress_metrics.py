@@ -9,21 +9,36 @@ from __future__ import annotations
 
 import numpy as np
 
-from .records import EXIT_TOLERANCE, RunRecord
+from .records import RunRecord
 from .stress import StressConfig, StressLog
 
 __all__ = ["stress_record"]
 
 
-def _episodes_of(mask: np.ndarray) -> int:
-    if mask.size == 0:
-        return 0
-    m = mask.astype(np.int8)
-    return int(m[0] + np.count_nonzero(np.diff(m) == 1))
-
-
 def stress_record(log: StressLog, run: int, cfg: StressConfig) -> RunRecord:
-    """The comparison's numbers for one stress episode."""
+    r"""The comparison's numbers for one stress episode.
+
+    Exits are inside-to-outside transitions while :math:`\beta > 0`, collisions contact
+    episodes with the obstacle, chatter that of :func:`hcbf_qp.sim.metrics.chatter`; an exit
+    counts in ``exits_deep`` beyond :data:`hcbf_qp.sim.metrics.EXIT_TOLERANCE` (the simulator's
+    metrics, imported when a record is made so that importing :mod:`hcbf_qp.compare` stays light).
+
+    Parameters
+    ----------
+    log : StressLog
+        The episode (:func:`hcbf_qp.compare.stress.stress_episode`).
+    run : int
+        Its index in the comparison.
+    cfg : StressConfig
+        The configuration it ran with (step, obstacle and vehicle radii).
+
+    Returns
+    -------
+    RunRecord
+        An episode ended by an error keeps the error and its time.
+    """
+    from ..sim.metrics import EXIT_TOLERANCE, _episodes, chatter
+
     exc, beta, trav = log.excursion, log.beta, log.travel
     steps = len(log.statuses)
     rec = RunRecord(run=run, steps=steps, finished=log.error is None)
@@ -41,13 +56,11 @@ def stress_record(log: StressLog, run: int, cfg: StressConfig) -> RunRecord:
         rec.effort = float(np.sum(log.u_b**2) * cfg.dt)
         rec.rmse = float(np.sqrt(np.mean(np.sum((log.x_a - log.ref) ** 2, axis=1))))
         d = np.sqrt(np.sum((log.x_a - log.obstacle) ** 2, axis=1)) - cfg.obstacle_radius - cfg.vehicle_radius
-        rec.collisions = _episodes_of(d < 0.0)
+        rec.collisions = _episodes(d < 0.0)
         rec.clearance = float(d.min())
         deep = (exc[1:] > EXIT_TOLERANCE) & (exc[:-1] <= EXIT_TOLERANCE) & pos
         rec.exits_deep = int(np.count_nonzero(deep))
         if log.u_a is not None:
-            from ..sim.metrics import chatter
-
             rec.chatter_tv, rec.chatter_hf = chatter(log.u_a, cfg.dt)
             u_c = log.u_a - log.u_b
             rec.effort_applied = float(np.sum((log.u_a - u_c) ** 2) * cfg.dt)
