@@ -16,9 +16,9 @@ Modules (imported lazily, so ``import hcbf_qp`` does not pay for CasADi):
 * :mod:`hcbf_qp.formulation`, :mod:`hcbf_qp.formulations`, :mod:`hcbf_qp.compare` -- region
   shapes and laws to compare with the paper's, loadable by name, and their comparison;
 * :mod:`hcbf_qp.crosscheck` -- every route against the closed form;
+* :mod:`hcbf_qp.plots`, :mod:`hcbf_qp.stats` -- Figs. 4-6 from any run log; paired statistics;
 * :mod:`hcbf_qp.sim` -- the simulated pilot experiment;
-* :mod:`hcbf_qp.stats`, :mod:`hcbf_qp.sweep` -- paired statistics; parameter sweeps on Dask and
-  the calibration of the operator model;
+* :mod:`hcbf_qp.sweep` -- parameter sweeps on Dask and the calibration of the operator model;
 * :mod:`hcbf_qp.errors` -- the exception tree.
 """
 
