@@ -129,6 +129,24 @@ def _dense(name: str, value: Any, ndim: int) -> np.ndarray:
     return arr
 
 
+def _row_pair(
+    mname: str, vname: str, count: str, M: Any, v: Any, k: int
+) -> tuple[list[list[float]], list[float]]:
+    """Rows and right-hand sides of ``M x <= v`` (or ``M x = v``) as lists, checked; empty for none."""
+    if (M is None) != (v is None):
+        raise InvalidInputError(mname if M is None else vname, None, f"{mname} and {vname} given together")
+    if M is None:
+        return [], []
+    Mv = _dense(mname, M, 2)
+    vv = _dense(vname, v, 1).reshape(-1)
+    if not Mv.shape[0]:
+        return [], []
+    if Mv.shape[1] != k or vv.shape != (Mv.shape[0],):
+        raise ShapeError(mname, M, f"{mname} of shape ({count}, {k}) and {vname} of shape ({count},)",
+                         f"got {Mv.shape}, {vv.shape}")
+    return Mv.tolist(), vv.tolist()
+
+
 def certify(
     P: Any,
     q: Any,
@@ -209,30 +227,8 @@ def certify(
     if Pv.shape != (k, k) or qv.shape != (k,):
         raise ShapeError("P", P, f"P of shape ({k}, {k}) and q of shape ({k},)",
                          f"got {Pv.shape}, {qv.shape}")
-    rows: list[list[float]] = []
-    hs: list[float] = []
-    if (G is None) != (h is None):
-        raise InvalidInputError("G" if G is None else "h", None, "G and h given together")
-    if G is not None:
-        Gv = _dense("G", G, 2)
-        hv = _dense("h", h, 1).reshape(-1)
-        if Gv.shape[0] and (Gv.shape[1] != k or hv.shape != (Gv.shape[0],)):
-            raise ShapeError("G", G, f"G of shape (r, {k}) and h of shape (r,)",
-                             f"got {Gv.shape}, {hv.shape}")
-        rows = Gv.tolist() if Gv.shape[0] else []
-        hs = hv.tolist() if Gv.shape[0] else []
-    eq: list[list[float]] = []
-    bs: list[float] = []
-    if (A is None) != (b is None):
-        raise InvalidInputError("A" if A is None else "b", None, "A and b given together")
-    if A is not None:
-        Av = _dense("A", A, 2)
-        bv = _dense("b", b, 1).reshape(-1)
-        if Av.shape[0] and (Av.shape[1] != k or bv.shape != (Av.shape[0],)):
-            raise ShapeError("A", A, f"A of shape (e, {k}) and b of shape (e,)",
-                             f"got {Av.shape}, {bv.shape}")
-        eq = Av.tolist() if Av.shape[0] else []
-        bs = bv.tolist() if Av.shape[0] else []
+    rows, hs = _row_pair("G", "h", "r", G, h, k)
+    eq, bs = _row_pair("A", "b", "e", A, b, k)
     lbl = None if lb is None else _dense("lb", lb, 1).tolist()
     ubl = None if ub is None else _dense("ub", ub, 1).tolist()
     for nm, v in (("lb", lbl), ("ub", ubl)):
