@@ -164,9 +164,9 @@ _SERIES = {
 """The arrays a figure may read and their number of dimensions ((N,) or (N, 2))."""
 
 
-def _check_log(argument: str, log: Any, arrays: Sequence[str], scenario: bool = True) -> None:
+def _check_log(argument: str, log: Any, arrays: Sequence[str], scalars: Sequence[str] = ()) -> None:
     """Refuse a run that lacks an attribute the figure reads, or whose arrays disagree in length."""
-    names = [*arrays, "t"] + (["scenario"] if scenario else [])
+    names = [*arrays, "t", *scalars, "scenario"]
     missing = [a for a in dict.fromkeys(names) if not hasattr(log, a)]
     if missing:
         raise InvalidInputError(
@@ -234,7 +234,7 @@ def plot_trajectories(logs: Mapping[str, FigureLog], title: str = "") -> Figure:
     if not isinstance(logs, Mapping) or not logs:
         raise InvalidInputError("logs", logs, "a mapping of method name to run log with at least one entry")
     for name, log in logs.items():
-        _check_log(f"logs[{name!r}]", log, ("x_a", "obstacle_y"))
+        _check_log(f"logs[{name!r}]", log, ("x_a", "obstacle_y"), ("t_trigger",))
     first = next(iter(logs.values()))
     sc = first.scenario
     fig = Figure(figsize=(10.0, 2.9 * len(logs) + 1.0), layout="constrained")
@@ -363,7 +363,7 @@ def plot_inputs(log: FigureLog, title: str = "") -> Figure:
         Two panels (x and y inputs in m/s against time, s), with ``u_a`` also as a 0.1 s
         centred moving average and the areas marked.
     """
-    _check_log("log", log, ("u_c", "u_h", "u_a", "progress"))
+    _check_log("log", log, ("u_c", "u_h", "u_a", "progress"), ("dt",))
     dt = getattr(log, "dt", None)
     if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating)) or not (0 < dt < np.inf):
         raise InvalidInputError("log.dt", dt, "the sample interval in s, a finite number > 0")

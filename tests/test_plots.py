@@ -102,6 +102,11 @@ def test_bad_logs_are_refused_before_drawing():
     with pytest.raises(InvalidInputError, match=r"logs\['p'\]") as e:
         plots.plot_trajectories({"p": SimpleNamespace(t=good.t)})
     assert "x_a" in str(e.value) and "scenario" in str(e.value)
+    for attr, plot in (("t_trigger", lambda lg: plots.plot_trajectories({"p": lg})),
+                       ("dt", plots.plot_inputs), ("scenario", plots.plot_region)):
+        lacking = SimpleNamespace(**{k: v for k, v in vars(good).items() if k != attr})
+        with pytest.raises(InvalidInputError, match=f"missing: {attr}"):
+            plot(lacking)
     short = SimpleNamespace(**{**vars(good), "x_h": good.x_h[:-1]})
     with pytest.raises(ShapeError, match=r"log\.x_h"):
         plots.plot_region(short)
