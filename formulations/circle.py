@@ -21,7 +21,10 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+import numpy as np
+
 from hcbf_qp import paper, region
+from hcbf_qp._validate import as_array
 from hcbf_qp.formulation import Context, Formulation, option_bool, option_choice
 
 
@@ -46,6 +49,57 @@ class Circle(Formulation):
     def boundary_gain(self) -> None:
         """``None``: the paper's derived contraction limit is exact for the circle."""
         return None
+
+    @property
+    def has_fast_step(self) -> bool:
+        """``True`` for the circle itself: its fast step is the paper's closed form.
+
+        ``False`` for a subclass (it may change the rows; it opts in by overriding this).
+        """
+        return type(self) is Circle
+
+    def fast_step(self, ctx: Context) -> tuple[list[float], bool]:
+        """:func:`hcbf_qp.paper.proposed_law` on the context's floats (its 2-D fast path, ~2 us).
+
+        Bit for bit the paper's reference law (eqs. 6-10 as printed), with this formulation's
+        ``K``, ``C``, ``alpha_max`` and switches.
+
+        Parameters
+        ----------
+        ctx : Context
+            The step's context (``x_a``, ``x_h``, ``xh_dot``, ``alpha``, ``alpha_dot``, ``u_c``).
+        """
+        o = self.options
+        r = paper.proposed_law(
+            x_a=ctx.x_a,
+            x_h=ctx.x_h,
+            alpha=ctx.alpha,
+            alpha_dot=ctx.alpha_dot,
+            xh_dot=ctx.xh_dot,
+            u_c=ctx.u_c,
+            K=self.K,
+            C=self.C,
+            alpha_max=self.alpha_max,
+            activation=o["activation"],
+            sign_of_zero=o["sign_of_zero"],
+            use_J=o["use_J"],
+        )
+        return r.u_b.tolist(), r.active
+
+    def fast_excursion(self, x_a: Any, x_h: Any, alpha: Any) -> np.ndarray:
+        r""":math:`\|x_a - x_h\| - \alpha` (m), shape (N,), with ``numpy.hypot`` (the reference route's).
+
+        Parameters
+        ----------
+        x_a, x_h : array_like, shape (N, 2)
+            Vehicle positions and region centres (m).
+        alpha : array_like, shape (N,)
+            Radii (m).
+        """
+        xa = as_array("x_a", x_a, (None, 2))
+        xh = as_array("x_h", x_h, (xa.shape[0], 2))
+        al = as_array("alpha", alpha, (xa.shape[0],))
+        return np.hypot(xa[:, 0] - xh[:, 0], xa[:, 1] - xh[:, 1]) - al
 
     def params(self, ctx: Context) -> tuple[dict[str, Any], dict[str, Any]]:
         """Centre and radius, with their rates."""

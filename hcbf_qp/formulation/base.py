@@ -312,6 +312,52 @@ class Formulation:
         """
         return 1.0
 
+    @property
+    def has_fast_step(self) -> bool:
+        """Whether :meth:`fast_step` is this formulation's exact step (default ``False``).
+
+        A formulation with an exact step on Python floats cheaper than its shield (the paper's
+        circle: :func:`hcbf_qp.paper.proposed_law`) returns ``True`` here and implements
+        :meth:`fast_step`; the simulator then steps it instead of the shield when the backend is
+        ``"auto"`` or ``"closed_form"``. A subclass that changes the rows must not inherit it:
+        answer ``True`` only for the class whose rows :meth:`fast_step` solves.
+        """
+        return False
+
+    def fast_step(self, ctx: Context) -> tuple[list[float], bool]:
+        r"""This formulation's own exact step: ``(u_b, active)`` for one context.
+
+        Only where :attr:`has_fast_step`; it must equal the shield's closed-form step to
+        rounding (the cross-check compares them). ``u_b`` is a list of floats (m/s), ``active``
+        whether the law intervenes.
+
+        Parameters
+        ----------
+        ctx : Context
+            The step's context (the basic fields are Python floats and lists of them).
+
+        Raises
+        ------
+        NotImplementedError
+            The formulation has no fast step (:attr:`has_fast_step` is ``False``).
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no fast step: step its shield")
+
+    def fast_excursion(self, x_a: Any, x_h: Any, alpha: Any) -> np.ndarray:
+        """The excursion (m, ``<= 0`` inside) a run of :meth:`fast_step` is measured with.
+
+        Default :meth:`excursion` (without context fields); the circle's is the paper's
+        :math:`\\|x_a - x_h\\| - \\alpha` as its reference route computes it.
+
+        Parameters
+        ----------
+        x_a, x_h : array_like, shape (N, n)
+            Vehicle positions and region centres (m).
+        alpha : array_like, shape (N,)
+            Region sizes (m).
+        """
+        return np.asarray(self.excursion(x_a, x_h, alpha), dtype=float)
+
     def guaranteed_speed(self, v_max: float) -> float:
         """The speed (m/s) the vehicle can reach in every direction (default ``v_max``).
 

@@ -8,9 +8,10 @@ See ``docs/simulation.md`` for the model, every parameter and what it shows.
 Modules: :mod:`~hcbf_qp.sim.path` (geometry), :mod:`~hcbf_qp.sim.scenario` (the task),
 :mod:`~hcbf_qp.sim.fac` (F-AC), :mod:`~hcbf_qp.sim.joystick` (stick + HSC),
 :mod:`~hcbf_qp.sim.hand` (gripper, grip, arm impedance), :mod:`~hcbf_qp.sim.operator`
-and :mod:`~hcbf_qp.sim.operator_params` (the operators), :mod:`~hcbf_qp.sim.region_law`
-(the seam to the CBF law), :mod:`~hcbf_qp.sim.controllers`, :mod:`~hcbf_qp.sim.loop`,
-:mod:`~hcbf_qp.sim.metrics`, :mod:`~hcbf_qp.sim.reproduce` (the main job),
+and :mod:`~hcbf_qp.sim.operator_params` (the operators), :mod:`~hcbf_qp.sim.task_context`
+(the task's fields of a formulation's context), :mod:`~hcbf_qp.sim.controllers` (the proposed
+controller steps a formulation), :mod:`~hcbf_qp.sim.region_law` (deprecated: the old seam),
+:mod:`~hcbf_qp.sim.loop`, :mod:`~hcbf_qp.sim.metrics`, :mod:`~hcbf_qp.sim.reproduce` (the main job),
 :mod:`~hcbf_qp.sim.noise`.
 """
 
@@ -32,11 +33,11 @@ from .region_law import (
     CircleClosedForm,
     FormulationLaw,
     PilotContext,
-    RegionLaw,
     available_region_laws,
     make_region_law,
     register_region_law,
 )
+from .task_context import TaskContext
 from .reproduce import (
     EXIT_MARGIN,
     PAPER_TABLE1,
@@ -76,6 +77,7 @@ __all__ = [
     "SimLog",
     "SimpleHSC",
     "SimulatedOperator",
+    "TaskContext",
     "available_region_laws",
     "cohort_summary",
     "compute_metrics",
@@ -91,3 +93,11 @@ __all__ = [
     "sample_operators",
     "simulate",
 ]
+
+
+def __getattr__(name: str) -> object:
+    if name == "RegionLaw":  # deprecated (warns)
+        from . import region_law
+
+        return region_law.RegionLaw
+    raise AttributeError(f"module 'hcbf_qp.sim' has no attribute {name!r}")

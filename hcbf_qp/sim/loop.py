@@ -258,6 +258,9 @@ class PilotStep:
         self.t_trigger = math.inf
         self.finished = False
         self.n = 0
+        bind = getattr(controller, "bind", None)  # the task's context for the controller's formulation
+        if bind is not None:
+            bind(self)
         self.control = self._build(follower)
 
     def _build(self, follower: LineOfSight) -> Any:

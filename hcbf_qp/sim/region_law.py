@@ -1,4 +1,14 @@
-r"""The seam between the simulator and a region law (the CBF correction :math:`u_b`).
+r"""Deprecated: the old seam between the simulator and a region law (the CBF correction :math:`u_b`).
+
+.. deprecated:: 0.3
+    The simulator now steps a :class:`~hcbf_qp.formulation.Formulation` directly:
+    ``Proposed(formulation, backend)`` (:class:`hcbf_qp.sim.controllers.Proposed`), the circle's
+    closed form being the formulation's own :meth:`~hcbf_qp.formulation.Formulation.fast_step`
+    and the task's context filled by the simulator (:mod:`hcbf_qp.sim.task_context`).
+    :func:`make_region_law`, :class:`RegionLaw`, :class:`FormulationLaw`,
+    :class:`CircleClosedForm`, :func:`register_region_law` and :func:`available_region_laws`
+    keep working for this release and raise :class:`DeprecationWarning` when called
+    (instantiated; :class:`RegionLaw` when looked up); their results are unchanged.
 
 A region law is any object with
 
@@ -43,9 +53,12 @@ does (a mismatched scenario is an error, never silently wrong).
 
 from __future__ import annotations
 
+import contextlib
 import inspect
 import math
-from collections.abc import Callable, Sequence
+import threading
+import warnings
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -54,6 +67,7 @@ from .. import paper
 from .._validate import as_array, as_float, check_choice
 from ..errors import InvalidInputError, UnknownNameError
 from ..formulation import Context, Formulation, builtin_formulations, load_formulation, make_formulation
+from .task_context import path_tangent
 
 __all__ = [
     "CircleClosedForm",
@@ -66,9 +80,38 @@ __all__ = [
 ]
 
 
+_QUIET = threading.local()
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """No deprecation warnings inside (a deprecated name built by another, or by the controller)."""
+    depth = getattr(_QUIET, "depth", 0)
+    _QUIET.depth = depth + 1
+    try:
+        yield
+    finally:
+        _QUIET.depth = depth
+
+
+def _deprecated(name: str, instead: str) -> None:
+    if not getattr(_QUIET, "depth", 0):
+        warnings.warn(
+            f"hcbf_qp.sim.region_law.{name} is deprecated (removed in the next release): {instead}",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+
+
+_STEP_A_FORMULATION = (
+    "the simulator steps a Formulation directly: Proposed(formulation, backend) "
+    "(hcbf_qp.sim.controllers.Proposed)"
+)
+
+
 @runtime_checkable
-class RegionLaw(Protocol):
-    """Protocol of a region law (see the module docstring)."""
+class _RegionLaw(Protocol):
+    """Deprecated: protocol of a region law (see the module docstring)."""
 
     formulation: str
     backend: str
@@ -100,7 +143,9 @@ class RegionLaw(Protocol):
 
 
 class CircleClosedForm:
-    r"""The paper's circular region with its closed-form law (eqs. 6-10).
+    r"""Deprecated: the paper's circular region with its closed-form law (eqs. 6-10).
+
+    Use ``Proposed("circle")``: the formulation's own fast step is this law, bit for bit.
 
     Parameters
     ----------
@@ -131,6 +176,7 @@ class CircleClosedForm:
         sign_of_zero: float = 0.0,
         use_J: bool = True,
     ) -> None:
+        _deprecated("CircleClosedForm", _STEP_A_FORMULATION + ' with the formulation "circle"')
         self.K = as_float("K", K, positive=True)
         self.C = as_float("C", C, positive=True)
         self.alpha_max = as_float("alpha_max", alpha_max, positive=True)
@@ -217,7 +263,6 @@ class PilotContext:
         self.path = bool(path)
         self.obstacle = bool(obstacle)
         self._P = scenario.path
-        self._segs = scenario.path.segments
         ob = scenario.obstacle
         self._ox = float(ob.track_x)
         self._oy0 = float(ob.path_y - ob.start_below)
@@ -274,27 +319,18 @@ class PilotContext:
             ctx.obstacle_velocity = [0.0, self._ospeed if t >= tt else 0.0]
             ctx.obstacle_radius = self._orad
         if self.path:
-            h0, h1 = ctx.x_h[0], ctx.x_h[1]
-            P = self._P
-            s, seg, _ = P._nearest(h0, h1, self._hint_h)
-            self._hint_h = seg
-            qx, qy, tx, ty, j = P._point(s, seg)
-            g = self._segs[j]
-            kap = g.curvature
-            ctx.path_angle = g.heading + kap * (s - g.s0)
-            if kap == 0.0 or s <= 0.0 or s >= P.length:
-                ctx.path_rate = 0.0
-            else:
-                d = tx * (h1 - qy) - ty * (h0 - qx)
-                den = 1.0 - kap * d
-                if den < 0.2:
-                    den = 0.2
-                ctx.path_rate = kap * (tx * ctx.xh_dot[0] + ty * ctx.xh_dot[1]) / den
+            xh = ctx.x_h
+            xhd = ctx.xh_dot
+            ctx.path_angle, ctx.path_rate, self._hint_h = path_tangent(
+                self._P, xh[0], xh[1], self._hint_h, xhd[0], xhd[1]
+            )
         self._k = k + 1
 
 
 class FormulationLaw:
-    r"""Any formulation, through any backend it supports, as the simulator's region law.
+    r"""Deprecated: any formulation, through any backend it supports, as the simulator's region law.
+
+    Use ``Proposed(formulation, backend)``: the same steps, the task's context filled by the simulator.
 
     Builds the formulation's :class:`~hcbf_qp.shield.Shield` once; each call maps the six
     arguments (and, where the formulation needs them, the :class:`PilotContext` fields) to a
@@ -357,6 +393,7 @@ class FormulationLaw:
         origin: Sequence[float] | None = None,
         **options: Any,
     ) -> None:
+        _deprecated("FormulationLaw", _STEP_A_FORMULATION)
         form = make_formulation(formulation, **options)
         if form.n < 2:
             raise InvalidInputError(
@@ -511,25 +548,30 @@ class FormulationLaw:
         return f"FormulationLaw({self.form!r}, backend={self.backend!r})"
 
 
-_REGISTRY: dict[tuple[str, str], Callable[..., RegionLaw]] = {
+_REGISTRY: dict[tuple[str, str], Callable[..., _RegionLaw]] = {
     ("circle", "closed_form"): CircleClosedForm,
 }
 
 
 def available_region_laws() -> tuple[tuple[str, str], ...]:
-    """Every ``(formulation, backend)`` pair :func:`make_region_law` accepts by name, sorted.
+    """Deprecated: every ``(formulation, backend)`` pair :func:`make_region_law` accepts by name, sorted.
 
     The registered pairs and, for every built-in formulation, each installed backend that
     supports it (``"auto"`` and formulations given as files or modules are accepted too).
     """
+    _deprecated(
+        "available_region_laws",
+        "list formulations with hcbf_qp.formulation.available_formulations() and a formulation's "
+        "backends with make_formulation(name).backends()",
+    )
     pairs = set(_REGISTRY)
     for name in builtin_formulations():
         pairs |= {(name, b) for b in make_formulation(name).backends()}
     return tuple(sorted(pairs))
 
 
-def register_region_law(formulation: str, backend: str, factory: Callable[..., RegionLaw]) -> None:
-    """Register ``factory(**params) -> RegionLaw`` under ``(formulation, backend)``.
+def register_region_law(formulation: str, backend: str, factory: Callable[..., _RegionLaw]) -> None:
+    """Deprecated: register ``factory(**params) -> RegionLaw`` under ``(formulation, backend)``.
 
     Re-registering a pair replaces it (so a module can be reloaded). A registered pair takes
     precedence over the generic :class:`FormulationLaw` of the same names.
@@ -541,6 +583,11 @@ def register_region_law(formulation: str, backend: str, factory: Callable[..., R
     factory : callable
         ``factory(**params) -> RegionLaw``.
     """
+    _deprecated(
+        "register_region_law",
+        "write a Formulation subclass (a file, a module:attribute or an entry point; "
+        "docs/formulations.md): Proposed, the bench and the sweeps take it as it is",
+    )
     for name, v in (("formulation", formulation), ("backend", backend)):
         if not isinstance(v, str) or not v:
             raise InvalidInputError(name, v, "a non-empty string")
@@ -549,8 +596,8 @@ def register_region_law(formulation: str, backend: str, factory: Callable[..., R
     _REGISTRY[(formulation, backend)] = factory
 
 
-def make_region_law(formulation: Any = "circle", backend: str = "closed_form", **params: Any) -> RegionLaw:
-    """Build a region law.
+def make_region_law(formulation: Any = "circle", backend: str = "closed_form", **params: Any) -> _RegionLaw:
+    """Deprecated: build a region law (use ``Proposed(formulation, backend)``).
 
     Parameters
     ----------
@@ -574,6 +621,12 @@ def make_region_law(formulation: Any = "circle", backend: str = "closed_form", *
         Unknown formulation, unknown backend for that formulation (the message lists what
         exists), or an unknown parameter.
     """
+    _deprecated("make_region_law", _STEP_A_FORMULATION)
+    with _quiet():
+        return _make_region_law(formulation, backend, params)
+
+
+def _make_region_law(formulation: Any, backend: str, params: dict[str, Any]) -> Any:
     if not isinstance(backend, str):
         raise InvalidInputError("backend", backend, "a backend name (str)")
     if isinstance(formulation, str) and backend == "auto":
@@ -606,7 +659,7 @@ def make_region_law(formulation: Any = "circle", backend: str = "closed_form", *
 
 
 def _call_factory(
-    factory: Callable[..., RegionLaw], formulation: str, backend: str, params: dict[str, Any]
+    factory: Callable[..., _RegionLaw], formulation: str, backend: str, params: dict[str, Any]
 ) -> Any:
     try:
         sig = inspect.signature(factory)
@@ -621,3 +674,71 @@ def _call_factory(
                     "params", key, f"a parameter of the {formulation}/{backend} law: " + ", ".join(known)
                 )
     return factory(**params)
+
+
+def _legacy_view(ctrl: Any) -> Any:
+    """The region-law view of a :class:`~hcbf_qp.sim.controllers.Proposed` stepping a formulation.
+
+    For the circle's fast step a :class:`CircleClosedForm` with the formulation's parameters (the
+    law the controller computes, bit for bit); otherwise a :class:`_ControllerLaw` reading the
+    controller's shield, statistics and recorded context.
+    """
+    form = ctrl.formulation
+    if ctrl.shield is None and form.name == "circle" and form.has_fast_step:
+        o = form.options
+        with _quiet():
+            return CircleClosedForm(
+                K=form.K, C=form.C, alpha_max=form.alpha_max, activation=o["activation"],
+                sign_of_zero=o["sign_of_zero"], use_J=o["use_J"],
+            )
+    return _ControllerLaw(ctrl)
+
+
+class _ControllerLaw:
+    """The old region-law interface over a controller's own formulation, shield and logs."""
+
+    def __init__(self, ctrl: Any) -> None:
+        self._ctrl = ctrl
+        self.form = ctrl.formulation
+        self.shield = ctrl.shield
+        self.formulation = self.form.name
+        self.backend = ctrl.backend
+        self.alpha_max = ctrl.alpha_max
+        self.boundary_gain = ctrl.boundary_gain
+
+    @property
+    def statuses(self) -> dict[str, int]:
+        """Steps per status since the controller's last reset."""
+        return self._ctrl.statuses
+
+    @property
+    def times(self) -> list[float]:
+        """Every step's ``Solution.total_time`` (s) since the controller's last reset."""
+        return self._ctrl.times
+
+    @property
+    def history(self) -> dict[str, list[Any]]:
+        """The recorded context fields since the controller's last reset."""
+        return self._ctrl.history
+
+    def excursion(self, x_a: Any, x_h: Any, alpha: Any) -> np.ndarray:
+        """The controller's :meth:`~hcbf_qp.sim.controllers.Proposed.excursion`.
+
+        Parameters
+        ----------
+        x_a, x_h : array_like, shape (N, 2)
+            Vehicle positions and region centres (m).
+        alpha : array_like, shape (N,)
+            Region sizes (m).
+        """
+        return self._ctrl.excursion(x_a, x_h, alpha)
+
+    def __repr__(self) -> str:
+        return f"<region-law view of {self._ctrl!r}>"
+
+
+def __getattr__(name: str) -> Any:
+    if name == "RegionLaw":
+        _deprecated("RegionLaw", _STEP_A_FORMULATION + "; a controller's law is its formulation")
+        return _RegionLaw
+    raise AttributeError(f"module 'hcbf_qp.sim.region_law' has no attribute {name!r}")

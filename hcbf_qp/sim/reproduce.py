@@ -32,7 +32,6 @@ from .loop import SimLog, simulate
 from .metrics import RunMetrics, cohort_summary, compute_metrics
 from .operator import SimulatedOperator
 from .operator_params import OperatorParams, operator_streams, sample_operators
-from .region_law import make_region_law
 from .scenario import default_scenario
 
 __all__ = [
@@ -83,11 +82,11 @@ class CohortConfig:
     seed : int
         Cohort seed (>= 0).
     formulation, backend : str
-        Region law for :func:`~hcbf_qp.sim.region_law.make_region_law`.
+        The proposed controller's formulation and backend (:class:`~hcbf_qp.sim.controllers.Proposed`).
     rate_limit : {"derived", "as_printed"}
         Contraction-limit rule of the Table 1 runs; the other rule is run too.
     law_params : dict
-        Keyword parameters of the region law (e.g. ``K``, ``C``, ``alpha_max``).
+        The formulation's parameters (e.g. ``K``, ``C``, ``alpha_max``, its options).
     eps : float
         Radius filter time constant (s).
     saturation : {"priority", "scale"}
@@ -115,7 +114,7 @@ class CohortConfig:
         check_choice("rate_limit", self.rate_limit, paper.CONTRACTION_RULES)
         check_choice("saturation", self.saturation, SATURATIONS)
         as_float("eps", self.eps, positive=True)
-        make_region_law(self.formulation, self.backend, **self.law_params)  # fail early, by name
+        Proposed(self.formulation, self.backend, options=self.law_params)  # fail early, by name
         default_scenario(origin=self.origin)
 
     @property
@@ -259,8 +258,10 @@ def _make_controller(cfg: CohortConfig, key: str) -> Proposed | SimpleHSC:
     if key == "simple_hsc":
         return SimpleHSC()
     rule = cfg.rate_limit if key == "proposed" else cfg.other_rule
-    law = make_region_law(cfg.formulation, cfg.backend, **cfg.law_params)
-    return Proposed(law, eps=cfg.eps, rate_limit=rule, saturation=cfg.saturation)
+    return Proposed(
+        cfg.formulation, cfg.backend, options=cfg.law_params, eps=cfg.eps, rate_limit=rule,
+        saturation=cfg.saturation,
+    )
 
 
 def _run_job(job: tuple[CohortConfig, int, str, OperatorParams, Any]) -> tuple[RunMetrics, SimLog | None]:
@@ -268,7 +269,7 @@ def _run_job(job: tuple[CohortConfig, int, str, OperatorParams, Any]) -> tuple[R
     ctrl = _make_controller(cfg, key)
     log = simulate(SimulatedOperator(op), ctrl, scenario=default_scenario(origin=cfg.origin), seed=noise_seed)
     log.meta.update(operator=i, run=key)
-    m = compute_metrics(log, ctrl.law if isinstance(ctrl, Proposed) else None)
+    m = compute_metrics(log, ctrl if isinstance(ctrl, Proposed) else None)
     return m, (log if i == 0 and key in ("proposed", "simple_hsc") else None)
 
 
