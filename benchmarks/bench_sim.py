@@ -30,11 +30,9 @@ def main() -> None:
     simulate(SimulatedOperator(op), Proposed(), seed=seed, t_max=2.0)  # warm-up (imports, caches)
     head = ("controller", "median wall [s]", "task [s]", "us/step", "per 60 s task [s]")
     print(f"{head[0]:22s} {head[1]:>16s} {head[2]:>9s} {head[3]:>8s} {head[4]:>18s}")
-    from hcbf_qp.sim.region_law import make_region_law
-
     runs = [("proposed", Proposed)]
     for b in args.backends:
-        runs.append((f"proposed/{b}", lambda b=b: Proposed(make_region_law("circle", b))))
+        runs.append((f"proposed/{b}", lambda b=b: Proposed("circle", b)))
     runs += [("simple_hsc", SimpleHSC), ("automation", Automation)]
     for name, make in runs:
         walls = []

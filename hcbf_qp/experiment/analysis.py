@@ -144,8 +144,7 @@ def _region_law(rec: TrialRecord) -> Any:
     cfg = rec.meta.get("condition_config") or {}
     if cfg.get("controller") != "proposed":
         return None
-    ctrl = parse_condition(str(rec.meta["condition"]), rate_limit=cfg.get("rate_limit", "derived")).make()
-    return getattr(ctrl, "law", None)
+    return parse_condition(str(rec.meta["condition"]), rate_limit=cfg.get("rate_limit", "derived")).make()
 
 
 def analyze(folder: str | Path, *, include_unfinished: bool = False) -> Analysis:

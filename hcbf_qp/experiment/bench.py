@@ -415,19 +415,18 @@ def run_trial(
     torque = HSCTorque(dev, dt)
     periods: list[float] = []
     shared = _Shared()
-    law = getattr(ctrl, "law", None)
-    hist = getattr(law, "history", None)
+    hist = getattr(ctrl, "history", None)
     fields: tuple[str, ...] = ()
     if window is not None:
         window.set_region_shape(None)
     if window is not None and hasattr(ctrl, "alpha_max"):
         window.set_alpha_max(ctrl.alpha_max)
-        form = getattr(law, "form", None)
-        if form is not None and plan.condition.formulation != "circle":
+        form = getattr(ctrl, "formulation", None)
+        if form is not None and form.name != "circle":
             # the drawing thread's own instance of the formulation (nothing shared with the loop)
             own: Any = plan.condition.make()
             fields = tuple(f for f in form.fields_needed if f in (hist or {}))
-            window.set_region_shape(RegionShape(own.law.form, fields))
+            window.set_region_shape(RegionShape(own.formulation, fields))
     th = threading.Thread(
         target=_control_thread,
         args=(step, inp, driver, haptics, torque, first, periods, shared, cfg.realtime),

@@ -7,7 +7,8 @@ characters: no names, no personal data). A **condition** is a controller, writte
   baseline), ``automation`` (F-AC alone), or
 * ``proposed/FORMULATION[/BACKEND]`` for any region formulation and backend of hcbf-qp
   (``proposed/ellipse``, ``proposed/circle/casadi_daqp``; ``hcbf-qp compare-formulations``
-  lists them).
+  lists them), or a user's formulation as ``proposed/module:ClassName`` (a shape written in a
+  notebook: ``parse_condition(MyShape)`` writes it so).
 
 The **order** of the conditions is counterbalanced across participants by a balanced Latin
 square (Williams design: every condition precedes every other equally often, for an even
@@ -35,8 +36,8 @@ from .. import __version__
 from .._validate import check_choice
 from ..atomic import write_json
 from ..errors import InvalidInputError, UnknownNameError
+from ..formulation import Formulation, formulation_reference, make_formulation
 from ..sim.controllers import CONTROLLERS, Automation, Proposed, SimpleHSC, make_controller
-from ..sim.region_law import available_region_laws
 
 __all__ = [
     "Condition",
@@ -94,8 +95,8 @@ class Condition:
 
     @property
     def tag(self) -> str:
-        """The name as it appears in file names."""
-        return self.name.replace("/", "+")
+        """The name as it appears in file names (``/`` and ``:`` become ``+``)."""
+        return self.name.replace("/", "+").replace(":", "+")
 
     def make(self) -> Proposed | SimpleHSC | Automation:
         """A fresh controller (compiled once, before the trial's loop)."""
@@ -110,12 +111,14 @@ class Condition:
         return asdict(self)
 
 
-def parse_condition(text: str, *, rate_limit: str = "derived") -> Condition:
+def parse_condition(text: Any, *, rate_limit: str = "derived") -> Condition:
     """A :class:`Condition` from its written form (module docstring).
 
     Parameters
     ----------
-    text : str
+    text : str or Formulation subclass
+        The written form; a :class:`~hcbf_qp.formulation.Formulation` subclass stands for
+        ``proposed/module:ClassName`` (:func:`~hcbf_qp.formulation.formulation_reference`).
     rate_limit : {"derived", "as_printed"}
         The proposed controller's contraction-limit rule.
 
@@ -124,6 +127,8 @@ def parse_condition(text: str, *, rate_limit: str = "derived") -> Condition:
     UnknownNameError
         Unknown controller, formulation or backend.
     """
+    if isinstance(text, type) and issubclass(text, Formulation):
+        text = "proposed/" + formulation_reference(text)
     if not isinstance(text, str) or not text:
         raise InvalidInputError("condition", text, "a condition such as 'proposed' or 'proposed/ellipse'")
     parts = text.split("/")
@@ -136,16 +141,23 @@ def parse_condition(text: str, *, rate_limit: str = "derived") -> Condition:
     if len(parts) > 3:
         raise InvalidInputError("condition", text, "proposed[/FORMULATION[/BACKEND]]")
     form = parts[1] if len(parts) > 1 else "circle"
-    laws = available_region_laws()
+    try:
+        backends = make_formulation(form).backends()
+    except UnknownNameError as exc:
+        raise UnknownNameError(
+            "condition", text, "proposed/FORMULATION[/BACKEND] with a formulation: " + exc.expected
+        ) from None
     if len(parts) > 2:
         backend = parts[2]
+    elif "closed_form" in backends:
+        backend = "closed_form"
     else:
-        backend = "closed_form" if (form, "closed_form") in laws else "casadi_daqp"
-    if (form, backend) not in laws:
+        backend = "casadi_daqp" if "casadi_daqp" in backends else backends[0]
+    if backend not in backends:
         raise UnknownNameError(
             "condition",
             text,
-            f"a formulation/backend pair of available_region_laws(), e.g. {sorted(laws)[:3]}",
+            f"a backend of formulation {form!r}: " + ", ".join(repr(b) for b in backends),
         )
     return Condition(text, "proposed", form, backend, rate_limit)
 

@@ -68,7 +68,7 @@ Every public name below is importable from :mod:`hcbf_qp.formulation` itself.
 * :mod:`~hcbf_qp.formulation.geometry` -- :func:`circle_excursion`, :func:`box_excursion`,
   :func:`limited_rate`;
 * :mod:`~hcbf_qp.formulation.loader` -- :func:`load_formulation`, :func:`make_formulation`,
-  :func:`builtin_formulations`, :func:`available_formulations`;
+  :func:`builtin_formulations`, :func:`available_formulations`, :func:`formulation_reference`;
 * :mod:`~hcbf_qp.formulation.contexts` -- :func:`random_contexts`;
 * :mod:`~hcbf_qp.formulation.checks` -- :func:`check_derivatives`, :func:`check_backends`,
   :func:`run_backends` and their results (the machinery of :mod:`hcbf_qp.crosscheck`, the one
@@ -109,6 +109,7 @@ from .loader import (
     ENTRY_POINT_GROUP,
     available_formulations,
     builtin_formulations,
+    formulation_reference,
     load_formulation,
     make_formulation,
 )
@@ -133,6 +134,7 @@ __all__ = [
     "check_derivatives",
     "circle_excursion",
     "crosscheck_formulation",
+    "formulation_reference",
     "limited_rate",
     "load_formulation",
     "make_formulation",

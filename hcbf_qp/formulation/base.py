@@ -325,7 +325,7 @@ class Formulation:
         return False
 
     def fast_step(self, ctx: Context) -> tuple[list[float], bool]:
-        r"""This formulation's own exact step: ``(u_b, active)`` for one context.
+        r"""The formulation's own exact step: ``(u_b, active)`` for one context.
 
         Only where :attr:`has_fast_step`; it must equal the shield's closed-form step to
         rounding (the cross-check compares them). ``u_b`` is a list of floats (m/s), ``active``
@@ -344,10 +344,10 @@ class Formulation:
         raise NotImplementedError(f"{type(self).__name__} has no fast step: step its shield")
 
     def fast_excursion(self, x_a: Any, x_h: Any, alpha: Any) -> np.ndarray:
-        """The excursion (m, ``<= 0`` inside) a run of :meth:`fast_step` is measured with.
+        r"""The excursion (m, ``<= 0`` inside) a run of :meth:`fast_step` is measured with.
 
         Default :meth:`excursion` (without context fields); the circle's is the paper's
-        :math:`\\|x_a - x_h\\| - \\alpha` as its reference route computes it.
+        :math:`\|x_a - x_h\| - \alpha` as its reference route computes it.
 
         Parameters
         ----------

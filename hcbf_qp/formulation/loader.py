@@ -24,6 +24,7 @@ __all__ = [
     "ENTRY_POINT_GROUP",
     "available_formulations",
     "builtin_formulations",
+    "formulation_reference",
     "load_formulation",
     "make_formulation",
 ]
@@ -235,3 +236,52 @@ def make_formulation(spec: Any, **kwargs: Any) -> Formulation:
         return spec
     return load_formulation(spec)(**kwargs)
 
+
+
+def formulation_reference(spec: Any) -> str:
+    """A string :func:`load_formulation` resolves back to ``spec``: how a class travels in a file.
+
+    A string is returned as it is (after checking that it loads); a built-in class as its name;
+    any other :class:`Formulation` subclass (a shape written in a notebook or a test file) as
+    ``"module:QualName"``, which must load back to the same class (it is defined at the top level
+    of an imported module: ``__main__`` in a notebook or script).
+
+    Parameters
+    ----------
+    spec : str or Formulation subclass
+        What to refer to.
+
+    Raises
+    ------
+    InvalidInputError
+        A class that cannot be found again by that reference (defined inside a function, or
+        replaced since), or an instance (its options would be lost: pass the class and the
+        options separately).
+    UnknownNameError
+        A string that does not load.
+    """
+    if isinstance(spec, str):
+        load_formulation(spec)
+        return spec
+    if isinstance(spec, Formulation):
+        raise InvalidInputError(
+            "formulation", spec, "a formulation name or class (its options given separately)",
+            "an instance's options would be lost in a reference",
+        )
+    cls = load_formulation(spec)
+    if cls.name in builtin_formulations() and cls.__module__ == f"hcbf_qp.formulations.{cls.name}":
+        return cls.name
+    ref = f"{cls.__module__}:{cls.__qualname__}"
+    try:
+        back = load_formulation(ref) if "<" not in cls.__qualname__ else None
+    except (InvalidInputError, UnknownNameError):
+        back = None
+    if back is not cls:
+        raise InvalidInputError(
+            "formulation",
+            spec,
+            "a Formulation subclass defined at the top level of a module (found again as "
+            "'module:ClassName')",
+            f"{ref!r} does not load back to it",
+        )
+    return ref

@@ -37,7 +37,6 @@ from .region_law import (
     make_region_law,
     register_region_law,
 )
-from .task_context import TaskContext
 from .reproduce import (
     EXIT_MARGIN,
     PAPER_TABLE1,
@@ -48,6 +47,7 @@ from .reproduce import (
     run_cohort,
 )
 from .scenario import Area, Obstacle, Scenario, default_scenario
+from .task_context import TaskContext
 
 __all__ = [
     "CONTROLLERS",

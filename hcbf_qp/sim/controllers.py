@@ -245,6 +245,7 @@ class Proposed:
         vg = float(form.guaranteed_speed(math.inf))
         self._speed_limit = vg if vg < math.inf else None
         self._record = [f for f in form.fields_needed if f in ("path_angle", "path_rate", "obstacle")]
+        self.history = {f: [] for f in self._record}
         self._pad = [0.0] * (form.n - 2)
         z = [0.0] * form.n
         self._ctx = Context(x_a=z, x_h=z, xh_dot=z, alpha=0.0, alpha_dot=0.0, u_c=z, u_h=z)
@@ -364,7 +365,7 @@ class Proposed:
             )
         if self._task is not None:
             self._task.reset()
-        self._counts: dict[Any, int] = {}
+        self._counts = {}
         self.times = []
         self.history = {f: [] for f in self._record}
 

@@ -73,7 +73,7 @@ __all__ = [
     "CircleClosedForm",
     "FormulationLaw",
     "PilotContext",
-    "RegionLaw",
+    "RegionLaw",  # noqa: F822 (deprecated: the module's __getattr__)
     "available_region_laws",
     "make_region_law",
     "register_region_law",

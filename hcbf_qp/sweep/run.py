@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from .. import atomic
-from ..errors import InvalidInputError, UnknownNameError
+from ..errors import InvalidInputError
 from . import store
 from .spec import Point, SweepSpec, load_spec
 
@@ -42,17 +42,6 @@ INLINE = "inline"
 """The ``scheduler`` value that runs every point in this process, without Dask."""
 
 _SIGNIFICANCE = 0.05
-
-
-def _region_law(formulation: str, backend: str, params: Mapping[str, Any], scenario: Any) -> Any:
-    from ..sim.region_law import make_region_law
-
-    try:  # a formulation law follows the scenario's path; the closed forms take no scenario
-        return make_region_law(formulation, backend, scenario=scenario, **params)
-    except UnknownNameError as exc:
-        if exc.argument == "params" and exc.value == "scenario":
-            return make_region_law(formulation, backend, **params)
-        raise
 
 
 def _simulate_point(
@@ -81,22 +70,25 @@ def _simulate_point(
     rows: list[dict[str, Any]] = []
     values: dict[tuple[str, str, str], list[float]] = {}
     for cond in config["conditions"]:
-        law = None
-        if cond == "proposed":
-            law = _region_law(config["formulation"], config["backend"], config["law"], scenario)
-        elif cond.startswith("formulation:"):
-            law = _region_law(cond[12:], "auto", shared, scenario)
+        ctrl: Any = None
+        if cond == "proposed" or cond.startswith("formulation:"):
+            own = cond == "proposed"
+            # one controller per condition: its shield is built once, each run resets it
+            ctrl = Proposed(
+                config["formulation"] if own else cond[12:],
+                config["backend"] if own else "auto",
+                options=config["law"] if own else shared,
+                eps=config["eps"],
+                rate_limit=config["rate_limit"],
+                saturation=config["saturation"],
+            )
         for i, op in enumerate(ops):
-            if law is not None:
-                ctrl: Any = Proposed(
-                    law, eps=config["eps"], rate_limit=config["rate_limit"], saturation=config["saturation"]
-                )
-            else:
+            if ctrl is None or not ctrl.has_region:
                 ctrl = SimpleHSC() if cond == "simple_hsc" else Automation()
             log = simulate(
                 SimulatedOperator(op), ctrl, scenario=scenario, joystick=joystick, seed=streams[i][1]
             )
-            m = compute_metrics(log, law)
+            m = compute_metrics(log, ctrl if ctrl.has_region else None)
             for area, am in m.areas.items():
                 row = {"operator": i, "condition": cond, "area": area, "finished": m.finished}
                 row.update(asdict(am))

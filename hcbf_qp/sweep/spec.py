@@ -8,7 +8,8 @@ along **axes**; a **design** turns the axes into points; every point is crossed 
 Parameters (every one has a default; a misspelled name is an error before any work):
 
 =======================  ============================================================
-``formulation``          region law of the proposed method (``"circle"``, ``"ellipse"``, ...)
+``formulation``          formulation of the proposed method (``"circle"``, ``"ellipse"``, a
+                         file, ``"module:Class"``, or the class itself in a dict spec)
 ``backend``              its backend (``"auto"``: the closed form where it applies)
 ``rate_limit``           contraction-limit rule, ``"derived"`` or ``"as_printed"``
 ``eps``, ``saturation``  radius filter time constant (s); top-speed handling
@@ -161,9 +162,18 @@ def _check_name(name: str, where: str) -> tuple[str, str | None]:
 
 
 def _plain(value: Any, where: str) -> Any:
-    """A JSON-plain copy of a parameter value (bool, int, float, str, or a list of them)."""
+    """A JSON-plain copy of a parameter value (bool, int, float, str, or a list of them).
+
+    A :class:`~hcbf_qp.formulation.Formulation` subclass (a shape written in a notebook) becomes
+    its :func:`~hcbf_qp.formulation.formulation_reference` (``"module:ClassName"``).
+    """
     if isinstance(value, (bool, str)):
         return value
+    if isinstance(value, type):
+        from ..formulation import Formulation, formulation_reference
+
+        if issubclass(value, Formulation):
+            return formulation_reference(value)
     if isinstance(value, (int, np.integer)):
         return int(value)
     if isinstance(value, (float, np.floating)):
@@ -533,10 +543,9 @@ def _check_config(cfg: Mapping[str, Any]) -> None:
 
     from .. import paper
     from .._validate import as_float, check_choice
-    from ..sim.controllers import SATURATIONS
+    from ..sim.controllers import SATURATIONS, Proposed
     from ..sim.joystick import JoystickParams
     from ..sim.operator_params import OperatorParams
-    from ..sim.region_law import make_region_law
     from ..sim.scenario import default_scenario
 
     n = cfg["operators"]
@@ -562,11 +571,11 @@ def _check_config(cfg: Mapping[str, Any]) -> None:
         sc["origin"] = tuple(sc["origin"])
     default_scenario(**sc)
     if "proposed" in cfg["conditions"]:
-        make_region_law(cfg["formulation"], cfg["backend"], **cfg["law"])
+        Proposed(cfg["formulation"], cfg["backend"], options=cfg["law"])
     shared = {k: v for k, v in cfg["law"].items() if k in ("K", "C", "alpha_max")}
     for c in cfg["conditions"]:
         if c.startswith("formulation:"):
-            make_region_law(c[12:], "auto", **shared)
+            Proposed(c[12:], "auto", options=shared)
 
 
 def load_spec(path: str | os.PathLike[str]) -> SweepSpec:
