@@ -270,3 +270,17 @@ def test_the_old_names_warn_and_still_work():
         ctrl = make_controller("proposed")
         assert ctrl.K == 2.0 and ctrl.C == 1.0 and ctrl.alpha_max == 1.0
         assert isinstance(ctrl.law, rl.CircleClosedForm)  # the old view of the same law
+
+
+def test_the_bench_status_bar_says_what_is_drawn():
+    pytest.importorskip("sdl2")
+    from hcbf_qp.experiment.window import status_labels
+
+    # gripper squeezed shut, the drawn (filtered) region still 0.35 m and the vehicle in it
+    mode, _, sizes = status_labels(True, 0.35, 0.0)
+    assert mode == "inside region: automation (F-AC), region closing"
+    assert sizes == "region (drawn) beta 0.35 m  gripper alpha 0.00 m"
+    assert status_labels(True, 0.8, 0.8)[0] == "inside region: automation (F-AC)"  # settled: no "closing"
+    assert status_labels(False, 0.5, 0.2)[0] == "outside region: haptic guidance (HSC), region closing"
+    assert status_labels(True, 0.01, 0.0)[0] == "region closed: you drive (HSC)"
+    assert status_labels(None, 0.8, 0.8)[0] == "haptic guidance (simple HSC)"

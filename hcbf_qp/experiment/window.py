@@ -15,7 +15,9 @@ matplotlib's bundled DejaVu Sans (no font to install). The view follows the vehi
   path), found by bisection along 32 rays from :math:`x_h` on its ``excursion`` and redrawn
   at 5 Hz (:class:`RegionShape`);
 * the status bar: time, area, mode (inside the region: *automation (F-AC)*; outside:
-  *haptic guidance (HSC)*; simple HSC: *haptic guidance*), :math:`\alpha` and a gripper bar.
+  *haptic guidance (HSC)*; simple HSC: *haptic guidance*; *region closing* while the drawn
+  :math:`\beta` still shrinks towards the gripper's :math:`\alpha`), the drawn radius
+  :math:`\beta` and the gripper's :math:`\alpha` (:func:`status_labels`), and a gripper bar.
 
 Between trials :meth:`BenchWindow.pause` draws the pause screen (the next trial, its
 condition, practice or measured, how to continue).
@@ -34,7 +36,7 @@ from ..sim.scenario import Scenario
 from .devices import sdl
 from .trial import BenchError
 
-__all__ = ["BenchWindow", "RegionShape", "font_path"]
+__all__ = ["BenchWindow", "RegionShape", "font_path", "status_labels"]
 
 _AREA_COLOURS = {"A": (90, 170, 255), "B": (255, 160, 60), "C": (110, 220, 120)}
 _BG = (12, 28, 48)
@@ -103,6 +105,42 @@ class RegionShape:
         r = 0.5 * (lo + hi)
         return xh + r[:, None] * self.u
 
+
+
+def status_labels(inside: bool | None, beta: float, alpha: float) -> tuple[str, tuple[int, int, int], str]:
+    r"""The status bar's mode, its colour and the sizes, saying what is drawn.
+
+    The drawn region is the filtered radius :math:`\beta`, which follows the gripper's
+    :math:`\alpha` with a lag (and a limited contraction rate): the mode is the region's
+    (inside it the automation drives), the sizes name the drawn radius first and the gripper's
+    second, and while :math:`\beta` is still shrinking towards a smaller :math:`\alpha` the mode
+    says so.
+
+    Parameters
+    ----------
+    inside : bool or None
+        The vehicle is inside the drawn region; ``None`` without a region (simple HSC).
+    beta : float
+        The drawn region's radius :math:`\beta` (m).
+    alpha : float
+        The gripper's :math:`\alpha` (m).
+
+    Returns
+    -------
+    (str, (int, int, int), str)
+        The mode, its RGB colour, and ``"region (drawn) beta B m  gripper alpha A m"``.
+    """
+    if inside is None:
+        mode, colour = "haptic guidance (simple HSC)", (200, 200, 255)
+    elif beta < 0.02:
+        mode, colour = "region closed: you drive (HSC)", (255, 200, 90)
+    elif inside:
+        mode, colour = "inside region: automation (F-AC)", (120, 230, 120)
+    else:
+        mode, colour = "outside region: haptic guidance (HSC)", (255, 200, 90)
+    if inside is not None and beta >= 0.02 and alpha < beta - 0.005:
+        mode += ", region closing"
+    return mode, colour, f"region (drawn) beta {beta:4.2f} m  gripper alpha {alpha:4.2f} m"
 
 class BenchWindow:
     """The window (module docstring).
@@ -351,19 +389,12 @@ class BenchWindow:
         # status bar
         s.SDL_SetRenderDrawColor(self.ren, 0, 0, 0, 255)
         s.SDL_RenderFillRect(self.ren, s.SDL_Rect(0, 0, self.w, 44))
-        if inside is None:
-            mode, mc = "haptic guidance (simple HSC)", (200, 200, 255)
-        elif beta < 0.02:
-            mode, mc = "gripper squeezed: you drive (HSC)", (255, 200, 90)
-        elif inside:
-            mode, mc = "inside region: automation (F-AC)", (120, 230, 120)
-        else:
-            mode, mc = "outside region: haptic guidance (HSC)", (255, 200, 90)
+        mode, mc, sizes = status_labels(inside, beta, alpha)
         self._text(f"t {t:5.1f} s", 12, 11)
         self._text(f"Area {area}", 130, 11, _AREA_COLOURS.get(area, (235, 235, 235)))
         self._text(mode, 230, 11, mc)
         if x_h is not None:
-            self._text(f"alpha {alpha:4.2f} m  region {beta:4.2f} m", self.w - 430, 11)
+            self._text(sizes, self.w - 470, 11)
             self._gripper_bar(alpha / max(1e-9, self._alpha_max))
         if x_h is not None:
             legend = (
