@@ -32,7 +32,6 @@ from hcbf_qp.sim.loop import simulate
 from hcbf_qp.sim.metrics import compute_metrics
 from hcbf_qp.sim.operator import SimulatedOperator
 from hcbf_qp.sim.operator_params import operator_streams, sample_operators
-from hcbf_qp.sim.region_law import CircleClosedForm, FormulationLaw
 from hcbf_qp.sim.scenario import default_scenario
 
 PILOT = ("paper", "discrete_circle", "circle_no_overshoot", "zeroing", "zeroing_sampled")
@@ -42,10 +41,10 @@ AREAS = ("A", "B", "C", "all")
 
 def _job(args: tuple[str, int, Any, Any]) -> dict[str, Any]:
     name, i, op, seed = args
-    law: Any = CircleClosedForm() if name == "paper" else FormulationLaw(name, "auto")
-    log = simulate(SimulatedOperator(op), Proposed(law), scenario=default_scenario(), seed=seed)
-    m = compute_metrics(log, law)
-    st = dict(getattr(law, "statuses", {}) or {})
+    ctrl = Proposed() if name == "paper" else Proposed(name, "auto")  # the paper: the circle's fast step
+    log = simulate(SimulatedOperator(op), ctrl, scenario=default_scenario(), seed=seed)
+    m = compute_metrics(log, ctrl)
+    st = ctrl.statuses
     return {"name": name, "operator": i, "areas": {k: vars(v) for k, v in m.areas.items()}, "statuses": st,
             "finished": bool(log.finished)}
 
