@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from hcbf_qp import formulation as F
 from hcbf_qp import paper
 from hcbf_qp.errors import InvalidInputError, UnknownNameError
 from hcbf_qp.formulation import Context, Formulation, formulation_reference, make_formulation
@@ -97,6 +98,22 @@ def test_the_circles_fast_step_is_the_papers_law_bit_for_bit():
         assert ub == ref.u_b.tolist() and act == ref.active
     with pytest.raises(NotImplementedError):
         make_formulation("ellipse").fast_step(ctx)
+
+
+@pytest.mark.parametrize("name", [n for n in F.builtin_formulations() if make_formulation(n).has_fast_step])
+def test_every_fast_step_equals_its_shields_closed_form(name):
+    form = make_formulation(name)
+    shield = form.shield("closed_form")
+    worst = 0.0
+    for where, ctx in F.random_contexts(form, 300, seed=7):
+        ub, act = form.fast_step(ctx)
+        sol = form.step(shield, ctx)
+        ref = sol.u_b.tolist()
+        scale = max(1.0, *map(abs, ref))
+        worst = max(worst, max(abs(a - b) for a, b in zip(ub, ref)) / scale)
+        if max(map(abs, ref)) > 1e-9 and where != "boundary":
+            assert act, (where, ctx)
+    assert worst <= 1e-12, worst
 
 
 def test_proposed_on_the_circle_is_the_old_closed_form_run_bit_for_bit():
@@ -186,6 +203,14 @@ def test_a_shape_runs_in_the_bench_headless_with_a_virtual_joystick(tmp_path):
     assert rec.condition == cond.name and len(rec.log) > 500
     again = replay(rec.log, parse_condition(rec.condition).make())  # the trial, bit for bit
     _same_logs(again, rec.log)
+    # and its analysis measures exits with the trial's own context (the path tangent it saw)
+    from hcbf_qp.experiment.analysis import analyze
+
+    res = analyze(tmp_path, include_unfinished=True)
+    ctrl = parse_condition(rec.condition).make()
+    replay(rec.log, ctrl)
+    m = compute_metrics(rec.log, ctrl).areas["all"]
+    assert res.table[cond.name]["P01"]["all"]["rmse"] == m.rmse
 
 
 def test_a_shape_runs_in_a_one_point_sweep(tmp_path):

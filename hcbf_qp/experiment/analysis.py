@@ -141,10 +141,21 @@ class Analysis:
 
 
 def _region_law(rec: TrialRecord) -> Any:
+    """The trial's controller, whose ``excursion`` the metrics count exits with.
+
+    A region that depends on the task's context (turned with the path tangent) is measured with
+    the context of the trial itself: the trial's inputs are replayed through the controller
+    (:func:`~hcbf_qp.sim.loop.replay`, bit for bit the recorded run), which records it.
+    """
     cfg = rec.meta.get("condition_config") or {}
     if cfg.get("controller") != "proposed":
         return None
-    return parse_condition(str(rec.meta["condition"]), rate_limit=cfg.get("rate_limit", "derived")).make()
+    ctrl = parse_condition(str(rec.meta["condition"]), rate_limit=cfg.get("rate_limit", "derived")).make()
+    if getattr(ctrl, "history", None):
+        from ..sim.loop import replay
+
+        replay(rec.log, ctrl)
+    return ctrl
 
 
 def analyze(folder: str | Path, *, include_unfinished: bool = False) -> Analysis:

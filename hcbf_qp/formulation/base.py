@@ -328,8 +328,9 @@ class Formulation:
         r"""The formulation's own exact step: ``(u_b, active)`` for one context.
 
         Only where :attr:`has_fast_step`; it must equal the shield's closed-form step to
-        rounding (the cross-check compares them). ``u_b`` is a list of floats (m/s), ``active``
-        whether the law intervenes.
+        rounding (``tests/test_sim_seam.py`` checks every built-in that has one). ``u_b`` is a
+        list of floats (m/s), ``active`` whether the law intervenes. The simulator takes it only
+        for a planar formulation (``n == 2``) that needs no task context.
 
         Parameters
         ----------

@@ -232,7 +232,13 @@ class Proposed:
         needs = form.needs
         self._needs_task = "path" in needs or "obstacle" in needs
         self._law_reset = self._reset_law
-        if fast and backend in ("auto", "closed_form") and form.has_fast_step and not self._needs_task:
+        if (
+            fast
+            and backend in ("auto", "closed_form")
+            and form.has_fast_step
+            and form.n == 2
+            and not self._needs_task
+        ):  # the fast step gets the loop's planar floats as they are
             self._fast = form.fast_step
             self._law = self._fast_law
         else:
