@@ -31,7 +31,7 @@ from __future__ import annotations
 import inspect
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -309,8 +309,7 @@ class Proposed:
         """
         if self._legacy is not None:
             return np.asarray(self._legacy.excursion(x_a, x_h, alpha), dtype=float)
-        form = self.formulation
-        assert form is not None
+        form = cast(Formulation, self.formulation)  # not None without a legacy law
         if self.shield is None:
             return form.fast_excursion(x_a, x_h, alpha)
         xa = as_array("x_a", x_a, (None, 2))

@@ -1,14 +1,15 @@
 r"""Deprecated: the old seam between the simulator and a region law (the CBF correction :math:`u_b`).
 
-.. deprecated:: 0.3
+.. deprecated:: 0.2
     The simulator now steps a :class:`~hcbf_qp.formulation.Formulation` directly:
     ``Proposed(formulation, backend)`` (:class:`hcbf_qp.sim.controllers.Proposed`), the circle's
     closed form being the formulation's own :meth:`~hcbf_qp.formulation.Formulation.fast_step`
     and the task's context filled by the simulator (:mod:`hcbf_qp.sim.task_context`).
     :func:`make_region_law`, :class:`RegionLaw`, :class:`FormulationLaw`,
-    :class:`CircleClosedForm`, :func:`register_region_law` and :func:`available_region_laws`
-    keep working for this release and raise :class:`DeprecationWarning` when called
-    (instantiated; :class:`RegionLaw` when looked up); their results are unchanged.
+    :class:`CircleClosedForm`, :class:`PilotContext`, :func:`register_region_law` and
+    :func:`available_region_laws` keep working for this release and raise
+    :class:`DeprecationWarning` when called (instantiated; :class:`RegionLaw` when looked up);
+    their results are unchanged.
 
 A region law is any object with
 
@@ -235,7 +236,9 @@ class CircleClosedForm:
 
 
 class PilotContext:
-    r"""The pilot task's context for formulations that need more than the region.
+    r"""Deprecated: the pilot task's context for formulations that need more than the region.
+
+    The simulator now fills the context itself (:class:`~hcbf_qp.sim.task_context.TaskContext`).
 
     Fills a :class:`~hcbf_qp.formulation.Context` at every control step ``k`` with
 
@@ -259,6 +262,11 @@ class PilotContext:
     """
 
     def __init__(self, scenario: Any, *, path: bool = True, obstacle: bool = True) -> None:
+        _deprecated(
+            "PilotContext",
+            "the simulator fills a formulation's Context itself (hcbf_qp.sim.task_context.TaskContext, "
+            "bound by the PilotStep that drives the controller)",
+        )
         self.scenario = scenario
         self.path = bool(path)
         self.obstacle = bool(obstacle)
@@ -423,9 +431,10 @@ class FormulationLaw:
 
                 o = (0.0, 0.0) if origin is None else (float(origin[0]), float(origin[1]))
                 scenario = default_scenario(origin=o)
-            self.tracker: PilotContext | None = PilotContext(
-                scenario, path="path" in needs, obstacle="obstacle" in needs
-            )
+            with _quiet():
+                self.tracker: PilotContext | None = PilotContext(
+                    scenario, path="path" in needs, obstacle="obstacle" in needs
+                )
         else:
             self.tracker = None
         self._record = [f for f in form.fields_needed if f in ("path_angle", "path_rate", "obstacle")]
