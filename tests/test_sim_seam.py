@@ -303,9 +303,13 @@ def test_the_bench_status_bar_says_what_is_drawn():
 
     # gripper squeezed shut, the drawn (filtered) region still 0.35 m and the vehicle in it
     mode, _, sizes = status_labels(True, 0.35, 0.0)
-    assert mode == "inside region: automation (F-AC), region closing"
-    assert sizes == "region (drawn) beta 0.35 m  gripper alpha 0.00 m"
-    assert status_labels(True, 0.8, 0.8)[0] == "inside region: automation (F-AC)"  # settled: no "closing"
-    assert status_labels(False, 0.5, 0.2)[0] == "outside region: haptic guidance (HSC), region closing"
-    assert status_labels(True, 0.01, 0.0)[0] == "region closed: you drive (HSC)"
+    assert mode == "inside region: automation (F-AC)"
+    assert sizes == ("drawn region: beta 0.35 m, closing", "gripper: alpha 0.00 m")
+    assert status_labels(True, 0.8, 0.8)[2][0] == "drawn region: beta 0.80 m"  # settled: not closing
+    assert status_labels(False, 0.5, 0.2)[2][0].endswith(", closing")
+    assert status_labels(True, 0.01, 0.0) == (
+        "region closed: you drive (HSC)",
+        (255, 200, 90),
+        ("drawn region: beta 0.01 m", "gripper: alpha 0.00 m"),
+    )
     assert status_labels(None, 0.8, 0.8)[0] == "haptic guidance (simple HSC)"

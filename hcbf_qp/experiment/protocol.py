@@ -82,7 +82,8 @@ class Condition:
     controller : str
         ``proposed``, ``simple_hsc`` or ``automation``.
     formulation, backend : str
-        The proposed controller's region law.
+        The proposed controller's formulation (a name, file or ``module:ClassName`` reference,
+        as :class:`~hcbf_qp.sim.controllers.Proposed` takes it) and backend.
     rate_limit : str
         Contraction-limit rule of the proposed controller.
     """

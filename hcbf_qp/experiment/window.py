@@ -15,9 +15,9 @@ matplotlib's bundled DejaVu Sans (no font to install). The view follows the vehi
   path), found by bisection along 32 rays from :math:`x_h` on its ``excursion`` and redrawn
   at 5 Hz (:class:`RegionShape`);
 * the status bar: time, area, mode (inside the region: *automation (F-AC)*; outside:
-  *haptic guidance (HSC)*; simple HSC: *haptic guidance*; *region closing* while the drawn
-  :math:`\beta` still shrinks towards the gripper's :math:`\alpha`), the drawn radius
-  :math:`\beta` and the gripper's :math:`\alpha` (:func:`status_labels`), and a gripper bar.
+  *haptic guidance (HSC)*; simple HSC: *haptic guidance*), the drawn radius :math:`\beta`
+  (*closing* while it still shrinks towards the gripper's :math:`\alpha`) and the gripper's
+  :math:`\alpha` (:func:`status_labels`), and a gripper bar.
 
 Between trials :meth:`BenchWindow.pause` draws the pause screen (the next trial, its
 condition, practice or measured, how to continue).
@@ -107,14 +107,16 @@ class RegionShape:
 
 
 
-def status_labels(inside: bool | None, beta: float, alpha: float) -> tuple[str, tuple[int, int, int], str]:
-    r"""The status bar's mode, its colour and the sizes, saying what is drawn.
+def status_labels(
+    inside: bool | None, beta: float, alpha: float
+) -> tuple[str, tuple[int, int, int], tuple[str, str]]:
+    r"""The status bar's mode, its colour and the two size lines, saying what is drawn.
 
     The drawn region is the filtered radius :math:`\beta`, which follows the gripper's
-    :math:`\alpha` with a lag (and a limited contraction rate): the mode is the region's
-    (inside it the automation drives), the sizes name the drawn radius first and the gripper's
-    second, and while :math:`\beta` is still shrinking towards a smaller :math:`\alpha` the mode
-    says so.
+    :math:`\alpha` with a lag (and a limited contraction rate): the mode is the drawn region's
+    (inside it the automation drives); the first size line names the drawn radius, with
+    ``closing`` while :math:`\beta` still shrinks towards a smaller :math:`\alpha`, the second the
+    gripper's.
 
     Parameters
     ----------
@@ -127,8 +129,8 @@ def status_labels(inside: bool | None, beta: float, alpha: float) -> tuple[str, 
 
     Returns
     -------
-    (str, (int, int, int), str)
-        The mode, its RGB colour, and ``"region (drawn) beta B m  gripper alpha A m"``.
+    (str, (int, int, int), (str, str))
+        The mode, its RGB colour, and ``("drawn region: beta B m[, closing]", "gripper: alpha A m")``.
     """
     if inside is None:
         mode, colour = "haptic guidance (simple HSC)", (200, 200, 255)
@@ -138,9 +140,10 @@ def status_labels(inside: bool | None, beta: float, alpha: float) -> tuple[str, 
         mode, colour = "inside region: automation (F-AC)", (120, 230, 120)
     else:
         mode, colour = "outside region: haptic guidance (HSC)", (255, 200, 90)
-    if inside is not None and beta >= 0.02 and alpha < beta - 0.005:
-        mode += ", region closing"
-    return mode, colour, f"region (drawn) beta {beta:4.2f} m  gripper alpha {alpha:4.2f} m"
+    closing = inside is not None and beta >= 0.02 and alpha < beta - 0.005
+    drawn = f"drawn region: beta {beta:4.2f} m" + (", closing" if closing else "")
+    return mode, colour, (drawn, f"gripper: alpha {alpha:4.2f} m")
+
 
 class BenchWindow:
     """The window (module docstring).
@@ -389,12 +392,13 @@ class BenchWindow:
         # status bar
         s.SDL_SetRenderDrawColor(self.ren, 0, 0, 0, 255)
         s.SDL_RenderFillRect(self.ren, s.SDL_Rect(0, 0, self.w, 44))
-        mode, mc, sizes = status_labels(inside, beta, alpha)
+        mode, mc, (drawn, grip) = status_labels(inside, beta, alpha)
         self._text(f"t {t:5.1f} s", 12, 11)
         self._text(f"Area {area}", 130, 11, _AREA_COLOURS.get(area, (235, 235, 235)))
         self._text(mode, 230, 11, mc)
         if x_h is not None:
-            self._text(sizes, self.w - 470, 11)
+            self._text(drawn, self.w - 400, 4, (255, 220, 60), small=True)
+            self._text(grip, self.w - 400, 23, small=True)
             self._gripper_bar(alpha / max(1e-9, self._alpha_max))
         if x_h is not None:
             legend = (
