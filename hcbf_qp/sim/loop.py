@@ -258,9 +258,6 @@ class PilotStep:
         self.t_trigger = math.inf
         self.finished = False
         self.n = 0
-        bind = getattr(controller, "bind", None)  # the task's context for the controller's formulation
-        if bind is not None:
-            bind(self)
         self.control = self._build(follower)
 
     def _build(self, follower: LineOfSight) -> Any:
@@ -268,6 +265,9 @@ class PilotStep:
         sc = self.scenario
         dt = self.dt
         controller = self.controller
+        bind = getattr(controller, "bind", None)  # the task's context for the controller's formulation
+        if bind is not None:
+            bind(self)
         L = self._L
         L_t = L["t"]
         L_xa0, L_xa1, L_xh0, L_xh1 = L["xa0"], L["xa1"], L["xh0"], L["xh1"]
