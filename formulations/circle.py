@@ -27,6 +27,10 @@ from hcbf_qp import paper, region
 from hcbf_qp._validate import as_array
 from hcbf_qp.formulation import Context, Formulation, option_bool, option_choice
 
+# the law's switch of eq. 9: ``intervenes`` once the results' names are aligned (issue 15 item 4),
+# ``active`` before (its deprecated alias there); looked up once, not per step
+_INTERVENES = "intervenes" if hasattr(paper.LawResult, "intervenes") else "active"
+
 
 class Circle(Formulation):
     """The paper's circular region of radius alpha around x_h with the law of eqs. 6-10."""
@@ -84,7 +88,7 @@ class Circle(Formulation):
             sign_of_zero=o["sign_of_zero"],
             use_J=o["use_J"],
         )
-        return r.u_b.tolist(), r.active
+        return r.u_b.tolist(), getattr(r, _INTERVENES)
 
     def fast_excursion(self, x_a: Any, x_h: Any, alpha: Any) -> np.ndarray:
         r""":math:`\|x_a - x_h\| - \alpha` (m), shape (N,), with ``numpy.hypot`` (the reference route's).
