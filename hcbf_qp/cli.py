@@ -131,6 +131,9 @@ def _nonnegative_int(text: str) -> int:
         help="start of the path in m (default 0 0); only the as-printed rate limit depends on it",
     ),
     arg("--jobs", type=_positive_int, default=1, help="worker processes (results do not depend on it)"),
+    arg("--vehicle", default="single_integrator", choices=("single_integrator", "rov"),
+        help="the vehicle: the paper's single integrator (default) or the BlueROV2 Heavy (thrust, drag; "
+             "formulation circle or circle_growth, docs/rov.md)"),
     arg("--no-figures", action="store_true", help="skip the PNG figures"),
     arg("--no-progress", action="store_true", help="no progress bar on stderr"),
     arg("--strict", action="store_true", help="exit 1 unless the paper's findings hold for the cohort mean"),
@@ -144,9 +147,10 @@ def _reproduce(args: argparse.Namespace) -> int:
         operators=args.operators,
         seed=args.seed,
         formulation=args.formulation,
-        backend=args.backend if args.backend is not None else _default_backend(args.formulation),
+        backend=args.backend if args.backend is not None else _default_backend(args.formulation, args.vehicle),
         rate_limit=args.rate_limit,
         origin=(float(args.origin[0]), float(args.origin[1])),
+        vehicle=args.vehicle,
     )
     t0 = time.perf_counter()
     res, files = reproduce(
@@ -170,8 +174,12 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _default_backend(formulation: str) -> str:
+def _default_backend(formulation: str, vehicle: str = "single_integrator") -> str:
     """``closed_form`` for the circle (the paper's law), else the formulation's own default."""
+    if vehicle != "single_integrator":  # issue 16: the vehicle's own (a QP for the thrust limits)
+        from .sim.vehicle import default_backend
+
+        return default_backend(vehicle)
     if formulation == "circle":
         return "closed_form"
     from .formulation import make_formulation

@@ -160,6 +160,11 @@ class SimLog:
     scenario : Scenario
     meta : dict
         Free-form run description (operator parameters, seeds).
+    plant : dict of str to ndarray (N, 2)
+        Runs on a plant (``PilotStep(..., plant=...)``) only, else empty: the vehicle's
+        velocity ``v`` (m/s), the applied input ``u`` and the nominal (F-AC's) input
+        ``u_nominal`` in the plant's units (N for the ROV). On a plant ``u_a`` is the
+        vehicle's velocity and ``u_b`` the correction in the plant's units.
     """
 
     t: np.ndarray
@@ -185,6 +190,7 @@ class SimLog:
     t_trigger: float | None
     scenario: Scenario
     meta: dict[str, Any] = field(default_factory=dict)
+    plant: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -215,6 +221,14 @@ class PilotStep:
         Control step (s).
     n_steps : int
         Log length (steps): the most this run can take.
+    plant : Plant, optional
+        A vehicle with dynamics (:mod:`hcbf_qp.sim.vehicle`; e.g.
+        :class:`~hcbf_qp.sim.vehicle_rov.RovPlant`) and a controller for it: its state is
+        integrated by ``plant.advance`` with the controller's input held over the step, the
+        top-speed limit is the plant's own (its input limits), ``u_a`` logs the vehicle's
+        velocity, ``u_b`` the correction in the plant's input units, and ``SimLog.plant`` the
+        velocity ``v``, the applied input ``u`` and the nominal input ``u_nominal``. ``None``
+        (default): the paper's single integrator, integrated here as before.
 
     Attributes
     ----------
@@ -238,6 +252,7 @@ class PilotStep:
         follower: LineOfSight,
         dt: float,
         n_steps: int,
+        plant: Any = None,
     ) -> None:
         N = int(n_steps)
         self.controller = controller
@@ -245,7 +260,7 @@ class PilotStep:
         self.device = device
         self.dt = dt
         self.n_steps = N
-        alpha_max = controller.alpha_max if isinstance(controller, Proposed) else 1.0
+        alpha_max = controller.alpha_max if isinstance(controller, Proposed) else getattr(controller, "alpha_max", 1.0)
         self.K_theta = alpha_max / device.theta_max
         # --- preallocated logs (Python lists: ~30 ns per write)
         self._L = {name: [0.0] * N for name in _LIST_NAMES}
@@ -258,7 +273,13 @@ class PilotStep:
         self.t_trigger = math.inf
         self.finished = False
         self.n = 0
-        self.control = self._build(follower)
+        self.plant = plant
+        if plant is None:
+            self.control = self._build(follower)
+        else:
+            for name in _PLANT_NAMES:
+                self._L[name] = [0.0] * N
+            self.control = _build_plant(self, follower, plant)
 
     def _build(self, follower: LineOfSight) -> Any:
         """The hot path as a closure (locals and cells only: no attribute look-ups per step)."""
@@ -374,6 +395,13 @@ class PilotStep:
                 return np.array(L[names[0]][:n])
             return np.column_stack([np.array(L[c][:n]) for c in names])
 
+        plant_logs = {}
+        if self.plant is not None:
+            plant_logs = {
+                "v": arr("pv0", "pv1"),
+                "u": arr("pu0", "pu1"),
+                "u_nominal": arr("pn0", "pn1"),
+            }
         log = SimLog(
             t=arr("t"),
             x_a=arr("xa0", "xa1"),
@@ -398,11 +426,15 @@ class PilotStep:
             t_trigger=None if self.t_trigger == math.inf else self.t_trigger,
             scenario=self.scenario,
             meta=dict(meta or {}),
+            plant=plant_logs,
         )
         for name in LOG_FIELDS:
             v = getattr(log, name)
             if v.dtype.kind == "f" and not np.isfinite(v).all():
                 raise NumericalRangeError(f"log {name!r}", "a non-finite value appeared in the simulation")
+        for name, v in plant_logs.items():
+            if not np.isfinite(v).all():
+                raise NumericalRangeError(f"log plant[{name!r}]", "a non-finite value appeared in the simulation")
         return log
 
 
@@ -410,6 +442,100 @@ _LIST_NAMES = (
     "t", "xa0", "xa1", "xh0", "xh1", "uc0", "uc1", "uh0", "uh1", "ua0", "ua1", "ub0", "ub1",
     "al", "be", "bd", "p0", "p1", "ph0", "ph1", "a", "th", "s", "oy",
 )
+
+_PLANT_NAMES = ("pv0", "pv1", "pu0", "pu1", "pn0", "pn1")
+
+
+def _build_plant(me: PilotStep, follower: LineOfSight, plant: Any) -> Any:
+    """The control step on a plant (:class:`PilotStep`'s ``plant``): the same logs, the plant's state."""
+    sc = me.scenario
+    dt = me.dt
+    controller = me.controller
+    L = me._L
+    L_t = L["t"]
+    L_xa0, L_xa1, L_xh0, L_xh1 = L["xa0"], L["xa1"], L["xh0"], L["xh1"]
+    L_uc0, L_uc1, L_uh0, L_uh1 = L["uc0"], L["uc1"], L["uh0"], L["uh1"]
+    L_ua0, L_ua1, L_ub0, L_ub1 = L["ua0"], L["ua1"], L["ub0"], L["ub1"]
+    L_al, L_be, L_bd = L["al"], L["be"], L["bd"]
+    L_act = L["active"]
+    L_p0, L_p1, L_ph0, L_ph1 = L["p0"], L["p1"], L["ph0"], L["ph1"]
+    L_a, L_th, L_s, L_oy = L["a"], L["th"], L["s"], L["oy"]
+    L_pv0, L_pv1, L_pu0, L_pu1, L_pn0, L_pn1 = (L[n] for n in _PLANT_NAMES)
+    has_region = controller.has_region
+    kj0, kj1 = me.device.K_joy
+    K_theta = me.K_theta
+    trig_s = sc.obstacle.trigger_s
+    fin_s = sc.finish_s
+    obs = sc.obstacle
+    oy0 = obs.path_y - obs.start_below
+    ospeed = obs.speed
+    x0, y0 = sc.path.point(0.0)
+    state = plant.initial_state(x0, y0)
+    xh0, xh1 = x0, y0
+    t_trig = math.inf
+    ctrl_step = controller.step
+    advance = plant.advance
+
+    def control(k: int, phi0: float, phi1: float, theta: float, act_a: float) -> bool:
+        """Step ``k`` on the plant (as :meth:`PilotStep._build`'s ``control``)."""
+        nonlocal state, xh0, xh1, t_trig
+        t = k * dt
+        uh0 = kj0 * phi0
+        uh1 = kj1 * phi1
+        xa0, xa1 = state[0], state[1]
+        uc0, uc1, s = follower(xa0, xa1)
+        if t_trig == math.inf and s >= trig_s:
+            t_trig = t
+            me.t_trigger = t
+        alpha = K_theta * theta
+        u0, u1, ub0, ub1, act, beta, bdot, un0, un1 = ctrl_step(
+            state, [xh0, xh1], [uh0, uh1], [uc0, uc1], alpha
+        )
+        L_t[k] = t
+        L_xa0[k] = xa0
+        L_xa1[k] = xa1
+        L_xh0[k] = xh0
+        L_xh1[k] = xh1
+        L_uc0[k] = uc0
+        L_uc1[k] = uc1
+        L_uh0[k] = uh0
+        L_uh1[k] = uh1
+        L_ua0[k] = state[2]
+        L_ua1[k] = state[3]
+        L_ub0[k] = ub0
+        L_ub1[k] = ub1
+        L_al[k] = alpha
+        L_be[k] = beta
+        L_bd[k] = bdot
+        L_act[k] = act
+        L_p0[k] = phi0
+        L_p1[k] = phi1
+        L_a[k] = act_a
+        L_th[k] = theta
+        L_s[k] = s
+        L_oy[k] = oy0 + ospeed * (t - t_trig) if t > t_trig else oy0
+        L_pv0[k] = state[2]
+        L_pv1[k] = state[3]
+        L_pu0[k] = u0
+        L_pu1[k] = u1
+        L_pn0[k] = un0
+        L_pn1[k] = un1
+        me.n = k + 1
+        if s >= fin_s:
+            me.finished = True
+            if k:
+                L_ph0[k] = L_ph0[k - 1]
+                L_ph1[k] = L_ph1[k - 1]
+            return True
+        state = advance(state, u0, u1, dt)
+        if has_region:
+            xh0 += dt * uh0
+            xh1 += dt * uh1
+        else:
+            xh0, xh1 = state[0], state[1]
+        return False
+
+    return control
 
 
 class SimulatedDevice:
@@ -562,6 +688,7 @@ def simulate(
     dt: float = 0.002,
     dt_stick: float = 0.001,
     t_max: float | None = None,
+    plant: Any = None,
 ) -> SimLog:
     """Run the task once.
 
@@ -583,6 +710,9 @@ def simulate(
         Stick integration step (s); 1 ms; ``dt`` must be a whole multiple of it.
     t_max : float, optional
         Cap on the simulated time (s); default ``scenario.t_max``.
+    plant : Plant, optional
+        A vehicle with dynamics and a ``controller`` for it (:class:`PilotStep`); default the
+        paper's single integrator.
 
     Returns
     -------
@@ -605,7 +735,7 @@ def simulate(
     follower.reset()
     rng = np.random.default_rng(seed)
     sim = SimulatedDevice(operator, dev, dt, dts, N, rng)
-    step = PilotStep(controller, sc, dev, follower, dt, N)
+    step = PilotStep(controller, sc, dev, follower, dt, N, plant)
     sim.start(operator_context(step, sc.v_max))
     hand = sim.hand
     stick = sim.stick
@@ -626,6 +756,7 @@ def replay(
     *,
     joystick: JoystickParams | None = None,
     fac: LineOfSight | None = None,
+    plant: Any = None,
 ) -> SimLog:
     r"""Run the task again on a recorded run's inputs: the stick angles and the gripper angle.
 
@@ -647,6 +778,8 @@ def replay(
         ``JoystickParams()``.
     fac : LineOfSight, optional
         Default ``LineOfSight(log.scenario)``.
+    plant : Plant, optional
+        The recording's plant (:class:`PilotStep`); default the single integrator.
 
     Returns
     -------
@@ -664,7 +797,7 @@ def replay(
     follower = fac if fac is not None else LineOfSight(sc)
     follower.reset()
     n = len(log)
-    step = PilotStep(controller, sc, dev, follower, log.dt, n)
+    step = PilotStep(controller, sc, dev, follower, log.dt, n, plant)
     phi = log.phi.tolist()
     theta = log.theta.tolist()
     act = log.activation.tolist()

@@ -34,6 +34,7 @@ from .operator import SimulatedOperator
 from .operator_params import OperatorParams, operator_streams, sample_operators
 from .region_law import make_region_law
 from .scenario import default_scenario
+from .vehicle import check_pilot_options, check_vehicle, pilot_run
 
 __all__ = [
     "EXIT_MARGIN",
@@ -95,6 +96,10 @@ class CohortConfig:
     origin : (float, float)
         Start of the path (m); moves the whole task. Only the as-printed contraction
         limit depends on it.
+    vehicle : str
+        ``"single_integrator"`` (default: the paper's vehicle, exactly as before) or ``"rov"``
+        (:mod:`hcbf_qp.sim.vehicle_rov`: ``formulation`` one of its constructions,
+        ``backend`` a QP backend).
     """
 
     operators: int = 4
@@ -106,6 +111,7 @@ class CohortConfig:
     eps: float = 0.1
     saturation: str = "priority"
     origin: tuple[float, float] = (0.0, 0.0)
+    vehicle: str = "single_integrator"
 
     def __post_init__(self) -> None:
         if isinstance(self.operators, bool) or not isinstance(self.operators, int) or self.operators < 1:
@@ -115,7 +121,14 @@ class CohortConfig:
         check_choice("rate_limit", self.rate_limit, paper.CONTRACTION_RULES)
         check_choice("saturation", self.saturation, SATURATIONS)
         as_float("eps", self.eps, positive=True)
-        make_region_law(self.formulation, self.backend, **self.law_params)  # fail early, by name
+        if check_vehicle(self.vehicle) != "single_integrator":  # issue 16: a vehicle with dynamics
+            check_pilot_options(self.vehicle, self.formulation, self.backend)
+            if self.law_params:
+                raise InvalidInputError("law_params", self.law_params, f"none on the {self.vehicle!r}")
+            if self.saturation != "priority":  # the thrust limits are the ROV's saturation
+                raise InvalidInputError("saturation", self.saturation, f"the default on the {self.vehicle!r}")
+        else:
+            make_region_law(self.formulation, self.backend, **self.law_params)  # fail early, by name
         default_scenario(origin=self.origin)
 
     @property
@@ -142,7 +155,7 @@ class CohortConfig:
             "origin": list(self.origin),
             "dt": 0.002,
             "dt_stick": 0.001,
-        }
+        } | ({} if self.vehicle == "single_integrator" else {"vehicle": self.vehicle})
 
 
 @dataclass
@@ -265,6 +278,14 @@ def _make_controller(cfg: CohortConfig, key: str) -> Proposed | SimpleHSC:
 
 def _run_job(job: tuple[CohortConfig, int, str, OperatorParams, Any]) -> tuple[RunMetrics, SimLog | None]:
     cfg, i, key, op, noise_seed = job
+    if cfg.vehicle != "single_integrator":  # issue 16: the plant, F-AC and controllers of sim/vehicle_rov
+        rule = cfg.rate_limit if key == "proposed" else cfg.other_rule
+        log, law = pilot_run(
+            cfg.vehicle, "simple_hsc" if key == "simple_hsc" else "proposed", SimulatedOperator(op), noise_seed,
+            formulation=cfg.formulation, backend=cfg.backend, rate_limit=rule, eps=cfg.eps, origin=cfg.origin,
+        )
+        log.meta.update(operator=i, run=key)
+        return compute_metrics(log, law), (log if i == 0 and key in ("proposed", "simple_hsc") else None)
     ctrl = _make_controller(cfg, key)
     log = simulate(SimulatedOperator(op), ctrl, scenario=default_scenario(origin=cfg.origin), seed=noise_seed)
     log.meta.update(operator=i, run=key)
@@ -361,7 +382,7 @@ def format_table1(result: CohortResult) -> str:
     head = (
         f"Table 1 — {cfg.operators} simulated operators (seed {cfg.seed}), mean ± sd; "
         f"[paper, 4 operators]; rate limit {cfg.rate_limit!r}, {cfg.formulation}/{cfg.backend}"
-    )
+    ) + ("" if cfg.vehicle == "single_integrator" else f"; vehicle {cfg.vehicle}")
     cols = ("RMSE [m] Proposed", "RMSE [m] Simple HSC", "Time [s] Proposed", "Time [s] Simple HSC")
     rows = []
     for area in _AREAS:
