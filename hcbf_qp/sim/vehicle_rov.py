@@ -55,7 +55,14 @@ Proposed (:class:`RovProposed`)
       the chosen rule, the speed it counts on :data:`CONTRACTION_SPEED` of ``v_max``), is the
       target of :math:`\ddot\beta = \mathrm{clip}((r - \dot\beta)/\epsilon_2, \pm a_{max})`
       (:math:`\epsilon_2 = \epsilon/4`: critically damped; :math:`a_{max}` =
-      :data:`RADIUS_ACCEL`), held over the step, so :math:`\beta, \dot\beta` advance exactly
+      :data:`RADIUS_ACCEL`), held over the step, with :math:`r` kept within
+      :math:`\pm\sqrt{a_{max} d}` of a bound :math:`d` away (:math:`\alpha_{max}` above,
+      :data:`BETA_MIN` below: the radius brakes at half its deceleration limit before it, so it is
+      never clamped there, which would be a jump of :math:`\dot\beta` the row never saw) and
+      above :math:`-k_1(\beta^2 - m)/(4\beta)`: half the contraction the first auxiliary barrier
+      :math:`\psi_1 = \dot h + k_1 h \ge 0` allows a vehicle at rest at the centre (a small
+      region cannot shrink at the paper's rate: :math:`h`'s relative decay :math:`2|\dot\beta|/\beta`
+      would exceed :math:`k_1` and leave the ROV a row its thrust cannot meet), so :math:`\beta, \dot\beta` advance exactly
       and the row's :math:`\ddot\beta` is exact over the step. The radius never falls below
       :data:`BETA_MIN` (a squeezed gripper leaves the ROV a 0.1 m disc around the stick's
       point: a vehicle with mass cannot follow a moving point exactly, unlike
@@ -64,6 +71,7 @@ Proposed (:class:`RovProposed`)
 
 from __future__ import annotations
 
+import math
 import math
 import time
 from dataclasses import replace
@@ -430,6 +438,16 @@ class RovProposed:
             max(alpha, BETA_MIN), beta, self.eps, state[:2], x_h, u_h, v_max=self.v_lim,
             rule=self.rate_limit, allow_growth=self.allow_growth,
         )
+        # brake before the radius's bounds: a clamp there would be a jump of beta_dot the row never saw
+        am = self.alpha_max
+        up = math.sqrt(RADIUS_ACCEL * max(am - beta, 0.0))
+        down = -math.sqrt(RADIUS_ACCEL * max(beta - BETA_MIN, 0.0))
+        # and no faster than the first auxiliary barrier allows a vehicle resting at the centre:
+        # psi_1 = 2 beta beta_dot + k1 (beta^2 - m) >= 0, at half of it
+        floor = -0.25 * POLES[0] * max(beta * beta - MARGIN, 0.0) / beta
+        if down < floor:
+            down = floor
+        target = up if target > up else (down if target < down else target)
         bdd = (target - bd) / (0.25 * self.eps)
         bdd = RADIUS_ACCEL if bdd > RADIUS_ACCEL else (-RADIUS_ACCEL if bdd < -RADIUS_ACCEL else bdd)
         tc0, tc1 = self.loop(u_c[0], u_c[1], state[2], state[3])
@@ -438,7 +456,6 @@ class RovProposed:
         tb0, tb1, active = self.law(state, [tc0, tc1], params, rates)
         nb = beta + dt * bd + 0.5 * dt * dt * bdd
         nbd = bd + dt * bdd
-        am = self.alpha_max
         if nb > am:
             nb, nbd = am, min(nbd, 0.0)
         elif nb < BETA_MIN:
