@@ -280,6 +280,9 @@ def _crosscheck(args: argparse.Namespace) -> int:
     arg("--seed", type=_nonnegative_int, default=0, help="seed (default 0)"),
     arg("--jobs", type=_positive_int, default=1, help="worker processes (the numbers do not depend on it)"),
     arg("--no-paper", action="store_true", help="leave out the paper's closed-form reference row (pilot)"),
+    arg("--vehicle", default="single_integrator", choices=("single_integrator", "rov"),
+        help="the vehicle: the paper's single integrator (default) or the BlueROV2 Heavy, whose "
+             "constructions are circle and circle_growth (the default there; docs/rov.md)"),
     arg("--crosscheck", action="store_true",
         help="first cross-check each formulation: finite differences of every derivative, every backend"),
     arg("--cases", type=_positive_int, default=60, help="random cases of --crosscheck (default 60)"),
@@ -300,10 +303,11 @@ def _compare_formulations(args: argparse.Namespace) -> int:
     check_backend_name(args.backend)  # before anything runs
     if args.json_out and args.json_out != "-":
         check_writable_file(args.json_out, what="--json")
-    names = list(args.formulations) or list(default_formulations())
+    names = list(args.formulations) or (list(default_formulations()) if args.vehicle == "single_integrator"
+                                        else [])
     failed = False
     checks = []
-    if args.crosscheck:
+    if args.crosscheck and args.vehicle == "single_integrator":
         for name in names:
             form = make_formulation(name)
             chk = crosscheck(random_contexts(form, args.cases, args.seed), formulation=form)
@@ -314,7 +318,7 @@ def _compare_formulations(args: argparse.Namespace) -> int:
                 print()
     t0 = time.perf_counter()
     res = compare(
-        names,
+        names or None,  # None: the vehicle's own constructions
         scenario=args.scenario,
         backend=args.backend,
         operators=args.operators,
@@ -323,6 +327,7 @@ def _compare_formulations(args: argparse.Namespace) -> int:
         include_paper=not args.no_paper,
         jobs=args.jobs,
         progress=not args.no_progress,
+        vehicle=args.vehicle,
     )
     wall = time.perf_counter() - t0
     doc = res.to_json()

@@ -574,7 +574,7 @@ class _TimedPaper:
 
 
 def _pilot_run(job: tuple[Any, ...]) -> RunRecord:
-    spec, backend, options, i, op, noise_seed = job
+    spec, backend, options, i, op, noise_seed, vehicle = job
     from .sim.controllers import Proposed
     from .sim.loop import simulate
     from .sim.metrics import compute_metrics
@@ -582,14 +582,21 @@ def _pilot_run(job: tuple[Any, ...]) -> RunRecord:
     from .sim.region_law import FormulationLaw
     from .sim.scenario import default_scenario
 
-    if spec == PAPER:
-        law: Any = _TimedPaper(**options)
+    plant = None
+    if vehicle != "single_integrator":  # issue 16: the vehicle's plant, controller and task
+        from .sim.vehicle import pilot_controller, pilot_scenario
+
+        ctrl: Any = pilot_controller(vehicle, formulation=spec, backend=backend)
+        law, plant, sc = ctrl.law, ctrl.plant, pilot_scenario(vehicle)
+    elif spec == PAPER:
+        law = _TimedPaper(**options)
     else:
         law = FormulationLaw(spec, backend, **options)
-    ctrl = Proposed(law)
+    if plant is None:
+        ctrl, sc = Proposed(law), default_scenario()
     rec = RunRecord(run=i)
     try:
-        log = simulate(SimulatedOperator(op), ctrl, scenario=default_scenario(), seed=noise_seed)
+        log = simulate(SimulatedOperator(op), ctrl, scenario=sc, seed=noise_seed, plant=plant)
     except HcbfError as exc:
         rec.error = f"{type(exc).__name__}: {exc}"
         n = len(law.times)
@@ -961,7 +968,14 @@ def stress_record(log: StressLog, run: int, cfg: StressConfig) -> RunRecord:
 
 
 def _stress_run(job: tuple[Any, ...]) -> RunRecord:
-    spec, backend, options, i, seed, cfg = job
+    spec, backend, options, i, seed, cfg, vehicle = job
+    if vehicle != "single_integrator":  # issue 16: the ROV's episode (sim/vehicle_stress), its units
+        from .sim.vehicle_rov import RovRegionLaw
+        from .sim.vehicle_stress import rov_stress_episode
+
+        rec = stress_record(rov_stress_episode(RovRegionLaw(spec, backend), seed), i, cfg)  # type: ignore[arg-type]
+        rec.collisions, rec.clearance = 0, None  # no obstacle in the ROV's episode
+        return rec
     form = make_formulation(spec, **options)
     shield = form.shield(backend)
     return stress_record(stress_episode(form, shield, seed, cfg), i, cfg)
@@ -985,6 +999,7 @@ def compare(
     stress: StressConfig | None = None,
     jobs: int = 1,
     progress: bool = False,
+    vehicle: str = "single_integrator",
 ) -> Comparison:
     """Run every formulation on the same scenario with the same seeds.
 
@@ -1013,8 +1028,19 @@ def compare(
         Worker processes (results do not depend on it, times do).
     progress : bool
         A tqdm bar on stderr.
+    vehicle : str
+        ``"single_integrator"`` (default) or ``"rov"``: the ROV's constructions
+        (:data:`hcbf_qp.sim.vehicle_rov.ROV_FORMULATIONS`, the default there) on its plant, in the
+        pilot task or its stress episode (:mod:`hcbf_qp.sim.vehicle_stress`); no ``paper`` row;
+        effort in N^2 s.
     """
     check_choice("scenario", scenario, SCENARIOS)
+    from .sim.vehicle import check_pilot_options, check_vehicle, default_backend
+
+    if check_vehicle(vehicle) != "single_integrator" and formulations is None:
+        from .sim.vehicle_rov import ROV_FORMULATIONS
+
+        formulations = ROV_FORMULATIONS
     check_backend_name(backend)
     for name, v in (("operators", operators), ("episodes", episodes), ("jobs", jobs)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -1034,11 +1060,20 @@ def compare(
         n_runs = operators
     else:
         n_runs = episodes
-    entries: list[Any] = ([PAPER] if include_paper and scenario == "pilot" else []) + specs
+    si = vehicle == "single_integrator"
+    entries: list[Any] = ([PAPER] if include_paper and scenario == "pilot" and si else []) + specs
     for spec in entries:
         key = spec if isinstance(spec, str) else getattr(spec, "name", repr(spec))
         o = dict(opts.get(key, {}))
-        if spec == PAPER:
+        if not si:  # issue 16: a construction of the vehicle's (sim/vehicle_rov)
+            be = default_backend(vehicle) if backend == "auto" else backend
+            try:
+                check_pilot_options(vehicle, spec, be)
+            except HcbfError as exc:
+                results.append(FormulationResult(str(key), be, 0, "", [], error=f"{type(exc).__name__}: {exc}"))
+                continue
+            res = FormulationResult(str(spec), be, 1, f"the region's high-order row on the {vehicle}", [])
+        elif spec == PAPER:
             res = FormulationResult(
                 PAPER, "closed_form", 1, "the paper's closed form (paper.proposed_law)", []
             )
@@ -1078,9 +1113,9 @@ def compare(
         idx = len(results) - 1
         for i in range(n_runs):
             if scenario == "pilot":
-                job: tuple[Any, ...] = (spec, be, o, i, ops[i], streams[i][1])
+                job: tuple[Any, ...] = (spec, be, o, i, ops[i], streams[i][1], vehicle)
             else:
-                job = (spec, be, o, i, seed + i, cfg)
+                job = (spec, be, o, i, seed + i, cfg, vehicle)
             jobs_list.append((idx, scenario, job))
     bar = None
     if progress:
@@ -1113,9 +1148,9 @@ def compare(
         "operators": operators if scenario == "pilot" else None,
         "episodes": episodes if scenario == "stress" else None,
         "seed": seed,
-        "stress": asdict(cfg) if scenario == "stress" else None,
+        "stress": asdict(cfg) if scenario == "stress" and si else None,
         "options": opts,
         "formulations": [str(s) if isinstance(s, str) else getattr(s, "name", repr(s)) for s in specs],
         "available": list(available_formulations()),
-    }
+    } | ({} if si else {"vehicle": vehicle})
     return Comparison(scenario, seed, n_runs, results, config)

@@ -26,7 +26,8 @@ from typing import Any, Protocol
 from .._validate import check_choice
 from ..errors import InvalidInputError
 
-__all__ = ["VEHICLES", "Plant", "check_pilot_options", "check_vehicle", "default_backend", "pilot_run"]
+__all__ = ["VEHICLES", "Plant", "check_pilot_options", "check_vehicle", "default_backend", "pilot_controller",
+           "pilot_run", "pilot_scenario"]
 
 VEHICLES: tuple[str, ...] = ("single_integrator", "rov")
 """The vehicles ``hcbf-qp reproduce --vehicle`` and ``compare-formulations --vehicle`` take."""
@@ -143,11 +144,52 @@ def pilot_run(
         Start of the path (m).
     """
     from .loop import simulate
-    from .vehicle_rov import make_rov_controller, rov_scenario
 
-    if check_vehicle(vehicle) == "single_integrator":
-        raise InvalidInputError("vehicle", vehicle, "a vehicle with dynamics (the single integrator runs in simulate)")
-    ctrl = make_rov_controller(controller, formulation=formulation, backend=backend, rate_limit=rate_limit, eps=eps)
-    log = simulate(operator, ctrl, scenario=rov_scenario(origin=origin), seed=seed, plant=ctrl.plant)
+    ctrl = pilot_controller(
+        vehicle, controller, formulation=formulation, backend=backend, rate_limit=rate_limit, eps=eps
+    )
+    log = simulate(operator, ctrl, scenario=pilot_scenario(vehicle, origin), seed=seed, plant=ctrl.plant)
     log.meta["vehicle"] = vehicle
     return log, getattr(ctrl, "law", None)
+
+
+def pilot_controller(
+    vehicle: str,
+    controller: str = "proposed",
+    *,
+    formulation: str = "circle",
+    backend: str = "casadi_daqp",
+    rate_limit: str = "derived",
+    eps: float = 0.1,
+) -> Any:
+    """A controller for a vehicle with dynamics (its ``plant`` and, if it has a region, ``law``).
+
+    Parameters
+    ----------
+    vehicle : str
+        ``"rov"``.
+    controller : {"proposed", "simple_hsc", "automation"}
+    formulation, backend, rate_limit, eps
+        As :func:`~hcbf_qp.sim.vehicle_rov.make_rov_controller`.
+    """
+    from .vehicle_rov import make_rov_controller
+
+    if check_vehicle(vehicle) == "single_integrator":
+        raise InvalidInputError("vehicle", vehicle, "a vehicle with dynamics (see sim.controllers)")
+    return make_rov_controller(controller, formulation=formulation, backend=backend, rate_limit=rate_limit, eps=eps)
+
+
+def pilot_scenario(vehicle: str, origin: tuple[float, float] = (0.0, 0.0)) -> Any:
+    """The pilot task for a vehicle (the ROV's is time-scaled: :func:`~hcbf_qp.sim.vehicle_rov.rov_scenario`).
+
+    Parameters
+    ----------
+    vehicle : str
+        One of :data:`VEHICLES`.
+    origin : (float, float)
+        Start of the path (m).
+    """
+    from .scenario import default_scenario
+    from .vehicle_rov import rov_scenario
+
+    return default_scenario(origin=origin) if check_vehicle(vehicle) == "single_integrator" else rov_scenario(origin=origin)
