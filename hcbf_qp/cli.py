@@ -147,7 +147,8 @@ def _reproduce(args: argparse.Namespace) -> int:
         operators=args.operators,
         seed=args.seed,
         formulation=args.formulation,
-        backend=args.backend if args.backend is not None else _default_backend(args.formulation, args.vehicle),
+        backend=(args.backend if args.backend is not None
+                 else _default_backend(args.formulation, args.vehicle)),
         rate_limit=args.rate_limit,
         origin=(float(args.origin[0]), float(args.origin[1])),
         vehicle=args.vehicle,

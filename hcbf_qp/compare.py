@@ -1070,7 +1070,8 @@ def compare(
             try:
                 check_pilot_options(vehicle, spec, be)
             except HcbfError as exc:
-                results.append(FormulationResult(str(key), be, 0, "", [], error=f"{type(exc).__name__}: {exc}"))
+                err = f"{type(exc).__name__}: {exc}"
+                results.append(FormulationResult(str(key), be, 0, "", [], error=err))
                 continue
             res = FormulationResult(str(spec), be, 1, f"the region's high-order row on the {vehicle}", [])
         elif spec == PAPER:

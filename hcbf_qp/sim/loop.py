@@ -260,7 +260,10 @@ class PilotStep:
         self.device = device
         self.dt = dt
         self.n_steps = N
-        alpha_max = controller.alpha_max if isinstance(controller, Proposed) else getattr(controller, "alpha_max", 1.0)
+        if isinstance(controller, Proposed):
+            alpha_max = controller.alpha_max
+        else:  # a plant's controller with a region has its own alpha_max (issue 16)
+            alpha_max = getattr(controller, "alpha_max", 1.0)
         self.K_theta = alpha_max / device.theta_max
         # --- preallocated logs (Python lists: ~30 ns per write)
         self._L = {name: [0.0] * N for name in _LIST_NAMES}
@@ -434,7 +437,7 @@ class PilotStep:
                 raise NumericalRangeError(f"log {name!r}", "a non-finite value appeared in the simulation")
         for name, v in plant_logs.items():
             if not np.isfinite(v).all():
-                raise NumericalRangeError(f"log plant[{name!r}]", "a non-finite value appeared in the simulation")
+                raise NumericalRangeError(f"log plant[{name!r}]", "a non-finite value appeared in the run")
         return log
 
 
@@ -473,7 +476,7 @@ def _build_plant(me: PilotStep, follower: LineOfSight, plant: Any) -> Any:
     state = plant.initial_state(x0, y0)
     xh0, xh1 = x0, y0
     t_trig = math.inf
-    ctrl_step = controller.step
+    ctrl_step: Any = controller.step  # a plant's controller: (u0, u1, ub0, ub1, act, beta, bdot, un0, un1)
     advance = plant.advance
 
     def control(k: int, phi0: float, phi1: float, theta: float, act_a: float) -> bool:

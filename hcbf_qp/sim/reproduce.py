@@ -280,8 +280,9 @@ def _run_job(job: tuple[CohortConfig, int, str, OperatorParams, Any]) -> tuple[R
     cfg, i, key, op, noise_seed = job
     if cfg.vehicle != "single_integrator":  # issue 16: the plant, F-AC and controllers of sim/vehicle_rov
         rule = cfg.rate_limit if key == "proposed" else cfg.other_rule
+        name = "simple_hsc" if key == "simple_hsc" else "proposed"
         log, law = pilot_run(
-            cfg.vehicle, "simple_hsc" if key == "simple_hsc" else "proposed", SimulatedOperator(op), noise_seed,
+            cfg.vehicle, name, SimulatedOperator(op), noise_seed,
             formulation=cfg.formulation, backend=cfg.backend, rate_limit=rule, eps=cfg.eps, origin=cfg.origin,
         )
         log.meta.update(operator=i, run=key)

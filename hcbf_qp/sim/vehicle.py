@@ -80,8 +80,10 @@ def check_vehicle(vehicle: Any) -> str:
 
 
 def default_backend(vehicle: str) -> str:
-    """The region law's backend a vehicle's runs use unless told: the closed form for the single
-    integrator's circle, ``casadi_daqp`` on the ROV (its thrust limits need a QP).
+    """The region law's backend a vehicle's runs use unless told.
+
+    The closed form for the single integrator's circle, ``casadi_daqp`` on the ROV (its thrust
+    limits need a QP).
 
     Parameters
     ----------
@@ -176,7 +178,9 @@ def pilot_controller(
 
     if check_vehicle(vehicle) == "single_integrator":
         raise InvalidInputError("vehicle", vehicle, "a vehicle with dynamics (see sim.controllers)")
-    return make_rov_controller(controller, formulation=formulation, backend=backend, rate_limit=rate_limit, eps=eps)
+    return make_rov_controller(
+        controller, formulation=formulation, backend=backend, rate_limit=rate_limit, eps=eps
+    )
 
 
 def pilot_scenario(vehicle: str, origin: tuple[float, float] = (0.0, 0.0)) -> Any:
@@ -192,4 +196,6 @@ def pilot_scenario(vehicle: str, origin: tuple[float, float] = (0.0, 0.0)) -> An
     from .scenario import default_scenario
     from .vehicle_rov import rov_scenario
 
-    return default_scenario(origin=origin) if check_vehicle(vehicle) == "single_integrator" else rov_scenario(origin=origin)
+    if check_vehicle(vehicle) == "single_integrator":
+        return default_scenario(origin=origin)
+    return rov_scenario(origin=origin)

@@ -61,9 +61,10 @@ Proposed (:class:`RovProposed`)
       never clamped there, which would be a jump of :math:`\dot\beta` the row never saw) and
       above :math:`-k_1(\beta^2 - m)/(4\beta)`: half the contraction the first auxiliary barrier
       :math:`\psi_1 = \dot h + k_1 h \ge 0` allows a vehicle at rest at the centre (a small
-      region cannot shrink at the paper's rate: :math:`h`'s relative decay :math:`2|\dot\beta|/\beta`
-      would exceed :math:`k_1` and leave the ROV a row its thrust cannot meet), so :math:`\beta, \dot\beta` advance exactly
-      and the row's :math:`\ddot\beta` is exact over the step. The radius never falls below
+      region cannot shrink at the paper's rate: :math:`h`'s relative decay
+      :math:`2|\dot\beta|/\beta` would exceed :math:`k_1` and leave the ROV a row its thrust
+      cannot meet). :math:`\beta, \dot\beta` advance exactly and the row's :math:`\ddot\beta`
+      is exact over the step. The radius never falls below
       :data:`BETA_MIN` (a squeezed gripper leaves the ROV a 0.1 m disc around the stick's
       point: a vehicle with mass cannot follow a moving point exactly, unlike
       :math:`\dot x_a = u_a`).
@@ -71,7 +72,6 @@ Proposed (:class:`RovProposed`)
 
 from __future__ import annotations
 
-import math
 import math
 import time
 from dataclasses import replace
@@ -543,7 +543,8 @@ def make_rov_controller(
     check_choice("name", name, ("proposed", "simple_hsc", "automation"))
     plant = RovPlant(params)
     if name == "proposed":
-        return RovProposed(RovRegionLaw(formulation, backend, params), plant=plant, eps=eps, rate_limit=rate_limit)
+        law = RovRegionLaw(formulation, backend, params)
+        return RovProposed(law, plant=plant, eps=eps, rate_limit=rate_limit)
     return RovManual("u_h" if name == "simple_hsc" else "u_c", plant=plant)
 
 

@@ -69,7 +69,7 @@ class RovStressConfig:
 
 @dataclass
 class RovStressLog:
-    """One episode (N steps, N + 1 samples; the attribute names of the stress scenario's log).
+    r"""One episode (N steps, N + 1 samples; the attribute names of the stress scenario's log).
 
     Attributes
     ----------
@@ -81,11 +81,11 @@ class RovStressLog:
     u_b, u_a : ndarray (N, 2)
         Thrust correction and applied thrust (N).
     l, l_mid : ndarray
-        :math:`\\beta^2 - \\|x_h - p\\|^2` (m^2) at the samples (N + 1) and mid-steps (N).
+        :math:`\beta^2 - \|x_h - p\|^2` (m^2) at the samples (N + 1) and mid-steps (N).
     excursion, excursion_mid : ndarray
-        :math:`\\|p - x_h\\| - \\beta` (m) at the samples and mid-steps.
+        :math:`\|p - x_h\| - \beta` (m) at the samples and mid-steps.
     travel : ndarray (N,)
-        One step of relative motion, :math:`\\Delta t(\\|v\\| + \\|u_h\\| + |\\dot\\beta|)` (m).
+        One step of relative motion, :math:`\Delta t(\|v\| + \|u_h\| + |\dot\beta|)` (m).
     feature, obstacle : ndarray
         The radius (the region's smallest feature) and no obstacle (far away), for the
         comparison's record.
@@ -183,7 +183,8 @@ def rov_stress_episode(
         if mode == 0:
             e0, e1 = x_h[0] - state[0], x_h[1] - state[1]
             ne = math.hypot(e0, e1)
-            w = [cfg.human_speed * e0 / ne, cfg.human_speed * e1 / ne] if ne > 1e-9 else [cfg.human_speed, 0.0]
+            hs = cfg.human_speed
+            w = [hs * e0 / ne, hs * e1 / ne] if ne > 1e-9 else [hs, 0.0]
         elif mode == 1:
             w = [float(rand_v[j, 0]), float(rand_v[j, 1])]
         else:
@@ -195,10 +196,10 @@ def rov_stress_episode(
             uc *= cfg.fac_speed / sp
         beta, bd = ctrl.beta, ctrl.beta_dot
         try:
+            out = ctrl.step(state, list(x_h), u_h, uc.tolist(), float(alpha_cmd[j]))  # the radius filter too
             if shielded:
-                tau0, tau1, tb0, tb1, _, _, _, _, _ = ctrl.step(state, list(x_h), u_h, uc.tolist(), float(alpha_cmd[j]))
+                tau0, tau1, tb0, tb1 = out[:4]
             else:
-                ctrl.step(state, list(x_h), u_h, uc.tolist(), float(alpha_cmd[j]))  # the radius filter
                 tau0, tau1 = ctrl.loop(float(uc[0]), float(uc[1]), state[2], state[3])
                 tb0 = tb1 = 0.0
         except HcbfError as exc:
