@@ -5,6 +5,9 @@ median over repeats of ``simulate`` (noise generation included; metrics and figu
 the simulated task time, and the cost per 2 ms control step, for each controller (the proposed
 one with the closed-form law, and through the shield with each QP backend given), plus the time
 scaled to a 60 s task (the budget: at most 1 s on a 2-core machine with the closed form).
+``--rov`` adds the BlueROV2 Heavy's runs (``hcbf_qp.sim.vehicle_rov``: its proposed controller
+through the high-order shield, and simple HSC) on its time-scaled task, with the cost per step as
+a ratio to the single integrator's proposed closed-form run measured in the same run.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--backends", nargs="*", default=["casadi_daqp"],
                     help="QP backends for the proposed controller through the shield (default casadi_daqp)")
+    ap.add_argument("--rov", action="store_true", help="also the ROV's runs (issue 16)")
     args = ap.parse_args()
     op = sample_operators(1, 0)[0]
     seed = operator_streams(1, 0)[0][1]
@@ -36,16 +40,31 @@ def main() -> None:
     for b in args.backends:
         runs.append((f"proposed/{b}", lambda b=b: Proposed(make_region_law("circle", b))))
     runs += [("simple_hsc", SimpleHSC), ("automation", Automation)]
+    if args.rov:
+        from hcbf_qp.sim.vehicle import pilot_controller
+
+        runs += [("rov proposed/" + b, lambda b=b: pilot_controller("rov", backend=b)) for b in args.backends]
+        runs += [("rov simple_hsc", lambda: pilot_controller("rov", "simple_hsc"))]
+    base = None
     for name, make in runs:
         walls = []
         for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            log = simulate(SimulatedOperator(op), make(), seed=seed)
+            rov = name.startswith("rov")
+            t0 = time.perf_counter()  # the controller's construction is timed, as before issue 16
+            ctrl = make()
+            sc = {}
+            if rov:
+                from hcbf_qp.sim.vehicle_rov import rov_scenario
+
+                sc = {"scenario": rov_scenario(), "plant": ctrl.plant}
+            log = simulate(SimulatedOperator(op), ctrl, seed=seed, **sc)
             walls.append(time.perf_counter() - t0)
         w = statistics.median(walls)
         task = float(log.t[-1])
         per_step = w / len(log) * 1e6
-        print(f"{name:22s} {w:16.3f} {task:9.2f} {per_step:8.1f} {per_step * 30000 / 1e6:18.3f}")
+        base = per_step if base is None else base
+        ratio = f"  ({per_step / base:.1f}x proposed's step)" if rov else ""
+        print(f"{name:22s} {w:16.3f} {task:9.2f} {per_step:8.1f} {per_step * 30000 / 1e6:18.3f}{ratio}")
 
 
 if __name__ == "__main__":

@@ -115,7 +115,7 @@ def check_pilot_options(vehicle: str, formulation: str, backend: str) -> None:
 
     check_vehicle(vehicle)
     check_choice("formulation", formulation, ROV_FORMULATIONS)
-    check_choice("backend", backend, ["auto", *(s.name for s in REGISTRY)])
+    check_choice("backend", backend, ["auto", *(s.name for s in REGISTRY if s.name != "closed_form")])
 
 
 def pilot_run(

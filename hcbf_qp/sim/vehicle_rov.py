@@ -11,9 +11,10 @@ Plant (:class:`RovPlant`)
     zero-order hold, what a digital controller applies) and integrated by one classical RK4
     step per axis (the axes are decoupled at fixed heading). The fastest time scale is the
     quadratic drag's :math:`M/(2X_{|v|}|v|)`, about 0.06 s at the top sway speed: 30 steps, well
-    inside RK4's stability region; its error against 64 sub-steps is below 1e-12 m per step
-    (``tests/test_sim_vehicle_rov.py``). (An exact solution exists per axis, a Riccati equation,
-    but it changes form where :math:`v` changes sign; RK4 is exact to rounding at this step.)
+    inside RK4's stability region; its error against 64 sub-steps is about 1e-11 m per step at
+    full thrust (``tests/test_sim_vehicle_rov.py``). (An exact solution exists per axis, a
+    Riccati equation, but it changes form where :math:`v` changes sign; RK4 is as good at this
+    step and simpler.)
 Task (:func:`rov_scenario`)
     The same path, areas and obstacle with the *time scaled*: the ROV's top speed is 0.85 m/s in
     surge and 0.72 m/s in sway (:meth:`~hcbf_qp.vehicles.RovParameters.top_speed`), below the
