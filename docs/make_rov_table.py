@@ -43,6 +43,7 @@ def markdown(title: str, rows: list[tuple[str, list[str]]]) -> str:
 
 
 def main() -> int:
+    """Run both cohorts and rewrite the README block; 1 if the markers are missing."""
     four = markdown("ROV, 4 operators", table_rows(4, brackets=True))
     two = markdown("ROV, 2 operators", table_rows(2, brackets=False))
     block = f"{four}\n\n{two}"
