@@ -44,16 +44,16 @@ def markdown(title: str, rows: list[tuple[str, list[str]]]) -> str:
 
 def main() -> int:
     """Run both cohorts and rewrite the README block; 1 if the markers are missing."""
+    path = ROOT / "README.md"
+    pat = re.compile(rf"(<!-- {TAG}:begin -->\n).*?(<!-- {TAG}:end -->)", re.S)
+    if not pat.search(path.read_text(encoding="utf-8")):  # before the cohorts run
+        print(f"{path}: no <!-- {TAG}:begin/end --> markers", file=sys.stderr)
+        return 1
     four = markdown("ROV, 4 operators", table_rows(4, brackets=True))
     two = markdown("ROV, 2 operators", table_rows(2, brackets=False))
     block = f"{four}\n\n{two}"
-    path = ROOT / "README.md"
     src = path.read_text(encoding="utf-8")
-    pat = re.compile(rf"(<!-- {TAG}:begin -->\n).*?(\n<!-- {TAG}:end -->)", re.S)
-    if not pat.search(src):
-        print(f"{path}: no <!-- {TAG}:begin/end --> markers", file=sys.stderr)
-        return 1
-    write_text(path, pat.sub(lambda m: m.group(1) + block + m.group(2), src))
+    write_text(path, pat.sub(lambda m: m.group(1) + block + "\n" + m.group(2), src))
     print(block)
     return 0
 
