@@ -146,6 +146,12 @@ def test_readme_rov_table_two_operators_is_what_reproduce_prints(cohort):
 def test_readme_rov_table_four_operators_is_what_reproduce_prints():
     res = run_cohort(CohortConfig(operators=4, seed=0, vehicle="rov", backend="casadi_daqp"), jobs=2)
     assert _readme_table("ROV, 4 operators") == _printed(res, brackets=True)
+    ch = res.checks()  # what the README says of it: A, C and the time as in the paper, B not
+    assert ch["rmse_A_proposed_lower"]["holds_for_mean"] and ch["rmse_C_proposed_lower"]["holds_for_mean"]
+    assert ch["time_total_proposed_shorter"]["holds_for_mean"]
+    assert not ch["rmse_B_proposed_higher"]["holds_for_mean"]
+    for key in ("proposed", "proposed_as_printed"):
+        assert all(m.areas["all"].exits == 0 for m in res.runs[key])
 
 
 def test_every_rov_run_stays_in_the_region_and_finishes(cohort):
