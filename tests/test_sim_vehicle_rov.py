@@ -218,14 +218,16 @@ def test_replay_on_the_plant_is_bit_for_bit(cohort):
 @pytest.mark.parametrize("formulation", ["circle", "circle_growth"])
 def test_h_is_nonnegative_in_the_stress_episodes(formulation):
     law = RovRegionLaw(formulation)
+    smallest = []
     for seed in range(3):
         log = rov_stress_episode(law, seed)
         assert log.error is None
         assert log.l.min() >= 0.0 and log.l_mid.min() >= 0.0, seed
         assert max(log.excursion.max(), log.excursion_mid.max()) <= 0.0
         assert np.abs(log.u_a).max() <= 113.0 * (1 + 1e-6)
-        # the episode is adversarial: the region was small, and the shield acted
-        assert log.beta.min() < 0.3 and np.abs(log.u_b).max() > 10.0
+        assert np.abs(log.u_b).max() > 50.0  # adversarial: the shield acted hard
+        smallest.append(log.beta.min())
+    assert min(smallest) < 0.3  # and a gripper shut the region to below 0.3 m
 
 
 def test_the_stress_check_can_fail_without_the_shield():

@@ -9,7 +9,9 @@ of episode, in the ROV's units. Per 2 ms step:
   reference :math:`r(t)` drifting at 0.3 m/s plus two sinusoids (each at most 0.1 m/s);
 * every ``switch`` seconds the operator picks a mode, *flee* (the centre runs straight away from
   the vehicle at ``human_speed``), *random* (a random velocity up to ``human_speed``) or *still*,
-  and a gripper command among :math:`\{0, 0.05, 0.3, 0.8, 1\}\alpha_{max}`; the stick command
+  and every ``grip_switch`` seconds a gripper command among
+  :math:`\{0, 0.05, 0.3, 0.8, 1\}\alpha_{max}` (longer than ``switch``: on the ROV a region
+  contracts slowly, and a command held 0.5 s would never shut it); the stick command
   :math:`u_h` follows the chosen velocity through the arm's lag (first order, ``stick_lag``: a
   real stick has mass and cannot jump), and :math:`x_h \mathrel{+}= \Delta t\,u_h`;
 * the ROV integrates its state with the controller's thrust held (:class:`RovPlant`).
@@ -48,6 +50,8 @@ class RovStressConfig:
         Largest speed of the region's centre (m/s), below the ROV's top speed.
     switch : float
         Interval between new operator commands (s).
+    grip_switch : float
+        Interval between new gripper commands (s).
     stick_lag : float
         Time constant of the stick command's response (s).
     eps : float
@@ -59,11 +63,13 @@ class RovStressConfig:
     fac_speed: float = 0.5
     human_speed: float = 0.3
     switch: float = 0.5
+    grip_switch: float = 2.0
     stick_lag: float = 0.1
     eps: float = 0.1
 
     def __post_init__(self) -> None:
-        for name in ("duration", "dt", "fac_speed", "human_speed", "switch", "stick_lag", "eps"):
+        names = ("duration", "dt", "fac_speed", "human_speed", "switch", "grip_switch", "stick_lag", "eps")
+        for name in names:
             as_float(name, getattr(self, name), positive=True)
 
 
@@ -162,8 +168,10 @@ def rov_stress_episode(
     rand_v = rng.normal(size=(n_sw, 2))
     rand_v *= (cfg.human_speed * rng.uniform(0.3, 1.0, size=n_sw) / np.linalg.norm(rand_v, axis=1))[:, None]
     levels = np.array([0.0, 0.05, 0.3, 0.8, 1.0])
-    alpha_cmd = levels[rng.integers(0, levels.size, size=n_sw)] * ctrl.alpha_max
+    n_grip = math.ceil(cfg.duration / cfg.grip_switch) + 1
+    alpha_cmd = levels[rng.integers(0, levels.size, size=n_grip)] * ctrl.alpha_max
     alpha_cmd[0] = 0.8 * ctrl.alpha_max
+    gsw = max(1, round(cfg.grip_switch / dt))
     ctrl.reset(0.8 * ctrl.alpha_max, dt)
     sw = max(1, round(cfg.switch / dt))
     lag = dt / cfg.stick_lag
@@ -196,7 +204,8 @@ def rov_stress_episode(
             uc *= cfg.fac_speed / sp
         beta, bd = ctrl.beta, ctrl.beta_dot
         try:
-            out = ctrl.step(state, list(x_h), u_h, uc.tolist(), float(alpha_cmd[j]))  # the radius filter too
+            # the radius filter runs in both cases; the thrust is the shield's only when shielded
+            out = ctrl.step(state, list(x_h), u_h, uc.tolist(), float(alpha_cmd[k // gsw]))
             if shielded:
                 tau0, tau1, tb0, tb1 = out[:4]
             else:
