@@ -203,8 +203,15 @@ def test_radius_filter_advances_exactly_with_a_held_second_derivative(cohort):
     assert np.max(np.abs(np.diff(bd) / dt)[inner]) <= 2.0 + 1e-9  # RADIUS_ACCEL
 
 
-def test_replay_on_the_plant_is_bit_for_bit(cohort):
-    log = cohort.logs["proposed"]
+def test_replay_on_the_plant_is_bit_for_bit():
+    from hcbf_qp.sim.loop import simulate
+    from hcbf_qp.sim.operator import SimulatedOperator
+    from hcbf_qp.sim.operator_params import operator_streams, sample_operators
+
+    op, seed = sample_operators(1, 0)[0], operator_streams(1, 0)[0][1]
+    ctrl = pilot_controller("rov")
+    log = simulate(SimulatedOperator(op), ctrl, scenario=rov_scenario(), seed=seed, plant=ctrl.plant, t_max=12.0)
+    assert log.active.any()  # the shield acted in these 12 s
     ctrl = pilot_controller("rov")
     again = replay(log, ctrl, plant=ctrl.plant)
     for name in ("x_a", "x_h", "beta", "u_b", "u_a"):
