@@ -107,6 +107,22 @@ def test_bad_vehicle_options_are_refused_before_any_run():
         pilot_controller("single_integrator")
 
 
+def test_a_plant_and_its_controller_go_together():
+    from hcbf_qp.sim.controllers import SimpleHSC
+    from hcbf_qp.sim.loop import simulate
+    from hcbf_qp.sim.operator import ScriptedOperator
+
+    ctrl = pilot_controller("rov", "simple_hsc")
+    with pytest.raises(InvalidInputError, match="plant"):
+        simulate(ScriptedOperator(), ctrl, scenario=rov_scenario(), t_max=0.1)
+    with pytest.raises(InvalidInputError, match="plant"):
+        simulate(ScriptedOperator(), SimpleHSC(), scenario=rov_scenario(), plant=ctrl.plant, t_max=0.1)
+    with pytest.raises(InvalidInputError, match="plant"):
+        simulate(ScriptedOperator(), ctrl, scenario=rov_scenario(), plant=object(), t_max=0.1)
+    log = simulate(ScriptedOperator(), ctrl, scenario=rov_scenario(), plant=ctrl.plant, t_max=0.1)
+    assert set(log.plant) == {"v", "u", "u_nominal"} and len(log) == 51
+
+
 # --- the 2-operator cohort ------------------------------------------------------------------
 
 
@@ -210,7 +226,8 @@ def test_replay_on_the_plant_is_bit_for_bit():
 
     op, seed = sample_operators(1, 0)[0], operator_streams(1, 0)[0][1]
     ctrl = pilot_controller("rov")
-    log = simulate(SimulatedOperator(op), ctrl, scenario=rov_scenario(), seed=seed, plant=ctrl.plant, t_max=12.0)
+    sc = rov_scenario()
+    log = simulate(SimulatedOperator(op), ctrl, scenario=sc, seed=seed, plant=ctrl.plant, t_max=12.0)
     assert log.active.any()  # the shield acted in these 12 s
     ctrl = pilot_controller("rov")
     again = replay(log, ctrl, plant=ctrl.plant)

@@ -277,6 +277,16 @@ class PilotStep:
         self.finished = False
         self.n = 0
         self.plant = plant
+        si = isinstance(controller, (Proposed, SimpleHSC, Automation))
+        if plant is None and not si and getattr(controller, "plant", None) is not None:
+            raise InvalidInputError("plant", None, f"the plant of {type(controller).__name__} (its .plant)")
+        if plant is not None and (si or not callable(getattr(plant, "advance", None))
+                                  or not callable(getattr(plant, "initial_state", None))):
+            raise InvalidInputError(
+                "plant", type(plant).__name__,
+                "a Plant (initial_state, advance) with a controller for it (sim.vehicle), or None "
+                f"for {type(controller).__name__}",
+            )
         if plant is None:
             self.control = self._build(follower)
         else:
@@ -724,7 +734,8 @@ def simulate(
     Raises
     ------
     InvalidInputError
-        Bad steps (``dt`` not a multiple of ``dt_stick``).
+        Bad steps (``dt`` not a multiple of ``dt_stick``); a plant with a single-integrator
+        controller, or a plant's controller without its plant.
     NumericalRangeError
         A non-finite value appeared in the run (never expected; raised instead of
         returning NaN).
