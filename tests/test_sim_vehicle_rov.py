@@ -274,3 +274,22 @@ def test_compare_formulations_threads_the_vehicle():
     bad = compare(["ellipse"], scenario="stress", episodes=1, vehicle="rov")
     assert bad.results[0].error is not None and "formulation" in bad.results[0].error
     assert math.isfinite(res.results[0].summary()["rmse_m"])
+
+
+def test_cli_takes_the_vehicle(tmp_path, capsys):
+    import json
+
+    from hcbf_qp.cli import main
+
+    # a bad option on the ROV is refused before anything runs, by name
+    assert main(["reproduce", "--vehicle", "rov", "--backend", "closed_form", "--out", str(tmp_path)]) == 2
+    assert "backend" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+    assert main(["reproduce", "--vehicle", "rov", "--formulation", "ellipse", "--out", str(tmp_path)]) == 2
+    assert "formulation" in capsys.readouterr().err
+    rc = main(["compare-formulations", "--vehicle", "rov", "--scenario", "stress", "--episodes", "1",
+               "--no-progress", "--json", "-"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0 and doc["config"]["vehicle"] == "rov"
+    assert [f["name"] for f in doc["formulations"]] == ["circle", "circle_growth"]
+    assert all(f["summary"]["exits"] == 0 for f in doc["formulations"])
