@@ -50,7 +50,7 @@ class _TimedPaper:
 
 
 def _pilot_run(job: tuple[Any, ...]) -> RunRecord:
-    spec, backend, options, i, op, noise_seed = job
+    spec, backend, options, i, op, noise_seed, vehicle = job
     from ..sim.controllers import Proposed
     from ..sim.loop import simulate
     from ..sim.metrics import compute_metrics
@@ -58,14 +58,21 @@ def _pilot_run(job: tuple[Any, ...]) -> RunRecord:
     from ..sim.region_law import FormulationLaw
     from ..sim.scenario import default_scenario
 
-    if spec == PAPER:
-        law: Any = _TimedPaper(**options)
+    plant = None
+    if vehicle != "single_integrator":  # issue 16: the vehicle's plant, controller and task
+        from ..sim.vehicle import pilot_controller, pilot_scenario
+
+        ctrl: Any = pilot_controller(vehicle, formulation=spec, backend=backend)
+        law, plant, sc = ctrl.law, ctrl.plant, pilot_scenario(vehicle)
+    elif spec == PAPER:
+        law = _TimedPaper(**options)
     else:
         law = FormulationLaw(spec, backend, **options)
-    ctrl = Proposed(law)
+    if plant is None:
+        ctrl, sc = Proposed(law), default_scenario()
     rec = RunRecord(run=i)
     try:
-        log = simulate(SimulatedOperator(op), ctrl, scenario=default_scenario(), seed=noise_seed)
+        log = simulate(SimulatedOperator(op), ctrl, scenario=sc, seed=noise_seed, plant=plant)
     except HcbfError as exc:
         rec.error = f"{type(exc).__name__}: {exc}"
         n = len(law.times)
