@@ -3,6 +3,17 @@
     python benchmarks/bench_shield.py             # ~1 min
     python benchmarks/bench_shield.py --quick     # ~15 s
     python benchmarks/bench_shield.py --backends closed_form casadi_daqp
+    python benchmarks/bench_shield.py --kinds --repeat 3 [--write-readme]   # every row kind, ~2 min
+
+``--kinds``: one shield per row-source kind (RegionLaw, ZeroingBarrier, GrowthBarrier,
+HighOrderBarrier, input limits, a soft row, several rows; :mod:`_shield_problems`) on each of
+``casadi_daqp``, ``daqp_native``, ``osqp_native``, and the closed-form step of the same kind's
+one-row problem (its first row source alone) as the baseline. Every configuration is stepped
+over the same states, interleaved (configuration after configuration, ``--repeat`` rounds),
+on the states every configuration solves OPTIMAL (the few others, infeasible or inaccurate, are left out and
+counted); ``ratio`` = median step / median closed-form step of that round, reported as the
+median over rounds with the rounds' range (the spread). ``--write-readme`` writes the table
+into README.md between the ``bench_shield:kinds`` markers.
 
 One control step = ``Shield.step(x, u_c, params, rates)``: the barrier evaluation (the CasADi
 circle through bound buffers), the QP (written into the backend's preallocated kernel and solved
@@ -44,11 +55,105 @@ def timer_overhead(n: int = 20000) -> float:
     return float(np.median(ts))
 
 
+KIND_BACKENDS = ("casadi_daqp", "daqp_native", "osqp_native")
+README_BEGIN = "<!-- bench_shield:kinds:begin -->"
+README_END = "<!-- bench_shield:kinds:end -->"
+
+
+def _route(sol: object) -> str:
+    msg = getattr(sol, "message", "")
+    return "fused" if msg.startswith("fused") else "general"
+
+
+def kinds_table(rounds: int, n: int, quick: bool) -> str:
+    """The row-kind table (see the module docstring), as markdown."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _shield_problems import kinds
+
+    from hcbf_qp.errors import HcbfError
+
+    clock = time.perf_counter_ns
+    configs = []  # (label, backend, shield, args)
+    for label, kw, src, args in kinds():
+        shields = {"closed_form": Shield(src[:1], backend="closed_form")}
+        for be in KIND_BACKENDS:
+            shields[be] = Shield(src, backend=be, **kw)
+        ok = []
+        for a in args[:n]:
+            try:
+                if all(sh.step(*a).status.name == "OPTIMAL" for sh in shields.values()):
+                    ok.append(a)
+            except HcbfError:
+                pass
+        routes = {be: _route(shields[be].step(*ok[0])) for be in KIND_BACKENDS}
+        configs.append((label, shields, ok, routes, len(args[:n]) - len(ok)))
+    reps = 1 if quick else 3
+    meds: dict[tuple[str, str], list[float]] = {}
+    p99: dict[tuple[str, str], list[float]] = {}
+    for _ in range(rounds):
+        for label, shields, ok, _, _ in configs:
+            for be, sh in shields.items():
+                ts = []
+                for _ in range(reps):
+                    for a in ok:
+                        t0 = clock()
+                        sh.step(*a)
+                        ts.append(clock() - t0)
+                t = np.array(ts) / 1e3
+                meds.setdefault((label, be), []).append(float(np.median(t)))
+                p99.setdefault((label, be), []).append(float(np.percentile(t, 99)))
+    lines = [
+        "| row sources | closed form, its one row (us) | " + " | ".join(
+            f"`{be}` (us, x closed form)" for be in KIND_BACKENDS) + " |",
+        "|---|---|" + "---|" * len(KIND_BACKENDS),
+    ]
+    for label, _, ok, routes, dropped in configs:
+        base = meds[(label, "closed_form")]
+        cells = [f"{np.median(base):.1f} ({min(base):.1f}-{max(base):.1f})"]
+        for be in KIND_BACKENDS:
+            tm = meds[(label, be)]
+            ratios = [t / b for t, b in zip(tm, base)]
+            cells.append(f"{np.median(tm):.1f}: **{np.median(ratios):.2f} x** ({min(ratios):.2f}-"
+                         f"{max(ratios):.2f}){' fused' if routes[be] == 'fused' else ''}")
+        note = f" ({dropped} states not OPTIMAL on every route left out)" if dropped else ""
+        lines.append(f"| {label}{note} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"Medians per step over {len(configs[0][2])}-1000 states x {reps} passes, {rounds} interleaved "
+                 "rounds: the median of the rounds' medians, in brackets the rounds' range; ratios to the "
+                 "closed-form step of the same round. `fused`: the step ran as one compiled Function.")
+    return "\n".join(lines)
+
+
+def write_readme(table: str) -> None:
+    from hcbf_qp.atomic import write_text
+
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "README.md")
+    with open(path, encoding="utf-8") as fh:
+        text = fh.read()
+    i, j = text.find(README_BEGIN), text.find(README_END)
+    if i < 0 or j < i:
+        raise SystemExit(f"README.md has no {README_BEGIN} ... {README_END} block")
+    cmd = "python benchmarks/bench_shield.py --kinds --repeat 3 --write-readme"
+    block = f"{README_BEGIN}\n<!-- written by `{cmd}` -->\n{table}\n"
+    write_text(path, text[:i] + block + text[j:])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--backends", nargs="*", default=None)
+    ap.add_argument("--kinds", action="store_true", help="every row-source kind (see above)")
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved rounds of --kinds")
+    ap.add_argument("--states", type=int, default=1000, help="states per kind of --kinds")
+    ap.add_argument("--write-readme", action="store_true", help="write the --kinds table into README.md")
     args = ap.parse_args()
+    if args.kinds:
+        print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+        table = kinds_table(args.repeat, args.states, args.quick)
+        print(table)
+        if args.write_readme:
+            write_readme(table)
+        return
     names = args.backends or list(solvers.available_backends())
     cases = random_cases(1000, seed=0)
     args_list = [
