@@ -107,7 +107,7 @@ def kinds_table(rounds: int, n: int, quick: bool) -> str:
             f"`{be}` (us, x closed form)" for be in KIND_BACKENDS) + " |",
         "|---|---|" + "---|" * len(KIND_BACKENDS),
     ]
-    for label, _, ok, routes, dropped in configs:
+    for label, _, _ok, routes, dropped in configs:
         base = meds[(label, "closed_form")]
         cells = [f"{np.median(base):.1f} ({min(base):.1f}-{max(base):.1f})"]
         for be in KIND_BACKENDS:
@@ -118,8 +118,9 @@ def kinds_table(rounds: int, n: int, quick: bool) -> str:
         note = f" ({dropped} states not OPTIMAL on every route left out)" if dropped else ""
         lines.append(f"| {label}{note} | " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append(f"Medians per step over {len(configs[0][2])}-1000 states x {reps} passes, {rounds} interleaved "
-                 "rounds: the median of the rounds' medians, in brackets the rounds' range; ratios to the "
+    lines.append(f"Medians per step over {len(configs[0][2])} or so states x {reps} passes (a kind's states: "
+                 f"the first {n} of its pool that every route solves), {rounds} interleaved rounds:"
+                 " the median of the rounds' medians, in brackets the rounds' range; ratios to the "
                  "closed-form step of the same round. `fused`: the step ran as one compiled Function.")
     return "\n".join(lines)
 

@@ -46,8 +46,8 @@ LAYERS: tuple[Layer, ...] = (
     Layer(
         "shield",
         3,
-        ("hcbf_qp.shield", "hcbf_qp.fused", "hcbf_qp.batch", "hcbf_qp.sampled", "hcbf_qp.discrete",
-         "hcbf_qp.rows"),
+        ("hcbf_qp.shield", "hcbf_qp.fused", "hcbf_qp.fused_rows", "hcbf_qp.batch", "hcbf_qp.sampled",
+         "hcbf_qp.discrete", "hcbf_qp.rows"),
     ),
     Layer("formulations", 4, ("hcbf_qp.formulation", "hcbf_qp.formulations", "hcbf_qp.crosscheck")),
     Layer("simulator", 5, ("hcbf_qp.sim", "hcbf_qp.plots", "hcbf_qp.stats", "hcbf_qp.examples")),

@@ -42,7 +42,7 @@ from .paper import SCALED_RANGE
 from .region import RegionLaw, _floats
 from .solvers.base import DISCARD, quiet_stdout
 
-__all__ = ["FusedRegionQP"]
+__all__ = ["FusedRegionQP", "region_row"]
 
 _S_LO, _S_HI = SCALED_RANGE
 _perf = time.perf_counter
@@ -105,52 +105,12 @@ class FusedRegionQP:
         nin = nz + 2 + extra
         # -- step 2 in SX: every input split and every QP datum computed here ---------
         zs = ca.SX.sym("z", nin)
-        al = zs[nz]
-        ad = zs[nz + 1]
         u_c = zs[nz - m : nz]  # the region packs u_c last
-        o = F(zs[:nz])
-        s = o[0]
-        i = o[1]
-        w = o[2 : 2 + m]
-        ww = w[0] * w[0]
-        for k in range(1, m):
-            ww = ww + w[k] * w[k]
-        K, C, amax = law.K, law.C, law.alpha_max
-        l = al * al - s
-        a = al / amax
-        inside = l > 0
-        r = s / ca.if_else(inside, l, 1.0)
-        t = 1.0 / (3.0 / r + 2.0)
-        D = r * r * (3.0 + 2.0 * r)
-        q_in = a * (K * (l * t) + C / D) + 4.0 * al * ad * t
-        neg = (l <= 0) if law.sign_of_zero < 0 else (l < 0)
-        q_out = ca.if_else(neg, -(a * (K * s + C)), 0.0)
-        j_out = ca.if_else(neg, ca.sqrt(i * i + ww * ww), 0.0) if law.use_J else 0.0
-        q = ca.if_else(inside, q_in, q_out)
-        j = ca.if_else(inside, 0.0, j_out)
-        active = (i + j > q) if law.activation == "offset" else (i > q)
-        b_scaled = (q - i) - ca.if_else(active, j, 0.0)
-        # where D = 0 (s = 0, or D underflowed) the row is the unscaled one: a = D w, b = Q - I
-        zero = inside * (D == 0)
-        B = s * r * r
-        dBda = -4.0 * al * (r * r * r)
-        Q = a * (K * B + C) - dBda * ad
-        row_a = ca.if_else(zero, D * w, w)
-        row_b = ca.if_else(zero, Q - D * i, b_scaled)
+        row_a, row_b, regular = region_row(law, zs[:nz], zs[nz], zs[nz + 1])
         sc = ca.fabs(row_b)
         for k in range(m):
             sc = ca.fmax(sc, ca.fabs(row_a[k]))
         sc = ca.if_else(sc > 0, sc, 1.0)
-        w_zero = w[0] == 0
-        for k in range(1, m):
-            w_zero = w_zero * (w[k] == 0)
-        regular = (
-            (((s > _S_LO) * (s < _S_HI)) + (s == 0) > 0)
-            * (((ww > _S_LO) * (ww < _S_HI)) + w_zero > 0)
-            * (i * 0 == 0)
-            * (j * 0 == 0)
-            * (1 - active * (ww == 0))
-        )
         Ws = ca.SX(ca.DM(W))
         d = (zs[nz + 2 :] - u_c) if reference else ca.SX.zeros(m)
         g = -2.0 * ca.mtimes(Ws, d)
@@ -304,3 +264,66 @@ class FusedRegionQP:
         if o[-1] != 1.0:  # irregular: out of range, non-finite, or not a CBF here
             return None
         return o
+
+
+def region_row(law: RegionLaw, z: Any, al: Any, ad: Any) -> tuple[Any, Any, Any]:
+    r"""The row of a :class:`~hcbf_qp.region.RegionLaw` in SX: ``(a, b, regular)``.
+
+    Parameters
+    ----------
+    law : RegionLaw
+        The law.
+    z : casadi.SX
+        The region function's packed input (``x, x_h, theta, x_h_dot, theta_dot, u_c``).
+    al, ad : casadi.SX
+        :math:`\alpha` and :math:`\dot\alpha`.
+
+    Returns
+    -------
+    tuple
+        The row :math:`a` (SX, m), :math:`b` and the 0/1 flag of a regular step (scaled
+        quantities in range, finite, a CBF here); the arithmetic of
+        :meth:`~hcbf_qp.region.RegionLaw._scaled` (module docstring).
+    """
+    reg = law.region
+    m = reg.m
+    o = reg.function(z)
+    s = o[0]
+    i = o[1]
+    w = o[2 : 2 + m]
+    ww = w[0] * w[0]
+    for k in range(1, m):
+        ww = ww + w[k] * w[k]
+    K, C, amax = law.K, law.C, law.alpha_max
+    l = al * al - s
+    a = al / amax
+    inside = l > 0
+    r = s / ca.if_else(inside, l, 1.0)
+    t = 1.0 / (3.0 / r + 2.0)
+    D = r * r * (3.0 + 2.0 * r)
+    q_in = a * (K * (l * t) + C / D) + 4.0 * al * ad * t
+    neg = (l <= 0) if law.sign_of_zero < 0 else (l < 0)
+    q_out = ca.if_else(neg, -(a * (K * s + C)), 0.0)
+    j_out = ca.if_else(neg, ca.sqrt(i * i + ww * ww), 0.0) if law.use_J else 0.0
+    q = ca.if_else(inside, q_in, q_out)
+    j = ca.if_else(inside, 0.0, j_out)
+    active = (i + j > q) if law.activation == "offset" else (i > q)
+    b_scaled = (q - i) - ca.if_else(active, j, 0.0)
+    # where D = 0 (s = 0, or D underflowed) the row is the unscaled one: a = D w, b = Q - I
+    zero = inside * (D == 0)
+    B = s * r * r
+    dBda = -4.0 * al * (r * r * r)
+    Q = a * (K * B + C) - dBda * ad
+    row_a = ca.if_else(zero, D * w, w)
+    row_b = ca.if_else(zero, Q - D * i, b_scaled)
+    w_zero = w[0] == 0
+    for k in range(1, m):
+        w_zero = w_zero * (w[k] == 0)
+    regular = (
+        (((s > _S_LO) * (s < _S_HI)) + (s == 0) > 0)
+        * (((ww > _S_LO) * (ww < _S_HI)) + w_zero > 0)
+        * (i * 0 == 0)
+        * (j * 0 == 0)
+        * (1 - active * (ww == 0))
+    )
+    return row_a, row_b, regular

@@ -332,27 +332,45 @@ class Shield:
     # -- construction helpers -------------------------------------------------
 
     def _make_fused(self) -> Any:
-        """The one-Function step for a RegionLaw row on a CasADi conic, where it applies."""
+        """The one-Function step on a CasADi conic, where it applies (else None: the general path).
+
+        A lone RegionLaw row: :class:`~hcbf_qp.fused.FusedRegionQP`; every other shield whose
+        sources are all :func:`~hcbf_qp.fused_rows.fusable`: :class:`~hcbf_qp.fused_rows.FusedRowsQP`.
+        ``self._fused_verdict`` is the matching certificate step of :mod:`~hcbf_qp.shield.verdict`.
+        """
         from ..region import RegionLaw
         from ..solvers.casadi_conic import _CasadiConicBackend
 
-        if (
-            self._closed
-            or len(self.sources) != 1
-            or not isinstance(self.sources[0], RegionLaw)
-            or not isinstance(self._backend, _CasadiConicBackend)
-            or self.soft
-        ):
+        self._fused_verdict: Any = verdict.fused
+        self.fused_error = ""
+        """Why a shield on a CasADi conic backend has no fused step (empty when it has one)."""
+        if self._closed or not isinstance(self._backend, _CasadiConicBackend):
             return None
-        from ..fused import FusedRegionQP
+        if len(self.sources) == 1 and isinstance(self.sources[0], RegionLaw) and not self.soft:
+            from ..fused import FusedRegionQP
 
-        limits = None if self.limits is None else (self.limits.lower, self.limits.upper)
-        be = self._backend
-        return FusedRegionQP(
-            self.sources[0], be.plugin, dict(be.options), self._layout.Wn, limits,
-            self.objective == "reference",
-            quiet_setup=be.quiet_setup, quiet_calls=be.quiet_calls,
-        )
+            limits = None if self.limits is None else (self.limits.lower, self.limits.upper)
+            be = self._backend
+            return FusedRegionQP(
+                self.sources[0], be.plugin, dict(be.options), self._layout.Wn, limits,
+                self.objective == "reference",
+                quiet_setup=be.quiet_setup, quiet_calls=be.quiet_calls,
+            )
+        from ..fused_rows import FusedRowsQP, fusable
+
+        if not fusable(self.sources):
+            self.fused_error = "a row source of a kind the fused step does not compile"
+            return None
+        if self.n is None:
+            self.fused_error = "the row sources do not agree on the state dimension"
+            return None
+        try:
+            fr = FusedRowsQP(self)
+        except (RuntimeError, ValueError, NotImplementedError, TypeError) as exc:  # the general path
+            self.fused_error = f"{type(exc).__name__}: {exc}"
+            return None
+        self._fused_verdict = verdict.fused_rows
+        return fr
 
     def _weight(self, weight: Any) -> np.ndarray:
         m = self.m
@@ -569,7 +587,7 @@ class Shield:
             if fused is not None and plain:
                 res = fused(xl, ul, params, rates, uref)
                 if res is not None:
-                    sol = verdict.fused(self, res, ul, uref)
+                    sol = self._fused_verdict(self, res, ul, uref)
             if sol is None:
                 fast = self._fast_rows
                 if fast is not None and plain:

@@ -20,7 +20,7 @@ from ..qp import Status
 from .assemble import L1_REG
 from .solution import Solution
 
-__all__ = ["closed_form", "fused", "kernel", "kernel_certificate", "status_of"]
+__all__ = ["closed_form", "fused", "fused_rows", "kernel", "kernel_certificate", "status_of"]
 
 _INF = math.inf
 _array = np.array
@@ -226,3 +226,89 @@ def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | No
     ka = 3 * m + 2
     return Solution(_array(x), status, tuple(act), {}, 0.0, sh.backend_name, _OPTIMAL, f.last_time,
                     [(list(o[ka : ka + m]), o[ka + m])], "", message, sh, ul, uref)
+
+
+def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution | None:
+    """The Solution of a :class:`~hcbf_qp.fused_rows.FusedRowsQP` step, certified, or None.
+
+    The certificate judges the conic's ``x`` and multipliers on the equilibrated rows it solved
+    (slack columns and input limits included), at ten times the backend's tolerance, as
+    :func:`kernel` does on the general path. An answer it does not accept returns None (counted
+    in ``fallbacks["uncertified"]``): the conic runs without ``error_on_fail``, so a failed
+    solve is known only by its answer, and the shield's general path solves the step again and
+    reports it (status, policy).
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step (its options, workspaces and names).
+    o : tuple of float
+        The fused Function's outputs (:attr:`hcbf_qp.fused_rows.FusedRowsQP.layout`).
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    """
+    f = sh._fused
+    L = f.layout
+    m, k, r = f.m, f.k, f.r
+    x = o[:k]
+    lam = o[L["lam_a"]]
+    ah = o[L["a_hat"]]
+    bh = o[L["b_hat"]]
+    a_own = o[L["a"]]
+    b_own = o[L["b"]]
+    rv = [(list(a_own[j * m : (j + 1) * m]), b_own[j]) for j in range(r)]
+    if uref is None:
+        q = f.q_const
+    else:
+        q = [2.0 * sum(w * (c - rf) for w, c, rf in zip(row, ul, uref)) for row in sh._layout.Wnl]
+        q += f.q_const[m:]
+    lim = sh.limits
+    tol = sh._tol
+    if r == 1 and k == m and lim is None:  # one hard row, no limits: the one-row certificate
+        pdiag = sh._pdiag_n
+        if pdiag is not None and m == 2:
+            primal, stat, dual, comp, _, s = _residuals2(None if uref is None else q, x, ah, bh[0], lam[0],
+                                                         sh._pmax_n, pdiag)
+            if primal <= tol and stat <= tol and dual <= tol and comp <= tol:  # _certify_row's verdict
+                return Solution(_array(x), _OPTIMAL, sh._row0 if -tol <= s <= tol else (), {}, 0.0,
+                                sh.backend_name, _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
+        cert = _certify_row(sh._Pn_list, q, x, ah, bh[0], lam[0], tol, sh._pmax_n, pdiag)
+        if not cert.ok:
+            f.fallbacks["uncertified"] += 1
+            return None
+        return Solution(_array(x), _OPTIMAL, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
+                        _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
+    G = [list(ah[j * m : (j + 1) * m]) + [0.0] * (k - m) for j in range(r)]
+    inv = o[L["inv_scale"]]
+    for col, j in enumerate(f.soft_idx):
+        G[j][m + col] = -inv[j]
+    lb: list[float] | None = None
+    ub: list[float] | None = None
+    lam_x: list[float] | None = None
+    if lim is not None or k > m:
+        lb = [-_INF] * m + [0.0] * (k - m)
+        ub = [_INF] * k
+        if lim is not None:
+            for i in range(m):
+                lb[i] = lim.lower[i] - ul[i]
+                ub[i] = lim.upper[i] - ul[i]
+        lam_x = list(o[L["lam_x"]])
+    cert = _certify_lists(f.P_list, q, list(x), G, list(bh), [], [], lb, ub, list(lam), None, lam_x, tol)
+    if not cert.ok:
+        f.fallbacks["uncertified"] += 1
+        return None
+    names = sh.row_names
+    active = [names[j] for j in cert.active]
+    active += [f"u_min[{i}]" for i in cert.active_lower if i < m]
+    active += [f"u_max[{i}]" for i in cert.active_upper if i < m]
+    slack: dict[str, float] = {}
+    penalty = 0.0
+    for col, j in enumerate(f.soft_idx):
+        sj = max(x[m + col], 0.0)
+        slack[names[j]] = sj
+        rho = f.slack_weights[col]
+        penalty += rho * sj * sj if sh.slack_kind == "l2" else rho * (sj + L1_REG * sj * sj)
+    return Solution(_array(x[:m]), _OPTIMAL, tuple(active), slack, penalty, sh.backend_name, _OPTIMAL,
+                    f.last_time, rv, "", "fused", sh, ul, uref)

@@ -1,0 +1,448 @@
+r"""Any shield's step as one compiled CasADi Function: every row, equilibration, slack and QP.
+
+:class:`~hcbf_qp.fused.FusedRegionQP` fuses a lone :class:`~hcbf_qp.region.RegionLaw` row;
+this module fuses every shield on a CasADi ``conic`` backend (``casadi_daqp``,
+``casadi_qpoases``) whose row sources are all of the kinds whose row is a closed CasADi
+expression of the state, the nominal input and the parameters:
+
+* :class:`~hcbf_qp.barrier.ZeroingBarrier` (:math:`a = -L_g h`,
+  :math:`b = L_f h + L_g h\,u_c + \partial_t h + \kappa(h)`; a non-linear class-K through its
+  :meth:`~hcbf_qp.classk.ClassK.sx`),
+* :class:`~hcbf_qp.barrier.GrowthBarrier` (:math:`a = L_g B`, :math:`b = K B + C - I`),
+* :class:`~hcbf_qp.hocbf.HighOrderBarrier` (its chain Function, the last order's row),
+* :class:`~hcbf_qp.region.RegionLaw` (:func:`hcbf_qp.fused.region_row`),
+* any of these under :class:`~hcbf_qp.formulation.sources.Renamed` parameters,
+
+each read from the source's own compiled Function (``SymbolicBarrier.step_function``,
+``HighOrderBarrier.function``, ``Region.function``), called symbolically: nothing of the
+sources is rebuilt or restructured. One SX Function then chains the rows (the arithmetic of
+their ``row_values``, in the same order), each row's equilibration by
+:math:`\max(\max_k|a_{jk}|, |b_j|)` (:func:`~hcbf_qp.shield.assemble.row_scale`), the soft rows'
+slack columns (in the row's own units, weights fixed when the shield is built), the input
+limits :math:`u_{min} - u_c \le u_b \le u_{max} - u_c` and the reference objective's
+:math:`q = 2W(u_c - u_{ref})`; an MX Function puts the conic after it, and
+``Function.buffer()`` binds it to numpy arrays: a step is one ``struct`` pack, one trigger and
+one unpack.
+
+The answer is not judged here: the shield hands the conic's ``x`` and multipliers, on the
+equilibrated rows the conic solved, to the certificate (:mod:`hcbf_qp.certificate`) like every
+other route's (:func:`hcbf_qp.shield.verdict.fused_rows`).
+
+Anything unusual takes the shield's general path, which reports it properly, and is counted
+in :attr:`FusedRowsQP.fallbacks` by reason:
+
+* ``"input"``: a parameter or rate that is not a float, a list of floats or a float64 array of
+  its dimension, a missing or extra name (the general path raises the typed error);
+* ``"irregular"``: a row or term not finite, a growth barrier below zero, a zero row
+  :math:`0\cdot u_b \le b < 0`, a region row the law cannot use (radius out of range, a scaled
+  quantity out of :data:`~hcbf_qp.paper.SCALED_RANGE`, :math:`L_g B = 0` while active), or a
+  single hard row the input limits cannot meet (:math:`\min_{box}\hat a u > \hat b`): such a
+  step hands the conic harmless rows and the flag sends it on;
+* ``"uncertified"``: the certificate did not accept the conic's answer (several rows that
+  conflict, an iteration limit, an inaccurate answer): the conic is built without
+  ``error_on_fail`` (a failure inside the MX graph would print the conic's inputs), so a
+  failed solve is known by its answer alone; the general path solves the step again, maps the
+  status and applies the policy;
+* ``"solver"``: the compiled call raised.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import struct
+import sys
+import time
+from collections import Counter
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .shield.assemble import L1_REG
+from .solvers.base import DISCARD, quiet_stdout
+
+__all__ = ["FusedRowsQP", "fusable"]
+
+_perf = time.perf_counter
+_F64 = np.float64
+_F64_DTYPE = np.dtype(np.float64)
+
+
+def _quiet(on: bool) -> Any:
+    return quiet_stdout() if on else contextlib.nullcontext()
+
+
+def _unwrap(src: Any) -> tuple[Any, dict[str, str]]:
+    """The source under :class:`~hcbf_qp.formulation.sources.Renamed`, and its name map."""
+    # by duck type: the formulation layer sits above this one
+    to = getattr(src, "_to", None)
+    if type(src).__name__ == "Renamed" and hasattr(src, "source") and isinstance(to, dict):
+        return src.source, dict(src._to)
+    return src, {}
+
+
+def _kind(src: Any) -> str | None:
+    """``"zeroing"``, ``"growth"``, ``"hocbf"``, ``"region"`` or None (not fusable)."""
+    from .barrier import GrowthBarrier, ZeroingBarrier
+    from .hocbf import HighOrderBarrier
+    from .region import RegionLaw
+
+    inner, _ = _unwrap(src)
+    t = type(inner)
+    if t is ZeroingBarrier:
+        return "zeroing"
+    if t is GrowthBarrier:
+        return "growth"
+    if t is HighOrderBarrier:
+        return "hocbf"
+    if t is RegionLaw:
+        return "region"
+    return None
+
+
+def fusable(sources: Any) -> bool:
+    """Whether every row source is of a kind this module compiles (module docstring).
+
+    Parameters
+    ----------
+    sources : sequence of RowSource
+        The shield's row sources.
+    """
+    return all(_kind(s) is not None and int(getattr(s, "n_rows", 1)) == 1 for s in sources)
+
+
+def _sum(v: Any) -> Any:
+    acc = v[0]
+    for k in range(1, v.numel()):
+        acc = acc + v[k]
+    return acc
+
+
+def _dot(a: Any, b: Any, m: int) -> Any:
+    acc: Any = 0.0
+    for k in range(m):
+        acc = acc + a[k] * b[k]
+    return acc
+
+
+def _finite(e: Any) -> Any:
+    return e * 0 == 0
+
+
+def _row(src: Any, x: Any, uc: Any, P: Any, R: Any, m: int) -> tuple[list[Any], Any, Any]:
+    """One source's row ``(a, b, regular)`` in SX; ``P(name)``, ``R(name)`` give the symbols."""
+    inner, to = _unwrap(src)
+
+    def p(k: str) -> Any:
+        return P(to.get(k, k))
+
+    def r(k: str) -> Any:
+        return R(to.get(k, k))
+
+    kind = _kind(src)
+    if kind in ("zeroing", "growth"):
+        bar = inner.barrier
+        n = bar.n
+        z = ca.vertcat(x, *[p(k) for k in bar.parameters], *[r(k) for k in bar.varying])
+        o = bar.step_function(z)
+        lg = [o[2 + n + k] for k in range(m)]
+        lf = o[1 + n]
+        dt = o[o.numel() - 1]
+        ok = _finite(_sum(o))
+        if kind == "zeroing":
+            h = o[0]
+            kh = inner.gamma * h if inner.gamma is not None else inner.class_k.sx(h)
+            b = lf + _dot(lg, uc, m) + dt + kh
+            return [-v for v in lg], b, ok * _finite(b)
+        B = o[0]
+        I = lf + dt
+        for k in range(m):
+            I = I + lg[k] * uc[k]
+        b = (inner.K * B + inner.C) - I
+        return list(lg), b, ok * _finite(b) * (B >= 0)
+    if kind == "hocbf":
+        z = ca.vertcat(x, *[p(k) for k, _ in inner._pdims], *[r(k) for k, _ in inner._rdims])
+        o = inner.function(z)
+        order = inner.order
+        lg = [o[order + 2 + k] for k in range(m)]
+        psi = o[order - 1]
+        ok = _finite(_sum(o))
+        if inner.growth is not None and order == 1:
+            Kg, Cg = inner.growth
+            I = o[order] + o[order + 1]
+            for k in range(m):
+                I = I + lg[k] * uc[k]
+            b = (Kg * psi + Cg) - I
+            return list(lg), b, ok * _finite(b)
+        kap = inner._last_gain * psi if inner._last_gain is not None else o[o.numel() - 1]
+        b = o[order] + _dot(lg, uc, m) + o[order + 1] + kap
+        return [-v for v in lg], b, ok * _finite(b)
+    # region
+    from .fused import region_row
+
+    law = inner
+    reg = law.region
+    z = ca.vertcat(x, p("x_h"), *[p(k) for k, _ in law._theta_dims], r("x_h"),
+                   *[r(k) for k, _ in law._theta_rate_dims], uc)
+    al, ad = p("alpha"), r("alpha")
+    a, b, ok = region_row(law, z, al, ad)
+    assert reg.m == m
+    ok = ok * (al >= 0) * (al <= law.alpha_max) * _finite(ad)
+    return [a[k] for k in range(m)], b, ok
+
+
+class FusedRowsQP:
+    r"""Every row of a shield and its QP compiled into one buffer-bound Function.
+
+    Parameters
+    ----------
+    shield : Shield
+        A shield on a CasADi conic backend whose sources are all :func:`fusable`; its layout,
+        limits, objective, soft rows and backend options are read (nothing is changed).
+
+    Attributes
+    ----------
+    fallbacks : collections.Counter
+        Steps sent to the general path, by reason (module docstring).
+    layout : dict of str to slice
+        Where each output lies in the output tuple: ``x`` (``k = m +`` soft rows), ``lam_a``
+        (r), ``lam_x`` (k), ``a_hat`` (r*m, row by row), ``b_hat`` (r), ``inv_scale`` (r: the
+        slack column of each equilibrated row is ``-inv_scale``), ``a`` (r*m), ``b`` (r: the rows
+        as the sources give them) and the flag (last).
+    last_time : float
+        Seconds of the last compiled call.
+    """
+
+    def __init__(self, shield: Any) -> None:
+        sh = shield
+        be = sh._backend
+        lay = sh._layout
+        m, n, rr = sh.m, sh.n, sh.r
+        if n is None:
+            raise ValueError("the sources do not agree on the state dimension")
+        self.m, self.n, self.r = m, n, rr
+        soft_idx = tuple(sh._soft_idx)
+        ns = len(soft_idx)
+        k = m + ns
+        self.k = k
+        self.soft_idx = soft_idx
+        self.reference = sh.objective == "reference"
+        # the parameters' and rates' dimensions, by the shield's names
+        dims: dict[str, int] = {}
+        for s in sh.sources:
+            for nm, d in s.parameters.items():
+                if dims.setdefault(nm, int(d)) != int(d):
+                    raise ValueError(f"parameter {nm!r} has two dimensions")
+        self._pspec = tuple((nm, dims[nm]) for nm in sh._param_names)
+        self._rspec = tuple((nm, dims[nm]) for nm in sh._rate_names)
+        n_in = n + m + sum(d for _, d in self._pspec) + sum(d for _, d in self._rspec)
+        n_in += m if self.reference else 0
+        zs = ca.SX.sym("z", n_in)
+        x = zs[:n]
+        uc = zs[n : n + m]
+        off = n + m
+        psym: dict[str, Any] = {}
+        for nm, d in self._pspec:
+            psym[nm] = zs[off : off + d]
+            off += d
+        rsym: dict[str, Any] = {}
+        for nm, d in self._rspec:
+            rsym[nm] = zs[off : off + d]
+            off += d
+        uref = zs[off : off + m] if self.reference else None
+        # -- the rows, equilibrated --------------------------------------------------
+        rows_a: list[list[Any]] = []
+        rows_b: list[Any] = []
+        regular: Any = 1
+        for s in sh.sources:
+            a, b, ok = _row(s, x, uc, psym.__getitem__, rsym.__getitem__, m)
+            rows_a.append(a)
+            rows_b.append(b)
+            a_zero: Any = 1
+            for v in a:
+                a_zero = a_zero * (v == 0)
+            regular = regular * ok * (1 - a_zero * (b < 0))  # 0 . u_b <= b < 0: the general path
+        scs = []
+        ah0, bh0 = [], []
+        for a, b in zip(rows_a, rows_b):
+            sc = ca.fabs(b)
+            for v in a:
+                sc = ca.fmax(sc, ca.fabs(v))
+            sc = ca.if_else(sc > 0, sc, 1.0)
+            scs.append(sc)
+            ah0.append([v / sc for v in a])
+            bh0.append(b / sc)
+        lim = sh.limits
+        if lim is None:
+            lbu = [-ca.inf] * m
+            ubu = [ca.inf] * m
+        else:
+            lbu = [lo - uc[i] for i, lo in enumerate(lim.lower)]
+            ubu = [hi - uc[i] for i, hi in enumerate(lim.upper)]
+        if lim is not None and rr == 1 and ns == 0:
+            # one hard row infeasible with the box (min over the box of a_hat.u > b_hat): the
+            # general path takes it, and the conic is never handed a problem it must fail on
+            lowest: Any = 0.0
+            for i in range(m):
+                ai = ah0[0][i]
+                lowest = lowest + ca.if_else(ai > 0, ai * lbu[i], ca.if_else(ai < 0, ai * ubu[i], 0.0))
+            regular = regular * (lowest <= bh0[0])
+        regular = ca.if_else(regular, 1.0, 0.0)
+        # an irregular step must not reach the conic: harmless rows 0 u <= 1 (the flag sends it on)
+        ah = [[ca.if_else(regular, v, 0.0) for v in a] for a in ah0]
+        bh = [ca.if_else(regular, b, 1.0) for b in bh0]
+        A = ca.SX.zeros(rr, k)
+        for j in range(rr):
+            for i in range(m):
+                A[j, i] = ah[j][i]
+        for col, j in enumerate(soft_idx):
+            A[j, m + col] = -1.0 / scs[j]
+        Wn = lay.Wn
+        H = np.zeros((k, k))
+        H[:m, :m] = 2.0 * Wn
+        q_const = np.zeros(k)
+        self.slack_weights = [float(sh.soft[sh.row_names[j]]) for j in soft_idx]
+        for col, rho in enumerate(self.slack_weights):
+            rn = rho / lay.w_max
+            if sh.slack_kind == "l2":
+                H[m + col, m + col] = 2.0 * rn
+            else:
+                H[m + col, m + col] = 2.0 * L1_REG * rn
+                q_const[m + col] = rn
+        self.P_list = H.tolist()
+        self.q_const = q_const.tolist()
+        g = ca.SX(ca.DM(q_const))
+        if uref is not None:
+            d = uc - uref
+            Wl = Wn.tolist()
+            for i in range(m):
+                acc: Any = 0.0
+                for j in range(m):
+                    acc = acc + Wl[i][j] * d[j]
+                g[i] = 2.0 * acc
+        lbx = ca.vertcat(*lbu, *([0.0] * ns))
+        ubx = ca.vertcat(*ubu, *([ca.inf] * ns))
+        flat_ah = [v for a in ah for v in a]
+        flat_a = [v for a in rows_a for v in a]
+        post = ca.Function(
+            f"{sh.name}_fused_rows", [zs],
+            [ca.densify(A), ca.vertcat(*bh), g, lbx, ubx,
+             ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b, regular)],
+        )
+        zm = ca.MX.sym("zm", n_in)
+        A_m, bh_m, g_m, lbx_m, ubx_m, rest_m = post(zm)
+        with _quiet(be.quiet_setup):
+            qp = ca.conic(
+                f"{sh.name}_fused_rows_qp", be.plugin,
+                {"h": ca.Sparsity.dense(k, k), "a": ca.Sparsity.dense(rr, k)},
+                # no error_on_fail: a failed solve inside the MX graph would print the conic's
+                # inputs to C stdout; the certificate judges every answer, and the shield takes
+                # the general path for one it does not accept (``fallbacks["uncertified"]``)
+                {**dict(be.options), "error_on_fail": False},
+            )
+        sol = qp(h=ca.DM(H), g=g_m, a=A_m, lba=-ca.inf, uba=bh_m, lbx=lbx_m, ubx=ubx_m)
+        out = ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], rest_m)
+        with _quiet(be.quiet_setup):
+            self.function = ca.Function(f"{sh.name}_fused_rows_step", [zm], [out])
+        self._zin = np.zeros(self.function.nnz_in(0))
+        self._zout = np.zeros(self.function.nnz_out(0))
+        with _quiet(be.quiet_setup):
+            buf, trig = self.function.buffer()
+        buf.set_arg(0, memoryview(self._zin))  # type: ignore[call-arg, arg-type]
+        buf.set_res(0, memoryview(self._zout))  # type: ignore[call-arg, arg-type]
+        self._buf = buf  # keeps the raw pointers alive with the arrays
+        self._run = trig
+        self._pack = struct.Struct(f"{self._zin.size}d").pack_into
+        self._unpack = struct.Struct(f"{self._zout.size}d").unpack_from
+        self._zin_mv = memoryview(self._zin)  # type: ignore[arg-type]
+        self._zout_mv = memoryview(self._zout)  # type: ignore[arg-type]
+        self._np = len(self._pspec)
+        self._nr = len(self._rspec)
+        self._quiet_calls = bool(be.quiet_calls)
+        self.last_time = 0.0
+        self.fallbacks: Counter[str] = Counter()
+        o = 0
+        self.layout: dict[str, slice] = {}
+        for nm, size in (("x", k), ("lam_a", rr), ("lam_x", k), ("a_hat", rr * m), ("b_hat", rr),
+                         ("inv_scale", rr), ("a", rr * m), ("b", rr)):
+            self.layout[nm] = slice(o, o + size)
+            o += size
+
+    def _values(self, vals: list[float], given: Any, spec: tuple[tuple[str, int], ...]) -> bool:
+        """Append the floats of ``given`` by ``spec``; False for anything unusual."""
+        for nm, d in spec:
+            v = given[nm]
+            t = type(v)
+            if t is float:
+                if d != 1:
+                    return False
+                vals.append(v)
+            elif t is list:
+                if len(v) != d:
+                    return False
+                for e in v:
+                    if type(e) is not float:
+                        return False
+                vals += v
+            elif t is _F64:
+                if d != 1:
+                    return False
+                vals.append(float(v))
+            elif t is np.ndarray:
+                if v.dtype != _F64_DTYPE or v.size != d or v.ndim > 1:
+                    return False
+                vals += v.tolist()
+            else:
+                return False
+        return True
+
+    def __call__(
+        self, x: list[float], u_c: list[float], params: dict[str, Any], rates: dict[str, Any],
+        u_ref: list[float] | None,
+    ) -> tuple[float, ...] | None:
+        """The step's output tuple (:attr:`layout`), or None: the general path (counted).
+
+        Parameters
+        ----------
+        x, u_c : list of float
+            State and nominal input, validated by the shield.
+        params, rates : dict
+            As :meth:`Shield.step`.
+        u_ref : list of float or None
+            The reference input (``objective="reference"``).
+        """
+        fb = self.fallbacks
+        try:
+            if len(params) != self._np or len(rates) != self._nr or len(x) != self.n:
+                fb["input"] += 1
+                return None
+            vals = x + u_c
+            if not self._values(vals, params, self._pspec) or not self._values(vals, rates, self._rspec):
+                fb["input"] += 1
+                return None
+            if u_ref is not None:
+                vals += u_ref
+            self._pack(self._zin_mv, 0, *vals)
+        except (KeyError, TypeError, ValueError, struct.error):
+            fb["input"] += 1
+            return None
+        try:
+            t0 = _perf()
+            if self._quiet_calls:
+                saved = sys.stdout
+                sys.stdout = DISCARD  # type: ignore[assignment]
+                try:
+                    self._run()
+                finally:
+                    sys.stdout = saved
+            else:
+                self._run()
+            self.last_time = _perf() - t0
+        except RuntimeError:  # the QP failed (error_on_fail): the general path reports it
+            fb["solver"] += 1
+            return None
+        o: tuple[float, ...] = self._unpack(self._zout_mv)
+        if o[-1] != 1.0:
+            fb["irregular"] += 1
+            return None
+        return o
