@@ -43,7 +43,8 @@ in :attr:`FusedRowsQP.fallbacks` by reason:
   ``error_on_fail`` (a failure inside the MX graph would print the conic's inputs), so a
   failed solve is known by its answer alone; the general path solves the step again, maps the
   status and applies the policy;
-* ``"solver"``: the compiled call raised.
+* ``"solver"``: the compiled call raised, or stopped before it wrote its output (the flag slot
+  is cleared before each call, so that a stale output from the previous step is never read).
 """
 
 from __future__ import annotations
@@ -287,7 +288,7 @@ class FusedRowsQP:
                 ai = ah0[0][i]
                 lowest = lowest + ca.if_else(ai > 0, ai * lbu[i], ca.if_else(ai < 0, ai * ubu[i], 0.0))
             regular = regular * (lowest <= bh0[0])
-        regular = ca.if_else(regular, 1.0, 0.0)
+        flag = ca.if_else(regular, 1.0, -1.0)  # 1 regular, -1 not; 0 (cleared) the graph did not finish
         # an irregular step must not reach the conic: harmless rows 0 u <= 1 (the flag sends it on)
         ah = [[ca.if_else(regular, v, 0.0) for v in a] for a in ah0]
         bh = [ca.if_else(regular, b, 1.0) for b in bh0]
@@ -327,7 +328,7 @@ class FusedRowsQP:
         post = ca.Function(
             f"{sh.name}_fused_rows", [zs],
             [ca.densify(A), ca.vertcat(*bh), g, lbx, ubx,
-             ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b, regular)],
+             ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b, flag)],
         )
         zm = ca.MX.sym("zm", n_in)
         A_m, bh_m, g_m, lbx_m, ubx_m, rest_m = post(zm)
@@ -426,6 +427,8 @@ class FusedRowsQP:
         except (KeyError, TypeError, ValueError, struct.error):
             fb["input"] += 1
             return None
+        zout = self._zout
+        zout[-1] = 0.0  # a failed conic stops the graph before the output is written: not regular
         try:
             t0 = _perf()
             if self._quiet_calls:
@@ -443,6 +446,6 @@ class FusedRowsQP:
             return None
         o: tuple[float, ...] = self._unpack(self._zout_mv)
         if o[-1] != 1.0:
-            fb["irregular"] += 1
+            fb["irregular" if o[-1] == -1.0 else "solver"] += 1
             return None
         return o
