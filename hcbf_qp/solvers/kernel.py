@@ -9,9 +9,16 @@ reads a :class:`KernelResult`; nothing is validated or rebuilt per call. This is
 * :class:`ConicKernel` (``casadi_daqp``, ``casadi_qpoases``): the arrays *are* the input
   buffers of the backend's CasADi conic, bound once with ``Function.buffer()``; a solve is
   one trigger (about 1.1 us for 2 variables and 1 row).
+* :class:`DaqpKernel` (``daqp_native``) and :class:`OsqpKernel` (``osqp_native``): the arrays
+  are written straight into a persistent solver workspace of the fixed structure (DAQP's
+  ``Model.update``, OSQP's compiled ``update_data_vec``/``update_data_mat``), with no
+  :class:`~hcbf_qp.qp.QPProblem` built per call; a solve the solver does not report optimal is
+  solved again through :class:`ProblemKernel` (the backend's own ``prepare`` and failure
+  verdicts: infeasibility confirmed by its LP, statuses mapped as before), so that only the
+  optimal answers take the short route, and the caller certifies every one of them.
 * :class:`ProblemKernel` (every other backend): the arrays are copied into a validated
   :class:`~hcbf_qp.qp.QPProblem` and solved with :meth:`Backend.solve`; persistent
-  backends (``daqp_native``, ``osqp_native``) keep their workspace across calls.
+  backends keep their workspace across calls.
 
 The kernel reports the backend's status; checking the returned ``x`` against the rows
 (and downgrading a claimed optimum that violates them) is the caller's job, done by the
@@ -20,20 +27,23 @@ shield with the rows it wrote.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..qp import QPProblem, Status
 from .base import DISCARD, Backend, exception_message
 
-__all__ = ["ConicKernel", "KernelResult", "ProblemKernel", "QPKernel", "make_kernel"]
+__all__ = ["ConicKernel", "DaqpKernel", "KernelResult", "OsqpKernel", "ProblemKernel", "QPKernel",
+           "make_kernel"]
 
 _perf = time.perf_counter
 _OPTIMAL = Status.OPTIMAL
 _INF = float("inf")
+_isfinite = math.isfinite
 
 
 class KernelResult(NamedTuple):
@@ -244,6 +254,217 @@ class ConicKernel(QPKernel):
         return _OPTIMAL, self._x.tolist(), "success", t1 - t0
 
 
+class _DirectKernel(QPKernel):
+    """A persistent native workspace written from the kernel's arrays (module notes).
+
+    A :class:`ProblemKernel` on the same arrays solves what the short route does not finish.
+    """
+
+    def __init__(self, backend: Backend, k: int, r: int) -> None:
+        super().__init__(backend, k, r)
+        slow = ProblemKernel(backend, k, r)
+        self._slow = slow
+        self.P, self.q, self.G, self.h, self.lb, self.ub = slow.P, slow.q, slow.G, slow.h, slow.lb, slow.ub
+        self._ws: Any = None
+        self._P_bytes = b""
+        self.direct_solves = 0
+        """Solves finished on the short route."""
+        self.slow_solves = 0
+        """Solves handed to :class:`ProblemKernel` (the workspace refused the data, or the solver
+        did not report an optimum)."""
+
+    def _problem(self) -> QPProblem:
+        lb, ub = self.lb, self.ub
+        has_lb = any(v > -_INF for v in lb.tolist())
+        has_ub = any(v < _INF for v in ub.tolist())
+        return QPProblem._trusted(
+            self.P, self.q, self.G if self.r else None, self.h if self.r else None,
+            lb if has_lb else None, ub if has_ub else None,
+        )
+
+    def _slow_solve(self, t0: float) -> tuple[Status, list[float] | None, str, float]:
+        self._ws = None  # set up afresh next time
+        self.slow_solves += 1
+        res = self._slow.solve_raw()
+        return res[0], res[1], res[2], res[3] + (_perf() - t0)
+
+    def _finish(self, x: Any, message: str, t0: float) -> tuple[Status, list[float] | None, str, float]:
+        xl: list[float] = x.tolist()
+        if not _isfinite(sum(xl)):
+            return self._slow_solve(t0)
+        self.direct_solves += 1
+        return _OPTIMAL, xl, message, _perf() - t0
+
+
+class DaqpKernel(_DirectKernel):
+    """``daqp_native``: a ``daqp.Model`` of the structure ``(k, r)`` updated in place.
+
+    Parameters
+    ----------
+    backend : Backend
+        A :class:`~hcbf_qp.solvers.daqp_native.DaqpNativeBackend`.
+    k : int
+        Number of variables, ``>= 1``.
+    r : int
+        Number of rows of ``G``, ``>= 0``.
+
+    Notes
+    -----
+    DAQP's layout: ``k`` simple bounds (``+/-1e30`` where absent), then the rows. The model is
+    set up at the first solve (the arrays hold the problem then) and updated in place after;
+    DAQP starts from the previous active set. Exit flags 1 and 2 with a finite ``x`` are
+    returned ``OPTIMAL`` (for the caller to certify); any other outcome is solved again through
+    :class:`ProblemKernel` and its status returned.
+    """
+
+    def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:
+        """Write the arrays into the model, solve; the slow route for anything but an optimum."""
+        from .daqp_ import DAQP_INF
+
+        t0 = _perf()
+        k, r = self.k, self.r
+        ws = self._ws
+        try:
+            if ws is None:
+                from .daqp_native import _Workspace
+
+                ws = _Workspace(self._problem(), self.backend.options)
+                self._ws = ws
+                self._P_bytes = self.P.tobytes()
+                flag = ws.flag
+            else:
+                np.minimum(self.ub, DAQP_INF, out=ws.bu[:k])
+                np.maximum(self.lb, -DAQP_INF, out=ws.bl[:k])
+                ws.bu[k:k + r] = self.h
+                ws.f[:] = self.q
+                H = None
+                pb = self.P.tobytes()
+                if pb != self._P_bytes:
+                    ws.H[:] = self.P
+                    H = ws.H
+                    self._P_bytes = pb
+                if r:
+                    ws.A[:] = self.G
+                flag = int(ws.model.update(H=H, f=ws.f, A=ws.A if r else None, bupper=ws.bu, blower=ws.bl))
+            if flag < 0:
+                return self._slow_solve(t0)
+            x, _, exitflag, _ = ws.model.solve()
+        except Exception:  # the slow route reports it (a backend failure never escapes)
+            return self._slow_solve(t0)
+        if exitflag != 1 and exitflag != 2:
+            return self._slow_solve(t0)
+        return self._finish(x, f"exit flag {exitflag}", t0)
+
+
+class OsqpKernel(_DirectKernel):
+    """``osqp_native``: an OSQP workspace of the structure ``(k, r, bounds)`` updated in place.
+
+    Parameters
+    ----------
+    backend : Backend
+        An :class:`~hcbf_qp.solvers.osqp_native.OsqpNativeBackend`.
+    k : int
+        Number of variables, ``>= 1``.
+    r : int
+        Number of rows of ``G``, ``>= 0``.
+
+    Notes
+    -----
+    Set up at the first solve; which bounds are finite fixes the structure (a change sets it up
+    again). The objective is scaled by the power of two of
+    :func:`~hcbf_qp.solvers.prepare.prepare` (OSQP stalls on an l1 slack's ``q = 1e4`` beside
+    ``P = 2`` otherwise); the minimiser does not change. Status ``solved`` with a finite ``x``
+    is returned ``OPTIMAL`` (for the caller to certify); any other outcome is solved again
+    through :class:`ProblemKernel` and its status returned. OSQP's compiled solver object is
+    used when the installed osqp has it (``OsqpNativeBackend(fast_path=...)``), else the
+    public ``update``.
+    """
+
+    def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:
+        """Write the arrays into the workspace, solve; the slow route for anything but an optimum."""
+        from .prepare import _pow2
+
+        t0 = _perf()
+        r = self.r
+        ws = self._ws
+        saved = sys.stdout
+        sys.stdout = DISCARD  # type: ignore[assignment]  # OSQP's polishing note
+        try:
+            lbs, ubs = self.lb.tolist(), self.ub.tolist()
+            bounds = any(v > -_INF for v in lbs) or any(v < _INF for v in ubs)
+            Pl = self.P.tolist()
+            ql = self.q.tolist()
+            mp = max(abs(v) for row in Pl for v in row)
+            mq = max(abs(v) for v in ql)
+            sigma = _pow2(mp if mp > mq else mq)
+            if sigma < 1.0 and mp > 0.0:  # as prepare: never push P towards underflow
+                sigma = max(sigma, math.ldexp(1.0, -30 - math.frexp(mp)[1]))
+            if ws is None or ws.key[3] != bounds or sigma != self._sigma:
+                from .osqp_native import _Workspace
+
+                ws = None
+                self._ws = None
+                prob = self._problem()
+                if sigma != 1.0:
+                    prob = QPProblem._trusted(prob.P * sigma, prob.q * sigma, prob.G, prob.h, prob.lb,
+                                              prob.ub)
+                ws = _Workspace(prob, self.backend.options, bool(getattr(self.backend, "fast_path", True)))
+                self._ws = ws
+                self._sigma = sigma
+                self._P_bytes = self.P.tobytes()
+            else:
+                inf = ws.inf
+                if r:
+                    np.minimum(self.h, inf, out=ws.u[:r])
+                    ws.Ax_view[:, :r] = self.G.T
+                if bounds:
+                    np.maximum(self.lb, -inf, out=ws.l[r:])
+                    np.minimum(self.ub, inf, out=ws.u[r:])
+                if sigma == 1.0:
+                    ws.q[:] = self.q
+                else:
+                    np.multiply(self.q, sigma, out=ws.q)
+                Px = None
+                pb = self.P.tobytes()
+                if pb != self._P_bytes:
+                    ws.Px[:] = self.P[ws.P_rows, ws.P_cols] * sigma
+                    Px = ws.Px
+                    self._P_bytes = pb
+                raw = ws.raw
+                if raw is not None:
+                    raw.update_data_vec(q=ws.q, l=ws.l, u=ws.u)
+                    if r or Px is not None:
+                        raw.update_data_mat(P_x=Px, P_i=None, A_x=ws.Ax if r else None, A_i=None)
+                else:
+                    kwargs: dict[str, Any] = {"q": ws.q, "l": ws.l, "u": ws.u}
+                    if Px is not None:
+                        kwargs["Px"] = Px
+                    if r:
+                        kwargs["Ax"] = ws.Ax
+                    ws.solver.update(**kwargs)
+            status_val, _, _, x, _ = ws.run()
+        except Exception:  # the slow route reports it (a backend failure never escapes)
+            return self._slow_solve(t0)
+        finally:
+            sys.stdout = saved
+        if status_val != self._solved:
+            return self._slow_solve(t0)
+        return self._finish(x, "OSQP_SOLVED", t0)
+
+    _sigma = 1.0
+
+    @property
+    def _solved(self) -> int:
+        v = self.__dict__.get("_solved_val")
+        if v is None:
+            from .osqp_ import osqp_status_names
+
+            names = osqp_status_names()
+            v = next(code for code, name in names.items() if name == "OSQP_SOLVED")
+            self.__dict__["_solved_val"] = v
+        return int(v)
+
+
 def make_kernel(backend: Backend, k: int, r: int) -> QPKernel:
     """The fastest kernel for ``backend`` and the structure ``(k, r)``.
 
@@ -259,10 +480,17 @@ def make_kernel(backend: Backend, k: int, r: int) -> QPKernel:
     Returns
     -------
     QPKernel
-        A :class:`ConicKernel` for a CasADi conic backend, else a :class:`ProblemKernel`.
+        A :class:`ConicKernel` for a CasADi conic backend, :class:`DaqpKernel` for
+        ``daqp_native``, :class:`OsqpKernel` for ``osqp_native``, else a :class:`ProblemKernel`.
     """
     from .casadi_conic import _CasadiConicBackend
+    from .daqp_native import DaqpNativeBackend
+    from .osqp_native import OsqpNativeBackend
 
     if isinstance(backend, _CasadiConicBackend):
         return ConicKernel(backend, k, r)
+    if type(backend) is DaqpNativeBackend:
+        return DaqpKernel(backend, k, r)
+    if type(backend) is OsqpNativeBackend:
+        return OsqpKernel(backend, k, r)
     return ProblemKernel(backend, k, r)
