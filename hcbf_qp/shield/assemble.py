@@ -184,6 +184,10 @@ def make_kernel(
     kern.slack_rows = slack_rows  # type: ignore[attr-defined]
     kern.slack_kind = kind  # type: ignore[attr-defined]
     set_weights(kern, lay, [weights[lay.row_names[j]] for j in slack_rows])
+    # the one-row certificate's shortcut (no slack: P = 2 W / w_max): max|P| and a diagonal P
+    kern.cert_pmax = float(np.abs(2.0 * lay.Wn).max())  # type: ignore[attr-defined]
+    diag = bool(np.all(lay.Wn == np.diag(np.diag(lay.Wn))))
+    kern.cert_pdiag = (2.0 * np.diag(lay.Wn)).tolist() if diag else None  # type: ignore[attr-defined]
     kern.row_pack = None  # type: ignore[attr-defined]
     G = kern.G
     if lay.r == 1 and ns == 0 and G.base is not None and G[0].flags["C_CONTIGUOUS"] and m == G.shape[1]:

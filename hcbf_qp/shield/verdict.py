@@ -17,7 +17,7 @@ import numpy as np
 
 from ..certificate import Certificate, _certify_lists, _certify_row, _residuals2
 from ..qp import Status
-from .assemble import L1_REG
+from .assemble import L1_REG, row_scale
 from .solution import Solution
 
 __all__ = ["closed_form", "fused", "fused_rows", "kernel", "kernel_certificate", "status_of"]
@@ -67,6 +67,12 @@ def kernel_certificate(
     slack_rows = kern.slack_rows
     if len(rv) == 1 and not slack_rows and lower is None:
         a, b = rv[0]
+        z = getattr(kern, "z_rows", None)  # the solver's multiplier on the equilibrated row
+        if z is not None:  # in the row's own units: z / row_scale; kept only if it certifies
+            cert = _certify_row(kern.P_list, kern.q_list, x, a, b, z[0] / row_scale(a, b), tol,
+                                kern.cert_pmax, kern.cert_pdiag)
+            if cert.ok:
+                return cert
         return _certify_row(kern.P_list, kern.q_list, x, a, b, None, tol)
     k = len(x)
     m = k - len(slack_rows)

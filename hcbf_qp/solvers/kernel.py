@@ -36,6 +36,7 @@ import numpy as np
 
 from ..qp import QPProblem, Status
 from .base import DISCARD, Backend, exception_message
+from .prepare import _pow2
 
 __all__ = ["ConicKernel", "DaqpKernel", "KernelResult", "OsqpKernel", "ProblemKernel", "QPKernel",
            "make_kernel"]
@@ -224,6 +225,7 @@ class ConicKernel(QPKernel):
         self.ub[:] = np.inf
         self._trigger = ws.trigger
         self._x = ws.x
+        self._lam_a = ws.lam_a[:r]
         self._quiet = bool(getattr(backend, "quiet_calls", False))
 
     def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:
@@ -252,6 +254,11 @@ class ConicKernel(QPKernel):
             return Status.SOLVER_ERROR, None, exception_message(exc), _perf() - t0
         t1 = _perf()
         return _OPTIMAL, self._x.tolist(), "success", t1 - t0
+
+    @property
+    def z_rows(self) -> list[float]:
+        """Multipliers of the rows at the last answer (CasADi's ``lam_a``, the certificate's sign)."""
+        return self._lam_a.tolist()
 
 
 class _DirectKernel(QPKernel):
@@ -310,49 +317,63 @@ class DaqpKernel(_DirectKernel):
 
     Notes
     -----
-    DAQP's layout: ``k`` simple bounds (``+/-1e30`` where absent), then the rows. The model is
-    set up at the first solve (the arrays hold the problem then) and updated in place after;
-    DAQP starts from the previous active set. Exit flags 1 and 2 with a finite ``x`` are
-    returned ``OPTIMAL`` (for the caller to certify); any other outcome is solved again through
+    The arrays are laid out as DAQP takes them: ``ub`` and ``h`` are views of one upper-bound
+    vector (``k`` simple bounds, then the rows), ``lb`` of the lower one (``-inf`` below the rows);
+    DAQP reads ``+/-inf`` as no bound. The model is set up at the first solve (the arrays hold
+    the problem then) and updated in place after; DAQP starts from the previous active set. Exit
+    flags 1 and 2 with a finite ``x`` are returned ``OPTIMAL`` (for the caller to certify), the
+    row multipliers in :attr:`z_rows`; any other outcome is solved again through
     :class:`ProblemKernel` and its status returned.
     """
 
+    def __init__(self, backend: Backend, k: int, r: int) -> None:
+        super().__init__(backend, k, r)
+        self._bu = np.full(k + r, _INF)
+        self._bl = np.full(k + r, -_INF)
+        self._sense = np.zeros(k + r, dtype=np.intc)
+        self.ub = self._bu[:k]
+        self.h = self._bu[k:]
+        self.lb = self._bl[:k]
+        slow = self._slow
+        slow.ub, slow.h, slow.lb = self.ub, self.h, self.lb
+        self.z_rows: list[float] | None = None
+        """Multipliers of the rows at the last short-route answer (None after a slow one)."""
+
     def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:
-        """Write the arrays into the model, solve; the slow route for anything but an optimum."""
-        from .daqp_ import DAQP_INF
-
+        """Hand the arrays to the model and solve; the slow route for anything but an optimum."""
         t0 = _perf()
-        k, r = self.k, self.r
-        ws = self._ws
+        model = self._ws
         try:
-            if ws is None:
-                from .daqp_native import _Workspace
+            if model is None:
+                import daqp
 
-                ws = _Workspace(self._problem(), self.backend.options)
-                self._ws = ws
+                model = daqp.Model()
+                opts = self.backend.options
+                if opts:
+                    model.settings = dict(opts)
                 self._P_bytes = self.P.tobytes()
-                flag = ws.flag
+                flag = int(model.setup(self.P.copy(), self.q, self.G, self._bu, self._bl, self._sense)[0])
+                self._ws = model
             else:
-                np.minimum(self.ub, DAQP_INF, out=ws.bu[:k])
-                np.maximum(self.lb, -DAQP_INF, out=ws.bl[:k])
-                ws.bu[k:k + r] = self.h
-                ws.f[:] = self.q
                 H = None
                 pb = self.P.tobytes()
                 if pb != self._P_bytes:
-                    ws.H[:] = self.P
-                    H = ws.H
+                    H = self.P.copy()
                     self._P_bytes = pb
-                if r:
-                    ws.A[:] = self.G
-                flag = int(ws.model.update(H=H, f=ws.f, A=ws.A if r else None, bupper=ws.bu, blower=ws.bl))
+                flag = int(model.update(H=H, f=self.q, A=self.G if self.r else None, bupper=self._bu,
+                                        blower=self._bl))
             if flag < 0:
+                self.z_rows = None
                 return self._slow_solve(t0)
-            x, _, exitflag, _ = ws.model.solve()
+            x, _, exitflag, info = model.solve()
         except Exception:  # the slow route reports it (a backend failure never escapes)
+            self.z_rows = None
             return self._slow_solve(t0)
         if exitflag != 1 and exitflag != 2:
+            self.z_rows = None
             return self._slow_solve(t0)
+        lam = info["lam"]
+        self.z_rows = lam[self.k :].tolist() if lam is not None else None
         return self._finish(x, f"exit flag {exitflag}", t0)
 
 
@@ -382,8 +403,6 @@ class OsqpKernel(_DirectKernel):
 
     def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:
         """Write the arrays into the workspace, solve; the slow route for anything but an optimum."""
-        from .prepare import _pow2
-
         t0 = _perf()
         r = self.r
         ws = self._ws
