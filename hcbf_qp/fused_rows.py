@@ -378,7 +378,7 @@ class FusedRowsQP:
                 if d != 1:
                     return False
                 vals.append(v)
-            elif t is list:
+            elif t is list or t is tuple:
                 if len(v) != d:
                     return False
                 for e in v:
