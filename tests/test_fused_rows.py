@@ -10,6 +10,7 @@ kernels must give the statuses and answers of the QPProblem route they replace.
 from __future__ import annotations
 
 import itertools
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
@@ -295,14 +296,29 @@ def test_infeasible_rows_reach_the_policy_as_on_the_general_path():
     assert relaxed >= 3 and sh._fused.fallbacks["uncertified"] + sh._fused.fallbacks["solver"] >= relaxed
 
 
-def test_shields_the_fused_step_does_not_compile_say_why():
-    from hcbf_qp.clf import LyapunovRow
+class _Custom:
+    """A user's row source (no CasADi expression): the fused step cannot compile it."""
 
-    assert LyapunovRow  # a source kind with no fused form: the general path, said in fused_error
-    sh = Shield([ZeroingBarrier(disc(), 1.0)], backend="daqp_native")
-    assert sh._fused is None
-    sh2 = Shield([ZeroingBarrier(disc(), 1.0), ZeroingBarrier(keep_out() if False else core(), 2.0)],
-                 backend=CONIC[0], shared=("x_h", "alpha"))
+    name = "custom"
+    m = 2
+    parameters: ClassVar[dict] = {}
+    rate_names = ()
+
+    def rows(self, x, u_c, params=None, rates=None):
+        from hcbf_qp.barrier import ConstraintRow
+
+        return (ConstraintRow(np.array([1.0, 0.0]), 1.0 - x[0], "custom", 0.0, {}),)
+
+
+def test_shields_the_fused_step_does_not_compile_say_why():
+    assert Shield([ZeroingBarrier(disc(), 1.0)], backend="daqp_native")._fused is None  # not a conic
+    sh = Shield([_Custom(), ZeroingBarrier(disc(), 1.0)], backend=CONIC[0])
+    assert sh._fused is None and "kind" in sh.fused_error
+    s = sh.step([0.2, 0.1], [3.0, 0.0], {"x_h": [0.0, 0.0], "alpha": 1.0}, {"x_h": [0.0, 0.0], "alpha": 0.0})
+    assert s.status is Status.OPTIMAL and s.u_b[0] <= 0.8 + 1e-9  # the general path, certified
+    assert s.message != "fused"
+    sh2 = Shield([ZeroingBarrier(disc(), 1.0), ZeroingBarrier(core(), 2.0)], backend=CONIC[0],
+                 shared=("x_h", "alpha"))
     assert isinstance(sh2._fused, FusedRowsQP) and sh2.fused_error == ""
 
 
