@@ -279,6 +279,9 @@ class _DirectKernel(QPKernel):
         self.slow_solves = 0
         """Solves handed to :class:`ProblemKernel` (the workspace refused the data, or the solver
         did not report an optimum)."""
+        self.z_rows: list[float] | None = None
+        """Multipliers of the rows at the last short-route answer (None after a slow one); the
+        shield's one-row certificate starts from them (and recovers its own if they fail)."""
 
     def _problem(self) -> QPProblem:
         lb, ub = self.lb, self.ub
@@ -336,8 +339,6 @@ class DaqpKernel(_DirectKernel):
         self.lb = self._bl[:k]
         slow = self._slow
         slow.ub, slow.h, slow.lb = self.ub, self.h, self.lb
-        self.z_rows: list[float] | None = None
-        """Multipliers of the rows at the last short-route answer (None after a slow one)."""
 
     def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:
         """Hand the arrays to the model and solve; the slow route for anything but an optimum."""
@@ -461,13 +462,18 @@ class OsqpKernel(_DirectKernel):
                     if r:
                         kwargs["Ax"] = ws.Ax
                     ws.solver.update(**kwargs)
-            status_val, _, _, x, _ = ws.run()
+            status_val, _, _, x, y = ws.run()
         except Exception:  # the slow route reports it (a backend failure never escapes)
+            self.z_rows = None
             return self._slow_solve(t0)
         finally:
             sys.stdout = saved
         if status_val != self._solved:
+            self.z_rows = None
             return self._slow_solve(t0)
+        # OSQP's y of a row l <= G x <= u is >= 0 at its upper side: the certificate's sign;
+        # divided by the objective's scale, the multiplier of the kernel's own problem
+        self.z_rows = (y[:r] / self._sigma).tolist() if r else None
         return self._finish(x, "OSQP_SOLVED", t0)
 
     _sigma = 1.0
