@@ -368,6 +368,13 @@ class FusedRowsQP:
                          ("inv_scale", rr), ("a", rr * m), ("b", rr)):
             self.layout[nm] = slice(o, o + size)
             o += size
+        L = self.layout
+        self.one_row: tuple[int, ...] | None = (
+            (L["lam_a"].start, L["a_hat"].start, L["b_hat"].start, L["a"].start, L["b"].start)
+            if rr == 1 and ns == 0 and sh.limits is None else None
+        )
+        """Offsets ``(lam_a, a_hat, b_hat, a, b)`` for one hard row without limits (its verdict's
+        shortcut), else None."""
 
     def _values(self, vals: list[float], given: Any, spec: tuple[tuple[str, int], ...]) -> bool:
         """Append the floats of ``given`` by ``spec``; False for anything unusual."""

@@ -256,9 +256,32 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
         The reference input (``objective="reference"``), else None.
     """
     f = sh._fused
-    L = f.layout
     m, k, r = f.m, f.k, f.r
     x = o[:k]
+    tol = sh._tol
+    if f.one_row:  # one hard row, no limits: the one-row certificate
+        o_lam, o_ah, o_bh, o_a, o_b = f.one_row
+        rv = [(list(o[o_a:o_b]), o[o_b])]
+        ah = o[o_ah:o_bh]
+        bh0 = o[o_bh]
+        pdiag = sh._pdiag_n
+        if uref is None:
+            q = f.q_const
+        else:
+            q = [2.0 * sum(w * (c - rf) for w, c, rf in zip(row, ul, uref)) for row in sh._layout.Wnl]
+        if pdiag is not None and m == 2:
+            primal, stat, dual, comp, _, s = _residuals2(None if uref is None else q, x, ah, bh0, o[o_lam],
+                                                         sh._pmax_n, pdiag)
+            if primal <= tol and stat <= tol and dual <= tol and comp <= tol:  # _certify_row's verdict
+                return Solution(_array(x), _OPTIMAL, sh._row0 if -tol <= s <= tol else (), {}, 0.0,
+                                sh.backend_name, _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
+        cert = _certify_row(sh._Pn_list, q, x, ah, bh0, o[o_lam], tol, sh._pmax_n, pdiag)
+        if not cert.ok:
+            f.fallbacks["uncertified"] += 1
+            return None
+        return Solution(_array(x), _OPTIMAL, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
+                        _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
+    L = f.layout
     lam = o[L["lam_a"]]
     ah = o[L["a_hat"]]
     bh = o[L["b_hat"]]
@@ -271,21 +294,6 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
         q = [2.0 * sum(w * (c - rf) for w, c, rf in zip(row, ul, uref)) for row in sh._layout.Wnl]
         q += f.q_const[m:]
     lim = sh.limits
-    tol = sh._tol
-    if r == 1 and k == m and lim is None:  # one hard row, no limits: the one-row certificate
-        pdiag = sh._pdiag_n
-        if pdiag is not None and m == 2:
-            primal, stat, dual, comp, _, s = _residuals2(None if uref is None else q, x, ah, bh[0], lam[0],
-                                                         sh._pmax_n, pdiag)
-            if primal <= tol and stat <= tol and dual <= tol and comp <= tol:  # _certify_row's verdict
-                return Solution(_array(x), _OPTIMAL, sh._row0 if -tol <= s <= tol else (), {}, 0.0,
-                                sh.backend_name, _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
-        cert = _certify_row(sh._Pn_list, q, x, ah, bh[0], lam[0], tol, sh._pmax_n, pdiag)
-        if not cert.ok:
-            f.fallbacks["uncertified"] += 1
-            return None
-        return Solution(_array(x), _OPTIMAL, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
-                        _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
     G = [list(ah[j * m : (j + 1) * m]) + [0.0] * (k - m) for j in range(r)]
     inv = o[L["inv_scale"]]
     for col, j in enumerate(f.soft_idx):
