@@ -3,7 +3,8 @@
     python benchmarks/bench_shield.py             # ~1 min
     python benchmarks/bench_shield.py --quick     # ~15 s
     python benchmarks/bench_shield.py --backends closed_form casadi_daqp
-    python benchmarks/bench_shield.py --kinds --repeat 3 [--write-readme]   # every row kind, ~2 min
+    python benchmarks/bench_shield.py --kinds --repeat 3 [--write-readme]   # every row kind, ~1 min
+    python benchmarks/bench_shield.py --breakdown [--write-readme]   # where each kind's step goes
 
 ``--kinds``: one shield per row-source kind (RegionLaw, ZeroingBarrier, GrowthBarrier,
 HighOrderBarrier, input limits, a soft row, several rows; :mod:`_shield_problems`) on each of
@@ -40,6 +41,7 @@ import numpy as np
 
 from hcbf_qp import solvers
 from hcbf_qp.crosscheck import random_cases
+from hcbf_qp.errors import HcbfError as HcbfErrorAlias
 from hcbf_qp.region import circle
 from hcbf_qp.shield import Shield
 from hcbf_qp.solvers._qpsolvers import QpsolversBackend
@@ -70,8 +72,6 @@ def kinds_table(rounds: int, n: int, quick: bool) -> str:
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from _shield_problems import kinds
 
-    from hcbf_qp.errors import HcbfError
-
     clock = time.perf_counter_ns
     configs = []  # (label, backend, shield, args)
     for label, kw, src, args in kinds():
@@ -83,7 +83,7 @@ def kinds_table(rounds: int, n: int, quick: bool) -> str:
             try:
                 if all(sh.step(*a).status.name == "OPTIMAL" for sh in shields.values()):
                     ok.append(a)
-            except HcbfError:
+            except HcbfErrorAlias:
                 pass
         routes = {be: _route(shields[be].step(*ok[0])) for be in KIND_BACKENDS}
         configs.append((label, shields, ok, routes, len(args[:n]) - len(ok)))
@@ -125,6 +125,88 @@ def kinds_table(rounds: int, n: int, quick: bool) -> str:
     return "\n".join(lines)
 
 
+def breakdown_table(n: int) -> str:
+    """Where a step's time goes (perf_counter around each phase, medians in us), as markdown.
+
+    Fused steps (``casadi_daqp``): the compiled call (pack, trigger, unpack), the trigger alone
+    and the verdict (certificate and Solution). Kernel steps (``daqp_native``, ``osqp_native``):
+    the rows, writing them into the kernel, the solve, the certificate, the verdict.
+    """
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _shield_problems import kinds
+
+    from hcbf_qp.shield import verdict
+    from hcbf_qp.shield.assemble import load
+
+    pc = time.perf_counter_ns
+    out = ["| row sources | backend | step | phases (us, medians) |", "|---|---|---|---|"]
+    for label, kw, src, args in kinds():
+        for be in KIND_BACKENDS:
+            sh = Shield(src, backend=be, **kw)
+            ph: dict[str, list[int]] = {}
+            for _ in range(3):
+                for a in args[:n]:
+                    x, u, p, r = a
+                    f = sh._fused
+                    if f is not None:
+                        t0 = pc()
+                        o = f(x, u, p, r, None)
+                        t1 = pc()
+                        if o is None:
+                            continue
+                        if sh._fused_verdict(sh, o, u, None) is None:
+                            continue
+                        t2 = pc()
+                        f._run()
+                        t3 = pc()
+                        vals = {"compiled call": t1 - t0, "of it the trigger": t3 - t2, "verdict": t2 - t1}
+                    else:
+                        kern, lay = sh._kernel, sh._layout
+                        try:
+                            t0 = pc()
+                            rows = sh._rows(x, u, p, r)
+                            t1 = pc()
+                            load(kern, lay, rows, u, None)
+                            t2 = pc()
+                            res = kern.solve_raw()
+                            t3 = pc()
+                        except HcbfErrorAlias:
+                            continue
+                        if res[1] is None:
+                            continue
+                        lim = sh.limits
+                        lo, hi = (None, None) if lim is None else (lim.lower, lim.upper)
+                        cert = verdict.kernel_certificate(kern, res[1], rows, lo, hi, u, sh._tol)
+                        t4 = pc()
+                        verdict.kernel(sh, kern, res, cert, rows, u, None, "", sh.backend_name)
+                        t5 = pc()
+                        vals = {"rows": t1 - t0, "load": t2 - t1, "solve": t3 - t2, "certificate": t4 - t3,
+                                "verdict": t5 - t4}
+                    t6 = pc()
+                    try:
+                        sh.step(*a)
+                    except HcbfErrorAlias:
+                        continue
+                    vals["step"] = pc() - t6
+                    for k, v in vals.items():
+                        ph.setdefault(k, []).append(v)
+            step = np.median(ph.pop("step")) / 1e3
+            cells = ", ".join(f"{k} {np.median(v) / 1e3:.1f}" for k, v in ph.items())
+            out.append(f"| {label} | `{be}` | {step:.1f} | {cells} |")
+    return "\n".join(out)
+
+
+def write_block(path: str, begin: str, end: str, cmd: str, table: str) -> None:
+    from hcbf_qp.atomic import write_text
+
+    with open(path, encoding="utf-8") as fh:
+        text = fh.read()
+    i, j = text.find(begin), text.find(end)
+    if i < 0 or j < i:
+        raise SystemExit(f"{path} has no {begin} ... {end} block")
+    write_text(path, text[:i] + f"{begin}\n<!-- written by `{cmd}` -->\n{table}\n" + text[j:])
+
+
 def write_readme(table: str) -> None:
     from hcbf_qp.atomic import write_text
 
@@ -147,7 +229,18 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="interleaved rounds of --kinds")
     ap.add_argument("--states", type=int, default=1000, help="states per kind of --kinds")
     ap.add_argument("--write-readme", action="store_true", help="write the --kinds table into README.md")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="where each kind's step goes (with --write-readme: into docs/speed-shield.md)")
     args = ap.parse_args()
+    if args.breakdown:
+        table = breakdown_table(min(args.states, 400))
+        print(table)
+        if args.write_readme:
+            root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+            write_block(os.path.join(root, "docs", "speed-shield.md"),
+                        "<!-- bench_shield:breakdown:begin -->", "<!-- bench_shield:breakdown:end -->",
+                        "python benchmarks/bench_shield.py --breakdown --write-readme", table)
+        return
     if args.kinds:
         print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
         table = kinds_table(args.repeat, args.states, args.quick)
