@@ -378,3 +378,51 @@ def test_direct_kernel_failure_takes_the_slow_route():
     again = kern.solve()
     assert again.status is Status.OPTIMAL and kern.slow_solves == 1
     np.testing.assert_allclose(again.x, first.x, atol=1e-9)
+
+
+@pytest.mark.parametrize("weight", [None, [3.0, 0.5], [[2.0, 0.4], [0.4, 1.0]]])
+def test_row_in_box_shortcut_is_the_general_certificate(weight):
+    """With no bound multiplier, the one-row-in-a-box shortcut accepts exactly what
+    _certify_lists accepts, with the same active rows and bounds (near-boundary answers included)."""
+    from hcbf_qp.certificate import _certify_lists
+    from hcbf_qp.shield.verdict import _row_in_box
+
+    rng = np.random.default_rng(0 if weight is None else len(weight))
+    agree = {True: 0, False: 0}
+    for lo, hi in [([-3.0, -2.5], [2.0, 3.0]), ([-0.5, -np.inf], [np.inf, 0.7]), ([-1e-3, -2.0], [1e-3, 2.0])]:
+        sh = Shield([ZeroingBarrier(disc(), 1.0)], backend=CONIC[0], input_limits=(lo, hi), weight=weight)
+        tol = sh._tol
+        for _ in range(400):
+            ul = [float(v) for v in rng.normal(size=2)]
+            a = [float(v) for v in rng.normal(size=2)]
+            sc = max(abs(a[0]), abs(a[1]), 1.0)
+            a = [v / sc for v in a]
+            x = [float(v) for v in rng.normal(size=2)]
+            pick = rng.integers(4)
+            if pick == 1:  # on a bound, give or take the tolerance
+                i = int(rng.integers(2))
+                edge = lo[i] - ul[i] if rng.random() < 0.5 else hi[i] - ul[i]
+                if np.isfinite(edge):
+                    x[i] = edge + float(rng.normal()) * tol * max(1.0, abs(edge))
+            b = sum(ai * xi for ai, xi in zip(a, x))
+            if pick >= 2:  # the row active (or nearly), its multiplier from stationarity or off it
+                b += float(rng.normal()) * tol
+            else:
+                b += abs(float(rng.normal()))
+            P = np.array(sh._Pn_list)
+            z = abs(float(rng.normal())) if pick >= 2 else 0.0
+            q = [float(v) for v in -(P @ np.array(x) + z * np.array(a))]  # x optimal for (q, z)
+            if pick == 3:  # off by about the tolerance: either verdict
+                z *= 1.0 + float(rng.normal()) * 3 * tol
+                x = [x[0] + float(rng.normal()) * tol, x[1]]
+            lb = [lo[i] - ul[i] for i in range(2)]
+            ub = [hi[i] - ul[i] for i in range(2)]
+            full = _certify_lists(sh._Pn_list, q, x, [a], [b], [], [], lb, ub, [z], None, [0.0, 0.0], tol)
+            got = _row_in_box(sh, q, x, a, b, z, sh.limits, ul, tol)
+            assert (got is not None) == full.ok, (x, a, b, z, full)
+            agree[full.ok] += 1
+            if full.ok:
+                want = [sh.row_names[0]] if full.active else []
+                want += [f"u_min[{i}]" for i in full.active_lower] + [f"u_max[{i}]" for i in full.active_upper]
+                assert list(got[0]) == want
+    assert agree[True] > 100 and agree[False] > 100, agree

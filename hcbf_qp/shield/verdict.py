@@ -294,6 +294,12 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
         q = [2.0 * sum(w * (c - rf) for w, c, rf in zip(row, ul, uref)) for row in sh._layout.Wnl]
         q += f.q_const[m:]
     lim = sh.limits
+    if r == 1 and k == m and lim is not None:
+        if not any(o[L["lam_x"]]):  # no bound multiplier: the one-row certificate and the bounds' slacks
+            got = _row_in_box(sh, q, x, ah, bh[0], lam[0], lim, ul, tol)
+            if got is not None:
+                return Solution(_array(x), _OPTIMAL, got[0], {}, 0.0, sh.backend_name, _OPTIMAL,
+                                f.last_time, rv, "", "fused", sh, ul, uref)
     G = [list(ah[j * m : (j + 1) * m]) + [0.0] * (k - m) for j in range(r)]
     inv = o[L["inv_scale"]]
     for col, j in enumerate(f.soft_idx):
@@ -326,3 +332,40 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
         penalty += rho * sj * sj if sh.slack_kind == "l2" else rho * (sj + L1_REG * sj * sj)
     return Solution(_array(x[:m]), _OPTIMAL, tuple(active), slack, penalty, sh.backend_name, _OPTIMAL,
                     f.last_time, rv, "", "fused", sh, ul, uref)
+
+
+def _row_in_box(
+    sh: Any, q: list[float], x: Any, a: Any, b: float, z: float, lim: Any, ul: list[float], tol: float,
+) -> tuple[tuple[str, ...]] | None:
+    """The certificate of one row inside input limits when no bound multiplier is nonzero.
+
+    With every bound multiplier zero, :func:`~hcbf_qp.certificate._certify_lists` adds to the
+    one-row certificate (:func:`~hcbf_qp.certificate._certify_row`, the same arithmetic in the
+    same order) only the bounds' relative slacks in its primal residual: stationarity, its scale,
+    the dual signs and complementarity are the row's. So the answer is accepted exactly when
+    the row's certificate accepts it and no bound is violated by more than ``tol`` (relative,
+    the formula of :func:`_certify_lists`); ``(active names,)`` then, else None (the caller
+    runs :func:`_certify_lists`, which words the reason). Tested against
+    :func:`_certify_lists` in ``tests/test_fused_rows.py``.
+    """
+    cert = _certify_row(sh._Pn_list, q, x, a, b, z, tol, sh._pmax_n, sh._pdiag_n)
+    if not cert.ok:
+        return None
+    act: list[str] = list(sh._row0) if cert.active else []
+    upper: list[str] = []
+    for i, (v, lo0, hi0, c) in enumerate(zip(x, lim.lower, lim.upper, ul)):
+        lo = lo0 - c
+        hi = hi0 - c
+        if lo > -_INF:
+            s = (v - lo) / (lo if lo > 1.0 else (-lo if lo < -1.0 else 1.0))
+            if -s > tol:
+                return None
+            if -tol <= s <= tol:
+                act.append(f"u_min[{i}]")
+        if hi < _INF:
+            s = (hi - v) / (hi if hi > 1.0 else (-hi if hi < -1.0 else 1.0))
+            if -s > tol:
+                return None
+            if -tol <= s <= tol:
+                upper.append(f"u_max[{i}]")
+    return (tuple(act + upper),)
