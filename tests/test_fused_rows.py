@@ -385,11 +385,12 @@ def test_row_in_box_shortcut_is_the_general_certificate(weight):
     """With no bound multiplier, the one-row-in-a-box shortcut accepts exactly what
     _certify_lists accepts, with the same active rows and bounds (near-boundary answers included)."""
     from hcbf_qp.certificate import _certify_lists
-    from hcbf_qp.shield.verdict import _row_in_box
+    from hcbf_qp.shield.verdict import _row_box_certificate, _row_in_box
 
     rng = np.random.default_rng(0 if weight is None else len(weight))
     agree = {True: 0, False: 0}
-    for lo, hi in [([-3.0, -2.5], [2.0, 3.0]), ([-0.5, -np.inf], [np.inf, 0.7]), ([-1e-3, -2.0], [1e-3, 2.0])]:
+    boxes = [([-3.0, -2.5], [2.0, 3.0]), ([-0.5, -np.inf], [np.inf, 0.7]), ([-1e-3, -2.0], [1e-3, 2.0])]
+    for lo, hi in boxes:
         sh = Shield([ZeroingBarrier(disc(), 1.0)], backend=CONIC[0], input_limits=(lo, hi), weight=weight)
         tol = sh._tol
         for _ in range(400):
@@ -423,6 +424,9 @@ def test_row_in_box_shortcut_is_the_general_certificate(weight):
             agree[full.ok] += 1
             if full.ok:
                 want = [sh.row_names[0]] if full.active else []
-                want += [f"u_min[{i}]" for i in full.active_lower] + [f"u_max[{i}]" for i in full.active_upper]
+                want += [f"u_min[{i}]" for i in full.active_lower]
+                want += [f"u_max[{i}]" for i in full.active_upper]
                 assert list(got[0]) == want
+                short = _row_box_certificate(sh._Pn_list, q, x, a, b, z, tol, sh._pmax_n, sh._pdiag_n, lb, ub)
+                assert short == full, (short, full)  # every field, bit for bit
     assert agree[True] > 100 and agree[False] > 100, agree

@@ -74,6 +74,17 @@ def kernel_certificate(
             if cert.ok:
                 return cert
         return _certify_row(kern.P_list, kern.q_list, x, a, b, None, tol)
+    if len(rv) == 1 and not slack_rows:  # one row in the limits: without bound multipliers, the row's
+        z = getattr(kern, "z_rows", None)
+        zb = getattr(kern, "z_box", None)
+        if z is not None and zb is not None and not any(zb):
+            a, b = rv[0]
+            lb1 = [lo - c for lo, c in zip(lower, ul)]
+            ub1 = [hi - c for hi, c in zip(upper, ul)]
+            got = _row_box_certificate(kern.P_list, kern.q_list, x, a, b, z[0] / row_scale(a, b), tol,
+                                       kern.cert_pmax, kern.cert_pdiag, lb1, ub1)
+            if got is not None:
+                return got
     k = len(x)
     m = k - len(slack_rows)
     G = [list(a) + [0.0] * (k - m) for a, _ in rv]
@@ -334,38 +345,59 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
                     f.last_time, rv, "", "fused", sh, ul, uref)
 
 
+def _row_box_certificate(
+    P: list[list[float]], q: list[float], x: Any, a: Any, b: float, z: float, tol: float, pmax: float,
+    pdiag: list[float] | None, lb: list[float], ub: list[float],
+) -> Certificate | None:
+    """:func:`~hcbf_qp.certificate._certify_lists` of one row and bounds, every bound multiplier 0.
+
+    With no bound multiplier the general routine adds to the one-row certificate
+    (:func:`~hcbf_qp.certificate._certify_row`, the same arithmetic in the same order) only the
+    bounds' relative slacks in its primal residual: stationarity, its scale, the dual signs and
+    complementarity are the row's. So this is the general routine's certificate (every field
+    but the unused reason) when it accepts; None when it does not (the caller then runs
+    :func:`_certify_lists`, which words the reason). Tested field by field against it in
+    ``tests/test_fused_rows.py``.
+    """
+    cert = _certify_row(P, q, x, a, b, z, tol, pmax, pdiag)
+    if not cert.ok:
+        return None
+    primal = cert.primal
+    alo: list[int] = []
+    aup: list[int] = []
+    for i, v in enumerate(x):
+        lo = lb[i]
+        if lo > -_INF:
+            s = (v - lo) / (lo if lo > 1.0 else (-lo if lo < -1.0 else 1.0))
+            if -s > primal:
+                primal = -s
+            if -tol <= s <= tol:
+                alo.append(i)
+        hi = ub[i]
+        if hi < _INF:
+            s = (hi - v) / (hi if hi > 1.0 else (-hi if hi < -1.0 else 1.0))
+            if -s > primal:
+                primal = -s
+            if -tol <= s <= tol:
+                aup.append(i)
+    if primal > tol:
+        return None
+    return tuple.__new__(Certificate, (
+        True, primal, cert.stationarity, cert.dual_sign, cert.complementarity, tol, cert.scale, "",
+        (z,), (), (0.0,) * len(x), False, cert.active, tuple(alo), tuple(aup),
+    ))
+
+
 def _row_in_box(
     sh: Any, q: list[float], x: Any, a: Any, b: float, z: float, lim: Any, ul: list[float], tol: float,
 ) -> tuple[tuple[str, ...]] | None:
-    """The certificate of one row inside input limits when no bound multiplier is nonzero.
-
-    With every bound multiplier zero, :func:`~hcbf_qp.certificate._certify_lists` adds to the
-    one-row certificate (:func:`~hcbf_qp.certificate._certify_row`, the same arithmetic in the
-    same order) only the bounds' relative slacks in its primal residual: stationarity, its scale,
-    the dual signs and complementarity are the row's. So the answer is accepted exactly when
-    the row's certificate accepts it and no bound is violated by more than ``tol`` (relative,
-    the formula of :func:`_certify_lists`); ``(active names,)`` then, else None (the caller
-    runs :func:`_certify_lists`, which words the reason). Tested against
-    :func:`_certify_lists` in ``tests/test_fused_rows.py``.
-    """
-    cert = _certify_row(sh._Pn_list, q, x, a, b, z, tol, sh._pmax_n, sh._pdiag_n)
-    if not cert.ok:
+    """:func:`_row_box_certificate` of a fused step: ``(active names,)`` or None."""
+    lb = [lo - c for lo, c in zip(lim.lower, ul)]
+    ub = [hi - c for hi, c in zip(lim.upper, ul)]
+    cert = _row_box_certificate(sh._Pn_list, q, x, a, b, z, tol, sh._pmax_n, sh._pdiag_n, lb, ub)
+    if cert is None:
         return None
-    act: list[str] = list(sh._row0) if cert.active else []
-    upper: list[str] = []
-    for i, (v, lo0, hi0, c) in enumerate(zip(x, lim.lower, lim.upper, ul)):
-        lo = lo0 - c
-        hi = hi0 - c
-        if lo > -_INF:
-            s = (v - lo) / (lo if lo > 1.0 else (-lo if lo < -1.0 else 1.0))
-            if -s > tol:
-                return None
-            if -tol <= s <= tol:
-                act.append(f"u_min[{i}]")
-        if hi < _INF:
-            s = (hi - v) / (hi if hi > 1.0 else (-hi if hi < -1.0 else 1.0))
-            if -s > tol:
-                return None
-            if -tol <= s <= tol:
-                upper.append(f"u_max[{i}]")
-    return (tuple(act + upper),)
+    act = list(sh._row0) if cert.active else []
+    act += [f"u_min[{i}]" for i in cert.active_lower]
+    act += [f"u_max[{i}]" for i in cert.active_upper]
+    return (tuple(act),)

@@ -226,6 +226,7 @@ class ConicKernel(QPKernel):
         self._trigger = ws.trigger
         self._x = ws.x
         self._lam_a = ws.lam_a[:r]
+        self._lam_x = ws.lam_x
         self._quiet = bool(getattr(backend, "quiet_calls", False))
 
     def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:
@@ -260,6 +261,11 @@ class ConicKernel(QPKernel):
         """Multipliers of the rows at the last answer (CasADi's ``lam_a``, the certificate's sign)."""
         return self._lam_a.tolist()
 
+    @property
+    def z_box(self) -> list[float]:
+        """Multipliers of the bounds at the last answer (CasADi's ``lam_x``)."""
+        return self._lam_x.tolist()
+
 
 class _DirectKernel(QPKernel):
     """A persistent native workspace written from the kernel's arrays (module notes).
@@ -282,6 +288,8 @@ class _DirectKernel(QPKernel):
         self.z_rows: list[float] | None = None
         """Multipliers of the rows at the last short-route answer (None after a slow one); the
         shield's one-row certificate starts from them (and recovers its own if they fail)."""
+        self.z_box: list[float] | None = None
+        """Multipliers of the bounds at the last short-route answer (DAQP's; None otherwise)."""
 
     def _problem(self) -> QPProblem:
         lb, ub = self.lb, self.ub
@@ -364,17 +372,18 @@ class DaqpKernel(_DirectKernel):
                 flag = int(model.update(H=H, f=self.q, A=self.G if self.r else None, bupper=self._bu,
                                         blower=self._bl))
             if flag < 0:
-                self.z_rows = None
+                self.z_rows = self.z_box = None
                 return self._slow_solve(t0)
             x, _, exitflag, info = model.solve()
         except Exception:  # the slow route reports it (a backend failure never escapes)
-            self.z_rows = None
+            self.z_rows = self.z_box = None
             return self._slow_solve(t0)
         if exitflag != 1 and exitflag != 2:
-            self.z_rows = None
+            self.z_rows = self.z_box = None
             return self._slow_solve(t0)
         lam = info["lam"]
         self.z_rows = lam[self.k :].tolist() if lam is not None else None
+        self.z_box = lam[: self.k].tolist() if lam is not None else None
         return self._finish(x, f"exit flag {exitflag}", t0)
 
 
