@@ -118,8 +118,8 @@ def kinds_table(rounds: int, n: int, quick: bool) -> str:
         note = f" ({dropped} states not OPTIMAL on every route left out)" if dropped else ""
         lines.append(f"| {label}{note} | " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append(f"Medians per step over each kind's states x {reps} passes (of the first {n} states of its pool, "
-                 f"those every route solves OPTIMAL), {rounds} interleaved rounds:"
+    lines.append(f"Medians per step over each kind's states x {reps} passes (of the first {n} states of "
+                 f"its pool, those every route solves OPTIMAL), {rounds} interleaved rounds:"
                  " the median of the rounds' medians, in brackets the rounds' range; ratios to the "
                  "closed-form step of the same round. `fused`: the step ran as one compiled Function.")
     return "\n".join(lines)
