@@ -430,3 +430,30 @@ def test_row_in_box_shortcut_is_the_general_certificate(weight):
                 short = _row_box_certificate(sh._Pn_list, q, x, a, b, z, tol, sh._pmax_n, sh._pdiag_n, lb, ub)
                 assert short == full, (short, full)  # every field, bit for bit
     assert agree[True] > 100 and agree[False] > 100, agree
+
+
+def test_relaxed_answer_off_a_bound_is_polished_on_its_active_set():
+    """casadi_daqp on zeroing_sampled's relaxed QP landed 1.47e-8 past an input bound (the exact
+    penalty's q ~ 2e5 beside P = 2): the relax policy now solves it again on its active set and
+    keeps that answer only if the certificate accepts it."""
+    from hcbf_qp.formulation import make_formulation, random_contexts
+
+    form = make_formulation("zeroing_sampled")
+    sh, ref = form.shield("casadi_daqp"), form.shield("daqp_native")
+    polished = 0
+    for _, ctx in random_contexts(form, 60, 11):
+        try:
+            s1 = form.step(sh, ctx)
+        except HcbfError:
+            continue
+        assert s1.status is not Status.OPTIMAL_INACCURATE, s1.message
+        if "polished" in s1.message:
+            polished += 1
+            assert s1.status is Status.RELAXED
+            s2 = form.step(ref, ctx)
+            assert s2.status is Status.RELAXED
+            assert np.abs(s1.u_b - s2.u_b).max() <= 100 * sh.tolerance * max(1.0, np.abs(s2.u_b).max())
+            lo, hi = sh.limits
+            u = np.array(ctx.u_c) + s1.u_b
+            assert np.all(u <= np.array(hi) + 1e-12) and np.all(u >= np.array(lo) - 1e-12)
+    assert polished >= 1

@@ -101,8 +101,14 @@ def relax(sh: Any, rv: Rows, ul: list[float], uref: list[float] | None, u_h: Any
     res = kern.solve_raw()
     if res[1] is not None:
         lim = sh.limits
-        cert = verdict.kernel_certificate(kern, res[1], rv, None if lim is None else lim.lower,
-                                          None if lim is None else lim.upper, ul, sh._relax_tol)
+        lo, hi = (None, None) if lim is None else (lim.lower, lim.upper)
+        cert = verdict.kernel_certificate(kern, res[1], rv, lo, hi, ul, sh._relax_tol)
+        if not cert.ok and _rounding_only(cert):
+            # the exact penalty's weight (q ~ 1e5 beside P ~ 1) leaves an active-set answer about
+            # 1e-8 off its active bounds (casadi_daqp on zeroing_sampled, issue 12): solved again
+            # exactly on its active set (as Backend.solve polishes), kept only if it certifies;
+            # an answer wrong in any other way keeps its verdict
+            res, cert = _polished(sh, kern, res, cert, rv, lo, hi, ul)
         sol = verdict.kernel(sh, kern, res, cert, rv, ul, uref, "relax", kern.backend.name)
         relaxed = f"infeasible ({message}); relaxed: " + ", ".join(
             f"{k} by {v:.3g}" for k, v in sol.slack.items() if v > 0
@@ -120,6 +126,32 @@ def relax(sh: Any, rv: Rows, ul: list[float], uref: list[float] | None, u_h: Any
         f"with the input limits: {', '.join(rows)}",
         rows=rows, status=res[0], backend=kern.backend.name,
     )
+
+
+def _rounding_only(cert: Any) -> bool:
+    """Whether the certificate refused only a primal violation of rounding size (<= 1000 tol)."""
+    t = cert.tol
+    return (cert.stationarity <= t and cert.dual_sign <= t and cert.complementarity <= t
+            and cert.primal <= 1e3 * t)
+
+
+def _polished(
+    sh: Any, kern: Any, res: Any, cert: Any, rv: Rows, lo: Any, hi: Any, ul: list[float],
+) -> tuple[Any, Any]:
+    """The relaxed answer polished on its active set when that one certifies, else unchanged."""
+    from ..solvers.verdict import polish
+
+    try:
+        got = polish(kern.problem(), np.array(res[1]), None, None, None)
+    except Exception:  # pragma: no cover - a singular KKT system: keep the solver's answer
+        return res, cert
+    if got is None:
+        return res, cert
+    x2 = got[0].tolist()
+    cert2 = verdict.kernel_certificate(kern, x2, rv, lo, hi, ul, sh._relax_tol)
+    if not cert2.ok:
+        return res, cert
+    return (res[0], x2, f"{res[2]}; polished on its active set", res[3]), cert2
 
 
 def human(
