@@ -3,7 +3,10 @@
 ``hcbf_qp.compare`` was one 1,121-line module; it became the package ``hcbf_qp/compare/`` (issue
 15 item 3). Its tables and JSON must not change by a byte. ``python tests/_compare_golden.py``
 recorded ``tests/data/compare_golden/*`` on main *before* the split (commit 6cf1c48); the tests in
-``tests/test_compare_golden.py`` rerun the same cases and compare byte for byte.
+``tests/test_compare_golden.py`` rerun the same cases and compare byte for byte. The split passed
+against that recording (through the merges of issue15-seam and issue16-rov, commit dd9bc7a); the
+files were recorded again after merging issue12-fastpath, whose QP polish turns some
+``casadi_daqp`` steps from OPTIMAL_INACCURATE into RELAXED (an intended change of the numbers).
 
 Solve times are the one thing that differs between two runs of the same code, so every run's
 ``times`` are replaced by a deterministic sequence (a function of the run's step count only)
