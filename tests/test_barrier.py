@@ -471,7 +471,7 @@ def test_nothing_is_compiled_per_step(monkeypatch):
 
 
 def test_batch_without_a_c_compiler_falls_back_or_raises(monkeypatch):
-    from hcbf_qp import barrier as barrier_mod
+    from hcbf_qp import barrier_batch as barrier_mod  # where the batch is compiled (issue 15 split)
     from hcbf_qp.errors import CompilerNotAvailableError
 
     good = barrier_mod._jit_options
