@@ -32,17 +32,19 @@ from typing import Any
 import numpy as np
 
 from ._validate import as_float_list
-from .barrier import ConstraintRow, SymbolicBarrier, _dot, _FastRow
+from .barrier import SymbolicBarrier
 from .classk import Linear, as_class_k
+from .constraint_row import ConstraintRow, _OneRow
 from .dynamics import _check_name
 from .errors import NumericalRangeError, RelativeDegreeError, ShapeError
+from .first_order import _dot, _FastRow
 
 __all__ = ["LyapunovRow"]
 
 _isfinite = math.isfinite
 
 
-class LyapunovRow:
+class LyapunovRow(_OneRow):
     r"""The CLF row :math:`\dot V \le -\kappa(V) + \delta` of a barrier object :math:`V`.
 
     Parameters
@@ -61,12 +63,10 @@ class LyapunovRow:
         CLF of relative degree one, e.g. on the velocity error).
     """
 
-    n_rows = 1
-
     def __init__(self, clf: SymbolicBarrier, rate: Any = 1.0, *, name: str | None = None) -> None:
         if not isinstance(clf, SymbolicBarrier):
             raise ShapeError("clf", clf, "a hcbf_qp.barrier.SymbolicBarrier")
-        from .barrier import _check_first_order
+        from .first_order import _check_first_order
 
         try:
             _check_first_order(clf, "LyapunovRow")
@@ -142,28 +142,6 @@ class LyapunovRow:
         return ConstraintRow(
             np.array(a), b, self.name, o[0], {"V": o[0], "LfV": lf, "LgV": np.array(lg), "dV_dt": o[-1]}
         )
-
-    def rows(
-        self,
-        x: Any,
-        u_c: Any,
-        params: Mapping[str, Any] | None = None,
-        rates: Mapping[str, Any] | None = None,
-    ) -> tuple[ConstraintRow, ...]:
-        """``(row(...),)``: the :class:`~hcbf_qp.barrier.RowSource` interface.
-
-        Parameters
-        ----------
-        x : array_like, shape (n,)
-            The state.
-        u_c : array_like, shape (m,)
-            The nominal input.
-        params : mapping of str to array_like, optional
-            As :meth:`row`.
-        rates : mapping of str to array_like, optional
-            As :meth:`row`.
-        """
-        return (self.row(x, u_c, params, rates),)
 
     def row_values(
         self, x: list[float], u_c: list[float], params: Mapping[str, Any], rates: Mapping[str, Any]

@@ -22,6 +22,9 @@ from .errors import NotACBFError, NumericalRangeError
 __all__ = ["ConstraintRow", "RowSource"]
 
 
+
+
+
 @dataclass(frozen=True, slots=True)
 class ConstraintRow:
     r"""One linear constraint :math:`a\,u_b \le b` on the correction :math:`u_b`.
@@ -133,3 +136,52 @@ class RowSource(Protocol):
             As many rows as the source has (``n_rows``, default 1).
         """
         ...
+
+
+class _OneRow:
+    """A row source of one row: :meth:`rows` is ``(row(...),)`` (shared by the barrier rows).
+
+    A subclass defines ``row(x, u_c, params, rates) -> ConstraintRow``.
+    """
+
+    n_rows = 1
+
+    def row(
+        self,
+        x: Any,
+        u_c: Any,
+        params: Mapping[str, Any] | None = None,
+        rates: Mapping[str, Any] | None = None,
+    ) -> ConstraintRow:
+        """The row at ``x`` (each subclass)."""
+        raise NotImplementedError
+
+    def rows(
+        self,
+        x: Any,
+        u_c: Any,
+        params: Mapping[str, Any] | None = None,
+        rates: Mapping[str, Any] | None = None,
+    ) -> tuple[ConstraintRow, ...]:
+        r"""``(row(...),)``: the :class:`RowSource` interface.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state of the source's system.
+        u_c : array_like, shape (m,)
+            The nominal input; the row constrains the correction :math:`u_b` of
+            :math:`u = u_c + u_b`.
+        params : mapping of str to array_like, optional
+            A value for every name of ``parameters`` (a float or a length-1 vector for
+            dimension 1); may be omitted only when there is none.
+        rates : mapping of str to array_like, optional
+            The rates of the time-varying parameters (``rate_names``), and only those; may be
+            omitted only when none varies.
+
+        Returns
+        -------
+        tuple of ConstraintRow
+            The one row of ``row``.
+        """
+        return (self.row(x, u_c, params, rates),)

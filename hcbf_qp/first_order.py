@@ -27,7 +27,7 @@ import numpy as np
 from ._params import _float_vals
 from ._validate import as_float, as_float_list
 from .classk import Linear, as_class_k
-from .constraint_row import ConstraintRow
+from .constraint_row import ConstraintRow, _OneRow
 from .dynamics import ControlAffine, _check_name
 from .errors import NotACBFError, NumericalRangeError, RelativeDegreeError, ShapeError
 
@@ -113,7 +113,7 @@ def _check_first_order(barrier: Any, row: str) -> None:
         )
 
 
-class _BarrierRows:
+class _BarrierRows(_OneRow):
     """What the zeroing and growth rows share: the compiled barrier, its name, its parameters."""
 
     barrier: SymbolicBarrier
@@ -140,46 +140,6 @@ class _BarrierRows:
     def rate_names(self) -> tuple[str, ...]:
         """The time-varying parameters, whose rates :meth:`rows` needs."""
         return tuple(self.barrier.varying)
-
-    def row(
-        self,
-        x: Any,
-        u_c: Any,
-        params: Mapping[str, Any] | None = None,
-        rates: Mapping[str, Any] | None = None,
-    ) -> ConstraintRow:
-        """The row at ``x`` (each subclass)."""
-        raise NotImplementedError
-
-    def rows(
-        self,
-        x: Any,
-        u_c: Any,
-        params: Mapping[str, Any] | None = None,
-        rates: Mapping[str, Any] | None = None,
-    ) -> tuple[ConstraintRow, ...]:
-        r"""``(row(...),)``: the :class:`RowSource` interface.
-
-        Parameters
-        ----------
-        x : array_like, shape (n,)
-            The state of the barrier's system.
-        u_c : array_like, shape (m,)
-            The nominal input; the row constrains the correction :math:`u_b` of
-            :math:`u = u_c + u_b`.
-        params : mapping of str to array_like, optional
-            A value for every parameter of the barrier (a float or a length-1 vector for
-            dimension 1); may be omitted only when the barrier has none.
-        rates : mapping of str to array_like, optional
-            :math:`\dot p_k` for every time-varying parameter, and only those (constant
-            ones take no rate); may be omitted only when none varies.
-
-        Returns
-        -------
-        tuple of ConstraintRow
-            The one row of :meth:`row`.
-        """
-        return (self.row(x, u_c, params, rates),)
 
 
 class ZeroingBarrier(_BarrierRows):

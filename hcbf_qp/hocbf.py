@@ -64,9 +64,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ._params import _as_mapping, _check_keys, _float_vals, _missing, _vals
 from ._validate import as_float, as_float_list
-from .barrier import ConstraintRow, SymbolicBarrier, _as_mapping, _check_keys, _float_vals, _missing, _vals
+from .barrier import SymbolicBarrier
 from .classk import ClassK, Linear, as_class_k
+from .constraint_row import ConstraintRow, _OneRow
 from .dynamics import _Buffered, _check_dim, _check_name
 from .errors import (
     BarrierDefinitionError,
@@ -102,7 +104,7 @@ def derivative_name(name: str, order: int) -> str:
     return f"{name}_d{order}"
 
 
-class HighOrderBarrier:
+class HighOrderBarrier(_OneRow):
     r"""The high-order CBF row of a :class:`~hcbf_qp.barrier.SymbolicBarrier` (module docstring).
 
     Parameters
@@ -151,8 +153,6 @@ class HighOrderBarrier:
         one; a derivative name taken by an existing parameter; a class-K that is not smooth at
         an inner order; a wrong number of class-K functions.
     """
-
-    n_rows = 1
 
     def __init__(
         self,
@@ -509,28 +509,6 @@ class HighOrderBarrier:
                 "order": r,
             },
         )
-
-    def rows(
-        self,
-        x: Any,
-        u_c: Any,
-        params: Mapping[str, Any] | None = None,
-        rates: Mapping[str, Any] | None = None,
-    ) -> tuple[ConstraintRow, ...]:
-        """``(row(...),)``: the :class:`~hcbf_qp.barrier.RowSource` interface.
-
-        Parameters
-        ----------
-        x : array_like, shape (n,)
-            The state.
-        u_c : array_like, shape (m,)
-            The nominal input.
-        params : mapping of str to array_like, optional
-            As :meth:`row`.
-        rates : mapping of str to array_like, optional
-            As :meth:`row`.
-        """
-        return (self.row(x, u_c, params, rates),)
 
     def row_values(
         self, x: list[float], u_c: list[float], params: Mapping[str, Any], rates: Mapping[str, Any]

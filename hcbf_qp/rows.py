@@ -45,8 +45,9 @@ def as_row_source(source: Any) -> Any:
     HcbfWarning
         When a bare barrier was wrapped: which row, with which gain, and how to choose.
     """
-    from .barrier import SymbolicBarrier, ZeroingBarrier, _check_first_order
+    from .barrier import SymbolicBarrier
     from .errors import RelativeDegreeError
+    from .first_order import ZeroingBarrier, _check_first_order
 
     if not isinstance(source, SymbolicBarrier):
         return source
