@@ -118,8 +118,8 @@ class _NoOvershootShield:
         ua = [a + b for a, b in zip(u_c, r.u_b.tolist())]
         sol = self._ball.step(x, ua, params, rates)  # the least change of the paper's u_a
         sol.u_b = sol.u_b + r.u_b
-        if r.active and not sol.active:
-            sol.active = ("region",)
+        if r.intervenes and not sol.active_rows:
+            sol.active_rows = ("region",)
         sol.total_time = time.perf_counter() - t0
         return sol
 

@@ -32,7 +32,7 @@ class Layer(NamedTuple):
 
 LAYERS: tuple[Layer, ...] = (
     Layer("base", 0, ("hcbf_qp", "hcbf_qp.errors", "hcbf_qp._validate", "hcbf_qp.atomic", "hcbf_qp._layers",
-                      "hcbf_qp._recipe")),
+                      "hcbf_qp._recipe", "hcbf_qp._deprecate")),
     Layer("reference law", 1, ("hcbf_qp.paper",)),
     Layer("QP layer", 1, ("hcbf_qp.qp", "hcbf_qp.certificate", "hcbf_qp.solvers")),
     Layer(

@@ -1,11 +1,14 @@
 """Copies and pickles of objects that hold compiled CasADi graphs: rebuilt from their recipe.
 
-A :class:`~hcbf_qp.region.Region`, a :class:`~hcbf_qp.region.RegionLaw` or a
-:class:`~hcbf_qp.shield.Shield` keeps the arguments that built it (its *recipe*: a factory,
-positional and keyword arguments); ``copy.deepcopy`` and ``pickle`` rebuild the object from
-them instead of copying SWIG handles (which cannot be copied). What cannot be pickled (a
-lambda or a local function as a region function, a source without a recipe) raises
-:class:`~hcbf_qp.errors.CopyError` saying so, before any partial output.
+A :class:`~hcbf_qp.region.Region`, a :class:`~hcbf_qp.region.RegionLaw`, a
+:class:`~hcbf_qp.shield.Shield`, and (through :class:`FromRecipe`) a
+:class:`~hcbf_qp.barrier.SymbolicBarrier`, the first-order rows, a
+:class:`~hcbf_qp.hocbf.HighOrderBarrier` and a :class:`~hcbf_qp.clf.LyapunovRow` keep the
+arguments that built them (their *recipe*: a factory, positional and keyword arguments);
+``copy.deepcopy`` and ``pickle`` rebuild the object from them instead of copying SWIG handles
+(which cannot be copied). What cannot be pickled (a lambda or a local function as a region or
+barrier function, a source without a recipe) raises :class:`~hcbf_qp.errors.CopyError` saying
+so, before any partial output.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from typing import Any
 
 from .errors import CopyError
 
-__all__ = ["check_picklable", "deepcopy_recipe", "rebuild"]
+__all__ = ["FromRecipe", "check_picklable", "deepcopy_recipe", "rebuild"]
 
 
 def rebuild(factory: Any, args: tuple[Any, ...], kwargs: dict[str, Any]) -> Any:
@@ -51,3 +54,34 @@ def deepcopy_recipe(
     except Exception as exc:
         raise CopyError(f"{what} cannot be copied: {type(exc).__name__}: {exc}") from exc
     return factory(*args, **kwargs)
+
+
+class FromRecipe:
+    """``copy.deepcopy`` and ``pickle`` through ``self._recipe`` (set by the constructor).
+
+    An object without a recipe (a subclass whose constructor did not set one) raises
+    :class:`~hcbf_qp.errors.CopyError` rather than copying compiled handles.
+    """
+
+    _recipe: tuple[Any, tuple[Any, ...], dict[str, Any]] | None = None
+
+    def _copy_label(self) -> str:
+        return f"{type(self).__name__} {getattr(self, 'name', '?')!r}"
+
+    def _checked_recipe(self) -> tuple[Any, tuple[Any, ...], dict[str, Any]]:
+        recipe = self._recipe
+        if recipe is None:
+            raise CopyError(
+                f"{self._copy_label()} has no recipe to rebuild it from (a subclass with its own "
+                "constructor must set self._recipe = (factory, args, kwargs)); build a new one instead"
+            )
+        return recipe
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle as the recipe that built the object; nothing compiled is copied."""
+        recipe = self._checked_recipe()
+        check_picklable(self._copy_label(), recipe)
+        return (rebuild, recipe)
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Any:
+        return deepcopy_recipe(self._copy_label(), self._checked_recipe(), memo)

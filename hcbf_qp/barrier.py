@@ -84,6 +84,7 @@ from ._params import (
     _param_spec,
     _vals,
 )
+from ._recipe import FromRecipe
 from ._validate import as_float_list
 from .barrier_batch import _CHUNK, BATCH_MODES, BatchMode, _batch, _batch_function
 from .barrier_eval import BarrierBatch, BarrierEval, FastEvaluator, _Layout
@@ -159,7 +160,7 @@ def guard(cond: Any, value: Any, safe: Any) -> Any:
 
 
 
-class SymbolicBarrier:
+class SymbolicBarrier(FromRecipe):
     r"""A barrier :math:`B(x, p)` defined symbolically, compiled once.
 
     Parameters
@@ -240,6 +241,9 @@ class SymbolicBarrier:
         sys = _as_system("dynamics", dynamics)
         self.name = _check_name("name", name)
         spec, const = _param_spec(params, constant)
+        if type(self).__init__ is SymbolicBarrier.__init__:  # copies rebuild from it (issue 16)
+            self._recipe = (type(self), (fn, dynamics, dict(spec)),
+                            {"constant": tuple(sorted(const)), "name": name})
         self.dynamics = sys
         self.n = sys.n
         self.m = sys.m

@@ -108,7 +108,7 @@ class BatchSolution:
         The state was answered by the vectorised path (else by the single step).
     active : ndarray of bool, shape (N, K)
         Constraints holding with equality (to the tolerance), in ``constraint_names`` order.
-        For states the single step answered, from its ``Solution.active``.
+        For states the single step answered, from its ``Solution.active_rows``.
     constraint_names : tuple of str
     messages : dict of int to str
     """
@@ -616,7 +616,7 @@ def _finish(prob: _Problem, tol: float, single: Any, infeasible_here: bool) -> B
             continue
         ub[n] = sol.u_b
         code[n] = _CODE[sol.status]
-        for nm in sol.active:
+        for nm in sol.active_rows:
             if nm in index:
                 act[n, index[nm]] = True
         if sol.message:

@@ -44,6 +44,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ._recipe import FromRecipe
 from ._validate import as_float
 from .dynamics import _Buffered, _check_name
 from .errors import BarrierDefinitionError, NumericalRangeError, ShapeError
@@ -51,7 +52,12 @@ from .errors import BarrierDefinitionError, NumericalRangeError, ShapeError
 __all__ = ["ClassK", "Custom", "Linear", "Power", "Rational", "as_class_k"]
 
 
-class ClassK:
+def _own_recipe(obj: Any, cls: type, args: tuple[Any, ...], kwargs: dict[str, Any]) -> Any:
+    """The recipe of ``cls(*args, **kwargs)``, or None for a subclass (its own constructor)."""
+    return (cls, args, kwargs) if type(obj) is cls else None
+
+
+class ClassK(FromRecipe):
     r"""Base of the extended class-:math:`\mathcal K` functions (see the module docstring).
 
     Subclasses define :meth:`sx`; the float evaluation is compiled from it once.
@@ -127,6 +133,7 @@ class Linear(ClassK):
 
     def __init__(self, gain: float = 1.0) -> None:
         self.gain = as_float("gain", gain, positive=True)
+        self._recipe = _own_recipe(self, Linear, (self.gain,), {})
         self.name = f"linear(gain={self.gain!r})"
         self.smooth = True
         self._compile()
@@ -166,6 +173,7 @@ class Power(ClassK):
     def __init__(self, gain: float = 1.0, exponent: float = 1.0) -> None:
         self.gain = as_float("gain", gain, positive=True)
         self.exponent = as_float("exponent", exponent, positive=True)
+        self._recipe = _own_recipe(self, Power, (self.gain, self.exponent), {})
         self.name = f"power(gain={self.gain!r}, exponent={self.exponent!r})"
         self.smooth = self.exponent >= 1.0
         self._compile()
@@ -195,6 +203,7 @@ class Rational(ClassK):
     def __init__(self, gain: float = 1.0, scale: float = 1.0) -> None:
         self.gain = as_float("gain", gain, positive=True)
         self.scale = as_float("scale", scale, positive=True)
+        self._recipe = _own_recipe(self, Rational, (self.gain, self.scale), {})
         self.name = f"rational(gain={self.gain!r}, scale={self.scale!r})"
         self.smooth = True
         self._compile()
@@ -238,6 +247,7 @@ class Custom(ClassK):
         if not isinstance(smooth, (bool, np.bool_)):
             raise ShapeError("smooth", smooth, "a bool")
         self.smooth = bool(smooth)
+        self._recipe = _own_recipe(self, Custom, (fn,), {"name": name, "smooth": self.smooth})
         if isinstance(fn, ca.Function):
             if fn.n_in() != 1 or fn.n_out() != 1 or fn.nnz_in(0) != 1 or fn.nnz_out(0) != 1:
                 raise BarrierDefinitionError(

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ._recipe import FromRecipe
 from ._validate import as_float_list
 from .barrier import SymbolicBarrier
 from .classk import Linear, as_class_k
@@ -44,7 +45,7 @@ __all__ = ["LyapunovRow"]
 _isfinite = math.isfinite
 
 
-class LyapunovRow(_OneRow):
+class LyapunovRow(FromRecipe, _OneRow):
     r"""The CLF row :math:`\dot V \le -\kappa(V) + \delta` of a barrier object :math:`V`.
 
     Parameters
@@ -74,6 +75,7 @@ class LyapunovRow(_OneRow):
             raise RelativeDegreeError(
                 "clf", clf.name, "a CLF whose L_g V is not identically zero", exc.args[0]
             ) from exc
+        self._recipe = (LyapunovRow, (clf, rate), {"name": name})
         self.clf = clf
         self.name = clf.name if name is None else _check_name("name", name)
         self.m = clf.m

@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from ._deprecate import _WHY_ROWS, renamed
 from ._validate import as_float
 from .errors import InvalidInputError, SolverError, UnknownNameError
 from .qp import Status
@@ -159,8 +160,9 @@ class BallSolution:
         The correction (m/s).
     status : Status
         ``OPTIMAL`` or ``RELAXED`` (the ball was out of reach: the best reachable input).
-    active : tuple of str
-        The active constraints (``"ball"``, ``"speed"``).
+    active_rows : tuple of str
+        The active constraints (``"ball"``, ``"speed"``), as ``Solution.active_rows``. Was
+        ``active`` (a deprecated alias for one release; see ``docs/names.md``).
     backend : str
         Which solve.
     slack : dict of str to float
@@ -171,14 +173,14 @@ class BallSolution:
         Why a step was relaxed.
     """
 
-    __slots__ = ("active", "backend", "backend_status", "message", "policy", "slack", "solve_time",
+    __slots__ = ("active_rows", "backend", "backend_status", "message", "policy", "slack", "solve_time",
                  "status", "total_time", "u_b")
 
     def __init__(
         self,
         u_b: np.ndarray,
         status: Status,
-        active: tuple[str, ...],
+        active_rows: tuple[str, ...],
         backend: str,
         slack: dict[str, float],
         total_time: float,
@@ -186,7 +188,7 @@ class BallSolution:
     ) -> None:
         self.u_b = u_b
         self.status = status
-        self.active = active
+        self.active_rows = active_rows
         self.backend = backend
         self.slack = slack
         self.total_time = total_time
@@ -200,8 +202,20 @@ class BallSolution:
         """Not available without ``u_c``: use ``u_c + u_b``."""
         raise AttributeError("BallSolution has no u: add u_c")
 
+    @property
+    def active(self) -> tuple[str, ...]:
+        """Deprecated alias of :attr:`active_rows`."""
+        renamed("BallSolution", "active", "active_rows", _WHY_ROWS)
+        return self.active_rows
+
+    @active.setter
+    def active(self, value: tuple[str, ...]) -> None:
+        renamed("BallSolution", "active", "active_rows", _WHY_ROWS)
+        self.active_rows = value
+
     def __repr__(self) -> str:
-        return f"BallSolution(u_b={self.u_b.tolist()!r}, status={self.status.name}, active={self.active!r})"
+        return (f"BallSolution(u_b={self.u_b.tolist()!r}, status={self.status.name}, "
+                f"active_rows={self.active_rows!r})")
 
 
 class BallShield:

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ._params import _float_vals
+from ._recipe import FromRecipe
 from ._validate import as_float, as_float_list
 from .classk import Linear, as_class_k
 from .constraint_row import ConstraintRow, _OneRow
@@ -113,7 +114,7 @@ def _check_first_order(barrier: Any, row: str) -> None:
         )
 
 
-class _BarrierRows(_OneRow):
+class _BarrierRows(FromRecipe, _OneRow):
     """What the zeroing and growth rows share: the compiled barrier, its name, its parameters."""
 
     barrier: SymbolicBarrier
@@ -176,6 +177,7 @@ class ZeroingBarrier(_BarrierRows):
 
     def __init__(self, barrier: SymbolicBarrier, gamma: Any = 1.0, *, name: str | None = None) -> None:
         self._bind(barrier, name)
+        self._recipe = (ZeroingBarrier, (barrier, gamma), {"name": name})
         self.class_k = as_class_k("gamma", gamma)
         self.gamma: float | None = self.class_k.gain if isinstance(self.class_k, Linear) else None
 
@@ -314,6 +316,7 @@ class GrowthBarrier(_BarrierRows):
 
     def __init__(self, barrier: SymbolicBarrier, K: float, C: float, *, name: str | None = None) -> None:
         self._bind(barrier, name)
+        self._recipe = (GrowthBarrier, (barrier, K, C), {"name": name})
         self.K = as_float("K", K, positive=True)
         self.C = as_float("C", C, positive=True)
 

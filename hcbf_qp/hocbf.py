@@ -65,6 +65,7 @@ import casadi as ca
 import numpy as np
 
 from ._params import _as_mapping, _check_keys, _float_vals, _missing, _vals
+from ._recipe import FromRecipe
 from ._validate import as_float, as_float_list
 from .barrier import SymbolicBarrier
 from .classk import ClassK, Linear, as_class_k
@@ -104,7 +105,7 @@ def derivative_name(name: str, order: int) -> str:
     return f"{name}_d{order}"
 
 
-class HighOrderBarrier(_OneRow):
+class HighOrderBarrier(FromRecipe, _OneRow):
     r"""The high-order CBF row of a :class:`~hcbf_qp.barrier.SymbolicBarrier` (module docstring).
 
     Parameters
@@ -166,6 +167,8 @@ class HighOrderBarrier(_OneRow):
     ) -> None:
         if not isinstance(barrier, SymbolicBarrier):
             raise ShapeError("barrier", barrier, "a hcbf_qp.barrier.SymbolicBarrier")
+        self._recipe = (HighOrderBarrier, (barrier, class_k), {
+            "growth": growth, "order": order, "max_order": max_order, "name": name})
         self.barrier = barrier
         self.name = barrier.name if name is None else _check_name("name", name)
         self.m = barrier.m

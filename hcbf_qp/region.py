@@ -181,6 +181,7 @@ class Region:
         self._nz = int(z.shape[0])
         self._nth = sum(spec.values())
         self._barrier: SymbolicBarrier | None = None
+        self._relative_degree: tuple[int, str] | None = None  # decided by the first RegionLaw
 
     # -- argument packing ---------------------------------------------------
 
@@ -328,6 +329,7 @@ class Region:
         bar = SymbolicBarrier(
             fn, self.dynamics, params, constant=self.constant, name=name or f"{self.name}_B"
         )
+        bar._recipe = (_region_barrier, (self, name), {})  # fn is a closure: rebuild through the region
         if name is None:
             self._barrier = bar
         return bar
@@ -369,6 +371,10 @@ class Region:
         InvalidInputError
             A gain or ``alpha_max`` not finite and ``> 0``, an unknown ``activation``, a
             ``sign_of_zero`` other than 0 or -1, a ``use_J`` that is not a bool.
+        RelativeDegreeError
+            :math:`L_g s` vanishes identically on this system (relative degree > 1, e.g. a
+            position on a double integrator): the message names the relative degree and the fix,
+            :class:`~hcbf_qp.hocbf.HighOrderBarrier` on :meth:`as_barrier` with ``growth=(K, C)``.
         """
         return RegionLaw(
             self, K=K, C=C, alpha_max=alpha_max, activation=activation, sign_of_zero=sign_of_zero, use_J=use_J
@@ -388,6 +394,11 @@ class Region:
             f"Region(name={self.name!r}, n={self.n}, m={self.m}, center_dim={self.center_dim}, "
             f"theta={self.theta!r}, constant={sorted(self.constant)!r})"
         )
+
+
+def _region_barrier(region: Region, name: str | None) -> SymbolicBarrier:
+    """``region.as_barrier(name)``: the recipe of a region's barrier (copies and pickles)."""
+    return region.as_barrier(name)
 
 
 def circle(
@@ -415,7 +426,7 @@ def circle(
     >>> law = circle().law(K=1.0, C=1.0, alpha_max=4.0)
     >>> r = law.step(x_a=[0.0, 0.0], x_h=[1.0, 0.0], alpha=2.0, alpha_dot=0.0,
     ...              xh_dot=[0.0, 0.0], u_c=[-1.0, 0.0])
-    >>> r.active, round(float(r.u_b[0]) * 22, 12)
+    >>> r.intervenes, round(float(r.u_b[0]) * 22, 12)
     (True, 7.0)
     """
     if dynamics is None:

@@ -76,7 +76,14 @@ from ._params import _as_mapping, _floats
 from ._recipe import check_picklable, deepcopy_recipe, rebuild
 from ._validate import as_float, as_float_list, check_choice
 from .constraint_row import ConstraintRow
-from .errors import InvalidInputError, NotACBFError, NumericalRangeError, OutOfRangeError, ShapeError
+from .errors import (
+    InvalidInputError,
+    NotACBFError,
+    NumericalRangeError,
+    OutOfRangeError,
+    RelativeDegreeError,
+    ShapeError,
+)
 from .paper import ACTIVATIONS, SCALED_RANGE
 from .region_result import RegionLawResult, _barrier_scalars, _smul
 
@@ -94,6 +101,44 @@ _INF = math.inf
 # back to extended-precision decimals for its closed form; a general region function is only
 # available in float64, so the transform raises NumericalRangeError there instead.
 _S_LO, _S_HI = SCALED_RANGE
+
+
+def _check_first_order_region(region: Region) -> None:
+    r"""Refuse the law's first-order row on a region whose :math:`L_g s` vanishes identically.
+
+    :math:`L_g B = D\,L_g s` with :math:`D = dB/ds \ge 0` (zero only at :math:`s = 0`), so
+    :math:`L_g B \equiv 0` exactly when :math:`L_g s \equiv 0`: then the input does not enter
+    :math:`\dot B` (relative degree > 1, e.g. the circle on a position of a double integrator),
+    and the law of eqs. 8-10 applies no correction far from the boundary and cannot act near it.
+    Decided once per region (cached on it) by :func:`hcbf_qp.reldeg.relative_degree`, at
+    construction only (issue 16).
+
+    Raises
+    ------
+    RelativeDegreeError
+        Naming the relative degree and the fix, a
+        :class:`~hcbf_qp.hocbf.HighOrderBarrier` with ``growth=(K, C)`` on
+        :meth:`Region.as_barrier`.
+    """
+    r = region._relative_degree
+    if r is None:
+        from .reldeg import relative_degree
+
+        sys = region.dynamics
+        syms = [v for k, v in region.symbols.items() if k != "x_a"]
+        r = relative_degree(region.s_expr, sys.x, sys.f_sym, sys.g_sym, syms)[:2]
+        region._relative_degree = r
+    if r[0] != 1:
+        deg = f"relative degree {r[0]}" if r[0] else f"no input in its first {region.n} derivatives"
+        raise RelativeDegreeError(
+            "region",
+            region.name,
+            "a region function whose L_g s is not identically zero for the law's first-order row",
+            f"L_g s = 0 (so L_g B = 0) identically ({r[1]}) on system {region.dynamics.name!r}: {deg}; "
+            "the law of eqs. 8-10 (RegionLaw, Region.law) would never correct anything. Use "
+            "hcbf_qp.hocbf.HighOrderBarrier(region.as_barrier(), class_k, growth=(K, C))"
+            + (f" (order {r[0]})" if r[0] else ""),
+        )
 
 
 def _check_sign_of_zero(value: Any) -> float:
@@ -122,6 +167,13 @@ class RegionLaw:
     use_J : bool
         Include :math:`J` (eq. 10), in the law and in its row.
 
+    Raises
+    ------
+    RelativeDegreeError
+        :math:`L_g s` vanishes identically on the region's system (relative degree > 1): the
+        law would never correct anything; use :class:`~hcbf_qp.hocbf.HighOrderBarrier` on
+        :meth:`Region.as_barrier` with ``growth=(K, C)``.
+
     Notes
     -----
     The identities of the paper's proof hold with
@@ -147,6 +199,7 @@ class RegionLaw:
 
         if not isinstance(region, Region):
             raise ShapeError("region", region, "a hcbf_qp.region.Region")
+        _check_first_order_region(region)
         self.region = region
         self.K = as_float("K", K, positive=True)
         self.C = as_float("C", C, positive=True)
@@ -446,7 +499,7 @@ class RegionLaw:
             scale = 1.0
         else:
             a = res.w
-            b = (res.q - res.i) - (res.j if res.active else 0.0)
+            b = (res.q - res.i) - (res.j if res.intervenes else 0.0)
             scale = res.scale
         info = {
             "B": res.B,
@@ -456,7 +509,8 @@ class RegionLaw:
             "i": res.i,
             "q": res.q,
             "j": res.j,
-            "active": res.active,
+            "active": res.intervenes,  # the key of before the rename (issue 15), kept
+            "intervenes": res.intervenes,
             "inside": res.inside,
             "u_b": res.u_b,
         }

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._deprecate import _WHY_BOOL, renamed
+
 __all__ = ["RegionBarrierValue", "RegionLawResult"]
 
 _INF = math.inf
@@ -79,7 +81,7 @@ class RegionLawResult:
 
     Parameters
     ----------
-    u_b, active, s, l, scale, i, q, j
+    u_b, intervenes, s, l, scale, i, q, j
         Stored as the attributes of the same names (below).
     w, u_c : list of float
         Stored as given; the attributes ``w`` and ``u_c`` return them as new arrays.
@@ -92,8 +94,9 @@ class RegionLawResult:
     ----------
     u_b : ndarray, shape (m,)
         The correction of eq. 9.
-    active : bool
-        Whether the law intervenes.
+    intervenes : bool
+        Whether the law intervenes: its switch of eq. 9. Was ``active`` (a deprecated alias
+        for one release; see ``docs/names.md``).
     s, l : float
         Region function and :math:`\alpha^2 - s`.
     scale : float
@@ -111,12 +114,12 @@ class RegionLawResult:
     where they leave float64, never NaN.
     """
 
-    __slots__ = ("_p", "_uc", "_w", "active", "i", "j", "l", "q", "s", "scale", "u_b")
+    __slots__ = ("_p", "_uc", "_w", "i", "intervenes", "j", "l", "q", "s", "scale", "u_b")
 
     def __init__(
         self,
         u_b: np.ndarray,
-        active: bool,
+        intervenes: bool,
         s: float,
         l: float,
         scale: float,
@@ -128,7 +131,7 @@ class RegionLawResult:
         p: tuple[float, float, float, float, float],
     ) -> None:
         self.u_b = u_b
-        self.active = active
+        self.intervenes = intervenes
         self.s = s
         self.l = l
         self.scale = scale
@@ -158,6 +161,12 @@ class RegionLawResult:
     def u_a(self) -> np.ndarray:
         """The applied input :math:`u_c + u_b`."""
         return np.array(self._uc) + self.u_b
+
+    @property
+    def active(self) -> bool:
+        """Deprecated alias of :attr:`intervenes` (a bool; ``Solution.active`` was a tuple of rows)."""
+        renamed("RegionLawResult", "active", "intervenes", _WHY_BOOL)
+        return self.intervenes
 
     @property
     def B(self) -> float:
@@ -203,7 +212,7 @@ class RegionLawResult:
 
     def __repr__(self) -> str:
         return (
-            f"RegionLawResult(u_b={self.u_b!r}, active={self.active}, inside={self.inside}, "
+            f"RegionLawResult(u_b={self.u_b!r}, intervenes={self.intervenes}, inside={self.inside}, "
             f"l={self.l!r}, B={self.B!r}, I={self.I!r}, Q={self.Q!r}, J={self.J!r})"
         )
 

@@ -398,11 +398,11 @@ def test_growth_row_reproduces_the_human_assist_law():
         (row,) = gb.rows(x, u_c, params, rates)
         ev = CIRCLE_B.evaluate(x, params, rates)
         ref = paper.human_assist_law(LfB=ev.LfB, LgB=ev.LgB, dB_dt=ev.dB_dt, B=ev.B, u_h=u_c, K=1.5, C=0.5)
-        assert (row.b < 0) == ref.active
+        assert (row.b < 0) == ref.intervenes
         u = row.min_norm()
         np.testing.assert_allclose(u, ref.u, rtol=1e-13, atol=1e-13 * (np.abs(ref.u).max() + 1e-300))
         assert math.isclose(row.info["I"], ref.I, rel_tol=1e-15) and row.info["Q"] == ref.Q
-        actives += ref.active
+        actives += ref.intervenes
     assert 10 < actives < 290
 
 

@@ -140,7 +140,7 @@ def test_one_row_is_the_shields_closed_form_bit_for_bit():
     for n in range(N):
         s = sh.step([0.0], [0.0, 0.0], {"A": A[n][None, :], "b": b[n : n + 1]}, {})
         assert np.array_equal(s.u_b, sol.u_b[n])
-        assert bool(sol.active[n, 0]) == (s.active == ("row",))
+        assert bool(sol.active[n, 0]) == (s.active_rows == ("row",))
     assert sol.batched.all()
 
 
@@ -274,7 +274,7 @@ def test_batch_shield_matches_single_steps():
         assert sol.status[n] is s.status
         assert np.abs(sol.u_b[n] - s.u_b).max() <= 10 * sh.tolerance * max(1.0, np.abs(s.u_b).max())
         names = tuple(nm for nm, a in zip(sol.constraint_names, sol.active[n]) if a)
-        assert set(names) == set(s.active)
+        assert set(names) == set(s.active_rows)
         n_ok += 1
     assert n_ok > N // 2
     assert sol.batched.mean() > 0.9

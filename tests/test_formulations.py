@@ -121,7 +121,7 @@ def test_circle_is_the_papers_law(backend):
         sol = form.step(sh, ctx)
         assert sol.status is Status.OPTIMAL
         assert close(sol.u_b, ref.u_b, tol), (ctx, sol.u_b, ref.u_b)
-        active += ref.active
+        active += ref.intervenes
     assert 50 < active < 250
 
 
@@ -334,13 +334,13 @@ def test_input_limited_policies():
     relax = make_formulation("input_limited")
     sol = relax.step(relax.shield(), _demanding())
     assert sol.status is Status.RELAXED and sol.backend_status is Status.INFEASIBLE
-    assert sol.slack["region"] > 0 and np.all(sol.u <= np.array(lim_hi) + 1e-9)
-    assert sol.u[0] == pytest.approx(2.0)  # as much as the vehicle can, toward the centre
+    assert sol.slack["region"] > 0 and np.all(sol.u_a <= np.array(lim_hi) + 1e-9)
+    assert sol.u_a[0] == pytest.approx(2.0)  # as much as the vehicle can, toward the centre
     human = make_formulation("input_limited", infeasible="human")
     assert human.needs == ("u_h",)
     sol = human.step(human.shield(), _demanding())
     assert sol.status is Status.FALLBACK and sol.policy == "human"
-    np.testing.assert_allclose(sol.u, [2.0, -1.6])  # u_h clipped to the limits
+    np.testing.assert_allclose(sol.u_a, [2.0, -1.6])  # u_h clipped to the limits
     strict = make_formulation("input_limited", infeasible="raise")
     with pytest.raises(InfeasibleError) as info:
         strict.step(strict.shield(), _demanding())
@@ -350,7 +350,7 @@ def test_input_limited_policies():
         relax.shield(),
         Context(x_a=[0.0, 0.0], x_h=[0.1, 0.0], xh_dot=[0.0, 0.0], alpha=0.8, alpha_dot=0.0, u_c=[-2.5, 0.0]),
     )
-    assert ok.status is Status.OPTIMAL and ok.u[0] == pytest.approx(-1.2)
+    assert ok.status is Status.OPTIMAL and ok.u_a[0] == pytest.approx(-1.2)
     assert lim_lo == relax.options["lower"]
 
 
@@ -397,7 +397,7 @@ def test_obstacle_against_the_input_limits_is_reported_by_the_documented_policy(
     human = make_formulation("obstacle", input_limits=lim, infeasible="human")
     sol = human.step(human.shield(), ctx)
     assert sol.status is Status.FALLBACK and "obstacle" in sol.infeasible_rows
-    np.testing.assert_allclose(sol.u, [0.3, 0.4])
+    np.testing.assert_allclose(sol.u_a, [0.3, 0.4])
     raise_ = make_formulation("obstacle", input_limits=lim, infeasible="raise")
     with pytest.raises(InfeasibleError):
         raise_.step(raise_.shield(), ctx)

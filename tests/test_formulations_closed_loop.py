@@ -122,7 +122,7 @@ def test_zeroing_correction_blows_up_next_to_the_centre_while_the_region_shrinks
             C=1.0,
             alpha_max=1.0,
         )
-        assert not ref.active  # the paper's law does not act there
+        assert not ref.intervenes  # the paper's law does not act there
     # (2 alpha alpha' + gamma (alpha^2 - r^2)) / 2 -> (0.6 - 0.09) / 2 = 0.255 m^2/s
     np.testing.assert_allclose(products[1:], 0.255, rtol=1e-3)
 

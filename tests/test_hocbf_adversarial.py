@@ -43,5 +43,5 @@ def test_obstacle_is_never_entered(angle, dist, pulls, attraction):
         uc = np.clip(np.array(pulls[k // 50]) - attraction * x[:2], -U, U)
         sol = SHIELD.step(x.tolist(), uc.tolist(), c, {})
         assert sol.status.name == "OPTIMAL"
-        x = rk4_hold(DI, x, np.array(sol.u), 0.01, 2, mon)
+        x = rk4_hold(DI, x, np.array(sol.u_a), 0.01, 2, mon)
     assert worst >= 0.0  # outside the obstacle at every RK4 substep (the margin covers the hold)

@@ -89,6 +89,6 @@ def test_shield_scalar_inputs_for_one_input():
     si1 = dynamics.single_integrator(1)
     wall = ZeroingBarrier(SymbolicBarrier(lambda x: 1.0 - x[0], si1, name="wall"))
     ref = Shield(wall, objective="reference", input_limits=(-1.0, 1.0))
-    assert ref.step([0.5], 0.0, u_ref=3.0).u.tolist() == ref.step([0.5], [0.0], u_ref=[3.0]).u.tolist()
+    assert ref.step([0.5], 0.0, u_ref=3.0).u_a.tolist() == ref.step([0.5], [0.0], u_ref=[3.0]).u_a.tolist()
     with pytest.raises(InvalidInputError):
         ref.step([0.5], True)

@@ -43,7 +43,7 @@ def law(**kw):
 def test_worked_example_inside_active():
     # e = (1, 0), s = 1, l = 3, B = 1/9, dB/ds = s^2 (3l + 2s)/l^3 = 11/27
     r = law()
-    assert r.inside and r.active
+    assert r.inside and r.intervenes
     assert r.B == pytest.approx(1 / 9, rel=1e-15)
     assert r.LgB.tolist() == pytest.approx([-22 / 27, 0.0], rel=1e-15)
     assert r.I == pytest.approx(22 / 27, rel=1e-15)
@@ -66,7 +66,7 @@ def test_worked_example_outside_active():
         x_a=[0.0, 0.0], x_h=[3.0, 4.0], alpha=3.0, alpha_dot=0.7, xh_dot=[1.0, 2.0],
         u_c=[-3.5, -4.0], K=1.0, C=3.0, alpha_max=6.0,
     )
-    assert not r.inside and r.active
+    assert not r.inside and r.intervenes
     assert (r.B, r.I, r.Q, r.J) == pytest.approx((25.0, 75.0, -14.0, 125.0), rel=1e-15)
     assert r.u_b.tolist() == pytest.approx([12.84, 17.12], rel=1e-14)  # 214/100 * (6, 8)
     # B' = I + LgB u_b = 75 - 214 = -139 = Q - J < 0
@@ -76,7 +76,7 @@ def test_worked_example_outside_active():
 
 def test_worked_example_inside_inactive():
     r = law(u_c=[1.0, 0.0])  # F-AC moves toward x_h: I = -22/27 < Q
-    assert r.inside and not r.active
+    assert r.inside and not r.intervenes
     assert r.u_b.tolist() == [0.0, 0.0]
     assert r.I == pytest.approx(-22 / 27, rel=1e-15)
 
@@ -84,12 +84,12 @@ def test_worked_example_inside_inactive():
 def test_human_assist_worked_example():
     # I = LfB + LgB u_h + dB/dt = 0.5 + (2, 0).(1, 3) + 0.5 = 3;  Q = K B + C = 2*0.5 + 1 = 2
     r = paper.human_assist_law(LfB=0.5, LgB=[2.0, 0.0], dB_dt=0.5, B=0.5, u_h=[1.0, 3.0], K=2.0, C=1.0)
-    assert r.active and (r.I, r.Q) == (3.0, 2.0)
+    assert r.intervenes and (r.I, r.Q) == (3.0, 2.0)
     assert r.u.tolist() == [-0.5, 0.0]  # -(3 - 2)/4 * (2, 0)
     # active: B' = I + LgB u = Q
     assert 3.0 + 2.0 * r.u[0] == 2.0
     r = paper.human_assist_law(LfB=0.0, LgB=[2.0, 0.0], dB_dt=0.0, B=0.5, u_h=[0.5, 3.0], K=2.0, C=1.0)
-    assert not r.active and r.u.tolist() == [0.0, 0.0]
+    assert not r.intervenes and r.u.tolist() == [0.0, 0.0]
 
 
 def test_human_assist_not_a_cbf():
@@ -168,7 +168,7 @@ def test_near_boundary_matches_high_precision(rel_l, alpha_dot):
         r = paper.proposed_law(**kw)
         assert r.l > 0  # the construction puts the vehicle just inside
         ref, active, _ = mp_law(**kw)
-        assert r.active == active
+        assert r.intervenes == active
         scale = max(1.0, float(np.max(np.abs(ref))))
         assert np.max(np.abs(r.u_b - ref)) <= 1e-12 * scale
 
@@ -195,7 +195,7 @@ def test_tiny_l_reaches_finite_limit_without_warnings(l_abs):
                 _ = (r.B, r.I, r.Q, r.J, r.LgB, r.LgB_norm2, r.dB_dalpha, r.u_a)
         assert r.l > 0
         ref, active, B = mp_law(**kw)
-        assert r.active == active
+        assert r.intervenes == active
         assert np.all(np.isfinite(r.u_b))
         for v in (r.B, r.I, r.Q, r.J):
             assert not math.isnan(v)
@@ -224,7 +224,7 @@ def test_at_centre_law_is_zero():
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             r = law(x_a=[0.3, -0.2], x_h=[0.3, -0.2], alpha=alpha, alpha_dot=-1.0, u_c=[5.0, -3.0])
-        assert not r.active
+        assert not r.intervenes
         assert r.u_b.tolist() == [0.0, 0.0]
         assert r.LgB.tolist() == [0.0, 0.0]
         assert math.isfinite(r.Q) and math.isfinite(r.I)
@@ -294,7 +294,7 @@ def test_law_gradients_match_barrier():
         Q_ref = sg * alpha / 2.0 * (bv.B + 1.0) - bv.dB_dalpha * ad
         assert r.Q == pytest.approx(Q_ref, rel=1e-10, abs=1e-12 * (abs(bv.B) + 1))
         ub_ref, active, _ = mp_law(x_a, x_h, alpha, ad, xhd, u_c, 1.0, 1.0, 2.0, f=f, g=g, dps=60)
-        assert r.active == active
+        assert r.intervenes == active
         np.testing.assert_allclose(r.u_b, ub_ref, rtol=1e-11, atol=1e-12 * (1 + np.abs(ub_ref).max()))
 
 
@@ -341,7 +341,7 @@ def test_identities(kw):
         np.abs(kw["u_c"]).sum() + np.abs(r.u_b).sum() + np.abs(kw["xh_dot"]).sum()
     ) + abs(bv.dB_dalpha * kw["alpha_dot"])
     tol = 1e-11 * scale
-    if not r.active:
+    if not r.intervenes:
         assert r.u_b.tolist() == [0.0, 0.0]
         assert Bd <= target + tol
     elif r.inside:
@@ -359,7 +359,7 @@ def test_identities(kw):
 @given(law_cases())
 def test_result_quantities_consistent(kw):
     r = paper.proposed_law(**kw)
-    assert r.active == (r.i > r.q)
+    assert r.intervenes == (r.i > r.q)
     # the reported unscaled values are the scaled ones times dB/ds
     if math.isfinite(r.scale) and r.scale > 0 and math.isfinite(r.q):
         assert r.I == pytest.approx(r.scale * r.i, rel=1e-15)
@@ -380,10 +380,10 @@ def test_switches(kw):
         np.testing.assert_array_equal(base.u_b, off.u_b)
         np.testing.assert_array_equal(base.u_b, noj.u_b)
     else:
-        assert off.active >= base.active  # offset switches on whenever as-printed does
-        if base.active:
+        assert off.intervenes >= base.intervenes  # offset switches on whenever as-printed does
+        if base.intervenes:
             np.testing.assert_array_equal(base.u_b, off.u_b)
-        if noj.active:  # without J, active outside: B' = Q exactly (the human-assist shape)
+        if noj.intervenes:  # without J, active outside: B' = Q exactly (the human-assist shape)
             Bd, _ = bdot(noj, kw)
             assert Bd == pytest.approx(noj.Q, abs=1e-9 * (abs(noj.Q) + abs(noj.I) + 1))
 
@@ -393,7 +393,7 @@ def test_sign_of_zero_switch_at_boundary():
     kw = dict(x_a=[0.0, 0.0], x_h=[0.6, 0.8], alpha=1.0, alpha_dot=0.0, xh_dot=[0.0, 0.0],
               u_c=[-1.0, 0.0], K=1.0, C=1.0, alpha_max=1.0)
     r0 = paper.proposed_law(**kw)
-    assert r0.l == 0.0 and r0.Q == 0.0 and r0.J == 0.0 and r0.active
+    assert r0.l == 0.0 and r0.Q == 0.0 and r0.J == 0.0 and r0.intervenes
     # B' = I - (I - 0) = 0: the radial velocity vanishes
     assert float(np.dot(r0.u_a, [0.6, 0.8])) == pytest.approx(0.0, abs=1e-15)
     r1 = paper.proposed_law(**kw, sign_of_zero=-1)
@@ -444,7 +444,7 @@ def test_batch_equals_scalar_bitwise(variant):
                for key, v in kw.items()}
         r = paper.proposed_law(**one, **extra)
         assert np.array_equal(r.u_b, b.u_b[k]), k
-        assert r.active == b.active[k]
+        assert r.intervenes == b.active[k]
         for name in ("s", "l", "scale", "i", "q", "j"):
             assert getattr(r, name) == getattr(b, name)[k] or (
                 math.isnan(getattr(r, name)) and math.isnan(getattr(b, name)[k])
@@ -735,7 +735,7 @@ def test_extreme_magnitudes_match_high_precision(case):
         general = paper.proposed_law(**{**kw, "K": 1, "C": 1})  # int gains: the validating path
         batch = {k: (np.array([v]) if isinstance(v, list) and k == "x_a" else v) for k, v in kw.items()}
         b = paper.proposed_law_batch(**batch)
-    assert r.active == ref["active"] == bool(b.active[0]) == general.active
+    assert r.intervenes == ref["active"] == bool(b.active[0]) == general.intervenes
     scale = max(1.0, max(abs(v) for v in ref["u_b"]))
     assert np.max(np.abs(r.u_b - ref["u_b"])) <= 1e-12 * scale
     for got, want in zip(r.u_b, ref["u_b"]):  # relative too: these corrections may be tiny
@@ -755,7 +755,7 @@ def test_extreme_magnitudes_match_high_precision(case):
 def test_issue_reproducers_exact_values():
     """The three numbers of issue 10 item 7, by hand."""
     r = law(alpha=1e300, alpha_max=1e300)
-    assert not r.active and r.u_b.tolist() == [0.0, 0.0] and r.Q == 1.0  # a (K B + C), B ~ 1e-1200
+    assert not r.intervenes and r.u_b.tolist() == [0.0, 0.0] and r.Q == 1.0  # a (K B + C), B ~ 1e-1200
     b = paper.proposed_law_batch(**{**BASE, "x_a": np.zeros((1, 2)), "alpha": 1e300, "alpha_max": 1e300})
     assert not math.isnan(b.q[0]) and b.Q[0] == 1.0 and not b.active[0]
     r = law(x_h=[1e-200, 0.0], alpha=1e-100, alpha_max=1.0)
@@ -783,7 +783,7 @@ def test_extreme_rows_in_a_batch_equal_the_scalar_law():
         one = {key: (v[k] if isinstance(v, np.ndarray) and v.ndim >= 1 else v) for key, v in kw.items()}
         r = paper.proposed_law(**one)
         np.testing.assert_array_equal(r.u_b, b.u_b[k])
-        assert r.active == b.active[k]
+        assert r.intervenes == b.active[k]
         for name in ("Q", "I", "B", "J"):
             assert getattr(r, name) == pytest.approx(getattr(b, name)[k], rel=1e-15, abs=0), (k, name)
 
@@ -817,7 +817,7 @@ def test_beta_rate_overflow_is_typed():
 def test_human_assist_tiny_but_nonzero_LgB_is_solved():
     # I = 1e-200 * 1e201 = 10 > Q = 2;  u = -(I - Q) / |LgB|^2 LgB = -8e200 e_1 (was "L_g B = 0")
     r = paper.human_assist_law(LfB=0.0, LgB=[1e-200, 0.0], dB_dt=0.0, B=1.0, u_h=[1e201, 0.0], K=1.0, C=1.0)
-    assert r.active and r.u[0] == pytest.approx(-8e200, rel=1e-15) and r.u[1] == 0.0
+    assert r.intervenes and r.u[0] == pytest.approx(-8e200, rel=1e-15) and r.u[1] == 0.0
     assert r.I + 1e-200 * r.u[0] == pytest.approx(r.Q, rel=1e-14)  # B' = Q: the CBF condition is tight
     with pytest.raises(NotACBFError):
         paper.human_assist_law(LfB=5.0, LgB=[0.0, -0.0], dB_dt=0.0, B=0.5, u_h=[1.0, 1.0], K=1.0, C=1.0)
@@ -861,7 +861,7 @@ def test_extreme_magnitudes_against_mpmath(kw):
     assume(abs(ref["I"] - ref["Q"]) > 1e-12 * (abs(ref["I"]) + abs(ref["Q"])) or ref["I"] == ref["Q"])
     batch = paper.proposed_law_batch(**{**kw, "x_a": np.zeros((1, 2))})
     np.testing.assert_array_equal(batch.u_b[0], r.u_b)
-    assert r.active == ref["active"] == bool(batch.active[0])
+    assert r.intervenes == ref["active"] == bool(batch.active[0])
     scale = max(1.0, max(abs(v) for v in ref["u_b"]))
     assert np.max(np.abs(r.u_b - ref["u_b"])) <= 1e-12 * scale
     for name in ("B", "I", "Q", "J"):

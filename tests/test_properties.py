@@ -78,7 +78,7 @@ def test_batched_law_never_returns_nan_and_equals_scalar(kw):
     assert (e1 is None) == (eb is None), (e1, eb)
     if e1 is None:
         np.testing.assert_array_equal(rb.u_b[0], r1.u_b)
-        assert bool(rb.active[0]) == r1.active
+        assert bool(rb.active[0]) == r1.intervenes
 
 
 SHIELD = Shield(circle().law(K=1.0, C=1.0, alpha_max=1.0), backend="closed_form")
@@ -112,7 +112,7 @@ def test_shield_agrees_with_the_closed_form_or_says_why(kw):
             i_round = 8 * np.finfo(float).eps * w_norm * speeds  # inf where that overflows: any side
         if ref.l < 0 and err_ub > 1e-9 * scale and abs(ref.I - ref.Q) <= i_round:
             w = -2.0 * e
-            flipped = np.zeros(2) if ref.active else -((ref.I + ref.J) - ref.Q) / (w @ w) * w
+            flipped = np.zeros(2) if ref.intervenes else -((ref.I + ref.J) - ref.Q) / (w @ w) * w
             err_ub = np.abs(sol.u_b - flipped).max()
         assert err_ub <= 1e-9 * scale
 

@@ -83,7 +83,7 @@ def assert_matches_paper(r, p, scale_i, tol=TOL):
     assert abs(r.i - p.i) <= tol * scale_i, (r.i, p.i, scale_i)
     ww = float(r.w @ r.w)
     assert abs(r.j - p.j) <= tol * (scale_i + ww)
-    if r.active != p.active:
+    if r.intervenes != p.intervenes:
         assert abs(p.i - p.q) <= 4 * tol * (scale_i + ww), (r, p)
     nw = math.sqrt(ww)
     mag = (scale_i + abs(p.q) + abs(p.j)) / nw if nw > 0 else 0.0
@@ -181,7 +181,7 @@ def test_circle_law_equals_paper_seeded_sweep(where, opts):
         case = _case(rng, where=where)
         r, p = run_both(CIRCLE, case, opts)
         assert_matches_paper(r, p, _scale_i(case))
-        n_active += p.active
+        n_active += p.intervenes
     assert n_active > 0  # outside with "offset" the law is always active (i + j >= 0 > q)
 
 
@@ -246,7 +246,7 @@ def test_circle_law_equals_paper_hypothesis(case, opts):
     row = CIRCLE.law(**_split(case)[0], **opts).row_from(r)
     u_qp = row.min_norm()
     assert np.max(np.abs(u_qp - r.u_b)) <= 1e-13 * (np.max(np.abs(r.u_b)) + 1e-300) or (
-        not r.active and not u_qp.any()
+        not r.intervenes and not u_qp.any()
     )
 
 
@@ -329,7 +329,7 @@ def test_general_dynamics_equal_paper_with_f_and_g(reg, sys):
             assert r.s == p.s and r.l == p.l and r.q == p.q
             scale = _scale_i(case, G=G, F=F) + float(np.abs(p.w) @ np.abs(p.w))
             assert abs(r.i - p.i) <= TOL * scale
-            if r.active == p.active:
+            if r.intervenes == p.intervenes:
                 ww = float(p.w @ p.w)
                 mag = (scale + abs(p.q) + abs(p.j)) / math.sqrt(ww) if ww else 0.0
                 assert np.max(np.abs(r.u_b - p.u_b)) <= TOL * (np.max(np.abs(p.u_b)) + mag)
@@ -452,7 +452,7 @@ def test_piecewise_barrier_overflow_raises_not_nan():
         res, p = run_both(CIRCLE, case, {})
         assert res.B == math.inf and np.isfinite(res.u_b).all()
         assert_matches_paper(res, p, _scale_i(case))
-    assert res.active
+    assert res.intervenes
 
 
 # ---------------------------------------------------------------------------
@@ -507,10 +507,10 @@ def test_cbf_identities(which):
         Bd, mag, bv = _B_dot(reg, sys, res, st_, th, thd)
         bound = math.copysign(1.0, res.l) * (c["alpha"] / c["alpha_max"]) * (c["K"] * bv.B + c["C"])
         tol = 1e-9 * (mag + abs(bound))
-        if res.active and res.inside:
+        if res.intervenes and res.inside:
             assert abs(Bd - (c["alpha"] / c["alpha_max"]) * (c["K"] * bv.B + c["C"])) <= tol
             counts["active_in"] += 1
-        elif res.active:
+        elif res.intervenes:
             assert Bd < 0.0
             counts["active_out"] += 1
         else:
@@ -530,7 +530,7 @@ def test_ellipse_law_matches_finite_difference_of_B_along_the_motion():
             continue
         gains, st_ = _split(c)
         res = ELLIPSE.law(**gains).step(**st_, theta=th, theta_dot=thd)
-        if not res.active or res.l < 0.05 * c["alpha"] ** 2:
+        if not res.intervenes or res.l < 0.05 * c["alpha"] ** 2:
             continue
         xdot = sys.xdot(st_["x_a"], res.u_a)
 
@@ -630,19 +630,21 @@ def test_row_reproduces_eq9_through_the_min_norm_qp(opts):
             res = law.step(**st_)
             row = law.row_from(res)
             assert isinstance(row, ConstraintRow) and np.isfinite(row.a).all() and math.isfinite(row.b)
-            assert (row.b < 0) == res.active
+            assert (row.b < 0) == res.intervenes
             u = row.min_norm()
             assert (
-                np.max(np.abs(u - res.u_b)) <= 1e-13 * np.max(np.abs(res.u_b)) if res.active else not u.any()
+                np.max(np.abs(u - res.u_b)) <= 1e-13 * np.max(np.abs(res.u_b))
+                if res.intervenes
+                else not u.any()
             )
             assert row.residual(res.u_b) <= 1e-12 * (abs(row.b) + 1)
             # the row is the unscaled eq. 9 row divided by D > 0
             if res.q != math.inf:
                 np.testing.assert_allclose(row.a * res.scale, res.LgB, rtol=1e-15)
-                Jterm = res.J if res.active else 0.0
+                Jterm = res.J if res.intervenes else 0.0
                 unscaled_b = res.Q - res.I - Jterm
                 assert math.isclose(row.b * res.scale, unscaled_b, rel_tol=1e-9, abs_tol=1e-9 * abs(res.I))
-            seen.add((res.active, res.inside))
+            seen.add((res.intervenes, res.inside))
     assert len(seen) >= 3
 
 
@@ -651,7 +653,7 @@ def test_row_at_the_centre_is_unscaled_and_finite():
     res = law.step(
         x_a=[1.0, 1.0], x_h=[1.0, 1.0], alpha=2.0, alpha_dot=-1.0, xh_dot=[3.0, 0.0], u_c=[1.0, 0.0]
     )
-    assert res.q == math.inf and not res.active
+    assert res.q == math.inf and not res.intervenes
     row = law.row_from(res)
     assert row.info["scale"] == 1.0
     np.testing.assert_array_equal(row.a, [0.0, 0.0])
@@ -701,17 +703,56 @@ def test_numpy_scalars_take_the_fast_path(monkeypatch):
 # ---------------------------------------------------------------------------
 
 
-def test_not_a_cbf_for_relative_degree_two():
-    reg = region.circle(dynamics.double_integrator(2), position=(0, 1), name="di_circle")
-    law = reg.law(K=1.0, C=1.0, alpha_max=2.0)
-    with pytest.raises(NotACBFError, match=r"di_circle"):  # moving outward fast: must act, L_g s = 0
-        law.step(
-            x_a=[0.9, 0.0, 5.0, 0.0], x_h=[0.0, 0.0], alpha=1.0, alpha_dot=0.0, xh_dot=[0, 0], u_c=[0, 0]
-        )
-    res = law.step(
-        x_a=[0.1, 0.0, 0.0, 0.0], x_h=[0.0, 0.0], alpha=1.0, alpha_dot=0.0, xh_dot=[0, 0], u_c=[0, 0]
+def test_law_refuses_a_region_of_relative_degree_two():
+    """Issue 16: L_g s = 0 identically (a position on a double integrator) is refused at construction."""
+    from hcbf_qp.errors import RelativeDegreeError
+    from hcbf_qp.hocbf import HighOrderBarrier
+    from hcbf_qp.region import RegionLaw
+
+    di = dynamics.double_integrator(2)
+    reg = region.circle(di, position=(0, 1), name="di_circle")
+    msg = (r"region='di_circle'.*L_g s = 0 \(so L_g B = 0\) identically \(structural\) on system "
+           r"'double_integrator_2': relative degree 2.*HighOrderBarrier\(region.as_barrier\(\), class_k, "
+           r"growth=\(K, C\)\) \(order 2\)")
+    with pytest.raises(RelativeDegreeError, match=msg):
+        reg.law(K=1.0, C=1.0, alpha_max=2.0)
+    with pytest.raises(RelativeDegreeError, match=msg):  # the class itself, and again (cached verdict)
+        RegionLaw(reg, K=1.0, C=1.0, alpha_max=2.0)
+    assert reg._relative_degree == (2, "structural")
+    # a shaped region (theta) on the same system: refused too
+    ell = region.Region(
+        lambda x_a, x_h, axes: ((x_a[0] - x_h[0]) / axes[0]) ** 2 + ((x_a[1] - x_h[1]) / axes[1]) ** 2,
+        di, center_dim=2, theta={"axes": 2}, constant=("axes",), name="di_ellipse",
     )
-    assert not res.active
+    with pytest.raises(RelativeDegreeError, match=r"di_ellipse.*relative degree 2"):
+        ell.law(K=1.0, C=1.0, alpha_max=2.0)
+    # the fix the message names builds, with the order it names
+    hb = HighOrderBarrier(reg.as_barrier(), 1.0, growth=(1.0, 1.0))
+    assert hb.order == 2
+
+
+def test_law_refuses_a_numerical_identity_and_accepts_a_pointwise_zero():
+    from hcbf_qp.errors import RelativeDegreeError
+
+    di = dynamics.double_integrator(2)
+    # the velocity enters s only through cosh^2 - sinh^2 - 1 = 0, which simplify leaves alone
+    reg = region.Region(
+        lambda x_a, x_h: (ca.sumsqr(x_h - x_a[:2])
+                          + (ca.cosh(x_a[2]) ** 2 - ca.sinh(x_a[2]) ** 2 - 1.0) * x_a[3]),
+        di, center_dim=2, name="hidden_zero",
+    )
+    with pytest.raises(RelativeDegreeError,
+                       match=r"hidden_zero.*identically \(numerical\).*relative degree 2"):
+        reg.law(K=1.0, C=1.0, alpha_max=2.0)
+    # L_g s of the unicycle's circle is zero at some states (heading across the radius), not
+    # identically: the law is built and acts through the speed input
+    law = UNI_CIRCLE.law(K=1.0, C=1.0, alpha_max=2.0)
+    assert UNI_CIRCLE._relative_degree == (1, "structural")
+    res = law.step(x_a=[0.95, 0.0, 0.0], x_h=[0.0, 0.0], alpha=1.0, alpha_dot=0.0, xh_dot=[0, 0],
+                   u_c=[1.0, 0.0])
+    assert res.intervenes and res.u_b[0] < 0.0 and res.u_b[1] == 0.0
+    CIRCLE.law(K=1.0, C=1.0, alpha_max=2.0)
+    assert CIRCLE._relative_degree == (1, "structural")
 
 
 def test_law_input_validation():

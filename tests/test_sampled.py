@@ -77,7 +77,7 @@ def test_two_ball_projection_is_optimal_and_matches_the_socp():
         assert b.status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
         tol = socp.tolerance * (1.0 if b.status is Status.OPTIMAL else 10.0)
         assert np.abs(a.u_b - b.u_b).max() <= tol * max(1.0, float(np.abs(a.u_b).max()))
-        both += len(a.active) == 2
+        both += len(a.active_rows) == 2
     assert both > 20  # the two-active case (the sphere intersection) was exercised
 
 

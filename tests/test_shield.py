@@ -111,8 +111,8 @@ def test_every_backend_reproduces_the_paper_law(backend, where):
         assert err <= 100 * tol * scale, (backend, c, sol.u_b, ref.u_b)
         if backend == "closed_form":
             assert err <= 1e-12 * scale
-            assert (sol.active == ("circle",)) == ref.active
-        np.testing.assert_allclose(sol.u, np.array(c["u_c"]) + sol.u_b)
+            assert (sol.active_rows == ("circle",)) == ref.intervenes
+        np.testing.assert_allclose(sol.u_a, np.array(c["u_c"]) + sol.u_b)
 
 
 @settings(max_examples=300)
@@ -149,7 +149,7 @@ def test_solution_fields():
     c = dict(x_a=[0.0, 0.0], x_h=[1.0, 0.0], alpha=1.5, alpha_dot=0.0, xh_dot=[0.0, 0.0], u_c=[-1.0, 0.0])
     sol = step(SHIELDS["closed_form"], c)
     assert sol.status is Status.OPTIMAL and sol.backend == "closed_form"
-    assert sol.active == ("circle",) and sol.slack == {} and sol.slack_penalty == 0.0
+    assert sol.active_rows == ("circle",) and sol.slack == {} and sol.slack_penalty == 0.0
     assert sol.rows[0].name == "circle" and sol.total_time > 0
     assert sol.policy == "" and sol.infeasible_rows == ()
     assert "OPTIMAL" in repr(sol)
@@ -186,7 +186,7 @@ def test_input_limits_against_exact_qp(backend):
         checked += 1
         assert sol.status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
         assert np.abs(sol.u_b - x).max() <= 100 * sh.tolerance * max(1, np.abs(x).max())
-        u = sol.u
+        u = sol.u_a
         assert np.all(u >= np.array(LIMITS.lower) - 1e-6) and np.all(u <= np.array(LIMITS.upper) + 1e-6)
     assert checked > 20
 
@@ -274,7 +274,8 @@ def test_two_barriers_against_exact_qp(backend):
         assert np.abs(sol.u_b - xs).max() <= 100 * sh.tolerance * max(1, np.abs(xs).max())
         # active rows are those holding with equality at the exact answer
         exact_active = {nm for nm, g, hh in zip(prob.row_names, prob.G, prob.h) if g @ xs - hh > -1e-7}
-        assert exact_active <= set(sol.active) | {nm for nm in exact_active if abs(prob.G[0] @ xs) < 1e-9}
+        weak = {nm for nm in exact_active if abs(prob.G[0] @ xs) < 1e-9}
+        assert exact_active <= set(sol.active_rows) | weak
 
 
 def infeasible_setup(**kw):
@@ -342,7 +343,7 @@ def test_infeasible_relax_keeps_hard_rows_and_limits():
     assert sol.backend_status is Status.INFEASIBLE
     assert sol.slack["obstacle"] > 0 and "circle" not in sol.slack  # a hard row carries no slack
     # guarantee: limits hold, hard rows hold, the relaxed row is violated by exactly its slack
-    u = sol.u
+    u = sol.u_a
     assert np.all(u >= -0.05 - 1e-6) and np.all(u <= 3.0 + 1e-6)
     rows = {r.name: r for r in sol.rows}
     assert np.dot(rows["circle"].a, sol.u_b) <= rows["circle"].b + 1e-6
@@ -368,7 +369,7 @@ def test_infeasible_human_fallback_clips_to_limits():
     sh = infeasible_setup(infeasible="human")
     sol = two_row_step(sh, **infeasible_args(), u_h=[5.0, -1.0])
     assert sol.status is Status.FALLBACK and sol.policy == "human"
-    np.testing.assert_allclose(sol.u, [3.0, -0.05])  # clipped to the limits: the only guarantee
+    np.testing.assert_allclose(sol.u_a, [3.0, -0.05])  # clipped to the limits: the only guarantee
     assert "obstacle" in sol.infeasible_rows
     with pytest.raises(InvalidInputError, match="u_h"):
         two_row_step(sh, **infeasible_args())
@@ -414,7 +415,7 @@ def test_backend_failure_human_policy():
     c = case(np.random.default_rng(0))
     sol = step(sh, c, u_h=[0.1, 0.2])
     assert sol.status is Status.FALLBACK and sol.backend_status is Status.MAX_ITER
-    np.testing.assert_allclose(sol.u, [0.1, 0.2])
+    np.testing.assert_allclose(sol.u_a, [0.1, 0.2])
 
 
 def test_wrong_answer_is_reported_inaccurate():
@@ -542,7 +543,7 @@ def test_fused_step_equals_the_general_path(backend, config):
             continue  # qpOASES' hot start: flagged, never passed off as optimal
         assert a.status is Status.OPTIMAL and b.status is Status.OPTIMAL
         assert np.abs(a.u_b - b.u_b).max() <= 100 * fused.tolerance * max(1.0, np.abs(b.u_b).max())
-        assert set(a.active) == set(b.active) or np.abs(b.u_b).max() < 1e-9
+        assert set(a.active_rows) == set(b.active_rows) or np.abs(b.u_b).max() < 1e-9
         assert a.rows[0].b == pytest.approx(b.rows[0].b, rel=1e-12, abs=1e-12)
 
 
@@ -627,7 +628,7 @@ def test_inaccurate_answer_policies():
     human = _faulty(Shield(LAW, backend=QP_BACKENDS[0], on_inaccurate="human"), lie)
     sol = step(human, c, u_h=[0.2, 0.1])
     assert sol.status is Status.FALLBACK and sol.backend_status is Status.OPTIMAL_INACCURATE
-    np.testing.assert_allclose(sol.u, [0.2, 0.1])
+    np.testing.assert_allclose(sol.u_a, [0.2, 0.1])
     with pytest.raises(UnknownNameError, match="on_inaccurate"):
         Shield(LAW, on_inaccurate="ignore")
 

@@ -39,9 +39,10 @@ def test_relaxed_qp_failure_meets_on_failure(status):
     sh._relax_kernel.solve_raw = lambda: (status, None, "it gave up", 0.25)
     sol = sh.step(*ARGS, u_h=[0.5, -3.0])
     assert sol.status is Status.FALLBACK and sol.backend_status is status
-    assert sol.u.tolist() == [0.5, -2.0]  # clipped to the limits
+    assert sol.u_a.tolist() == [0.5, -2.0]  # clipped to the limits
     assert sol.solve_time == 0.25 and "relaxed QP: it gave up" in sol.message and sol.policy == "human"
-    assert sol.slack == {} and sol.slack_penalty == 0.0 and sol.active == () and sol.backend == "policy:human"
+    assert sol.slack == {} and sol.slack_penalty == 0.0 and sol.active_rows == ()
+    assert sol.backend == "policy:human"
 
 
 def test_relaxed_qp_infeasible_raises_with_its_status_and_the_conflict():
@@ -71,7 +72,7 @@ def test_inaccurate_policies_on_a_rejected_answer():
     assert err.value.status is Status.OPTIMAL_INACCURATE and "stationarity" in str(err.value)
     sol = liar(Shield(OK, backend=BACKEND, on_inaccurate="human")).step(*ARGS, u_h=[0.1, 0.2])
     assert sol.status is Status.FALLBACK and sol.backend_status is Status.OPTIMAL_INACCURATE
-    assert sol.u.tolist() == [0.1, 0.2] and sol.solve_time == 0.5 and "inaccurate answer" in sol.message
+    assert sol.u_a.tolist() == [0.1, 0.2] and sol.solve_time == 0.5 and "inaccurate answer" in sol.message
     (row,) = sol.rows  # the step's own row, kept by the fallback
     assert row.name == "ok" and row.a == (0.0, 0.0) and row.b == pytest.approx(4.0)
     sol = liar(Shield(OK, backend=BACKEND)).step(*ARGS)
@@ -83,9 +84,9 @@ def test_relaxed_active_set_names_rows_and_input_bounds_only(order):
     sol = Shield(list(order), input_limits=LIM, infeasible="relax", backend=BACKEND).step(*ARGS)
     assert sol.status is Status.RELAXED
     allowed = {"deg", "ok", "u_min[0]", "u_min[1]", "u_max[0]", "u_max[1]"}
-    assert set(sol.active) <= allowed  # a slack at zero is not an input bound
-    assert "deg" in sol.active  # relaxed: holds with equality, by its slack
+    assert set(sol.active_rows) <= allowed  # a slack at zero is not an input bound
+    assert "deg" in sol.active_rows  # relaxed: holds with equality, by its slack
     # no limits: the slack's own bound is still certified (sigma >= 0), u_b free
     sol = Shield(list(order), infeasible="relax", backend=BACKEND).step(*ARGS)
-    assert sol.status is Status.RELAXED and set(sol.active) <= {"deg", "ok"}
+    assert sol.status is Status.RELAXED and set(sol.active_rows) <= {"deg", "ok"}
     assert sol.slack["deg"] == pytest.approx(1.0, rel=1e-6)

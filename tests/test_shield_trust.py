@@ -8,6 +8,7 @@ import copy
 import math
 import pickle
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -55,12 +56,12 @@ def test_degenerate_row_meets_every_policy(backend):
     assert sol.status is Status.RELAXED and sol.policy == "relax"
     assert sol.slack["deg"] == pytest.approx(1.0, rel=1e-4)  # h = -1: the row 0 <= -1 relaxed by 1
     sol = Shield(DEG, input_limits=LIM, infeasible="human", backend=backend).step(*args, u_h=[0.1, 0.2])
-    assert sol.status is Status.FALLBACK and sol.u.tolist() == [0.1, 0.2]
+    assert sol.status is Status.FALLBACK and sol.u_a.tolist() == [0.1, 0.2]
     assert sol.infeasible_rows == ("deg",)
     # without limits too (the kernel path without bounds), and never "active" while violated
     sol = Shield(DEG, infeasible="human", backend="daqp_native" if backend == "auto" else backend).step(
         *args, u_h=[0.1, 0.2])
-    assert sol.status is Status.FALLBACK and "deg" not in sol.active
+    assert sol.status is Status.FALLBACK and "deg" not in sol.active_rows
 
 
 # ---------------------------------------------------------------------------
@@ -118,7 +119,7 @@ def test_kernel_route_rejects_an_answer_pushed_onto_a_limit():
     lim = InputLimits.make([-1.0, -1.0], [1.0, 1.0], 2)
     sh = _inject(Shield(LAW, backend=QP_BACKENDS[0], input_limits=lim), [0.5, 0.0])
     sol = run(sh, c)
-    assert sol.status is Status.OPTIMAL_INACCURATE and "u_max[0]" in sol.active
+    assert sol.status is Status.OPTIMAL_INACCURATE and "u_max[0]" in sol.active_rows
 
 
 def test_relaxed_route_rejects_an_injected_wrong_answer():
@@ -194,11 +195,11 @@ def test_solution_does_not_alias_the_callers_input(backend, container):
     uc = container([-1.0, 0.0])
     x = container([0.0, 0.0])
     s = sh.step(x, uc, {"x_h": [1.0, 0.0], "alpha": 1.5}, {"x_h": [0.0, 0.0], "alpha": 0.0})
-    u0 = s.u.copy()
+    u0 = s.u_a.copy()
     prob0 = s.problem
     uc[0] = 100.0
     x[0] = 50.0
-    assert s.u.tolist() == u0.tolist()
+    assert s.u_a.tolist() == u0.tolist()
     if lim is not None:
         assert s.problem.lb.tolist() == prob0.lb.tolist() and s.problem.ub.tolist() == prob0.ub.tolist()
 
@@ -247,11 +248,33 @@ def test_lambda_region_copies_but_refuses_to_pickle_with_a_typed_error():
         pickle.dumps(Shield(law))
 
 
+class _NoRecipe:
+    """A row source of the user's that holds a compiled CasADi Function and has no recipe."""
+
+    name = "nr"
+    m = 2
+    rate_names = ()
+
+    def __init__(self):
+        self.parameters = {}
+        x = ca.SX.sym("x", 2)
+        self.buffer = ca.Function("nr", [x], [x[0]]).buffer()  # SWIG handles: cannot be copied or pickled
+
+    def rows(self, x, u_c, params=None, rates=None):
+        return DEG.rows(x, u_c, params, rates)
+
+
 def test_source_without_a_recipe_raises_a_typed_error():
-    sh = Shield(DEG)
+    sh = Shield(_NoRecipe())
     with pytest.raises(CopyError, match="row source"):
         copy.deepcopy(sh)
     with pytest.raises(CopyError):
+        pickle.dumps(sh)
+    # a ZeroingBarrier has a recipe since issue 16: a lambda barrier copies, and refuses to pickle
+    sh = Shield(DEG)
+    args = ([2.0, 0.0], [0.0, 0.0])
+    assert copy.deepcopy(sh).step(*args).u_b.tolist() == sh.step(*args).u_b.tolist()
+    with pytest.raises(CopyError, match="module level"):
         pickle.dumps(sh)
 
 
@@ -327,11 +350,11 @@ def test_relax_weight_scales_with_the_problem_acc(backend):
     assert b / a < -brake  # infeasible within the limits
     sol = Shield(acc, input_limits=lim, infeasible="relax", backend=backend).step(x, [0.0])
     assert sol.status is Status.RELAXED
-    assert sol.u[0] == pytest.approx(-brake, rel=1e-6)  # brakes with all it has
+    assert sol.u_a[0] == pytest.approx(-brake, rel=1e-6)  # brakes with all it has
     assert sol.slack["acc"] == pytest.approx(a * (-brake) - b, rel=1e-5)  # the least violation
     # a fixed 1e4 per unit of violation (the former default) gives up on the row: a few newtons
     weak = Shield(acc, input_limits=lim, infeasible="relax", backend=backend, relax_weight=1e4).step(x, [0.0])
-    assert abs(weak.u[0]) < 0.01 * brake
+    assert abs(weak.u_a[0]) < 0.01 * brake
 
 
 def test_relax_weight_default_is_scale_free():
@@ -349,7 +372,7 @@ def test_relax_weight_default_is_scale_free():
 
         lim = InputLimits.make(-brake / unit, brake / unit, 1)
         sol = Shield(Scaled(), input_limits=lim, infeasible="relax", backend=QP_BACKENDS[0]).step(x, [0.0])
-        out.append(sol.u[0] * unit)
+        out.append(sol.u_a[0] * unit)
     assert out == pytest.approx([-brake] * 3, rel=1e-6)
     assert math.isfinite(out[0])
 

@@ -29,7 +29,7 @@ def test_circle_closed_form_is_the_papers_law_bit_for_bit():
         ref = paper.proposed_law(
             x_a=xa, x_h=xh, alpha=alpha, alpha_dot=ad, xh_dot=xhd, u_c=uc, K=2.0, C=1.0, alpha_max=1.0
         )
-        assert ub == tuple(ref.u_b.tolist()) and active == ref.active
+        assert ub == tuple(ref.u_b.tolist()) and active == ref.intervenes
         n_active += active
     assert 100 < n_active < 1900  # both branches exercised
 

@@ -333,7 +333,7 @@ def test_closed_form_is_the_papers_human_assist_law(LfB, g0, g1, dB_dt, B, uh0, 
     sol = ClosedFormBackend().solve(QPProblem(np.eye(2), [0.0, 0.0], [[g0, g1]], [Q - I]))
     assert sol.status is Status.OPTIMAL
     np.testing.assert_allclose(sol.x, law.u, atol=1e-12 * max(1.0, float(np.abs(law.u).max())))
-    assert (sol.z[0] > 0) == law.active or abs(I - Q) < 1e-12
+    assert (sol.z[0] > 0) == law.intervenes or abs(I - Q) < 1e-12
 
 
 # --------------------------------------------------------------------------- agreement (hypothesis)

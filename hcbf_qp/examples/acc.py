@@ -107,7 +107,7 @@ def run(
     for k in range(N):
         sol = shield.step(x.tolist(), [0.0], {}, {})
         steps.append(record(k * dt, x, [0.0], sol))
-        u = np.array(sol.u)
+        u = np.array(sol.u_a)
         us[k] = u
         hs[k] = h.value(x)
         Vs[k] = V.value(x)

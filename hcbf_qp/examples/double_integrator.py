@@ -133,7 +133,7 @@ def run(
         if shielded:
             sol = shield.step(x.tolist(), uc.tolist(), params, rates)
             steps.append(record(t, x, uc, sol))
-            u = np.array(sol.u)
+            u = np.array(sol.u_a)
         else:
             u = np.clip(uc, -U_MAX, U_MAX)
         us.append(u)

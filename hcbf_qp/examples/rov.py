@@ -294,7 +294,7 @@ def run(
         if shielded:
             sol = shield.step(x.tolist(), uc.tolist(), params, rates)
             steps.append(record(t, x, uc, sol))
-            u = np.array(sol.u)
+            u = np.array(sol.u_a)
             psi1.append(float(hb.psi_values(x, params, rates)[1]))
         else:
             u = np.clip(uc, lo, hi)

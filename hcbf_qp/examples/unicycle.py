@@ -130,7 +130,7 @@ def run(*, dt: float = 0.02, duration: float = 12.0, substeps: int = 4, backend:
         uc = nominal(x)
         sol = shield.step(x.tolist(), uc.tolist(), params, rates)
         steps.append(record(t, x, uc, sol))
-        u = np.array(sol.u)
+        u = np.array(sol.u_a)
         us.append(u)
         monitor(t, x)
         x = rk4_hold(sys, x, u, dt, substeps, None, t)

@@ -607,7 +607,7 @@ def proposed_law_batch(
                     float(_row(am, kk)), sz, bool(use_J), offset,
                 )
                 ub[kk] = r1.u_b
-                active[kk] = r1.active
+                active[kk] = r1.intervenes
                 s[kk], l[kk], D[kk], i[kk], q[kk], j[kk] = r1.s, r1.l, r1.scale, r1.i, r1.q, r1.j
                 if w_all is not None:
                     w_all[kk] = r1._p[0]

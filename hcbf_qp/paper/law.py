@@ -238,7 +238,7 @@ def proposed_law(
 
     >>> r = proposed_law(x_a=[0, 0], x_h=[1, 0], alpha=2, alpha_dot=0, xh_dot=[0, 0],
     ...                  u_c=[-1, 0], K=1, C=1, alpha_max=4)
-    >>> r.active, round(r.u_b[0] * 22, 12), round(r.I * 27, 12), round(r.Q * 27, 12)
+    >>> r.intervenes, round(r.u_b[0] * 22, 12), round(r.I * 27, 12), round(r.Q * 27, 12)
     (True, 7.0, 22.0, 15.0)
     """
     # Fast path: the paper's 2-D single integrator, float inputs (float64 arrays or

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from .._deprecate import _WHY_BOOL, renamed
 from .ranges import _INF, _barrier_scalars, _smul
 
 __all__ = ["BarrierValue", "HumanAssistResult", "LawResult"]
@@ -55,7 +56,7 @@ class LawResult:
 
     Parameters
     ----------
-    u_b, active, s, l, scale, i, q, j
+    u_b, intervenes, s, l, scale, i, q, j
         Stored as the attributes of the same names (below).
     p : tuple
         Internal: ``(w, u_c, alpha, alpha_dot, alpha / alpha_max, K, C)`` at the state (``w``
@@ -66,8 +67,9 @@ class LawResult:
     ----------
     u_b : ndarray, shape (m,)
         The CBF correction (eq. 9), m/s for the paper's single integrator.
-    active : bool
-        Whether the law intervenes (``I > Q`` as printed).
+    intervenes : bool
+        Whether the law intervenes: its switch of eq. 9 (``I > Q`` as printed). Was ``active``
+        (a deprecated alias for one release; see ``docs/names.md``).
     inside : bool
         ``l > 0``.
     s, l : float
@@ -80,17 +82,17 @@ class LawResult:
 
     Notes
     -----
-    Derived properties: ``u_a`` (:math:`u_c + u_b`), ``w`` (:math:`L_gB^\top/D = -2g^\top e`), and
-    the unscaled ``B``, ``I``, ``Q``, ``J``, ``LgB``, ``LgB_norm2``,
-    ``dB_dalpha``, which saturate to ``±inf`` where they leave float64, never NaN.
+    Derived properties: ``u_a`` (:math:`u_c + u_b`), ``u_c`` (the nominal input), ``w``
+    (:math:`L_gB^\top/D = -2g^\top e`), and the unscaled ``B``, ``I``, ``Q``, ``J``, ``LgB``,
+    ``LgB_norm2``, ``dB_dalpha``, which saturate to ``±inf`` where they leave float64, never NaN.
     """
 
-    __slots__ = ("_p", "active", "i", "j", "l", "q", "s", "scale", "u_b")
+    __slots__ = ("_p", "i", "intervenes", "j", "l", "q", "s", "scale", "u_b")
 
     def __init__(
         self,
         u_b: np.ndarray,
-        active: bool,
+        intervenes: bool,
         s: float,
         l: float,
         scale: float,
@@ -100,7 +102,7 @@ class LawResult:
         p: tuple[Any, ...],
     ) -> None:
         self.u_b = u_b
-        self.active = active
+        self.intervenes = intervenes
         self.s = s
         self.l = l
         self.scale = scale
@@ -118,6 +120,17 @@ class LawResult:
     def u_a(self) -> np.ndarray:
         """The applied input :math:`u_c + u_b`."""
         return np.asarray(self._p[1], dtype=np.float64) + self.u_b
+
+    @property
+    def u_c(self) -> np.ndarray:
+        """The nominal (F-AC) input :math:`u_c`."""
+        return np.array(self._p[1], dtype=np.float64)
+
+    @property
+    def active(self) -> bool:
+        """Deprecated alias of :attr:`intervenes` (a bool; ``Solution.active`` was a tuple of rows)."""
+        renamed("LawResult", "active", "intervenes", _WHY_BOOL)
+        return self.intervenes
 
     @property
     def w(self) -> np.ndarray:
@@ -168,7 +181,7 @@ class LawResult:
 
     def __repr__(self) -> str:
         return (
-            f"LawResult(u_b={self.u_b!r}, active={self.active}, inside={self.inside}, "
+            f"LawResult(u_b={self.u_b!r}, intervenes={self.intervenes}, inside={self.inside}, "
             f"l={self.l!r}, B={self.B!r}, I={self.I!r}, Q={self.Q!r}, J={self.J!r})"
         )
 
@@ -185,7 +198,7 @@ class _ExactLawResult(LawResult):
     def __init__(
         self,
         u_b: np.ndarray,
-        active: bool,
+        intervenes: bool,
         s: float,
         l: float,
         scale: float,
@@ -195,7 +208,7 @@ class _ExactLawResult(LawResult):
         p: tuple[Any, ...],
         exact: tuple[Any, ...],
     ) -> None:
-        super().__init__(u_b, active, s, l, scale, i, q, j, p)
+        super().__init__(u_b, intervenes, s, l, scale, i, q, j, p)
         self._exact = exact  # (B, I, Q, J, dB_dalpha, LgB, LgB_norm2)
 
     @property
@@ -244,11 +257,17 @@ class HumanAssistResult:
         The assist input of eq. 3.
     I, Q : float
         Eq. 4.
-    active : bool
-        ``I > Q``.
+    intervenes : bool
+        ``I > Q``: the law intervenes. Was ``active`` (a deprecated alias for one release).
     """
 
     u: np.ndarray
     I: float
     Q: float
-    active: bool
+    intervenes: bool
+
+    @property
+    def active(self) -> bool:
+        """Deprecated alias of :attr:`intervenes`."""
+        renamed("HumanAssistResult", "active", "intervenes", _WHY_BOOL)
+        return self.intervenes

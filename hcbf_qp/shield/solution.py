@@ -10,6 +10,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .._deprecate import _WHY_ROWS, renamed
 from ..qp import QPProblem, Status
 
 __all__ = ["RowValue", "Solution"]
@@ -28,7 +29,7 @@ class Solution:
 
     Parameters
     ----------
-    u_b, status, active, backend
+    u_b, status, active_rows, backend
         Stored as the attributes of the same names (below).
     slack, slack_penalty, backend_status, solve_time, policy, message
         Returned by the properties of the same names (below).
@@ -54,8 +55,9 @@ class Solution:
     status : Status
         ``OPTIMAL`` / ``OPTIMAL_INACCURATE`` (from the backend), ``RELAXED`` or
         ``FALLBACK`` (set by a policy).
-    active : tuple of str
-        Rows (and bounds, as ``u_min[k]`` / ``u_max[k]``) holding with equality.
+    active_rows : tuple of str
+        Rows (and bounds, as ``u_min[k]`` / ``u_max[k]``) holding with equality. Was ``active``
+        (a deprecated alias for one release; see ``docs/names.md``).
     backend : str
         The backend that produced ``u_b`` (``"policy:human"`` for a fallback).
     total_time : float
@@ -63,8 +65,9 @@ class Solution:
 
     Notes
     -----
-    Properties: ``u`` (the applied input :math:`u_c + u_b`), ``slack`` (dict: the slack
-    of every softened or relaxed row, in its row's units), ``slack_penalty`` (the penalty
+    Properties: ``u_a`` (the applied input :math:`u_c + u_b`; was ``u``), ``u_c`` (the nominal
+    input), ``intervenes`` (whether the shield changed the input, :math:`u_b \ne 0`), ``slack``
+    (dict: the slack of every softened or relaxed row, in its row's units), ``slack_penalty`` (the penalty
     term's value :math:`\sum_j \rho_j\phi(\sigma_j)`), ``backend_status`` (what the
     backend reported; differs from ``status`` after a policy acted), ``solve_time``
     (seconds in the backend; 0 for the closed form), ``rows`` (tuple of
@@ -78,13 +81,13 @@ class Solution:
     Solutions are built by :meth:`Shield.step`; the constructor is not public API.
     """
 
-    __slots__ = ("_d", "_infeasible", "active", "backend", "status", "total_time", "u_b")
+    __slots__ = ("_d", "_infeasible", "active_rows", "backend", "status", "total_time", "u_b")
 
     def __init__(
         self,
         u_b: np.ndarray,
         status: Status,
-        active: tuple[str, ...],
+        active_rows: tuple[str, ...],
         slack: dict[str, float],
         slack_penalty: float,
         backend: str,
@@ -100,7 +103,7 @@ class Solution:
     ) -> None:
         self.u_b = u_b
         self.status = status
-        self.active = active
+        self.active_rows = active_rows
         self.backend = backend
         self.total_time = 0.0
         self._d = (
@@ -148,9 +151,40 @@ class Solution:
         return self._d[6]
 
     @property
-    def u(self) -> np.ndarray:
-        """The applied input :math:`u_c + u_b`."""
+    def u_a(self) -> np.ndarray:
+        """The applied input :math:`u_a = u_c + u_b` (the name of the laws' results)."""
         return np.array(self._d[8]) + self.u_b
+
+    @property
+    def u_c(self) -> np.ndarray:
+        """The nominal input :math:`u_c` of the step (a copy)."""
+        return np.array(self._d[8], dtype=np.float64)
+
+    @property
+    def intervenes(self) -> bool:
+        r"""Whether the shield changed the nominal input (:math:`u_b \ne 0`); the laws' switch.
+
+        For the one-row law this is the law's ``intervenes`` (eq. 9's switch), but for the
+        boundary case where the switch holds and the correction rounds to zero.
+        """
+        return any(v != 0.0 for v in self.u_b.tolist())
+
+    @property
+    def u(self) -> np.ndarray:
+        """Deprecated alias of :attr:`u_a`."""
+        renamed("Solution", "u", "u_a", "the laws' results name the applied input u_a")
+        return self.u_a
+
+    @property
+    def active(self) -> tuple[str, ...]:
+        """Deprecated alias of :attr:`active_rows` (the tuple of binding rows and bounds)."""
+        renamed("Solution", "active", "active_rows", _WHY_ROWS)
+        return self.active_rows
+
+    @active.setter
+    def active(self, value: tuple[str, ...]) -> None:
+        renamed("Solution", "active", "active_rows", _WHY_ROWS)
+        self.active_rows = value
 
     @property
     def rows(self) -> tuple[RowValue, ...]:
@@ -181,6 +215,6 @@ class Solution:
 
     def __repr__(self) -> str:
         return (
-            f"Solution(u_b={self.u_b!r}, status={self.status.name}, active={self.active!r}, "
+            f"Solution(u_b={self.u_b!r}, status={self.status.name}, active_rows={self.active_rows!r}, "
             f"backend={self.backend!r}, slack={self.slack!r}, policy={self.policy!r})"
         )

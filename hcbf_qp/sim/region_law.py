@@ -167,7 +167,7 @@ class CircleClosedForm:
             sign_of_zero=self.sign_of_zero,
             use_J=self.use_J,
         )
-        return tuple(r.u_b.tolist()), r.active
+        return tuple(r.u_b.tolist()), r.intervenes
 
     def excursion(self, x_a: Any, x_h: Any, alpha: Any) -> np.ndarray:
         r""":math:`\|x_a - x_h\| - \alpha` (m), shape (N,).
