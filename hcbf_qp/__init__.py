@@ -5,7 +5,9 @@ Modules (imported lazily, so ``import hcbf_qp`` does not pay for CasADi):
 * :mod:`hcbf_qp.paper` -- the reference laws of Sato & Wada (IFAC 2025), plain numpy;
 * :mod:`hcbf_qp.dynamics`, :mod:`hcbf_qp.barrier`, :mod:`hcbf_qp.region` -- symbolic
   (CasADi) control-affine systems, barriers with automatic Lie derivatives, and the paper's
-  construction as a transform of any region function;
+  construction as a transform of any region function (the ideas beside them in
+  :mod:`hcbf_qp.barrier_eval`, :mod:`hcbf_qp.barrier_batch`, :mod:`hcbf_qp.constraint_row`,
+  :mod:`hcbf_qp.first_order`, :mod:`hcbf_qp.region_law`, :mod:`hcbf_qp.region_result`);
 * :mod:`hcbf_qp.hocbf`, :mod:`hcbf_qp.classk`, :mod:`hcbf_qp.clf`, :mod:`hcbf_qp.reldeg`,
   :mod:`hcbf_qp.vehicles`, :mod:`hcbf_qp.examples` -- high-order barriers, class-K functions,
   CLF rows, relative degree, vehicles beyond the single integrator, the classic examples;
@@ -36,6 +38,7 @@ _LAZY = {
     "atomic", "barrier", "batch", "certificate", "compare", "crosscheck", "dynamics", "formulation",
     "formulations", "fused", "paper", "plots", "qp", "region", "shield", "sim", "solvers", "stats", "sweep",
     "classk", "clf", "examples", "hocbf", "reldeg", "rows", "vehicles",  # issue 16
+    "barrier_batch", "barrier_eval", "constraint_row", "first_order", "region_law", "region_result",  # 15
 }
 
 __all__ = ["HcbfError", "InvalidInputError", "__version__", "errors", *sorted(_LAZY)]
