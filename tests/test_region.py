@@ -16,7 +16,7 @@ import zlib
 import casadi as ca
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from hcbf_qp import dynamics, paper, region
@@ -238,6 +238,12 @@ OPTS = st.fixed_dictionaries(
 
 @settings(max_examples=2500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=law_cases(), opts=OPTS)
+@example(  # on the boundary (l = 0) with sign(0) = -1: i + j cancels to 1e-4 of each
+    case={"x_a": [0.015195334250919498, 0.0], "x_h": [0.0, 0.0], "alpha": 0.015195334250919498,
+          "alpha_dot": 0.0, "xh_dot": [3.0, 0.0], "u_c": [0.0, 0.0], "K": 1.0, "C": 0.0078125,
+          "alpha_max": 3.8900055682353916},
+    opts={"activation": "offset", "sign_of_zero": -1, "use_J": True},
+)
 def test_circle_law_equals_paper_hypothesis(case, opts):
     r, p = run_both(CIRCLE, case, opts)
     if r is None:
@@ -245,7 +251,10 @@ def test_circle_law_equals_paper_hypothesis(case, opts):
     assert_matches_paper(r, p, _scale_i(case))
     row = CIRCLE.law(**_split(case)[0], **opts).row_from(r)
     u_qp = row.min_norm()
-    assert np.max(np.abs(u_qp - r.u_b)) <= 1e-13 * (np.max(np.abs(r.u_b)) + 1e-300) or (
+    # the row's b = (q - i) - j and the law's (i + j) - q round differently: where they cancel
+    # (outside, j ~ -i), each is off by a few eps of |i| + |j| + |q|, over |w| in u_b
+    cancel = 8 * np.finfo(float).eps * (abs(r.i) + abs(r.j) + abs(r.q)) / (np.linalg.norm(r.w) + 1e-300)
+    assert np.max(np.abs(u_qp - r.u_b)) <= 1e-13 * (np.max(np.abs(r.u_b)) + 1e-300) + cancel or (
         not r.intervenes and not u_qp.any()
     )
 
