@@ -735,6 +735,12 @@ def test_law_refuses_a_region_of_relative_degree_two():
     )
     with pytest.raises(RelativeDegreeError, match=r"di_ellipse.*relative degree 2"):
         ell.law(K=1.0, C=1.0, alpha_max=2.0)
+    # the region's barrier under the other first-order rows: refused the same way
+    from hcbf_qp.barrier import GrowthBarrier, ZeroingBarrier
+
+    for row in (lambda bar: GrowthBarrier(bar, 1.0, 1.0), lambda bar: ZeroingBarrier(bar, 1.0)):
+        with pytest.raises(RelativeDegreeError, match=r"di_circle_B.*relative degree 2.*HighOrderBarrier"):
+            row(reg.as_barrier())
     # the fix the message names builds, with the order it names
     hb = HighOrderBarrier(reg.as_barrier(), 1.0, growth=(1.0, 1.0))
     assert hb.order == 2
