@@ -95,7 +95,7 @@ def test_the_circles_fast_step_is_the_papers_law_bit_for_bit():
             x_a=ctx.x_a, x_h=ctx.x_h, alpha=ctx.alpha, alpha_dot=ctx.alpha_dot, xh_dot=ctx.xh_dot,
             u_c=ctx.u_c, K=1.5, C=0.7, alpha_max=1.2,
         )
-        assert ub == ref.u_b.tolist() and act == ref.active
+        assert ub == ref.u_b.tolist() and act == ref.intervenes
     with pytest.raises(NotImplementedError):
         make_formulation("ellipse").fast_step(ctx)
 
