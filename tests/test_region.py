@@ -84,7 +84,11 @@ def assert_matches_paper(r, p, scale_i, tol=TOL):
     ww = float(r.w @ r.w)
     assert abs(r.j - p.j) <= tol * (scale_i + ww)
     if r.intervenes != p.intervenes:
+        # a tie within I's rounding: either side is a correct answer, and outside the as-printed
+        # switch jumps by J / |w| there (paper-notes, ambiguity 2), so u_b is not compared
         assert abs(p.i - p.q) <= 4 * tol * (scale_i + ww), (r, p)
+        assert np.isfinite(r.u_b).all() and (r.intervenes or not r.u_b.any())
+        return
     nw = math.sqrt(ww)
     mag = (scale_i + abs(p.q) + abs(p.j)) / nw if nw > 0 else 0.0
     err = float(np.max(np.abs(r.u_b - p.u_b)))
@@ -238,6 +242,12 @@ OPTS = st.fixed_dictionaries(
 
 @settings(max_examples=2500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=law_cases(), opts=OPTS)
+@example(  # I = 1e-81 against Q = 0 outside: the switch is a tie within I's rounding
+    case={"x_a": [-0.4161468365471424, 0.9092974268256817], "x_h": [0.0, 0.0], "alpha": 0.0,
+          "alpha_dot": 0.0, "xh_dot": [0.0, 1.0], "u_c": [-1.1842395101202084e-81, 1.0], "K": 1.0,
+          "C": 1.0, "alpha_max": 1.0},
+    opts={"activation": "as_printed", "sign_of_zero": 0, "use_J": True},
+)
 @example(  # on the boundary (l = 0) with sign(0) = -1: i + j cancels to 1e-4 of each
     case={"x_a": [0.015195334250919498, 0.0], "x_h": [0.0, 0.0], "alpha": 0.015195334250919498,
           "alpha_dot": 0.0, "xh_dot": [3.0, 0.0], "u_c": [0.0, 0.0], "K": 1.0, "C": 0.0078125,
