@@ -398,11 +398,11 @@ def test_growth_row_reproduces_the_human_assist_law():
         (row,) = gb.rows(x, u_c, params, rates)
         ev = CIRCLE_B.evaluate(x, params, rates)
         ref = paper.human_assist_law(LfB=ev.LfB, LgB=ev.LgB, dB_dt=ev.dB_dt, B=ev.B, u_h=u_c, K=1.5, C=0.5)
-        assert (row.b < 0) == ref.active
+        assert (row.b < 0) == ref.intervenes
         u = row.min_norm()
         np.testing.assert_allclose(u, ref.u, rtol=1e-13, atol=1e-13 * (np.abs(ref.u).max() + 1e-300))
         assert math.isclose(row.info["I"], ref.I, rel_tol=1e-15) and row.info["Q"] == ref.Q
-        actives += ref.active
+        actives += ref.intervenes
     assert 10 < actives < 290
 
 
@@ -471,7 +471,7 @@ def test_nothing_is_compiled_per_step(monkeypatch):
 
 
 def test_batch_without_a_c_compiler_falls_back_or_raises(monkeypatch):
-    from hcbf_qp import barrier as barrier_mod
+    from hcbf_qp import barrier_batch as barrier_mod  # where the batch is compiled (issue 15 split)
     from hcbf_qp.errors import CompilerNotAvailableError
 
     good = barrier_mod._jit_options

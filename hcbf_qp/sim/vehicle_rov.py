@@ -328,7 +328,7 @@ class RovRegionLaw:
         st = sol.status.value
         self.statuses[st] = self.statuses.get(st, 0) + 1
         ub = sol.u_b
-        return float(ub[0]), float(ub[1]), bool(sol.active)
+        return float(ub[0]), float(ub[1]), bool(sol.active_rows)
 
     def excursion(self, x_a: Any, x_h: Any, alpha: Any) -> np.ndarray:
         r""":math:`\|x_a - x_h\| - \alpha` (m; ``<= 0`` inside), shape (N,).
