@@ -1,0 +1,310 @@
+r"""The task metrics of many runs, accumulated block by block: memory O(runs), not O(runs x steps).
+
+:func:`hcbf_qp.sim.metrics.compute_metrics` reads a whole :class:`~hcbf_qp.sim.loop.SimLog`.
+:class:`MetricAccumulator` takes the same logged quantities a block of control steps at a time
+(arrays ``(steps, runs)``, samples past a run's end masked) and keeps per run and per area
+(A, B, C and all) only running sums, counts, extremes, episode carries, the first sample at
+each area boundary and, for the chatter power, the last 256 samples of each area's series:
+
+* exact (the same operations on the same values): sample counts, required times, collisions and
+  contact time, exits, exit time, the deepest excursions, the smallest clearance, the active
+  fraction, and every distance, gap and excursion (``Path.project``, ``numpy.hypot``, computed
+  elementwise as the reference computes them);
+* equal to about 1e-15 relative, because a sum over a run is formed block by block instead of
+  in one ``numpy.sum``/``numpy.mean`` (a different summation order): the RMSE, both efforts,
+  the input's total variation and its power above 50 Hz (Welch's periodogram, Hann windows of
+  256 samples overlapping by 128, a constant detrend and density scaling as
+  :func:`scipy.signal.welch`, averaged over the same segments). A series shorter than 256
+  samples is handed, whole, to :func:`~hcbf_qp.sim.metrics.chatter`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .metrics import CHATTER_CUTOFF, EXIT_TOLERANCE, AreaMetrics, RunMetrics, chatter
+from .scenario import Scenario
+
+__all__ = ["BLOCK_FIELDS", "MetricAccumulator"]
+
+BLOCK_FIELDS: tuple[str, ...] = (
+    "xa0", "xa1", "xh0", "xh1", "ua0", "ua1", "uc0", "uc1", "ub0", "ub1", "al", "be", "act", "s", "oy",
+)
+"""The logged quantities a block carries, each ``(steps, runs)`` (``act`` bool)."""
+
+_SEG = 256
+_HOP = 128
+
+
+class MetricAccumulator:
+    """Running metrics of ``n_runs`` runs of one scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    dt : float
+        Control step (s).
+    region : ndarray of bool, shape (n_runs,)
+        Runs whose controller has a region (circle excursion ``|x_a - x_h| - beta``).
+    """
+
+    def __init__(self, scenario: Scenario, dt: float, region: np.ndarray) -> None:
+        from scipy.signal import get_window
+
+        self.sc = scenario
+        self.dt = float(dt)
+        self.region = np.asarray(region, dtype=bool)
+        R = self.region.size
+        self.R = R
+        self.ends = np.array(scenario.area_ends)
+        self.nA = len(scenario.areas)
+        na = self.nA + 1  # areas and "all"
+        z = lambda dtype=float: np.zeros((R, na), dtype=dtype)  # noqa: E731
+        self.cnt = z(np.int64)
+        self.d2 = z()
+        self.contact_n = z(np.int64)
+        self.contact_ep = z(np.int64)
+        self.contact_prev = z(bool)
+        self.ub2 = z()
+        self.ua2 = z()
+        self.act_n = z(np.int64)
+        self.om_n = z(np.int64)
+        self.om_ep = z(np.int64)
+        self.om_prev = z(bool)
+        self.deep_ep = z(np.int64)
+        self.deep_prev = z(bool)
+        self.om_max = np.full((R, na), -np.inf)
+        self.oa_max = np.full((R, na), -np.inf)
+        self.om_any = z(bool)
+        self.oa_any = z(bool)
+        self.gap_min = np.full((R, na), np.inf)
+        self.gap_any = z(bool)
+        self.tv = z()
+        self.last = np.zeros((R, na, 2))
+        self.has_last = z(bool)
+        self.ring = np.zeros((R, na, _SEG, 2))
+        self.hf = z()
+        self.nseg = z(np.int64)
+        self.first = np.full((R, len(self.ends)), -1, dtype=np.int64)
+        win = get_window("hann", _SEG)
+        self._win = win[:, None]
+        fs = 1.0 / self.dt
+        self._scale = 1.0 / (fs * float((win * win).sum()))
+        freqs = np.fft.rfftfreq(_SEG, self.dt)
+        self._hf_bins = freqs > CHATTER_CUTOFF
+        self._df = float(freqs[1] - freqs[0])
+        ob = scenario.obstacle
+        self._ob = (float(ob.track_x), float(ob.radius + scenario.vehicle_radius))
+        self._fin = float(scenario.finish_s)
+        self._end_pt = scenario.path.point(self._fin)
+
+    def add(self, k0: int, rows: int, B: dict[str, np.ndarray], n_final: np.ndarray, t_trig: np.ndarray) -> None:
+        """Take steps ``k0 .. k0 + rows - 1`` of every run.
+
+        Parameters
+        ----------
+        k0 : int
+            First step of the block.
+        rows : int
+            Steps in the block (the leading rows of each array).
+        B : dict of str to ndarray
+            :data:`BLOCK_FIELDS`, each ``(>= rows, n_runs)``.
+        n_final : ndarray of int, shape (n_runs,)
+            Each run's log length so far (steps at or beyond it are not samples of the run).
+        t_trig : ndarray, shape (n_runs,)
+            Each run's obstacle start (s), ``inf`` before.
+        """
+        B = {k: v[:rows] for k, v in B.items()}
+        kg = k0 + np.arange(rows)
+        V = kg[:, None] < n_final[None, :]
+        if not V.any():
+            return
+        dt = self.dt
+        t = (kg * dt)[:, None]
+        s = B["s"]
+        area = np.minimum(np.searchsorted(self.ends, s.ravel(), side="right"), self.nA - 1).reshape(s.shape)
+        for m, mark in enumerate(self.ends.tolist()):
+            hit = V & (s >= mark)
+            anyh = hit.any(axis=0)
+            new = anyh & (self.first[:, m] < 0)
+            if new.any():
+                self.first[new, m] = k0 + np.argmax(hit[:, new], axis=0)
+        # distance to the path (global nearest point, as compute_metrics)
+        xa0, xa1 = B["xa0"], B["xa1"]
+        pts = np.column_stack((xa0[V], xa1[V]))
+        s_near, dv = self.sc.path.project(pts)
+        beyond = s_near > self._fin
+        if beyond.any():
+            ex, ey = self._end_pt
+            dv = np.where(beyond, np.hypot(pts[:, 0] - ex, pts[:, 1] - ey), dv)
+        D2 = np.zeros(s.shape)
+        D2[V] = dv**2
+        tx, rr = self._ob
+        gap = np.hypot(xa0 - tx, xa1 - B["oy"]) - rr
+        started = t >= t_trig[None, :]
+        contact = (gap < 0.0) & started
+        ub2 = B["ub0"] ** 2 + B["ub1"] ** 2
+        c0 = B["ua0"] - B["uc0"]
+        c1 = B["ua1"] - B["uc1"]
+        ua2 = c0**2 + c1**2
+        exc = np.hypot(xa0 - B["xh0"], xa1 - B["xh1"]) - B["be"]
+        reg = self.region[None, :]
+        outside = (exc > 0.0) & (B["al"] > 0.0) & reg
+        outside_any = (exc > 0.0) & (B["be"] > 0.0) & reg
+        deep_x = outside & (exc > EXIT_TOLERANCE)
+        act = B["act"]
+        last_row = rows - 1
+        for j in range(self.nA + 1):
+            M = V & (area == j) if j < self.nA else V
+            self.cnt[:, j] += M.sum(axis=0)
+            self.d2[:, j] += np.where(M, D2, 0.0).sum(axis=0)
+            cm = contact & M
+            self.contact_n[:, j] += cm.sum(axis=0)
+            self.contact_ep[:, j] += _rising(cm, self.contact_prev[:, j])
+            self.contact_prev[:, j] = cm[last_row]
+            self.ub2[:, j] += np.where(M, ub2, 0.0).sum(axis=0)
+            self.ua2[:, j] += np.where(M, ua2, 0.0).sum(axis=0)
+            self.act_n[:, j] += (act & M).sum(axis=0)
+            om = outside & M
+            self.om_n[:, j] += om.sum(axis=0)
+            self.om_ep[:, j] += _rising(om, self.om_prev[:, j])
+            self.om_prev[:, j] = om[last_row]
+            dm = deep_x & M
+            self.deep_ep[:, j] += _rising(dm, self.deep_prev[:, j])
+            self.deep_prev[:, j] = dm[last_row]
+            self.om_max[:, j] = np.maximum(self.om_max[:, j], np.where(om, exc, -np.inf).max(axis=0))
+            self.om_any[:, j] |= om.any(axis=0)
+            oa = outside_any & M
+            self.oa_max[:, j] = np.maximum(self.oa_max[:, j], np.where(oa, exc, -np.inf).max(axis=0))
+            self.oa_any[:, j] |= oa.any(axis=0)
+            sm = started & M
+            self.gap_min[:, j] = np.minimum(self.gap_min[:, j], np.where(sm, gap, np.inf).min(axis=0))
+            self.gap_any[:, j] |= sm.any(axis=0)
+            self._series(j, M, B["ua0"], B["ua1"])
+
+    def _series(self, j: int, M: np.ndarray, u0: np.ndarray, u1: np.ndarray) -> None:
+        """Total variation and Welch segments of the series of area ``j`` (masked samples in order)."""
+        MT = M.T
+        rid, _ = np.nonzero(MT)
+        if rid.size == 0:
+            return
+        R = self.R
+        v = np.column_stack((u0.T[MT], u1.T[MT]))
+        m = np.bincount(rid, minlength=R)
+        gstart = np.concatenate(([0], np.cumsum(m)[:-1]))
+        # total variation: consecutive samples of a run, and the first one after the carried last
+        du = np.diff(v, axis=0)
+        step = np.sqrt(np.sum(du**2, axis=1))
+        same = rid[1:] == rid[:-1]
+        tv = np.bincount(rid[1:][same], weights=step[same], minlength=R)
+        has = m > 0
+        firsts = gstart[has]
+        hr = np.flatnonzero(has)
+        carry = self.has_last[hr, j]
+        if carry.any():
+            cr = hr[carry]
+            dd = v[firsts[carry]] - self.last[cr, j]
+            tv[cr] += np.sqrt(np.sum(dd**2, axis=1))
+        self.tv[:, j] += tv
+        lasts = gstart[has] + m[has] - 1
+        self.last[hr, j] = v[lasts]
+        self.has_last[hr, j] = True
+        # Welch: segments [128 q, 128 q + 256) of the series that complete in this block
+        c0 = self.cnt[:, j] - m  # count before the block (cnt already includes it)
+        ext_len = _SEG + m
+        off = np.concatenate(([0], np.cumsum(ext_len)[:-1]))
+        ext = np.empty((int(ext_len.sum()), 2))
+        ar = np.arange(_SEG)
+        ext[(off[:, None] + ar).ravel()] = self.ring[:, j].reshape(-1, 2)
+        rank = np.arange(rid.size) - gstart[rid]
+        ext[off[rid] + _SEG + rank] = v
+        q_lo = np.maximum(0, (c0 - _SEG) // _HOP + 1)
+        tot = c0 + m
+        q_hi = np.where(tot >= _SEG, (tot - _SEG) // _HOP, -1)
+        nq = np.maximum(0, q_hi - q_lo + 1)
+        if nq.any():
+            rep = np.repeat(np.arange(R), nq)
+            qs = q_lo[rep] + (np.arange(rep.size) - np.repeat(np.cumsum(nq) - nq, nq))
+            start = off[rep] + (_HOP * qs + _SEG) - c0[rep]
+            W = ext[start[:, None] + ar]  # (nseg, 256, 2)
+            W = W - W.mean(axis=1, keepdims=True)
+            X = np.fft.rfft(W * self._win[None], axis=1)
+            P = (X.real**2 + X.imag**2) * self._scale
+            P[:, 1:-1] *= 2.0
+            self.hf[:, j] += np.bincount(rep, weights=P[:, self._hf_bins].sum(axis=(1, 2)), minlength=R)
+            self.nseg[:, j] += nq
+        self.ring[:, j] = ext[(off[:, None] + m[:, None] + ar)]
+
+    def result(self, r: int, controller: str, finished: bool, n: int) -> RunMetrics:
+        """The :class:`~hcbf_qp.sim.metrics.RunMetrics` of run ``r``.
+
+        Parameters
+        ----------
+        r : int
+            Run index.
+        controller : str
+            The controller's name.
+        finished : bool
+            The run reached the end of Area C.
+        n : int
+            The run's log length (steps).
+        """
+        dt = self.dt
+
+        def first_time(m: int) -> float:
+            k = int(self.first[r, m])
+            return float(k * dt) if k >= 0 else float((n - 1) * dt)
+
+        ft = [first_time(m) for m in range(len(self.ends))]
+        reg = bool(self.region[r])
+        names = [a.name for a in self.sc.areas]
+        areas: dict[str, AreaMetrics] = {}
+        for j in range(self.nA + 1):
+            k = int(self.cnt[r, j])
+            if j < self.nA:
+                t0, t1 = (ft[j - 1] if j else 0.0), ft[j]
+            else:
+                t0, t1 = 0.0, ft[-1]
+            if k >= _SEG:
+                tv = float(self.tv[r, j]) / (k * dt)
+                hf = float(self.hf[r, j] / self.nseg[r, j] * self._df)
+            elif k:
+                tv, hf = chatter(self.ring[r, j, _SEG - k:], dt)
+            else:
+                tv, hf = 0.0, 0.0
+            if reg:
+                exits: int | None = int(self.om_ep[r, j])
+                exit_time: float | None = float(int(self.om_n[r, j]) * dt)
+                mx: float | None = float(self.om_max[r, j]) if self.om_any[r, j] else 0.0
+                mxa: float | None = float(self.oa_max[r, j]) if self.oa_any[r, j] else 0.0
+                deep: int | None = int(self.deep_ep[r, j])
+            else:
+                exits = exit_time = mx = mxa = deep = None
+            areas[names[j] if j < self.nA else "all"] = AreaMetrics(
+                rmse=float(math.sqrt(float(self.d2[r, j]) / k)) if k else 0.0,
+                time=float(t1 - t0),
+                samples=k,
+                collisions=int(self.contact_ep[r, j]),
+                contact_time=float(int(self.contact_n[r, j]) * dt),
+                effort=float(self.ub2[r, j] * dt),
+                exits=exits,
+                exit_time=exit_time,
+                max_excursion=mx,
+                max_excursion_any=mxa,
+                active_fraction=float(int(self.act_n[r, j]) / k) if k else 0.0,
+                min_clearance=float(self.gap_min[r, j]) if self.gap_any[r, j] else None,
+                exits_deep=deep,
+                chatter_tv=tv,
+                chatter_hf=hf,
+                effort_applied=float(self.ua2[r, j] * dt),
+            )
+        return RunMetrics(controller=controller, finished=bool(finished), areas=areas)
+
+
+def _rising(X: np.ndarray, prev: np.ndarray) -> Any:
+    """Rising edges per column of ``X`` (steps, runs), the row before the first being ``prev``."""
+    before = np.vstack((prev[None, :], X[:-1]))
+    return (X & ~before).sum(axis=0)

@@ -1,0 +1,140 @@
+r"""A run's random inputs, generated chunk by chunk in the per-operator run's draw order.
+
+The per-operator run (:func:`hcbf_qp.sim.loop.simulate`) draws, from
+``numpy.random.default_rng(seed)``, the whole length of every sequence before it starts: the
+stick's motor noise for axis 0, then axis 1 (:func:`~hcbf_qp.sim.noise.band_noise`, ``N n_sub +
+warm`` normals each), then the operator's remnant for axis 0, axis 1 and the aim wander
+(:func:`~hcbf_qp.sim.noise.first_order_noise`, ``N`` normals each). A cohort of a thousand
+operators would hold gigabytes that way, most of it past the step where the run ends.
+
+:class:`NoiseStream` gives the same values a chunk of control steps at a time: one generator per
+sequence, started where the per-operator run's generator stands when that sequence begins
+(found once by drawing and dropping the earlier sequences), and the filters carried across
+chunks with their state (``scipy.signal.sosfilt`` / ``lfilter`` with ``zi``). Chunked normals,
+chunked filtering and the normalisation are bit-equal to the one-shot calls (tested).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .operator_params import OperatorParams
+
+__all__ = ["NoiseStream"]
+
+_NORM_CACHE: dict[tuple[float, float, float], tuple[np.ndarray, float]] = {}
+
+
+def _band(lo: float, hi: float, dt: float) -> tuple[np.ndarray, float]:
+    """Second-order sections and unit-variance divisor of :func:`band_noise` (same code)."""
+    key = (lo, hi, dt)
+    if key not in _NORM_CACHE:
+        from scipy import signal
+
+        sos = signal.butter(2, [lo, hi], btype="bandpass", fs=1.0 / dt, output="sos")
+        imp = np.zeros(math.ceil(20.0 / (lo * dt)))
+        imp[0] = 1.0
+        h = signal.sosfilt(sos, imp)
+        _NORM_CACHE[key] = (sos, math.sqrt(float(np.dot(h, h))))
+    return _NORM_CACHE[key]
+
+
+def _clone(rng: np.random.Generator) -> np.random.Generator:
+    bg = type(rng.bit_generator)()
+    bg.state = rng.bit_generator.state
+    return np.random.Generator(bg)
+
+
+class NoiseStream:
+    """The random inputs of one operator's runs, a chunk at a time.
+
+    Parameters
+    ----------
+    params : OperatorParams
+        The operator (remnant, wander and motor-noise parameters).
+    seed : int or numpy.random.SeedSequence
+        The run's seed, as given to :func:`~hcbf_qp.sim.loop.simulate`.
+    n_steps : int
+        The run's log length ``N`` (the per-operator run draws for all of it).
+    dt, dt_stick : float
+        Control and stick steps (s).
+
+    Notes
+    -----
+    :meth:`next` returns, for the next ``m`` control steps, the unit motor noise of both axes
+    (``m n_sub`` values each, one per stick sub-step), the remnant of both axes (rad) and the
+    aim wander (m).
+    """
+
+    def __init__(self, params: OperatorParams, seed: Any, n_steps: int, dt: float, dt_stick: float) -> None:
+        from scipy import signal
+
+        self._signal = signal
+        rng = np.random.default_rng(seed)
+        self.n_sub = round(dt / dt_stick)
+        lo, hi = params.noise_band
+        self._sos, self._norm = _band(float(lo), float(hi), dt_stick)
+        nb = n_steps * self.n_sub
+        self._warm = math.ceil(2.0 / (lo * dt_stick))
+        self._g: list[np.random.Generator | None] = []
+        for _ in range(2):
+            self._g.append(_clone(rng))
+            rng.standard_normal(nb + self._warm)
+        self._zb = [np.zeros((self._sos.shape[0], 2)), np.zeros((self._sos.shape[0], 2))]
+        sd = math.radians(params.remnant_deg)
+        self._fo: list[tuple[float, float, float] | None] = []
+        for k, (s, fc) in enumerate(
+            ((sd, params.remnant_cutoff), (sd, params.remnant_cutoff),
+             (params.aim_wander_sd, params.aim_wander_cutoff))
+        ):
+            if s > 0.0:
+                self._g.append(_clone(rng))
+                if k < 2:  # the wander is the last sequence: nothing after it to find
+                    rng.standard_normal(n_steps)
+                a = math.exp(-2.0 * math.pi * fc * dt)
+                self._fo.append((a, s * math.sqrt(1.0 - a * a), s))
+            else:
+                self._g.append(None)
+                self._fo.append(None)
+        self._zf = [np.zeros(1), np.zeros(1), np.zeros(1)]
+        self._first = True
+
+    def next(self, m: int) -> tuple[np.ndarray, ...]:
+        """The next ``m`` control steps: ``(motor0, motor1, remnant0, remnant1, wander)``.
+
+        Parameters
+        ----------
+        m : int
+            Control steps.
+        """
+        sig = self._signal
+        out: list[np.ndarray] = []
+        nb = m * self.n_sub
+        for ax in range(2):
+            g = self._g[ax]
+            assert g is not None
+            if self._first:
+                w = g.standard_normal(nb + self._warm)
+                y, self._zb[ax] = sig.sosfilt(self._sos, w, zi=self._zb[ax])
+                y = y[self._warm:]
+            else:
+                y, self._zb[ax] = sig.sosfilt(self._sos, g.standard_normal(nb), zi=self._zb[ax])
+            out.append(y / self._norm)
+        for k in range(3):
+            g = self._g[2 + k]
+            fo = self._fo[k]
+            if g is None or fo is None:
+                out.append(np.zeros(m))
+                continue
+            a, b, sd = fo
+            w = g.standard_normal(m)
+            x = w * b
+            if self._first:
+                x[0] = sd * w[0]
+            y, self._zf[k] = sig.lfilter([1.0], [1.0, -a], x, zi=self._zf[k])
+            out.append(y)
+        self._first = False
+        return tuple(out)
