@@ -131,6 +131,13 @@ def _nonnegative_int(text: str) -> int:
         help="start of the path in m (default 0 0); only the as-printed rate limit depends on it",
     ),
     arg("--jobs", type=_positive_int, default=1, help="worker processes (results do not depend on it)"),
+    arg(
+        "--engine",
+        default="auto",
+        choices=("auto", "lockstep", "sequential"),
+        help="lockstep: all runs together in arrays; sequential: run after run; auto (default): lockstep "
+        "for large cohorts (results do not depend on it)",
+    ),
     arg("--no-figures", action="store_true", help="skip the PNG figures"),
     arg("--no-progress", action="store_true", help="no progress bar on stderr"),
     arg("--strict", action="store_true", help="exit 1 unless the paper's findings hold for the cohort mean"),
@@ -150,7 +157,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     )
     t0 = time.perf_counter()
     res, files = reproduce(
-        cfg, args.out, jobs=args.jobs, progress=not args.no_progress, figures=not args.no_figures
+        cfg, args.out, jobs=args.jobs, progress=not args.no_progress, figures=not args.no_figures,
+        engine=args.engine,
     )
     wall = time.perf_counter() - t0
     print(format_table1(res))

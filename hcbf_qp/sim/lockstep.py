@@ -51,7 +51,7 @@ run is not; :func:`hcbf_qp.sim.reproduce.run_cohort` then runs the cohort sequen
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -65,9 +65,9 @@ from .controllers import Automation, Proposed, SimpleHSC
 from .fac import LineOfSight
 from .hand import Hand
 from .joystick import JoystickParams
-from .lockstep_metrics import BLOCK_FIELDS, MetricAccumulator
+from .lockstep_metrics import BLOCK_FIELDS, MAX_BLOCK, MetricAccumulator
 from .lockstep_noise import NoiseStream
-from .lockstep_path import PathArrays, py_hypot
+from .lockstep_path import GridProject, PathArrays, py_hypot
 from .loop import LOG_FIELDS, SimLog, _check_steps
 from .metrics import RunMetrics
 from .operator import SimulatedOperator
@@ -134,14 +134,20 @@ def unsupported(operator: Any, controller: Any) -> str | None:
 
 
 class _Live:
-    """Per-run state and parameters of the runs still going (1-D arrays, compacted together)."""
+    """Per-run state and parameters of the runs still going (arrays, runs last, compacted together)."""
+
+    def __getattr__(self, name: str) -> Any:  # the attributes are set by the engine
+        raise AttributeError(name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        object.__setattr__(self, name, value)
 
     def compact(self, keep: np.ndarray) -> None:
         for k, v in vars(self).items():
-            setattr(self, k, v[keep])
+            setattr(self, k, v[..., keep])
 
 
-def _arr(values: Sequence[Any], dtype: Any = float) -> np.ndarray:
+def _arr(values: Iterable[Any], dtype: Any = float) -> np.ndarray:
     return np.array(list(values), dtype=dtype)
 
 
@@ -226,7 +232,12 @@ def simulate_lockstep(
 
 
 class _Engine:
-    """The lockstep loop (see the module docstring); one use."""
+    """The lockstep loop (see the module docstring); one use.
+
+    The runs are held region-first (controllers with a region in ``[:nreg]``), so the region law
+    works on a slice; pairs of components are ``(2, runs)`` arrays where both axes are treated
+    alike (the stick, the operator's command).
+    """
 
     def __init__(
         self,
@@ -247,18 +258,23 @@ class _Engine:
         R = len(runs)
         self.R = R
         self.PA = PathArrays(sc.path)
+        self.grid = GridProject(sc.path)
         fac = LineOfSight(sc)
         self.look_t = fac.lookahead_time
         self.look_min = fac.min_lookahead
-        S = _Live()
-        self.S = S
-        S.id = np.arange(R)
-        S.op = _arr((i for i, _ in runs), np.int64)
         ctrls = [c for _, c in runs]
         self.ctrls = ctrls
-        S.region = _arr((c.has_region for c in ctrls), bool)
-        S.follow_c = _arr((type(c) is Automation for c in ctrls), bool)
-        P = [ops[i].params for i, _ in runs]
+        region = np.array([c.has_region for c in ctrls], dtype=bool)
+        order = np.argsort(~region, kind="stable")  # region-first, otherwise in the given order
+        self.nreg = int(region.sum())
+        S = _Live()
+        self.S = S
+        S.id = order.astype(np.int64)
+        runs_o = [runs[r] for r in order.tolist()]
+        ctrl_o = [c for _, c in runs_o]
+        S.op = _arr((i for i, _ in runs_o), np.int64)
+        S.follow_c = _arr((type(c) is Automation for c in ctrl_o), bool)
+        P = [ops[i].params for i, _ in runs_o]
         for name in (
             "T_p", "speed_frac_A", "speed_frac_C", "speed_frac_region", "open_A", "open_C", "a_task_A",
             "a_task_B", "a_task_C", "reaction_time", "hold_after_clear", "release_time", "squeeze",
@@ -267,12 +283,12 @@ class _Engine:
             "sigma_0", "k_sdn",
         ):
             setattr(S, "p_" + name, _arr(getattr(p, name) for p in P))
-        S.d0 = _arr(p.crosstalk_direction[0] for p in P)
-        S.d1 = _arr(p.crosstalk_direction[1] for p in P)
-        S.side = _arr((ops[i].side_effects for i, _ in runs), bool)
+        S.dvec = np.array([p.crosstalk_direction for p in P], dtype=float).T.copy()
+        S.side = _arr((ops[i].side_effects for i, _ in runs_o), bool)
         S.delay = _arr((max(0, round(p.tau_v / dt)) for p in P), np.int64)
+        S.region = region[order]
         # the controllers' parameters (read from the objects)
-        prop = [c if isinstance(c, Proposed) else None for c in ctrls]
+        prop = [c if isinstance(c, Proposed) else None for c in ctrl_o]
         S.alpha_max = _arr(c.alpha_max if c else 1.0 for c in prop)
         S.eps = _arr(c.eps if c else 1.0 for c in prop)
         S.v_lim = _arr(
@@ -282,14 +298,14 @@ class _Engine:
         S.vm_c = _arr(c.v_max if c else 1.0 for c in prop)
         S.printed = _arr((c is not None and c.rate_limit == "as_printed" for c in prop), bool)
         S.priority = _arr((c is not None and c.saturation == "priority" for c in prop), bool)
-        S.K = _arr(c.law.K if c else 1.0 for c in prop)
-        S.C = _arr(c.law.C if c else 1.0 for c in prop)
+        laws: list[Any] = [c.law if c else None for c in prop]  # CircleClosedForm (checked)
+        S.K = _arr(law.K if law else 1.0 for law in laws)
+        S.C = _arr(law.C if law else 1.0 for law in laws)
         S.lam = _arr(c.law.alpha_max if c else 1.0 for c in prop)
-        S.K_theta = S.alpha_max / dev.theta_max
-        S.K_theta[~S.region] = 1.0 / dev.theta_max
+        S.K_theta = _arr((c.alpha_max if c else 1.0) / dev.theta_max for c in prop)
         # initial states: the reference objects' own reset
         th, Fg, a, Ka, Ba, Ja, ct0, ct1, nsd, beta = ([] for _ in range(10))
-        for (i, c) in runs:
+        for i, c in runs_o:
             op = ops[i]
             h = Hand(op.params, dev, dt, on_stick=op.on_stick, side_effects=op.side_effects)
             g0, a0 = op.initial_grip
@@ -307,44 +323,46 @@ class _Engine:
             c.reset(kt * h.theta, dt)
             beta.append(c.beta if isinstance(c, Proposed) else 0.0)
         S.theta, S.F_g, S.a, S.K_a, S.B_a, S.J_a = (_arr(v) for v in (th, Fg, a, Ka, Ba, Ja))
-        S.ct0, S.ct1, S.noise_sd, S.beta = (_arr(v) for v in (ct0, ct1, nsd, beta))
+        S.ct = np.array([ct0, ct1], dtype=float)
+        S.noise_sd, S.beta = _arr(nsd), _arr(beta)
         x0, y0 = sc.path.point(0.0)
-        S.xa0 = np.full(R, x0)
-        S.xa1 = np.full(R, y0)
-        S.xh0 = S.xa0.copy()
-        S.xh1 = S.xa1.copy()
+        S.xa = np.array([[x0], [y0]]).repeat(R, axis=1)
+        S.xh = S.xa.copy()
         S.hint_f = np.zeros(R, np.int64)
         S.hint_o = np.zeros(R, np.int64)
-        S.ph0 = np.zeros(R)
-        S.ph1 = np.zeros(R)
+        S.ph = np.zeros((2, R))
         S.t_trig = np.full(R, math.inf)
-        S.phi0 = np.zeros(R)
-        S.phi1 = np.zeros(R)
-        S.phid0 = np.zeros(R)
-        S.phid1 = np.zeros(R)
-        S.tau0 = np.zeros(R)
-        S.tau1 = np.zeros(R)
-        S.kpos = np.zeros(R, np.int64)  # position in the display ring (set per step)
+        S.phi = np.zeros((2, R))
+        S.phid = np.zeros((2, R))
+        S.tau = np.zeros((2, R))
         self.D = int(S.delay.max()) + 1
         self.ring = np.zeros((5, self.D, R))  # xa0, xa1, xh0, xh1, beta as the operator sees them
-        self.fifo: list[tuple[np.ndarray, np.ndarray]] = []
+        self.fifo: list[np.ndarray] = []
         self.n_lat = round(dev.render_latency / dev.render_period)
         self.render_every = max(1, round(dev.render_period / dts))
         # noise, one stream per operator that has runs
         used = sorted({i for i, _ in runs})
         self.noise = {i: NoiseStream(ops[i].params, seeds[i], N, dt, dts) for i in used}
-        self.noise_row = {i: k for k, i in enumerate(used)}
-        S.nrow = _arr((self.noise_row[i] for i, _ in runs), np.int64)
+        row = {i: k for k, i in enumerate(used)}
+        S.nrow = _arr((row[i] for i, _ in runs_o), np.int64)
         # outputs
         self.n_final = np.full(R, N, dtype=np.int64)
         self.finished = np.zeros(R, dtype=bool)
         self.t_trig_all = np.full(R, math.inf)
-        self.acc = MetricAccumulator(sc, dt, S.region.copy())
-        self.Bk = int(min(1024, max(64, 2_000_000 // max(R, 1))))
+        self.acc = MetricAccumulator(sc, dt, region)
+        self.Bk = int(min(MAX_BLOCK, max(16, 65536 // max(R, 1))))
         self.buf = {
             k: np.zeros((self.Bk, R), dtype=bool if k == "act" else float) for k in BLOCK_FIELDS
         }
         self.logs: dict[int, dict[str, list[Any]]] = {r: {f: [] for f in _LOG_KEYS} for r in keep}
+        self._set_keep_pos()
+
+    def _set_keep_pos(self) -> None:
+        if not self.keep:
+            self.kp: list[tuple[int, int]] = []
+            return
+        where = {int(r): p for p, r in enumerate(self.S.id.tolist())}
+        self.kp = [(r, where[r]) for r in self.keep if r in where]
 
     # ------------------------------------------------------------------ per step
     def run(self) -> LockstepResult:
@@ -353,7 +371,9 @@ class _Engine:
         N = self.N
         sc = self.sc
         kj0, kj1 = self.dev.K_joy
+        KJ = np.array([[kj0], [kj1]])
         pm0, pm1 = self.dev.phi_max
+        PM = np.array([[pm0], [pm1]])
         vmax = sc.v_max
         trig_s = sc.obstacle.trigger_s
         fin_s = sc.finish_s
@@ -361,34 +381,98 @@ class _Engine:
         oy0 = ob.path_y - ob.start_below
         ospeed = ob.speed
         ends = np.array(sc.area_ends)
+        nA = len(ends)
         speeds = np.array(sc.area_speeds)
         clear = ob.clear_time(sc.vehicle_radius)
+        ex, ey = sc.path.point(fin_s)
         PA = self.PA
+        grid = self.grid
         kb = 0  # row in the block
         k0 = 0
         noise: tuple[np.ndarray, ...] = ()
         ck = 0
         steps = 0
+        ns = self.n_sub
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             for k in range(N):
-                if S.id.size == 0:
+                R = S.id.size
+                if R == 0:
                     break
                 steps = k + 1
                 if k % _CHUNK == 0:
                     noise = self._noise_chunk(min(_CHUNK, N - k))
                     ck = k
                 t = k * dt
-                # 1. sense
-                uh0 = kj0 * S.phi0
-                uh1 = kj1 * S.phi1
-                uc0, uc1, s = self._fac(S.xa0, S.xa1, speeds, ends)
+                nreg = self.nreg
+                xa0, xa1 = S.xa
+                # 1. sense; the display the operator sees (its delayed logs)
+                uh0 = kj0 * S.phi[0]
+                uh1 = kj1 * S.phi[1]
+                alpha = S.K_theta * S.theta
+                beta_log = alpha.copy()
+                beta_log[:nreg] = S.beta[:nreg]
+                slot = k % self.D
+                rg = self.ring
+                rg[0:2, slot] = S.xa
+                rg[2:4, slot] = S.xh
+                rg[4, slot] = beta_log
+                kd = k - S.delay
+                slotd = np.where(kd < 0, 0, kd) % self.D
+                cols = np.arange(R)
+                disp = rg[:, slotd, cols]  # (5, R): x_a, x_h, beta at step kd
+                # the hinted nearest points of the F-AC (x_a) and of the operator (delayed x_a) at once
+                sN, segN, bdN = PA.nearest(
+                    np.concatenate((xa0, disp[0])), np.concatenate((xa1, disp[1])),
+                    np.concatenate((S.hint_f, S.hint_o)),
+                )
+                s = sN[:R]
+                seg_f = segN[:R]
+                so = sN[R:]
+                seg_o = segN[R:]
+                S.hint_f = seg_f
+                S.hint_o = seg_o
+                v = speeds[np.minimum(np.searchsorted(ends, s, side="right"), nA - 1)]
+                dl = v * self.look_t
+                dl = np.where(dl < self.look_min, self.look_min, dl)
+                area = np.zeros(R, np.int64)
+                go = np.ones(R, bool)
+                for m in range(nA - 1):
+                    go = go & (so >= ends[m])
+                    area += go
+                inC = area == 2
+                frac = np.where(inC, S.p_speed_frac_C, S.p_speed_frac_A)
+                frac[:nreg] = S.p_speed_frac_region[:nreg]
+                Vo = frac * speeds[area]
+                px, py, tx, ty, _ = PA.point(
+                    np.concatenate((s + dl, so + S.p_T_p * Vo)), np.concatenate((seg_f, seg_o))
+                )
+                # the F-AC's input
+                dx = px[:R] - xa0
+                dy = py[:R] - xa1
+                n = np.sqrt(dx * dx + dy * dy)
+                small = n < 1e-9
+                uc0 = np.where(small, v * tx[:R], v * dx / n)
+                uc1 = np.where(small, v * ty[:R], v * dy / n)
+                # the squared distance to the global nearest path point (for the RMSE)
+                d2 = bdN[:R]
+                s_g = s
+                odd = grid.single_segment(xa0, xa1) != seg_f
+                if odd.any():
+                    io = np.flatnonzero(odd)
+                    sg, dg = grid.project(xa0[io], xa1[io])
+                    d2 = d2.copy()
+                    d2[io] = dg * dg
+                    s_g = s.copy()
+                    s_g[io] = sg
+                beyond = s_g > fin_s
+                if beyond.any():  # nearest point on the run-out: measured to the end of C
+                    d2 = np.where(beyond, np.hypot(xa0 - ex, xa1 - ey) ** 2, d2)
                 newtrig = (S.t_trig == math.inf) & (s >= trig_s)
                 if newtrig.any():
                     S.t_trig = np.where(newtrig, t, S.t_trig)
                     self.t_trig_all[S.id[newtrig]] = t
-                alpha = S.K_theta * S.theta
-                # 2. the controller
-                ua0, ua1, ub0, ub1, act, beta_log, bdot = self._controller(uh0, uh1, uc0, uc1, alpha)
+                # 2. the controller, the top speed
+                ua0, ua1, ub0, ub1, act, bdot = self._controller(uh0, uh1, uc0, uc1, alpha)
                 sp = np.sqrt(ua0 * ua0 + ua1 * ua1)
                 big = sp > vmax
                 if big.any():
@@ -399,64 +483,52 @@ class _Engine:
                 # 3. log step k
                 ids = S.id
                 B = self.buf
-                for name, v in (
-                    ("xa0", S.xa0), ("xa1", S.xa1), ("xh0", S.xh0), ("xh1", S.xh1), ("ua0", ua0),
+                for name, val in (
+                    ("xa0", xa0), ("xa1", xa1), ("xh0", S.xh[0]), ("xh1", S.xh[1]), ("ua0", ua0),
                     ("ua1", ua1), ("uc0", uc0), ("uc1", uc1), ("ub0", ub0), ("ub1", ub1), ("al", alpha),
-                    ("be", beta_log), ("act", act), ("s", s), ("oy", oy),
+                    ("be", beta_log), ("act", act), ("s", s), ("oy", oy), ("d2", d2),
                 ):
-                    B[name][kb, ids] = v
-                slot = k % self.D
-                rg = self.ring
-                rg[0, slot] = S.xa0
-                rg[1, slot] = S.xa1
-                rg[2, slot] = S.xh0
-                rg[3, slot] = S.xh1
-                rg[4, slot] = beta_log
+                    B[name][kb, ids] = val
                 done = s >= fin_s
-                if self.keep:
-                    self._log_step(k, t, uh0, uh1, uc0, uc1, ua0, ua1, ub0, ub1, alpha, beta_log, bdot, act,
-                                   s, oy)
-                # 6. integrate (all; the finished are dropped below)
-                S.xa0 = S.xa0 + dt * ua0
-                S.xa1 = S.xa1 + dt * ua1
-                reg = S.region
-                S.xh0 = np.where(reg, S.xh0 + dt * uh0, S.xa0)
-                S.xh1 = np.where(reg, S.xh1 + dt * uh1, S.xa1)
+                if self.kp:
+                    self._log_step(
+                        t, uh0, uh1, uc0, uc1, ua0, ua1, ub0, ub1, alpha, beta_log, bdot, act, s, oy, done
+                    )
+                # 6. integrate
+                S.xa = np.stack((xa0 + dt * ua0, xa1 + dt * ua1))
+                xh = S.xa.copy()
+                xh[0, :nreg] = S.xh[0, :nreg] + dt * uh0[:nreg]
+                xh[1, :nreg] = S.xh[1, :nreg] + dt * uh1[:nreg]
+                S.xh = xh
+                # 4-5. the operator, the hand, the stick (every run: the finished are dropped after)
+                kk = k - ck
+                mot, rem, wd = noise
+                nrow = S.nrow
+                th_cmd, a_task = self._operator(
+                    t, inC, Vo, px[R:], py[R:], tx[R:], ty[R:], disp, rem[kk][:, nrow], wd[kk, nrow], KJ, PM,
+                    clear,
+                )
+                self._hand(th_cmd, a_task)
+                pc = np.stack((uc0, uc1)) / KJ
+                pc = np.where(pc > PM, PM, np.where(pc < -PM, -PM, pc))
+                self._stick(k, pc, mot[kk * ns:(kk + 1) * ns][:, :, nrow], PM)
+                for r, pos in self.kp:
+                    if not done[pos]:
+                        L = self.logs[r]
+                        L["ph0"].append(float(S.ph[0, pos]))
+                        L["ph1"].append(float(S.ph[1, pos]))
                 if done.any():
                     fids = S.id[done]
                     self.n_final[fids] = k + 1
                     self.finished[fids] = True
-                    for r in fids.tolist():
-                        if r in self.logs:  # phi_h of the last step: the previous one's
-                            L = self.logs[r]
-                            L["ph0"].append(L["ph0"][-1] if L["ph0"] else 0.0)
-                            L["ph1"].append(L["ph1"][-1] if L["ph1"] else 0.0)
                     keep = ~done
                     S.compact(keep)
+                    self.nreg = int(S.region.sum())
                     self.ring = self.ring[:, :, keep]
-                    self.fifo = [(a[keep], b[keep]) for a, b in self.fifo]
-                    uc0 = uc0[keep]
-                    uc1 = uc1[keep]
+                    self.fifo = [a[:, keep] for a in self.fifo]
+                    self._set_keep_pos()
                     if self.on_finish is not None:
                         self.on_finish(int(fids.size))
-                if S.id.size:
-                    # 4-5. the operator, the hand, the stick
-                    kk = k - ck
-                    m0, m1, r0, r1, wd = noise
-                    nrow = S.nrow
-                    ph0, ph1, th_cmd, a_task = self._operator(k, t, r0[kk, nrow], r1[kk, nrow], wd[kk, nrow],
-                                                              ends, speeds, clear)
-                    self._hand(th_cmd, a_task)
-                    c0 = uc0 / kj0
-                    c1 = uc1 / kj1
-                    c0 = np.where(c0 > pm0, pm0, np.where(c0 < -pm0, -pm0, c0))
-                    c1 = np.where(c1 > pm1, pm1, np.where(c1 < -pm1, -pm1, c1))
-                    ns = self.n_sub
-                    self._stick(k, c0, c1, ph0, ph1, m0[kk * ns:(kk + 1) * ns, nrow], m1[kk * ns:(kk + 1) * ns, nrow])
-                    for r, pos in self._keep_pos():
-                        L = self.logs[r]
-                        L["ph0"].append(float(ph0[pos]))
-                        L["ph1"].append(float(ph1[pos]))
                 kb += 1
                 if kb == self.Bk:
                     self._flush(k0, kb)
@@ -474,168 +546,143 @@ class _Engine:
         return LockstepResult(metrics=metrics, logs=logs, steps=steps)
 
     def _noise_chunk(self, m: int) -> tuple[np.ndarray, ...]:
-        """The next ``m`` steps of every operator's noise: arrays ``(m [x n_sub], operators)``."""
+        """The next ``m`` steps of every operator's noise, operators last.
+
+        ``(motor (m n_sub, 2, ops), remnant (m, 2, ops), wander (m, ops))``.
+        """
         parts = [self.noise[i].next(m) for i in sorted(self.noise)]
-        return tuple(np.ascontiguousarray(np.stack([p[q] for p in parts], axis=1)) for q in range(5))
+        mot = np.stack([np.stack((p[0], p[1]), axis=1) for p in parts], axis=2)
+        rem = np.stack([np.stack((p[2], p[3]), axis=1) for p in parts], axis=2)
+        wd = np.stack([p[4] for p in parts], axis=1)
+        return mot, rem, wd
 
     def _flush(self, k0: int, rows: int) -> None:
         B = self.buf
+        kg = k0 + np.arange(rows)
+        valid = kg[:, None] < self.n_final[None, :]
         for name in ("xa0", "xa1", "ua0", "ua1", "xh0", "xh1", "be", "ub0", "ub1"):
-            v = B[name][:rows]
-            kg = k0 + np.arange(rows)
-            valid = kg[:, None] < self.n_final[None, :]
-            if not np.isfinite(v[valid]).all():
+            if not np.isfinite(B[name][:rows][valid]).all():
                 raise NumericalRangeError(f"log {name!r}", "a non-finite value appeared in the simulation")
         self.acc.add(k0, rows, B, self.n_final, self.t_trig_all)
-
-    def _fac(self, x: np.ndarray, y: np.ndarray, speeds: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, ...]:
-        """:class:`LineOfSight` ``(u_c0, u_c1, s)``; advances the hints."""
-        S = self.S
-        PA = self.PA
-        s, seg = PA.nearest(x, y, S.hint_f)
-        S.hint_f = seg
-        v = speeds[np.minimum(np.searchsorted(ends, s, side="right"), len(ends) - 1)]
-        d = v * self.look_t
-        d = np.where(d < self.look_min, self.look_min, d)
-        px, py, tx, ty, _ = PA.point(s + d, seg)
-        dx = px - x
-        dy = py - y
-        n = np.sqrt(dx * dx + dy * dy)
-        small = n < 1e-9
-        u0 = np.where(small, v * tx, v * dx / n)
-        u1 = np.where(small, v * ty, v * dy / n)
-        return u0, u1, s
 
     def _controller(
         self, uh0: np.ndarray, uh1: np.ndarray, uc0: np.ndarray, uc1: np.ndarray, alpha: np.ndarray
     ) -> tuple[np.ndarray, ...]:
-        """``Proposed.step`` / ``SimpleHSC.step`` / ``Automation.step`` on every run."""
+        """``Proposed.step`` (on ``[:nreg]``), ``SimpleHSC.step`` / ``Automation.step`` (the rest)."""
         S = self.S
-        reg = S.region
-        nr = ~reg
+        n = self.nreg
         fc = S.follow_c
         ua0 = np.where(fc, uc0, uh0)
         ua1 = np.where(fc, uc1, uh1)
-        zero = np.zeros_like(uh0)
-        if not reg.any():
-            return ua0, ua1, zero, zero.copy(), np.zeros(uh0.shape, bool), alpha, zero.copy()
-        beta = S.beta
-        xa0, xa1, xh0, xh1 = S.xa0, S.xa1, S.xh0, S.xh1
+        ub0 = np.zeros_like(uh0)
+        ub1 = np.zeros_like(uh0)
+        bdot_all = np.zeros_like(uh0)
+        act_all = np.zeros(uh0.shape, bool)
+        if n == 0:
+            return ua0, ua1, ub0, ub1, act_all, bdot_all
+        beta = S.beta[:n]
+        al = alpha[:n]
+        xa0, xa1 = S.xa[0, :n], S.xa[1, :n]
+        xh0, xh1 = S.xh[0, :n], S.xh[1, :n]
+        v0, v1 = uh0[:n], uh1[:n]
+        c0, c1 = uc0[:n], uc1[:n]
         # the contraction-limited radius rate (paper.limited_beta_rate)
-        rate = (alpha - beta) / S.eps
+        rate = (al - beta) / S.eps[:n]
         e0 = xh0 - xa0
         e1 = xh1 - xa1
-        vl = S.v_lim
-        speed = py_hypot(uh0, uh1)
-        ne = py_hypot(e0, e1)
-        proj = (e0 / ne) * uh0
-        proj = proj + (e1 / ne) * uh1
-        c_der = np.where(ne == 0.0, vl - speed, vl - proj)
-        cond = e0 * xh0 + e1 * xh1
-        c_pr = np.where(cond > 0.0, vl + speed, vl - speed)
-        c = np.where(S.printed, c_pr, c_der)
+        vl = S.v_lim[:n]
+        hy = py_hypot(np.concatenate((v0, e0)), np.concatenate((v1, e1)))
+        speed = hy[:n]
+        ne = hy[n:]
+        proj = (e0 / ne) * v0
+        proj = proj + (e1 / ne) * v1
+        c = np.where(ne == 0.0, vl - speed, vl - proj)
+        pr = S.printed[:n]
+        if pr.any():
+            cond = e0 * xh0 + e1 * xh1
+            c = np.where(pr, np.where(cond > 0.0, vl + speed, vl - speed), c)
         c = np.where(0.0 > c, 0.0, c)
         mc = -c
         bdot = np.where(mc > rate, mc, rate)
         # the law (paper.proposed_law's 2-D fast path, as CircleClosedForm calls it)
         b = beta
         s = e0 * e0 + e1 * e1
-        i = 2.0 * (e0 * (uh0 - uc0) + e1 * (uh1 - uc1))
+        i = 2.0 * (e0 * (v0 - c0) + e1 * (v1 - c1))
         w0 = -2.0 * e0
         w1 = -2.0 * e1
         ww = 4.0 * s
         l = b * b - s
-        a = b / S.lam
-        irr = ~(((_S_LO < s) & (s < _S_HI)) | ((e0 == 0.0) & (e1 == 0.0))) | ~np.isfinite(i)
-        irr |= (b > 0.0) & (a < _TINY)
+        a = b / S.lam[:n]
         inside = l > 0.0
         outside = l < 0.0
         s0 = s == 0.0
         r = s / l
-        irr |= inside & ~s0 & (r < _R_LO)
         tt = 1.0 / (3.0 / r + 2.0)
         D = r * r * (3.0 + 2.0 * r)
-        K = S.K
-        C = S.C
+        K = S.K[:n]
+        C = S.C[:n]
         q_in = np.where(s0, math.inf, a * (K * (l * tt) + C / D) + 4.0 * b * bdot * tt)
         q_out = -(a * (K * s + C))
         j_out = np.sqrt(i * i + ww * ww)
-        irr |= outside & ~((j_out >= _J_LO) & (j_out < math.inf))
-        irr |= ~inside & ~outside & s0 & (b > 0.0)
         q = np.where(inside, q_in, np.where(outside, q_out, 0.0))
         j = np.where(outside, j_out, 0.0)
-        act = (i > q) & reg
-        irr |= act & (ww == 0.0)
+        act = i > q
         cc = -((i + j) - q) / ww
         u0 = cc * w0
         u1 = cc * w1
-        irr |= act & ~(np.isfinite(u0) & np.isfinite(u1))
-        ub0 = np.where(act, u0, 0.0)
-        ub1 = np.where(act, u1, 0.0)
-        irr &= reg
+        pb0 = np.where(act, u0, 0.0)
+        pb1 = np.where(act, u1, 0.0)
+        irr = ~(((_S_LO < s) & (s < _S_HI)) | ((e0 == 0.0) & (e1 == 0.0))) | ~np.isfinite(i)
+        irr |= (b > 0.0) & (a < _TINY)
+        irr |= inside & ~s0 & (r < _R_LO)
+        irr |= outside & ~((j_out >= _J_LO) & (j_out < math.inf))
+        irr |= ~inside & ~outside & s0 & (b > 0.0)
+        irr |= act & ((ww == 0.0) | ~(np.isfinite(u0) & np.isfinite(u1)))
         if irr.any():  # the scalar law's other paths, run by run
             for p in np.flatnonzero(irr).tolist():
                 law = self.ctrls[int(S.id[p])].law
-                (v0, v1), ac = law(
+                (g0, g1), ac = law(
                     [float(xa0[p]), float(xa1[p])], [float(xh0[p]), float(xh1[p])],
-                    [float(uh0[p]), float(uh1[p])], float(b[p]), float(bdot[p]), [float(uc0[p]), float(uc1[p])],
+                    [float(v0[p]), float(v1[p])], float(b[p]), float(bdot[p]), [float(c0[p]), float(c1[p])],
                 )
-                ub0[p], ub1[p], act[p] = v0, v1, ac
+                pb0[p], pb1[p], act[p] = g0, g1, ac
         nb = b + self.dt * bdot
-        am = S.alpha_max
-        S.beta = np.where(reg, np.where(nb < 0.0, 0.0, np.where(nb > am, am, nb)), S.beta)
-        pa0 = uc0 + ub0
-        pa1 = uc1 + ub1
-        vm = S.vm_c
-        sat = act & S.priority & (pa0 * pa0 + pa1 * pa1 > vm * vm)
+        am = S.alpha_max[:n]
+        S.beta[:n] = np.where(nb < 0.0, 0.0, np.where(nb > am, am, nb))
+        pa0 = c0 + pb0
+        pa1 = c1 + pb1
+        vm = S.vm_c[:n]
+        sat = act & S.priority[:n] & (pa0 * pa0 + pa1 * pa1 > vm * vm)
         if sat.any():
             ix = np.flatnonzero(sat)
-            pa0[ix], pa1[ix] = _priority_saturate(pa0[ix], pa1[ix], ub0[ix], ub1[ix], vm[ix])
-        ua0 = np.where(reg, pa0, ua0)
-        ua1 = np.where(reg, pa1, ua1)
-        ub0 = np.where(reg, ub0, 0.0)
-        ub1 = np.where(reg, ub1, 0.0)
-        beta_log = np.where(reg, b, alpha)
-        bdot = np.where(reg, bdot, 0.0)
-        act = act & reg
-        del nr
-        return ua0, ua1, ub0, ub1, act, beta_log, bdot
+            pa0[ix], pa1[ix] = _priority_saturate(pa0[ix], pa1[ix], pb0[ix], pb1[ix], vm[ix])
+        ua0[:n] = pa0
+        ua1[:n] = pa1
+        ub0[:n] = pb0
+        ub1[:n] = pb1
+        act_all[:n] = act
+        bdot_all[:n] = bdot
+        return ua0, ua1, ub0, ub1, act_all, bdot_all
 
     def _operator(
-        self, k: int, t: float, rem0: np.ndarray, rem1: np.ndarray, wander: np.ndarray, ends: np.ndarray,
-        speeds: np.ndarray, clear: float,
-    ) -> tuple[np.ndarray, ...]:
-        """``SimulatedOperator.step``: ``(phi_h0*, phi_h1*, gripper command, a_task)``."""
+        self, t: float, inC: np.ndarray, V: np.ndarray, px: np.ndarray,
+        py: np.ndarray, tx: np.ndarray, ty: np.ndarray, disp: np.ndarray, rem: np.ndarray, wander: np.ndarray,
+        KJ: np.ndarray, PM: np.ndarray, clear: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``SimulatedOperator.step`` after its path queries; returns ``(gripper command, a_task)``."""
         S = self.S
-        PA = self.PA
-        kd = k - S.delay
-        kd = np.where(kd < 0, 0, kd)
-        slot = kd % self.D
-        cols = np.arange(S.id.size)
-        rg = self.ring
-        xa0 = rg[0][slot, cols]
-        xa1 = rg[1][slot, cols]
-        s, seg = PA.nearest(xa0, xa1, S.hint_o)
-        S.hint_o = seg
-        area = np.zeros(s.shape, np.int64)
-        go = np.ones(s.shape, bool)
-        for m in range(len(ends) - 1):
-            go = go & (s >= ends[m])
-            area += go
-        inC = area == 2
+        n = self.nreg
         theta = np.where(inC, S.p_open_C, S.p_open_A)
         a_task = np.where(inC, S.p_a_task_C, S.p_a_task_A)
-        frac = np.where(inC, S.p_speed_frac_C, S.p_speed_frac_A)
-        reg = S.region
-        frac = np.where(reg, S.p_speed_frac_region, frac)
-        pursue = np.ones(s.shape, bool)
+        pursue = None
         tr = S.t_trig
         trig = tr < math.inf
         if trig.any():
             t_sq = tr + S.p_reaction_time
             a1_ = tr + clear + S.p_tau_v
             t_rel = np.where(t_sq > a1_, t_sq, a1_) + S.p_hold_after_clear
-            sq = np.where(reg, S.p_squeeze, theta)
+            sq = theta.copy()
+            sq[:n] = S.p_squeeze[:n]
             hold = trig & (t_sq <= t) & (t < t_rel)
             rel = trig & ~hold & (t_rel <= t) & (t < t_rel + S.p_release_time)
             f = (t - t_rel) / S.p_release_time
@@ -643,62 +690,55 @@ class _Engine:
             theta = np.where(hold, sq, np.where(rel, sq + f * (theta - sq), theta))
             a_task = np.where(hold, aB, np.where(rel, aB + f * (a_task - aB), a_task))
             pursue = ~hold
-        V = frac * speeds[area]
-        px, py, tx, ty, _ = PA.point(s + S.p_T_p * V, seg)
+        xa0 = disp[0]
+        xa1 = disp[1]
         px = px - wander * ty
         py = py + wander * tx
         dx = px - xa0
         dy = py - xa1
-        n = np.sqrt(dx * dx + dy * dy)
-        far = n > 1e-9
-        v0 = np.where(far, V * dx / n, 0.0)
-        v1 = np.where(far, V * dy / n, 0.0)
-        keepr = reg & (S.p_region_keeping_gain > 0.0)
-        if keepr.any():
-            d0 = xa0 - rg[2][slot, cols]
-            d1 = xa1 - rg[3][slot, cols]
+        nn = np.sqrt(dx * dx + dy * dy)
+        far = nn > 1e-9
+        v0 = np.where(far, V * dx / nn, 0.0)
+        v1 = np.where(far, V * dy / nn, 0.0)
+        if n:
+            gain = S.p_region_keeping_gain[:n]
+            d0 = xa0[:n] - disp[2, :n]
+            d1 = xa1[:n] - disp[3, :n]
             nd = np.sqrt(d0 * d0 + d1 * d1)
-            excess = nd - S.p_centre_tolerance * rg[4][slot, cols]
-            m = keepr & (excess > 0.0) & (nd > 0.0)
-            g = S.p_region_keeping_gain * excess / nd
-            v0 = np.where(m, v0 + g * d0, v0)
-            v1 = np.where(m, v1 + g * d1, v1)
+            excess = nd - S.p_centre_tolerance[:n] * disp[4, :n]
+            m = (gain > 0.0) & (excess > 0.0) & (nd > 0.0)
+            g = gain * excess / nd
+            v0[:n] = np.where(m, v0[:n] + g * d0, v0[:n])
+            v1[:n] = np.where(m, v1[:n] + g * d1, v1[:n])
         sp = np.sqrt(v0 * v0 + v1 * v1)
         vmx = self.sc.v_max
         big = sp > vmx
-        fs = vmx / sp
-        v0 = np.where(big, v0 * fs, v0)
-        v1 = np.where(big, v1 * fs, v1)
-        v0 = np.where(pursue, v0, 0.0)
-        v1 = np.where(pursue, v1, 0.0)
-        kj0, kj1 = self.dev.K_joy
-        pm0, pm1 = self.dev.phi_max
-        c0 = v0 / kj0
-        c1 = v1 / kj1
-        c0 = np.where(c0 > pm0, pm0, np.where(c0 < -pm0, -pm0, c0))
-        c1 = np.where(c1 > pm1, pm1, np.where(c1 < -pm1, -pm1, c1))
-        c0 = c0 + rem0
-        c1 = c1 + rem1
+        if big.any():
+            fs = vmx / sp
+            v0 = np.where(big, v0 * fs, v0)
+            v1 = np.where(big, v1 * fs, v1)
+        vv = np.stack((v0, v1))
+        if pursue is not None:
+            vv = np.where(pursue, vv, 0.0)
+        cm = vv / KJ
+        cm = np.where(cm > PM, PM, np.where(cm < -PM, -PM, cm))
+        cm = cm + rem
         g = self.dt / S.p_T_N
-        S.ph0 = S.ph0 + g * (c0 - S.ph0)
-        S.ph1 = S.ph1 + g * (c1 - S.ph1)
-        return S.ph0, S.ph1, theta, a_task
-
-    def _grip_force(self, th: np.ndarray) -> np.ndarray:
-        dev = self.dev
-        tg = (dev.tau_g_max / dev.theta_max) * (dev.theta_max - th)
-        tg = np.where(tg > dev.tau_g_max, dev.tau_g_max, tg)
-        return self.S.p_F_hold + tg / self.S.p_r_g
+        S.ph = S.ph + g * (cm - S.ph)
+        return theta, a_task
 
     def _hand(self, theta_cmd: np.ndarray, a_task: np.ndarray) -> None:
         """``Hand.step`` (on the stick)."""
         S = self.S
         dt = self.dt
-        tmax = self.dev.theta_max
+        dev = self.dev
+        tmax = dev.theta_max
         th = S.theta + dt * (theta_cmd * tmax - S.theta) / S.p_T_theta
         th = np.where(th < 0.0, 0.0, np.where(th > tmax, tmax, th))
         S.theta = th
-        Fg = self._grip_force(th)
+        tg = (dev.tau_g_max / dev.theta_max) * (dev.theta_max - th)
+        tg = np.where(tg > dev.tau_g_max, dev.tau_g_max, tg)
+        Fg = S.p_F_hold + tg / S.p_r_g
         dF = (Fg - S.F_g) / dt
         S.F_g = Fg
         v = a_task + (Fg - S.p_F_hold) / S.p_F_gmax
@@ -709,89 +749,67 @@ class _Engine:
         Kk = S.p_K_rel + (S.p_K_tight - S.p_K_rel) * a
         S.K_a = Kk
         S.J_a = S.p_J_a
-        S.B_a = 2.0 * S.p_zeta * np.sqrt(Kk * (self.dev.J_s + S.p_J_a))
+        S.B_a = 2.0 * S.p_zeta * np.sqrt(Kk * (dev.J_s + S.p_J_a))
         side = S.side
         f = S.p_r_off * (S.p_k1 * Fg + S.p_k2 * dF)
-        S.ct0 = np.where(side, f * S.d0, S.ct0)
-        S.ct1 = np.where(side, f * S.d1, S.ct1)
+        S.ct = np.where(side, f * S.dvec, S.ct)
         S.noise_sd = np.where(side, S.p_sigma_0 * (1.0 + S.p_k_sdn * a), S.noise_sd)
 
-    def _stick(
-        self, k: int, pc0: np.ndarray, pc1: np.ndarray, ph0: np.ndarray, ph1: np.ndarray, ns0: np.ndarray,
-        ns1: np.ndarray,
-    ) -> None:
-        """``Joystick.step`` over the ``n_sub`` sub-steps of control step ``k``."""
+    def _stick(self, k: int, pc: np.ndarray, mot: np.ndarray, PM: np.ndarray) -> None:
+        """``Joystick.step`` over the ``n_sub`` sub-steps of control step ``k``, both axes as rows."""
         S = self.S
         p = self.dev
         dt = self.dts
-        J = p.J_s + S.J_a
-        inv = dt / J
+        inv = dt / (p.J_s + S.J_a)
         Bv = S.B_a + p.b_s
         tc = p.tau_c
         KL = p.K_L
         BL = p.B_L
         tmax = p.tau_max
         w = p.loha
-        pm0, pm1 = p.phi_max
-        x0, x1, v0, v1 = S.phi0, S.phi1, S.phid0, S.phid1
-        t0, t1 = S.tau0, S.tau1
+        x, v, tq = S.phi, S.phid, S.tau
         Ka = S.K_a
-        e0, e1 = S.ct0, S.ct1
+        ph = S.ph
+        ct = S.ct
         nsd = S.noise_sd
         for q in range(self.n_sub):
             sub = k * self.n_sub + q
             if sub % self.render_every == 0:
-                a0 = KL * (pc0 - x0) - BL * v0
-                a1 = KL * (pc1 - x1) - BL * v1
-                a0 = np.where(a0 > tmax, tmax, np.where(a0 < -tmax, -tmax, a0))
-                a1 = np.where(a1 > tmax, tmax, np.where(a1 < -tmax, -tmax, a1))
+                am = KL * (pc - x) - BL * v
+                am = np.where(am > tmax, tmax, np.where(am < -tmax, -tmax, am))
                 if self.n_lat == 0:
-                    t0, t1 = a0, a1
+                    tq = am
                 else:
-                    self.fifo.append((a0, a1))
+                    self.fifo.append(am)
                     if len(self.fifo) > self.n_lat:
-                        t0, t1 = self.fifo.pop(0)
-            n0 = nsd * ns0[q]
-            n1 = nsd * ns1[q]
-            F0 = w * t0 + Ka * (ph0 - x0) - Bv * v0 + e0 + n0
-            F1 = w * t1 + Ka * (ph1 - x1) - Bv * v1 + e1 + n1
-            v0 = _friction(v0, F0, tc, inv)
-            v1 = _friction(v1, F1, tc, inv)
-            x0 = x0 + dt * v0
-            x1 = x1 + dt * v1
-            hi0 = x0 > pm0
-            lo0 = ~hi0 & (x0 < -pm0)
-            x0 = np.where(hi0, pm0, np.where(lo0, -pm0, x0))
-            v0 = np.where(hi0 & (v0 > 0.0), 0.0, np.where(lo0 & (v0 < 0.0), 0.0, v0))
-            hi1 = x1 > pm1
-            lo1 = ~hi1 & (x1 < -pm1)
-            x1 = np.where(hi1, pm1, np.where(lo1, -pm1, x1))
-            v1 = np.where(hi1 & (v1 > 0.0), 0.0, np.where(lo1 & (v1 < 0.0), 0.0, v1))
-        S.phi0, S.phi1, S.phid0, S.phid1 = x0, x1, v0, v1
-        S.tau0, S.tau1 = t0, t1
+                        tq = self.fifo.pop(0)
+            F = w * tq + Ka * (ph - x) - Bv * v + ct + nsd * mot[q]
+            v = _friction(v, F, tc, inv)
+            x = x + dt * v
+            hi = x > PM
+            lo = ~hi & (x < -PM)
+            x = np.where(hi, PM, np.where(lo, -PM, x))
+            v = np.where(hi & (v > 0.0), 0.0, np.where(lo & (v < 0.0), 0.0, v))
+        S.phi, S.phid, S.tau = x, v, tq
 
     # ------------------------------------------------------------------ logs of a few runs
-    def _keep_pos(self) -> list[tuple[int, int]]:
-        if not self.keep:
-            return []
-        ids = self.S.id
-        pos = np.searchsorted(ids, self.keep)
-        return [(r, int(p)) for r, p in zip(self.keep, pos.tolist()) if p < ids.size and ids[p] == r]
-
-    def _log_step(self, k: int, t: float, *vals: np.ndarray) -> None:
+    def _log_step(self, t: float, *vals: np.ndarray) -> None:
         S = self.S
-        (uh0, uh1, uc0, uc1, ua0, ua1, ub0, ub1, alpha, beta, bdot, act, s, oy) = vals
-        for r, p in self._keep_pos():
+        (uh0, uh1, uc0, uc1, ua0, ua1, ub0, ub1, alpha, beta, bdot, act, s, oy, done) = vals
+        for r, p in self.kp:
             L = self.logs[r]
             for key, v in (
-                ("xa0", S.xa0), ("xa1", S.xa1), ("xh0", S.xh0), ("xh1", S.xh1), ("uc0", uc0), ("uc1", uc1),
-                ("uh0", uh0), ("uh1", uh1), ("ua0", ua0), ("ua1", ua1), ("ub0", ub0), ("ub1", ub1),
-                ("al", alpha), ("be", beta), ("bd", bdot), ("p0", S.phi0), ("p1", S.phi1), ("a", S.a),
-                ("th", S.theta), ("s", s), ("oy", oy),
+                ("xa0", S.xa[0]), ("xa1", S.xa[1]), ("xh0", S.xh[0]), ("xh1", S.xh[1]), ("uc0", uc0),
+                ("uc1", uc1), ("uh0", uh0), ("uh1", uh1), ("ua0", ua0), ("ua1", ua1), ("ub0", ub0),
+                ("ub1", ub1), ("al", alpha), ("be", beta), ("bd", bdot), ("p0", S.phi[0]), ("p1", S.phi[1]),
+                ("a", S.a), ("th", S.theta), ("s", s), ("oy", oy),
             ):
                 L[key].append(float(v[p]))
             L["active"].append(bool(act[p]))
             L["t"].append(t)
+            if done[p]:  # phi_h of the last step: the previous one's (0 at step 0)
+                L["ph0"].append(float(S.ph[0, p]))
+                L["ph1"].append(float(S.ph[1, p]))
 
     def _to_log(self, r: int) -> SimLog:
         L = self.logs[r]
@@ -801,7 +819,7 @@ class _Engine:
                 return np.array(L[names[0]])
             return np.column_stack([np.array(L[c]) for c in names])
 
-        i, ctrl = self.runs[r]
+        _, ctrl = self.runs[r]
         tt = self.t_trig_all[r]
         return SimLog(
             t=arr("t"), x_a=arr("xa0", "xa1"), x_h=arr("xh0", "xh1"), u_c=arr("uc0", "uc1"),

@@ -31,12 +31,16 @@ from .scenario import Scenario
 __all__ = ["BLOCK_FIELDS", "MetricAccumulator"]
 
 BLOCK_FIELDS: tuple[str, ...] = (
-    "xa0", "xa1", "xh0", "xh1", "ua0", "ua1", "uc0", "uc1", "ub0", "ub1", "al", "be", "act", "s", "oy",
+    "xa0", "xa1", "xh0", "xh1", "ua0", "ua1", "uc0", "uc1", "ub0", "ub1", "al", "be", "act", "s", "oy", "d2",
 )
-"""The logged quantities a block carries, each ``(steps, runs)`` (``act`` bool)."""
+"""The logged quantities a block carries, each ``(steps, runs)`` (``act`` bool; ``d2`` the squared
+distance to the global nearest path point, measured to the end of C beyond it)."""
 
 _SEG = 256
 _HOP = 128
+_RING = 512  # holds every sample a segment completing in a block of <= 128 steps needs
+MAX_BLOCK = 128
+"""Most steps per :meth:`MetricAccumulator.add` (one Welch segment per series per block)."""
 
 
 class MetricAccumulator:
@@ -62,7 +66,9 @@ class MetricAccumulator:
         self.ends = np.array(scenario.area_ends)
         self.nA = len(scenario.areas)
         na = self.nA + 1  # areas and "all"
-        z = lambda dtype=float: np.zeros((R, na), dtype=dtype)  # noqa: E731
+        def z(dtype: Any = float) -> Any:
+            return np.zeros((R, na), dtype=dtype)
+
         self.cnt = z(np.int64)
         self.d2 = z()
         self.contact_n = z(np.int64)
@@ -83,9 +89,7 @@ class MetricAccumulator:
         self.gap_min = np.full((R, na), np.inf)
         self.gap_any = z(bool)
         self.tv = z()
-        self.last = np.zeros((R, na, 2))
-        self.has_last = z(bool)
-        self.ring = np.zeros((R, na, _SEG, 2))
+        self.ring = np.zeros((R, na, _RING, 2))
         self.hf = z()
         self.nseg = z(np.int64)
         self.first = np.full((R, len(self.ends)), -1, dtype=np.int64)
@@ -101,7 +105,9 @@ class MetricAccumulator:
         self._fin = float(scenario.finish_s)
         self._end_pt = scenario.path.point(self._fin)
 
-    def add(self, k0: int, rows: int, B: dict[str, np.ndarray], n_final: np.ndarray, t_trig: np.ndarray) -> None:
+    def add(
+        self, k0: int, rows: int, B: dict[str, np.ndarray], n_final: np.ndarray, t_trig: np.ndarray
+    ) -> None:
         """Take steps ``k0 .. k0 + rows - 1`` of every run.
 
         Parameters
@@ -117,6 +123,8 @@ class MetricAccumulator:
         t_trig : ndarray, shape (n_runs,)
             Each run's obstacle start (s), ``inf`` before.
         """
+        if rows > MAX_BLOCK:
+            raise ValueError(f"blocks of at most {MAX_BLOCK} steps")
         B = {k: v[:rows] for k, v in B.items()}
         kg = k0 + np.arange(rows)
         V = kg[:, None] < n_final[None, :]
@@ -132,16 +140,8 @@ class MetricAccumulator:
             new = anyh & (self.first[:, m] < 0)
             if new.any():
                 self.first[new, m] = k0 + np.argmax(hit[:, new], axis=0)
-        # distance to the path (global nearest point, as compute_metrics)
         xa0, xa1 = B["xa0"], B["xa1"]
-        pts = np.column_stack((xa0[V], xa1[V]))
-        s_near, dv = self.sc.path.project(pts)
-        beyond = s_near > self._fin
-        if beyond.any():
-            ex, ey = self._end_pt
-            dv = np.where(beyond, np.hypot(pts[:, 0] - ex, pts[:, 1] - ey), dv)
-        D2 = np.zeros(s.shape)
-        D2[V] = dv**2
+        D2 = B["d2"]
         tx, rr = self._ob
         gap = np.hypot(xa0 - tx, xa1 - B["oy"]) - rr
         started = t >= t_trig[None, :]
@@ -194,49 +194,34 @@ class MetricAccumulator:
         R = self.R
         v = np.column_stack((u0.T[MT], u1.T[MT]))
         m = np.bincount(rid, minlength=R)
-        gstart = np.concatenate(([0], np.cumsum(m)[:-1]))
-        # total variation: consecutive samples of a run, and the first one after the carried last
+        gstart = np.cumsum(m) - m
+        c0 = self.cnt[:, j] - m  # the series' length before the block (cnt includes it)
+        ring = self.ring[:, j]
+        # total variation: consecutive samples of a run, and the first one after the ring's last
         du = np.diff(v, axis=0)
         step = np.sqrt(np.sum(du**2, axis=1))
         same = rid[1:] == rid[:-1]
         tv = np.bincount(rid[1:][same], weights=step[same], minlength=R)
-        has = m > 0
-        firsts = gstart[has]
-        hr = np.flatnonzero(has)
-        carry = self.has_last[hr, j]
-        if carry.any():
-            cr = hr[carry]
-            dd = v[firsts[carry]] - self.last[cr, j]
-            tv[cr] += np.sqrt(np.sum(dd**2, axis=1))
+        hr = np.flatnonzero((m > 0) & (c0 > 0))
+        if hr.size:
+            dd = v[gstart[hr]] - ring[hr, (c0[hr] - 1) % _RING]
+            tv[hr] += np.sqrt(np.sum(dd**2, axis=1))
         self.tv[:, j] += tv
-        lasts = gstart[has] + m[has] - 1
-        self.last[hr, j] = v[lasts]
-        self.has_last[hr, j] = True
-        # Welch: segments [128 q, 128 q + 256) of the series that complete in this block
-        c0 = self.cnt[:, j] - m  # count before the block (cnt already includes it)
-        ext_len = _SEG + m
-        off = np.concatenate(([0], np.cumsum(ext_len)[:-1]))
-        ext = np.empty((int(ext_len.sum()), 2))
-        ar = np.arange(_SEG)
-        ext[(off[:, None] + ar).ravel()] = self.ring[:, j].reshape(-1, 2)
-        rank = np.arange(rid.size) - gstart[rid]
-        ext[off[rid] + _SEG + rank] = v
-        q_lo = np.maximum(0, (c0 - _SEG) // _HOP + 1)
+        ring[rid, (c0[rid] + np.arange(rid.size) - gstart[rid]) % _RING] = v
+        # Welch: the segment [128 q, 128 q + 256) of the series that completes in this block, if any
         tot = c0 + m
-        q_hi = np.where(tot >= _SEG, (tot - _SEG) // _HOP, -1)
-        nq = np.maximum(0, q_hi - q_lo + 1)
-        if nq.any():
-            rep = np.repeat(np.arange(R), nq)
-            qs = q_lo[rep] + (np.arange(rep.size) - np.repeat(np.cumsum(nq) - nq, nq))
-            start = off[rep] + (_HOP * qs + _SEG) - c0[rep]
-            W = ext[start[:, None] + ar]  # (nseg, 256, 2)
+        q = (tot - _SEG) // _HOP
+        e = _HOP * q + _SEG
+        done = np.flatnonzero((tot >= _SEG) & (e > c0))
+        if done.size:
+            pos = (e[done, None] - _SEG + np.arange(_SEG)) % _RING
+            W = ring[done[:, None], pos]  # (segments, 256, 2)
             W = W - W.mean(axis=1, keepdims=True)
             X = np.fft.rfft(W * self._win[None], axis=1)
             P = (X.real**2 + X.imag**2) * self._scale
             P[:, 1:-1] *= 2.0
-            self.hf[:, j] += np.bincount(rep, weights=P[:, self._hf_bins].sum(axis=(1, 2)), minlength=R)
-            self.nseg[:, j] += nq
-        self.ring[:, j] = ext[(off[:, None] + m[:, None] + ar)]
+            self.hf[done, j] += P[:, self._hf_bins].sum(axis=(1, 2))
+            self.nseg[done, j] += 1
 
     def result(self, r: int, controller: str, finished: bool, n: int) -> RunMetrics:
         """The :class:`~hcbf_qp.sim.metrics.RunMetrics` of run ``r``.
@@ -272,7 +257,7 @@ class MetricAccumulator:
                 tv = float(self.tv[r, j]) / (k * dt)
                 hf = float(self.hf[r, j] / self.nseg[r, j] * self._df)
             elif k:
-                tv, hf = chatter(self.ring[r, j, _SEG - k:], dt)
+                tv, hf = chatter(self.ring[r, j, :k], dt)
             else:
                 tv, hf = 0.0, 0.0
             if reg:

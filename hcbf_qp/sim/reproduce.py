@@ -36,6 +36,7 @@ from .region_law import make_region_law
 from .scenario import default_scenario
 
 __all__ = [
+    "ENGINES",
     "EXIT_MARGIN",
     "OUTPUT_FILES",
     "PAPER_TABLE1",
@@ -70,6 +71,17 @@ contraction limit the vehicle is never further than this outside the region (mea
 figures in ``docs/simulation.md``)."""
 
 _AREAS = ("A", "B", "C", "all")
+
+ENGINES: tuple[str, ...] = ("auto", "lockstep", "sequential")
+"""How :func:`run_cohort` runs the cohort: ``"lockstep"`` all runs together in arrays
+(:mod:`hcbf_qp.sim.lockstep`), ``"sequential"`` run after run (:func:`~hcbf_qp.sim.loop.simulate`,
+the reference), ``"auto"`` lockstep for cohorts of at least :data:`LOCKSTEP_MIN_RUNS` runs per job
+(where it is the faster), else sequential. Both give the same logs bit for bit and the same metrics
+(sums over a run to about 1e-13 relative)."""
+
+LOCKSTEP_MIN_RUNS = 150
+"""Runs per worker process from which ``engine="auto"`` runs a cohort in lockstep (below it the
+per-operator loop is the faster; ``benchmarks/bench_cohort.py`` measures both)."""
 
 
 @dataclass(frozen=True)
@@ -163,6 +175,8 @@ class CohortResult:
     operators: list[OperatorParams]
     runs: dict[str, list[RunMetrics]]
     logs: dict[str, SimLog]
+    engine: str = "sequential"
+    """The engine that ran it (``"lockstep"`` or ``"sequential"``; not part of :meth:`to_dict`)."""
 
     def cohort(self) -> dict[str, Any]:
         """Cohort statistics per run key, area and metric."""
@@ -278,6 +292,7 @@ def run_cohort(
     jobs: int = 1,
     progress: bool = False,
     operators: Sequence[OperatorParams] | None = None,
+    engine: str = "auto",
 ) -> CohortResult:
     """Run every operator of the cohort with every controller.
 
@@ -293,8 +308,13 @@ def run_cohort(
         Run these operators instead of drawing ``config.operators`` of them (for parameter
         sweeps: e.g. ``dataclasses.replace(op, K_tight=4.0)``); operator ``i`` keeps the
         noise stream of index ``i`` of ``config.seed``, so a sweep compares like with like.
+    engine : {"auto", "lockstep", "sequential"}
+        See :data:`ENGINES`. A configuration lockstep does not run (a formulation other than the
+        circle, a backend other than the closed form, another vehicle) runs sequentially
+        whatever is asked; the engine used is ``CohortResult.engine``.
     """
     cfg = config if config is not None else CohortConfig()
+    check_choice("engine", engine, ENGINES)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise OutOfRangeError("jobs", jobs, "an integer >= 1")
     if operators is None:
@@ -319,8 +339,13 @@ def run_cohort(
             if bar is not None:
                 bar.update(1)
 
+    use = (engine == "lockstep" or (engine == "auto" and len(work) >= LOCKSTEP_MIN_RUNS * jobs)) and (
+        _lockstep_ok(cfg, ops[0])
+    )
     try:
-        if jobs == 1:
+        if use:
+            results.extend(_run_lockstep(work, bar))
+        elif jobs == 1:
             collect(_run_job(w) for w in work)
         else:
             with ProcessPoolExecutor(max_workers=jobs) as ex:
@@ -334,7 +359,48 @@ def run_cohort(
         runs[key].append(m)
         if log is not None:
             logs[key] = log
-    return CohortResult(config=cfg, operators=ops, runs=runs, logs=logs)
+    return CohortResult(
+        config=cfg, operators=ops, runs=runs, logs=logs, engine="lockstep" if use else "sequential"
+    )
+
+
+def _lockstep_ok(cfg: CohortConfig, op: OperatorParams) -> bool:
+    """Whether the lockstep engine runs this configuration (the closed-form circle, single integrator)."""
+    from .lockstep import unsupported
+
+    vehicle = getattr(cfg, "vehicle", None)  # an option other branches may add
+    if vehicle not in (None, "", "single_integrator"):
+        return False
+    return all(unsupported(SimulatedOperator(op), _make_controller(cfg, key)) is None for key in cfg.run_keys)
+
+
+def _run_lockstep(work: list[Any], bar: Any) -> list[tuple[RunMetrics, SimLog | None]]:
+    """The work list of :func:`run_cohort` in lockstep: the same metrics and logs as :func:`_run_job`."""
+    from .lockstep import simulate_lockstep
+
+    cfg = work[0][0]
+    n = cfg.operators
+    ops: list[Any] = [None] * n
+    seeds: list[Any] = [None] * n
+    runs = []
+    keep = []
+    for r, (_, i, key, op, noise_seed) in enumerate(work):
+        ops[i] = SimulatedOperator(op)
+        seeds[i] = noise_seed
+        runs.append((i, _make_controller(cfg, key)))
+        if i == 0 and key in ("proposed", "simple_hsc"):
+            keep.append(r)
+    res = simulate_lockstep(
+        ops, seeds, runs, scenario=default_scenario(origin=cfg.origin), keep_logs=keep,
+        on_finish=None if bar is None else bar.update,
+    )
+    out: list[tuple[RunMetrics, SimLog | None]] = []
+    for r, (_, i, key, _, _) in enumerate(work):
+        log = res.logs.get(r)
+        if log is not None:
+            log.meta.update(operator=i, run=key)
+        out.append((res.metrics[r], log))
+    return out
 
 
 def _pm(stats: dict[str, Any], digits: int) -> str:
@@ -559,6 +625,7 @@ def reproduce(
     jobs: int = 1,
     progress: bool = False,
     figures: bool = True,
+    engine: str = "auto",
 ) -> tuple[CohortResult, list[FilePath]]:
     """Run the cohort and write its results; return the result and the files written.
 
@@ -575,6 +642,8 @@ def reproduce(
         Show a tqdm progress bar on stderr.
     figures : bool
         Also write Figs. 4-6 of the representative operator as PNG (default True).
+    engine : {"auto", "lockstep", "sequential"}
+        How to run the cohort (:data:`ENGINES`); the results do not depend on it.
 
     Returns
     -------
@@ -592,5 +661,6 @@ def reproduce(
     from ..atomic import check_writable_dir
 
     check_writable_dir(out_dir, what="out_dir")  # at once: never lose a run to a bad folder
-    res = run_cohort(config, jobs=jobs, progress=progress)
+    check_choice("engine", engine, ENGINES)
+    res = run_cohort(config, jobs=jobs, progress=progress, engine=engine)
     return res, write_results(res, out_dir, figures=figures)
