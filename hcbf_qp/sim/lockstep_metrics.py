@@ -89,12 +89,14 @@ class MetricAccumulator:
         self.gap_min = np.full((R, na), np.inf)
         self.gap_any = z(bool)
         self.tv = z()
-        self.ring = np.zeros((R, na, _RING, 2))
+        self._na = na
+        self.ring0 = np.zeros(R * na * _RING)  # the last 512 samples of each run's series, axis 0
+        self.ring1 = np.zeros(R * na * _RING)
         self.hf = z()
         self.nseg = z(np.int64)
         self.first = np.full((R, len(self.ends)), -1, dtype=np.int64)
         win = get_window("hann", _SEG)
-        self._win = win[:, None]
+        self._win = win[None, :]
         fs = 1.0 / self.dt
         self._scale = 1.0 / (fs * float((win * win).sum()))
         freqs = np.fft.rfftfreq(_SEG, self.dt)
@@ -192,36 +194,51 @@ class MetricAccumulator:
         if rid.size == 0:
             return
         R = self.R
-        v = np.column_stack((u0.T[MT], u1.T[MT]))
+        v0 = u0.T[MT]
+        v1 = u1.T[MT]
         m = np.bincount(rid, minlength=R)
         gstart = np.cumsum(m) - m
         c0 = self.cnt[:, j] - m  # the series' length before the block (cnt includes it)
-        ring = self.ring[:, j]
+        base = (np.arange(R) * self._na + j) * _RING  # each run's ring of this series, flat
+        r0, r1 = self.ring0, self.ring1
         # total variation: consecutive samples of a run, and the first one after the ring's last
-        du = np.diff(v, axis=0)
-        step = np.sqrt(np.sum(du**2, axis=1))
+        d0 = np.diff(v0)
+        d1 = np.diff(v1)
+        step = np.sqrt(d0**2 + d1**2)
         same = rid[1:] == rid[:-1]
         tv = np.bincount(rid[1:][same], weights=step[same], minlength=R)
         hr = np.flatnonzero((m > 0) & (c0 > 0))
         if hr.size:
-            dd = v[gstart[hr]] - ring[hr, (c0[hr] - 1) % _RING]
-            tv[hr] += np.sqrt(np.sum(dd**2, axis=1))
+            li = base[hr] + (c0[hr] - 1) % _RING
+            f0 = v0[gstart[hr]] - r0[li]
+            f1 = v1[gstart[hr]] - r1[li]
+            tv[hr] += np.sqrt(f0**2 + f1**2)
         self.tv[:, j] += tv
-        ring[rid, (c0[rid] + np.arange(rid.size) - gstart[rid]) % _RING] = v
+        wi = base[rid] + (c0[rid] + np.arange(rid.size) - gstart[rid]) % _RING
+        r0[wi] = v0
+        r1[wi] = v1
         # Welch: the segment [128 q, 128 q + 256) of the series that completes in this block, if any
         tot = c0 + m
         q = (tot - _SEG) // _HOP
         e = _HOP * q + _SEG
         done = np.flatnonzero((tot >= _SEG) & (e > c0))
         if done.size:
-            pos = (e[done, None] - _SEG + np.arange(_SEG)) % _RING
-            W = ring[done[:, None], pos]  # (segments, 256, 2)
-            W = W - W.mean(axis=1, keepdims=True)
-            X = np.fft.rfft(W * self._win[None], axis=1)
-            P = (X.real**2 + X.imag**2) * self._scale
-            P[:, 1:-1] *= 2.0
-            self.hf[done, j] += P[:, self._hf_bins].sum(axis=(1, 2))
+            pos = base[done, None] + (e[done, None] - _SEG + np.arange(_SEG)) % _RING
+            hf = np.zeros(done.size)
+            for rr in (r0, r1):
+                W = rr[pos]  # (segments, 256)
+                W = W - W.mean(axis=1, keepdims=True)
+                X = np.fft.rfft(W * self._win, axis=1)
+                P = (X.real**2 + X.imag**2) * self._scale
+                P[:, 1:-1] *= 2.0
+                hf += P[:, self._hf_bins].sum(axis=1)
+            self.hf[done, j] += hf
             self.nseg[done, j] += 1
+
+    def _ring(self, r: int, j: int, k: int) -> np.ndarray:
+        """The first ``k`` (<= 512) samples of run ``r``'s series ``j``, shape (k, 2)."""
+        b = (r * self._na + j) * _RING
+        return np.column_stack((self.ring0[b:b + k], self.ring1[b:b + k]))
 
     def result(self, r: int, controller: str, finished: bool, n: int) -> RunMetrics:
         """The :class:`~hcbf_qp.sim.metrics.RunMetrics` of run ``r``.
@@ -257,7 +274,7 @@ class MetricAccumulator:
                 tv = float(self.tv[r, j]) / (k * dt)
                 hf = float(self.hf[r, j] / self.nseg[r, j] * self._df)
             elif k:
-                tv, hf = chatter(self.ring[r, j, :k], dt)
+                tv, hf = chatter(self._ring(r, j, k), dt)
             else:
                 tv, hf = 0.0, 0.0
             if reg:
