@@ -169,6 +169,8 @@ class CohortResult:
         Per run key (``config.run_keys``), one entry per operator.
     logs : dict of str to SimLog
         The representative operator's (operator 0) runs, for the figures.
+    engine : {"lockstep", "sequential"}
+        The engine that ran the cohort (:data:`ENGINES`); not part of :meth:`to_dict`.
     """
 
     config: CohortConfig
@@ -176,7 +178,6 @@ class CohortResult:
     runs: dict[str, list[RunMetrics]]
     logs: dict[str, SimLog]
     engine: str = "sequential"
-    """The engine that ran it (``"lockstep"`` or ``"sequential"``; not part of :meth:`to_dict`)."""
 
     def cohort(self) -> dict[str, Any]:
         """Cohort statistics per run key, area and metric."""
