@@ -33,8 +33,10 @@ and so are the metrics that do not sum over a run. What had to be done, and what
 * Python's ``max(a, b)`` and the loop's ``x if c else y`` clips are reproduced with
   ``numpy.where`` (not ``numpy.maximum``), so signed zeros come out as in the loop;
 * metrics that sum over a run (RMSE, efforts, the input's total variation and its power above
-  50 Hz) are summed block by block: equal to about 1e-15 relative (summation order), not bit
-  for bit. Table 1 prints them rounded, so it does not change.
+  50 Hz) are summed block by block, and the RMSE's distances are the F-AC's hinted nearest
+  point's where a grid (:class:`~hcbf_qp.sim.lockstep_path.GridProject`) proves it is the global
+  one: equal to about 1e-13 relative (summation order, an ulp in a distance), not bit for bit.
+  Table 1 prints them rounded, so it does not change.
 
 A state the closed form's float64 fast path does not cover (the cases where
 :func:`~hcbf_qp.paper.proposed_law` hands over to its general or extended-range path) is
@@ -170,7 +172,7 @@ def simulate_lockstep(
     ``controller`` and ``seed=seeds[i]`` (the runs of one operator share its noise, as the
     cohort's paired comparison does), followed by
     :func:`~hcbf_qp.sim.metrics.compute_metrics` with the controller's region law: the same
-    logs bit for bit, the same metrics (sums over a run to about 1e-15 relative; see the module
+    logs bit for bit, the same metrics (sums over a run to about 1e-13 relative; see the module
     docstring).
 
     Parameters

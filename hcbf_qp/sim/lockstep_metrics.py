@@ -8,10 +8,12 @@ each area boundary and, for the chatter power, the last 256 samples of each area
 
 * exact (the same operations on the same values): sample counts, required times, collisions and
   contact time, exits, exit time, the deepest excursions, the smallest clearance, the active
-  fraction, and every distance, gap and excursion (``Path.project``, ``numpy.hypot``, computed
-  elementwise as the reference computes them);
-* equal to about 1e-15 relative, because a sum over a run is formed block by block instead of
-  in one ``numpy.sum``/``numpy.mean`` (a different summation order): the RMSE, both efforts,
+  fraction, and every gap and excursion (``numpy.hypot``, elementwise as the reference);
+* equal to about 1e-13 relative, because a sum over a run is formed block by block instead of
+  in one ``numpy.sum``/``numpy.mean`` (a different summation order), and the RMSE's squared
+  distances (``d2``, given by the engine) come from the F-AC's nearest-point arithmetic where a
+  grid proves that point is the global nearest one (``math.atan2`` on arcs, where
+  ``Path.project`` uses ``numpy.arctan2``): the RMSE, both efforts,
   the input's total variation and its power above 50 Hz (Welch's periodogram, Hann windows of
   256 samples overlapping by 128, a constant detrend and density scaling as
   :func:`scipy.signal.welch`, averaged over the same segments). A series shorter than 256
