@@ -110,8 +110,8 @@ def main() -> None:
         lines.append(f"| {name} | {3 * n} | {c:.1f} s | {qc:.2f} | {w:.1f} s | {qw:.2f} |")
     head = (f"`python benchmarks/bench_cohort.py{' --big ' + str(args.big) if args.big else ''}`: "
             f"{reps} interleaved repeats, Python {platform.python_version()}, numpy {np.__version__}, "
-            f"{os.cpu_count()} cores shared (load average {os.getloadavg()[0]:.1f} at the end). Table 1 of the "
-            f"{small}-operator cohort is the same from both engines.")
+            f"{os.cpu_count()} cores shared (load average {os.getloadavg()[0]:.1f} at the end). "
+            f"Table 1 of the {small}-operator cohort is the same from both engines.")
     table = head + "\n\n" + "\n".join(lines) + "\n"
     print(table)
     if not args.quick:
