@@ -13,8 +13,11 @@ Table 1, the JSON, CSV and figures written to a temporary folder) in this proces
 the min-max spread, as CPU seconds of this process (``time.process_time``: other load on the
 machine slows the wall clock, not the figure) and as wall seconds, with its ratio to the baseline
 of the same repeat. The optional ``--big`` cohort runs once, after the repeats (its ratio is to the
-median baseline). Every lockstep cohort's Table 1 is checked to be the sequential one's where both
-ran (the 4-operator cohort).
+median baseline). The 4-operator cohort's Table 1 (the table, the checks, the exits and collisions,
+before the paired differences) is checked to be the same from both engines. (The paired
+differences' bootstrap intervals are not compared: with 4 operators their bias correction counts
+resampled means that equal the observed mean up to rounding, so a change in the 13th digit of an
+input can move an interval; docs/lockstep.md.)
 """
 
 from __future__ import annotations
@@ -81,7 +84,8 @@ def main() -> None:
             rc[name].append(c / base[0])
             rw[name].append(w / base[1])
             print(f"repeat {rep + 1}/{reps}: {name}: {c:.1f} s CPU, {w:.1f} s wall", flush=True)
-        assert tables[(small, "lockstep")] == tables[(small, "sequential")], "Table 1 differs between engines"
+        ta, tb = (tables[(small, e)].split("Paired differences")[0] for e in ("lockstep", "sequential"))
+        assert ta == tb, "Table 1 differs between engines"
     extra = []
     if args.big:
         c, w, _ = job(args.big, "lockstep")
@@ -111,7 +115,8 @@ def main() -> None:
     head = (f"`python benchmarks/bench_cohort.py{' --big ' + str(args.big) if args.big else ''}`: "
             f"{reps} interleaved repeats, Python {platform.python_version()}, numpy {np.__version__}, "
             f"{os.cpu_count()} cores shared (load average {os.getloadavg()[0]:.1f} at the end). "
-            f"Table 1 of the {small}-operator cohort is the same from both engines.")
+            f"Table 1 of the {small}-operator cohort (before its paired differences) is the same from both "
+            "engines.")
     table = head + "\n\n" + "\n".join(lines) + "\n"
     print(table)
     if not args.quick:

@@ -192,7 +192,17 @@ def test_run_cohort_engines_agree_in_all_three_conditions(short_task):
     for key in a.logs:
         assert _log_diffs(b.logs[key], a.logs[key]) == []
         assert a.logs[key].meta == b.logs[key].meta == {"operator": 0, "run": key}
-    assert reproduce.format_table1(a) == reproduce.format_table1(b)
+    # Table 1 itself (means and sd per area, the checks, exits, collisions) prints the same; the
+    # paired differences' bootstrap intervals are not compared (with a handful of operators their
+    # bias correction sits on ties that an ulp can tip: docs/lockstep.md)
+    ta, tb = (reproduce.format_table1(x).split("Paired differences")[0] for x in (a, b))
+    assert ta == tb
+    ca, cb = a.cohort(), b.cohort()
+    for key in ca:
+        for area in ca[key]:
+            for f, st in ca[key][area].items():
+                for q in ("mean", "sd", "min", "max"):
+                    assert st[q] == pytest.approx(cb[key][area][f][q], rel=1e-12, abs=1e-15), (key, area, f)
 
 
 def test_what_lockstep_does_not_run_runs_sequentially(short_task):
