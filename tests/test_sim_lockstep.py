@@ -28,7 +28,6 @@ from hcbf_qp.sim.noise import band_noise, first_order_noise
 from hcbf_qp.sim.operator import ScriptedOperator, SimulatedOperator
 from hcbf_qp.sim.operator_params import operator_streams, sample_operators
 from hcbf_qp.sim.path import Path
-from hcbf_qp.sim.region_law import make_region_law
 from hcbf_qp.sim.reproduce import CohortConfig, run_cohort
 from hcbf_qp.sim.scenario import Area, Obstacle, Scenario, default_scenario
 
@@ -49,8 +48,9 @@ def short_scenario() -> Scenario:
     return Scenario(path=path, areas=areas, obstacle=ob, t_max=40.0)
 
 
-def _law(**kw):
-    return make_region_law("circle", "closed_form", **kw)
+def _prop(options=None, **kw):
+    """The proposed controller on the circle's closed form (its formulation's fast step)."""
+    return Proposed("circle", "closed_form", options=options, **kw)
 
 
 def _cohort():
@@ -62,21 +62,20 @@ def _cohort():
     seeds = [s for _, s in operator_streams(len(params), 3)] + [12345]
     runs = []
     for i in range(len(ops)):
-        runs.append((i, Proposed(_law(), rate_limit="derived")))
+        runs.append((i, _prop(rate_limit="derived")))
         runs.append((i, SimpleHSC()))
-        runs.append((i, Proposed(_law(), rate_limit="as_printed")))
+        runs.append((i, _prop(rate_limit="as_printed")))
     runs.append((0, Automation()))
-    runs.append((2, Proposed(_law(K=3.0, C=0.5, alpha_max=0.8), saturation="scale", eps=0.05)))
-    runs.append((3, Proposed(_law(), v_max=1.5)))
+    runs.append((2, _prop({"K": 3.0, "C": 0.5, "alpha_max": 0.8}, saturation="scale", eps=0.05)))
+    runs.append((3, _prop(v_max=1.5)))
     return ops, seeds, runs
 
 
 def _fresh(ctrl):
     """A controller configured as ``ctrl`` (a new object: the reference run resets its own)."""
     if isinstance(ctrl, Proposed):
-        law = ctrl.law
-        return Proposed(_law(K=law.K, C=law.C, alpha_max=law.alpha_max), eps=ctrl.eps,
-                        rate_limit=ctrl.rate_limit, v_max=ctrl.v_max, saturation=ctrl.saturation)
+        return _prop({"K": ctrl.K, "C": ctrl.C, "alpha_max": ctrl.alpha_max}, eps=ctrl.eps,
+                     rate_limit=ctrl.rate_limit, v_max=ctrl.v_max, saturation=ctrl.saturation)
     return type(ctrl)()
 
 
@@ -115,7 +114,7 @@ def _reference(ops, seeds, runs, sc, t_max):
         c = _fresh(ctrl)
         log = simulate(SimulatedOperator(ops[i].params, side_effects=ops[i].side_effects), c, scenario=sc,
                        seed=seeds[i], t_max=t_max)
-        out.append((log, compute_metrics(log, c.law if isinstance(c, Proposed) else None)))
+        out.append((log, compute_metrics(log, c if isinstance(c, Proposed) else None)))
     return out
 
 
@@ -219,9 +218,10 @@ def test_unsupported_pairs_are_named_and_refused():
     op = SimulatedOperator(sample_operators(1, 0)[0])
     assert unsupported(op, Proposed()) is None and unsupported(op, SimpleHSC()) is None
     assert "ScriptedOperator" in unsupported(ScriptedOperator(), SimpleHSC())
-    assert "FormulationLaw" in unsupported(op, Proposed(make_region_law("ellipse", "auto")))
+    assert "region law" in unsupported(op, Proposed("ellipse", "auto"))
+    assert "region law" in unsupported(op, Proposed("circle", "casadi_daqp"))
     assert "allow_growth" in unsupported(op, Proposed(allow_growth=True))
-    assert "switches" in unsupported(op, Proposed(_law(activation="offset")))
+    assert "switches" in unsupported(op, _prop({"activation": "offset"}))
     with pytest.raises(InvalidInputError, match="allow_growth"):
         simulate_lockstep([op], [0], [(0, Proposed(allow_growth=True))])
     with pytest.raises(InvalidInputError, match="operator index"):
