@@ -138,6 +138,9 @@ def _nonnegative_int(text: str) -> int:
         help="lockstep: all runs together in arrays; sequential: run after run; auto (default): lockstep "
         "for large cohorts (results do not depend on it)",
     ),
+    arg("--vehicle", default="single_integrator", choices=("single_integrator", "rov"),
+        help="the vehicle: the paper's single integrator (default) or the BlueROV2 Heavy (thrust, drag; "
+             "formulation circle or circle_growth, docs/rov.md)"),
     arg("--no-figures", action="store_true", help="skip the PNG figures"),
     arg("--no-progress", action="store_true", help="no progress bar on stderr"),
     arg("--strict", action="store_true", help="exit 1 unless the paper's findings hold for the cohort mean"),
@@ -151,9 +154,11 @@ def _reproduce(args: argparse.Namespace) -> int:
         operators=args.operators,
         seed=args.seed,
         formulation=args.formulation,
-        backend=args.backend if args.backend is not None else _default_backend(args.formulation),
+        backend=(args.backend if args.backend is not None
+                 else _default_backend(args.formulation, args.vehicle)),
         rate_limit=args.rate_limit,
         origin=(float(args.origin[0]), float(args.origin[1])),
+        vehicle=args.vehicle,
     )
     t0 = time.perf_counter()
     res, files = reproduce(
@@ -178,8 +183,12 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _default_backend(formulation: str) -> str:
+def _default_backend(formulation: str, vehicle: str = "single_integrator") -> str:
     """``closed_form`` for the circle (the paper's law), else the formulation's own default."""
+    if vehicle != "single_integrator":  # issue 16: the vehicle's own (a QP for the thrust limits)
+        from .sim.vehicle import default_backend
+
+        return default_backend(vehicle)
     if formulation == "circle":
         return "closed_form"
     from .formulation import make_formulation
@@ -280,6 +289,9 @@ def _crosscheck(args: argparse.Namespace) -> int:
     arg("--seed", type=_nonnegative_int, default=0, help="seed (default 0)"),
     arg("--jobs", type=_positive_int, default=1, help="worker processes (the numbers do not depend on it)"),
     arg("--no-paper", action="store_true", help="leave out the paper's closed-form reference row (pilot)"),
+    arg("--vehicle", default="single_integrator", choices=("single_integrator", "rov"),
+        help="the vehicle: the paper's single integrator (default) or the BlueROV2 Heavy, whose "
+             "constructions are circle and circle_growth (the default there; docs/rov.md)"),
     arg("--crosscheck", action="store_true",
         help="first cross-check each formulation: finite differences of every derivative, every backend"),
     arg("--cases", type=_positive_int, default=60, help="random cases of --crosscheck (default 60)"),
@@ -300,10 +312,11 @@ def _compare_formulations(args: argparse.Namespace) -> int:
     check_backend_name(args.backend)  # before anything runs
     if args.json_out and args.json_out != "-":
         check_writable_file(args.json_out, what="--json")
-    names = list(args.formulations) or list(default_formulations())
+    names = list(args.formulations) or (list(default_formulations()) if args.vehicle == "single_integrator"
+                                        else [])
     failed = False
     checks = []
-    if args.crosscheck:
+    if args.crosscheck and args.vehicle == "single_integrator":
         for name in names:
             form = make_formulation(name)
             chk = crosscheck(random_contexts(form, args.cases, args.seed), formulation=form)
@@ -314,7 +327,7 @@ def _compare_formulations(args: argparse.Namespace) -> int:
                 print()
     t0 = time.perf_counter()
     res = compare(
-        names,
+        names or None,  # None: the vehicle's own constructions
         scenario=args.scenario,
         backend=args.backend,
         operators=args.operators,
@@ -323,6 +336,7 @@ def _compare_formulations(args: argparse.Namespace) -> int:
         include_paper=not args.no_paper,
         jobs=args.jobs,
         progress=not args.no_progress,
+        vehicle=args.vehicle,
     )
     wall = time.perf_counter() - t0
     doc = res.to_json()
