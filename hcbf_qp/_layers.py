@@ -32,7 +32,7 @@ class Layer(NamedTuple):
 
 LAYERS: tuple[Layer, ...] = (
     Layer("base", 0, ("hcbf_qp", "hcbf_qp.errors", "hcbf_qp._validate", "hcbf_qp.atomic", "hcbf_qp._layers",
-                      "hcbf_qp._recipe")),
+                      "hcbf_qp._recipe", "hcbf_qp._deprecate")),
     Layer("reference law", 1, ("hcbf_qp.paper",)),
     Layer("QP layer", 1, ("hcbf_qp.qp", "hcbf_qp.certificate", "hcbf_qp.solvers")),
     Layer(
@@ -41,6 +41,8 @@ LAYERS: tuple[Layer, ...] = (
         (
             "hcbf_qp.dynamics", "hcbf_qp.barrier", "hcbf_qp.region", "hcbf_qp.classk", "hcbf_qp.hocbf",
             "hcbf_qp.clf", "hcbf_qp.vehicles", "hcbf_qp.symbolic", "hcbf_qp.reldeg",
+            "hcbf_qp._params", "hcbf_qp.barrier_eval", "hcbf_qp.barrier_batch", "hcbf_qp.constraint_row",
+            "hcbf_qp.first_order", "hcbf_qp.region_law", "hcbf_qp.region_result",
         ),
     ),
     Layer(

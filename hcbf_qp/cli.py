@@ -130,6 +130,13 @@ _nonnegative_int = _int_at_least(0, "an integer >= 0")
         help="start of the path in m (default 0 0); only the as-printed rate limit depends on it",
     ),
     arg("--jobs", type=_positive_int, default=1, help="worker processes (results do not depend on it)"),
+    arg(
+        "--engine",
+        default="auto",
+        choices=("auto", "lockstep", "sequential"),
+        help="lockstep: all runs together in arrays; sequential: run after run; auto (default): lockstep "
+        "for large cohorts (results do not depend on it)",
+    ),
     arg("--vehicle", default="single_integrator", choices=("single_integrator", "rov"),
         help="the vehicle: the paper's single integrator (default) or the BlueROV2 Heavy (thrust, drag; "
              "formulation circle or circle_growth, docs/rov.md)"),
@@ -154,7 +161,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     )
     t0 = time.perf_counter()
     res, files = reproduce(
-        cfg, args.out, jobs=args.jobs, progress=not args.no_progress, figures=not args.no_figures
+        cfg, args.out, jobs=args.jobs, progress=not args.no_progress, figures=not args.no_figures,
+        engine=args.engine,
     )
     wall = time.perf_counter() - t0
     print(format_table1(res))
