@@ -31,7 +31,19 @@ Second-order cone (``backend="clarabel_socp"``)
     The same problem as an SOCP, :math:`z = u`, :math:`\min z^\top z - 2u_c^\top z` with the cones
     :math:`(R, z - c) \in \mathcal{Q}^{n+1}` and :math:`(v, z) \in \mathcal{Q}^{n+1}`, solved by
     Clarabel (already a dependency). The solver is built once and only :math:`q, b` are updated
-    per step. The independent check of the reduction; about 100 times slower.
+    per step. The independent check of the reduction; about 100 times slower. On a large ball
+    barely reaching the speed disk (:math:`R \gg v`: a vehicle far from the centre at 2 ms gives
+    :math:`R \sim 10^2`-:math:`10^3` m/s) the cone is ill-conditioned: Clarabel ends some random
+    steps ``AlmostSolved`` short of its 1e-10 settings, and, rarely (a nearly tangent lens), with
+    an answer off by far more than 1e-5. So its answer is refined and certified, never taken on
+    Clarabel's word: Newton's method on the KKT equations of the balls it found active
+    (:func:`_polish`; nothing of the exact reduction is used), accepted when the certificate
+    :func:`check_projection` (feasibility and the KKT conditions, relative to
+    :math:`\max(1, \|u_c\|, \|u\|)`) holds at 1e-10; else the unrefined answer, checked at the
+    stated tolerance 1e-5. ``OPTIMAL`` means the certificate accepted it, whatever Clarabel said;
+    an answer it refuses is ``OPTIMAL_INACCURATE``, with the failed condition in the message. On
+    4,000 random ``discrete_circle`` steps every answer is certified and within 1e-9 of the exact
+    reduction (``tests/test_discrete_crosscheck.py``).
 
 Feasibility and its relaxation
     The two balls meet iff :math:`\|c\| - v \le R`. The smallest radius that meets the speed disk
@@ -56,12 +68,17 @@ from ._validate import as_float
 from .errors import InvalidInputError, SolverError, UnknownNameError
 from .qp import Status
 
-__all__ = ["BALL_BACKENDS", "BallShield", "BallSolution", "check_period", "project_ball", "project_two_balls"]
+__all__ = [
+    "BALL_BACKENDS", "BallShield", "BallSolution", "check_period", "check_projection", "project_ball",
+    "project_two_balls",
+]
 
 BALL_BACKENDS: tuple[str, ...] = ("closed_form", "clarabel_socp")
 """The ways :class:`BallShield` solves its projection."""
 
 _perf = time.perf_counter
+_POLISHED = 1e-10
+"""The certificate's tolerance for a polished SOCP answer (else the stated 1e-5 applies)."""
 _sqrt = math.sqrt
 
 
@@ -148,6 +165,138 @@ def project_two_balls(
         w = [x - d * y for x, y in zip(e, nhat)]
         nw = _sqrt(sum(v * v for v in w))
     return [mk + rho * wk / nw for mk, wk in zip(m, w)]
+
+
+def check_projection(
+    p: Sequence[float] | np.ndarray,
+    u: Sequence[float] | np.ndarray,
+    balls: Sequence[tuple[Sequence[float], float]],
+    tol: float,
+) -> str:
+    r"""The certificate of a projection onto an intersection of balls: ``""`` if accepted, else why not.
+
+    ``u`` is accepted as the Euclidean projection of ``p`` onto
+    :math:`\bigcap_i \{\|u - c_i\| \le R_i\}` when, with the scale
+    :math:`S = \max(1, \|p\|, \|u\|)` (the inputs' own, m/s),
+
+    * it is feasible: :math:`\|u - c_i\| - R_i \le \text{tol}\,S` for every ball;
+    * it is stationary: for some subset :math:`A` of the balls holding with equality to
+      :math:`\text{tol}\,S` and multipliers :math:`\mu_i \ge -\text{tol}\,S` (least squares),
+      :math:`\|(p - u) - \sum_{i \in A} \mu_i n_i\| \le \text{tol}\,S` with the outward unit
+      normals :math:`n_i = (u - c_i)/\|u - c_i\|` (the KKT conditions of
+      :math:`\min \tfrac12\|u - p\|^2`; complementarity holds by the choice of :math:`A`).
+
+    For this strongly convex problem the residuals bound the distance to the exact projection
+    by about :math:`\text{tol}\,S`: the metric in which the ball shield states its tolerance.
+
+    Parameters
+    ----------
+    p : array_like, shape (m,)
+        The point projected (the nominal input).
+    u : array_like, shape (m,)
+        The answer to check.
+    balls : sequence of (centre, radius)
+        The balls (``radius`` may be ``inf``: no constraint).
+    tol : float
+        The relative tolerance.
+
+    Returns
+    -------
+    str
+        ``""`` when the certificate accepts ``u``; otherwise the condition that failed.
+    """
+    pa = np.asarray(p, dtype=float)
+    ua = np.asarray(u, dtype=float)
+    S = max(1.0, float(np.linalg.norm(pa)), float(np.linalg.norm(ua)))
+    eps = tol * S
+    near: list[np.ndarray] = []
+    point = False
+    for k, (c, R) in enumerate(balls):
+        if R == math.inf:
+            continue
+        e = ua - np.asarray(c, dtype=float)
+        d = float(np.linalg.norm(e))
+        if d - R > eps:
+            return f"infeasible: ball {k} violated by {d - R:.3g} (> {eps:.3g})"
+        if R <= eps:
+            point = True  # a ball of radius ~0: its centre is the only feasible point
+        elif d >= R - eps:
+            near.append(e / d)
+    if point:
+        return ""
+    g = pa - ua
+    best = float(np.linalg.norm(g))
+    if best <= eps:
+        return ""
+    subsets = [[i] for i in range(len(near))] + ([list(range(len(near)))] if len(near) > 1 else [])
+    for sub in subsets:
+        N = np.array([near[i] for i in sub]).T
+        mu, *_ = np.linalg.lstsq(N, g, rcond=None)
+        if float(mu.min()) < -eps:
+            continue
+        best = min(best, float(np.linalg.norm(g - N @ mu)))
+        if best <= eps:
+            return ""
+    return f"not stationary: KKT residual {best:.3g} (> {eps:.3g})"
+
+
+def _newton_kkt(
+    p: np.ndarray, u: np.ndarray, act: list[tuple[np.ndarray, float]], S: float
+) -> np.ndarray | None:
+    """Newton on the KKT equations with the balls ``act`` active, from ``u``."""
+    m, k = len(u), len(act)
+    G = np.array([u - ca for ca, _ in act]).T
+    mu, *_ = np.linalg.lstsq(G, p - u, rcond=None)
+    x = u.copy()
+    for _ in range(8):
+        G = np.array([x - ca for ca, _ in act]).T
+        F = np.concatenate([(x - p) + G @ mu, [0.5 * (float(G[:, i] @ G[:, i]) - R * R)
+                                                 for i, (_, R) in enumerate(act)]])
+        J = np.zeros((m + k, m + k))
+        J[:m, :m] = (1.0 + float(mu.sum())) * np.eye(m)
+        J[:m, m:] = G
+        J[m:, :m] = G.T
+        try:
+            step = np.linalg.solve(J, -F)
+        except np.linalg.LinAlgError:
+            return None
+        x = x + step[:m]
+        mu = mu + step[m:]
+        if float(np.abs(step[:m]).max()) <= 1e-15 * S:
+            break
+    return x if np.isfinite(x).all() else None
+
+
+def _polish(
+    p: np.ndarray, u: np.ndarray, balls: Sequence[tuple[Sequence[float], float]], tol: float
+) -> np.ndarray | None:
+    r"""Newton's method on the KKT equations of the active balls, from an interior-point answer.
+
+    Each set of balls within ``tol * S`` of their sphere at ``u`` (``S`` as
+    :func:`check_projection`'s) is tried as the active set: for it
+    :math:`(u - p) + \sum_i \mu_i (u - c_i) = 0`, :math:`\tfrac12(\|u - c_i\|^2 - R_i^2) = 0`
+    is solved by Newton from ``u`` and the least-squares multipliers (at most 8 steps, to
+    rounding), then the empty set (``p`` itself), and the first result :func:`check_projection`
+    accepts at :data:`_POLISHED` near ``u`` is returned. ``None`` when none is: the caller keeps
+    (and certifies) the interior-point answer. Nothing of the exact reduction is used: the
+    interior point finds the active set, the equations refine it, the certificate decides.
+    """
+    S = max(1.0, float(np.linalg.norm(p)), float(np.linalg.norm(u)))
+    near = []
+    for c, R in balls:
+        if R == math.inf or not R > 0.0:
+            continue
+        ca = np.asarray(c, dtype=float)
+        if abs(float(np.linalg.norm(u - ca)) - R) <= tol * S:
+            near.append((ca, float(R)))
+    subsets = ([near] if 1 < len(near) <= len(u) else []) + [[b] for b in near] + [[]]
+    for act in subsets:
+        x = _newton_kkt(p, u, act, S) if act else p.copy()  # nothing active: p itself, if feasible
+        if x is not None and float(np.abs(x - u).max()) <= 1e3 * tol * S and not check_projection(
+            p, x, balls, _POLISHED
+        ):
+            return x
+    return None
 
 
 class BallSolution:
@@ -268,7 +417,7 @@ class BallShield:
         s = clarabel.DefaultSettings()
         s.verbose = False
         s.presolve_enable = False  # keep the structure fixed so that q and b can be updated
-        s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-10  # thin lenses may end AlmostSolved: reported
+        s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-10  # may end AlmostSolved: then certified
         self._b = np.zeros(A.shape[0])
         if self.v < math.inf:
             self._b[m + 1] = self.v
@@ -288,7 +437,7 @@ class BallShield:
         self._socp.update(q=q, b=b)
         res = self._socp.solve()
         st = STATUS_MAP.get(str(res.status), Status.SOLVER_ERROR)
-        if st not in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):  # AlmostSolved: returned, and said so
+        if st not in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):  # Solved / AlmostSolved: certified by step
             raise SolverError(
                 f"{self.name}: clarabel_socp returned {res.status} for the ball projection", status=st,
                 backend="clarabel_socp",
@@ -345,9 +494,17 @@ class BallShield:
             u = [ck * (v / nc) for ck in c] if nc > v else list(c)
         elif self._socp is not None:
             u, st = self._solve_socp(uc, c, R)
-            if st is Status.OPTIMAL_INACCURATE:  # a nearly tangent pair of balls (a thin lens)
-                status = st
-                msg = "clarabel_socp: AlmostSolved (a nearly degenerate intersection)"
+            # Clarabel's own verdict is not the answer's: on a large, nearly flat ball (R >> v) it
+            # ends AlmostSolved with answers within 1e-5; the certificate decides, at the stated tolerance
+            balls = [(c, R)] if v == math.inf else [(c, R), ([0.0] * self.m, v)]
+            fine = _polish(np.array(uc), np.array(u), balls, self.tolerance)
+            if fine is not None:
+                u = fine.tolist()  # the KKT refinement, certified at _POLISHED
+            why = check_projection(uc, u, balls, self.tolerance)
+            if why:
+                msg = f"clarabel_socp ({st.name}): the answer is not certified: {why}"
+                if status is Status.OPTIMAL:
+                    status = Status.OPTIMAL_INACCURATE
         else:
             got = project_two_balls(uc, c, R, [0.0] * self.m, v)
             u = got if got is not None else ([ck * (v / nc) for ck in c] if nc > 0.0 else [0.0] * self.m)
