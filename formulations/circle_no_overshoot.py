@@ -54,13 +54,10 @@ import time
 from typing import Any, ClassVar
 
 import numpy as np
+from hcbf_qp.formulations._ball import SampledBallFormulation
 
 from hcbf_qp import paper, region
-from hcbf_qp.discrete import BallShield, check_period
-from hcbf_qp.errors import OutOfRangeError, ShapeError, UnknownNameError
-from hcbf_qp.formulation import Context, Formulation
-
-_BACKENDS = ("closed_form",)
+from hcbf_qp.discrete import BallShield
 
 
 class _NoOvershootShield:
@@ -124,80 +121,25 @@ class _NoOvershootShield:
         return sol
 
 
-class CircleNoOvershoot(Formulation):
+class CircleNoOvershoot(SampledBallFormulation):
     """The paper's circle law with an outside branch that converges to x_h without crossing it in a step."""
 
     name = "circle_no_overshoot"
-    n = 2
     defaults: ClassVar[dict[str, Any]] = {"dt": 0.002, "speed_limit": 2.0}
-
-    def validate(self, options: dict[str, Any]) -> dict[str, Any]:
-        """``dt > 0``, ``speed_limit > 0`` (``inf``: none)."""
-        options["dt"] = check_period("dt", options["dt"])
-        v = options["speed_limit"]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(float(v)):
-            raise ShapeError("speed_limit", v, "a speed (m/s) > 0, or inf for none")
-        if not float(v) > 0.0:
-            raise OutOfRangeError("speed_limit", v, "a speed > 0 (m/s), or inf for none")
-        options["speed_limit"] = float(v)
-        return options
 
     def barriers(self) -> list[Any]:
         """The paper's row on the circle (its inside branch; used by derivative checks)."""
         return [self.region_law(region.circle(self.dynamics, name=self.name))]
 
-    @property
-    def boundary_gain(self) -> float:
-        """1: the conservative contraction limit, under which the inside cap is always reachable."""
-        return 1.0
-
-    def guaranteed_speed(self, v_max: float) -> float:
-        """``min(v_max, speed_limit)`` (m/s).
-
-        Parameters
-        ----------
-        v_max : float
-            The vehicle's top speed (m/s).
-        """
-        return min(float(v_max), self.options["speed_limit"])
-
-    def supports(self, backend: str) -> bool:
-        """``closed_form`` only.
+    def make_shield(self, backend: str) -> Any:
+        """The two-branch shield (the paper's closed form, then the ball projection).
 
         Parameters
         ----------
         backend : str
-            A backend name.
+            ``"closed_form"``.
         """
-        return backend in _BACKENDS
-
-    def backends(self) -> tuple[str, ...]:
-        """``("closed_form",)``."""
-        return _BACKENDS
-
-    def default_backend(self) -> str:
-        """``closed_form``."""
-        return "closed_form"
-
-    def shield(self, backend: str = "auto", **overrides: Any) -> Any:
-        """The two-branch shield, built once.
-
-        Parameters
-        ----------
-        backend : str
-            ``"auto"`` or ``"closed_form"``.
-        **overrides
-            None accepted.
-        """
-        if overrides:
-            raise UnknownNameError("overrides", sorted(overrides)[0], "no shield options here")
-        if backend not in ("auto", "closed_form"):
-            raise UnknownNameError("backend", backend, f"one of 'auto', 'closed_form' for {self.name!r}")
         return _NoOvershootShield(self)
-
-    def params(self, ctx: Context) -> tuple[dict[str, Any], dict[str, Any]]:
-        """Centre and radius, with their rates."""
-        return {"x_h": ctx.x_h, "alpha": ctx.alpha}, {"x_h": ctx.xh_dot, "alpha": ctx.alpha_dot}
 
 
 FORMULATION = CircleNoOvershoot

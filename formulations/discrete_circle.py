@@ -67,9 +67,11 @@ from __future__ import annotations
 import math
 from typing import Any, ClassVar
 
-from hcbf_qp.discrete import BALL_BACKENDS, BallShield, check_period
-from hcbf_qp.errors import OutOfRangeError, ShapeError, UnknownNameError
-from hcbf_qp.formulation import Context, Formulation, circle_excursion, option_float
+from hcbf_qp.formulations._ball import SampledBallFormulation
+
+from hcbf_qp.discrete import BALL_BACKENDS, BallShield
+from hcbf_qp.errors import OutOfRangeError
+from hcbf_qp.formulation import circle_excursion, option_float
 
 _ROUNDING = 1e-12
 """An inner margin (m) that absorbs the rounding of ``x + dt u`` (a vehicle placed on the ball's edge)."""
@@ -81,28 +83,28 @@ def _h_disc(x: Any, x_h: Any, alpha: Any) -> Any:
     return alpha**2 - ca.sumsqr(x_h - x)
 
 
-class DiscreteCircle(Formulation):
+class DiscreteCircle(SampledBallFormulation):
     """A discrete-time CBF h_{k+1} >= (1 - gamma dt) h_k on the paper's circle, a ball in u solved exactly."""
 
     name = "discrete_circle"
-    n = 2
     defaults: ClassVar[dict[str, Any]] = {"dt": 0.002, "gamma": 5.0, "gamma_out": 50.0, "speed_limit": 2.0}
+    ball_backends = BALL_BACKENDS  # closed_form (exact reduction) and clarabel_socp (SOCP)
 
     def validate(self, options: dict[str, Any]) -> dict[str, Any]:
-        """``dt > 0``; ``0 < gamma, gamma_out <= 1/dt``; ``speed_limit > 0`` (``inf``: none)."""
-        dt = check_period("dt", options["dt"])
-        options["dt"] = dt
+        """``dt > 0``; ``0 < gamma, gamma_out <= 1/dt``; ``speed_limit > 0`` (``inf``: none).
+
+        Parameters
+        ----------
+        options : dict
+            The defaults updated with the caller's options.
+        """
+        options = super().validate(options)
+        dt = options["dt"]
         for k in ("gamma", "gamma_out"):
             g = option_float(k, options[k], positive=True)
             if g * dt > 1.0:
                 raise OutOfRangeError(k, g, f"a rate <= 1/dt = {1.0 / dt:g} /s (a decay factor in [0, 1))")
             options[k] = g
-        v = options["speed_limit"]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(float(v)):
-            raise ShapeError("speed_limit", v, "a speed (m/s) > 0, or inf for none")
-        if not float(v) > 0.0:
-            raise OutOfRangeError("speed_limit", v, "a speed > 0 (m/s), or inf for none")
-        options["speed_limit"] = float(v)
         return options
 
     def barriers(self) -> list[Any]:
@@ -112,59 +114,16 @@ class DiscreteCircle(Formulation):
         h = SymbolicBarrier(_h_disc, self.dynamics, {"x_h": self.n, "alpha": 1}, name=self.name)
         return [ZeroingBarrier(h, self.options["gamma"])]
 
-    @property
-    def boundary_gain(self) -> float:
-        """1: the conservative contraction limit, under which a sampled step from inside stays feasible."""
-        return 1.0
-
-    def guaranteed_speed(self, v_max: float) -> float:
-        """``min(v_max, speed_limit)`` (m/s).
-
-        Parameters
-        ----------
-        v_max : float
-            The vehicle's top speed (m/s).
-        """
-        return min(float(v_max), self.options["speed_limit"])
-
-    def supports(self, backend: str) -> bool:
-        """``closed_form`` (exact reduction) and ``clarabel_socp`` (SOCP) only.
+    def make_shield(self, backend: str) -> BallShield:
+        """The ball shield (:class:`hcbf_qp.discrete.BallShield`) of :meth:`ball`.
 
         Parameters
         ----------
         backend : str
-            A backend name.
+            ``"closed_form"`` or ``"clarabel_socp"``.
         """
-        return backend in BALL_BACKENDS
-
-    def backends(self) -> tuple[str, ...]:
-        """``("closed_form", "clarabel_socp")``."""
-        return BALL_BACKENDS
-
-    def default_backend(self) -> str:
-        """``closed_form``."""
-        return "closed_form"
-
-    def shield(self, backend: str = "auto", **overrides: Any) -> BallShield:
-        """The ball shield (:class:`hcbf_qp.discrete.BallShield`), built once.
-
-        Parameters
-        ----------
-        backend : str
-            ``"auto"`` / ``"closed_form"`` or ``"clarabel_socp"``.
-        **overrides
-            None accepted (the ball shield has no QP options).
-        """
-        if overrides:
-            raise UnknownNameError("overrides", sorted(overrides)[0], "no shield options for a ball shield")
-        be = "closed_form" if backend == "auto" else backend
-        if be not in BALL_BACKENDS:
-            raise UnknownNameError(
-                "backend", backend, "one of 'auto', " + ", ".join(repr(b) for b in BALL_BACKENDS)
-                + f" for formulation {self.name!r}"
-            )
-        return BallShield(self.ball, m=self.n, n=self.n, speed_limit=self.options["speed_limit"], backend=be,
-                          name=self.name)
+        return BallShield(self.ball, m=self.n, n=self.n, speed_limit=self.options["speed_limit"],
+                          backend=backend, name=self.name)
 
     def ball(self, x: list[float], u_c: list[float], params: Any, rates: Any) -> tuple[list[float], float]:
         r"""The condition's centre :math:`c` (m/s) and radius :math:`R` (m/s) at one step.
@@ -198,10 +157,6 @@ class DiscreteCircle(Formulation):
     def excursion(self, x_a: Any, x_h: Any, alpha: Any, **fields: Any) -> Any:
         r""":math:`\|x_a - x_h\| - \alpha` (m): the circle."""
         return circle_excursion(x_a, x_h, alpha)
-
-    def params(self, ctx: Context) -> tuple[dict[str, Any], dict[str, Any]]:
-        """Centre and radius, with their rates."""
-        return {"x_h": ctx.x_h, "alpha": ctx.alpha}, {"x_h": ctx.xh_dot, "alpha": ctx.alpha_dot}
 
 
 FORMULATION = DiscreteCircle
