@@ -2,7 +2,9 @@
 
 The shield is evaluated once per control period ``dt`` at the sampled state; the input is
 held over the period while the plant is integrated with ``substeps`` classical Runge-Kutta
-steps (the plant's own :meth:`~hcbf_qp.dynamics.ControlAffine.xdot`).
+steps (the plant's own :meth:`~hcbf_qp.dynamics.ControlAffine.xdot`). :func:`closed_loop` is
+that loop, shared by the examples: each says only its nominal input, its parameters over time
+and what it monitors.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 
 from ..dynamics import ControlAffine
 
-__all__ = ["StepRecord", "Trace", "rk4_hold"]
+__all__ = ["StepRecord", "Trace", "closed_loop", "rk4_hold"]
 
 
 @dataclass
@@ -147,4 +149,87 @@ def record(t: float, x: Any, u_c: Any, sol: Any) -> StepRecord:
         u_b=np.array(sol.u_b, dtype=float),
         slack=dict(sol.slack),
         status=sol.status.name,
+    )
+
+
+def closed_loop(
+    sys: ControlAffine,
+    shield: Any,
+    x0: Any,
+    nominal: Callable[[float, np.ndarray], Any],
+    values: Callable[[float, np.ndarray], dict[str, float]],
+    *,
+    dt: float,
+    duration: float,
+    substeps: int,
+    inputs: Callable[[float], tuple[dict[str, Any], dict[str, Any]]] | None = None,
+    fine: bool = False,
+    unfiltered: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> Trace:
+    r"""Run the sampled loop: at :math:`t_k = k\,dt` filter :math:`u_c`, hold :math:`u`, RK4.
+
+    Parameters
+    ----------
+    sys : ControlAffine
+        The plant.
+    shield : Shield
+        The filter (built once; ``step`` once per period).
+    x0 : array_like, shape (n,)
+        The initial state.
+    nominal : callable
+        ``nominal(t, x) -> u_c`` (shape (m,)).
+    values : callable
+        ``values(t, x) -> {name: value}``: the monitored quantities, recorded at every sample
+        (and the last state) in :attr:`Trace.h`.
+    dt : float
+        Control period, s.
+    duration : float
+        Simulated time, s (``round(duration / dt)`` periods).
+    substeps : int
+        RK4 steps per period.
+    inputs : callable, optional
+        ``inputs(t) -> (params, rates)`` of the shield's step (default none: ``{}, {}``).
+    fine : bool
+        Also record ``values`` after every RK4 substep, in :attr:`Trace.h_fine`.
+    unfiltered : callable, optional
+        ``unfiltered(u_c) -> u``: apply this instead of the shield (no step recorded), for the
+        comparison without the filter.
+
+    Returns
+    -------
+    Trace
+    """
+    N = round(duration / dt)
+    x = np.array(x0, dtype=float)
+    xs, us, steps = [x], [], []
+    hs: dict[str, list[float]] = {}
+    hf: dict[str, list[float]] = {}
+
+    def keep(store: dict[str, list[float]], t: float, xx: np.ndarray) -> None:
+        for k, v in values(t, xx).items():
+            store.setdefault(k, []).append(v)
+
+    monitor = (lambda tt, xx: keep(hf, tt, xx)) if fine else None
+    for k in range(N):
+        t = k * dt
+        params, rates = inputs(t) if inputs is not None else ({}, {})
+        uc = np.asarray(nominal(t, x), dtype=float)
+        if unfiltered is None:
+            sol = shield.step(x.tolist(), uc.tolist(), params, rates)
+            steps.append(record(t, x, uc, sol))
+            u = np.array(sol.u)
+        else:
+            u = unfiltered(uc)
+        us.append(u)
+        keep(hs, t, x)
+        x = rk4_hold(sys, x, u, dt, substeps, monitor, t)
+        xs.append(x)
+    keep(hs, N * dt, x)
+    return Trace(
+        t=np.arange(N + 1) * dt,
+        x=np.array(xs),
+        u=np.array(us),
+        h={k: np.array(v) for k, v in hs.items()},
+        steps=steps,
+        h_fine={k: np.array(v) for k, v in hf.items()},
     )

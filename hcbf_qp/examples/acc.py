@@ -16,13 +16,11 @@ In the shield: :math:`u_c = 0` (the QP is on :math:`u` itself), :math:`W = H/2`,
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..barrier import SymbolicBarrier, ZeroingBarrier
 from ..clf import LyapunovRow
 from ..shield import Shield
 from ..vehicles import ACC_PARAMETERS, AccParameters, acc_car
-from ._loop import Trace, record, rk4_hold
+from ._loop import Trace, closed_loop
 
 __all__ = ["build", "main", "run"]
 
@@ -96,26 +94,10 @@ def run(
         ``h`` has ``"cbf"`` and ``"clf"`` (the values of :math:`h` and :math:`V`).
     """
     car, V, h, shield = build(params, backend=backend)
-    N = round(duration / dt)
-    xs = np.zeros((N + 1, 3))
-    us = np.zeros((N, 1))
-    hs = np.zeros(N + 1)
-    Vs = np.zeros(N + 1)
-    x = np.array(x0, dtype=float)
-    xs[0] = x
-    steps = []
-    for k in range(N):
-        sol = shield.step(x.tolist(), [0.0], {}, {})
-        steps.append(record(k * dt, x, [0.0], sol))
-        u = np.array(sol.u)
-        us[k] = u
-        hs[k] = h.value(x)
-        Vs[k] = V.value(x)
-        x = rk4_hold(car, x, u, dt, substeps)
-        xs[k + 1] = x
-    hs[N] = h.value(x)
-    Vs[N] = V.value(x)
-    return Trace(t=np.arange(N + 1) * dt, x=xs, u=us, h={"cbf": hs, "clf": Vs}, steps=steps)
+    return closed_loop(
+        car, shield, x0, lambda t, x: [0.0], lambda t, x: {"cbf": h.value(x), "clf": V.value(x)},
+        dt=dt, duration=duration, substeps=substeps,
+    )
 
 
 def main() -> None:

@@ -21,7 +21,7 @@ from .. import dynamics
 from ..barrier import SymbolicBarrier
 from ..hocbf import HighOrderBarrier
 from ..shield import Shield
-from ._loop import Trace, record, rk4_hold
+from ._loop import Trace, closed_loop
 
 __all__ = ["GAINS", "U_MAX", "build", "main", "obstacle_at", "run"]
 
@@ -116,38 +116,20 @@ def run(
         ``h["obstacle"]`` at the samples, ``h_fine["obstacle"]`` between them.
     """
     sys, h, _, shield = build(backend=backend)
-    N = round(duration / dt)
-    x = np.zeros(4)
-    xs, us, hs, fine, steps = [x], [], [], [], []
 
-    def hval(t: float, xx: np.ndarray) -> float:
-        o = obstacle_at(t)
-        return h.value(xx, {"c": o["c"], "r": o["r"]})
-
-    for k in range(N):
-        t = k * dt
+    def inputs(t: float) -> tuple[dict[str, Any], dict[str, Any]]:
         o = obstacle_at(t)
         params = {"c": o["c"].tolist(), "c_dot": o["c_dot"].tolist(), "r": o["r"], "r_dot": o["r_dot"]}
-        rates = {"c_dot": o["c_ddot"].tolist(), "r_dot": o["r_ddot"]}
-        uc = nominal(x)
-        if shielded:
-            sol = shield.step(x.tolist(), uc.tolist(), params, rates)
-            steps.append(record(t, x, uc, sol))
-            u = np.array(sol.u)
-        else:
-            u = np.clip(uc, -U_MAX, U_MAX)
-        us.append(u)
-        hs.append(hval(t, x))
-        x = rk4_hold(sys, x, u, dt, substeps, lambda tt, xx: fine.append(hval(tt, xx)), t)
-        xs.append(x)
-    hs.append(hval(N * dt, x))
-    return Trace(
-        t=np.arange(N + 1) * dt,
-        x=np.array(xs),
-        u=np.array(us),
-        h={"obstacle": np.array(hs)},
-        steps=steps,
-        h_fine={"obstacle": np.array(fine)},
+        return params, {"c_dot": o["c_ddot"].tolist(), "r_dot": o["r_ddot"]}
+
+    def values(t: float, x: np.ndarray) -> dict[str, float]:
+        o = obstacle_at(t)
+        return {"obstacle": h.value(x, {"c": o["c"], "r": o["r"]})}
+
+    return closed_loop(
+        sys, shield, np.zeros(4), lambda t, x: nominal(x), values, dt=dt, duration=duration,
+        substeps=substeps, inputs=inputs, fine=True,
+        unfiltered=None if shielded else (lambda uc: np.clip(uc, -U_MAX, U_MAX)),
     )
 
 

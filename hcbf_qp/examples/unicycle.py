@@ -14,6 +14,7 @@ for a goal.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -21,7 +22,7 @@ import numpy as np
 from .. import dynamics
 from ..barrier import SymbolicBarrier, ZeroingBarrier
 from ..shield import Shield
-from ._loop import Trace, record, rk4_hold
+from ._loop import Trace, closed_loop
 
 __all__ = ["GAMMA", "LIMITS", "LOOKAHEAD", "R_OBS", "build", "main", "obstacles_at", "run"]
 
@@ -112,37 +113,17 @@ def run(*, dt: float = 0.02, duration: float = 12.0, substeps: int = 4, backend:
         ``h["obstacle1"]``, ``h["obstacle2"]`` at the samples.
     """
     sys, bars, shield = build(backend=backend)
-    N = round(duration / dt)
-    x = np.zeros(3)
-    xs, us, steps = [x], [], []
-    hs: dict[str, list[float]] = {b.name: [] for b in bars}
 
-    def monitor(t: float, xx: np.ndarray) -> None:
+    def inputs(t: float) -> tuple[dict[str, Any], dict[str, Any]]:
         o = obstacles_at(t)
-        for i, b in enumerate(bars, 1):
-            hs[b.name].append(b.value(xx, {f"c{i}": o[f"c{i}"]}))
+        return {"c1": o["c1"], "c2": o["c2"]}, {"c1": o["c1_rate"], "c2": o["c2_rate"]}
 
-    for k in range(N):
-        t = k * dt
+    def values(t: float, x: np.ndarray) -> dict[str, float]:
         o = obstacles_at(t)
-        params = {"c1": o["c1"], "c2": o["c2"]}
-        rates = {"c1": o["c1_rate"], "c2": o["c2_rate"]}
-        uc = nominal(x)
-        sol = shield.step(x.tolist(), uc.tolist(), params, rates)
-        steps.append(record(t, x, uc, sol))
-        u = np.array(sol.u)
-        us.append(u)
-        monitor(t, x)
-        x = rk4_hold(sys, x, u, dt, substeps, None, t)
-        xs.append(x)
-    monitor(N * dt, x)
-    return Trace(
-        t=np.arange(N + 1) * dt,
-        x=np.array(xs),
-        u=np.array(us),
-        h={k: np.array(v) for k, v in hs.items()},
-        steps=steps,
-    )
+        return {b.name: b.value(x, {f"c{i}": o[f"c{i}"]}) for i, b in enumerate(bars, 1)}
+
+    return closed_loop(sys, shield, np.zeros(3), lambda t, x: nominal(x), values, dt=dt, duration=duration,
+                       substeps=substeps, inputs=inputs)
 
 
 def main() -> None:
