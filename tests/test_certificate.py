@@ -490,3 +490,175 @@ def test_nnls_recovery_with_free_equality_multipliers():
     # q = (2, -2): g.d = -4, x = 0 is not optimal (x = (-t, t) improves)
     c = certify(P, [2.0, -2.0], G, h, A, b, x=[0.0, 0.0], tol=1e-9)
     assert not c.ok and c.recovered
+
+
+# ---------------------------------------------------------------------------
+# what the mutation run (tools/mutate.py --modules hcbf_qp.certificate) found untested
+# ---------------------------------------------------------------------------
+
+
+def test_a_number_stands_for_a_vector_and_a_vector_for_one_row():
+    # min (x - 1)^2 as P = [2], q = -2 given as a vector and a number; x a number
+    assert certify([2.0], -2.0, x=1.0, tol=TOL).ok
+    c = certify([2.0], -2.0, [1.0], 0.5, x=0.5, tol=TOL)  # x <= 0.5: z = 1
+    assert c.ok and c.z == pytest.approx((1.0,)) and c.active == (0,)
+    c = certify([2.0], -2.0, x=0.5, tol=TOL)
+    assert not c.ok and "stationarity" in c.reason
+
+
+def test_a_missing_partner_is_named():
+    P, q = 2 * np.eye(2), np.zeros(2)
+    for kw, missing in (({"G": [[1.0, 0.0]]}, "h"), ({"h": [1.0]}, "G"), ({"A": [[1.0, 0.0]]}, "b"),
+                        ({"b": [1.0]}, "A")):
+        with pytest.raises(InvalidInputError) as err:
+            certify(P, q, x=[0.0, 0.0], tol=TOL, **kw)
+        assert err.value.argument == missing
+
+
+def test_a_two_sided_row_with_equal_sides_and_small_multipliers_of_either_sign():
+    # min |x - t|^2 s.t. 0 <= x0 <= 0, -1 <= x1 <= 1: x = (0, t1), z0 = 2 t0 (either sign, |z0| < 1)
+    P = 2 * np.eye(2)
+    G, h, hl = np.eye(2), np.array([0.0, 1.0]), np.array([0.0, -1.0])
+    for t0 in (0.3, -0.3):
+        q = -2.0 * np.array([t0, -0.2])
+        x = [0.0, -0.2]
+        c = certify(P, q, G, h, hl=hl, x=x, tol=TOL)
+        assert c.ok, c.reason
+        assert c.z == pytest.approx((2 * t0, 0.0), abs=1e-12) and c.active == (0,)
+        assert certify(P, q, G, h, hl=hl, x=x, z=[2 * t0, 0.0], tol=TOL).ok
+        c = certify(P, q, G, h, hl=hl, x=x, z=[-2 * t0, 0.0], tol=TOL)  # the wrong side's sign
+        assert not c.ok
+
+
+def test_bound_scale_is_max_one_abs_bound_on_either_side_of_zero():
+    P, q = 2 * np.eye(1), [0.0]
+    for lo, x, want in ((0.0, 0.3, 0.0), (0.5, 0.7, 0.0), (0.5, 0.4, 0.1), (1.5, 1.2, 0.2), (-0.5, -0.6, 0.1),
+                        (-1.5, -1.8, 0.2), (0.0, -2e-9, 2e-9)):
+        c = certify(P, q, lb=[lo], x=[x], z_box=[2.0 * x], tol=1e-3)
+        assert c.primal == pytest.approx(want, rel=1e-9, abs=1e-15), (lo, x)
+        c = certify(P, q, ub=[-lo], x=[-x], z_box=[-2.0 * x], tol=1e-3)
+        assert c.primal == pytest.approx(want, rel=1e-9, abs=1e-15), (-lo, -x)
+
+
+def test_a_multiplier_of_exactly_one_counts():
+    # min 1/2 x^2 s.t. x = -1: y = 1 exactly
+    assert certify([[1.0]], [0.0], A=[[1.0]], b=[-1.0], x=[-1.0], y=[1.0], tol=TOL).ok
+    assert not certify([[1.0]], [0.0], A=[[1.0]], b=[-1.0], x=[-1.0], y=[0.0], tol=TOL).ok
+    from hcbf_qp.certificate import _certify_row
+
+    # min |x|^2 s.t. x0 <= -0.5: z = 1 exactly (the one-row routine)
+    P, q, a = [[2.0, 0.0], [0.0, 2.0]], [0.0, 0.0], [1.0, 0.0]
+    assert _certify_row(P, q, [-0.5, 0.0], a, -0.5, 1.0, TOL).ok
+    assert not _certify_row(P, q, [-0.5, 0.0], a, -0.5, 0.0, TOL).ok
+    c = _certify_row(P, q, [-1.0, 0.0], a, -0.5, 1.0, TOL)  # z = 1 on a slack row
+    assert not c.ok and c.complementarity > 0.1 and "complementarity" in c.reason
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_rows_scaled_with_their_multipliers_leave_every_residual(seed):
+    # c_j (G_j, h_j) with z_j / c_j, and the same for equalities: the same problem, the same residuals
+    rng = np.random.default_rng(700 + seed)
+    k, r, e = 3, 4, 1
+    P, q, G, h = random_qp(rng, k, r)
+    A = rng.normal(size=(e, k))
+    b = A @ rng.normal(size=k)
+    x = rng.normal(size=k)
+    z = np.abs(rng.normal(size=r)) * rng.integers(0, 2, size=r)
+    y = rng.normal(size=e)
+    lb, ub = -np.abs(rng.normal(size=k)) - 1.0, np.abs(rng.normal(size=k)) + 1.0
+    zb = rng.normal(size=k)
+    cg = 10.0 ** rng.uniform(-3, 3, size=r)
+    ce = 10.0 ** rng.uniform(-3, 3, size=e)
+    base = certify(P, q, G, h, A, b, lb, ub, x=x, z=z, y=y, z_box=zb, tol=1e-3)
+    scaled = certify(P, q, G * cg[:, None], h * cg, A * ce[:, None], b * ce, lb, ub, x=x, z=z / cg, y=y / ce,
+                     z_box=zb, tol=1e-3)
+    assert _residuals(scaled) == pytest.approx(_residuals(base), rel=1e-9, abs=1e-15)
+    assert scaled.scale == pytest.approx(base.scale, rel=1e-12) and scaled.ok == base.ok
+
+
+def test_active_bounds_with_only_one_side_given():
+    P = 2 * np.eye(2)
+    c = certify(P, [-4.0, 0.0], ub=[1.0, np.inf], x=[1.0, 0.0], tol=TOL)
+    assert c.ok and c.active_upper == (0,) and c.active_lower == ()
+    c = certify(P, [4.0, 0.0], lb=[-1.0, -np.inf], x=[-1.0, 0.0], tol=TOL)
+    assert c.ok and c.active_lower == (0,) and c.active_upper == ()
+
+
+def test_complementarity_names_the_side_of_a_small_bound_multiplier():
+    c = certify(2 * np.eye(2), [0.0, 0.0], lb=[-1.0, -1.0], ub=[1.0, 1.0], x=[0.0, 0.0], z_box=[0.5, 0.0],
+                tol=1e-3)
+    assert "complementarity" in c.reason and "at upper bound of x0" in c.reason
+
+
+@pytest.mark.parametrize("one_row", [False, True])
+def test_sign_only_failures_and_negligible_wrong_signs(one_row):
+    """A recovered one-row fit whose only defect is its sign is a dual-sign failure (with the
+    multiplier scale max(S0, |lam| |a|)); a fit that is not stationary keeps lam = 0; a negligible
+    wrong-sign multiplier (0 already stationary) is reported as 0."""
+    from hcbf_qp.certificate import _certify_row
+
+    def run(P, q, x, a, b, tol=TOL):
+        if one_row:
+            return _certify_row(P.tolist(), list(q), list(x), list(a), b, None, tol)
+        return certify(P, q, [a], [b], x=x, tol=tol)
+
+    P, a = 2 * np.eye(2), [1.0, 0.0]
+    # x0 <= 1 at x = (1, 0) with g = (4, 0): lam = -4 > S0 = 2; a gradient residual 3e-9 in x1 is
+    # within tol * max(S0, |lam| |a|) = 4e-9 (not within tol * S0 = 2e-9)
+    c = run(P, [2.0, 0.0], [1.0, 1.5e-9], a, 1.0)
+    assert not c.ok and "dual sign" in c.reason and "stationarity" not in c.reason
+    assert c.z == pytest.approx((-4.0,)) and c.scale == 4.0
+    # not stationary with the negative fit either: stationarity, lam = 0
+    c = run(P, [2.0, 0.0], [1.0, 0.5], a, 1.0)
+    assert not c.ok and "stationarity" in c.reason and "dual sign" not in c.reason and c.z == (0.0,)
+    # a positive lam < 1 on a non-stationary answer is kept
+    c = run(P, [-2.4, -1.0], [1.0, 0.3], a, 1.0)  # target (1.2, 0.5): g = (-0.4, -0.4), lam = 0.4
+    assert not c.ok and c.z == pytest.approx((0.4,))
+    # g = (1e-8, 0) against S0 = 2e3: 0 is stationary (1e-8 <= tol S0); the fit -1e-8 is reported as 0
+    P3 = 2e3 * np.eye(2)
+    eps = 5e-12
+    c = run(P3, [-2e3 * (1.0 - eps), 0.0], [1.0, 0.0], a, 1.0)
+    assert c.ok and c.z == (0.0,)
+
+
+def test_one_row_routines_default_recovery_threshold():
+    from hcbf_qp.certificate import _certify_row
+
+    # as test_near_active_threshold_for_recovery, through the one-row routine
+    P, q, a = [[2.0, 0.0], [0.0, 2.0]], [-4.0, 0.0], [1.0, 0.0]
+    assert _certify_row(P, q, [1.0 - 5e-4, 0.0], a, 1.0, None, 1e-6).z == pytest.approx((2.001,))
+    assert _certify_row(P, q, [1.0 - 5e-3, 0.0], a, 1.0, None, 1e-6).z == (0.0,)  # sqrt(tol) = 1e-3
+    assert _certify_row(P, q, [1.0 - 1.5e-2, 0.0], a, 1.0, None, 0.5).z == (0.0,)  # capped at 1e-2
+    assert _certify_row(P, q, [1.0 - 5e-3, 0.0], a, 1.0, None, 0.5).z != (0.0,)
+    c = certify(np.array(P), q, [a], [1.0], x=[1.0 - 1.5e-2, 0.0], tol=0.5)
+    assert c.z == (0.0,)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_two_input_fast_path_gives_the_general_certificate(seed):
+    # _certify_row with k = 2, z, pdiag and pmax takes the unrolled path; accepted or not, the
+    # Certificate is the general routine's (active set included)
+    from hcbf_qp.certificate import _certify_row
+
+    rng = np.random.default_rng(1300 + seed)
+    pd = np.abs(rng.normal(size=2)) + 0.1
+    P = np.diag(pd)
+    q = rng.normal(size=2)
+    a = rng.normal(size=2)
+    b = float(rng.normal())
+    x, z = exact_qp(P, q, a.reshape(1, -1), np.array([b]))
+    zs = float(z[0])
+    cases = [(x, zs), (x + np.array([1e-4, 0.0]) * np.sign(a[0]), zs), (x, zs + 1e-3)]
+    for xa, za in cases:
+        fast = _certify_row(P.tolist(), q.tolist(), xa.tolist(), a.tolist(), b, za, 1e-9, float(pd.max()),
+                            pd.tolist())
+        slow = _certify_row(P.tolist(), q.tolist(), xa.tolist(), a.tolist(), b, za, 1e-9)
+        assert fast == slow
+    ok = _certify_row(P.tolist(), q.tolist(), x.tolist(), a.tolist(), b, float(z[0]), 1e-9, float(pd.max()),
+                      pd.tolist())
+    assert ok.ok and ok.active == ((0,) if z[0] > 0 else ok.active)
+    # primal infeasible by 1e-6 only, stationary with its multiplier, no other defect: refused
+    P2, q2, a2 = [[2.0, 0.0], [0.0, 2.0]], [-2.0, 0.0], [1.0, 0.0]
+    fast = _certify_row(P2, q2, [1e-6, 0.0], a2, 0.0, 2.0 - 2e-6, 1e-9, 2.0, [2.0, 2.0])
+    assert not fast.ok and "primal" in fast.reason and fast.stationarity == 0.0
+    assert fast == _certify_row(P2, q2, [1e-6, 0.0], a2, 0.0, 2.0 - 2e-6, 1e-9)
