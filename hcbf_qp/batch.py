@@ -756,6 +756,25 @@ def _per_state(value: Any, n: int, N: int, dim: int) -> Any:
     return arr.tolist()
 
 
+class _Shared:
+    """A parameter value shared by every state (what :func:`_per_state` returns for any n)."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value: Any) -> None:
+        self.value = value
+
+
+def _per_state_all(value: Any, N: int, dim: int) -> list[Any] | _Shared:
+    """``[_per_state(value, n, N, dim) for n in range(N)]`` in one conversion, or the shared value."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 2 or (arr.ndim == 1 and dim == 1 and arr.shape[0] == N and N != 1):
+        if arr.shape[0] != N:
+            return [_per_state(value, n, N, dim) for n in range(N)]  # its own error, as before
+        return arr.tolist()  # rows as lists, or floats for a (N,) array: as _per_state's
+    return _Shared(float(arr) if arr.ndim == 0 else arr.tolist())
+
+
 class BatchShield:
     r"""A :class:`~hcbf_qp.shield.Shield` applied to N states at once.
 
@@ -820,10 +839,15 @@ class BatchShield:
         dims = dict(src.parameters)
         rdims = {k: dims.get(k, 1) for k in (getattr(src, "rate_names", None) or dims)}
         fast = getattr(src, "row_values", None)
+        # each value split per state once (a list of N, or the shared value): the same values as
+        # _per_state(v, n, ...) gives, without converting per state
+        pcols = {k: _per_state_all(v, N, dims.get(k, 1)) for k, v in p.items()}
+        rcols = {k: _per_state_all(v, N, rdims.get(k, 1)) for k, v in rt.items()}
+        xs, us = X.tolist(), UC.tolist()
         for n in range(N):
-            pn = {k: _per_state(v, n, N, dims.get(k, 1)) for k, v in p.items()}
-            rn = {k: _per_state(v, n, N, rdims.get(k, 1)) for k, v in rt.items()}
-            xl, ul = X[n].tolist(), UC[n].tolist()
+            pn = {k: (v[n] if isinstance(v, list) else v.value) for k, v in pcols.items()}
+            rn = {k: (v[n] if isinstance(v, list) else v.value) for k, v in rcols.items()}
+            xl, ul = xs[n], us[n]
             vals = fast(xl, ul, pn, rn) if fast is not None else [
                 (row.a.tolist(), float(row.b)) for row in src.rows(xl, ul, pn, rn)
             ]

@@ -7,6 +7,9 @@ each *route* computes the correction :math:`u_b` of eqs. 8-10:
 * ``batched`` -- :func:`hcbf_qp.paper.proposed_law_batch` over all the cases at once;
 * ``symbolic`` -- the paper's construction on the CasADi circle
   (:func:`hcbf_qp.region.circle` ``().law(...).step``);
+* ``batch_shield`` -- the batched shield (:class:`hcbf_qp.batch.BatchShield` of the
+  closed-form circle shield) over all the cases of one gain set at once, each answer certified
+  as a single step's (its one-row path is the shield's closed form to the bit);
 * ``shield:<backend>`` -- the one-row CBF-QP shield (:class:`hcbf_qp.shield.Shield`) through
   each installed backend (``closed_form`` and every QP backend of :mod:`hcbf_qp.solvers`).
 
@@ -70,6 +73,7 @@ from .errors import CaseFileError, HcbfError, InvalidInputError, UnknownNameErro
 __all__ = [
     "CASE_KEYS",
     "CONTEXT_KEYS",
+    "FD_CENTRE",
     "FD_RANGE",
     "MAX_DEPTH",
     "MAX_INT_DIGITS",
@@ -108,7 +112,16 @@ OPT_IN_ROUTES: dict[str, str] = {
 FD_RANGE: tuple[float, float] = (1e-4, 1e4)
 """Scales (m, m/s, and the gains) at which the circle's cases also get finite differences: a case
 with a magnitude above the upper end, a radius below the lower one (but not 0) or gains outside
-it is checked by every route, not by differences of step 1e-6 (the report counts the cases)."""
+it is checked by every route, not by differences of step 1e-6 (the report counts the cases).
+So is a case within :data:`FD_CENTRE` of the region's centre."""
+
+FD_CENTRE = 1e-2
+r"""Relative distance :math:`\|x_a - x_h\|_\infty / \max(1, \|x_a\|_\infty)` below which a
+circle case gets no finite differences: there :math:`B = s^3/l^2` vanishes like
+:math:`\|x_a - x_h\|^6`, and a central difference of step :math:`h = 10^{-6}\max(1, |x|)` is
+off by about :math:`3.3 (h/\|x_a - x_h\|)^2` relative (1e-5 at 6e-4 m: it failed 4 of the
+first 20 random seeds of 300 cases, ``tests/test_crosscheck.py``). At 1e-2 the truncation is
+below 1e-7, a hundredth of the check's tolerance."""
 
 SYMBOLIC_TOLERANCE = 1e-12
 """Stated tolerance of the symbolic route and of the closed-form shield (relative, see above)."""
@@ -599,7 +612,8 @@ def available_routes() -> tuple[str, ...]:
     """Every route that can run here (``shield:<backend>`` for each installed backend)."""
     from . import solvers
 
-    return ("closed_form", "batched", "symbolic", *(f"shield:{b}" for b in solvers.available_backends()))
+    return ("closed_form", "batched", "symbolic", "batch_shield",
+            *(f"shield:{b}" for b in solvers.available_backends()))
 
 
 def default_routes() -> tuple[str, ...]:
@@ -681,6 +695,48 @@ def _batched(cases: Sequence[Case]) -> tuple[list[list[float] | None], list[str]
     return res.u_b.tolist(), ["ok"] * len(cases), np.full(len(cases), dt)
 
 
+def _batch_shield(cases: Sequence[Case]) -> tuple[list[list[float] | None], list[str], np.ndarray]:
+    """The ``batch_shield`` route: one :class:`~hcbf_qp.batch.BatchShield` call per gain set.
+
+    Shields are built before the timing starts; a case's time is its group's time divided evenly.
+    """
+    from .batch import BatchShield
+    from .region import circle
+    from .shield import Shield
+
+    groups: dict[tuple[float, float, float], list[int]] = {}
+    for i, c in enumerate(cases):
+        groups.setdefault((c.K, c.C, c.alpha_max), []).append(i)
+    reg = circle()
+    shields = {key: BatchShield(Shield(reg.law(K=key[0], C=key[1], alpha_max=key[2]), backend="closed_form"))
+               for key in groups}
+    u: list[list[float] | None] = [None] * len(cases)
+    st = [""] * len(cases)
+    tt = np.full(len(cases), math.nan)
+    for key, idx in groups.items():
+        sub = [cases[i] for i in idx]
+        x = np.array([c.x_a for c in sub])
+        uc = np.array([c.u_c for c in sub])
+        params = {"x_h": np.array([c.x_h for c in sub]), "alpha": np.array([c.alpha for c in sub])}
+        rates = {"x_h": np.array([c.xh_dot for c in sub]), "alpha": np.array([c.alpha_dot for c in sub])}
+        t0 = time.perf_counter()
+        try:
+            sol = shields[key].step(x, uc, params, rates)
+        except HcbfError as exc:
+            for i in idx:
+                st[i] = getattr(getattr(exc, "status", None), "value", None) or type(exc).__name__
+            continue
+        dt = (time.perf_counter() - t0) / len(idx)
+        ok = sol.ok
+        for j, i in enumerate(idx):
+            status = sol.status[j].value
+            st[i] = "ok" if status == "optimal" else status
+            if ok[j]:
+                u[i] = sol.u_b[j].tolist()
+                tt[i] = dt
+    return u, st, tt
+
+
 def crosscheck(
     cases: Iterable[Any],
     routes: Sequence[str] | None = None,
@@ -724,12 +780,12 @@ def crosscheck(
     names = list(default_routes() if routes is None else routes)
     left_out = {r: OPT_IN_ROUTES[r] for r in available_routes() if r in OPT_IN_ROUTES and r not in names}
     for nm in names:
-        if nm not in ("closed_form", "batched", "symbolic") and not nm.startswith("shield:"):
+        if nm not in ("closed_form", "batched", "symbolic", "batch_shield") and not nm.startswith("shield:"):
             raise UnknownNameError("routes", nm, "one of " + ", ".join(available_routes()))
     if "closed_form" in names:
         names.remove("closed_form")
     names.insert(0, "closed_form")
-    runners = {nm: _runner(nm) for nm in names if nm != "batched"}  # unknown backends fail here
+    runners = {nm: _runner(nm) for nm in names if nm not in ("batched", "batch_shield")}  # unknown ones fail
 
     bar = None
     if progress:
@@ -740,9 +796,9 @@ def crosscheck(
     ref: list[list[float]] = []
     clock = time.perf_counter
     for nm in names:
-        if nm == "batched":
-            u, st, tt = _batched(cases)
-            tol = 0.0
+        if nm in ("batched", "batch_shield"):
+            u, st, tt = _batched(cases) if nm == "batched" else _batch_shield(cases)
+            tol = 0.0 if nm == "batched" else SYMBOLIC_TOLERANCE
             if bar is not None:
                 bar.update(len(cases))
         else:
@@ -802,6 +858,9 @@ def _circle_derivatives(cases: Sequence[Case]) -> list[Any]:
             FD_RANGE[0] <= v <= FD_RANGE[1] for v in (c.K, c.C, c.alpha_max)
         ):
             continue  # a difference step of 1e-6 is meaningless (or overflows) at such scales
+        off = max(abs(a - b) for a, b in zip(c.x_a, c.x_h))
+        if off < FD_CENTRE * max(1.0, *(abs(v) for v in c.x_a)):
+            continue  # next to the centre B ~ |x_a - x_h|^6: the step does not resolve it
         ctx = Context(x_a=list(c.x_a), x_h=list(c.x_h), xh_dot=list(c.xh_dot), alpha=c.alpha,
                       alpha_dot=c.alpha_dot, u_c=list(c.u_c))
         groups.setdefault((c.K, c.C, c.alpha_max), []).append(("case", ctx))

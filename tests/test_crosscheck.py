@@ -199,3 +199,45 @@ def test_times_align_with_the_cases_and_exclude_construction(monkeypatch):
     assert all(np.isnan(t) == (u is None) for t, u in zip(r.times, r.u_b))
     # the shield was built (prepare) before the first timed case, not inside its timing
     assert events[0] == "prepare" and events.count("prepare") == 1 and events.count("case") == 40, events
+
+
+def test_batch_shield_route_is_the_closed_form_shield_bit_for_bit(monkeypatch):
+    """The batched shield over all cases of a gain set gives the single closed-form step's bits."""
+    import dataclasses
+
+    import hcbf_qp.batch
+
+    cases = random_cases(240, seed=4)
+    cases = [dataclasses.replace(c, K=2.5, C=0.5) if k % 3 == 0 else c for k, c in enumerate(cases)]  # 2 sets
+    report = crosscheck(cases, ["batch_shield", "shield:closed_form"])
+    by = {r.name: r for r in report.routes}
+    bs, one = by["batch_shield"], by["shield:closed_form"]
+    assert report.ok and bs.within_tolerance and bs.failures == 0 and bs.tolerance == 1e-12
+    assert bs.u_b == one.u_b and bs.status == one.status
+    assert np.isfinite(bs.times).all() and len(set(bs.times.tolist())) == 2  # one time per gain set
+    # a wrong batched answer is reported, not hidden
+    real = hcbf_qp.batch.BatchShield.step
+
+    def off(self, *a, **kw):
+        sol = real(self, *a, **kw)
+        sol.u_b = sol.u_b + 1e-6
+        return sol
+
+    monkeypatch.setattr(hcbf_qp.batch.BatchShield, "step", off)
+    bad = crosscheck(cases, ["batch_shield"])
+    r = next(r for r in bad.routes if r.name == "batch_shield")
+    assert not r.within_tolerance and not bad.ok and r.max_abs_error == pytest.approx(1e-6, rel=1e-6)
+
+
+def test_finite_differences_pass_on_every_seed_away_from_the_centre(monkeypatch):
+    """Was: `hcbf-qp crosscheck --seed N` failed its finite differences on 4 of 20 seeds (300 cases):
+    cases a millimetre from the region's centre, where B ~ |x_a - x_h|^6 and a step of 1e-6 is too
+    coarse (the figure in crosscheck.FD_CENTRE's docstring). Now those cases get no differences."""
+    import hcbf_qp.crosscheck as cc
+
+    def failing_seeds():
+        return [s for s in range(20) if not all(d.ok for d in cc._circle_derivatives(random_cases(300, seed=s)))]
+
+    assert failing_seeds() == []
+    monkeypatch.setattr(cc, "FD_CENTRE", 0.0)  # the old rule: only x_a == x_h skipped
+    assert len(failing_seeds()) == 4
