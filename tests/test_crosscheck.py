@@ -236,7 +236,8 @@ def test_finite_differences_pass_on_every_seed_away_from_the_centre(monkeypatch)
     import hcbf_qp.crosscheck as cc
 
     def failing_seeds():
-        return [s for s in range(20) if not all(d.ok for d in cc._circle_derivatives(random_cases(300, seed=s)))]
+        checks = {s: cc._circle_derivatives(random_cases(300, seed=s)) for s in range(20)}
+        return [s for s, ds in checks.items() if not all(d.ok for d in ds)]
 
     assert failing_seeds() == []
     monkeypatch.setattr(cc, "FD_CENTRE", 0.0)  # the old rule: only x_a == x_h skipped
