@@ -662,3 +662,13 @@ def test_two_input_fast_path_gives_the_general_certificate(seed):
     fast = _certify_row(P2, q2, [1e-6, 0.0], a2, 0.0, 2.0 - 2e-6, 1e-9, 2.0, [2.0, 2.0])
     assert not fast.ok and "primal" in fast.reason and fast.stationarity == 0.0
     assert fast == _certify_row(P2, q2, [1e-6, 0.0], a2, 0.0, 2.0 - 2e-6, 1e-9)
+
+
+def test_nnls_recovery_with_a_negative_equality_multiplier():
+    # the mirror of test_nnls_recovery_with_free_equality_multipliers: min |x + (1, 1)|^2 s.t.
+    # x0 + x1 = 0, -x0 <= 0, x1 <= 0: x = 0 with y = -2 (the free multiplier negative), z = 0
+    P, q = 2 * np.eye(2), [2.0, 2.0]
+    G, h, A, b = [[-1.0, 0.0], [0.0, 1.0]], [0.0, 0.0], [[1.0, 1.0]], [0.0]
+    c = certify(P, q, G, h, A, b, x=[0.0, 0.0], tol=1e-9)
+    assert c.ok, c.reason
+    assert c.y == pytest.approx((-2.0,), abs=1e-9) and c.z == pytest.approx((0.0, 0.0), abs=1e-9)
