@@ -4,6 +4,11 @@
     python benchmarks/bench_batch.py --quick         # smaller, no file written
     python benchmarks/bench_batch.py --readme        # also rewrites the README's batch rows
 
+The shield-level rows time :class:`hcbf_qp.batch.BatchShield` on real row sources: a zeroing
+barrier (its rows from one mapped CasADi call, :meth:`SymbolicBarrier.batch`) and the paper's
+circle as a ``RegionLaw`` (its rows evaluated state by state in Python, ``row_values``), against
+``Shield.step`` per state on the same circle.
+
 Every case is timed ``--repeats`` times, interleaved with the baseline: the closed form of
 the same one-row problem, batched (``solve_batch`` of one row without limits, the fastest
 path) and stepped (``Shield.step`` per state, closed form). Each figure is the median over
@@ -26,10 +31,14 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import casadi as ca
 import numpy as np
 
 from hcbf_qp import atomic
-from hcbf_qp.batch import _RawRows, solve_batch
+from hcbf_qp.barrier import SymbolicBarrier, ZeroingBarrier
+from hcbf_qp.batch import BatchShield, _RawRows, solve_batch
+from hcbf_qp.dynamics import single_integrator
+from hcbf_qp.region import circle
 from hcbf_qp.shield import Shield
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -73,6 +82,27 @@ def main() -> None:
     one = [({"A": A1[n], "b": b1[n]}) for n in range(n_step)]
     four = [({"A": A4[n], "b": b4[n]}, uc4[n].tolist()) for n in range(n_step)]
 
+    # the shield-level batch: states, centres, radii and their rates of the paper's circle
+    X, UC = rng.normal(size=(N, 2)), rng.normal(size=(N, 2))
+    prm = {"x_h": rng.normal(size=(N, 2)), "alpha": rng.uniform(0.1, 1.5, N)}
+    rts = {"x_h": rng.normal(size=(N, 2)), "alpha": rng.normal(size=N)}
+    zb = SymbolicBarrier(lambda x, x_h, alpha: alpha**2 - ca.sumsqr(x - x_h), single_integrator(2),
+                         {"x_h": 2, "alpha": 1}, name="zeroing")
+    sh_region = Shield(circle().law(K=1.0, C=1.0, alpha_max=1.5), backend="closed_form")
+    shields = {
+        "`BatchShield`, zeroing barrier": BatchShield(Shield(ZeroingBarrier(zb, 1.0), backend="closed_form")),
+        "`BatchShield`, circle `RegionLaw`": BatchShield(sh_region),
+    }
+    region_args = [
+        (X[n].tolist(), UC[n].tolist(), {"x_h": prm["x_h"][n].tolist(), "alpha": float(prm["alpha"][n])},
+         {"x_h": rts["x_h"][n].tolist(), "alpha": float(rts["alpha"][n])})
+        for n in range(n_step)
+    ]
+
+    def step_region() -> None:
+        for a in region_args:
+            sh_region.step(*a)
+
     def step_cf() -> None:
         for p in one:
             sh_cf.step(z, [0.0, 0.0], p, {})
@@ -81,13 +111,17 @@ def main() -> None:
         for p, uc in four:
             sh_qp.step(z, uc, p, {})
 
-    names = [*cases, "Shield.step, closed form", "Shield.step, 4 rows + box"]
+    steps = {"Shield.step, closed form": step_cf, "Shield.step, 4 rows + box": step_qp,
+             "Shield.step, circle `RegionLaw`": step_region}
+    names = [*cases, *shields, *steps]
     rate: dict[str, list[float]] = {k: [] for k in names}
     ratio: dict[str, list[float]] = {k: [] for k in rate}
     fallback: dict[str, int] = {}
     for name, (_, lim) in cases.items():  # warm-up (first touch of the memory, imports)
         A, b, uc = data[name]
         solve_batch(A, b, u_c=uc, input_limits=lim)
+    for bs in shields.values():  # and the barrier's mapped function (compiled to C on its first call)
+        bs.step(X[:100], UC[:100], {k: v[:100] for k, v in prm.items()}, {k: v[:100] for k, v in rts.items()})
     for _ in range(reps):
         base = N / timed(lambda: solve_batch(A1, b1))
         for name, (_, lim) in cases.items():
@@ -101,7 +135,13 @@ def main() -> None:
             rate[name].append(N / t)
             ratio[name].append((N / t) / base)
             fallback[name] = int((~holder[0].batched).sum())
-        for name, f in (("Shield.step, closed form", step_cf), ("Shield.step, 4 rows + box", step_qp)):
+        for name, bs in shields.items():
+            out: list = []
+            t = timed(lambda bs=bs, out=out: out.append(bs.step(X, UC, prm, rts)))
+            rate[name].append(N / t)
+            ratio[name].append((N / t) / base)
+            fallback[name] = int((~out[0].batched).sum())
+        for name, f in steps.items():
             r_ = n_step / timed(f)
             rate[name].append(r_)
             ratio[name].append(r_ / base)
