@@ -44,7 +44,9 @@ crosscheck my_shape.py``): a built-in name, a file or ``module:attribute``, load
 applies, the circle (the default, above); for any other formulation the cases are
 :class:`~hcbf_qp.formulation.Context` objects (:func:`hcbf_qp.formulation.random_contexts`, or a
 JSON file of contexts, :func:`load_contexts`), the routes are ``shield:<backend>`` for every
-installed backend that supports it, and the reference (``exact_qp``) is the exact answer of each
+installed backend that supports it and ``batch_shield`` (its default shield batched over every
+case, where that shield is a QP shield without soft rows or the ``human`` policy; otherwise the
+report says why not), and the reference (``exact_qp``) is the exact answer of each
 step's built QP by enumeration of its active sets (where the QP is infeasible the policy decides:
 every route must then agree with the first one, :func:`hcbf_qp.formulation.run_backends`). A
 route's tolerance there is 100 times the backend's stated one (the shield's own certificate
@@ -445,7 +447,8 @@ class RouteResult:
     Attributes
     ----------
     name : str
-        The route (``closed_form``, ``batched``, ``symbolic`` or ``shield:<backend>``).
+        The route (``closed_form``, ``batched``, ``symbolic``, ``batch_shield`` or
+        ``shield:<backend>``).
     tolerance : float
         Its stated relative tolerance (0 for the closed form and the batch, which must match
         it bit for bit).
@@ -566,6 +569,9 @@ class CrosscheckReport:
                     more = f" (+{len(cases) - 5} more)" if len(cases) > 5 else ""
                     lines.append(f"{'':<22}   {label}: {shown}{more}")
         for name, why in self.left_out.items():
+            if name == "batch_shield":  # not an opt-in route: it cannot run on this shield
+                lines.append(f"{name:<22} not run: {why}")
+                continue
             lines.append(f"{name:<22} not run: known to be inaccurate ({why}); "
                          f"opt in with --routes {name}")
         if self.derivatives:
@@ -877,6 +883,76 @@ def _circle_derivatives(cases: Sequence[Case]) -> list[Any]:
     return list(merged.values())
 
 
+def _batch_refusal(form: Any) -> str:
+    """Why the ``batch_shield`` route cannot run on ``form``'s default shield (``""``: it can)."""
+    from .shield import Shield
+
+    sh = form.shield()
+    if not isinstance(sh, Shield):
+        return f"its shield is a {type(sh).__name__}, not a QP shield"
+    if sh.soft:
+        return "its shield has soft rows"
+    if sh.infeasible == "human":
+        return "its infeasibility policy needs u_h, which the batch does not take"
+    return ""
+
+
+def _formulation_batch(form: Any, ctxs: Sequence[tuple[str, Any]], first: Any) -> RouteResult:
+    """The ``batch_shield`` route of a formulation: its default shield batched over every case.
+
+    Against the exact QP answer where the QP is feasible; where it is not, the policy decides and
+    the batch must agree with the first single-step route (as :func:`hcbf_qp.formulation.run_backends`).
+    """
+    from .batch import BatchShield
+    from .formulation.checks import _exact_qp
+
+    sh = form.shield()
+    m = form.dynamics.m
+    pr = [form.params(ctx) for _, ctx in ctxs]
+    X = np.array([ctx.x_a for _, ctx in ctxs], dtype=float)
+    UC = np.array([ctx.u_c for _, ctx in ctxs], dtype=float)
+    P = {k: np.array([p[k] for p, _ in pr], dtype=float) for k in pr[0][0]}
+    R = {k: np.array([r[k] for _, r in pr], dtype=float) for k in pr[0][1]}
+    n = len(ctxs)
+    batch = BatchShield(sh)
+    t0 = time.perf_counter()
+    sol = batch.step(X, UC, P, R)
+    dt = (time.perf_counter() - t0) / n
+    ok = sol.ok
+    u: list[list[float] | None] = []
+    st: list[str] = []
+    failed: list[bool] = []
+    abs_e = rel_e = 0.0
+    for i, (_, ctx) in enumerate(ctxs):
+        status = sol.status[i].value
+        exact = _exact_qp(sh.build(ctx.x_a, ctx.u_c, *pr[i]))
+        ref = None if exact is None else exact[:m]
+        if ref is None and first is not None:  # infeasible: agree with the first route
+            ref_status = first.status[i]
+            agree = ("ok" if status == "optimal" else status) == ref_status or (
+                not ok[i] and first.u_b[i] is None)
+            ref = None if first.u_b[i] is None else np.asarray(first.u_b[i])
+            if not agree:
+                u.append(None)
+                st.append(f"status {status}, the first route gave {ref_status}")
+                failed.append(True)
+                continue
+        st.append("ok" if status == "optimal" else status)
+        if not ok[i]:
+            u.append(None)
+            failed.append(exact is not None)
+            continue
+        ub = sol.u_b[i]
+        u.append(ub.tolist())
+        failed.append(False)
+        if ref is not None:
+            d = float(np.abs(ub - ref).max())
+            abs_e = max(abs_e, d)
+            rel_e = max(rel_e, d / max(1.0, float(np.abs(ref).max())))
+    times = np.where(ok, dt, math.nan)
+    return RouteResult("batch_shield", 100.0 * float(sh.tolerance), u, st, times, abs_e, rel_e, failed)
+
+
 def _crosscheck_formulation(
     cases: Iterable[Any], routes: Sequence[str] | None, spec: Any
 ) -> CrosscheckReport:
@@ -896,6 +972,9 @@ def _crosscheck_formulation(
     if not ctxs:
         raise InvalidInputError("cases", ctxs, "at least one case")
     supported = [f"shield:{b}" for b in form.backends()]
+    batch_why = _batch_refusal(form)
+    if not batch_why:
+        supported.append("batch_shield")
     names = list(r for r in supported if r not in OPT_IN_ROUTES) if routes is None else list(routes)
     for nm in names:
         if nm not in supported:
@@ -905,13 +984,18 @@ def _crosscheck_formulation(
     if not names:
         raise InvalidInputError("routes", routes, "at least one route")
     left_out = {r: OPT_IN_ROUTES[r] for r in supported if r in OPT_IN_ROUTES and r not in names}
+    if batch_why:
+        left_out["batch_shield"] = batch_why
     derivatives = check_derivatives(form, ctxs)  # first: its messages name the formulation's params
-    runs = run_backends(form, ctxs, [nm.split(":", 1)[1] for nm in names])
+    shield_names = [nm for nm in names if nm != "batch_shield"]
+    runs = run_backends(form, ctxs, [nm.split(":", 1)[1] for nm in shield_names]) if shield_names else []
     results = []
-    for nm, run in zip(names, runs):
+    for nm, run in zip(shield_names, runs):
         abs_e = max((e for e in run.abs_errors if e is not None), default=0.0)
         results.append(RouteResult(nm, 100.0 * run.check.tolerance, run.u_b, run.status, run.times, abs_e,
                                    run.check.max_rel_error, run.failed))
+    if "batch_shield" in names:
+        results.insert(names.index("batch_shield"), _formulation_batch(form, ctxs, runs[0] if runs else None))
     return CrosscheckReport(
         [c for _, c in ctxs], results, left_out, formulation=form.name, reference="exact_qp",
         derivatives=derivatives, backends=[run.check for run in runs],

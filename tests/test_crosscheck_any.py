@@ -235,3 +235,44 @@ def test_crosscheck_formulation_is_a_deprecated_alias():
                          formulation=form)
     assert [dict(vars(b)) for b in new.backends] == [dict(vars(b)) for b in old.backends]
     assert [dict(vars(d)) for d in new.derivatives] == [dict(vars(d)) for d in old.derivatives]
+
+
+@pytest.mark.parametrize("name", ["ellipse", "per_axis", "input_limited"])
+def test_the_batch_shield_route_on_a_formulation(name):
+    """The default shield batched over every case (one row, two rows, limits with the relax policy)."""
+    form = make_formulation(name)
+    one = f"shield:{form.default_backend()}"
+    rep = crosscheck(random_contexts(form, 45, 1), ["batch_shield", one], formulation=form)
+    by = {r.name: r for r in rep.routes}
+    b = by["batch_shield"]
+    assert b.within_tolerance and b.failures == 0, rep.table()
+    assert b.tolerance == 100.0 * form.shield().tolerance
+    assert b.status == by[one].status  # ok / relaxed case by case, as the single step says
+    for u, v in zip(b.u_b, by[one].u_b):
+        assert (u is None) == (v is None)
+        if u is not None:
+            assert np.abs(np.subtract(u, v)).max() <= b.tolerance * max(1.0, np.abs(v).max())
+
+
+def test_the_batch_shield_route_is_not_offered_where_it_cannot_run(monkeypatch):
+    import hcbf_qp.batch
+
+    form = make_formulation("discrete_circle")  # a ball shield, not a QP
+    rep = crosscheck(random_contexts(form, 6, 0), formulation=form)
+    assert "batch_shield" not in {r.name for r in rep.routes}
+    assert "BallShield" in rep.left_out["batch_shield"]
+    assert "not run: its shield is a BallShield" in rep.table()
+    with pytest.raises(UnknownNameError):
+        crosscheck(random_contexts(form, 2, 0), ["batch_shield"], formulation=form)
+    # a wrong batched answer is reported
+    real = hcbf_qp.batch.BatchShield.step
+
+    def off(self, *a, **kw):
+        sol = real(self, *a, **kw)
+        sol.u_b = sol.u_b * 1.01 + 1e-3
+        return sol
+
+    monkeypatch.setattr(hcbf_qp.batch.BatchShield, "step", off)
+    form = make_formulation("ellipse")
+    rep = crosscheck(random_contexts(form, 9, 0), ["batch_shield"], formulation=form)
+    assert not rep.ok and not rep.routes[0].within_tolerance
