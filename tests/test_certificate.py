@@ -672,3 +672,35 @@ def test_nnls_recovery_with_a_negative_equality_multiplier():
     c = certify(P, q, G, h, A, b, x=[0.0, 0.0], tol=1e-9)
     assert c.ok, c.reason
     assert c.y == pytest.approx((-2.0,), abs=1e-9) and c.z == pytest.approx((0.0, 0.0), abs=1e-9)
+
+
+def test_two_input_fast_path_refuses_each_defect_alone():
+    # through the unrolled path (k = 2, z, pdiag, pmax given), each residual failing alone is refused,
+    # and the Certificate is the general routine's
+    from hcbf_qp.certificate import _certify_row
+
+    P, q, a = [[2.0, 0.0], [0.0, 2.0]], [-2.0, 0.0], [1.0, 0.0]  # min |x - (1, 0)|^2, x0 <= b
+    cases = {
+        "stationarity": ([0.0, 0.0], 0.0, 2.0 + 1e-3),  # active row, multiplier off
+        "dual sign": ([0.0, 0.0], 0.0, -1.0),  # q' = -2 + ... : see below
+        "complementarity": ([0.5, 0.0], 1.0, 1.0),  # interior, g = (-1, 0) = -z a with z = 1 on a slack row
+    }
+    for part, (x, b, z) in cases.items():
+        qq = [2.0, 0.0] if part == "dual sign" else q  # target (-1, 0) with x0 <= 0: g = (2, 0), z = -2 fits
+        zz = -2.0 if part == "dual sign" else z
+        fast = _certify_row(P, qq, x, a, b, zz, 1e-9, 2.0, [2.0, 2.0])
+        assert not fast.ok and part in fast.reason, (part, fast.reason)
+        assert fast == _certify_row(P, qq, x, a, b, zz, 1e-9)
+
+
+def test_the_sign_only_floor_is_the_gradient_scale_not_one():
+    from hcbf_qp.certificate import _certify_row
+
+    # P = 0.2 I: S0 = 0.2. g = (5e-10, 0) on the active row x0 <= 1: 0 is not stationary within
+    # tol * S0 = 2e-10, the fit lam = -5e-10 is: a dual-sign failure (a floor of 1 would call lam = 0
+    # stationary enough and report stationarity instead)
+    P = [[0.2, 0.0], [0.0, 0.2]]
+    q = [-0.2 + 5e-10, 0.0]
+    c = _certify_row(P, q, [1.0, 0.0], [1.0, 0.0], 1.0, None, 1e-9)
+    assert not c.ok and "dual sign" in c.reason and "stationarity" not in c.reason
+    assert c.z == pytest.approx((-5e-10,), rel=1e-6) and c.dual_sign == pytest.approx(2.5e-9, rel=1e-6)
