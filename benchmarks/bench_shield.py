@@ -3,6 +3,18 @@
     python benchmarks/bench_shield.py             # ~1 min
     python benchmarks/bench_shield.py --quick     # ~15 s
     python benchmarks/bench_shield.py --backends closed_form casadi_daqp
+    python benchmarks/bench_shield.py --kinds --repeat 3 [--write-readme]   # every row kind, ~1 min
+    python benchmarks/bench_shield.py --breakdown [--write-readme]   # where each kind's step goes
+
+``--kinds``: one shield per row-source kind (RegionLaw, ZeroingBarrier, GrowthBarrier,
+HighOrderBarrier, input limits, a soft row, several rows; :mod:`_shield_problems`) on each of
+``casadi_daqp``, ``daqp_native``, ``osqp_native``, and the closed-form step of the same kind's
+one-row problem (its first row source alone) as the baseline. Every configuration is stepped
+over the same states, interleaved (configuration after configuration, ``--repeat`` rounds),
+on the states every configuration solves OPTIMAL (the few others, infeasible or inaccurate, are left out and
+counted); ``ratio`` = median step / median closed-form step of that round, reported as the
+median over rounds with the rounds' range (the spread). ``--write-readme`` writes the table
+into README.md between the ``bench_shield:kinds`` markers.
 
 One control step = ``Shield.step(x, u_c, params, rates)``: the barrier evaluation (the CasADi
 circle through bound buffers), the QP (written into the backend's preallocated kernel and solved
@@ -29,6 +41,7 @@ import numpy as np
 
 from hcbf_qp import solvers
 from hcbf_qp.crosscheck import random_cases
+from hcbf_qp.errors import HcbfError as HcbfErrorAlias
 from hcbf_qp.region import circle
 from hcbf_qp.shield import Shield
 from hcbf_qp.solvers._qpsolvers import QpsolversBackend
@@ -44,11 +57,197 @@ def timer_overhead(n: int = 20000) -> float:
     return float(np.median(ts))
 
 
+KIND_BACKENDS = ("casadi_daqp", "daqp_native", "osqp_native")
+README_BEGIN = "<!-- bench_shield:kinds:begin -->"
+README_END = "<!-- bench_shield:kinds:end -->"
+
+
+def _route(sol: object) -> str:
+    msg = getattr(sol, "message", "")
+    return "fused" if msg.startswith("fused") else "general"
+
+
+def kinds_table(rounds: int, n: int, quick: bool) -> str:
+    """The row-kind table (see the module docstring), as markdown."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _shield_problems import kinds
+
+    clock = time.perf_counter_ns
+    configs = []  # (label, backend, shield, args)
+    for label, kw, src, args in kinds():
+        shields = {"closed_form": Shield(src[:1], backend="closed_form")}
+        for be in KIND_BACKENDS:
+            shields[be] = Shield(src, backend=be, **kw)
+        ok = []
+        for a in args[:n]:
+            try:
+                if all(sh.step(*a).status.name == "OPTIMAL" for sh in shields.values()):
+                    ok.append(a)
+            except HcbfErrorAlias:
+                pass
+        routes = {be: _route(shields[be].step(*ok[0])) for be in KIND_BACKENDS}
+        configs.append((label, shields, ok, routes, len(args[:n]) - len(ok)))
+    reps = 1 if quick else 3
+    meds: dict[tuple[str, str], list[float]] = {}
+    p99: dict[tuple[str, str], list[float]] = {}
+    for _ in range(rounds):
+        for label, shields, ok, _, _ in configs:
+            for be, sh in shields.items():
+                ts = []
+                for _ in range(reps):
+                    for a in ok:
+                        t0 = clock()
+                        sh.step(*a)
+                        ts.append(clock() - t0)
+                t = np.array(ts) / 1e3
+                meds.setdefault((label, be), []).append(float(np.median(t)))
+                p99.setdefault((label, be), []).append(float(np.percentile(t, 99)))
+    lines = [
+        "| row sources | closed form, its one row (us) | " + " | ".join(
+            f"`{be}` (us, x closed form)" for be in KIND_BACKENDS) + " |",
+        "|---|---|" + "---|" * len(KIND_BACKENDS),
+    ]
+    for label, _, _ok, routes, dropped in configs:
+        base = meds[(label, "closed_form")]
+        cells = [f"{np.median(base):.1f} ({min(base):.1f}-{max(base):.1f})"]
+        for be in KIND_BACKENDS:
+            tm = meds[(label, be)]
+            ratios = [t / b for t, b in zip(tm, base)]
+            cells.append(f"{np.median(tm):.1f}: **{np.median(ratios):.2f} x** ({min(ratios):.2f}-"
+                         f"{max(ratios):.2f}){' fused' if routes[be] == 'fused' else ''}")
+        note = f" ({dropped} states not OPTIMAL on every route left out)" if dropped else ""
+        lines.append(f"| {label}{note} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"Medians per step over each kind's states x {reps} passes (of the first {n} states of "
+                 f"its pool, those every route solves OPTIMAL), {rounds} interleaved rounds:"
+                 " the median of the rounds' medians, in brackets the rounds' range; ratios to the "
+                 "closed-form step of the same round. `fused`: the step ran as one compiled Function.")
+    return "\n".join(lines)
+
+
+def breakdown_table(n: int) -> str:
+    """Where a step's time goes (perf_counter around each phase, medians in us), as markdown.
+
+    Fused steps (``casadi_daqp``): the compiled call (pack, trigger, unpack), the trigger alone
+    and the verdict (certificate and Solution). Kernel steps (``daqp_native``, ``osqp_native``):
+    the rows, writing them into the kernel, the solve, the certificate, the verdict.
+    """
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _shield_problems import kinds
+
+    from hcbf_qp.shield import verdict
+    from hcbf_qp.shield.assemble import load
+
+    pc = time.perf_counter_ns
+    out = ["| row sources | backend | step | phases (us, medians) |", "|---|---|---|---|"]
+    for label, kw, src, args in kinds():
+        for be in KIND_BACKENDS:
+            sh = Shield(src, backend=be, **kw)
+            ph: dict[str, list[int]] = {}
+            for _ in range(3):
+                for a in args[:n]:
+                    x, u, p, r = a
+                    f = sh._fused
+                    if f is not None:
+                        t0 = pc()
+                        o = f(x, u, p, r, None)
+                        t1 = pc()
+                        if o is None:
+                            continue
+                        if sh._fused_verdict(sh, o, u, None) is None:
+                            continue
+                        t2 = pc()
+                        f._run()
+                        t3 = pc()
+                        vals = {"compiled call": t1 - t0, "of it the trigger": t3 - t2, "verdict": t2 - t1}
+                    else:
+                        kern, lay = sh._kernel, sh._layout
+                        try:
+                            t0 = pc()
+                            rows = sh._rows(x, u, p, r)
+                            t1 = pc()
+                            load(kern, lay, rows, u, None)
+                            t2 = pc()
+                            res = kern.solve_raw()
+                            t3 = pc()
+                        except HcbfErrorAlias:
+                            continue
+                        if res[1] is None:
+                            continue
+                        lim = sh.limits
+                        lo, hi = (None, None) if lim is None else (lim.lower, lim.upper)
+                        cert = verdict.kernel_certificate(kern, res[1], rows, lo, hi, u, sh._tol)
+                        t4 = pc()
+                        verdict.kernel(sh, kern, res, cert, rows, u, None, "", sh.backend_name)
+                        t5 = pc()
+                        vals = {"rows": t1 - t0, "load": t2 - t1, "solve": t3 - t2, "certificate": t4 - t3,
+                                "verdict": t5 - t4}
+                    t6 = pc()
+                    try:
+                        sh.step(*a)
+                    except HcbfErrorAlias:
+                        continue
+                    vals["step"] = pc() - t6
+                    for k, v in vals.items():
+                        ph.setdefault(k, []).append(v)
+            step = np.median(ph.pop("step")) / 1e3
+            cells = ", ".join(f"{k} {np.median(v) / 1e3:.1f}" for k, v in ph.items())
+            out.append(f"| {label} | `{be}` | {step:.1f} | {cells} |")
+    return "\n".join(out)
+
+
+def write_block(path: str, begin: str, end: str, cmd: str, table: str) -> None:
+    from hcbf_qp.atomic import write_text
+
+    with open(path, encoding="utf-8") as fh:
+        text = fh.read()
+    i, j = text.find(begin), text.find(end)
+    if i < 0 or j < i:
+        raise SystemExit(f"{path} has no {begin} ... {end} block")
+    write_text(path, text[:i] + f"{begin}\n<!-- written by `{cmd}` -->\n{table}\n" + text[j:])
+
+
+def write_readme(table: str) -> None:
+    from hcbf_qp.atomic import write_text
+
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "README.md")
+    with open(path, encoding="utf-8") as fh:
+        text = fh.read()
+    i, j = text.find(README_BEGIN), text.find(README_END)
+    if i < 0 or j < i:
+        raise SystemExit(f"README.md has no {README_BEGIN} ... {README_END} block")
+    cmd = "python benchmarks/bench_shield.py --kinds --repeat 3 --write-readme"
+    block = f"{README_BEGIN}\n<!-- written by `{cmd}` -->\n{table}\n"
+    write_text(path, text[:i] + block + text[j:])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--backends", nargs="*", default=None)
+    ap.add_argument("--kinds", action="store_true", help="every row-source kind (see above)")
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved rounds of --kinds")
+    ap.add_argument("--states", type=int, default=1000, help="states per kind of --kinds")
+    ap.add_argument("--write-readme", action="store_true", help="write the --kinds table into README.md")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="where each kind's step goes (with --write-readme: into docs/speed-shield.md)")
     args = ap.parse_args()
+    if args.breakdown:
+        table = breakdown_table(min(args.states, 400))
+        print(table)
+        if args.write_readme:
+            root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+            write_block(os.path.join(root, "docs", "speed-shield.md"),
+                        "<!-- bench_shield:breakdown:begin -->", "<!-- bench_shield:breakdown:end -->",
+                        "python benchmarks/bench_shield.py --breakdown --write-readme", table)
+        return
+    if args.kinds:
+        print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+        table = kinds_table(args.repeat, args.states, args.quick)
+        print(table)
+        if args.write_readme:
+            write_readme(table)
+        return
     names = args.backends or list(solvers.available_backends())
     cases = random_cases(1000, seed=0)
     args_list = [

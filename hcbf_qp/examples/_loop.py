@@ -217,7 +217,7 @@ def closed_loop(
         if unfiltered is None:
             sol = shield.step(x.tolist(), uc.tolist(), params, rates)
             steps.append(record(t, x, uc, sol))
-            u = np.array(sol.u)
+            u = np.array(sol.u_a)
         else:
             u = unfiltered(uc)
         us.append(u)

@@ -17,10 +17,10 @@ import numpy as np
 
 from ..certificate import Certificate, _certify_lists, _certify_row, _residuals2
 from ..qp import Status
-from .assemble import L1_REG
+from .assemble import L1_REG, row_scale
 from .solution import Solution
 
-__all__ = ["closed_form", "fused", "kernel", "kernel_certificate", "status_of"]
+__all__ = ["closed_form", "fused", "fused_rows", "kernel", "kernel_certificate", "status_of"]
 
 _INF = math.inf
 _array = np.array
@@ -67,7 +67,24 @@ def kernel_certificate(
     slack_rows = kern.slack_rows
     if len(rv) == 1 and not slack_rows and lower is None:
         a, b = rv[0]
+        z = getattr(kern, "z_rows", None)  # the solver's multiplier on the equilibrated row
+        if z is not None:  # in the row's own units: z / row_scale; kept only if it certifies
+            cert = _certify_row(kern.P_list, kern.q_list, x, a, b, z[0] / row_scale(a, b), tol,
+                                kern.cert_pmax, kern.cert_pdiag)
+            if cert.ok:
+                return cert
         return _certify_row(kern.P_list, kern.q_list, x, a, b, None, tol)
+    if len(rv) == 1 and not slack_rows:  # one row in the limits: without bound multipliers, the row's
+        z = getattr(kern, "z_rows", None)
+        zb = getattr(kern, "z_box", None)
+        if z is not None and zb is not None and not any(zb):
+            a, b = rv[0]
+            lb1 = [lo - c for lo, c in zip(lower, ul)]
+            ub1 = [hi - c for hi, c in zip(upper, ul)]
+            got = _row_box_certificate(kern.P_list, kern.q_list, x, a, b, z[0] / row_scale(a, b), tol,
+                                       kern.cert_pmax, kern.cert_pdiag, lb1, ub1)
+            if got is not None:
+                return got
     k = len(x)
     m = k - len(slack_rows)
     G = [list(a) + [0.0] * (k - m) for a, _ in rv]
@@ -226,3 +243,161 @@ def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | No
     ka = 3 * m + 2
     return Solution(_array(x), status, tuple(act), {}, 0.0, sh.backend_name, _OPTIMAL, f.last_time,
                     [(list(o[ka : ka + m]), o[ka + m])], "", message, sh, ul, uref)
+
+
+def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution | None:
+    """The Solution of a :class:`~hcbf_qp.fused_rows.FusedRowsQP` step, certified, or None.
+
+    The certificate judges the conic's ``x`` and multipliers on the equilibrated rows it solved
+    (slack columns and input limits included), at ten times the backend's tolerance, as
+    :func:`kernel` does on the general path. An answer it does not accept returns None (counted
+    in ``fallbacks["uncertified"]``): the conic runs without ``error_on_fail``, so a failed
+    solve is known only by its answer, and the shield's general path solves the step again and
+    reports it (status, policy).
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step (its options, workspaces and names).
+    o : tuple of float
+        The fused Function's outputs (:attr:`hcbf_qp.fused_rows.FusedRowsQP.layout`).
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    """
+    f = sh._fused
+    m, k, r = f.m, f.k, f.r
+    x = o[:k]
+    tol = sh._tol
+    if f.one_row:  # one hard row, no limits: the one-row certificate
+        o_lam, o_ah, o_bh, o_a, o_b = f.one_row
+        rv = [(list(o[o_a:o_b]), o[o_b])]
+        ah = o[o_ah:o_bh]
+        bh0 = o[o_bh]
+        pdiag = sh._pdiag_n
+        if uref is None:
+            q = f.q_const
+        else:
+            q = [2.0 * sum(w * (c - rf) for w, c, rf in zip(row, ul, uref)) for row in sh._layout.Wnl]
+        if pdiag is not None and m == 2:
+            primal, stat, dual, comp, _, s = _residuals2(None if uref is None else q, x, ah, bh0, o[o_lam],
+                                                         sh._pmax_n, pdiag)
+            if primal <= tol and stat <= tol and dual <= tol and comp <= tol:  # _certify_row's verdict
+                return Solution(_array(x), _OPTIMAL, sh._row0 if -tol <= s <= tol else (), {}, 0.0,
+                                sh.backend_name, _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
+        cert = _certify_row(sh._Pn_list, q, x, ah, bh0, o[o_lam], tol, sh._pmax_n, pdiag)
+        if not cert.ok:
+            f.fallbacks["uncertified"] += 1
+            return None
+        return Solution(_array(x), _OPTIMAL, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
+                        _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
+    L = f.layout
+    lam = o[L["lam_a"]]
+    ah = o[L["a_hat"]]
+    bh = o[L["b_hat"]]
+    a_own = o[L["a"]]
+    b_own = o[L["b"]]
+    rv = [(list(a_own[j * m : (j + 1) * m]), b_own[j]) for j in range(r)]
+    if uref is None:
+        q = f.q_const
+    else:
+        q = [2.0 * sum(w * (c - rf) for w, c, rf in zip(row, ul, uref)) for row in sh._layout.Wnl]
+        q += f.q_const[m:]
+    lim = sh.limits
+    if r == 1 and k == m and lim is not None:
+        if not any(o[L["lam_x"]]):  # no bound multiplier: the one-row certificate and the bounds' slacks
+            got = _row_in_box(sh, q, x, ah, bh[0], lam[0], lim, ul, tol)
+            if got is not None:
+                return Solution(_array(x), _OPTIMAL, got[0], {}, 0.0, sh.backend_name, _OPTIMAL,
+                                f.last_time, rv, "", "fused", sh, ul, uref)
+    G = [list(ah[j * m : (j + 1) * m]) + [0.0] * (k - m) for j in range(r)]
+    inv = o[L["inv_scale"]]
+    for col, j in enumerate(f.soft_idx):
+        G[j][m + col] = -inv[j]
+    lb: list[float] | None = None
+    ub: list[float] | None = None
+    lam_x: list[float] | None = None
+    if lim is not None or k > m:
+        lb = [-_INF] * m + [0.0] * (k - m)
+        ub = [_INF] * k
+        if lim is not None:
+            for i in range(m):
+                lb[i] = lim.lower[i] - ul[i]
+                ub[i] = lim.upper[i] - ul[i]
+        lam_x = list(o[L["lam_x"]])
+    cert = _certify_lists(f.P_list, q, list(x), G, list(bh), [], [], lb, ub, list(lam), None, lam_x, tol)
+    if not cert.ok:
+        f.fallbacks["uncertified"] += 1
+        return None
+    names = sh.row_names
+    active = [names[j] for j in cert.active]
+    active += [f"u_min[{i}]" for i in cert.active_lower if i < m]
+    active += [f"u_max[{i}]" for i in cert.active_upper if i < m]
+    slack: dict[str, float] = {}
+    penalty = 0.0
+    for col, j in enumerate(f.soft_idx):
+        sj = max(x[m + col], 0.0)
+        slack[names[j]] = sj
+        rho = f.slack_weights[col]
+        penalty += rho * sj * sj if sh.slack_kind == "l2" else rho * (sj + L1_REG * sj * sj)
+    return Solution(_array(x[:m]), _OPTIMAL, tuple(active), slack, penalty, sh.backend_name, _OPTIMAL,
+                    f.last_time, rv, "", "fused", sh, ul, uref)
+
+
+def _row_box_certificate(
+    P: list[list[float]], q: list[float], x: Any, a: Any, b: float, z: float, tol: float, pmax: float,
+    pdiag: list[float] | None, lb: list[float], ub: list[float],
+) -> Certificate | None:
+    """:func:`~hcbf_qp.certificate._certify_lists` of one row and bounds, every bound multiplier 0.
+
+    With no bound multiplier the general routine adds to the one-row certificate
+    (:func:`~hcbf_qp.certificate._certify_row`, the same arithmetic in the same order) only the
+    bounds' relative slacks in its primal residual: stationarity, its scale, the dual signs and
+    complementarity are the row's. So this is the general routine's certificate (every field
+    but the unused reason) when it accepts; None when it does not (the caller then runs
+    :func:`_certify_lists`, which words the reason). Tested field by field against it in
+    ``tests/test_fused_rows.py``.
+    """
+    cert = _certify_row(P, q, x, a, b, z, tol, pmax, pdiag)
+    if not cert.ok:
+        return None
+    primal = cert.primal
+    alo: list[int] = []
+    aup: list[int] = []
+    for i, v in enumerate(x):
+        lo = lb[i]
+        if lo > -_INF:
+            s = (v - lo) / (lo if lo > 1.0 else (-lo if lo < -1.0 else 1.0))
+            if -s > primal:
+                primal = -s
+            if -tol <= s <= tol:
+                alo.append(i)
+        hi = ub[i]
+        if hi < _INF:
+            s = (hi - v) / (hi if hi > 1.0 else (-hi if hi < -1.0 else 1.0))
+            if -s > primal:
+                primal = -s
+            if -tol <= s <= tol:
+                aup.append(i)
+    if primal > tol:
+        return None
+    return tuple.__new__(Certificate, (
+        True, primal, cert.stationarity, cert.dual_sign, cert.complementarity, tol, cert.scale, "",
+        (z,), (), (0.0,) * len(x), False, cert.active, tuple(alo), tuple(aup),
+    ))
+
+
+def _row_in_box(
+    sh: Any, q: list[float], x: Any, a: Any, b: float, z: float, lim: Any, ul: list[float], tol: float,
+) -> tuple[tuple[str, ...]] | None:
+    """:func:`_row_box_certificate` of a fused step: ``(active names,)`` or None."""
+    lb = [lo - c for lo, c in zip(lim.lower, ul)]
+    ub = [hi - c for hi, c in zip(lim.upper, ul)]
+    cert = _row_box_certificate(sh._Pn_list, q, x, a, b, z, tol, sh._pmax_n, sh._pdiag_n, lb, ub)
+    if cert is None:
+        return None
+    act = list(sh._row0) if cert.active else []
+    act += [f"u_min[{i}]" for i in cert.active_lower]
+    act += [f"u_max[{i}]" for i in cert.active_upper]
+    return (tuple(act),)
