@@ -7,6 +7,9 @@ each *route* computes the correction :math:`u_b` of eqs. 8-10:
 * ``batched`` -- :func:`hcbf_qp.paper.proposed_law_batch` over all the cases at once;
 * ``symbolic`` -- the paper's construction on the CasADi circle
   (:func:`hcbf_qp.region.circle` ``().law(...).step``);
+* ``batch_shield`` -- the batched shield (:class:`hcbf_qp.batch.BatchShield` of the
+  closed-form circle shield) over all the cases of one gain set at once, each answer certified
+  as a single step's (its one-row path is the shield's closed form to the bit);
 * ``shield:<backend>`` -- the one-row CBF-QP shield (:class:`hcbf_qp.shield.Shield`) through
   each installed backend (``closed_form`` and every QP backend of :mod:`hcbf_qp.solvers`).
 
@@ -41,7 +44,9 @@ crosscheck my_shape.py``): a built-in name, a file or ``module:attribute``, load
 applies, the circle (the default, above); for any other formulation the cases are
 :class:`~hcbf_qp.formulation.Context` objects (:func:`hcbf_qp.formulation.random_contexts`, or a
 JSON file of contexts, :func:`load_contexts`), the routes are ``shield:<backend>`` for every
-installed backend that supports it, and the reference (``exact_qp``) is the exact answer of each
+installed backend that supports it and ``batch_shield`` (its default shield batched over every
+case, where that shield is a QP shield without soft rows or the ``human`` policy; otherwise the
+report says why not), and the reference (``exact_qp``) is the exact answer of each
 step's built QP by enumeration of its active sets (where the QP is infeasible the policy decides:
 every route must then agree with the first one, :func:`hcbf_qp.formulation.run_backends`). A
 route's tolerance there is 100 times the backend's stated one (the shield's own certificate
@@ -70,6 +75,7 @@ from .errors import CaseFileError, HcbfError, InvalidInputError, UnknownNameErro
 __all__ = [
     "CASE_KEYS",
     "CONTEXT_KEYS",
+    "FD_CENTRE",
     "FD_RANGE",
     "MAX_DEPTH",
     "MAX_INT_DIGITS",
@@ -108,7 +114,16 @@ OPT_IN_ROUTES: dict[str, str] = {
 FD_RANGE: tuple[float, float] = (1e-4, 1e4)
 """Scales (m, m/s, and the gains) at which the circle's cases also get finite differences: a case
 with a magnitude above the upper end, a radius below the lower one (but not 0) or gains outside
-it is checked by every route, not by differences of step 1e-6 (the report counts the cases)."""
+it is checked by every route, not by differences of step 1e-6 (the report counts the cases).
+So is a case within :data:`FD_CENTRE` of the region's centre."""
+
+FD_CENTRE = 1e-2
+r"""Relative distance :math:`\|x_a - x_h\|_\infty / \max(1, \|x_a\|_\infty)` below which a
+circle case gets no finite differences: there :math:`B = s^3/l^2` vanishes like
+:math:`\|x_a - x_h\|^6`, and a central difference of step :math:`h = 10^{-6}\max(1, |x|)` is
+off by about :math:`3.3 (h/\|x_a - x_h\|)^2` relative (1e-5 at 6e-4 m: it failed 4 of the
+first 20 random seeds of 300 cases, ``tests/test_crosscheck.py``). At 1e-2 the truncation is
+below 1e-7, a hundredth of the check's tolerance."""
 
 SYMBOLIC_TOLERANCE = 1e-12
 """Stated tolerance of the symbolic route and of the closed-form shield (relative, see above)."""
@@ -432,7 +447,8 @@ class RouteResult:
     Attributes
     ----------
     name : str
-        The route (``closed_form``, ``batched``, ``symbolic`` or ``shield:<backend>``).
+        The route (``closed_form``, ``batched``, ``symbolic``, ``batch_shield`` or
+        ``shield:<backend>``).
     tolerance : float
         Its stated relative tolerance (0 for the closed form and the batch, which must match
         it bit for bit).
@@ -553,6 +569,9 @@ class CrosscheckReport:
                     more = f" (+{len(cases) - 5} more)" if len(cases) > 5 else ""
                     lines.append(f"{'':<22}   {label}: {shown}{more}")
         for name, why in self.left_out.items():
+            if name == "batch_shield":  # not an opt-in route: it cannot run on this shield
+                lines.append(f"{name:<22} not run: {why}")
+                continue
             lines.append(f"{name:<22} not run: known to be inaccurate ({why}); "
                          f"opt in with --routes {name}")
         if self.derivatives:
@@ -599,7 +618,8 @@ def available_routes() -> tuple[str, ...]:
     """Every route that can run here (``shield:<backend>`` for each installed backend)."""
     from . import solvers
 
-    return ("closed_form", "batched", "symbolic", *(f"shield:{b}" for b in solvers.available_backends()))
+    return ("closed_form", "batched", "symbolic", "batch_shield",
+            *(f"shield:{b}" for b in solvers.available_backends()))
 
 
 def default_routes() -> tuple[str, ...]:
@@ -681,6 +701,48 @@ def _batched(cases: Sequence[Case]) -> tuple[list[list[float] | None], list[str]
     return res.u_b.tolist(), ["ok"] * len(cases), np.full(len(cases), dt)
 
 
+def _batch_shield(cases: Sequence[Case]) -> tuple[list[list[float] | None], list[str], np.ndarray]:
+    """The ``batch_shield`` route: one :class:`~hcbf_qp.batch.BatchShield` call per gain set.
+
+    Shields are built before the timing starts; a case's time is its group's time divided evenly.
+    """
+    from .batch import BatchShield
+    from .region import circle
+    from .shield import Shield
+
+    groups: dict[tuple[float, float, float], list[int]] = {}
+    for i, c in enumerate(cases):
+        groups.setdefault((c.K, c.C, c.alpha_max), []).append(i)
+    reg = circle()
+    shields = {key: BatchShield(Shield(reg.law(K=key[0], C=key[1], alpha_max=key[2]), backend="closed_form"))
+               for key in groups}
+    u: list[list[float] | None] = [None] * len(cases)
+    st = [""] * len(cases)
+    tt = np.full(len(cases), math.nan)
+    for key, idx in groups.items():
+        sub = [cases[i] for i in idx]
+        x = np.array([c.x_a for c in sub])
+        uc = np.array([c.u_c for c in sub])
+        params = {"x_h": np.array([c.x_h for c in sub]), "alpha": np.array([c.alpha for c in sub])}
+        rates = {"x_h": np.array([c.xh_dot for c in sub]), "alpha": np.array([c.alpha_dot for c in sub])}
+        t0 = time.perf_counter()
+        try:
+            sol = shields[key].step(x, uc, params, rates)
+        except HcbfError as exc:
+            for i in idx:
+                st[i] = getattr(getattr(exc, "status", None), "value", None) or type(exc).__name__
+            continue
+        dt = (time.perf_counter() - t0) / len(idx)
+        ok = sol.ok
+        for j, i in enumerate(idx):
+            status = sol.status[j].value
+            st[i] = "ok" if status == "optimal" else status
+            if ok[j]:
+                u[i] = sol.u_b[j].tolist()
+                tt[i] = dt
+    return u, st, tt
+
+
 def crosscheck(
     cases: Iterable[Any],
     routes: Sequence[str] | None = None,
@@ -724,12 +786,12 @@ def crosscheck(
     names = list(default_routes() if routes is None else routes)
     left_out = {r: OPT_IN_ROUTES[r] for r in available_routes() if r in OPT_IN_ROUTES and r not in names}
     for nm in names:
-        if nm not in ("closed_form", "batched", "symbolic") and not nm.startswith("shield:"):
+        if nm not in ("closed_form", "batched", "symbolic", "batch_shield") and not nm.startswith("shield:"):
             raise UnknownNameError("routes", nm, "one of " + ", ".join(available_routes()))
     if "closed_form" in names:
         names.remove("closed_form")
     names.insert(0, "closed_form")
-    runners = {nm: _runner(nm) for nm in names if nm != "batched"}  # unknown backends fail here
+    runners = {nm: _runner(nm) for nm in names if nm not in ("batched", "batch_shield")}  # unknown ones fail
 
     bar = None
     if progress:
@@ -740,9 +802,9 @@ def crosscheck(
     ref: list[list[float]] = []
     clock = time.perf_counter
     for nm in names:
-        if nm == "batched":
-            u, st, tt = _batched(cases)
-            tol = 0.0
+        if nm in ("batched", "batch_shield"):
+            u, st, tt = _batched(cases) if nm == "batched" else _batch_shield(cases)
+            tol = 0.0 if nm == "batched" else SYMBOLIC_TOLERANCE
             if bar is not None:
                 bar.update(len(cases))
         else:
@@ -802,6 +864,9 @@ def _circle_derivatives(cases: Sequence[Case]) -> list[Any]:
             FD_RANGE[0] <= v <= FD_RANGE[1] for v in (c.K, c.C, c.alpha_max)
         ):
             continue  # a difference step of 1e-6 is meaningless (or overflows) at such scales
+        off = max(abs(a - b) for a, b in zip(c.x_a, c.x_h))
+        if off < FD_CENTRE * max(1.0, *(abs(v) for v in c.x_a)):
+            continue  # next to the centre B ~ |x_a - x_h|^6: the step does not resolve it
         ctx = Context(x_a=list(c.x_a), x_h=list(c.x_h), xh_dot=list(c.xh_dot), alpha=c.alpha,
                       alpha_dot=c.alpha_dot, u_c=list(c.u_c))
         groups.setdefault((c.K, c.C, c.alpha_max), []).append(("case", ctx))
@@ -816,6 +881,76 @@ def _circle_derivatives(cases: Sequence[Case]) -> list[Any]:
                 m.cases += d.cases
                 m.max_rel_error = max(m.max_rel_error, d.max_rel_error)
     return list(merged.values())
+
+
+def _batch_refusal(form: Any) -> str:
+    """Why the ``batch_shield`` route cannot run on ``form``'s default shield (``""``: it can)."""
+    from .shield import Shield
+
+    sh = form.shield()
+    if not isinstance(sh, Shield):
+        return f"its shield is a {type(sh).__name__}, not a QP shield"
+    if sh.soft:
+        return "its shield has soft rows"
+    if sh.infeasible == "human":
+        return "its infeasibility policy needs u_h, which the batch does not take"
+    return ""
+
+
+def _formulation_batch(form: Any, ctxs: Sequence[tuple[str, Any]], first: Any) -> RouteResult:
+    """The ``batch_shield`` route of a formulation: its default shield batched over every case.
+
+    Against the exact QP answer where the QP is feasible; where it is not, the policy decides and
+    the batch must agree with the first single-step route (as :func:`hcbf_qp.formulation.run_backends`).
+    """
+    from .batch import BatchShield
+    from .formulation.checks import _exact_qp
+
+    sh = form.shield()
+    m = form.dynamics.m
+    pr = [form.params(ctx) for _, ctx in ctxs]
+    X = np.array([ctx.x_a for _, ctx in ctxs], dtype=float)
+    UC = np.array([ctx.u_c for _, ctx in ctxs], dtype=float)
+    P = {k: np.array([p[k] for p, _ in pr], dtype=float) for k in pr[0][0]}
+    R = {k: np.array([r[k] for _, r in pr], dtype=float) for k in pr[0][1]}
+    n = len(ctxs)
+    batch = BatchShield(sh)
+    t0 = time.perf_counter()
+    sol = batch.step(X, UC, P, R)
+    dt = (time.perf_counter() - t0) / n
+    ok = sol.ok
+    u: list[list[float] | None] = []
+    st: list[str] = []
+    failed: list[bool] = []
+    abs_e = rel_e = 0.0
+    for i, (_, ctx) in enumerate(ctxs):
+        status = sol.status[i].value
+        exact = _exact_qp(sh.build(ctx.x_a, ctx.u_c, *pr[i]))
+        ref = None if exact is None else exact[:m]
+        if ref is None and first is not None:  # infeasible: agree with the first route
+            ref_status = first.status[i]
+            agree = ("ok" if status == "optimal" else status) == ref_status or (
+                not ok[i] and first.u_b[i] is None)
+            ref = None if first.u_b[i] is None else np.asarray(first.u_b[i])
+            if not agree:
+                u.append(None)
+                st.append(f"status {status}, the first route gave {ref_status}")
+                failed.append(True)
+                continue
+        st.append("ok" if status == "optimal" else status)
+        if not ok[i]:
+            u.append(None)
+            failed.append(exact is not None)
+            continue
+        ub = sol.u_b[i]
+        u.append(ub.tolist())
+        failed.append(False)
+        if ref is not None:
+            d = float(np.abs(ub - ref).max())
+            abs_e = max(abs_e, d)
+            rel_e = max(rel_e, d / max(1.0, float(np.abs(ref).max())))
+    times = np.where(ok, dt, math.nan)
+    return RouteResult("batch_shield", 100.0 * float(sh.tolerance), u, st, times, abs_e, rel_e, failed)
 
 
 def _crosscheck_formulation(
@@ -837,6 +972,9 @@ def _crosscheck_formulation(
     if not ctxs:
         raise InvalidInputError("cases", ctxs, "at least one case")
     supported = [f"shield:{b}" for b in form.backends()]
+    batch_why = _batch_refusal(form)
+    if not batch_why:
+        supported.append("batch_shield")
     names = list(r for r in supported if r not in OPT_IN_ROUTES) if routes is None else list(routes)
     for nm in names:
         if nm not in supported:
@@ -846,13 +984,18 @@ def _crosscheck_formulation(
     if not names:
         raise InvalidInputError("routes", routes, "at least one route")
     left_out = {r: OPT_IN_ROUTES[r] for r in supported if r in OPT_IN_ROUTES and r not in names}
+    if batch_why:
+        left_out["batch_shield"] = batch_why
     derivatives = check_derivatives(form, ctxs)  # first: its messages name the formulation's params
-    runs = run_backends(form, ctxs, [nm.split(":", 1)[1] for nm in names])
+    shield_names = [nm for nm in names if nm != "batch_shield"]
+    runs = run_backends(form, ctxs, [nm.split(":", 1)[1] for nm in shield_names]) if shield_names else []
     results = []
-    for nm, run in zip(names, runs):
+    for nm, run in zip(shield_names, runs):
         abs_e = max((e for e in run.abs_errors if e is not None), default=0.0)
         results.append(RouteResult(nm, 100.0 * run.check.tolerance, run.u_b, run.status, run.times, abs_e,
                                    run.check.max_rel_error, run.failed))
+    if "batch_shield" in names:
+        results.insert(names.index("batch_shield"), _formulation_batch(form, ctxs, runs[0] if runs else None))
     return CrosscheckReport(
         [c for _, c in ctxs], results, left_out, formulation=form.name, reference="exact_qp",
         derivatives=derivatives, backends=[run.check for run in runs],
