@@ -55,7 +55,6 @@ def _pilot_run(job: tuple[Any, ...]) -> RunRecord:
     from ..sim.loop import simulate
     from ..sim.metrics import compute_metrics
     from ..sim.operator import SimulatedOperator
-    from ..sim.region_law import FormulationLaw
     from ..sim.scenario import default_scenario
 
     plant = None
@@ -65,11 +64,11 @@ def _pilot_run(job: tuple[Any, ...]) -> RunRecord:
         ctrl: Any = pilot_controller(vehicle, formulation=spec, backend=backend)
         law, plant, sc = ctrl.law, ctrl.plant, pilot_scenario(vehicle)
     elif spec == PAPER:
-        law = _TimedPaper(**options)
-    else:
-        law = FormulationLaw(spec, backend, **options)
-    if plant is None:
-        ctrl, sc = Proposed(law), default_scenario()
+        ctrl, sc = Proposed(_TimedPaper(**options)), default_scenario()
+        law = ctrl.law
+    else:  # the formulation's own shield on this backend, stepped by the simulator with a Context
+        ctrl, sc = Proposed(spec, backend, options=options, fast_step=False), default_scenario()
+        law = ctrl
     rec = RunRecord(run=i)
     try:
         log = simulate(SimulatedOperator(op), ctrl, scenario=sc, seed=noise_seed, plant=plant)
