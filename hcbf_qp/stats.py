@@ -413,6 +413,20 @@ def _signed_rank_exact_ties(nz: np.ndarray) -> float:
     return float(min(1.0, counts[dev >= abs(2 * t_obs - total)].sum() / counts.sum()))
 
 
+def _sorted_mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    """The mean of ``x`` along ``axis``, summed in sorted order: equal, bit for bit, on every
+    permutation of the same values.
+
+    The bootstrap's interval counts resampled means below (and equal to) the observed one, and
+    with few pairs many resamples are permutations of the sample. Summed in resample order, their
+    means differ from the observed one by rounding, so a one-ulp change of one input flipped
+    those counts and moved a BCa bound by up to 0.08 m on four operators. Summed in sorted
+    order, a permutation's mean is the observed mean exactly, and :func:`scipy.stats.bootstrap`
+    counts it as the tie it is.
+    """
+    return np.mean(np.sort(x, axis=axis), axis=axis)
+
+
 def _bootstrap(
     d: np.ndarray, conf: float, n_res: int, seed: int, method: str
 ) -> tuple[float | None, float | None]:
@@ -420,7 +434,7 @@ def _bootstrap(
         warnings.simplefilter("ignore")
         res = _st.bootstrap(
             (d,),
-            np.mean,
+            _sorted_mean,
             n_resamples=n_res,
             confidence_level=conf,
             method=method,

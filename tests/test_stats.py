@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hcbf_qp.errors import InvalidInputError, NonFiniteInputError, OutOfRangeError, UnknownNameError
-from hcbf_qp.stats import PairedDifference, paired_difference, paired_differences
+from hcbf_qp.stats import PairedDifference, _sorted_mean, paired_difference, paired_differences
 
 
 def _exact_wilcoxon_two_sided(d):
@@ -343,3 +343,30 @@ def test_compare_formulations_reports_differences_against_the_circle():
     assert d["ellipse"]["time"]["all"]["mean"] == 0.0 and d["ellipse"]["time"]["all"]["wilcoxon_p"] is None
     assert "Paired differences formulation - circle" in cmp.table()
     assert cmp.to_json()["differences"]["ellipse"]["rmse"]["all"]["n"] == 6
+
+
+def test_bca_interval_does_not_move_with_a_one_ulp_change_of_an_input():
+    """With four pairs many resamples are permutations of the sample; their means must tie with
+    the observed mean exactly, so a one-ulp change of one difference cannot move the interval.
+    (Summed in resample order, 60 of 200 such cases moved a bound by more than 1e-9, up to 0.04.)"""
+    rng = np.random.default_rng(1)
+    moved = []
+    for trial in range(30):
+        d = np.round(rng.normal(0.1, 0.15, 4), 3) + rng.normal(0.0, 1e-3, 4)
+        d2 = d.copy()
+        d2[1] = np.nextafter(d2[1], np.inf)
+        a = paired_difference(d, np.zeros(4))
+        b = paired_difference(d2, np.zeros(4))
+        assert a.ci_method == b.ci_method == "BCa"
+        if abs(a.ci_low - b.ci_low) > 1e-12 or abs(a.ci_high - b.ci_high) > 1e-12:
+            moved.append((trial, a.ci_low, b.ci_low, a.ci_high, b.ci_high))
+    assert moved == []
+
+
+def test_sorted_mean_is_permutation_invariant_bit_for_bit():
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(50, 7)) * 10.0 ** rng.integers(-8, 8, size=(50, 7))
+    perm = np.stack([rng.permutation(row) for row in x])
+    assert np.array_equal(_sorted_mean(x), _sorted_mean(perm))
+    exact = np.array([math.fsum(r) / 7 for r in x])
+    assert np.all(np.abs(_sorted_mean(x) - exact) <= 1e-14 * np.abs(x).max(axis=-1))
