@@ -414,8 +414,7 @@ def _signed_rank_exact_ties(nz: np.ndarray) -> float:
 
 
 def _sorted_mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
-    """The mean of ``x`` along ``axis``, summed in sorted order: equal, bit for bit, on every
-    permutation of the same values.
+    """The mean of ``x`` along ``axis`` summed in sorted order: bit for bit on any permutation.
 
     The bootstrap's interval counts resampled means below (and equal to) the observed one, and
     with few pairs many resamples are permutations of the sample. Summed in resample order, their
