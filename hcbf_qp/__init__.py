@@ -39,6 +39,7 @@ _LAZY = {
     "formulations", "fused", "paper", "plots", "qp", "region", "shield", "sim", "solvers", "stats", "sweep",
     "classk", "clf", "examples", "hocbf", "reldeg", "rows", "vehicles",  # issue 16
     "barrier_batch", "barrier_eval", "constraint_row", "first_order", "region_law", "region_result",  # 15
+    "crosscheck_cases", "infeasibility", "fused_rows",
 }
 
 __all__ = ["HcbfError", "InvalidInputError", "__version__", "errors", *sorted(_LAZY)]

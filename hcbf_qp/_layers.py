@@ -34,7 +34,7 @@ LAYERS: tuple[Layer, ...] = (
     Layer("base", 0, ("hcbf_qp", "hcbf_qp.errors", "hcbf_qp._validate", "hcbf_qp.atomic", "hcbf_qp._layers",
                       "hcbf_qp._recipe", "hcbf_qp._deprecate")),
     Layer("reference law", 1, ("hcbf_qp.paper",)),
-    Layer("QP layer", 1, ("hcbf_qp.qp", "hcbf_qp.certificate", "hcbf_qp.solvers")),
+    Layer("QP layer", 1, ("hcbf_qp.qp", "hcbf_qp.infeasibility", "hcbf_qp.certificate", "hcbf_qp.solvers")),
     Layer(
         "symbolic layer",
         2,
@@ -51,7 +51,8 @@ LAYERS: tuple[Layer, ...] = (
         ("hcbf_qp.shield", "hcbf_qp.fused", "hcbf_qp.fused_rows", "hcbf_qp.batch", "hcbf_qp.sampled",
          "hcbf_qp.discrete", "hcbf_qp.rows"),
     ),
-    Layer("formulations", 4, ("hcbf_qp.formulation", "hcbf_qp.formulations", "hcbf_qp.crosscheck")),
+    Layer("formulations", 4, ("hcbf_qp.formulation", "hcbf_qp.formulations", "hcbf_qp.crosscheck",
+                                   "hcbf_qp.crosscheck_cases")),
     Layer("figures and statistics", 5, ("hcbf_qp.plots", "hcbf_qp.stats")),
     Layer("simulator", 6, ("hcbf_qp.sim", "hcbf_qp.examples")),
     Layer("studies", 7, ("hcbf_qp.compare", "hcbf_qp.experiment", "hcbf_qp.sweep")),
