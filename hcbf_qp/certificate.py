@@ -47,6 +47,10 @@ multiplier, non-negative least squares. A recovered set whose only defect is the
 reported as a dual-sign failure, not a stationarity one. An answer is accepted (``ok``)
 when all four residuals are at most ``tol``.
 
+A non-finite ``x`` is refused with a primal residual of :math:`+\infty`, a non-finite
+multiplier with a dual-sign residual of :math:`+\infty` (the comparisons of the residuals would
+otherwise skip a NaN).
+
 Rows with :math:`h_j = +\infty` are absent (a multiplier on one counts as complementarity).
 Sparse ``G``/``A``/``P`` (anything with ``toarray``) are densified: the check is meant for
 the small problems of a shield step.
@@ -564,6 +568,18 @@ def _certify_lists(
         elif s > 0.0 and t * s > comp:
             comp = t * s
             comp_where = f"{'upper' if zi > 0.0 else 'lower'} bound of x{i}"
+    # -- not finite: refused (the comparisons above skip a NaN) -------------------------------
+    for i, v in enumerate(x):
+        if not v - v == 0.0:
+            primal = _INF
+            where = f"x{i} (not finite)"
+            break
+    for label, vals in (("row {}", zv), ("equality {}", yv), ("bound of x{}", zb)):
+        for i, v in enumerate(vals):
+            if not v - v == 0.0:
+                dual = _INF
+                dual_where = label.format(i) + " (multiplier not finite)"
+                break
     reason = _reason(primal, where, stat, wi, dual, dual_where, comp, comp_where, recovered, tol)
     act: tuple[int, ...] = ()
     for j in range(r):
@@ -758,8 +774,17 @@ def _certify_row(
             dual = t
         if s > 0.0:
             comp = t * s
+    where = dual_where = "row 0"
+    for i, v in enumerate(x):  # not finite: refused, as by the general routine
+        if not v - v == 0.0:
+            primal = _INF
+            where = f"x{i} (not finite)"
+            break
+    if not lam - lam == 0.0:
+        dual = _INF
+        dual_where = "row 0 (multiplier not finite)"
     ok = primal <= tol and stat <= tol and dual <= tol and comp <= tol
-    reason = "" if ok else _reason(primal, "row 0", stat, wi, dual, "row 0", comp, "row 0", recovered, tol)
+    reason = "" if ok else _reason(primal, where, stat, wi, dual, dual_where, comp, "row 0", recovered, tol)
     return tuple.__new__(Certificate, (
         ok, primal, stat, dual, comp, tol, scale, reason, (lam,), (), (0.0,) * k, recovered,
         (0,) if -tol <= s <= tol else (), (), (),
@@ -860,4 +885,9 @@ def _residuals2(
         worst = g1
     elif -g1 > worst:
         worst = -g1
-    return (-s if -s > 0.0 else 0.0), worst / scale, dual, comp, scale, s
+    primal = -s if -s > 0.0 else 0.0
+    if not (x0 - x0 == 0.0 and x1 - x1 == 0.0):  # not finite: refused, as by the loop
+        primal = _INF
+    if not z - z == 0.0:
+        dual = _INF
+    return primal, worst / scale, dual, comp, scale, s

@@ -24,9 +24,11 @@ limits :math:`u_{min} - u_c \le u_b \le u_{max} - u_c` and the reference objecti
 ``Function.buffer()`` binds it to numpy arrays: a step is one ``struct`` pack, one trigger and
 one unpack.
 
-The answer is not judged here: the shield hands the conic's ``x`` and multipliers, on the
-equilibrated rows the conic solved, to the certificate (:mod:`hcbf_qp.certificate`) like every
-other route's (:func:`hcbf_qp.shield.verdict.fused_rows`).
+The answer is judged in the same call: after the conic, the graph runs the certificate
+(:mod:`hcbf_qp.certificate_graph`: the residuals of :func:`hcbf_qp.certificate._certify_lists`,
+to the bit, on the equilibrated rows the conic solved, with the conic's multipliers, slack
+columns and input limits included) and writes its verdict and active set beside the answer;
+:func:`hcbf_qp.shield.verdict.fused_rows` reads them.
 
 Anything unusual takes the shield's general path, which reports it properly, and is counted
 in :attr:`FusedRowsQP.fallbacks` by reason:
@@ -59,6 +61,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .certificate_graph import OUT as CERT_OUT
+from .certificate_graph import certificate_function
 from .shield.assemble import L1_REG
 from .solvers.base import DISCARD, quiet_stdout
 
@@ -127,7 +131,7 @@ def _dot(a: Any, b: Any, m: int) -> Any:
 
 
 def _finite(e: Any) -> Any:
-    return e * 0 == 0
+    return ca.fabs(e) < ca.inf  # 0 for +-inf and NaN (``e * 0 == 0`` is simplified to 1 by CasADi)
 
 
 def _row(src: Any, x: Any, uc: Any, P: Any, R: Any, m: int) -> tuple[list[Any], Any, Any]:
@@ -209,7 +213,11 @@ class FusedRowsQP:
         Where each output lies in the output tuple: ``x`` (``k = m +`` soft rows), ``lam_a``
         (r), ``lam_x`` (k), ``a_hat`` (r*m, row by row), ``b_hat`` (r), ``inv_scale`` (r: the
         slack column of each equilibrated row is ``-inv_scale``), ``a`` (r*m), ``b`` (r: the rows
-        as the sources give them) and the flag (last).
+        as the sources give them), ``cert`` (the certificate of the answer, computed in the same
+        call: :data:`hcbf_qp.certificate_graph.OUT`, then the active flags of the rows, the lower
+        and the upper bounds) and the flag (last).
+    tol : float
+        The certificate's tolerance (the shield's, ten times the backend's).
     last_time : float
         Seconds of the last compiled call.
     """
@@ -342,7 +350,17 @@ class FusedRowsQP:
                 {**dict(be.options), "error_on_fail": False},
             )
         sol = qp(h=ca.DM(H), g=g_m, a=A_m, lba=-ca.inf, uba=bh_m, lbx=lbx_m, ubx=ubx_m)
-        out = ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], rest_m)
+        # the certificate of the conic's answer, in the same graph (hcbf_qp.certificate_graph):
+        # the general routine's residuals on the equilibrated rows, with the conic's multipliers
+        box = lim is not None or ns > 0
+        lower = [i >= m or (lim is not None and bool(np.isfinite(lim.lower[i]))) for i in range(k)]
+        upper = [lim is not None and i < m and bool(np.isfinite(lim.upper[i])) for i in range(k)]
+        self.tol = float(sh._tol)
+        cert = certificate_function(self.P_list, rr, lower, upper, box, name=f"{sh.name}_fused_rows_cert")
+        c_out = cert(ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], ca.vec(A_m.T), bh_m, g_m, g_m, lbx_m, ubx_m,
+                                ca.DM(H).T.reshape((k * k, 1)), self.tol))
+        out = ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], rest_m[: rest_m.numel() - 1], c_out,
+                         rest_m[rest_m.numel() - 1])
         with _quiet(be.quiet_setup):
             self.function = ca.Function(f"{sh.name}_fused_rows_step", [zm], [out])
         self._zin = np.zeros(self.function.nnz_in(0))
@@ -365,16 +383,38 @@ class FusedRowsQP:
         o = 0
         self.layout: dict[str, slice] = {}
         for nm, size in (("x", k), ("lam_a", rr), ("lam_x", k), ("a_hat", rr * m), ("b_hat", rr),
-                         ("inv_scale", rr), ("a", rr * m), ("b", rr)):
+                         ("inv_scale", rr), ("a", rr * m), ("b", rr), ("cert", len(CERT_OUT) + rr + 2 * k)):
             self.layout[nm] = slice(o, o + size)
             o += size
         L = self.layout
+        self.cert_at = L["cert"].start
+        """Where the certificate's output (:data:`hcbf_qp.certificate_graph.OUT`) starts."""
+        self._names = tuple(sh.row_names)
+        self._active: dict[float, tuple[str, ...]] = {}
         self.one_row: tuple[int, ...] | None = (
             (L["lam_a"].start, L["a_hat"].start, L["b_hat"].start, L["a"].start, L["b"].start)
             if rr == 1 and ns == 0 and sh.limits is None else None
         )
         """Offsets ``(lam_a, a_hat, b_hat, a, b)`` for one hard row without limits (its verdict's
         shortcut), else None."""
+
+    def active_names(self, code: float) -> tuple[str, ...]:
+        """The active rows and bounds (``u_min[i]``, ``u_max[i]``) of the certificate's ``code``.
+
+        Parameters
+        ----------
+        code : float
+            The certificate's active-set code (:data:`hcbf_qp.certificate_graph.OUT`).
+        """
+        got = self._active.get(code)
+        if got is None:
+            c, r, k, m = int(code), self.r, self.k, self.m
+            got = tuple([nm for j, nm in enumerate(self._names) if c >> j & 1]
+                        + [f"u_min[{i}]" for i in range(m) if c >> (r + i) & 1]
+                        + [f"u_max[{i}]" for i in range(m) if c >> (r + k + i) & 1])
+            if len(self._active) < 4096:
+                self._active[code] = got
+        return got
 
     def _values(self, vals: list[float], given: Any, spec: tuple[tuple[str, int], ...]) -> bool:
         """Append the floats of ``given`` by ``spec``; False for anything unusual."""

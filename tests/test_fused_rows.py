@@ -235,21 +235,9 @@ def test_injected_stale_output_is_never_read():
     assert [r.b for r in got.rows] == [r.b for r in want.rows]
 
 
-def test_injected_wrong_answer_is_refused_by_the_certificate():
-    sh, _ref, a, want = _one()
-    f = sh._fused
-    real = f._unpack
-
-    def corrupt(mv):
-        o = list(real(mv))
-        o[0] += 1e-3  # x off the optimum
-        return tuple(o)
-
-    f._unpack = corrupt
-    got = sh.step(*a)
-    assert f.fallbacks["uncertified"] == 1
-    assert got.message != "fused" and got.status is Status.OPTIMAL
-    np.testing.assert_allclose(got.u_b, want.u_b, atol=1e-9)
+# A wrong answer is refused by the certificate inside the graph (it judges the conic's answer
+# before anything leaves the call): tests/test_certificate_graph.py injects them into the graph
+# (x off the optimum, a point off a bound, negative multipliers, a violated row, NaN).
 
 
 def test_unusual_inputs_take_the_general_path_and_its_errors():

@@ -20,7 +20,8 @@ from ..qp import Status
 from .assemble import L1_REG, row_scale
 from .solution import Solution
 
-__all__ = ["closed_form", "fused", "fused_rows", "kernel", "kernel_certificate", "status_of"]
+__all__ = ["closed_form", "fused", "fused_rows", "fused_rows_certificate", "kernel", "kernel_certificate",
+           "status_of"]
 
 _INF = math.inf
 _array = np.array
@@ -292,25 +293,58 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
             return None
         return Solution(_array(x), _OPTIMAL, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
                         _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
+    if o[f.cert_at] != 1.0:  # the certificate in the graph refused the answer
+        f.fallbacks["uncertified"] += 1
+        return None
+    o_a = f.layout["a"].start
+    o_b = o_a + r * m
+    rv = [(list(o[o_a + j * m : o_a + (j + 1) * m]), o[o_b + j]) for j in range(r)]
+    active = f.active_names(o[f.cert_at + 6])
+    slack: dict[str, float] = {}
+    penalty = 0.0
+    if k > m:
+        names = sh.row_names
+        l2 = sh.slack_kind == "l2"
+        for col, j in enumerate(f.soft_idx):
+            sj = max(x[m + col], 0.0)
+            slack[names[j]] = sj
+            rho = f.slack_weights[col]
+            penalty += rho * sj * sj if l2 else rho * (sj + L1_REG * sj * sj)
+    return Solution(_array(x[:m]), _OPTIMAL, active, slack, penalty, sh.backend_name, _OPTIMAL,
+                    f.last_time, rv, "", "fused", sh, ul, uref)
+
+
+def fused_rows_certificate(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Certificate:
+    """What :func:`~hcbf_qp.certificate._certify_lists` says of a fused step's answer (the reference).
+
+    The general routine on the equilibrated rows, slack columns, bounds and multipliers of a
+    :class:`~hcbf_qp.fused_rows.FusedRowsQP` output, as the fused route certified them before
+    the certificate moved into the graph; the graph's verdict is tested against it.
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step.
+    o : tuple of float
+        The fused Function's outputs.
+    ul : list of float
+        The nominal input.
+    uref : list of float or None
+        The reference input, else None.
+    """
+    f = sh._fused
+    m, k, r = f.m, f.k, f.r
     L = f.layout
+    x = o[:k]
     lam = o[L["lam_a"]]
     ah = o[L["a_hat"]]
     bh = o[L["b_hat"]]
-    a_own = o[L["a"]]
-    b_own = o[L["b"]]
-    rv = [(list(a_own[j * m : (j + 1) * m]), b_own[j]) for j in range(r)]
     if uref is None:
         q = f.q_const
     else:
         q = [2.0 * sum(w * (c - rf) for w, c, rf in zip(row, ul, uref)) for row in sh._layout.Wnl]
         q += f.q_const[m:]
     lim = sh.limits
-    if r == 1 and k == m and lim is not None:
-        if not any(o[L["lam_x"]]):  # no bound multiplier: the one-row certificate and the bounds' slacks
-            got = _row_in_box(sh, q, x, ah, bh[0], lam[0], lim, ul, tol)
-            if got is not None:
-                return Solution(_array(x), _OPTIMAL, got[0], {}, 0.0, sh.backend_name, _OPTIMAL,
-                                f.last_time, rv, "", "fused", sh, ul, uref)
     G = [list(ah[j * m : (j + 1) * m]) + [0.0] * (k - m) for j in range(r)]
     inv = o[L["inv_scale"]]
     for col, j in enumerate(f.soft_idx):
@@ -326,23 +360,7 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
                 lb[i] = lim.lower[i] - ul[i]
                 ub[i] = lim.upper[i] - ul[i]
         lam_x = list(o[L["lam_x"]])
-    cert = _certify_lists(f.P_list, q, list(x), G, list(bh), [], [], lb, ub, list(lam), None, lam_x, tol)
-    if not cert.ok:
-        f.fallbacks["uncertified"] += 1
-        return None
-    names = sh.row_names
-    active = [names[j] for j in cert.active]
-    active += [f"u_min[{i}]" for i in cert.active_lower if i < m]
-    active += [f"u_max[{i}]" for i in cert.active_upper if i < m]
-    slack: dict[str, float] = {}
-    penalty = 0.0
-    for col, j in enumerate(f.soft_idx):
-        sj = max(x[m + col], 0.0)
-        slack[names[j]] = sj
-        rho = f.slack_weights[col]
-        penalty += rho * sj * sj if sh.slack_kind == "l2" else rho * (sj + L1_REG * sj * sj)
-    return Solution(_array(x[:m]), _OPTIMAL, tuple(active), slack, penalty, sh.backend_name, _OPTIMAL,
-                    f.last_time, rv, "", "fused", sh, ul, uref)
+    return _certify_lists(f.P_list, q, list(x), G, list(bh), [], [], lb, ub, list(lam), None, lam_x, sh._tol)
 
 
 def _row_box_certificate(

@@ -1,0 +1,284 @@
+"""The certificate as a CasADi Function (hcbf_qp.certificate_graph) and in the fused step's graph.
+
+Its verdict must be the general routine's (``_certify_lists`` with given multipliers) field by
+field: standalone on random QPs of several shapes, with answers near the tolerance and
+injected wrong ones (a point off a bound, a negative multiplier, a violated row, NaN, inf);
+and inside :class:`~hcbf_qp.fused_rows.FusedRowsQP` on thousands of random states of every
+multi-row, limits and slack kind, against the certificate the fused route used before
+(:func:`hcbf_qp.shield.verdict.fused_rows_certificate`), including answers injected into the
+graph itself (a wrapped conic) that it must refuse with the same reason.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from hcbf_qp.certificate import _certify_lists
+from hcbf_qp.certificate_graph import OUT, CompiledCertificate, certificate_function
+from hcbf_qp.fused_rows import FusedRowsQP
+from hcbf_qp.qp import Status
+from hcbf_qp.shield.verdict import fused_rows_certificate
+
+from test_fused_rows import CONIC, KINDS, make, outcome, renamed_args
+
+N = len(OUT)
+
+
+def same(a: float, b: float) -> bool:
+    return a == b or (a != a and b != b)
+
+
+def fields(o, r, k):
+    """The graph's verdict as the Certificate's fields (ok, residuals, scale, active sets)."""
+    act = tuple(j for j in range(r) if o[N + j] == 1.0)
+    alo = tuple(i for i in range(k) if o[N + r + i] == 1.0)
+    aup = tuple(i for i in range(k) if o[N + r + k + i] == 1.0)
+    return (o[0] == 1.0, *o[1:6]), act, alo, aup
+
+
+def agree(o, cert, r, k, box):
+    (ok, *nums), act, alo, aup = fields(o, r, k)
+    want = (cert.primal, cert.stationarity, cert.dual_sign, cert.complementarity, cert.scale)
+    assert ok == cert.ok, (o[:N], cert)
+    assert all(same(a, b) for a, b in zip(nums, want)), (nums, want, cert.reason)
+    assert act == cert.active, (act, cert)
+    assert (alo, aup) == ((cert.active_lower, cert.active_upper) if box else ((), ())), (alo, aup, cert)
+    code = sum(2**j for j in act) + sum(2 ** (r + i) for i in alo) + sum(2 ** (r + k + i) for i in aup)
+    assert o[6] == code
+
+
+SHAPES = [
+    # (P, r, lower, upper, box)
+    (np.diag([2.0, 2.0]).tolist(), 2, (True, True), (True, True), True),
+    ([[2.0, 0.4], [0.4, 1.0]], 1, (True, False), (False, True), True),
+    (np.diag([2.0, 2.0, 100.0]).tolist(), 1, (False, False, True), (False, False, False), True),
+    (np.diag([1.0, 0.5, 2e-6, 2e-6]).tolist(), 2, (True, True, True, True), (True, True, False, False), True),
+    (np.diag([2.0, 2.0]).tolist(), 3, (False, False), (False, False), False),
+]
+
+
+def random_case(rng, P, r, lower, upper, box, tol):
+    """A QP answer built optimal for its own data, then pushed: near the tolerance, or wrong."""
+    k = len(P)
+    x = rng.normal(size=k) * 10.0 ** rng.integers(-3, 3)
+    G = rng.normal(size=(r, k))
+    G /= np.maximum(np.abs(G).max(axis=1, keepdims=True), 1.0)
+    on = rng.random(r) < 0.6
+    h = G @ x + np.where(on, 0.0, np.abs(rng.normal(size=r)))
+    z = np.where(on, np.abs(rng.normal(size=r)) * (rng.random(r) < 0.8), 0.0)
+    lb = np.where(lower, x - np.where(rng.random(k) < 0.4, 0.0, np.abs(rng.normal(size=k))), -np.inf)
+    ub = np.where(upper, x + np.where(rng.random(k) < 0.4, 0.0, np.abs(rng.normal(size=k))), np.inf)
+    zb = np.zeros(k)
+    if box:
+        zb = np.where((ub == x) & (rng.random(k) < 0.8), np.abs(rng.normal(size=k)), 0.0)
+        zb = np.where((lb == x) & (zb == 0.0) & (rng.random(k) < 0.8), -np.abs(rng.normal(size=k)), zb)
+    q = -(np.array(P) @ x) - G.T @ z - zb
+    pick = rng.integers(9)
+    if pick == 1:  # near the tolerance, every part
+        x = x + rng.normal(size=k) * tol * rng.uniform(0.1, 3.0)
+        z = z * (1.0 + rng.normal(size=r) * tol)
+        h = h + rng.normal(size=r) * tol
+    elif pick == 2 and (np.isfinite(lb).any() or np.isfinite(ub).any()):  # a point off a bound
+        i = int(np.flatnonzero(np.isfinite(lb) | np.isfinite(ub))[0])
+        x[i] = (ub[i] if np.isfinite(ub[i]) else lb[i]) + math.copysign(rng.uniform(0.5, 3.0) * tol, ub[i])
+    elif pick == 3:  # a negative multiplier (or one against a side without a bound)
+        if rng.random() < 0.5 or not box:
+            z[rng.integers(r)] = -rng.uniform(0.1, 2.0) * tol * rng.choice([0.3, 3.0, 1e6])
+        else:
+            zb[rng.integers(k)] = rng.normal() * rng.choice([tol, 1.0])
+    elif pick == 4:  # a violated row
+        h[rng.integers(r)] -= rng.choice([0.5, 2.0, 1e3]) * tol
+    elif pick == 5:  # not finite
+        arr = [x, z, zb if box else x][rng.integers(3)]
+        arr[rng.integers(arr.size)] = rng.choice([np.nan, np.inf, -np.inf])
+    elif pick == 6:  # a multiplier on a slack row
+        z[int(np.argmin(on))] += rng.choice([0.1, 10.0]) * tol
+    return (x.tolist(), z.tolist(), zb.tolist() if box else None, G.tolist(), h.tolist(), q.tolist(),
+            lb.tolist(), ub.tolist())
+
+
+@pytest.mark.parametrize("shape", range(len(SHAPES)))
+def test_standalone_certificate_is_the_general_routine_field_by_field(shape):
+    P, r, lower, upper, box = SHAPES[shape]
+    k = len(P)
+    cc = CompiledCertificate(P, r, lower, upper, box)
+    rng = np.random.default_rng(shape)
+    tol = 1e-7
+    verdicts = {True: 0, False: 0}
+    near = 0
+    reasons = set()
+    for _ in range(1500):
+        x, z, zb, G, h, q, lb, ub = random_case(rng, P, r, lower, upper, box, tol)
+        lbl = lb if box else None
+        ubl = ub if box else None
+        want = _certify_lists(P, q, x, G, h, [], [], lbl, ubl, z, None, zb, tol)
+        o = cc.raw(x, z, zb, G, h, q, lbl, ubl, tol)
+        agree(o, want, r, k, box)
+        got = cc(x, z, zb, G, h, q, lbl, ubl, tol)
+        assert got == want or (not want.ok and got.reason == want.reason), (got, want)
+        if want.ok:
+            assert got == want  # every field, the tuples of multipliers and active sets included
+        verdicts[want.ok] += 1
+        worst = max(want.primal, want.stationarity, want.dual_sign, want.complementarity)
+        near += 0.1 * tol <= worst <= 10 * tol
+        reasons.update(p.split(" ")[0] for p in want.reason.split("; ") if p)
+    assert verdicts[True] > 300 and verdicts[False] > 300, verdicts
+    assert near > 100, near  # answers close to the tolerance, where a different rounding could flip
+    assert {"primal", "stationarity", "dual", "complementarity"} <= reasons, reasons
+
+
+def test_not_finite_is_refused_by_both_and_worded():
+    P = np.diag([2.0, 2.0]).tolist()
+    cc = CompiledCertificate(P, 1, (True, True), (True, True), True)
+    base = ([0.0, 0.0], [0.0], [0.0, 0.0], [[1.0, 0.0]], [1.0], [0.0, 0.0], [-1.0, -1.0], [1.0, 1.0], 1e-8)
+    assert cc(*base).ok
+    for slot, part, where in ((0, "primal feasibility inf", "x1 (not finite)"),
+                              (1, "dual sign inf", "row 0 (multiplier not finite)"),
+                              (2, "dual sign inf", "bound of x1 (multiplier not finite)")):
+        for bad in (math.nan, math.inf):
+            args = list(base)
+            vec = list(args[slot])
+            vec[-1] = bad
+            args[slot] = vec
+            got = cc(*args)
+            want = _certify_lists(P, args[5], args[0], args[3], args[4], [], [], args[6], args[7], args[1], None,
+                                  args[2], 1e-8)
+            assert not got.ok and got.reason == want.reason
+            assert f"{part} at {where}" in want.reason, want.reason
+            assert cc.raw(*args)[0] == 0.0
+
+
+def test_bad_shapes_are_refused():
+    with pytest.raises(ValueError):
+        certificate_function([[1.0, 0.0]], 1, (False,), (False,), False)
+    with pytest.raises(ValueError):
+        certificate_function([[1.0]], 1, (True,), (False,), False)
+
+
+MULTI = ["limits", "two_rows_limits", "region_and_zeroing", "soft_l2", "soft_l1_two_rows"]
+
+
+def reference_of(sh, a):
+    return [v + 0.5 for v in a[1]] if sh.objective == "reference" else None
+
+
+@pytest.mark.parametrize("kind", MULTI)
+def test_fused_graph_certificate_is_the_general_routine_on_every_kind(kind):
+    backend = CONIC[0]
+    sh, _ref, argf = make(kind, backend)
+    f = sh._fused
+    assert isinstance(f, FusedRowsQP) and not f.one_row
+    rng = np.random.default_rng(100 + MULTI.index(kind))
+    n = {True: 0, False: 0}
+    box = sh.limits is not None or f.k > f.m
+    for a in (argf or renamed_args)(rng, 2000):
+        x, u, p, r = a
+        uref = reference_of(sh, a)
+        o = f(x, u, p, r, uref)
+        if o is None:
+            continue
+        want = fused_rows_certificate(sh, o, u, uref)
+        agree(o[f.cert_at :], want, f.r, f.k, box)
+        n[want.ok] += 1
+        if want.ok:  # the Solution's certificate fields: status, active rows and bounds
+            sol = sh.step(*a, u_ref=uref)
+            names = [sh.row_names[j] for j in want.active]
+            names += [f"u_min[{i}]" for i in want.active_lower if i < f.m]
+            names += [f"u_max[{i}]" for i in want.active_upper if i < f.m]
+            assert sol.status is Status.OPTIMAL and sol.message == "fused"
+            assert list(sol.active_rows) == names
+    assert n[True] >= 1000, n
+
+
+def _injected(sh, inject):
+    """A FusedRowsQP of ``sh`` whose conic's answer passes through ``inject`` inside the graph."""
+    real = ca.conic
+
+    def conic(name, plugin, spec, opts):
+        qp = real(name, plugin, spec, opts)
+        names_in, names_out = qp.name_in(), qp.name_out()
+        ins = [ca.MX.sym(nm, qp.sparsity_in(nm)) for nm in names_in]
+        outs = qp.call(dict(zip(names_in, ins)))
+        outs = inject(dict(outs), dict(zip(names_in, ins)))
+        return ca.Function(name + "_injected", ins, [outs[nm] for nm in names_out], names_in, names_out)
+
+    ca.conic = conic
+    try:
+        return FusedRowsQP(sh)
+    finally:
+        ca.conic = real
+
+
+def _shift(i, d):
+    def inject(out, ins):
+        e = ca.DM.zeros(out["x"].numel())
+        e[i] = d
+        out["x"] = out["x"] + e
+        return out
+    return inject
+
+
+INJECT = {
+    # name: (kind, injection, the part of the reason it must be refused with)
+    "x off the optimum": ("two_rows_limits", _shift(0, 1e-3), "stationarity"),
+    "a point off a bound": ("limits", _shift(1, 10.0), "primal feasibility"),
+    "a negative multiplier": ("two_rows_limits", lambda out, ins: {**out, "lam_a": -out["lam_a"] - 1e-3},
+                              "dual sign"),
+    "a bound multiplier against no bound": ("soft_l2", lambda out, ins: {**out, "lam_x": out["lam_x"] - 1e-3},
+                                            "dual sign"),
+    "a violated row": ("region_and_zeroing",
+                       lambda out, ins: {**out, "x": out["x"] + ca.mtimes(ins["a"].T, ca.DM([10.0, 10.0]))},
+                       "primal feasibility"),
+    "NaN": ("soft_l1_two_rows", lambda out, ins: {**out, "x": out["x"] * math.nan}, "primal feasibility inf"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(INJECT))
+def test_answers_injected_into_the_graph_are_refused_with_the_same_reason(name):
+    kind, inject, part = INJECT[name]
+    sh, ref, argf = make(kind, CONIC[0])
+    good = sh._fused
+    bad = _injected(sh, inject)
+    sh._fused = bad
+    rng = np.random.default_rng(7)
+    refused = hits = 0
+    box = sh.limits is not None or bad.k > bad.m
+    for a in argf(rng, 60):
+        uref = reference_of(sh, a)
+        o = bad(*a, uref)
+        if o is None:
+            continue
+        want = fused_rows_certificate(sh, o, a[1], uref)
+        agree(o[bad.cert_at :], want, bad.r, bad.k, box)
+        if want.ok:
+            continue
+        hits += part in want.reason
+        refused += 1
+        before = bad.fallbacks["uncertified"]
+        s1, s2 = outcome(sh, a), outcome(ref, a)
+        assert bad.fallbacks["uncertified"] == before + 1
+        if isinstance(s2, str):  # the general path's typed error (an infeasible step)
+            assert s1 == s2
+            continue
+        assert s1.message != "fused" and s1.status is s2.status
+        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=1e-9)
+    assert refused >= 10 and hits >= 10, (refused, hits)
+    sh._fused = good
+
+
+def test_a_row_not_finite_never_reaches_the_conic(capfd):
+    """A NaN or inf in a row is irregular in the graph (it was not: ``e * 0 == 0`` is simplified
+    to 1 by CasADi, so the conic was handed the NaN row and printed its inputs)."""
+    sh, ref, argf = make("two_rows_limits", CONIC[0])
+    f = sh._fused
+    rng = np.random.default_rng(4)
+    x, u, p, r = argf(rng, 1)[0]
+    capfd.readouterr()
+    for bad in (math.nan, math.inf):
+        assert f(x, u, {**p, "alpha": bad}, r, None) is None
+    assert f.fallbacks["irregular"] == 2 and not f.fallbacks["solver"]
+    assert capfd.readouterr().out == ""
