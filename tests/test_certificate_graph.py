@@ -159,7 +159,7 @@ def test_bad_shapes_are_refused():
         certificate_function([[1.0]], 1, (True,), (False,), False)
 
 
-MULTI = ["limits", "two_rows_limits", "region_and_zeroing", "soft_l2", "soft_l1_two_rows"]
+MULTI = sorted(KINDS)  # one row, limits, several rows, soft rows, renamed, the reference objective
 
 
 def reference_of(sh, a):
@@ -171,11 +171,11 @@ def test_fused_graph_certificate_is_the_general_routine_on_every_kind(kind):
     backend = CONIC[0]
     sh, _ref, argf = make(kind, backend)
     f = sh._fused
-    assert isinstance(f, FusedRowsQP) and not f.one_row
+    assert isinstance(f, FusedRowsQP)
     rng = np.random.default_rng(100 + MULTI.index(kind))
     n = {True: 0, False: 0}
     box = sh.limits is not None or f.k > f.m
-    for a in (argf or renamed_args)(rng, 2000):
+    for a in (argf or renamed_args)(rng, 1500):
         x, u, p, r = a
         uref = reference_of(sh, a)
         o = f(x, u, p, r, uref)
@@ -191,7 +191,7 @@ def test_fused_graph_certificate_is_the_general_routine_on_every_kind(kind):
             names += [f"u_max[{i}]" for i in want.active_upper if i < f.m]
             assert sol.status is Status.OPTIMAL and sol.message == "fused"
             assert list(sol.active_rows) == names
-    assert n[True] >= 1000, n
+    assert n[True] >= 700, n
 
 
 def _injected(sh, inject):

@@ -249,12 +249,14 @@ def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | No
 def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution | None:
     """The Solution of a :class:`~hcbf_qp.fused_rows.FusedRowsQP` step, certified, or None.
 
-    The certificate judges the conic's ``x`` and multipliers on the equilibrated rows it solved
-    (slack columns and input limits included), at ten times the backend's tolerance, as
-    :func:`kernel` does on the general path. An answer it does not accept returns None (counted
-    in ``fallbacks["uncertified"]``): the conic runs without ``error_on_fail``, so a failed
-    solve is known only by its answer, and the shield's general path solves the step again and
-    reports it (status, policy).
+    The certificate judged the conic's ``x`` and multipliers on the equilibrated rows it solved
+    (slack columns and input limits included), at ten times the backend's tolerance, inside the
+    compiled call (:mod:`hcbf_qp.certificate_graph`: the verdict of
+    :func:`~hcbf_qp.certificate._certify_lists`, which :func:`fused_rows_certificate` computes
+    for the tests); here its verdict and active set are read. An answer it did not accept
+    returns None (counted in ``fallbacks["uncertified"]``): the conic runs without
+    ``error_on_fail``, so a failed solve is known only by its answer, and the shield's general
+    path solves the step again and reports it (status, policy).
 
     Parameters
     ----------
@@ -268,34 +270,16 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
         The reference input (``objective="reference"``), else None.
     """
     f = sh._fused
-    m, k, r = f.m, f.k, f.r
-    x = o[:k]
-    tol = sh._tol
-    if f.one_row:  # one hard row, no limits: the one-row certificate
-        o_lam, o_ah, o_bh, o_a, o_b = f.one_row
-        rv = [(list(o[o_a:o_b]), o[o_b])]
-        ah = o[o_ah:o_bh]
-        bh0 = o[o_bh]
-        pdiag = sh._pdiag_n
-        if uref is None:
-            q = f.q_const
-        else:
-            q = [2.0 * sum(w * (c - rf) for w, c, rf in zip(row, ul, uref)) for row in sh._layout.Wnl]
-        if pdiag is not None and m == 2:
-            primal, stat, dual, comp, _, s = _residuals2(None if uref is None else q, x, ah, bh0, o[o_lam],
-                                                         sh._pmax_n, pdiag)
-            if primal <= tol and stat <= tol and dual <= tol and comp <= tol:  # _certify_row's verdict
-                return Solution(_array(x), _OPTIMAL, sh._row0 if -tol <= s <= tol else (), {}, 0.0,
-                                sh.backend_name, _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
-        cert = _certify_row(sh._Pn_list, q, x, ah, bh0, o[o_lam], tol, sh._pmax_n, pdiag)
-        if not cert.ok:
-            f.fallbacks["uncertified"] += 1
-            return None
-        return Solution(_array(x), _OPTIMAL, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
-                        _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
     if o[f.cert_at] != 1.0:  # the certificate in the graph refused the answer
         f.fallbacks["uncertified"] += 1
         return None
+    m = f.m
+    if f.one_row:  # one hard row, no limits, no slack
+        o_a = f.one_row[3]
+        return Solution(_array(o[:m]), _OPTIMAL, f.active_names(o[f.cert_at + 6]), {}, 0.0, sh.backend_name,
+                        _OPTIMAL, f.last_time, [(list(o[o_a : o_a + m]), o[o_a + m])], "", "fused", sh, ul, uref)
+    k, r = f.k, f.r
+    x = o[:k]
     o_a = f.layout["a"].start
     o_b = o_a + r * m
     rv = [(list(o[o_a + j * m : o_a + (j + 1) * m]), o[o_b + j]) for j in range(r)]
