@@ -388,6 +388,9 @@ class FusedRowsQP:
             o += size
         L = self.layout
         self.cert_at = L["cert"].start
+        o_a, o_b = L["a"].start, L["b"].start
+        self.rows_at = tuple((o_a + j * m, o_a + (j + 1) * m, o_b + j) for j in range(rr))
+        """Where each row ``(a, b)`` as its source gave it lies: ``(start of a, end of a, b)``."""
         """Where the certificate's output (:data:`hcbf_qp.certificate_graph.OUT`) starts."""
         self._names = tuple(sh.row_names)
         self._active: dict[float, tuple[str, ...]] = {}
@@ -474,8 +477,7 @@ class FusedRowsQP:
         except (KeyError, TypeError, ValueError, struct.error):
             fb["input"] += 1
             return None
-        zout = self._zout
-        zout[-1] = 0.0  # a failed conic stops the graph before the output is written: not regular
+        self._zout_mv[-1] = 0.0  # a failed conic stops the graph before the output is written: not regular
         try:
             t0 = _perf()
             if self._quiet_calls:

@@ -278,15 +278,14 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
         o_a = f.one_row[3]
         return Solution(_array(o[:m]), _OPTIMAL, f.active_names(o[f.cert_at + 6]), {}, 0.0, sh.backend_name,
                         _OPTIMAL, f.last_time, [(list(o[o_a : o_a + m]), o[o_a + m])], "", "fused", sh, ul, uref)
-    k, r = f.k, f.r
-    x = o[:k]
-    o_a = f.layout["a"].start
-    o_b = o_a + r * m
-    rv = [(list(o[o_a + j * m : o_a + (j + 1) * m]), o[o_b + j]) for j in range(r)]
+    rv = []
+    for s0, s1, bj in f.rows_at:
+        rv.append((list(o[s0:s1]), o[bj]))
     active = f.active_names(o[f.cert_at + 6])
     slack: dict[str, float] = {}
     penalty = 0.0
-    if k > m:
+    x = o
+    if f.k > m:
         names = sh.row_names
         l2 = sh.slack_kind == "l2"
         for col, j in enumerate(f.soft_idx):
@@ -294,7 +293,7 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
             slack[names[j]] = sj
             rho = f.slack_weights[col]
             penalty += rho * sj * sj if l2 else rho * (sj + L1_REG * sj * sj)
-    return Solution(_array(x[:m]), _OPTIMAL, active, slack, penalty, sh.backend_name, _OPTIMAL,
+    return Solution(_array(o[:m]), _OPTIMAL, active, slack, penalty, sh.backend_name, _OPTIMAL,
                     f.last_time, rv, "", "fused", sh, ul, uref)
 
 
