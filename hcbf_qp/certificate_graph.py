@@ -272,11 +272,17 @@ class CompiledCertificate:
         self._zout_mv = memoryview(self._zout)  # type: ignore[arg-type]
 
     def raw(
-        self, x: Sequence[float], z: Sequence[float], z_box: Sequence[float] | None, G: Sequence[Sequence[float]],
-        h: Sequence[float], q: Sequence[float], lb: Sequence[float] | None, ub: Sequence[float] | None,
-        tol: float,
+        self, x: Sequence[float], z: Sequence[float], z_box: Sequence[float] | None,
+        G: Sequence[Sequence[float]], h: Sequence[float], q: Sequence[float], lb: Sequence[float] | None,
+        ub: Sequence[float] | None, tol: float,
     ) -> tuple[float, ...]:
-        """The Function's output for these values (:data:`OUT`, then the flags); arguments as :meth:`__call__`."""
+        """The Function's output for these values (:data:`OUT`, then the flags).
+
+        Parameters
+        ----------
+        x, z, z_box, G, h, q, lb, ub, tol
+            As :meth:`__call__`.
+        """
         k = self.k
         vals = [*x, *z, *(z_box if z_box is not None else [0.0] * k)]
         for row in G:
@@ -294,9 +300,9 @@ class CompiledCertificate:
         return out
 
     def __call__(
-        self, x: Sequence[float], z: Sequence[float], z_box: Sequence[float] | None, G: Sequence[Sequence[float]],
-        h: Sequence[float], q: Sequence[float], lb: Sequence[float] | None, ub: Sequence[float] | None,
-        tol: float,
+        self, x: Sequence[float], z: Sequence[float], z_box: Sequence[float] | None,
+        G: Sequence[Sequence[float]], h: Sequence[float], q: Sequence[float], lb: Sequence[float] | None,
+        ub: Sequence[float] | None, tol: float,
     ) -> Certificate:
         """The :class:`~hcbf_qp.certificate.Certificate` of ``x`` with the multipliers ``z``, ``z_box``.
 

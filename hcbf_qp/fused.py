@@ -22,9 +22,12 @@ parameter that is not a plain float or float list, a radius out of range, a scal
 outside :data:`~hcbf_qp.paper.SCALED_RANGE` or non-finite (NaN inputs land here), a row the law
 cannot satisfy (:math:`L_g B = 0` while active), a row the input limits cannot meet (checked in
 the graph: :math:`\min_{u \in box} \hat a u > \hat b`, so the conic is never handed an
-infeasible problem, on which it would fail loudly), and any other QP failure (the conic is
-built with ``error_on_fail``, so a failed solve raises and the general path re-solves it and
-maps the status).
+infeasible problem), and any other QP failure. The conic is built without ``error_on_fail``
+(as in :mod:`hcbf_qp.fused_rows`: a conic that fails inside an MX Function with it prints its
+whole input to C's standard output), so a failed solve is known by its answer: the certificate
+refuses it (:func:`hcbf_qp.shield.verdict.fused` then returns None) and the general path
+re-solves it and maps the status; and since a failed conic may stop the graph before the output
+is written, the flag slot is cleared before every call (a stale output is never read).
 """
 
 from __future__ import annotations
@@ -62,7 +65,7 @@ class FusedRegionQP:
     plugin : str
         CasADi conic plugin (``"daqp"``, ``"qpoases"``).
     options : dict
-        Plugin options (``error_on_fail`` is forced on).
+        Plugin options (``error_on_fail`` is forced off: module docstring).
     W : ndarray, shape (m, m)
         Objective weight (SPD).
     limits : tuple of (lower, upper) sequences, optional
@@ -149,7 +152,7 @@ class FusedRegionQP:
             qp = ca.conic(
                 f"{law.name}_fused_qp", plugin,
                 {"h": ca.Sparsity.dense(m, m), "a": ca.Sparsity.dense(1, m)},
-                {**options, "error_on_fail": True},
+                {**options, "error_on_fail": False},
             )
         sol = qp(h=ca.DM(2.0 * W), g=g_m, a=ah_m, lba=-ca.inf, uba=bh_m, lbx=lbx_m, ubx=ubx_m)
         out = ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], ah_m.T, bh_m, rest_m)
@@ -246,6 +249,7 @@ class FusedRegionQP:
                 self._pack(self._zin_mv, 0, *vals)
         except (KeyError, TypeError, ValueError, struct.error):
             return None
+        self._zout_mv[-1] = 0.0  # type: ignore[call-overload]  # a failed conic may stop the graph first
         try:
             t0 = _perf()
             if self._quiet_calls:
@@ -258,10 +262,10 @@ class FusedRegionQP:
             else:
                 self._run()
             self.last_time = _perf() - t0
-        except RuntimeError:  # the QP failed (error_on_fail): the general path reports it
+        except RuntimeError:  # the compiled call raised: the general path reports it
             return None
         o = self._unpack(self._zout_mv)
-        if o[-1] != 1.0:  # irregular: out of range, non-finite, or not a CBF here
+        if o[-1] != 1.0:  # irregular (out of range, non-finite, not a CBF here), or not written
             return None
         return o
 

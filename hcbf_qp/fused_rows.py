@@ -357,8 +357,8 @@ class FusedRowsQP:
         upper = [lim is not None and i < m and bool(np.isfinite(lim.upper[i])) for i in range(k)]
         self.tol = float(sh._tol)
         cert = certificate_function(self.P_list, rr, lower, upper, box, name=f"{sh.name}_fused_rows_cert")
-        c_out = cert(ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], ca.vec(A_m.T), bh_m, g_m, g_m, lbx_m, ubx_m,
-                                ca.DM(H).T.reshape((k * k, 1)), self.tol))
+        c_out = cert(ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], ca.vec(A_m.T), bh_m, g_m, g_m, lbx_m,
+                                ubx_m, ca.DM(H).T.reshape((k * k, 1)), self.tol))
         out = ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], rest_m[: rest_m.numel() - 1], c_out,
                          rest_m[rest_m.numel() - 1])
         with _quiet(be.quiet_setup):
@@ -477,7 +477,8 @@ class FusedRowsQP:
         except (KeyError, TypeError, ValueError, struct.error):
             fb["input"] += 1
             return None
-        self._zout_mv[-1] = 0.0  # a failed conic stops the graph before the output is written: not regular
+        # a failed conic stops the graph before the output is written: not regular
+        self._zout_mv[-1] = 0.0  # type: ignore[call-overload]
         try:
             t0 = _perf()
             if self._quiet_calls:

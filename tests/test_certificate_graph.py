@@ -16,14 +16,14 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from test_fused_rows import CONIC, KINDS, make, outcome, renamed_args
 
 from hcbf_qp.certificate import _certify_lists
 from hcbf_qp.certificate_graph import OUT, CompiledCertificate, certificate_function
 from hcbf_qp.fused_rows import FusedRowsQP
 from hcbf_qp.qp import Status
+from hcbf_qp.shield import Shield
 from hcbf_qp.shield.verdict import fused_rows_certificate
-
-from test_fused_rows import CONIC, KINDS, make, outcome, renamed_args
 
 N = len(OUT)
 
@@ -145,8 +145,8 @@ def test_not_finite_is_refused_by_both_and_worded():
             vec[-1] = bad
             args[slot] = vec
             got = cc(*args)
-            want = _certify_lists(P, args[5], args[0], args[3], args[4], [], [], args[6], args[7], args[1], None,
-                                  args[2], 1e-8)
+            want = _certify_lists(P, args[5], args[0], args[3], args[4], [], [], args[6], args[7], args[1],
+                                  None, args[2], 1e-8)
             assert not got.ok and got.reason == want.reason
             assert f"{part} at {where}" in want.reason, want.reason
             assert cc.raw(*args)[0] == 0.0
@@ -273,7 +273,7 @@ def test_answers_injected_into_the_graph_are_refused_with_the_same_reason(name):
 def test_a_row_not_finite_never_reaches_the_conic(capfd):
     """A NaN or inf in a row is irregular in the graph (it was not: ``e * 0 == 0`` is simplified
     to 1 by CasADi, so the conic was handed the NaN row and printed its inputs)."""
-    sh, ref, argf = make("two_rows_limits", CONIC[0])
+    sh, _ref, argf = make("two_rows_limits", CONIC[0])
     f = sh._fused
     rng = np.random.default_rng(4)
     x, u, p, r = argf(rng, 1)[0]
@@ -282,3 +282,64 @@ def test_a_row_not_finite_never_reaches_the_conic(capfd):
         assert f(x, u, {**p, "alpha": bad}, r, None) is None
     assert f.fallbacks["irregular"] == 2 and not f.fallbacks["solver"]
     assert capfd.readouterr().out == ""
+
+
+def _region_shield():
+    from test_fused_rows import LAW, circle_args
+
+    from hcbf_qp.fused import FusedRegionQP
+
+    sh = Shield([LAW], backend=CONIC[0])
+    ref = Shield([LAW], backend=CONIC[0])
+    ref._fused = None
+    assert isinstance(sh._fused, FusedRegionQP)
+    return sh, ref, circle_args
+
+
+def test_fused_region_qp_refuses_a_failed_answer_quietly_and_never_reads_a_stale_output(capfd):
+    """FusedRegionQP runs its conic without ``error_on_fail`` (which printed the conic's input on a
+    failure inside the graph): an answer the certificate refuses takes the general path, and an
+    output the graph did not write (the flag slot is cleared first) is never read."""
+    sh, ref, argf = _region_shield()
+    rng = np.random.default_rng(9)
+    args = [a for a in argf(rng, 80) if not isinstance(outcome(ref, a), str)]
+    active = [a for a in args if np.abs(outcome(ref, a).u_b).max() > 1e-3]
+    assert len(active) >= 10
+    good = sh._fused
+    capfd.readouterr()
+    real = ca.conic
+
+    def nan_conic(name, plugin, spec, opts):
+        assert opts["error_on_fail"] is False
+        qp = real(name, plugin, spec, opts)
+        names_in = qp.name_in()
+        ins = [ca.MX.sym(nm, qp.sparsity_in(nm)) for nm in names_in]
+        out = qp.call(dict(zip(names_in, ins)))
+        out["x"] = out["x"] * math.nan  # a failed solve's answer
+        return ca.Function(name, ins, [out[nm] for nm in qp.name_out()], names_in, qp.name_out())
+
+    ca.conic = nan_conic
+    try:
+        sh._fused = sh._make_fused()
+    finally:
+        ca.conic = real
+    for a in active:
+        got, want = sh.step(*a), ref.step(*a)
+        assert got.message != "fused" and got.status is want.status
+        np.testing.assert_allclose(got.u_b, want.u_b, atol=1e-9)
+    assert capfd.readouterr().out == ""
+    sh._fused = good
+    sh.step(*active[0])  # leaves this step's output in the buffer
+    good._run = lambda: None  # the graph "stopped" without writing its output
+    got = sh.step(*active[1])
+    want = ref.step(*active[1])
+    assert got.message != "fused"
+    np.testing.assert_allclose(got.u_b, want.u_b, atol=1e-9)
+    assert [r.b for r in got.rows] == [r.b for r in want.rows]
+
+
+def test_a_region_row_in_limits_takes_the_rows_graph():
+    from test_fused_rows import BOX, LAW
+
+    sh = Shield([LAW], backend=CONIC[0], **BOX)
+    assert isinstance(sh._fused, FusedRowsQP) and sh.fused_error == ""

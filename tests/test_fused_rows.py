@@ -87,6 +87,7 @@ KINDS = {
     "two_rows_limits": (lambda: [ZeroingBarrier(disc(), 1.0), ZeroingBarrier(core(), 5.0)], {**BOX, **SHARED},
                         circle_args),
     "region_and_zeroing": (lambda: [LAW, ZeroingBarrier(disc(), 1.0)], SHARED, circle_args),
+    "region_limits": (lambda: [LAW], BOX, circle_args),
     "soft_l2": (lambda: [ZeroingBarrier(disc(), 1.0)], {"soft": {"disc": 50.0}}, circle_args),
     "soft_l1_two_rows": (lambda: [ZeroingBarrier(disc(), 1.0), ZeroingBarrier(core(), 5.0)],
                          {**SHARED, **BOX, "soft": {"disc": 30.0}, "slack_kind": "l1"}, circle_args),

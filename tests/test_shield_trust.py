@@ -150,28 +150,30 @@ def test_closed_form_route_is_certified(monkeypatch):
 
 @pytest.mark.skipif("casadi_daqp" not in AVAILABLE, reason="the fused route needs casadi_daqp")
 @pytest.mark.parametrize("limits", [None, InputLimits.symmetric(5.0, 2)])
-def test_fused_route_is_certified(limits):
+def test_fused_route_is_certified(limits, monkeypatch):
     sh = Shield(LAW, backend="casadi_daqp", input_limits=limits)
     assert sh._fused is not None
     good = run(sh)
     assert good.status is Status.OPTIMAL and good.message == "fused"
-    real = sh._fused
-    m = sh.m
+    assert np.abs(good.u_b).max() > 0.1  # an active row: moving x moves it off the optimum
+    real = ca.conic
 
-    class Liar:
-        """The fused Function's outputs with x moved off the optimum (multipliers kept)."""
+    def lying_conic(name, plugin, spec, opts):
+        """The conic's answer moved off the optimum inside the compiled graph (multipliers kept)."""
+        qp = real(name, plugin, spec, opts)
+        names_in = qp.name_in()
+        ins = [ca.MX.sym(nm, qp.sparsity_in(nm)) for nm in names_in]
+        out = qp.call(dict(zip(names_in, ins)))
+        out["x"] = out["x"] * 1.5
+        return ca.Function(name, ins, [out[nm] for nm in qp.name_out()], names_in, qp.name_out())
 
-        def __init__(self):
-            self.m, self.last_time = m, 0.0
-
-        def __call__(self, *a):
-            o = list(real(*a))
-            o[0] *= 1.5
-            return tuple(o)
-
-    sh._fused = Liar()
+    monkeypatch.setattr(ca, "conic", lying_conic)
+    sh._fused = sh._make_fused()  # the general path's workspace keeps the real conic
+    monkeypatch.undo()
     sol = run(sh)
-    assert sol.status is Status.OPTIMAL_INACCURATE and "claimed optimal but is not" in sol.message
+    # the certificate refuses it; the general path solves the step again (never OPTIMAL on the lie)
+    assert sol.message != "fused" and sol.status is Status.OPTIMAL
+    np.testing.assert_allclose(sol.u_b, good.u_b, atol=1e-9)
 
 
 def test_build_problem_certifies_every_backend_answer():

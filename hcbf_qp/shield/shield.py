@@ -334,8 +334,10 @@ class Shield:
     def _make_fused(self) -> Any:
         """The one-Function step on a CasADi conic, where it applies (else None: the general path).
 
-        A lone RegionLaw row: :class:`~hcbf_qp.fused.FusedRegionQP`; every other shield whose
-        sources are all :func:`~hcbf_qp.fused_rows.fusable`: :class:`~hcbf_qp.fused_rows.FusedRowsQP`.
+        A lone RegionLaw row without input limits: :class:`~hcbf_qp.fused.FusedRegionQP`; every
+        other shield whose sources are all :func:`~hcbf_qp.fused_rows.fusable` (a RegionLaw in
+        limits too: its certificate is computed in the graph):
+        :class:`~hcbf_qp.fused_rows.FusedRowsQP`.
         ``self._fused_verdict`` is the matching certificate step of :mod:`~hcbf_qp.shield.verdict`.
         """
         from ..region import RegionLaw
@@ -346,7 +348,8 @@ class Shield:
         """Why a shield on a CasADi conic backend has no fused step (empty when it has one)."""
         if self._closed or not isinstance(self._backend, _CasadiConicBackend):
             return None
-        if len(self.sources) == 1 and isinstance(self.sources[0], RegionLaw) and not self.soft:
+        if len(self.sources) == 1 and isinstance(self.sources[0], RegionLaw) and not self.soft \
+                and self.limits is None:
             from ..fused import FusedRegionQP
 
             limits = None if self.limits is None else (self.limits.lower, self.limits.upper)

@@ -192,8 +192,12 @@ def closed_form(
                     0.0, rv, "", message, sh, ul, uref)
 
 
-def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution:
-    """The Solution of a fused step's outputs (x, multipliers, the equilibrated and the own row).
+def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution | None:
+    """The Solution of a fused step's outputs (x, multipliers, the equilibrated and the own row), or None.
+
+    None when the certificate refuses the answer: the conic runs without ``error_on_fail``, so
+    a failed solve is known by its answer alone, and the shield's general path solves the step
+    again and reports it (status, policy).
 
     Parameters
     ----------
@@ -227,17 +231,17 @@ def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | No
                                 sh.backend_name, _OPTIMAL, f.last_time, [(list(o[ka : ka + m]), o[ka + m])],
                                 "", "fused", sh, ul, uref)
         cert = _certify_row(sh._Pn_list, q, x, ah, bh, lam, sh._tol, sh._pmax_n, pdiag)
-        if cert.ok:
-            status, message = _OPTIMAL, "fused"
-        else:
-            status, message = status_of(cert, "fused")
-        return Solution(_array(x), status, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
-                        _OPTIMAL, f.last_time, [(list(o[ka : ka + m]), o[ka + m])], "", message, sh, ul, uref)
+        if not cert.ok:  # a failed or inaccurate solve (no error_on_fail): the general path
+            return None
+        return Solution(_array(x), _OPTIMAL, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
+                        _OPTIMAL, f.last_time, [(list(o[ka : ka + m]), o[ka + m])], "", "fused", sh, ul, uref)
     lb = [lo - c for lo, c in zip(lim.lower, ul)]
     ubd = [hi - c for hi, c in zip(lim.upper, ul)]
     cert = _certify_lists(sh._Pn_list, q, list(x), [list(ah)], [bh], [], [], lb, ubd, [lam], None,
                           list(o[m + 1 : 2 * m + 1]), sh._tol)
-    status, message = status_of(cert, "fused")
+    if not cert.ok:
+        return None
+    status, message = _OPTIMAL, "fused"
     act = list(sh._row0) if cert.active else []
     act += [f"u_min[{i}]" for i in cert.active_lower]
     act += [f"u_max[{i}]" for i in cert.active_upper]
@@ -277,7 +281,8 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
     if f.one_row:  # one hard row, no limits, no slack
         o_a = f.one_row[3]
         return Solution(_array(o[:m]), _OPTIMAL, f.active_names(o[f.cert_at + 6]), {}, 0.0, sh.backend_name,
-                        _OPTIMAL, f.last_time, [(list(o[o_a : o_a + m]), o[o_a + m])], "", "fused", sh, ul, uref)
+                        _OPTIMAL, f.last_time, [(list(o[o_a : o_a + m]), o[o_a + m])], "", "fused", sh, ul,
+                        uref)
     rv = []
     for s0, s1, bj in f.rows_at:
         rv.append((list(o[s0:s1]), o[bj]))
@@ -297,7 +302,9 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
                     f.last_time, rv, "", "fused", sh, ul, uref)
 
 
-def fused_rows_certificate(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Certificate:
+def fused_rows_certificate(
+    sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None
+) -> Certificate:
     """What :func:`~hcbf_qp.certificate._certify_lists` says of a fused step's answer (the reference).
 
     The general routine on the equilibrated rows, slack columns, bounds and multipliers of a
