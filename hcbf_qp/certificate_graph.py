@@ -274,7 +274,7 @@ class CompiledCertificate:
     def raw(
         self, x: Sequence[float], z: Sequence[float], z_box: Sequence[float] | None,
         G: Sequence[Sequence[float]], h: Sequence[float], q: Sequence[float], lb: Sequence[float] | None,
-        ub: Sequence[float] | None, tol: float,
+        ub: Sequence[float] | None, tol: float, P: Sequence[Sequence[float]] | None = None,
     ) -> tuple[float, ...]:
         """The Function's output for these values (:data:`OUT`, then the flags).
 
@@ -282,6 +282,8 @@ class CompiledCertificate:
         ----------
         x, z, z_box, G, h, q, lb, ub, tol
             As :meth:`__call__`.
+        P : sequence of sequence of float, optional
+            The Hessian of this call (default: the one given at construction).
         """
         k = self.k
         vals = [*x, *z, *(z_box if z_box is not None else [0.0] * k)]
@@ -292,7 +294,11 @@ class CompiledCertificate:
         vals += q
         vals += lb if lb is not None else [-math.inf] * k
         vals += ub if ub is not None else [math.inf] * k
-        vals += self._P_flat
+        if P is None:
+            vals += self._P_flat
+        else:
+            for row in P:
+                vals += row
         vals.append(tol)
         self._pack(self._zin_mv, 0, *vals)
         self._run()

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from test_fused_rows import CONIC, KINDS, make, outcome, renamed_args
 
+from hcbf_qp import solvers
 from hcbf_qp.certificate import _certify_lists
 from hcbf_qp.certificate_graph import OUT, CompiledCertificate, certificate_function
 from hcbf_qp.fused_rows import FusedRowsQP
@@ -343,3 +344,51 @@ def test_a_region_row_in_limits_takes_the_rows_graph():
 
     sh = Shield([LAW], backend=CONIC[0], **BOX)
     assert isinstance(sh._fused, FusedRowsQP) and sh.fused_error == ""
+
+
+NATIVE = [b for b in ("daqp_native", "osqp_native") if b in solvers.available_backends()]
+KERNEL_KINDS = ["limits", "two_rows_limits", "region_and_zeroing", "soft_l2", "soft_l1_two_rows"]
+
+
+@pytest.mark.parametrize("backend", [*NATIVE, CONIC[0]])
+@pytest.mark.parametrize("kind", KERNEL_KINDS)
+def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_ones(kind, backend):
+    """The kernel routes try the solver's multipliers in the compiled certificate first: where it
+    accepts, the general routine with recovered multipliers accepts too, with the same active
+    set (the Solution's fields); where it refuses, the recovered certificate is the verdict."""
+    from types import SimpleNamespace
+
+    from hcbf_qp.errors import HcbfError
+    from hcbf_qp.shield import verdict
+    from hcbf_qp.shield.assemble import load
+
+    srcs, opts, argf = KINDS[kind]
+    sh = Shield(srcs(), backend=backend, **opts)
+    kern = sh._kernel
+    rng = np.random.default_rng(3)
+    lim = sh.limits
+    lo, hi = (None, None) if lim is None else (lim.lower, lim.upper)
+    given = 0
+    for x, u, p, r in argf(rng, 300):
+        try:
+            rows = sh._rows(x, u, p, r)
+        except HcbfError:
+            continue
+        load(kern, sh._layout, rows, u, None)
+        res = kern.solve_raw()
+        if res[1] is None:
+            continue
+        got = verdict.kernel_certificate(kern, res[1], rows, lo, hi, u, sh._tol)
+        blind = SimpleNamespace(P_list=kern.P_list, q_list=kern.q_list, slack_rows=kern.slack_rows,
+                                cert_pmax=kern.cert_pmax, cert_pdiag=kern.cert_pdiag)
+        want = verdict.kernel_certificate(blind, res[1], rows, lo, hi, u, sh._tol)
+        assert want.recovered
+        if not got.recovered:
+            given += 1
+            assert got.ok and want.ok, (got, want)
+            assert (got.active, got.active_lower, got.active_upper) == (
+                want.active, want.active_lower, want.active_upper)
+            assert got.primal == want.primal
+        else:
+            assert got == want
+    assert given >= 50 or (backend == "osqp_native" and kind != "region_and_zeroing"), given

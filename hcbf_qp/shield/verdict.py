@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..certificate import Certificate, _certify_lists, _certify_row, _residuals2
+from ..certificate_graph import CompiledCertificate
 from ..qp import Status
 from .assemble import L1_REG, row_scale
 from .solution import Solution
@@ -101,7 +102,32 @@ def kernel_certificate(
             for i in range(m):
                 lb[i] = lower[i] - ul[i]
                 ub[i] = upper[i] - ul[i]
+    z = getattr(kern, "z_rows", None)
+    zb = getattr(kern, "z_box", None)
+    if z is not None and len(z) == len(rv) and (lb is None or zb is not None):
+        # the solver's multipliers (on the equilibrated rows: z / row_scale in the rows' own units),
+        # certified by the compiled certificate; kept only if it accepts (else recovered below)
+        cc = _compiled(kern, len(rv), lb, ub)
+        zo = [zj / row_scale(a, b) for zj, (a, b) in zip(z, rv)]
+        o = cc.raw(x, zo, zb if lb is not None else None, G, h, kern.q_list, lb, ub, tol, kern.P_list)
+        if o[0] == 1.0:
+            return cc.certificate(o, zo, zb if lb is not None else None, tol)
     return _certify_lists(kern.P_list, kern.q_list, x, G, h, [], [], lb, ub, None, None, None, tol)
+
+
+def _compiled(kern: Any, r: int, lb: list[float] | None, ub: list[float] | None) -> CompiledCertificate:
+    """The kernel's :class:`~hcbf_qp.certificate_graph.CompiledCertificate` for a bound pattern (cached)."""
+    key = (r, None if lb is None else tuple(v > -_INF for v in lb), None if ub is None else
+           tuple(v < _INF for v in ub))
+    cache = getattr(kern, "_compiled_certificates", None)
+    if cache is None:
+        cache = kern._compiled_certificates = {}
+    cc = cache.get(key)
+    if cc is None:
+        k = len(kern.P_list)
+        cc = cache[key] = CompiledCertificate(kern.P_list, r, key[1] or (False,) * k, key[2] or (False,) * k,
+                                              lb is not None)
+    return cc
 
 
 def kernel(
