@@ -46,7 +46,9 @@ in :attr:`FusedRowsQP.fallbacks` by reason:
   failed solve is known by its answer alone; the general path solves the step again, maps the
   status and applies the policy;
 * ``"solver"``: the compiled call raised, or stopped before it wrote its output (the flag slot
-  is cleared before each call, so that a stale output from the previous step is never read).
+  is cleared and the verdict slot marked unwritten before each call, so that a stale output
+  from the previous step is never read: a qpOASES conic that fails on an infeasible problem
+  stops the graph after the rows' flag is written and before the certificate runs).
 """
 
 from __future__ import annotations
@@ -210,12 +212,16 @@ class FusedRowsQP:
     fallbacks : collections.Counter
         Steps sent to the general path, by reason (module docstring).
     layout : dict of str to slice
-        Where each output lies in the output tuple: ``x`` (``k = m +`` soft rows), ``lam_a``
-        (r), ``lam_x`` (k), ``a_hat`` (r*m, row by row), ``b_hat`` (r), ``inv_scale`` (r: the
-        slack column of each equilibrated row is ``-inv_scale``), ``a`` (r*m), ``b`` (r: the rows
-        as the sources give them), ``cert`` (the certificate of the answer, computed in the same
-        call: :data:`hcbf_qp.certificate_graph.OUT`, then the active flags of the rows, the lower
-        and the upper bounds) and the flag (last).
+        Where each output lies in the output tuple: ``flag`` (1 regular, -1 not, 0 the graph
+        did not finish), ``ok`` and ``code`` (the certificate's verdict and active-set code),
+        ``x`` (``k = m +`` soft rows), ``a`` (r*m), ``b`` (r: the rows as the sources give
+        them), then, beyond what a step reads, ``lam_a`` (r), ``lam_x`` (k), ``a_hat`` (r*m, row
+        by row), ``b_hat`` (r), ``inv_scale`` (r: the slack column of each equilibrated row is
+        ``-inv_scale``) and ``cert`` (the certificate of the answer, computed in the same call:
+        :data:`hcbf_qp.certificate_graph.OUT`, then the active flags of the rows, the lower and
+        the upper bounds).
+    n_read : int
+        How many outputs a step unpacks (through ``b``).
     tol : float
         The certificate's tolerance (the shield's, ten times the backend's).
     last_time : float
@@ -336,10 +342,10 @@ class FusedRowsQP:
         post = ca.Function(
             f"{sh.name}_fused_rows", [zs],
             [ca.densify(A), ca.vertcat(*bh), g, lbx, ubx,
-             ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b, flag)],
+             ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs]), ca.vertcat(*flat_a, *rows_b), flag],
         )
         zm = ca.MX.sym("zm", n_in)
-        A_m, bh_m, g_m, lbx_m, ubx_m, rest_m = post(zm)
+        A_m, bh_m, g_m, lbx_m, ubx_m, eq_m, own_m, flag_m = post(zm)
         with _quiet(be.quiet_setup):
             qp = ca.conic(
                 f"{sh.name}_fused_rows_qp", be.plugin,
@@ -359,8 +365,9 @@ class FusedRowsQP:
         cert = certificate_function(self.P_list, rr, lower, upper, box, name=f"{sh.name}_fused_rows_cert")
         c_out = cert(ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], ca.vec(A_m.T), bh_m, g_m, g_m, lbx_m,
                                 ubx_m, ca.DM(H).T.reshape((k * k, 1)), self.tol))
-        out = ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], rest_m[: rest_m.numel() - 1], c_out,
-                         rest_m[rest_m.numel() - 1])
+        # what the verdict reads first (one short unpack), the rest after it
+        out = ca.vertcat(flag_m, c_out[0], c_out[CERT_OUT.index("code")], sol["x"], own_m, sol["lam_a"],
+                         sol["lam_x"], eq_m, c_out)
         with _quiet(be.quiet_setup):
             self.function = ca.Function(f"{sh.name}_fused_rows_step", [zm], [out])
         self._zin = np.zeros(self.function.nnz_in(0))
@@ -372,7 +379,10 @@ class FusedRowsQP:
         self._buf = buf  # keeps the raw pointers alive with the arrays
         self._run = trig
         self._pack = struct.Struct(f"{self._zin.size}d").pack_into
-        self._unpack = struct.Struct(f"{self._zout.size}d").unpack_from
+        self._unpack_all = struct.Struct(f"{self._zout.size}d").unpack_from
+        self.n_read = 3 + k + rr * m + rr
+        """How many outputs a step reads (``flag, ok, code, x, a, b``; :attr:`layout`)."""
+        self._unpack = struct.Struct(f"{self.n_read}d").unpack_from
         self._zin_mv = memoryview(self._zin)  # type: ignore[arg-type]
         self._zout_mv = memoryview(self._zout)  # type: ignore[arg-type]
         self._np = len(self._pspec)
@@ -382,16 +392,18 @@ class FusedRowsQP:
         self.fallbacks: Counter[str] = Counter()
         o = 0
         self.layout: dict[str, slice] = {}
-        for nm, size in (("x", k), ("lam_a", rr), ("lam_x", k), ("a_hat", rr * m), ("b_hat", rr),
-                         ("inv_scale", rr), ("a", rr * m), ("b", rr), ("cert", len(CERT_OUT) + rr + 2 * k)):
+        for nm, size in (("flag", 1), ("ok", 1), ("code", 1), ("x", k), ("a", rr * m), ("b", rr),
+                         ("lam_a", rr), ("lam_x", k), ("a_hat", rr * m), ("b_hat", rr), ("inv_scale", rr),
+                         ("cert", len(CERT_OUT) + rr + 2 * k)):
             self.layout[nm] = slice(o, o + size)
             o += size
         L = self.layout
         self.cert_at = L["cert"].start
+        """Where the certificate's whole output (:data:`hcbf_qp.certificate_graph.OUT`, then its
+        flags) starts in :meth:`output`."""
         o_a, o_b = L["a"].start, L["b"].start
         self.rows_at = tuple((o_a + j * m, o_a + (j + 1) * m, o_b + j) for j in range(rr))
         """Where each row ``(a, b)`` as its source gave it lies: ``(start of a, end of a, b)``."""
-        """Where the certificate's output (:data:`hcbf_qp.certificate_graph.OUT`) starts."""
         self._names = tuple(sh.row_names)
         self._active: dict[float, tuple[str, ...]] = {}
         self.one_row: tuple[int, ...] | None = (
@@ -451,7 +463,7 @@ class FusedRowsQP:
         self, x: list[float], u_c: list[float], params: dict[str, Any], rates: dict[str, Any],
         u_ref: list[float] | None,
     ) -> tuple[float, ...] | None:
-        """The step's output tuple (:attr:`layout`), or None: the general path (counted).
+        """The step's first :attr:`n_read` outputs (:attr:`layout`), or None: the general path (counted).
 
         Parameters
         ----------
@@ -477,8 +489,11 @@ class FusedRowsQP:
         except (KeyError, TypeError, ValueError, struct.error):
             fb["input"] += 1
             return None
-        # a failed conic stops the graph before the output is written: not regular
-        self._zout_mv[-1] = 0.0  # type: ignore[call-overload]
+        # a failed conic stops the graph: the flag (written by the rows' function, before the
+        # conic) cleared, and the verdict (written only by the certificate, after it) marked unwritten
+        mv = self._zout_mv
+        mv[0] = 0.0  # type: ignore[call-overload]
+        mv[1] = -1.0  # type: ignore[call-overload]
         try:
             t0 = _perf()
             if self._quiet_calls:
@@ -494,8 +509,13 @@ class FusedRowsQP:
         except RuntimeError:  # the QP failed (error_on_fail): the general path reports it
             fb["solver"] += 1
             return None
-        o: tuple[float, ...] = self._unpack(self._zout_mv)
-        if o[-1] != 1.0:
-            fb["irregular" if o[-1] == -1.0 else "solver"] += 1
+        o: tuple[float, ...] = self._unpack(mv)
+        if o[0] != 1.0 or o[1] == -1.0:
+            fb["irregular" if o[0] == -1.0 else "solver"] += 1
             return None
         return o
+
+    def output(self) -> tuple[float, ...]:
+        """Every output of the last call (:attr:`layout`); a step reads only the first :attr:`n_read`."""
+        out: tuple[float, ...] = self._unpack_all(self._zout_mv)
+        return out

@@ -179,11 +179,12 @@ def test_fused_graph_certificate_is_the_general_routine_on_every_kind(kind):
     for a in (argf or renamed_args)(rng, 1500):
         x, u, p, r = a
         uref = reference_of(sh, a)
-        o = f(x, u, p, r, uref)
-        if o is None:
+        if f(x, u, p, r, uref) is None:
             continue
+        o = f.output()
         want = fused_rows_certificate(sh, o, u, uref)
         agree(o[f.cert_at :], want, f.r, f.k, box)
+        assert (o[1], o[2]) == (o[f.cert_at], o[f.cert_at + 6])  # the verdict and code a step reads
         n[want.ok] += 1
         if want.ok:  # the Solution's certificate fields: status, active rows and bounds
             sol = sh.step(*a, u_ref=uref)
@@ -250,9 +251,9 @@ def test_answers_injected_into_the_graph_are_refused_with_the_same_reason(name):
     box = sh.limits is not None or bad.k > bad.m
     for a in argf(rng, 60):
         uref = reference_of(sh, a)
-        o = bad(*a, uref)
-        if o is None:
+        if bad(*a, uref) is None:
             continue
+        o = bad.output()
         want = fused_rows_certificate(sh, o, a[1], uref)
         agree(o[bad.cert_at :], want, bad.r, bad.k, box)
         if want.ok:
@@ -392,3 +393,23 @@ def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_on
         else:
             assert got == want
     assert given >= 50 or (backend == "osqp_native" and kind != "region_and_zeroing"), given
+
+
+@pytest.mark.skipif("casadi_qpoases" not in solvers.available_backends(), reason="needs casadi_qpoases")
+def test_a_graph_stopped_by_a_failed_conic_is_never_read_as_certified():
+    """qpOASES fails on an infeasible step and stops the graph after the rows' flag is written and
+    before the certificate runs: the previous step's certified answer is still in the buffer (a
+    stale pair that certifies against itself); the unwritten verdict slot sends it on."""
+    sh, ref, argf = make("two_rows_limits", "casadi_qpoases")
+    f = sh._fused
+    rng = np.random.default_rng(0)
+    args = argf(rng, 400)
+    outcomes = [outcome(ref, a) for a in args]
+    feasible = [a for a, s in zip(args, outcomes) if not isinstance(s, str) and s.status is Status.OPTIMAL]
+    infeasible = [a for a, s in zip(args, outcomes) if isinstance(s, str)]
+    assert feasible and len(infeasible) >= 3
+    for bad in infeasible[:5]:
+        assert sh.step(*feasible[0]).message == "fused"  # a certified output left in the buffer
+        before = f.fallbacks["solver"] + f.fallbacks["uncertified"]
+        assert outcome(sh, bad) == outcome(ref, bad)
+        assert f.fallbacks["solver"] + f.fallbacks["uncertified"] == before + 1

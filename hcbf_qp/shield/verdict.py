@@ -293,39 +293,38 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
     sh : Shield
         The shield of the step (its options, workspaces and names).
     o : tuple of float
-        The fused Function's outputs (:attr:`hcbf_qp.fused_rows.FusedRowsQP.layout`).
+        The fused step's outputs it read (:attr:`hcbf_qp.fused_rows.FusedRowsQP.layout`, the first
+        ``n_read``).
     ul : list of float
         The nominal input :math:`u_c`.
     uref : list of float or None
         The reference input (``objective="reference"``), else None.
     """
     f = sh._fused
-    if o[f.cert_at] != 1.0:  # the certificate in the graph refused the answer
+    if o[1] != 1.0:  # the certificate in the graph refused the answer
         f.fallbacks["uncertified"] += 1
         return None
     m = f.m
     if f.one_row:  # one hard row, no limits, no slack
-        o_a = f.one_row[3]
-        return Solution(_array(o[:m]), _OPTIMAL, f.active_names(o[f.cert_at + 6]), {}, 0.0, sh.backend_name,
+        o_a = 3 + m  # x (m), then the row
+        return Solution(_array(o[3:o_a]), _OPTIMAL, f.active_names(o[2]), {}, 0.0, sh.backend_name,
                         _OPTIMAL, f.last_time, [(list(o[o_a : o_a + m]), o[o_a + m])], "", "fused", sh, ul,
                         uref)
     rv = []
     for s0, s1, bj in f.rows_at:
         rv.append((list(o[s0:s1]), o[bj]))
-    active = f.active_names(o[f.cert_at + 6])
     slack: dict[str, float] = {}
     penalty = 0.0
-    x = o
     if f.k > m:
         names = sh.row_names
         l2 = sh.slack_kind == "l2"
         for col, j in enumerate(f.soft_idx):
-            sj = max(x[m + col], 0.0)
+            sj = max(o[3 + m + col], 0.0)
             slack[names[j]] = sj
             rho = f.slack_weights[col]
             penalty += rho * sj * sj if l2 else rho * (sj + L1_REG * sj * sj)
-    return Solution(_array(o[:m]), _OPTIMAL, active, slack, penalty, sh.backend_name, _OPTIMAL,
-                    f.last_time, rv, "", "fused", sh, ul, uref)
+    return Solution(_array(o[3 : 3 + m]), _OPTIMAL, f.active_names(o[2]), slack, penalty, sh.backend_name,
+                    _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
 
 
 def fused_rows_certificate(
@@ -342,7 +341,7 @@ def fused_rows_certificate(
     sh : Shield
         The shield of the step.
     o : tuple of float
-        The fused Function's outputs.
+        Every output of the fused Function (:meth:`hcbf_qp.fused_rows.FusedRowsQP.output`).
     ul : list of float
         The nominal input.
     uref : list of float or None
@@ -351,7 +350,7 @@ def fused_rows_certificate(
     f = sh._fused
     m, k, r = f.m, f.k, f.r
     L = f.layout
-    x = o[:k]
+    x = o[L["x"]]
     lam = o[L["lam_a"]]
     ah = o[L["a_hat"]]
     bh = o[L["b_hat"]]
