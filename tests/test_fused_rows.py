@@ -371,10 +371,10 @@ def test_direct_kernel_failure_takes_the_slow_route():
 
 @pytest.mark.parametrize("weight", [None, [3.0, 0.5], [[2.0, 0.4], [0.4, 1.0]]])
 def test_row_in_box_shortcut_is_the_general_certificate(weight):
-    """With no bound multiplier, the one-row-in-a-box shortcut accepts exactly what
-    _certify_lists accepts, with the same active rows and bounds (near-boundary answers included)."""
+    """With no bound multiplier, the one-row-in-a-box shortcut of the kernel routes accepts exactly
+    what _certify_lists accepts, every field the same (near-boundary answers included)."""
     from hcbf_qp.certificate import _certify_lists
-    from hcbf_qp.shield.verdict import _row_box_certificate, _row_in_box
+    from hcbf_qp.shield.verdict import _row_box_certificate
 
     rng = np.random.default_rng(0 if weight is None else len(weight))
     agree = {True: 0, False: 0}
@@ -408,15 +408,10 @@ def test_row_in_box_shortcut_is_the_general_certificate(weight):
             lb = [lo[i] - ul[i] for i in range(2)]
             ub = [hi[i] - ul[i] for i in range(2)]
             full = _certify_lists(sh._Pn_list, q, x, [a], [b], [], [], lb, ub, [z], None, [0.0, 0.0], tol)
-            got = _row_in_box(sh, q, x, a, b, z, sh.limits, ul, tol)
-            assert (got is not None) == full.ok, (x, a, b, z, full)
+            short = _row_box_certificate(sh._Pn_list, q, x, a, b, z, tol, sh._pmax_n, sh._pdiag_n, lb, ub)
+            assert (short is not None) == full.ok, (x, a, b, z, full)
             agree[full.ok] += 1
             if full.ok:
-                want = [sh.row_names[0]] if full.active else []
-                want += [f"u_min[{i}]" for i in full.active_lower]
-                want += [f"u_max[{i}]" for i in full.active_upper]
-                assert list(got[0]) == want
-                short = _row_box_certificate(sh._Pn_list, q, x, a, b, z, tol, sh._pmax_n, sh._pdiag_n, lb, ub)
                 assert short == full, (short, full)  # every field, bit for bit
     assert agree[True] > 100 and agree[False] > 100, agree
 

@@ -419,18 +419,3 @@ def _row_box_certificate(
         True, primal, cert.stationarity, cert.dual_sign, cert.complementarity, tol, cert.scale, "",
         (z,), (), (0.0,) * len(x), False, cert.active, tuple(alo), tuple(aup),
     ))
-
-
-def _row_in_box(
-    sh: Any, q: list[float], x: Any, a: Any, b: float, z: float, lim: Any, ul: list[float], tol: float,
-) -> tuple[tuple[str, ...]] | None:
-    """:func:`_row_box_certificate` of a fused step: ``(active names,)`` or None."""
-    lb = [lo - c for lo, c in zip(lim.lower, ul)]
-    ub = [hi - c for hi, c in zip(lim.upper, ul)]
-    cert = _row_box_certificate(sh._Pn_list, q, x, a, b, z, tol, sh._pmax_n, sh._pdiag_n, lb, ub)
-    if cert is None:
-        return None
-    act = list(sh._row0) if cert.active else []
-    act += [f"u_min[{i}]" for i in cert.active_lower]
-    act += [f"u_max[{i}]" for i in cert.active_upper]
-    return (tuple(act),)
