@@ -380,8 +380,10 @@ class FusedRowsQP:
         self._run = trig
         self._pack = struct.Struct(f"{self._zin.size}d").pack_into
         self._unpack_all = struct.Struct(f"{self._zout.size}d").unpack_from
-        self.n_read = 3 + k + rr * m + rr
-        """How many outputs a step reads (``flag, ok, code, x, a, b``; :attr:`layout`)."""
+        self._code_exact = rr + 2 * k <= 52  # the active-set code is an exact integer in a double
+        self.n_read = 3 + k + rr * m + rr if self._code_exact else self._zout.size
+        """How many outputs a step reads (``flag, ok, code, x, a, b``, or all of them where the
+        rows and bounds are too many for the active-set code; :attr:`layout`)."""
         self._unpack = struct.Struct(f"{self.n_read}d").unpack_from
         self._zin_mv = memoryview(self._zin)  # type: ignore[arg-type]
         self._zout_mv = memoryview(self._zout)  # type: ignore[arg-type]
@@ -412,6 +414,23 @@ class FusedRowsQP:
         )
         """Offsets ``(lam_a, a_hat, b_hat, a, b)`` for one hard row without limits (its verdict's
         shortcut), else None."""
+
+    def active(self, o: tuple[float, ...]) -> tuple[str, ...]:
+        """The active rows and bounds of a step's outputs ``o`` (its code, or its flags).
+
+        Parameters
+        ----------
+        o : tuple of float
+            What the step returned (its first :attr:`n_read` outputs).
+        """
+        if self._code_exact:
+            return self.active_names(o[2])
+        r, k, m = self.r, self.k, self.m
+        at = self.cert_at + len(CERT_OUT)
+        fl = o[at : at + r + 2 * k]
+        return tuple([nm for j, nm in enumerate(self._names) if fl[j] == 1.0]
+                     + [f"u_min[{i}]" for i in range(m) if fl[r + i] == 1.0]
+                     + [f"u_max[{i}]" for i in range(m) if fl[r + k + i] == 1.0])
 
     def active_names(self, code: float) -> tuple[str, ...]:
         """The active rows and bounds (``u_min[i]``, ``u_max[i]``) of the certificate's ``code``.

@@ -413,3 +413,34 @@ def test_a_graph_stopped_by_a_failed_conic_is_never_read_as_certified():
         before = f.fallbacks["solver"] + f.fallbacks["uncertified"]
         assert outcome(sh, bad) == outcome(ref, bad)
         assert f.fallbacks["solver"] + f.fallbacks["uncertified"] == before + 1
+
+
+def test_many_rows_read_the_active_flags_instead_of_the_code():
+    """More rows and bounds than the bits of a double's integer: the step reads the flags."""
+    from test_fused_rows import SHARED, disc
+
+    from hcbf_qp.barrier import ZeroingBarrier
+
+    rows = [ZeroingBarrier(disc(f"d{j}"), 1.0 + 0.1 * j) for j in range(50)]
+    sh = Shield(rows, backend=CONIC[0], input_limits=([-3.0, -3.0], [3.0, 3.0]), **SHARED)
+    ref = Shield(rows, backend=CONIC[0], input_limits=([-3.0, -3.0], [3.0, 3.0]), **SHARED)
+    ref._fused = None
+    f = sh._fused
+    assert isinstance(f, FusedRowsQP) and not f._code_exact and f.n_read == f.output().__len__()
+    rng = np.random.default_rng(2)
+    from test_fused_rows import circle_args
+
+    fused = 0
+    for a in circle_args(rng, 40):
+        s1, s2 = outcome(sh, a), outcome(ref, a)
+        if isinstance(s2, str) or s2.status is not Status.OPTIMAL:
+            continue
+        if s1.message == "fused":
+            fused += 1
+            o = f.output()
+            want = fused_rows_certificate(sh, o, a[1], None)
+            names = [sh.row_names[j] for j in want.active]
+            names += [f"u_min[{i}]" for i in want.active_lower] + [f"u_max[{i}]" for i in want.active_upper]
+            assert list(s1.active_rows) == names
+        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=1e-6)
+    assert fused >= 10, fused

@@ -307,7 +307,7 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
     m = f.m
     if f.one_row:  # one hard row, no limits, no slack
         o_a = 3 + m  # x (m), then the row
-        return Solution(_array(o[3:o_a]), _OPTIMAL, f.active_names(o[2]), {}, 0.0, sh.backend_name,
+        return Solution(_array(o[3:o_a]), _OPTIMAL, f.active(o), {}, 0.0, sh.backend_name,
                         _OPTIMAL, f.last_time, [(list(o[o_a : o_a + m]), o[o_a + m])], "", "fused", sh, ul,
                         uref)
     rv = []
@@ -323,7 +323,7 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
             slack[names[j]] = sj
             rho = f.slack_weights[col]
             penalty += rho * sj * sj if l2 else rho * (sj + L1_REG * sj * sj)
-    return Solution(_array(o[3 : 3 + m]), _OPTIMAL, f.active_names(o[2]), slack, penalty, sh.backend_name,
+    return Solution(_array(o[3 : 3 + m]), _OPTIMAL, f.active(o), slack, penalty, sh.backend_name,
                     _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
 
 
