@@ -56,6 +56,9 @@ scale :math:`S` and ``code`` = :math:`\\sum_j 2^j\\,[\\text{row } j \\text{ acti
 bound}]` (an exact integer in a double while :math:`r + 2k \\le 53`)."""
 
 
+_N_OUT = len(OUT)
+
+
 def _finite(e: Any) -> Any:
     return ca.fabs(e) < ca.inf  # False for +-inf and NaN (``e * 0 == 0`` simplifies to 1)
 
@@ -254,6 +257,8 @@ class CompiledCertificate:
         self.function = certificate_function(P, r, lower, upper, box)
         self.P_list = [[float(v) for v in row] for row in P]
         self._P_flat = [v for row in self.P_list for v in row]
+        self._P_src: Any = None  # the last Hessian given to raw() (its flat copy is _P_flat)
+        self._sets: dict[float, tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]] = {}
         self.k = len(self.P_list)
         self.r = int(r)
         self.lower = tuple(bool(v) for v in lower)
@@ -294,11 +299,12 @@ class CompiledCertificate:
         vals += q
         vals += lb if lb is not None else [-math.inf] * k
         vals += ub if ub is not None else [math.inf] * k
-        if P is None:
-            vals += self._P_flat
-        else:
+        if P is not None and P is not self._P_src:  # a new Hessian (a kernel's weights rewritten)
+            flat: list[float] = []
             for row in P:
-                vals += row
+                flat += row
+            self._P_src, self._P_flat = P, flat
+        vals += self._P_flat
         vals.append(tol)
         self._pack(self._zin_mv, 0, *vals)
         self._run()
@@ -352,13 +358,19 @@ class CompiledCertificate:
             The tolerance it was given.
         """
         k, r = self.k, self.r
-        n = len(OUT)
-        act = tuple(j for j in range(r) if o[n + j] == 1.0)
-        alo: tuple[int, ...] = ()
-        aup: tuple[int, ...] = ()
-        if self.box:
-            alo = tuple(i for i in range(k) if o[n + r + i] == 1.0)
-            aup = tuple(i for i in range(k) if o[n + r + k + i] == 1.0)
-        zb = tuple(float(v) for v in z_box) if (self.box and z_box is not None) else (0.0,) * k
-        return Certificate(True, o[1], o[2], o[3], o[4], float(tol), o[5], "", tuple(float(v) for v in z), (),
-                           zb, False, act, alo, aup)
+        code = o[6]
+        sets = self._sets.get(code) if r + 2 * k <= 52 else None
+        if sets is None:
+            fl = o[_N_OUT : _N_OUT + r + 2 * k]
+            act = tuple([j for j in range(r) if fl[j] == 1.0])
+            alo: tuple[int, ...] = ()
+            aup: tuple[int, ...] = ()
+            if self.box:
+                alo = tuple([i for i in range(k) if fl[r + i] == 1.0])
+                aup = tuple([i for i in range(k) if fl[r + k + i] == 1.0])
+            sets = (act, alo, aup)
+            if r + 2 * k <= 52 and len(self._sets) < 4096:
+                self._sets[code] = sets
+        zb = tuple(z_box) if (self.box and z_box is not None) else (0.0,) * k
+        return tuple.__new__(Certificate, (True, o[1], o[2], o[3], o[4], float(tol), o[5], "", tuple(z), (),
+                                           zb, False, *sets))

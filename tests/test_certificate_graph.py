@@ -354,14 +354,18 @@ KERNEL_KINDS = ["limits", "two_rows_limits", "region_and_zeroing", "soft_l2", "s
 @pytest.mark.parametrize("backend", [*NATIVE, CONIC[0]])
 @pytest.mark.parametrize("kind", KERNEL_KINDS)
 def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_ones(kind, backend):
-    """The kernel routes try the solver's multipliers in the compiled certificate first: where it
-    accepts, the general routine with recovered multipliers accepts too, with the same active
-    set (the Solution's fields); where it refuses, the recovered certificate is the verdict."""
+    """The kernel routes try the solver's multipliers in the compiled certificate first; where it
+    refuses, the recovered certificate is the verdict (every field). Where it accepts, the
+    active set is the recovered certificate's, and where the recovered one refuses (its least
+    squares put weight on a row near, not at, activity: a complementarity failure) the answer
+    is the exact optimum of a brute-force KKT enumeration: the solver's multipliers proved it."""
     from types import SimpleNamespace
 
     from hcbf_qp.errors import HcbfError
     from hcbf_qp.shield import verdict
     from hcbf_qp.shield.assemble import load
+
+    from test_fused_rows import exact_qp
 
     srcs, opts, argf = KINDS[kind]
     sh = Shield(srcs(), backend=backend, **opts)
@@ -369,8 +373,14 @@ def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_on
     rng = np.random.default_rng(3)
     lim = sh.limits
     lo, hi = (None, None) if lim is None else (lim.lower, lim.upper)
-    given = 0
-    for x, u, p, r in argf(rng, 300):
+    given = rescued = 0
+    states = argf(rng, 600)
+    if "RegionLaw" in [type(s).__name__ for s in sh.sources]:  # the cross-check pool: near-boundary cases
+        from hcbf_qp.crosscheck import random_cases
+
+        states += [(list(c.x_a), list(c.u_c), {"x_h": list(c.x_h), "alpha": c.alpha},
+                    {"x_h": list(c.xh_dot), "alpha": c.alpha_dot}) for c in random_cases(1000, seed=0)]
+    for x, u, p, r in states:
         try:
             rows = sh._rows(x, u, p, r)
         except HcbfError:
@@ -386,13 +396,26 @@ def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_on
         assert want.recovered
         if not got.recovered:
             given += 1
-            assert got.ok and want.ok, (got, want)
+            assert got.ok
             assert (got.active, got.active_lower, got.active_upper) == (
                 want.active, want.active_lower, want.active_upper)
             assert got.primal == want.primal
+            if not want.ok:
+                rescued += 1
+                assert "complementarity" in want.reason and "primal" not in want.reason, want.reason
+                if not sh.soft:
+                    prob = sh.build(x, u, p, r)
+                    m = sh.m
+                    xe = exact_qp(prob.P, prob.q, prob.G, prob.h,
+                                  prob.lb if prob.lb is not None else np.full(m, -np.inf),
+                                  prob.ub if prob.ub is not None else np.full(m, np.inf))
+                    assert xe is not None
+                    assert np.abs(np.array(res[1][:m]) - xe).max() <= 100 * sh.tolerance * max(1.0, np.abs(xe).max())
         else:
             assert got == want
     assert given >= 50 or (backend == "osqp_native" and kind != "region_and_zeroing"), given
+    if kind == "region_and_zeroing" and backend != CONIC[0]:
+        assert rescued >= 5, rescued  # the recovered certificate's false refusals are in the pool
 
 
 @pytest.mark.skipif("casadi_qpoases" not in solvers.available_backends(), reason="needs casadi_qpoases")

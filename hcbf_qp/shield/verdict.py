@@ -107,7 +107,12 @@ def kernel_certificate(
     if z is not None and len(z) == len(rv) and (lb is None or zb is not None):
         # the solver's multipliers (on the equilibrated rows: z / row_scale in the rows' own units),
         # certified by the compiled certificate; kept only if it accepts (else recovered below)
-        cc = _compiled(kern, len(rv), lb, ub)
+        if type(lower) is list or type(upper) is list:  # the cache's key: hashable limits
+            lower, upper = tuple(lower), tuple(upper)
+        cache = getattr(kern, "_compiled_certificates", None)
+        cc = None if cache is None else cache.get((len(rv), lower, upper))
+        if cc is None:
+            cc = _compiled(kern, len(rv), lower, upper, lb, ub)
         zo = [zj / row_scale(a, b) for zj, (a, b) in zip(z, rv)]
         o = cc.raw(x, zo, zb if lb is not None else None, G, h, kern.q_list, lb, ub, tol, kern.P_list)
         if o[0] == 1.0:
@@ -115,18 +120,19 @@ def kernel_certificate(
     return _certify_lists(kern.P_list, kern.q_list, x, G, h, [], [], lb, ub, None, None, None, tol)
 
 
-def _compiled(kern: Any, r: int, lb: list[float] | None, ub: list[float] | None) -> CompiledCertificate:
-    """The kernel's :class:`~hcbf_qp.certificate_graph.CompiledCertificate` for a bound pattern (cached)."""
-    key = (r, None if lb is None else tuple(v > -_INF for v in lb), None if ub is None else
-           tuple(v < _INF for v in ub))
+def _compiled(
+    kern: Any, r: int, lower: Any, upper: Any, lb: list[float] | None, ub: list[float] | None
+) -> CompiledCertificate:
+    """The kernel's :class:`~hcbf_qp.certificate_graph.CompiledCertificate` of ``r`` rows in the limits
+    ``lower``, ``upper`` (their finite bounds and the slack columns' lower bounds: ``lb``, ``ub``),
+    built once and kept on the kernel by ``(r, lower, upper)``."""
     cache = getattr(kern, "_compiled_certificates", None)
     if cache is None:
         cache = kern._compiled_certificates = {}
-    cc = cache.get(key)
-    if cc is None:
-        k = len(kern.P_list)
-        cc = cache[key] = CompiledCertificate(kern.P_list, r, key[1] or (False,) * k, key[2] or (False,) * k,
-                                              lb is not None)
+    k = len(kern.P_list)
+    lo_pat = (False,) * k if lb is None else tuple(v > -_INF for v in lb)
+    up_pat = (False,) * k if ub is None else tuple(v < _INF for v in ub)
+    cc = cache[(r, lower, upper)] = CompiledCertificate(kern.P_list, r, lo_pat, up_pat, lb is not None)
     return cc
 
 
