@@ -361,11 +361,11 @@ def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_on
     is the exact optimum of a brute-force KKT enumeration: the solver's multipliers proved it."""
     from types import SimpleNamespace
 
+    from test_fused_rows import exact_qp
+
     from hcbf_qp.errors import HcbfError
     from hcbf_qp.shield import verdict
     from hcbf_qp.shield.assemble import load
-
-    from test_fused_rows import exact_qp
 
     srcs, opts, argf = KINDS[kind]
     sh = Shield(srcs(), backend=backend, **opts)

@@ -125,7 +125,8 @@ def _compiled(
 ) -> CompiledCertificate:
     """The kernel's :class:`~hcbf_qp.certificate_graph.CompiledCertificate` of ``r`` rows in the limits
     ``lower``, ``upper`` (their finite bounds and the slack columns' lower bounds: ``lb``, ``ub``),
-    built once and kept on the kernel by ``(r, lower, upper)``."""
+    built once and kept on the kernel by ``(r, lower, upper)``.
+    """
     cache = getattr(kern, "_compiled_certificates", None)
     if cache is None:
         cache = kern._compiled_certificates = {}
