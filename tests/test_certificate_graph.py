@@ -410,7 +410,8 @@ def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_on
                                   prob.lb if prob.lb is not None else np.full(m, -np.inf),
                                   prob.ub if prob.ub is not None else np.full(m, np.inf))
                     assert xe is not None
-                    assert np.abs(np.array(res[1][:m]) - xe).max() <= 100 * sh.tolerance * max(1.0, np.abs(xe).max())
+                    scale = max(1.0, float(np.abs(xe).max()))
+                    assert np.abs(np.array(res[1][:m]) - xe).max() <= 100 * sh.tolerance * scale
         else:
             assert got == want
     assert given >= 50 or (backend == "osqp_native" and kind != "region_and_zeroing"), given

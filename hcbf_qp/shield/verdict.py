@@ -123,9 +123,10 @@ def kernel_certificate(
 def _compiled(
     kern: Any, r: int, lower: Any, upper: Any, lb: list[float] | None, ub: list[float] | None
 ) -> CompiledCertificate:
-    """The kernel's :class:`~hcbf_qp.certificate_graph.CompiledCertificate` of ``r`` rows in the limits
-    ``lower``, ``upper`` (their finite bounds and the slack columns' lower bounds: ``lb``, ``ub``),
-    built once and kept on the kernel by ``(r, lower, upper)``.
+    """The kernel's :class:`~hcbf_qp.certificate_graph.CompiledCertificate` of ``r`` rows in limits.
+
+    Built from the limits ``lower``, ``upper`` (their finite bounds and the slack columns' lower
+    bounds: ``lb``, ``ub``) once, and kept on the kernel by ``(r, lower, upper)``.
     """
     cache = getattr(kern, "_compiled_certificates", None)
     if cache is None:
