@@ -50,10 +50,26 @@ def test_every_route_within_its_tolerance_on_the_default_cases():
 
 
 @pytest.mark.skipif("casadi_qpoases" not in solvers.available_backends(), reason="qpOASES not installed")
-def test_a_backend_outside_tolerance_is_reported_not_hidden():
+def test_a_backend_outside_tolerance_is_reported_not_hidden(monkeypatch):
     # qpOASES (CasADi's hot-started interface) returns feasible but non-optimal points on some of
-    # these cases; the shield's optimality check flags them and the cross-check reports them.
-    report = crosscheck(random_cases(1000, seed=0), ["shield:casadi_qpoases"])
+    # these cases; the shield's certificate refuses them and its general path solves the step
+    # again (issue 12: the fused step no longer reports them OPTIMAL_INACCURATE itself)
+    cases = random_cases(1000, seed=0)
+    assert crosscheck(cases, ["shield:casadi_qpoases"]).routes[1].within_tolerance
+    # a route whose answers are off, and flagged, is reported: an inaccurate verdict injected
+    from hcbf_qp.qp import Status
+    from hcbf_qp.shield import Shield
+
+    real = Shield.step
+
+    def off(self, *args, **kwargs):
+        sol = real(self, *args, **kwargs)
+        sol.u_b = sol.u_b + 1e-4
+        sol.status = Status.OPTIMAL_INACCURATE
+        return sol
+
+    monkeypatch.setattr(Shield, "step", off)
+    report = crosscheck(cases[:50], ["shield:casadi_daqp"])
     r = report.routes[1]
     assert not r.within_tolerance and not report.ok
     assert r.flagged >= 1 and "optimal_inaccurate" in r.status
