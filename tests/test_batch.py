@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hcbf_qp import batch
+from hcbf_qp import batch, batch_active_set
 from hcbf_qp.barrier import ZeroingBarrier
 from hcbf_qp.batch import BatchShield, solve_batch
 from hcbf_qp.dynamics import single_integrator
@@ -95,13 +95,13 @@ def test_each_stage_alone_is_exact(monkeypatch, skip):
 
         return g
 
-    monkeypatch.setattr(batch, "_stage15", refuse(batch._stage15))
+    monkeypatch.setattr(batch_active_set, "_stage15", refuse(batch_active_set._stage15))
     if skip == "stage2":
-        monkeypatch.setattr(batch, "_stage2", refuse(batch._stage2))
+        monkeypatch.setattr(batch_active_set, "_stage2", refuse(batch_active_set._stage2))
     rng = np.random.default_rng(21)
     A, b, uc = feasible(rng, 150, 3)
     sol = solve_batch(A, b, u_c=uc, input_limits=LIM)
-    two = sol.active.sum(axis=1) == 2
+    two = sol.active_rows.sum(axis=1) == 2
     assert two.any()
     if skip == "stage2":
         assert not sol.batched[two].any()  # the single-step shield answered those
@@ -119,15 +119,15 @@ def test_every_active_set_size_occurs_and_active_flags_are_right():
     rng = np.random.default_rng(7)
     A, b, uc = feasible(rng, 2000, 4)
     sol = solve_batch(A, b, u_c=uc, input_limits=LIM)
-    counts = np.bincount(sol.active.sum(axis=1), minlength=3)
+    counts = np.bincount(sol.active_rows.sum(axis=1), minlength=3)
     assert counts[0] > 0 and counts[1] > 0 and counts[2] > 0
     # an active flag means equality; an inactive row holds strictly
-    K = sol.active.shape[1]
+    K = sol.active_rows.shape[1]
     assert K == 4 + 4 and sol.constraint_names[4:] == ("u_min[0]", "u_max[0]", "u_min[1]", "u_max[1]")
     res = np.einsum("nrk,nk->nr", A, sol.u_b) - b
     sc = np.maximum(np.abs(A).max(axis=2), np.abs(b))
-    assert (np.abs(res[sol.active[:, :4]] / sc[sol.active[:, :4]]) <= 1e-11).all()
-    assert (res[~sol.active[:, :4]] < 0).all()
+    assert (np.abs(res[sol.active_rows[:, :4]] / sc[sol.active_rows[:, :4]]) <= 1e-11).all()
+    assert (res[~sol.active_rows[:, :4]] < 0).all()
 
 
 def test_one_row_is_the_shields_closed_form_bit_for_bit():
@@ -140,7 +140,7 @@ def test_one_row_is_the_shields_closed_form_bit_for_bit():
     for n in range(N):
         s = sh.step([0.0], [0.0, 0.0], {"A": A[n][None, :], "b": b[n : n + 1]}, {})
         assert np.array_equal(s.u_b, sol.u_b[n])
-        assert bool(sol.active[n, 0]) == (s.active_rows == ("row",))
+        assert bool(sol.active_rows[n, 0]) == (s.active_rows == ("row",))
     assert sol.batched.all()
 
 
@@ -214,7 +214,7 @@ def test_three_active_constraints_fall_back_to_the_shield():
     sol2 = solve_batch(A, b2, input_limits=lim)
     assert sol2.status[0] in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
     assert np.allclose(sol2.u_b[0], [-1, -1, -1], atol=1e-6)
-    names = {nm for nm, a in zip(sol2.constraint_names, sol2.active[0]) if a}
+    names = {nm for nm, a in zip(sol2.constraint_names, sol2.active_rows[0]) if a}
     assert {"row", "u_min[0]", "u_min[1]", "u_min[2]"} <= names
 
 
@@ -273,7 +273,7 @@ def test_batch_shield_matches_single_steps():
             continue
         assert sol.status[n] is s.status
         assert np.abs(sol.u_b[n] - s.u_b).max() <= 10 * sh.tolerance * max(1.0, np.abs(s.u_b).max())
-        names = tuple(nm for nm, a in zip(sol.constraint_names, sol.active[n]) if a)
+        names = tuple(nm for nm, a in zip(sol.constraint_names, sol.active_rows[n]) if a)
         assert set(names) == set(s.active_rows)
         n_ok += 1
     assert n_ok > N // 2

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from .._deprecate import _WHY_BOOL, renamed
 from .._validate import as_array, as_float, check_choice
 from ..errors import NotACBFError, NumericalRangeError, OutOfRangeError, ShapeError
 from .law import ACTIVATIONS, Activation, _law_floats
@@ -145,7 +146,7 @@ def barrier_batch(x_a: Any, x_h: Any, alpha: Any) -> BarrierBatch:
 class LawBatchResult:
     r""":func:`proposed_law_batch` result: :class:`LawResult`'s fields as arrays over N.
 
-    Eager attributes: ``u_b`` (N, m), ``active``, ``s``, ``l``, ``scale``,
+    Eager attributes: ``u_b`` (N, m), ``intervenes``, ``s``, ``l``, ``scale``,
     ``i``, ``q``, ``j`` (N,). Derived on access (cached): ``inside``, ``u_a``,
     ``w``, and the unscaled ``B``, ``I``, ``Q``, ``J``, ``LgB``,
     ``dB_dalpha``, which saturate to ``±inf`` where they leave float64.
@@ -155,7 +156,7 @@ class LawBatchResult:
 
     Parameters
     ----------
-    u_b, active, s, l, scale, i, q, j : ndarray
+    u_b, intervenes, s, l, scale, i, q, j : ndarray
         Stored as the attributes of the same names (below).
     w : ndarray, shape (N, m), or callable
         Internal: :math:`w = L_g B^\top / D = -2 g^\top e` per state, or a callable without
@@ -172,8 +173,10 @@ class LawBatchResult:
     ----------
     u_b : ndarray, shape (N, m)
         The CBF corrections (eq. 9).
-    active : ndarray of bool, shape (N,)
-        Whether the law intervenes at each state.
+    intervenes : ndarray of bool, shape (N,)
+        Whether the law intervenes at each state: its switch of eq. 9, as
+        ``LawResult.intervenes``. Was ``active`` (a deprecated alias for one release; see
+        ``docs/names.md``).
     s, l : ndarray, shape (N,)
         :math:`\|e\|^2` and :math:`\alpha^2 - s` (m^2).
     scale : ndarray, shape (N,)
@@ -186,7 +189,7 @@ class LawBatchResult:
     def __init__(
         self,
         u_b: np.ndarray,
-        active: np.ndarray,
+        intervenes: np.ndarray,
         s: np.ndarray,
         l: np.ndarray,
         scale: np.ndarray,
@@ -202,7 +205,7 @@ class LawBatchResult:
         C: Any,
     ) -> None:
         self.u_b = u_b
-        self.active = active
+        self.intervenes = intervenes
         self.s = s
         self.l = l
         self.scale = scale
@@ -211,6 +214,12 @@ class LawBatchResult:
         self.j = j
         self._w = w  # ndarray, or a callable producing it (g = I: w = -2e)
         self._p = (u_c, alpha, alpha_dot, alpha_max, K, C)
+
+    @property
+    def active(self) -> np.ndarray:
+        """Deprecated alias of :attr:`intervenes` (warns ``DeprecationWarning``)."""
+        renamed("LawBatchResult", "active", "intervenes", _WHY_BOOL)
+        return self.intervenes
 
     _exact_rows: list[tuple[int, Any]] = []  # noqa: RUF012 - states of the extended path
 
@@ -499,7 +508,7 @@ def proposed_law_batch(
     if out is not None:
         if not isinstance(out, LawBatchResult) or out.u_b.shape != (N, m):
             raise ShapeError("out", out, f"a LawBatchResult of a previous call with N={N}, m={m}")
-        ub, active, s, l, D, i, q, j = out.u_b, out.active, out.s, out.l, out.scale, out.i, out.q, out.j
+        ub, active, s, l, D, i, q, j = out.u_b, out.intervenes, out.s, out.l, out.scale, out.i, out.q, out.j
     else:
         ub = np.empty((N, m))
         active = np.empty(N, dtype=bool)

@@ -1,0 +1,293 @@
+r"""The QP row of a :class:`~hcbf_qp.region_law.RegionLaw` at N states at once.
+
+:meth:`RegionLaw.row_values` gives the row of one state: the region's compiled terms
+:math:`(s, i, w)` (one CasADi call through bound buffers) and the scalar post-processing of the
+scaled law (:math:`l, r, t, D, q, j`, the switch and :math:`b = q - i - j[\text{active}]`) in
+Python floats. :func:`row_arrays` does the same for N states: the terms from the region's
+Function mapped over chunks of 2048 states (``casadi.Function.map``, JIT-compiled to C like
+:meth:`SymbolicBarrier.batch <hcbf_qp.barrier.SymbolicBarrier.batch>`, or CasADi's virtual
+machine with ``mode="serial"``), and the post-processing as numpy array operations that are the
+scalar ones, in the same order, element by element, so every row is the per-state row bit for
+bit (tested; the VM runs the same instructions as the per-state call, and the C code of the
+same expression graph evaluates the same IEEE operations).
+
+States where the per-state path takes a special branch are handed to it (``row_values`` of
+that state, which returns its row or raises its typed error):
+
+* the scale :math:`D` is 0 (at the centre :math:`s = 0`, or underflowed): the unscaled row;
+* a scaled quantity outside float64's safe range (:math:`s`, :math:`w^\top w` outside
+  ``SCALED_RANGE``, a non-finite :math:`i`, :math:`l = \infty`, a non-finite :math:`J`);
+* the law must act but :math:`w = 0` (:class:`~hcbf_qp.errors.NotACBFError`);
+* a parameter that is not finite, or a radius outside :math:`[0, \alpha_{max}]`, or a
+  non-finite :math:`\dot\alpha` (the validating path raises the error naming it).
+
+A value that does not have one of the batch's shapes (per state ``(N, dim)``, or ``(N,)`` for
+dimension 1, or shared ``(dim,)`` / a float) is not vectorised at all: every state goes through
+``row_values``, which reports it as before.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+import casadi as ca
+import numpy as np
+
+from ._validate import check_choice
+from .dynamics import _bind_arg, _bind_res, _jit_options
+from .errors import CompilerNotAvailableError
+
+if TYPE_CHECKING:
+    from .region import Region
+    from .region_law import RegionLaw
+
+__all__ = ["ROW_MODES", "row_arrays"]
+
+ROW_MODES: tuple[str, ...] = ("auto", "jit", "serial")
+"""How the region's terms are evaluated over N states: ``"jit"`` (the mapped Function compiled
+to C), ``"serial"`` (CasADi's virtual machine), ``"auto"`` (``"jit"``, or ``"serial"`` when no
+C compiler works)."""
+
+_CHUNK = 2048
+_LOCK = threading.Lock()  # the mapped Function's buffers are shared by every caller
+
+
+class _NotVectorised(Exception):
+    """A parameter value of a shape the batch does not vectorise: use the per-state loop."""
+
+
+class _Terms:
+    """The region's ``(s, i, w)`` Function mapped over ``_CHUNK`` states, bound to its buffers."""
+
+    __slots__ = ("Z", "buf", "mode", "out", "trigger")
+
+    def __init__(self, region: Region, mode: str) -> None:
+        F = region.function
+        m = region.m
+        z = ca.SX.sym("z", F.nnz_in(0))
+        point = ca.Function(f"{region.name}_row_terms", [z], [F(z)[: 2 + m]])
+        fmap = point.map(f"{region.name}_row_map", "serial", _CHUNK, [], [])
+        if mode == "jit":
+            Zs = ca.MX.sym("Z", F.nnz_in(0), _CHUNK)
+            try:
+                fm = ca.Function(f"{region.name}_row_batch", [Zs], [fmap(Zs)], _jit_options())
+            except RuntimeError as exc:  # no working C compiler
+                raise CompilerNotAvailableError(
+                    "RegionLaw batch rows with mode='jit'",
+                    "put gcc on PATH (or set $CC), or use mode='serial'",
+                ) from exc
+        else:
+            fm = fmap
+        self.mode = mode
+        self.Z = np.zeros((_CHUNK, F.nnz_in(0)))
+        self.out = np.zeros((_CHUNK, 2 + m))
+        self.buf, self.trigger = fm.buffer()
+        _bind_arg(self.buf, 0, self.Z)
+        _bind_res(self.buf, 0, self.out)
+
+
+def _terms(region: Region, mode: str) -> _Terms:
+    """The mapped terms of ``region`` for ``mode`` (built on first use, cached on the region)."""
+    cache: dict[str, _Terms] = region.__dict__.setdefault("_row_batch", {})
+    if mode == "auto":
+        if "auto" not in cache:
+            try:
+                cache["auto"] = _terms(region, "jit")
+            except CompilerNotAvailableError:
+                cache["auto"] = _terms(region, "serial")
+        return cache["auto"]
+    if mode not in cache:
+        cache[mode] = _Terms(region, mode)
+    return cache[mode]
+
+
+def _column(value: Any, N: int, dim: int) -> np.ndarray:
+    """A parameter as ``(N, dim)`` (per state) or ``(1, dim)`` (shared), as the batch reads it.
+
+    The batch's rule (``hcbf_qp.batch_rows.per_state_value``): a dimension-1 parameter is a
+    float shared by every state or an ``(N,)`` array (N > 1), one value per state; a vector
+    parameter is a ``(dim,)`` vector shared by every state or an ``(N, dim)`` array. Any other
+    shape (which the per-state path refuses or reads its own way) raises :class:`_NotVectorised`.
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise _NotVectorised from exc
+    if dim == 1:
+        if arr.ndim == 0:
+            return arr.reshape(1, 1)
+        if arr.ndim == 1 and arr.shape[0] == N and N != 1:
+            return arr[:, None]
+    elif arr.ndim == 2 and arr.shape == (N, dim):
+        return arr
+    elif arr.ndim == 1 and arr.shape[0] == dim:
+        return arr[None, :]
+    raise _NotVectorised
+
+
+def _fill(Z: np.ndarray, col: int, arr: np.ndarray, k0: int, k1: int) -> int:
+    """Write states ``k0:k1`` of ``arr`` ((N, d) or shared (1, d)) into ``Z[:, col:col + d]``."""
+    d = arr.shape[1]
+    r = k1 - k0
+    if arr.shape[0] == 1:
+        Z[:r, col : col + d] = arr[0]
+    else:
+        Z[:r, col : col + d] = arr[k0:k1]
+    return col + d
+
+
+def row_arrays(
+    law: RegionLaw,
+    X: np.ndarray,
+    UC: np.ndarray,
+    params: Mapping[str, Any],
+    rates: Mapping[str, Any],
+    *,
+    per_state: Callable[[int], Sequence[tuple[Sequence[float], float]]],
+    mode: str = "auto",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""The law's row ``a u_b <= b`` at N states: ``(A (N, m), b (N,), vectorised (N,))``.
+
+    Parameters
+    ----------
+    law : RegionLaw
+        The law whose row is evaluated.
+    X : ndarray, shape (N, n)
+        The states :math:`x_a`, finite (validated by the caller).
+    UC : ndarray, shape (N, m)
+        The F-AC inputs, finite (validated by the caller).
+    params : mapping of str to array_like
+        ``x_h``, ``alpha`` and the shape parameters: per state ``(N, dim)`` (``(N,)`` for
+        dimension 1) or shared ``(dim,)`` / a float.
+    rates : mapping of str to array_like
+        ``x_h``, ``alpha`` and the time-varying shape parameters' rates, the same shapes.
+    per_state : callable
+        ``per_state(n) -> [(a, b)]``, the per-state row of state n (``law.row_values`` on state
+        n's values, as the caller reads them): called for every state the arrays hand over
+        (see the module docstring); its errors propagate.
+    mode : {"auto", "jit", "serial"}
+        How the terms are evaluated (:data:`ROW_MODES`).
+
+    Returns
+    -------
+    A : ndarray, shape (N, m)
+        The rows' normals, :math:`w` (scaled) or :math:`L_g B` (unscaled, per state).
+    b : ndarray, shape (N,)
+        Their right-hand sides, :math:`q - i - j[\text{active}]` or :math:`Q - I`.
+    vectorised : ndarray of bool, shape (N,)
+        True where the arrays gave the row, False where the per-state path did.
+    """
+    check_choice("mode", mode, ROW_MODES)
+    reg = law.region
+    N, m = UC.shape
+    A = np.empty((N, m))
+    b = np.empty(N)
+    try:
+        if len(params) != law._n_params or len(rates) != law._n_rates:
+            raise _NotVectorised
+        cd = reg.center_dim
+        layout = [_column(params["x_h"], N, cd)]
+        layout += [_column(params[k], N, d) for k, d in law._theta_dims]
+        layout.append(_column(rates["x_h"], N, cd))
+        layout += [_column(rates[k], N, d) for k, d in law._theta_rate_dims]
+        al = _column(params["alpha"], N, 1)[:, 0]
+        ad = _column(rates["alpha"], N, 1)[:, 0]
+    except (KeyError, _NotVectorised):
+        for n in range(N):
+            (a_n, b_n), = per_state(n)
+            A[n] = a_n
+            b[n] = b_n
+        return A, b, np.zeros(N, dtype=bool)
+    # a parameter that is not finite, a radius out of range: the validating per-state path
+    good = np.ones(N, dtype=bool)
+    for arr in layout:
+        fin = np.isfinite(arr).all(axis=1)
+        good &= fin if fin.shape[0] == N else bool(fin[0])
+    with np.errstate(invalid="ignore"):
+        good &= (al >= 0.0) & (al <= law.alpha_max) & np.isfinite(ad)
+    alpha = np.broadcast_to(al, (N,))
+    alpha_dot = np.broadcast_to(ad, (N,))
+    s = np.empty(N)
+    i = np.empty(N)
+    W = A  # the terms' w is the scaled row's normal: written straight into A
+    terms = _terms(reg, mode)
+    with _LOCK:
+        Z, out, trigger = terms.Z, terms.out, terms.trigger
+        for k0 in range(0, N, _CHUNK):
+            k1 = min(N, k0 + _CHUNK)
+            r = k1 - k0
+            col = _fill(Z, 0, X, k0, k1)
+            for arr in layout:  # z = [x_a, x_h, theta, x_h', theta' (varying), u_c]
+                col = _fill(Z, col, arr, k0, k1)
+            col = _fill(Z, col, UC, k0, k1)
+            if r < _CHUNK:  # pad with the last state (finite, discarded)
+                Z[r:] = Z[r - 1]
+            trigger()
+            s[k0:k1] = out[:r, 0]
+            i[k0:k1] = out[:r, 1]
+            W[k0:k1] = out[:r, 2:]
+    b[:] = _scaled_b(law, s, i, W, alpha, alpha_dot, good)
+    hand = ~good
+    for n in np.flatnonzero(hand).tolist():
+        (a_n, b_n), = per_state(n)
+        A[n] = a_n
+        b[n] = b_n
+    return A, b, good
+
+
+def _scaled_b(
+    law: RegionLaw,
+    s: np.ndarray,
+    i: np.ndarray,
+    w: np.ndarray,
+    alpha: np.ndarray,
+    alpha_dot: np.ndarray,
+    good: np.ndarray,
+) -> np.ndarray:
+    r"""``b = q - i - j[active]`` of :meth:`RegionLaw._scaled`, element by element; clears ``good``.
+
+    Each line is the scalar form's operation, in its order (``RegionLaw._scaled`` and the
+    scaled branch of ``row_values``); a state where the scalar form branches otherwise (see the
+    module docstring) has ``good`` cleared and its ``b`` is left to the per-state path.
+    """
+    from .region_law import _S_HI, _S_LO
+
+    m = w.shape[1]
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore", under="ignore"):
+        ww = w[:, 0] * w[:, 0]
+        for k in range(1, m):
+            ww += w[:, k] * w[:, k]
+        w_zero = (w == 0.0).all(axis=1)
+        good &= ((s > _S_LO) & (s < _S_HI)) | (s == 0.0)
+        good &= ((ww > _S_LO) & (ww < _S_HI)) | w_zero
+        good &= np.isfinite(i)
+        l = alpha * alpha - s
+        a = alpha / law.alpha_max
+        K, C = law.K, law.C
+        ins = l > 0.0
+        # inside: r = s / l, t = 1 / (3 / r + 2), D = r r (3 + 2 r),
+        # q = a (K (l t) + C / D) + 4 alpha alpha_dot t
+        r = s / l
+        t = 1.0 / (3.0 / r + 2.0)
+        D = r * r * (3.0 + 2.0 * r)
+        q_in = a * (K * (l * t) + C / D) + 4.0 * alpha * alpha_dot * t
+        # the scalar form's special branches inside: s = 0 or D = 0 (q = inf: the unscaled row),
+        # l = inf (NumericalRangeError), r = 0 (t = 0): all to the per-state path
+        good &= ~ins | ((s != 0.0) & (l != np.inf) & (r > 0.0) & (D != 0.0) & np.isfinite(q_in))
+        # outside (l <= 0): sign(l) = -1, or sign_of_zero on the boundary
+        neg = (l < 0.0) | ((l == 0.0) & (law.sign_of_zero < 0.0))
+        q_out = np.where(neg, -(a * (K * s + C)), 0.0)
+        if law.use_J:
+            j_out = np.where(neg, np.sqrt(i * i + ww * ww), 0.0)
+            good &= ins | np.isfinite(j_out)
+        else:
+            j_out = np.zeros_like(s)
+        q = np.where(ins, q_in, q_out)
+        j = np.where(ins, 0.0, j_out)
+        active = (i > q) if law.activation == "as_printed" else (i + j > q)
+        good &= ~(active & (ww == 0.0))  # NotACBFError: the per-state path raises it
+        b = q - i
+        b -= np.where(active, j, 0.0)
+    return b
