@@ -50,7 +50,8 @@ ROW_MODES: tuple[str, ...] = ("auto", "jit", "serial")
 to C), ``"serial"`` (CasADi's virtual machine), ``"auto"`` (``"jit"``, or ``"serial"`` when no
 C compiler works)."""
 
-_CHUNK = 2048
+_CHUNK = 2048  # states per call of the mapped terms
+_BLOCK = 8192  # states per block of the post-processing
 _LOCK = threading.Lock()  # the mapped Function's buffers are shared by every caller
 
 
@@ -83,9 +84,7 @@ class _Terms:
         self.mode = mode
         self.Z = np.zeros((_CHUNK, F.nnz_in(0)))
         self.out = np.zeros((_CHUNK, 2 + m))
-        self.buf, self.trigger = fm.buffer()
-        _bind_arg(self.buf, 0, self.Z)
-        _bind_res(self.buf, 0, self.out)
+        self.buf, self.trigger = fm.buffer()  # bound per call (to the caller's arrays)
 
 
 def _terms(region: Region, mode: str) -> _Terms:
@@ -125,17 +124,6 @@ def _column(value: Any, N: int, dim: int) -> np.ndarray:
     elif arr.ndim == 1 and arr.shape[0] == dim:
         return arr[None, :]
     raise _NotVectorised
-
-
-def _fill(Z: np.ndarray, col: int, arr: np.ndarray, k0: int, k1: int) -> int:
-    """Write states ``k0:k1`` of ``arr`` ((N, d) or shared (1, d)) into ``Z[:, col:col + d]``."""
-    d = arr.shape[1]
-    r = k1 - k0
-    if arr.shape[0] == 1:
-        Z[:r, col : col + d] = arr[0]
-    else:
-        Z[:r, col : col + d] = arr[k0:k1]
-    return col + d
 
 
 def row_arrays(
@@ -203,34 +191,43 @@ def row_arrays(
     # a parameter that is not finite, a radius out of range: the validating per-state path
     good = np.ones(N, dtype=bool)
     for arr in layout:
-        fin = np.isfinite(arr).all(axis=1)
-        good &= fin if fin.shape[0] == N else bool(fin[0])
+        if not np.isfinite(arr).all():
+            fin = np.isfinite(arr).all(axis=1)
+            good &= fin if fin.shape[0] == N else bool(fin[0])
     with np.errstate(invalid="ignore"):
         good &= (al >= 0.0) & (al <= law.alpha_max) & np.isfinite(ad)
     alpha = np.broadcast_to(al, (N,))
     alpha_dot = np.broadcast_to(ad, (N,))
-    s = np.empty(N)
-    i = np.empty(N)
-    W = A  # the terms' w is the scaled row's normal: written straight into A
+    # the packed inputs z = [x_a, x_h, theta, x_h', theta' (varying), u_c], one row per state
+    Zall = np.empty((N, reg._nz))
+    col = 0
+    for arr in (X, *layout, UC):
+        d = arr.shape[1]
+        Zall[:, col : col + d] = arr
+        col += d
+    T = np.empty((N, 2 + m))  # the terms (s, i, w) per state
     terms = _terms(reg, mode)
+    full = N - N % _CHUNK
     with _LOCK:
-        Z, out, trigger = terms.Z, terms.out, terms.trigger
-        for k0 in range(0, N, _CHUNK):
-            k1 = min(N, k0 + _CHUNK)
-            r = k1 - k0
-            col = _fill(Z, 0, X, k0, k1)
-            for arr in layout:  # z = [x_a, x_h, theta, x_h', theta' (varying), u_c]
-                col = _fill(Z, col, arr, k0, k1)
-            col = _fill(Z, col, UC, k0, k1)
-            if r < _CHUNK:  # pad with the last state (finite, discarded)
-                Z[r:] = Z[r - 1]
+        buf, trigger = terms.buf, terms.trigger
+        for k0 in range(0, full, _CHUNK):
+            _bind_arg(buf, 0, Zall[k0 : k0 + _CHUNK])
+            _bind_res(buf, 0, T[k0 : k0 + _CHUNK])
             trigger()
-            s[k0:k1] = out[:r, 0]
-            i[k0:k1] = out[:r, 1]
-            W[k0:k1] = out[:r, 2:]
-    b[:] = _scaled_b(law, s, i, W, alpha, alpha_dot, good)
-    hand = ~good
-    for n in np.flatnonzero(hand).tolist():
+        if full < N:  # the last, partial chunk through the terms' own buffers, padded
+            r = N - full
+            terms.Z[:r] = Zall[full:]
+            terms.Z[r:] = Zall[N - 1]
+            _bind_arg(buf, 0, terms.Z)
+            _bind_res(buf, 0, terms.out)
+            trigger()
+            T[full:] = terms.out[:r]
+    A[:] = T[:, 2:]  # the scaled row's normal is w
+    for k0 in range(0, N, _BLOCK):  # the scalar post-processing, in blocks that stay in cache
+        k1 = min(N, k0 + _BLOCK)
+        b[k0:k1] = _scaled_b(law, T[k0:k1, 0].copy(), T[k0:k1, 1].copy(), A[k0:k1], alpha[k0:k1],
+                             alpha_dot[k0:k1], good[k0:k1])
+    for n in np.flatnonzero(~good).tolist():
         (a_n, b_n), = per_state(n)
         A[n] = a_n
         b[n] = b_n
@@ -259,9 +256,11 @@ def _scaled_b(
         ww = w[:, 0] * w[:, 0]
         for k in range(1, m):
             ww += w[:, k] * w[:, k]
-        w_zero = (w == 0.0).all(axis=1)
         good &= ((s > _S_LO) & (s < _S_HI)) | (s == 0.0)
-        good &= ((ww > _S_LO) & (ww < _S_HI)) | w_zero
+        in_range = (ww > _S_LO) & (ww < _S_HI)
+        if not in_range.all():  # w.w out of range is fine where w = 0 exactly
+            in_range |= (w == 0.0).all(axis=1)
+            good &= in_range
         good &= np.isfinite(i)
         l = alpha * alpha - s
         a = alpha / law.alpha_max
