@@ -6,8 +6,9 @@
 
 The shield-level rows time :class:`hcbf_qp.batch.BatchShield` on real row sources: a zeroing
 barrier (its rows from one mapped CasADi call, :meth:`SymbolicBarrier.batch`) and the paper's
-circle as a ``RegionLaw`` (its rows evaluated state by state in Python, ``row_values``), against
-``Shield.step`` per state on the same circle.
+circle as a ``RegionLaw`` (its rows from the region's mapped terms and the scaled law in numpy
+arrays, :mod:`hcbf_qp.region_law_batch`), alone and with box limits (the active-set path),
+against ``Shield.step`` per state on the same circle.
 
 Every case is timed ``--repeats`` times, interleaved with the baseline: the closed form of
 the same one-row problem, batched (``solve_batch`` of one row without limits, the fastest
@@ -15,9 +16,10 @@ path) and stepped (``Shield.step`` per state, closed form). Each figure is the m
 repeats with the min-max spread, and its ratio to the batched closed form of the same
 repeat. States are feasible by construction (rows through a random point of the box, with
 a random margin), so the fallback runs only where the certificate refuses; the count of
-fallback states is printed. numpy runs on one thread; rates are states per CPU second of
-this process (``time.process_time``), so other load on the machine slows the wall clock but
-not the figure (it still costs cache).
+fallback states (answered by the single step) is printed, and the states the batch certified
+infeasible (the region's correction beyond the box). numpy runs on one thread; rates are
+states per CPU second of this process (``time.process_time``), so other load on the machine
+slows the wall clock but not the figure (it still costs cache).
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from hcbf_qp.shield import Shield
 
 ROOT = Path(__file__).resolve().parents[1]
 LIM = ([-1.0, -1.0], [1.0, 1.0])
+LIM2 = ([-2.0, -2.0], [2.0, 2.0])
 START, END = "<!-- bench_batch:start -->", "<!-- bench_batch:end -->"
 
 
@@ -88,11 +91,23 @@ def main() -> None:
     rts = {"x_h": rng.normal(size=(N, 2)), "alpha": rng.normal(size=N)}
     zb = SymbolicBarrier(lambda x, x_h, alpha: alpha**2 - ca.sumsqr(x - x_h), single_integrator(2),
                          {"x_h": 2, "alpha": 1}, name="zeroing")
-    sh_region = Shield(circle().law(K=1.0, C=1.0, alpha_max=1.5), backend="closed_form")
+    law = circle().law(K=1.0, C=1.0, alpha_max=1.5)
+    sh_region = Shield(law, backend="closed_form")
     shields = {
         "`BatchShield`, zeroing barrier": BatchShield(Shield(ZeroingBarrier(zb, 1.0), backend="closed_form")),
         "`BatchShield`, circle `RegionLaw`": BatchShield(sh_region),
+        "`BatchShield`, circle `RegionLaw` + box": BatchShield(Shield(law, input_limits=LIM2,
+                                                                       backend="casadi_daqp")),
     }
+    # the region with box limits: states within 1.2 radii of the centre, nominal inputs inside
+    # the box (farther out the law's correction exceeds the box: certified infeasible states)
+    ang = rng.uniform(0.0, 2.0 * np.pi, N)
+    rad = prm["alpha"] * 1.2 * np.sqrt(rng.uniform(size=N))
+    Xb = prm["x_h"] + np.c_[np.cos(ang), np.sin(ang)] * rad[:, None]
+    UCb = rng.uniform(-1.0, 1.0, size=(N, 2))
+    rtsb = {"x_h": 0.3 * rts["x_h"], "alpha": 0.3 * rts["alpha"]}
+    inputs = {name: (X, UC, prm, rts) for name in shields}
+    inputs["`BatchShield`, circle `RegionLaw` + box"] = (Xb, UCb, prm, rtsb)
     region_args = [
         (X[n].tolist(), UC[n].tolist(), {"x_h": prm["x_h"][n].tolist(), "alpha": float(prm["alpha"][n])},
          {"x_h": rts["x_h"][n].tolist(), "alpha": float(rts["alpha"][n])})
@@ -120,8 +135,9 @@ def main() -> None:
     for name, (_, lim) in cases.items():  # warm-up (first touch of the memory, imports)
         A, b, uc = data[name]
         solve_batch(A, b, u_c=uc, input_limits=lim)
-    for bs in shields.values():  # and the barrier's mapped function (compiled to C on its first call)
+    for bs in shields.values():  # and the mapped functions (compiled to C on their first call)
         bs.step(X[:100], UC[:100], {k: v[:100] for k, v in prm.items()}, {k: v[:100] for k, v in rts.items()})
+    infeasible: dict[str, int] = {}
     for _ in range(reps):
         base = N / timed(lambda: solve_batch(A1, b1))
         for name, (_, lim) in cases.items():
@@ -137,10 +153,12 @@ def main() -> None:
             fallback[name] = int((~holder[0].batched).sum())
         for name, bs in shields.items():
             out: list = []
-            t = timed(lambda bs=bs, out=out: out.append(bs.step(X, UC, prm, rts)))
+            args_ = inputs[name]
+            t = timed(lambda bs=bs, out=out, args_=args_: out.append(bs.step(*args_)))
             rate[name].append(N / t)
             ratio[name].append((N / t) / base)
             fallback[name] = int((~out[0].batched).sum())
+            infeasible[name] = out[0].counts().get("infeasible", 0)
         for name, f in steps.items():
             r_ = n_step / timed(f)
             rate[name].append(r_)
@@ -155,6 +173,8 @@ def main() -> None:
         q = np.array(ratio[name])
         label = f"`solve_batch`, {name}" if name in cases else name
         fb = f"{fallback[name]} of {N}" if name in fallback else ""
+        if infeasible.get(name):
+            fb += f" ({infeasible[name]} certified infeasible)"
         lines.append(
             f"| {label} | {np.median(v) / 1e6:.2f} M | {v.min() / 1e6:.2f}-{v.max() / 1e6:.2f} M | "
             f"{np.median(q):.3g} ({q.min():.3g}-{q.max():.3g}) | {fb} |"

@@ -403,4 +403,5 @@ def _finish(prob: _Problem, tol: float, single: Any, infeasible_here: bool) -> B
                 act[n, index[nm]] = True
         if sol.message:
             messages[n] = sol.message
-    return BatchSolution(ub, code, cert, act, prob.names, messages)
+    answered = cert | (infeas & infeasible_here)  # certified optimal, or certified infeasible
+    return BatchSolution(ub, code, answered, act, prob.names, messages)

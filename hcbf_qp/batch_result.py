@@ -31,7 +31,9 @@ class BatchSolution:
     code : ndarray of int8, shape (N,)
         Status codes (indices into :data:`STATUSES`).
     batched : ndarray of bool, shape (N,)
-        True where the vectorised path answered (and certified) the state.
+        True where the vectorised path answered the state: an optimum its KKT certificate
+        accepted, or (with ``infeasible="raise"``) a row its box certificate shows no input
+        within the limits satisfies.
     active_rows : ndarray of bool, shape (N, K)
         Stored as the attribute of the same name.
     constraint_names : tuple of str
@@ -46,7 +48,8 @@ class BatchSolution:
     code : ndarray of int8, shape (N,)
         ``STATUSES[code[n]]`` is state n's :class:`~hcbf_qp.qp.Status`.
     batched : ndarray of bool, shape (N,)
-        The state was answered by the vectorised path (else by the single step).
+        The state was answered by the vectorised path (else by the single step): certified
+        optimal, or certified infeasible.
     active_rows : ndarray of bool, shape (N, K)
         Constraints holding with equality (to the tolerance), in ``constraint_names`` order:
         the mask of ``Solution.active_rows``. For states the single step answered, from its

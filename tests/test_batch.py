@@ -208,7 +208,7 @@ def test_three_active_constraints_fall_back_to_the_shield():
     b = np.array([[-10.0], [5.0]])
     lim = ([-1.0] * 3, [1.0] * 3)
     sol = solve_batch(A, b, input_limits=lim)
-    assert not sol.batched[0] and sol.batched[1]
+    assert sol.batched.all()  # state 0 certified infeasible by the batch, state 1 optimal
     assert sol.status[0] is Status.INFEASIBLE  # sum >= -3 within the box
     b2 = np.array([[-3.0], [5.0]])  # now exactly the corner (-1, -1, -1)
     sol2 = solve_batch(A, b2, input_limits=lim)
@@ -216,6 +216,11 @@ def test_three_active_constraints_fall_back_to_the_shield():
     assert np.allclose(sol2.u_b[0], [-1, -1, -1], atol=1e-6)
     names = {nm for nm, a in zip(sol2.constraint_names, sol2.active_rows[0]) if a}
     assert {"row", "u_min[0]", "u_min[1]", "u_min[2]"} <= names
+    # three rows u_k <= -1: the optimum (-1, -1, -1) has three active constraints, which no
+    # candidate of at most two reaches: the certificate refuses, the single step answers
+    sol3 = solve_batch(np.eye(3)[None], -np.ones((1, 3)), backend="casadi_daqp")
+    assert not sol3.batched[0] and sol3.status[0] is Status.OPTIMAL
+    assert np.allclose(sol3.u_b[0], [-1.0, -1.0, -1.0], atol=1e-9) and sol3.active_rows[0].all()
 
 
 def test_certificate_rejects_a_wrong_answer():

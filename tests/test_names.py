@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from hcbf_qp import paper
+from hcbf_qp.batch import BatchShield
 from hcbf_qp.discrete import BallShield
 from hcbf_qp.region import circle
 from hcbf_qp.shield import InputLimits, Shield
@@ -47,6 +48,11 @@ def _results():
         ),
         "Solution": sol,
         "BallSolution": BALL.step([0.0, 0.0], [-1.0, 0.0]),
+        "LawBatchResult": paper.proposed_law_batch(**{**KW, "x_a": [[0.0, 0.0], [0.5, 0.0]]}, **GAINS),
+        "BatchSolution": BatchShield(SHIELD).step(
+            [[0.0, 0.0], [0.5, 0.0]], [[-1.0, 0.0], [-1.0, 0.0]], {"x_h": [1.0, 0.0], "alpha": 2.0},
+            {"x_h": [0.0, 0.0], "alpha": 0.0},
+        ),
     }
 
 
@@ -111,6 +117,8 @@ def test_solution_owns_its_nominal_input_and_active_rows_need_not_mean_interveni
         ("Solution", "active", "active_rows"),
         ("Solution", "u", "u_a"),
         ("BallSolution", "active", "active_rows"),
+        ("LawBatchResult", "active", "intervenes"),
+        ("BatchSolution", "active", "active_rows"),
     ],
 )
 def test_an_old_name_warns_naming_the_new_one_and_returns_its_value(owner, old, new):
@@ -128,20 +136,21 @@ def test_an_old_name_warns_naming_the_new_one_and_returns_its_value(owner, old, 
     assert f"`{owner}.{old}`" in DOC  # listed in the table
 
 
-@pytest.mark.parametrize("owner", ["Solution", "BallSolution"])
+@pytest.mark.parametrize("owner", ["Solution", "BallSolution", "BatchSolution"])
 def test_assigning_the_old_active_warns_and_sets_active_rows(owner):
     res = _results()[owner]
+    new = np.zeros((2, 1), dtype=bool) if owner == "BatchSolution" else ("region",)
     with pytest.warns(DeprecationWarning, match=rf"{owner}\.active is deprecated"):
-        res.active = ("region",)
-    assert res.active_rows == ("region",)
+        res.active = new
+    assert res.active_rows is new
 
 
 def test_every_alias_in_the_table_exists_and_warns():
     row = next(line for line in DOC.splitlines() if line.startswith("| the rows and bounds"))
     aliases = set()
     for line in DOC.splitlines():
-        if line.startswith("| ") and "deprecated" not in line and line.count("|") == 7:
-            aliases.update(re.findall(r"`(\w+)\.(\w+)`", line.split("|")[6]))
+        if line.startswith("| ") and "deprecated" not in line and line.count("|") == 9:
+            aliases.update(re.findall(r"`(\w+)\.(\w+)`", line.split("|")[8]))
     assert ("Solution", "active") in aliases and "active_rows" in row
     assert aliases == {
         ("Solution", "u"),
@@ -150,8 +159,34 @@ def test_every_alias_in_the_table_exists_and_warns():
         ("HumanAssistResult", "active"),
         ("Solution", "active"),
         ("BallSolution", "active"),
+        ("LawBatchResult", "active"),
+        ("BatchSolution", "active"),
     }
     results = _results()
     for owner, old in sorted(aliases):
         with pytest.warns(DeprecationWarning, match=rf"{owner}\.{old} is deprecated"):
             getattr(results[owner], old)
+
+
+def test_the_batched_results_use_the_same_words_per_state():
+    """LawBatchResult.intervenes and BatchSolution.intervenes / active_rows, state by state."""
+    rng = np.random.default_rng(12)
+    N = 200
+    X = rng.normal(size=(N, 2)) * 1.5
+    UC = rng.normal(size=(N, 2))
+    XH = rng.normal(size=(N, 2))
+    AL = rng.uniform(0.1, 3.0, N)
+    rates = {"x_h": np.zeros((N, 2)), "alpha": np.zeros(N)}
+    lb = _no_warning(lambda: paper.proposed_law_batch(
+        x_a=X, x_h=XH, alpha=AL, alpha_dot=0.0, xh_dot=[0.0, 0.0], u_c=UC, **GAINS))
+    sol = _no_warning(lambda: BatchShield(SHIELD).step(X, UC, {"x_h": XH, "alpha": AL}, rates))
+    assert sol.constraint_names == (LAW.name,)
+    for n in range(N):
+        kw = dict(x_a=X[n].tolist(), x_h=XH[n].tolist(), alpha=float(AL[n]), alpha_dot=0.0,
+                  xh_dot=[0.0, 0.0], u_c=UC[n].tolist())
+        s = SHIELD.step(X[n].tolist(), UC[n].tolist(), {"x_h": XH[n].tolist(), "alpha": float(AL[n])},
+                        {"x_h": [0.0, 0.0], "alpha": 0.0})
+        assert bool(lb.intervenes[n]) == paper.proposed_law(**kw, **GAINS).intervenes
+        assert bool(sol.intervenes[n]) == s.intervenes
+        assert bool(sol.active_rows[n, 0]) == (s.active_rows == (LAW.name,))
+    assert 0 < lb.intervenes.sum() < N

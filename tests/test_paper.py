@@ -444,7 +444,7 @@ def test_batch_equals_scalar_bitwise(variant):
                for key, v in kw.items()}
         r = paper.proposed_law(**one, **extra)
         assert np.array_equal(r.u_b, b.u_b[k]), k
-        assert r.intervenes == b.active[k]
+        assert r.intervenes == b.intervenes[k]
         for name in ("s", "l", "scale", "i", "q", "j"):
             assert getattr(r, name) == getattr(b, name)[k] or (
                 math.isnan(getattr(r, name)) and math.isnan(getattr(b, name)[k])
@@ -735,7 +735,7 @@ def test_extreme_magnitudes_match_high_precision(case):
         general = paper.proposed_law(**{**kw, "K": 1, "C": 1})  # int gains: the validating path
         batch = {k: (np.array([v]) if isinstance(v, list) and k == "x_a" else v) for k, v in kw.items()}
         b = paper.proposed_law_batch(**batch)
-    assert r.intervenes == ref["active"] == bool(b.active[0]) == general.intervenes
+    assert r.intervenes == ref["active"] == bool(b.intervenes[0]) == general.intervenes
     scale = max(1.0, max(abs(v) for v in ref["u_b"]))
     assert np.max(np.abs(r.u_b - ref["u_b"])) <= 1e-12 * scale
     for got, want in zip(r.u_b, ref["u_b"]):  # relative too: these corrections may be tiny
@@ -757,7 +757,7 @@ def test_issue_reproducers_exact_values():
     r = law(alpha=1e300, alpha_max=1e300)
     assert not r.intervenes and r.u_b.tolist() == [0.0, 0.0] and r.Q == 1.0  # a (K B + C), B ~ 1e-1200
     b = paper.proposed_law_batch(**{**BASE, "x_a": np.zeros((1, 2)), "alpha": 1e300, "alpha_max": 1e300})
-    assert not math.isnan(b.q[0]) and b.Q[0] == 1.0 and not b.active[0]
+    assert not math.isnan(b.q[0]) and b.Q[0] == 1.0 and not b.intervenes[0]
     r = law(x_h=[1e-200, 0.0], alpha=1e-100, alpha_max=1.0)
     assert r.Q == pytest.approx(1e-100, rel=1e-15)
     b = paper.proposed_law_batch(**{**BASE, "x_a": np.zeros((1, 2)), "x_h": [1e-200, 0.0], "alpha": 1e-100,
@@ -783,7 +783,7 @@ def test_extreme_rows_in_a_batch_equal_the_scalar_law():
         one = {key: (v[k] if isinstance(v, np.ndarray) and v.ndim >= 1 else v) for key, v in kw.items()}
         r = paper.proposed_law(**one)
         np.testing.assert_array_equal(r.u_b, b.u_b[k])
-        assert r.intervenes == b.active[k]
+        assert r.intervenes == b.intervenes[k]
         for name in ("Q", "I", "B", "J"):
             assert getattr(r, name) == pytest.approx(getattr(b, name)[k], rel=1e-15, abs=0), (k, name)
 
@@ -861,7 +861,7 @@ def test_extreme_magnitudes_against_mpmath(kw):
     assume(abs(ref["I"] - ref["Q"]) > 1e-12 * (abs(ref["I"]) + abs(ref["Q"])) or ref["I"] == ref["Q"])
     batch = paper.proposed_law_batch(**{**kw, "x_a": np.zeros((1, 2))})
     np.testing.assert_array_equal(batch.u_b[0], r.u_b)
-    assert r.intervenes == ref["active"] == bool(batch.active[0])
+    assert r.intervenes == ref["active"] == bool(batch.intervenes[0])
     scale = max(1.0, max(abs(v) for v in ref["u_b"]))
     assert np.max(np.abs(r.u_b - ref["u_b"])) <= 1e-12 * scale
     for name in ("B", "I", "Q", "J"):

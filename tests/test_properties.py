@@ -78,7 +78,7 @@ def test_batched_law_never_returns_nan_and_equals_scalar(kw):
     assert (e1 is None) == (eb is None), (e1, eb)
     if e1 is None:
         np.testing.assert_array_equal(rb.u_b[0], r1.u_b)
-        assert bool(rb.active[0]) == r1.intervenes
+        assert bool(rb.intervenes[0]) == r1.intervenes
 
 
 SHIELD = Shield(circle().law(K=1.0, C=1.0, alpha_max=1.0), backend="closed_form")
