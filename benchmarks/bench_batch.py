@@ -41,6 +41,7 @@ from hcbf_qp.barrier import SymbolicBarrier, ZeroingBarrier
 from hcbf_qp.batch import BatchShield, _RawRows, solve_batch
 from hcbf_qp.dynamics import single_integrator
 from hcbf_qp.region import circle
+from hcbf_qp.region_law_batch import JIT_AFTER
 from hcbf_qp.shield import Shield
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,8 +136,10 @@ def main() -> None:
     for name, (_, lim) in cases.items():  # warm-up (first touch of the memory, imports)
         A, b, uc = data[name]
         solve_batch(A, b, u_c=uc, input_limits=lim)
-    for bs in shields.values():  # and the mapped functions (compiled to C on their first call)
-        bs.step(X[:100], UC[:100], {k: v[:100] for k, v in prm.items()}, {k: v[:100] for k, v in rts.items()})
+    for name, bs in shields.items():  # and the mapped functions: the barrier's compiled to C on its first
+        # call, a region's once it has served region_law_batch.JIT_AFTER states through mode "auto"
+        for _ in range(-(-JIT_AFTER // N)):
+            bs.step(*inputs[name])
     infeasible: dict[str, int] = {}
     for _ in range(reps):
         base = N / timed(lambda: solve_batch(A1, b1))

@@ -4,12 +4,13 @@ r"""The QP row of a :class:`~hcbf_qp.region_law.RegionLaw` at N states at once.
 :math:`(s, i, w)` (one CasADi call through bound buffers) and the scalar post-processing of the
 scaled law (:math:`l, r, t, D, q, j`, the switch and :math:`b = q - i - j[\text{active}]`) in
 Python floats. :func:`row_arrays` does the same for N states: the terms from the region's
-Function mapped over chunks of 2048 states (``casadi.Function.map``, JIT-compiled to C like
-:meth:`SymbolicBarrier.batch <hcbf_qp.barrier.SymbolicBarrier.batch>`, or CasADi's virtual
-machine with ``mode="serial"``), and the post-processing as numpy array operations that are the
-scalar ones, in the same order, element by element, so every row is the per-state row bit for
-bit (tested; the VM runs the same instructions as the per-state call, and the C code of the
-same expression graph evaluates the same IEEE operations).
+Function mapped over chunks of 2048 states (``casadi.Function.map``, on CasADi's virtual
+machine or JIT-compiled to C like :meth:`SymbolicBarrier.batch
+<hcbf_qp.barrier.SymbolicBarrier.batch>`: :data:`ROW_MODES`), and the post-processing as
+numpy array operations that are the scalar ones, in the same order, element by element, so
+every row is the per-state row bit for bit (tested in both modes; the VM runs the same
+instructions as the per-state call, and the C code of the same expression graph evaluates the
+same IEEE operations).
 
 States where the per-state path takes a special branch are handed to it (``row_values`` of
 that state, which returns its row or raises its typed error):
@@ -43,12 +44,19 @@ if TYPE_CHECKING:
     from .region import Region
     from .region_law import RegionLaw
 
-__all__ = ["ROW_MODES", "row_arrays"]
+__all__ = ["JIT_AFTER", "ROW_MODES", "row_arrays"]
 
 ROW_MODES: tuple[str, ...] = ("auto", "jit", "serial")
 """How the region's terms are evaluated over N states: ``"jit"`` (the mapped Function compiled
-to C), ``"serial"`` (CasADi's virtual machine), ``"auto"`` (``"jit"``, or ``"serial"`` when no
-C compiler works)."""
+to C with the system compiler, about 0.25 s once per region, then about twice as fast as the
+VM), ``"serial"`` (CasADi's virtual machine, nothing compiled), ``"auto"`` (the default):
+``"serial"`` until the region has served :data:`JIT_AFTER` states through ``"auto"``, then
+``"jit"`` (``"serial"`` for good when no C compiler works), so the compile is paid only where
+it pays for itself."""
+
+JIT_AFTER = 1_000_000
+"""States a region serves through ``mode="auto"`` before its terms are compiled to C (the
+compile costs about as much as 1.7 M states on the VM save on the 2-core development machine)."""
 
 _CHUNK = 2048  # states per call of the mapped terms
 _BLOCK = 8192  # states per block of the post-processing
@@ -87,13 +95,21 @@ class _Terms:
         self.buf, self.trigger = fm.buffer()  # bound per call (to the caller's arrays)
 
 
-def _terms(region: Region, mode: str) -> _Terms:
-    """The mapped terms of ``region`` for ``mode`` (built on first use, cached on the region)."""
+def _terms(region: Region, mode: str, N: int = 0) -> _Terms:
+    """The mapped terms of ``region`` for ``mode`` and a call of N states (cached on the region).
+
+    ``"auto"``: the VM's until the region has served :data:`JIT_AFTER` states through
+    ``"auto"`` (this call's N included), then the compiled map, built once.
+    """
     cache: dict[str, _Terms] = region.__dict__.setdefault("_row_batch", {})
     if mode == "auto":
         if "auto" not in cache:
+            seen = region.__dict__.get("_row_batch_seen", 0) + N
+            region.__dict__["_row_batch_seen"] = seen
+            if seen < JIT_AFTER:
+                return _terms(region, "serial")
             try:
-                cache["auto"] = _terms(region, "jit")
+                cache["auto"] = cache["jit"] if "jit" in cache else _terms(region, "jit")
             except CompilerNotAvailableError:
                 cache["auto"] = _terms(region, "serial")
         return cache["auto"]
@@ -206,7 +222,7 @@ def row_arrays(
         Zall[:, col : col + d] = arr
         col += d
     T = np.empty((N, 2 + m))  # the terms (s, i, w) per state
-    terms = _terms(reg, mode)
+    terms = _terms(reg, mode, N)
     full = N - N % _CHUNK
     with _LOCK:
         buf, trigger = terms.buf, terms.trigger

@@ -144,7 +144,7 @@ def _same_rows(law, X, UC, params, rates, A, b) -> list[int]:
     return bad
 
 
-@pytest.mark.parametrize("mode", ["serial", "auto"])
+@pytest.mark.parametrize("mode", ["serial", "jit", "auto"])
 @pytest.mark.parametrize("name", list(LAWS))
 def test_rows_equal_the_per_state_rows_bit_for_bit(name, mode):
     law = LAWS[name]
@@ -153,8 +153,8 @@ def test_rows_equal_the_per_state_rows_bit_for_bit(name, mode):
     A, b, vec = row_arrays(law, X, UC, params, rates, per_state=_per_state_fn(law, X, UC, params, rates),
                            mode=mode)
     assert _same_rows(law, X, UC, params, rates, A, b) == []
-    if mode == "auto":  # with gcc on the machine: the compiled map (else CasADi's VM, as "serial")
-        assert law.region._row_batch["auto"].mode in ("jit", "serial")
+    if mode == "auto":  # a region's first states through "auto": CasADi's VM, nothing compiled
+        assert "auto" not in law.region._row_batch
     # the centre (s = 0 with alpha > 0: q = inf, the unscaled row) is handed to the per-state path;
     # nearly every other state is vectorised
     cen = (X == params["x_h"]).all(axis=1) & (params["alpha"] > 0.0)
@@ -339,3 +339,20 @@ def test_inputs_are_left_untouched_and_single_integrator_dims():
     assert all(np.array_equal(x, y) for x, y in zip(now, copies))
     with pytest.raises(HcbfError):
         row_arrays(law, X, UC, params, rates, per_state=_per_state_fn(law, X, UC, params, rates), mode="fast")
+
+
+def test_auto_compiles_once_the_region_has_served_enough_states(monkeypatch):
+    from hcbf_qp import region_law_batch
+
+    monkeypatch.setattr(region_law_batch, "JIT_AFTER", 1000)
+    law = circle().law(K=1.0, C=1.0, alpha_max=1.0)
+    rng = np.random.default_rng(2)
+    X, UC = rng.normal(size=(600, 2)), rng.normal(size=(600, 2))
+    params = {"x_h": [0.0, 0.0], "alpha": 0.5}
+    rates = {"x_h": [0.1, 0.0], "alpha": 0.0}
+    per = _per_state_fn(law, X, UC, params, rates)
+    A1, b1, _ = row_arrays(law, X, UC, params, rates, per_state=per)
+    assert set(law.region._row_batch) == {"serial"}  # 600 states: the VM
+    A2, b2, _ = row_arrays(law, X, UC, params, rates, per_state=per)
+    assert law.region._row_batch["auto"].mode in ("jit", "serial")  # 1200: compiled (if gcc works)
+    assert _bits(A1) == _bits(A2) and _bits(b1) == _bits(b2)
