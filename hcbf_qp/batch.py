@@ -30,7 +30,9 @@ step), or the single step's verdict (``OPTIMAL_INACCURATE``, ``RELAXED``, ``FALL
 state whose single step raised :class:`~hcbf_qp.errors.InfeasibleError` or
 :class:`~hcbf_qp.errors.SolverError` is reported ``INFEASIBLE`` (or the error's status) with
 ``u_b = 0`` and the message in :attr:`BatchSolution.messages`: check
-:attr:`BatchSolution.ok` before applying ``u_b``.
+:attr:`BatchSolution.ok` before applying ``u_b``. Where the single step would raise
+(``infeasible="raise"``), a state with a row that no input within the limits satisfies is
+reported ``INFEASIBLE`` by the batch itself, without the single step.
 """
 
 from __future__ import annotations
@@ -197,9 +199,10 @@ class BatchShield:
     -----
     Rows of :class:`~hcbf_qp.barrier.ZeroingBarrier` and
     :class:`~hcbf_qp.barrier.GrowthBarrier` sources come from
-    :meth:`~hcbf_qp.barrier.SymbolicBarrier.batch` (one mapped CasADi call); other sources
-    (e.g. :class:`~hcbf_qp.region.RegionLaw`) are evaluated state by state with their
-    ``row_values``.
+    :meth:`~hcbf_qp.barrier.SymbolicBarrier.batch` (one mapped CasADi call); those of a
+    :class:`~hcbf_qp.region.RegionLaw` from :func:`hcbf_qp.region_law_batch.row_arrays` (each
+    the per-state ``row_values`` row bit for bit); other sources are evaluated state by state
+    with their ``row_values`` (:mod:`hcbf_qp.batch_rows`).
     """
 
     def __init__(self, shield: Any) -> None:
