@@ -356,3 +356,33 @@ def test_auto_compiles_once_the_region_has_served_enough_states(monkeypatch):
     A2, b2, _ = row_arrays(law, X, UC, params, rates, per_state=per)
     assert law.region._row_batch["auto"].mode in ("jit", "serial")  # 1200: compiled (if gcc works)
     assert _bits(A1) == _bits(A2) and _bits(b1) == _bits(b2)
+
+
+def test_compiled_once_and_safe_across_threads():
+    """The mapped terms are built once per region and mode; threads sharing them get their own rows."""
+    import threading
+
+    law = LAWS["ellipse"]
+    rng = np.random.default_rng(17)
+    jobs = []
+    for _ in range(4):
+        X, UC, params, rates = _states(rng, law, N=3000)
+        jobs.append((X, UC, params, rates))
+    first = row_arrays(law, *jobs[0], per_state=_per_state_fn(law, *jobs[0]), mode="serial")
+    built = law.region._row_batch["serial"]
+    out: dict[int, tuple] = {}
+
+    def run(k):
+        for _ in range(3):
+            out[k] = row_arrays(law, *jobs[k], per_state=_per_state_fn(law, *jobs[k]), mode="serial")
+
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert law.region._row_batch["serial"] is built
+    assert _bits(out[0][0]) == _bits(first[0]) and _bits(out[0][1]) == _bits(first[1])
+    for k in range(4):
+        A, b, _ = out[k]
+        assert _same_rows(law, *jobs[k], A, b) == []
