@@ -7,8 +7,9 @@
 The shield-level rows time :class:`hcbf_qp.batch.BatchShield` on real row sources: a zeroing
 barrier (its rows from one mapped CasADi call, :meth:`SymbolicBarrier.batch`) and the paper's
 circle as a ``RegionLaw`` (its rows from the region's mapped terms and the scaled law in numpy
-arrays, :mod:`hcbf_qp.region_law_batch`), alone and with box limits (the active-set path),
-against ``Shield.step`` per state on the same circle.
+arrays, :mod:`hcbf_qp.region_law_batch`; the terms compiled to C, and on CasADi's VM as before
+the compile), alone and with box limits (the active-set path), against ``Shield.step`` per
+state on the same circle.
 
 Every case is timed ``--repeats`` times, interleaved with the baseline: the closed form of
 the same one-row problem, batched (``solve_batch`` of one row without limits, the fastest
@@ -97,6 +98,8 @@ def main() -> None:
     shields = {
         "`BatchShield`, zeroing barrier": BatchShield(Shield(ZeroingBarrier(zb, 1.0), backend="closed_form")),
         "`BatchShield`, circle `RegionLaw`": BatchShield(sh_region),
+        "`BatchShield`, circle `RegionLaw`, `mode=\"serial\"` (CasADi VM)": BatchShield(sh_region,
+                                                                                        mode="serial"),
         "`BatchShield`, circle `RegionLaw` + box": BatchShield(Shield(law, input_limits=LIM2,
                                                                        backend="casadi_daqp")),
     }

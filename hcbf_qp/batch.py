@@ -194,6 +194,13 @@ class BatchShield:
         The single-step shield: its rows, weight, limits, objective and tolerance define the
         batch's QP and certificate, and it answers the states the batch's certificate refuses.
         A shield with ``soft`` rows is refused.
+    mode : {"auto", "jit", "serial"}
+        How the mapped CasADi Functions of the rows are run: ``"jit"`` compiled to C,
+        ``"serial"`` on CasADi's virtual machine (nothing compiled), ``"auto"`` (default) as
+        :meth:`SymbolicBarrier.batch <hcbf_qp.barrier.SymbolicBarrier.batch>` for barrier rows
+        (compiled on the first call) and :data:`hcbf_qp.region_law_batch.ROW_MODES` for a
+        ``RegionLaw``'s (compiled once its region has served a million states). Every mode
+        gives the same rows.
 
     Notes
     -----
@@ -205,7 +212,9 @@ class BatchShield:
     with their ``row_values`` (:mod:`hcbf_qp.batch_rows`).
     """
 
-    def __init__(self, shield: Any) -> None:
+    def __init__(self, shield: Any, *, mode: str = "auto") -> None:
+        from ._validate import check_choice
+        from .region_law_batch import ROW_MODES
         from .shield import Shield
 
         if not isinstance(shield, Shield):
@@ -213,6 +222,7 @@ class BatchShield:
         if shield.soft:
             raise UnsupportedProblemError("shield", shield, "a shield without soft rows for the batch")
         self.shield = shield
+        self.mode = check_choice("mode", mode, ROW_MODES)
         lim = shield.limits
         self._limits = None if lim is None else (np.array(lim.lower), np.array(lim.upper))
         self._tol = 10.0 * max(shield.tolerance, 1e-12)
@@ -221,7 +231,7 @@ class BatchShield:
         self, src: Any, X: np.ndarray, UC: np.ndarray, p: Mapping[str, Any], rt: Mapping[str, Any]
     ) -> tuple[np.ndarray, np.ndarray]:
         """One source's rows at the N states (:func:`hcbf_qp.batch_rows.source_rows`)."""
-        return source_rows(src, X, UC, p, rt)
+        return source_rows(src, X, UC, p, rt, mode=self.mode)
 
     def step(
         self,
@@ -293,4 +303,4 @@ class BatchShield:
         return _finish(prob, self._tol, single, self.shield.infeasible == "raise")
 
     def __repr__(self) -> str:
-        return f"BatchShield({self.shield!r})"
+        return f"BatchShield({self.shield!r}, mode={self.mode!r})"

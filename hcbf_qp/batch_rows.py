@@ -56,7 +56,8 @@ def per_state_all(value: Any, N: int, dim: int) -> list[Any] | _Shared:
 
 
 def source_rows(
-    src: Any, X: np.ndarray, UC: np.ndarray, p: Mapping[str, Any], rt: Mapping[str, Any]
+    src: Any, X: np.ndarray, UC: np.ndarray, p: Mapping[str, Any], rt: Mapping[str, Any], *,
+    mode: str = "auto",
 ) -> tuple[np.ndarray, np.ndarray]:
     """The rows of ``src`` at the N states: ``(A (N, c, m), b (N, c))``, c its ``n_rows``.
 
@@ -71,6 +72,8 @@ def source_rows(
     p, rt : mapping of str to array_like
         The source's parameters and rates, each per state or shared
         (:func:`per_state_value`).
+    mode : {"auto", "jit", "serial"}
+        How the mapped CasADi Functions run (``BatchShield``'s ``mode``).
 
     Returns
     -------
@@ -82,7 +85,7 @@ def source_rows(
 
     N, m = UC.shape
     if isinstance(src, (ZeroingBarrier, GrowthBarrier)):
-        ev = src.barrier.batch(X, p, rt)
+        ev = src.barrier.batch(X, p, rt, mode=mode)  # type: ignore[arg-type]
         lg = ev.LgB
         dot = np.zeros(N)
         for k in range(m):
@@ -103,7 +106,7 @@ def source_rows(
         bg = (src.K * ev.B + src.C) - Ival
         return lg[:, None, :].copy(), bg[:, None]
     if type(src) is RegionLaw:
-        return _region_rows(src, X, UC, p, rt)
+        return _region_rows(src, X, UC, p, rt, mode)
     c = int(getattr(src, "n_rows", 1))
     A = np.empty((N, c, m))
     b = np.empty((N, c))
@@ -129,7 +132,7 @@ def source_rows(
 
 
 def _region_rows(
-    law: Any, X: np.ndarray, UC: np.ndarray, p: Mapping[str, Any], rt: Mapping[str, Any]
+    law: Any, X: np.ndarray, UC: np.ndarray, p: Mapping[str, Any], rt: Mapping[str, Any], mode: str
 ) -> tuple[np.ndarray, np.ndarray]:
     """A :class:`~hcbf_qp.region_law.RegionLaw`'s row at the N states, in arrays."""
     from .region_law_batch import row_arrays
@@ -142,5 +145,5 @@ def _region_rows(
         rn = {k: per_state_value(v, n, N, dims.get(k, 1)) for k, v in rt.items()}
         return law.row_values(X[n].tolist(), UC[n].tolist(), pn, rn)
 
-    A, b, _ = row_arrays(law, X, UC, p, rt, per_state=per_state)
+    A, b, _ = row_arrays(law, X, UC, p, rt, per_state=per_state, mode=mode)
     return A[:, None, :], b[:, None]

@@ -386,3 +386,17 @@ def test_compiled_once_and_safe_across_threads():
     for k in range(4):
         A, b, _ = out[k]
         assert _same_rows(law, *jobs[k], A, b) == []
+
+
+def test_batch_shield_modes_give_the_same_answers():
+    law = LAWS["ellipse"]
+    rng = np.random.default_rng(23)
+    X, UC, params, rates = _states(rng, law, N=400)
+    sh = Shield(law, backend="closed_form")
+    sols = {mode: BatchShield(sh, mode=mode).step(X, UC, params, rates) for mode in ("serial", "jit", "auto")}
+    for mode in ("jit", "auto"):
+        assert _bits(sols[mode].u_b) == _bits(sols["serial"].u_b)
+        assert np.array_equal(sols[mode].code, sols["serial"].code)
+    assert "mode='jit'" in repr(BatchShield(sh, mode="jit"))
+    with pytest.raises(HcbfError, match="mode"):
+        BatchShield(sh, mode="threads")
