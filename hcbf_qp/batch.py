@@ -57,7 +57,8 @@ from .batch_args import _limits, _real, _tolerance, _weight
 from .batch_closed_form import _CHUNK, _closed_form
 from .batch_result import _CODE, _OPTIMAL, STATUSES, BatchSolution
 from .batch_rows import _Shared, per_state_all, per_state_value, source_rows
-from .errors import InvalidInputError, ShapeError, UnsupportedProblemError
+from .errors import InvalidInputError, NonFiniteInputError, ShapeError, SolverError, UnsupportedProblemError
+from .qp import Status
 
 __all__ = ["STATUSES", "BatchShield", "BatchSolution", "solve_batch"]
 
@@ -66,7 +67,7 @@ _per_state = per_state_value
 _per_state_all = per_state_all
 _REEXPORTED = (
     _CHUNK, _CHUNK2, _CODE, _OPTIMAL, _PAIR_DET, _Shared, _certify, _closed_form, _pairs, _stage1,
-    _stage15, _stage2,
+    _stage15, _stage2, NonFiniteInputError, SolverError, Status,
 )
 
 
