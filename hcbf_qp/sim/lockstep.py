@@ -76,7 +76,7 @@ from .operator import SimulatedOperator
 from .region_law import CircleClosedForm
 from .scenario import Scenario, default_scenario
 
-__all__ = ["LockstepResult", "simulate_lockstep", "unsupported"]
+__all__ = ["LockstepResult", "kernel_available", "simulate_lockstep", "unsupported"]
 
 _CHUNK = 2048  # control steps of noise drawn at a time
 
@@ -93,11 +93,15 @@ class LockstepResult:
         The full logs of the runs asked for (``keep_logs``), by run index.
     steps : int
         Control steps the cohort took (its longest run).
+    engine : {"kernel", "numpy"}
+        What advanced the runs: the compiled kernel (:mod:`hcbf_qp.sim.lockstep_kernel`) or numpy
+        arrays.
     """
 
     metrics: list[RunMetrics]
     logs: dict[int, SimLog] = field(default_factory=dict)
     steps: int = 0
+    engine: str = "numpy"
 
 
 def unsupported(operator: Any, controller: Any) -> str | None:
@@ -165,6 +169,7 @@ def simulate_lockstep(
     t_max: float | None = None,
     keep_logs: Sequence[int] = (),
     on_finish: Callable[[int], None] | None = None,
+    kernel: bool | None = None,
 ) -> LockstepResult:
     r"""Run every ``(operator index, controller)`` of ``runs`` together; their metrics (and some logs).
 
@@ -194,7 +199,12 @@ def simulate_lockstep(
     keep_logs : sequence of int
         Runs whose full :class:`SimLog` to return.
     on_finish : callable, optional
-        Called with the number of runs that finished (or hit ``t_max``) at a step.
+        Called with the number of runs that finished (or hit ``t_max``) at a step (per block of
+        steps on the kernel).
+    kernel : bool, optional
+        ``True``: the compiled kernel (:mod:`hcbf_qp.sim.lockstep_kernel`; numba must be
+        installed); ``False``: numpy arrays; ``None`` (default): the kernel when numba is
+        installed. Both give the same logs bit for bit. ``LockstepResult.engine`` says which ran.
 
     Returns
     -------
@@ -229,8 +239,28 @@ def simulate_lockstep(
     for r in keep:
         if not 0 <= r < len(runs):
             raise InvalidInputError("keep_logs", r, f"a run index in [0, {len(runs) - 1}]")
+    if kernel is None:
+        kernel = kernel_available()
+    elif kernel and not kernel_available():
+        raise InvalidInputError("kernel", kernel, "False or None: numba is not installed (pip install 'hcbf-qp[fast]')")
+    if kernel:
+        from .lockstep_kernel_run import KernelEngine
+
+        return KernelEngine(ops, list(seeds), runs, sc, dev, dt, dts, N, keep, on_finish).run()
     eng = _Engine(ops, list(seeds), runs, sc, dev, dt, dts, N, keep, on_finish)
     return eng.run()
+
+
+def kernel_available() -> bool:
+    """Whether numba is installed, so the compiled lockstep kernel can run (numba is not imported here).
+
+    Returns
+    -------
+    bool
+    """
+    import importlib.util
+
+    return importlib.util.find_spec("numba") is not None
 
 
 class _Engine:
