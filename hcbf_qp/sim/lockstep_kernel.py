@@ -882,3 +882,163 @@ def advance(
             Z[r, Z_done] = 1
             Z[r, Z_final] = k
     return nfb
+
+
+# ---------------------------------------------------------------------------------------------
+# the metrics of a block (MetricAccumulator.add without the Welch segments)
+
+_FINITE = (B_xa0, B_xa1, B_ua0, B_ua1, B_xh0, B_xh1, B_be, B_ub0, B_ub1)
+
+
+@_jit
+def _nsum(S: np.ndarray, Cm: np.ndarray, r: int, j: int, x: float) -> None:
+    """Neumaier's compensated ``S[r, j] += x`` (the compensation in ``Cm``)."""
+    s = S[r, j]
+    t = s + x
+    if abs(s) >= abs(x):
+        Cm[r, j] += (s - t) + x
+    else:
+        Cm[r, j] += (x - t) + s
+    S[r, j] = t
+
+
+@_jit
+def accumulate(
+    idx: np.ndarray, k0: int, rows: int, B: np.ndarray, n_final: np.ndarray, t_trig: np.ndarray,
+    region: np.ndarray, ends: np.ndarray, sc: np.ndarray,
+    I: np.ndarray, F: np.ndarray, S: np.ndarray, Cm: np.ndarray, first: np.ndarray,
+    ring0: np.ndarray, ring1: np.ndarray,
+) -> int:
+    """The metrics of block ``k0 .. k0 + rows - 1`` of runs ``idx``, sample after sample.
+
+    :meth:`~hcbf_qp.sim.lockstep_metrics.MetricAccumulator.add`'s quantities (the same per-sample
+    values: ``numpy.hypot`` is the C library's ``hypot``, as ``math.hypot`` is here), accumulated
+    per run and area (A, B, C, all) in sample order: counts, episodes (a rising edge of the
+    per-step mask), extremes exactly; the sums (``S``: squared distance, ``|u_b|^2``,
+    ``|u_a - u_c|^2``, total variation) compensated (``Cm``); each area's input series into its
+    ring of the last 512 samples (the engine takes the Welch segments from it).
+
+    Parameters
+    ----------
+    idx : ndarray of int64
+        Runs with samples in the block.
+    k0, rows : int
+        The block.
+    B : ndarray (16, block, runs)
+        The block's logged quantities.
+    n_final : ndarray of int64
+        Each run's log length (steps at or past it are not samples).
+    t_trig : ndarray
+        Each run's obstacle start (s).
+    region : ndarray of bool
+        Runs with a region.
+    ends : ndarray
+        The areas' ends.
+    sc : ndarray
+        ``(dt, obstacle track x, obstacle + vehicle radius, exit tolerance)``.
+    I, F, S, Cm, first, ring0, ring1 : ndarray
+        The accumulator's arrays (:class:`~hcbf_qp.sim.lockstep_metrics.MetricAccumulator`).
+
+    Returns
+    -------
+    int
+        -1, or the ``B`` row of a logged quantity that is not finite (the engine raises).
+    """
+    dt = sc[0]
+    tx = sc[1]
+    rr = sc[2]
+    tol = sc[3]
+    nA = ends.shape[0]
+    na = nA + 1
+    RING = ring0.shape[0] // (I.shape[1] * na)
+    for q in range(idx.shape[0]):
+        r = idx[q]
+        n = n_final[r] - k0
+        if n > rows:
+            n = rows
+        reg = region[r]
+        tt = t_trig[r]
+        for kb in range(n):
+            for f in _FINITE:
+                if not math.isfinite(B[f, kb, r]):
+                    return f
+            k = k0 + kb
+            t = k * dt
+            s = B[B_s, kb, r]
+            area = 0
+            while area < nA and ends[area] <= s:
+                area += 1
+            if area > nA - 1:
+                area = nA - 1
+            for m in range(nA):
+                if s >= ends[m] and first[r, m] < 0:
+                    first[r, m] = k
+            xa0 = B[B_xa0, kb, r]
+            xa1 = B[B_xa1, kb, r]
+            gap = math.hypot(xa0 - tx, xa1 - B[B_oy, kb, r]) - rr
+            started = t >= tt
+            contact = (gap < 0.0) and started
+            ub0 = B[B_ub0, kb, r]
+            ub1 = B[B_ub1, kb, r]
+            ub2 = ub0 * ub0 + ub1 * ub1
+            ua0 = B[B_ua0, kb, r]
+            ua1 = B[B_ua1, kb, r]
+            c0 = ua0 - B[B_uc0, kb, r]
+            c1 = ua1 - B[B_uc1, kb, r]
+            ua2 = c0 * c0 + c1 * c1
+            be = B[B_be, kb, r]
+            exc = math.hypot(xa0 - B[B_xh0, kb, r], xa1 - B[B_xh1, kb, r]) - be
+            outside = (exc > 0.0) and (B[B_al, kb, r] > 0.0) and reg
+            outside_any = (exc > 0.0) and (be > 0.0) and reg
+            deep = outside and (exc > tol)
+            act = B[B_act, kb, r] != 0.0
+            d2 = B[B_d2, kb, r]
+            for j in range(na):
+                inj = j == nA or j == area
+                cm = contact and inj
+                om = outside and inj
+                dm = deep and inj
+                # rising edges over the steps (the previous step's mask, whatever its area)
+                if cm and I[7, r, j] == 0:
+                    I[2, r, j] += 1
+                I[7, r, j] = 1 if cm else 0
+                if om and I[8, r, j] == 0:
+                    I[4, r, j] += 1
+                I[8, r, j] = 1 if om else 0
+                if dm and I[9, r, j] == 0:
+                    I[5, r, j] += 1
+                I[9, r, j] = 1 if dm else 0
+                if not inj:
+                    continue
+                c = I[0, r, j]  # the series' length before this sample
+                I[0, r, j] = c + 1
+                _nsum(S[0], Cm[0], r, j, d2)
+                if cm:
+                    I[1, r, j] += 1
+                _nsum(S[1], Cm[1], r, j, ub2)
+                _nsum(S[2], Cm[2], r, j, ua2)
+                if act:
+                    I[3, r, j] += 1
+                if om:
+                    I[6, r, j] += 1
+                    if exc > F[0, r, j]:
+                        F[0, r, j] = exc
+                    I[10, r, j] = 1
+                if outside_any:
+                    if exc > F[1, r, j]:
+                        F[1, r, j] = exc
+                    I[11, r, j] = 1
+                if started:
+                    if gap < F[2, r, j]:
+                        F[2, r, j] = gap
+                    I[12, r, j] = 1
+                base = (r * na + j) * RING
+                if c > 0:
+                    li = base + (c - 1) % RING
+                    f0 = ua0 - ring0[li]
+                    f1 = ua1 - ring1[li]
+                    _nsum(S[3], Cm[3], r, j, math.sqrt(f0 * f0 + f1 * f1))
+                wi = base + c % RING
+                ring0[wi] = ua0
+                ring1[wi] = ua1
+    return -1

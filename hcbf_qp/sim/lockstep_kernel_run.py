@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import NumericalRangeError
 from ..paper.ranges import _J_LO, _R_LO, _S_HI, _S_LO, _TINY
 from . import lockstep_kernel as lk
 from .lockstep import _CHUNK, LockstepResult, _Engine
@@ -151,8 +152,6 @@ class KernelEngine(_Engine):
         grid = self.grid
         fin_s = self.sc.finish_s
         ex, ey = self.sc.path.point(fin_s)
-        buf = {name: B3[c] for c, name in enumerate(BLOCK_FIELDS)}
-        i_act = BLOCK_FIELDS.index("act")
         i_d2 = BLOCK_FIELDS.index("d2")
         kslot = {r: s for s, r in enumerate(self.keep)}
         alive = np.arange(R, dtype=np.int64)
@@ -196,17 +195,20 @@ class KernelEngine(_Engine):
                 if beyond.any():
                     d2 = np.where(beyond, np.hypot(xa0 - ex, xa1 - ey) ** 2, d2)
                 D2[ki, ri] = d2
-            buf["act"] = B3[i_act] != 0.0
-            self.buf = buf
             for r, slot in kslot.items():
                 self._append_log(r, slot, k0, min(k1, int(n_final[r])) - k0)
-            self._flush(k0, rows)
+            bad = self.acc.add_compiled(lk.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all)
+            if bad >= 0:
+                raise NumericalRangeError(
+                    f"log {BLOCK_FIELDS[bad]!r}", "a non-finite value appeared in the simulation"
+                )
             if fin_ids.size and self.on_finish is not None:
                 self.on_finish(int(fin_ids.size))
             alive = alive[~done]
             k0 = k1
         if alive.size and self.on_finish is not None:
             self.on_finish(int(alive.size))
+        self.acc.finish_compiled()
         metrics = [
             self.acc.result(r, self.ctrls[r].name, bool(self.finished[r]), int(self.n_final[r]))
             for r in range(self.R)

@@ -219,8 +219,16 @@ class MetricAccumulator:
         wi = base[rid] + (c0[rid] + np.arange(rid.size) - gstart[rid]) % _RING
         r0[wi] = v0
         r1[wi] = v1
-        # Welch: the segment [128 q, 128 q + 256) of the series that completes in this block, if any
-        tot = c0 + m
+        self._welch(j, c0, c0 + m)
+
+    def _welch(self, j: int, c0: np.ndarray, tot: np.ndarray) -> None:
+        """Welch's segment ``[128 q, 128 q + 256)`` of each run's series ``j`` completed in this block.
+
+        ``c0`` and ``tot`` are the series' lengths before and after the block (at most one
+        segment completes per block of at most 128 samples).
+        """
+        base = (np.arange(self.R) * self._na + j) * _RING
+        r0, r1 = self.ring0, self.ring1
         q = (tot - _SEG) // _HOP
         e = _HOP * q + _SEG
         done = np.flatnonzero((tot >= _SEG) & (e > c0))
@@ -236,6 +244,65 @@ class MetricAccumulator:
                 hf += P[:, self._hf_bins].sum(axis=1)
             self.hf[done, j] += hf
             self.nseg[done, j] += 1
+
+    def add_compiled(
+        self, fn: Any, idx: np.ndarray, k0: int, rows: int, B3: np.ndarray, n_final: np.ndarray,
+        t_trig: np.ndarray,
+    ) -> int:
+        """:meth:`add` by the compiled :func:`~hcbf_qp.sim.lockstep_kernel.accumulate` (``fn``).
+
+        Parameters
+        ----------
+        fn : callable
+            :func:`hcbf_qp.sim.lockstep_kernel.accumulate`.
+        idx : ndarray of int64
+            Runs with samples in the block.
+        k0, rows : int
+            The block (at most :data:`MAX_BLOCK` steps).
+        B3 : ndarray (16, block, runs)
+            :data:`BLOCK_FIELDS` stacked (``act`` as 0/1).
+        n_final : ndarray of int64
+            Each run's log length.
+        t_trig : ndarray
+            Each run's obstacle start (s), ``inf`` before.
+
+        Notes
+        -----
+        Call :meth:`finish_compiled` after the last block, before :meth:`result`. The sums over a
+        run are compensated (Neumaier) sums in sample order. Returns -1, or the row of ``B3``
+        holding a non-finite logged value (nothing is accumulated after it).
+        """
+        if rows > MAX_BLOCK:
+            raise ValueError(f"blocks of at most {MAX_BLOCK} steps")
+        R, na = self.R, self._na
+        if not hasattr(self, "_I"):
+            self._I = np.zeros((13, R, na), np.int64)
+            self._F = np.empty((3, R, na))
+            self._F[0:2] = -np.inf
+            self._F[2] = np.inf
+            self._S = np.zeros((4, R, na))
+            self._C = np.zeros((4, R, na))
+            tx, rr = self._ob
+            self._sc = np.array([self.dt, tx, rr, EXIT_TOLERANCE])
+        c0 = self._I[0].copy()
+        bad = fn(idx, k0, rows, B3, n_final, t_trig, self.region, self.ends.astype(float), self._sc,
+           self._I, self._F, self._S, self._C, self.first, self.ring0, self.ring1)
+        tot = self._I[0]
+        for j in range(na):
+            if (tot[:, j] != c0[:, j]).any():
+                self._welch(j, c0[:, j], tot[:, j])
+        return int(bad)
+
+    def finish_compiled(self) -> None:
+        """Move the compiled accumulation's counts, extremes and sums where :meth:`result` reads them."""
+        if not hasattr(self, "_I"):
+            return
+        I, F, S, C = self._I, self._F, self._S, self._C
+        (self.cnt, self.contact_n, self.contact_ep, self.act_n, self.om_ep, self.deep_ep, self.om_n) = (
+            I[0], I[1], I[2], I[3], I[4], I[5], I[6])
+        self.om_any, self.oa_any, self.gap_any = I[10] != 0, I[11] != 0, I[12] != 0
+        self.om_max, self.oa_max, self.gap_min = F[0], F[1], F[2]
+        self.d2, self.ub2, self.ua2, self.tv = S[0] + C[0], S[1] + C[1], S[2] + C[2], S[3] + C[3]
 
     def _ring(self, r: int, j: int, k: int) -> np.ndarray:
         """The first ``k`` (<= 512) samples of run ``r``'s series ``j``, shape (k, 2)."""
