@@ -126,7 +126,7 @@ NG = 32
 # int scalars H[:]
 H_n_sub, H_render_every, H_n_lat, H_N, H_gnx, H_gny, H_nseg = range(7)
 NH = 7
-# the block's logged quantities B[f, step, run] (lockstep_metrics.BLOCK_FIELDS, "act" as 0/1)
+# the block's logged quantities B[run, f, step] (lockstep_metrics.BLOCK_FIELDS, "act" as 0/1)
 (B_xa0, B_xa1, B_xh0, B_xh1, B_ua0, B_ua1, B_uc0, B_uc1, B_ub0, B_ub1, B_al, B_be, B_act, B_s, B_oy,
  B_d2) = range(16)
 NB = 16
@@ -440,7 +440,7 @@ def advance(
     MOT, REM, WD : ndarray
         The chunk's noise per operator row: motor ``(rows, 2, steps n_sub)``, remnant
         ``(rows, 2, steps)``, aim wander ``(rows, steps)``.
-    B : ndarray (16, block, runs)
+    B : ndarray (runs, 16, block)
         The block's logged quantities (see :data:`~hcbf_qp.sim.lockstep_metrics.BLOCK_FIELDS`).
     KL : ndarray (kept, block, 9)
         The rest of the log of the runs whose logs are kept (``Q_keep`` slot).
@@ -504,6 +504,47 @@ def advance(
         side = Q[r, Q_side] != 0
         slot_k = Q[r, Q_keep]
         K_theta = P[r, P_K_theta]
+        p_C = P[r, P_C]
+        p_F_gmax = P[r, P_F_gmax]
+        p_F_hold = P[r, P_F_hold]
+        p_J_a = P[r, P_J_a]
+        p_K = P[r, P_K]
+        p_K_rel = P[r, P_K_rel]
+        p_K_tight = P[r, P_K_tight]
+        p_T_N = P[r, P_T_N]
+        p_T_a_fall = P[r, P_T_a_fall]
+        p_T_a_rise = P[r, P_T_a_rise]
+        p_T_p = P[r, P_T_p]
+        p_T_theta = P[r, P_T_theta]
+        p_a_task_A = P[r, P_a_task_A]
+        p_a_task_B = P[r, P_a_task_B]
+        p_a_task_C = P[r, P_a_task_C]
+        p_alpha_max = P[r, P_alpha_max]
+        p_centre_tol = P[r, P_centre_tol]
+        p_d0 = P[r, P_d0]
+        p_d1 = P[r, P_d1]
+        p_eps = P[r, P_eps]
+        p_frac_A = P[r, P_frac_A]
+        p_frac_C = P[r, P_frac_C]
+        p_frac_region = P[r, P_frac_region]
+        p_hold_after = P[r, P_hold_after]
+        p_k1 = P[r, P_k1]
+        p_k2 = P[r, P_k2]
+        p_k_sdn = P[r, P_k_sdn]
+        p_keep_gain = P[r, P_keep_gain]
+        p_lam = P[r, P_lam]
+        p_open_A = P[r, P_open_A]
+        p_open_C = P[r, P_open_C]
+        p_r_g = P[r, P_r_g]
+        p_r_off = P[r, P_r_off]
+        p_reaction = P[r, P_reaction]
+        p_release = P[r, P_release]
+        p_sigma_0 = P[r, P_sigma_0]
+        p_squeeze = P[r, P_squeeze]
+        p_tau_v = P[r, P_tau_v]
+        p_v_lim = P[r, P_v_lim]
+        p_vm_c = P[r, P_vm_c]
+        p_zeta = P[r, P_zeta]
         # state
         xa0 = X[r, X_xa0]
         xa1 = X[r, X_xa1]
@@ -563,8 +604,8 @@ def advance(
             alpha = K_theta * theta
             # 2. the controller
             if region:
-                rate = (alpha - beta) / P[r, P_eps]
-                vl = P[r, P_v_lim]
+                rate = (alpha - beta) / p_eps
+                vl = p_v_lim
                 e0 = xh0 - xa0
                 e1 = xh1 - xa1
                 if printed:
@@ -593,7 +634,7 @@ def advance(
                     ovr = False
                 else:
                     ub0, ub1, act, ok = _law(xa0, xa1, xh0, xh1, uh0, uh1, beta, bdot, uc0, uc1,
-                                            P[r, P_K], P[r, P_C], P[r, P_lam], G)
+                                            p_K, p_C, p_lam, G)
                     if not ok:  # the scalar law's other paths: stop this run here, before any change
                         fb[r, 0] = xa0
                         fb[r, 1] = xa1
@@ -609,12 +650,12 @@ def advance(
                         nfb += 1
                         break
                 nb = beta + dt * bdot
-                am = P[r, P_alpha_max]
+                am = p_alpha_max
                 beta_log = beta
                 beta = 0.0 if nb < 0.0 else (am if nb > am else nb)
                 ua0 = uc0 + ub0
                 ua1 = uc1 + ub1
-                vm = P[r, P_vm_c]
+                vm = p_vm_c
                 if act and priority and ua0 * ua0 + ua1 * ua1 > vm * vm:
                     ua0, ua1 = _priority_saturate(ua0, ua1, ub0, ub1, vm)
             else:
@@ -639,21 +680,21 @@ def advance(
             oy = oy0 + ospeed * (t - t_trig) if t > t_trig else oy0
             # 3. log step k (the block's quantities; the display ring; a kept run's full row)
             kb = k - k0
-            B[B_xa0, kb, r] = xa0
-            B[B_xa1, kb, r] = xa1
-            B[B_xh0, kb, r] = xh0
-            B[B_xh1, kb, r] = xh1
-            B[B_ua0, kb, r] = ua0
-            B[B_ua1, kb, r] = ua1
-            B[B_uc0, kb, r] = uc0
-            B[B_uc1, kb, r] = uc1
-            B[B_ub0, kb, r] = ub0
-            B[B_ub1, kb, r] = ub1
-            B[B_al, kb, r] = alpha
-            B[B_be, kb, r] = beta_log
-            B[B_act, kb, r] = 1.0 if act else 0.0
-            B[B_s, kb, r] = s
-            B[B_oy, kb, r] = oy
+            B[r, B_xa0, kb] = xa0
+            B[r, B_xa1, kb] = xa1
+            B[r, B_xh0, kb] = xh0
+            B[r, B_xh1, kb] = xh1
+            B[r, B_ua0, kb] = ua0
+            B[r, B_ua1, kb] = ua1
+            B[r, B_uc0, kb] = uc0
+            B[r, B_uc1, kb] = uc1
+            B[r, B_ub0, kb] = ub0
+            B[r, B_ub1, kb] = ub1
+            B[r, B_al, kb] = alpha
+            B[r, B_be, kb] = beta_log
+            B[r, B_act, kb] = 1.0 if act else 0.0
+            B[r, B_s, kb] = s
+            B[r, B_oy, kb] = oy
             # the squared distance to the global nearest path point (RMSE): the hinted one where
             # the grid proves it global, else NaN (the engine projects), -1 on the run-out
             d2 = math.nan
@@ -662,7 +703,7 @@ def advance(
             if ix >= 0 and ix < gnx and iy >= 0 and iy < gny:
                 if single[int(ix * gny + iy)] == seg_f:
                     d2 = bd if not (s > fin_s) else -1.0
-            B[B_d2, kb, r] = d2
+            B[r, B_d2, kb] = d2
             slot = k % D
             ring[r, 0, slot] = xa0
             ring[r, 1, slot] = xa1
@@ -707,38 +748,38 @@ def advance(
             while area < nA - 1 and so >= ends[area]:
                 area += 1
             if area == 2:
-                th_cmd = P[r, P_open_C]
-                a_task = P[r, P_a_task_C]
-                frac = P[r, P_frac_C]
+                th_cmd = p_open_C
+                a_task = p_a_task_C
+                frac = p_frac_C
             else:
-                th_cmd = P[r, P_open_A]
-                a_task = P[r, P_a_task_A]
-                frac = P[r, P_frac_A]
+                th_cmd = p_open_A
+                a_task = p_a_task_A
+                frac = p_frac_A
             if region:
-                frac = P[r, P_frac_region]
+                frac = p_frac_region
             pursue = True
             if t_trig < _INF:
-                t_sq = t_trig + P[r, P_reaction]
-                t_rel = t_trig + clear + P[r, P_tau_v]
+                t_sq = t_trig + p_reaction
+                t_rel = t_trig + clear + p_tau_v
                 if t_sq > t_rel:
                     t_rel = t_sq
-                t_rel = t_rel + P[r, P_hold_after]
-                sq = P[r, P_squeeze] if region else th_cmd
-                rt = P[r, P_release]
+                t_rel = t_rel + p_hold_after
+                sq = p_squeeze if region else th_cmd
+                rt = p_release
                 if t_sq <= t < t_rel:
                     th_cmd = sq
-                    a_task = P[r, P_a_task_B]
+                    a_task = p_a_task_B
                     pursue = False
                 elif t_rel <= t < t_rel + rt:
                     f = (t - t_rel) / rt
                     th_cmd = sq + f * (th_cmd - sq)
-                    aB = P[r, P_a_task_B]
+                    aB = p_a_task_B
                     a_task = aB + f * (a_task - aB)
             w0 = 0.0
             w1 = 0.0
             if pursue:
                 V = frac * speeds[area]
-                qx, qy, qtx, qty = _point(T, nseg, length, so + P[r, P_T_p] * V, seg_o)
+                qx, qy, qtx, qty = _point(T, nseg, length, so + p_T_p * V, seg_o)
                 w = WD[row, kk]
                 qx -= w * qty
                 qy += w * qtx
@@ -748,12 +789,12 @@ def advance(
                 if n2 > 1e-9:
                     w0 = V * ddx / n2
                     w1 = V * ddy / n2
-                gain = P[r, P_keep_gain]
+                gain = p_keep_gain
                 if region and gain > 0.0:
                     d0 = dxa0 - ring[r, 2, sd_]
                     d1 = dxa1 - ring[r, 3, sd_]
                     nd = math.sqrt(d0 * d0 + d1 * d1)
-                    excess = nd - P[r, P_centre_tol] * ring[r, 4, sd_]
+                    excess = nd - p_centre_tol * ring[r, 4, sd_]
                     if excess > 0.0 and nd > 0.0:
                         g = gain * excess / nd
                         w0 += g * d0
@@ -768,31 +809,31 @@ def advance(
             c1 = pm1 if c1 > pm1 else (-pm1 if c1 < -pm1 else c1)
             c0 += REM[row, 0, kk]
             c1 += REM[row, 1, kk]
-            g = dt / P[r, P_T_N]
+            g = dt / p_T_N
             oph0 += g * (c0 - oph0)
             oph1 += g * (c1 - oph1)
             # the hand (Hand.step)
-            th = theta + dt * (th_cmd * tmax_g - theta) / P[r, P_T_theta]
+            th = theta + dt * (th_cmd * tmax_g - theta) / p_T_theta
             th = 0.0 if th < 0.0 else (tmax_g if th > tmax_g else th)
             theta = th
             tg = kg * (tmax_g - th)
             if tg > taug:
                 tg = taug
-            Fg = P[r, P_F_hold] + tg / P[r, P_r_g]
+            Fg = p_F_hold + tg / p_r_g
             dF = (Fg - F_g) / dt
             F_g = Fg
-            vv = a_task + (Fg - P[r, P_F_hold]) / P[r, P_F_gmax]
+            vv = a_task + (Fg - p_F_hold) / p_F_gmax
             a_star = 0.0 if vv < 0.0 else (1.0 if vv > 1.0 else vv)
-            act_a += dt * (a_star - act_a) / (P[r, P_T_a_rise] if a_star > act_a else P[r, P_T_a_fall])
-            Kk = P[r, P_K_rel] + (P[r, P_K_tight] - P[r, P_K_rel]) * act_a
+            act_a += dt * (a_star - act_a) / (p_T_a_rise if a_star > act_a else p_T_a_fall)
+            Kk = p_K_rel + (p_K_tight - p_K_rel) * act_a
             Ka = Kk
-            J_a = P[r, P_J_a]
-            B_a = 2.0 * P[r, P_zeta] * math.sqrt(Kk * (J_s + J_a))
+            J_a = p_J_a
+            B_a = 2.0 * p_zeta * math.sqrt(Kk * (J_s + J_a))
             if side:
-                f = P[r, P_r_off] * (P[r, P_k1] * Fg + P[r, P_k2] * dF)
-                ct0 = f * P[r, P_d0]
-                ct1 = f * P[r, P_d1]
-                nsd = P[r, P_sigma_0] * (1.0 + P[r, P_k_sdn] * act_a)
+                f = p_r_off * (p_k1 * Fg + p_k2 * dF)
+                ct0 = f * p_d0
+                ct1 = f * p_d1
+                nsd = p_sigma_0 * (1.0 + p_k_sdn * act_a)
             # 5. the stick (Joystick.step), HSC target clip(u_c / K_joy)
             pc0 = uc0 / kj0
             pc1 = uc1 / kj1
@@ -924,7 +965,7 @@ def accumulate(
         Runs with samples in the block.
     k0, rows : int
         The block.
-    B : ndarray (16, block, runs)
+    B : ndarray (runs, 16, block)
         The block's logged quantities.
     n_final : ndarray of int64
         Each run's log length (steps at or past it are not samples).
@@ -960,11 +1001,11 @@ def accumulate(
         tt = t_trig[r]
         for kb in range(n):
             for f in _FINITE:
-                if not math.isfinite(B[f, kb, r]):
+                if not math.isfinite(B[r, f, kb]):
                     return f
             k = k0 + kb
             t = k * dt
-            s = B[B_s, kb, r]
+            s = B[r, B_s, kb]
             area = 0
             while area < nA and ends[area] <= s:
                 area += 1
@@ -973,26 +1014,26 @@ def accumulate(
             for m in range(nA):
                 if s >= ends[m] and first[r, m] < 0:
                     first[r, m] = k
-            xa0 = B[B_xa0, kb, r]
-            xa1 = B[B_xa1, kb, r]
-            gap = math.hypot(xa0 - tx, xa1 - B[B_oy, kb, r]) - rr
+            xa0 = B[r, B_xa0, kb]
+            xa1 = B[r, B_xa1, kb]
+            gap = math.hypot(xa0 - tx, xa1 - B[r, B_oy, kb]) - rr
             started = t >= tt
             contact = (gap < 0.0) and started
-            ub0 = B[B_ub0, kb, r]
-            ub1 = B[B_ub1, kb, r]
+            ub0 = B[r, B_ub0, kb]
+            ub1 = B[r, B_ub1, kb]
             ub2 = ub0 * ub0 + ub1 * ub1
-            ua0 = B[B_ua0, kb, r]
-            ua1 = B[B_ua1, kb, r]
-            c0 = ua0 - B[B_uc0, kb, r]
-            c1 = ua1 - B[B_uc1, kb, r]
+            ua0 = B[r, B_ua0, kb]
+            ua1 = B[r, B_ua1, kb]
+            c0 = ua0 - B[r, B_uc0, kb]
+            c1 = ua1 - B[r, B_uc1, kb]
             ua2 = c0 * c0 + c1 * c1
-            be = B[B_be, kb, r]
-            exc = math.hypot(xa0 - B[B_xh0, kb, r], xa1 - B[B_xh1, kb, r]) - be
-            outside = (exc > 0.0) and (B[B_al, kb, r] > 0.0) and reg
+            be = B[r, B_be, kb]
+            exc = math.hypot(xa0 - B[r, B_xh0, kb], xa1 - B[r, B_xh1, kb]) - be
+            outside = (exc > 0.0) and (B[r, B_al, kb] > 0.0) and reg
             outside_any = (exc > 0.0) and (be > 0.0) and reg
             deep = outside and (exc > tol)
-            act = B[B_act, kb, r] != 0.0
-            d2 = B[B_d2, kb, r]
+            act = B[r, B_act, kb] != 0.0
+            d2 = B[r, B_d2, kb]
             for j in range(na):
                 inj = j == nA or j == area
                 cm = contact and inj

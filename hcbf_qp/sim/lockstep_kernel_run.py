@@ -112,7 +112,7 @@ class KernelEngine(_Engine):
         self.single = np.ascontiguousarray(self.grid.single, dtype=np.int64)
         self.kring = np.zeros((R, 5, self.D))
         self.kfifo = np.zeros((R, max(self.n_lat, 1), 2))
-        self.B3 = np.zeros((len(BLOCK_FIELDS), BLOCK, R))
+        self.B3 = np.zeros((R, len(BLOCK_FIELDS), BLOCK))
         self.KL = np.zeros((max(len(self.keep), 1), BLOCK, lk.NK))
         self.fb = np.zeros((R, lk.NFB))
         self.fbo = np.zeros((R, lk.NFBO))
@@ -165,7 +165,7 @@ class KernelEngine(_Engine):
                 ck = k0
             k1 = min(k0 + BLOCK, N)
             rows = k1 - k0
-            B3[:, :rows] = 0.0
+            B3[alive] = 0.0
             args = (self.G, self.H, self.T, self.ends, self.speeds, self.single, self.P, self.Q, self.X, Z,
                     self.kring, self.kfifo, MOT, REM, WD, B3, self.KL, self.fb, self.fbo)
             nfb = lk.advance(alive, k1, k0, ck, *args)
@@ -180,21 +180,22 @@ class KernelEngine(_Engine):
             tt = self.X[:, lk.X_t_trig]
             self.t_trig_all = tt.copy()
             # the distances the kernel did not prove global; the run-out
-            D2 = B3[i_d2, :rows]
+            D2 = B3[alive, i_d2, :rows]
             odd = np.isnan(D2) | (D2 == -1.0)
             kg = k0 + np.arange(rows)
-            odd &= kg[:, None] < n_final[None, :]
+            odd &= kg[None, :] < n_final[alive, None]
             if odd.any():
-                ki, ri = np.nonzero(odd)
-                xa0 = B3[0, ki, ri]
-                xa1 = B3[1, ki, ri]
-                neg = D2[ki, ri] == -1.0
+                ai, ki = np.nonzero(odd)
+                ri = alive[ai]
+                xa0 = B3[ri, 0, ki]
+                xa1 = B3[ri, 1, ki]
+                neg = D2[ai, ki] == -1.0
                 sg, dg = grid.project(xa0, xa1)
                 d2 = np.where(neg, np.inf, dg * dg)
                 beyond = neg | (sg > fin_s)
                 if beyond.any():
                     d2 = np.where(beyond, np.hypot(xa0 - ex, xa1 - ey) ** 2, d2)
-                D2[ki, ri] = d2
+                B3[ri, i_d2, ki] = d2
             for r, slot in kslot.items():
                 self._append_log(r, slot, k0, min(k1, int(n_final[r])) - k0)
             bad = self.acc.add_compiled(lk.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all)
@@ -226,8 +227,8 @@ class KernelEngine(_Engine):
         KL = self.KL[slot]
         for key, c in (("xa0", 0), ("xa1", 1), ("xh0", 2), ("xh1", 3), ("ua0", 4), ("ua1", 5), ("uc0", 6),
                        ("uc1", 7), ("ub0", 8), ("ub1", 9), ("al", 10), ("be", 11), ("s", 13), ("oy", 14)):
-            L[key].extend(B3[c, :n, r].tolist())
-        L["active"].extend((B3[12, :n, r] != 0.0).tolist())
+            L[key].extend(B3[r, c, :n].tolist())
+        L["active"].extend((B3[r, 12, :n] != 0.0).tolist())
         L["t"].extend([(k0 + i) * self.dt for i in range(n)])
         for key, c in (("uh0", lk.L_uh0), ("uh1", lk.L_uh1), ("bd", lk.L_bd), ("p0", lk.L_p0),
                        ("p1", lk.L_p1), ("a", lk.L_a), ("th", lk.L_th), ("ph0", lk.L_ph0), ("ph1", lk.L_ph1)):

@@ -259,7 +259,7 @@ class MetricAccumulator:
             Runs with samples in the block.
         k0, rows : int
             The block (at most :data:`MAX_BLOCK` steps).
-        B3 : ndarray (16, block, runs)
+        B3 : ndarray (runs, 16, block)
             :data:`BLOCK_FIELDS` stacked (``act`` as 0/1).
         n_final : ndarray of int64
             Each run's log length.
