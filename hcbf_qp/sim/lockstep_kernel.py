@@ -948,7 +948,7 @@ def accumulate(
     idx: np.ndarray, k0: int, rows: int, B: np.ndarray, n_final: np.ndarray, t_trig: np.ndarray,
     region: np.ndarray, ends: np.ndarray, sc: np.ndarray,
     I: np.ndarray, F: np.ndarray, S: np.ndarray, Cm: np.ndarray, first: np.ndarray,
-    ring0: np.ndarray, ring1: np.ndarray,
+    ring0: np.ndarray, ring1: np.ndarray, segs: np.ndarray,
 ) -> int:
     """The metrics of block ``k0 .. k0 + rows - 1`` of runs ``idx``, sample after sample.
 
@@ -979,6 +979,9 @@ def accumulate(
         ``(dt, obstacle track x, obstacle + vehicle radius, exit tolerance)``.
     I, F, S, Cm, first, ring0, ring1 : ndarray
         The accumulator's arrays (:class:`~hcbf_qp.sim.lockstep_metrics.MetricAccumulator`).
+    segs : ndarray of int64 (runs x areas + 1, 3)
+        Out: row 0 column 0 the number ``n`` of Welch segments completed in the block, rows
+        ``1 .. n`` their ``(run, area, series length at the segment's end)``.
 
     Returns
     -------
@@ -992,6 +995,7 @@ def accumulate(
     nA = ends.shape[0]
     na = nA + 1
     RING = ring0.shape[0] // (I.shape[1] * na)
+    segs[0, 0] = 0
     for q in range(idx.shape[0]):
         r = idx[q]
         n = n_final[r] - k0
@@ -1082,4 +1086,11 @@ def accumulate(
                 wi = base + c % RING
                 ring0[wi] = ua0
                 ring1[wi] = ua1
+                e = c + 1
+                if e >= 256 and (e - 256) % 128 == 0:  # Welch's segment [e - 256, e) is complete
+                    ns = segs[0, 0] + 1
+                    segs[ns, 0] = r
+                    segs[ns, 1] = j
+                    segs[ns, 2] = e
+                    segs[0, 0] = ns
     return -1

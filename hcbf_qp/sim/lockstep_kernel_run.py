@@ -27,6 +27,7 @@ from ..paper.ranges import _J_LO, _R_LO, _S_HI, _S_LO, _TINY
 from . import lockstep_kernel as lk
 from .lockstep import _CHUNK, LockstepResult, _Engine
 from .lockstep_metrics import BLOCK_FIELDS, MAX_BLOCK
+from .lockstep_noise import NoiseBank
 
 __all__ = ["BLOCK", "KernelEngine"]
 
@@ -119,15 +120,9 @@ class KernelEngine(_Engine):
 
     def _chunk(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The next ``m`` steps of every operator's noise, one row per operator (the kernel's layout)."""
-        rows = sorted(self.noise)
-        ns = self.n_sub
-        MOT = np.empty((len(rows), 2, m * ns))
-        REM = np.empty((len(rows), 2, m))
-        WD = np.empty((len(rows), m))
-        for o, i in enumerate(rows):
-            p = self.noise[i].next(m)
-            MOT[o, 0], MOT[o, 1], REM[o, 0], REM[o, 1], WD[o] = p
-        return MOT, REM, WD
+        if not hasattr(self, "bank"):
+            self.bank = NoiseBank([self.noise[i] for i in sorted(self.noise)])
+        return self.bank.next(m)
 
     def _fallbacks(self) -> None:
         """The scalar law for each run the kernel stopped; its answer is used when the run resumes."""

@@ -284,14 +284,30 @@ class MetricAccumulator:
             self._C = np.zeros((4, R, na))
             tx, rr = self._ob
             self._sc = np.array([self.dt, tx, rr, EXIT_TOLERANCE])
-        c0 = self._I[0].copy()
-        bad = fn(idx, k0, rows, B3, n_final, t_trig, self.region, self.ends.astype(float), self._sc,
-           self._I, self._F, self._S, self._C, self.first, self.ring0, self.ring1)
-        tot = self._I[0]
-        for j in range(na):
-            if (tot[:, j] != c0[:, j]).any():
-                self._welch(j, c0[:, j], tot[:, j])
+            self._segs = np.zeros((R * na + 1, 3), np.int64)
+            self._ends_f = self.ends.astype(float)
+        bad = fn(idx, k0, rows, B3, n_final, t_trig, self.region, self._ends_f, self._sc,
+                 self._I, self._F, self._S, self._C, self.first, self.ring0, self.ring1, self._segs)
+        n = int(self._segs[0, 0])
+        if n:
+            r, j, e = self._segs[1:n + 1].T
+            self._segments(r, j, e)
         return int(bad)
+
+    def _segments(self, r: np.ndarray, j: np.ndarray, e: np.ndarray) -> None:
+        """Welch's segments ``[e - 256, e)`` of series ``j`` of runs ``r`` (one per pair), from the rings."""
+        base = (r * self._na + j) * _RING
+        pos = base[:, None] + (e[:, None] - _SEG + np.arange(_SEG)) % _RING
+        hf = np.zeros(r.size)
+        for rr in (self.ring0, self.ring1):
+            W = rr[pos]  # (segments, 256)
+            W = W - W.mean(axis=1, keepdims=True)
+            X = np.fft.rfft(W * self._win, axis=1)
+            P = (X.real**2 + X.imag**2) * self._scale
+            P[:, 1:-1] *= 2.0
+            hf += P[:, self._hf_bins].sum(axis=1)
+        self.hf[r, j] += hf
+        self.nseg[r, j] += 1
 
     def finish_compiled(self) -> None:
         """Move the compiled accumulation's counts, extremes and sums where :meth:`result` reads them."""

@@ -23,7 +23,7 @@ import numpy as np
 
 from .operator_params import OperatorParams
 
-__all__ = ["NoiseStream"]
+__all__ = ["NoiseBank", "NoiseStream"]
 
 _NORM_CACHE: dict[tuple[float, float, float], tuple[np.ndarray, float]] = {}
 
@@ -40,6 +40,16 @@ def _band(lo: float, hi: float, dt: float) -> tuple[np.ndarray, float]:
         h = signal.sosfilt(sos, imp)
         _NORM_CACHE[key] = (sos, math.sqrt(float(np.dot(h, h))))
     return _NORM_CACHE[key]
+
+
+_SCRATCH: list[np.ndarray] = [np.empty(0)]
+
+
+def _scratch(n: int) -> np.ndarray:
+    """A reused buffer of ``n`` floats for the draws that are dropped (no allocation per stream)."""
+    if _SCRATCH[0].size < n:
+        _SCRATCH[0] = np.empty(n)
+    return _SCRATCH[0][:n]
 
 
 def _clone(rng: np.random.Generator) -> np.random.Generator:
@@ -80,9 +90,10 @@ class NoiseStream:
         nb = n_steps * self.n_sub
         self._warm = math.ceil(2.0 / (lo * dt_stick))
         self._g: list[np.random.Generator | None] = []
+        drop = _scratch(nb + self._warm)
         for _ in range(2):
             self._g.append(_clone(rng))
-            rng.standard_normal(nb + self._warm)
+            rng.standard_normal(out=drop)
         self._zb = [np.zeros((self._sos.shape[0], 2)), np.zeros((self._sos.shape[0], 2))]
         sd = math.radians(params.remnant_deg)
         self._fo: list[tuple[float, float, float] | None] = []
@@ -93,7 +104,7 @@ class NoiseStream:
             if s > 0.0:
                 self._g.append(_clone(rng))
                 if k < 2:  # the wander is the last sequence: nothing after it to find
-                    rng.standard_normal(n_steps)
+                    rng.standard_normal(out=_scratch(n_steps))
                 a = math.exp(-2.0 * math.pi * fc * dt)
                 self._fo.append((a, s * math.sqrt(1.0 - a * a), s))
             else:
@@ -138,3 +149,92 @@ class NoiseStream:
             out.append(y)
         self._first = False
         return tuple(out)
+
+
+class NoiseBank:
+    """Many operators' :class:`NoiseStream` s, a chunk at a time, filtered together.
+
+    After each stream's first chunk (its filters' warm-up, drawn one by one), the streams whose
+    filters have the same coefficients (the same motor-noise band, the same remnant and wander
+    corners: a sampled cohort's operators all do) are filtered in one ``sosfilt`` / ``lfilter``
+    call over a ``(streams, steps)`` array, with their states stacked: the same C loop per row,
+    so bit for bit each stream's own :meth:`NoiseStream.next` (tested).
+
+    Parameters
+    ----------
+    streams : sequence of NoiseStream
+        One per operator row.
+    """
+
+    def __init__(self, streams: list[NoiseStream]) -> None:
+        self.streams = list(streams)
+
+    def next(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The next ``m`` steps of every stream: motor ``(rows, 2, m n_sub)``, remnant ``(rows, 2, m)``, wander ``(rows, m)``.
+
+        Parameters
+        ----------
+        m : int
+            Control steps.
+        """
+        st = self.streams
+        n = len(st)
+        ns = st[0].n_sub if st else 1
+        MOT = np.empty((n, 2, m * ns))
+        REM = np.empty((n, 2, m))
+        WD = np.empty((n, m))
+        later: list[int] = []
+        for o, x in enumerate(st):
+            if x._first or x.n_sub != ns:
+                p = x.next(m)
+                MOT[o, 0], MOT[o, 1], REM[o, 0], REM[o, 1], WD[o] = p
+            else:
+                later.append(o)
+        if not later:
+            return MOT, REM, WD
+        sig = st[later[0]]._signal
+        nb = m * ns
+        groups: dict[int, list[int]] = {}
+        for o in later:
+            groups.setdefault(id(st[o]._sos), []).append(o)
+        for rows in groups.values():
+            sos = st[rows[0]]._sos
+            norm = st[rows[0]]._norm
+            for ax in range(2):
+                W = np.empty((len(rows), nb))
+                zi = np.empty((sos.shape[0], len(rows), 2))
+                for q, o in enumerate(rows):
+                    g = st[o]._g[ax]
+                    assert g is not None
+                    g.standard_normal(out=W[q])
+                    zi[:, q] = st[o]._zb[ax]
+                y, zo = sig.sosfilt(sos, W, axis=-1, zi=zi)
+                MOT[rows, ax] = y / norm
+                for q, o in enumerate(rows):
+                    st[o]._zb[ax] = zo[:, q].copy()
+        for k in range(3):
+            fgroups: dict[float, list[int]] = {}
+            for o in later:
+                fo = st[o]._fo[k]
+                if st[o]._g[2 + k] is None or fo is None:
+                    (REM[o, k] if k < 2 else WD[o])[:] = 0.0
+                    continue
+                fgroups.setdefault(fo[0], []).append(o)
+            for a, rows in fgroups.items():
+                X = np.empty((len(rows), m))
+                zi = np.empty((len(rows), 1))
+                for q, o in enumerate(rows):
+                    g = st[o]._g[2 + k]
+                    fo = st[o]._fo[k]
+                    assert g is not None and fo is not None
+                    g.standard_normal(out=X[q])
+                    X[q] *= fo[1]
+                    zi[q] = st[o]._zf[k]
+                y, zo = sig.lfilter([1.0], [1.0, -a], X, axis=-1, zi=zi)
+                if k < 2:
+                    REM[rows, k] = y
+                else:
+                    WD[rows] = y
+                for q, o in enumerate(rows):
+                    st[o]._zf[k] = zo[q].copy()
+        return MOT, REM, WD
