@@ -133,9 +133,10 @@ _nonnegative_int = _int_at_least(0, "an integer >= 0")
     arg(
         "--engine",
         default="auto",
-        choices=("auto", "lockstep", "sequential"),
-        help="lockstep: all runs together in arrays; sequential: run after run; auto (default): lockstep "
-        "for large cohorts (results do not depend on it)",
+        choices=("auto", "lockstep", "lockstep_numpy", "sequential"),
+        help="lockstep: all runs together (the compiled kernel with the fast extra, else numpy arrays); "
+        "lockstep_numpy: in numpy arrays; sequential: run after run; auto (default): the kernel if numba "
+        "is installed, else lockstep for large cohorts (results do not depend on it)",
     ),
     arg("--vehicle", default="single_integrator", choices=("single_integrator", "rov"),
         help="the vehicle: the paper's single integrator (default) or the BlueROV2 Heavy (thrust, drag; "

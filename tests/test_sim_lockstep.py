@@ -19,7 +19,7 @@ import pytest
 from hcbf_qp.errors import InvalidInputError, UnknownNameError
 from hcbf_qp.sim import lockstep_path
 from hcbf_qp.sim.controllers import Automation, Proposed, SimpleHSC
-from hcbf_qp.sim.lockstep import simulate_lockstep, unsupported
+from hcbf_qp.sim.lockstep import kernel_available, simulate_lockstep, unsupported
 from hcbf_qp.sim.lockstep_noise import NoiseStream
 from hcbf_qp.sim.lockstep_path import GridProject, py_hypot
 from hcbf_qp.sim.loop import LOG_FIELDS, simulate
@@ -118,12 +118,22 @@ def _reference(ops, seeds, runs, sc, t_max):
     return out
 
 
+ENGINES = [False, pytest.param(True, marks=pytest.mark.skipif(not kernel_available(), reason="numba"))]
+
+
 @pytest.fixture(scope="module")
-def cohort_runs():
+def reference_runs():
     sc = short_scenario()
     ops, seeds, runs = _cohort()
-    res = simulate_lockstep(ops, seeds, runs, scenario=sc, t_max=T_MAX, keep_logs=KEEP)
-    return res, _reference(ops, seeds, runs, sc, T_MAX), (ops, seeds, runs, sc)
+    return _reference(ops, seeds, runs, sc, T_MAX), (ops, seeds, runs, sc)
+
+
+@pytest.fixture(scope="module", params=ENGINES, ids=["numpy", "kernel"])
+def cohort_runs(request, reference_runs):
+    refs, (ops, seeds, runs, sc) = reference_runs
+    res = simulate_lockstep(ops, seeds, runs, scenario=sc, t_max=T_MAX, keep_logs=KEEP, kernel=request.param)
+    assert res.engine == ("kernel" if request.param else "numpy")
+    return res, refs, (ops, seeds, runs, sc)
 
 
 def test_every_run_equals_the_per_operator_simulation(cohort_runs):
@@ -154,20 +164,20 @@ def test_an_injected_difference_is_caught(cohort_runs):
     bent = list(ops)
     bent[1] = SimulatedOperator(dataclasses.replace(p, T_N=float(np.nextafter(p.T_N, 1.0))))
     got = simulate_lockstep(bent, seeds, [(i, _fresh(c)) for i, c in sel], scenario=sc, t_max=7.0,
-                            keep_logs=range(len(sel)))
+                            keep_logs=range(len(sel)), kernel=cohort_runs[0].engine == "kernel")
     for q, (i, _) in enumerate(sel):
         diffs = _log_diffs(refs[q][0], got.logs[q])
         assert (diffs != []) == (i == 1), (q, diffs)
 
 
-def test_numpy_arctan2_in_place_of_math_s_is_caught(cohort_runs, monkeypatch):
-    """The progress on an arc needs math.atan2: numpy's vectorised arctan2 changes the runs."""
-    _, _, (ops, seeds, runs, sc) = cohort_runs
+def test_numpy_arctan2_in_place_of_math_s_is_caught(reference_runs, monkeypatch):
+    """The progress on an arc needs math.atan2: numpy's vectorised arctan2 changes the runs (numpy engine)."""
+    _, (ops, seeds, runs, sc) = reference_runs
     sel = [runs[r] for r in (0, 1, 3)]
     refs = _reference(ops, seeds, sel, sc, 5.0)
     monkeypatch.setattr(lockstep_path, "polar_angle", np.arctan2)
     got = simulate_lockstep(ops, seeds, [(i, _fresh(c)) for i, c in sel], scenario=sc, t_max=5.0,
-                            keep_logs=range(len(sel)))
+                            keep_logs=range(len(sel)), kernel=False)
     assert any(_log_diffs(refs[q][0], got.logs[q]) for q in range(len(sel)))
 
 
@@ -182,7 +192,7 @@ def test_run_cohort_engines_agree_in_all_three_conditions(short_task):
     cfg = CohortConfig(operators=2, seed=2)
     a = run_cohort(cfg, engine="lockstep")
     b = run_cohort(cfg, engine="sequential")
-    assert (a.engine, b.engine) == ("lockstep", "sequential")
+    assert (a.engine, b.engine) == ("lockstep" if kernel_available() else "lockstep_numpy", "sequential")
     assert set(a.runs) == {"proposed", "simple_hsc", "proposed_as_printed"}
     for key in a.runs:
         for ma, mb in zip(a.runs[key], b.runs[key]):
@@ -196,6 +206,13 @@ def test_run_cohort_engines_agree_in_all_three_conditions(short_task):
     # bias correction sits on ties that an ulp can tip: docs/lockstep.md)
     ta, tb = (reproduce.format_table1(x).split("Paired differences")[0] for x in (a, b))
     assert ta == tb
+    c = run_cohort(cfg, engine="lockstep_numpy")  # the numpy lockstep, whatever is installed
+    assert c.engine == "lockstep_numpy"
+    for key in c.runs:
+        for ma, mc in zip(a.runs[key], c.runs[key]):
+            assert _metric_diffs(mc, ma) == [], key
+    for key in c.logs:
+        assert _log_diffs(c.logs[key], a.logs[key]) == []
     ca, cb = a.cohort(), b.cohort()
     for key in ca:
         for area in ca[key]:
@@ -209,7 +226,9 @@ def test_what_lockstep_does_not_run_runs_sequentially(short_task):
     a = run_cohort(cfg, engine="lockstep")
     assert a.engine == "sequential"
     assert a.to_dict() == run_cohort(cfg, engine="sequential").to_dict()
-    assert run_cohort(CohortConfig(operators=1), engine="auto").engine == "sequential"  # small: faster
+    # small: the kernel if numba is installed, else the per-operator loop (the faster then)
+    small = run_cohort(CohortConfig(operators=1), engine="auto").engine
+    assert small == ("lockstep" if kernel_available() else "sequential")
     with pytest.raises(UnknownNameError):
         run_cohort(cfg, engine="fast")
 

@@ -151,3 +151,36 @@ def test_save_figure_uses_the_extension(tmp_path):
     assert save_figure(fig, tmp_path / "a.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert save_figure(fig, tmp_path / "b.pdf").read_bytes()[:5] == b"%PDF-"
     assert save_figure(fig, tmp_path / "sub" / "c.svg").read_text().lstrip().startswith("<?xml")
+
+
+def test_compute_metrics_grid_projection_is_path_project_bit_for_bit(monkeypatch):
+    """compute_metrics finds the RMSE's nearest points with GridProject: the same metrics as Path.project."""
+    from hcbf_qp.sim import metrics as metrics_mod
+    from hcbf_qp.sim.controllers import Proposed, SimpleHSC
+    from hcbf_qp.sim.loop import simulate
+    from hcbf_qp.sim.operator import SimulatedOperator
+    from hcbf_qp.sim.operator_params import sample_operators
+
+    op = SimulatedOperator(sample_operators(1, 5)[0])
+    logs = [(simulate(op, c, seed=5, t_max=30.0), c) for c in (Proposed(), SimpleHSC())]
+    fast = [compute_metrics(log, c if isinstance(c, Proposed) else None) for log, c in logs]
+
+    class PathProject:
+        def __init__(self, path):
+            self.path = path
+
+        def project(self, x, y):
+            return self.path.project(np.column_stack((x, y)))
+
+    monkeypatch.setattr(metrics_mod, "_grid", PathProject)
+    ref = [compute_metrics(log, c if isinstance(c, Proposed) else None) for log, c in logs]
+    assert [m.to_dict() for m in fast] == [m.to_dict() for m in ref]
+
+    class OneUlpOff(PathProject):
+        def project(self, x, y):
+            s, d = super().project(x, y)
+            return s, np.nextafter(d, np.inf)
+
+    monkeypatch.setattr(metrics_mod, "_grid", OneUlpOff)  # the comparison above can fail
+    bent = [compute_metrics(log, c if isinstance(c, Proposed) else None) for log, c in logs]
+    assert [m.to_dict() for m in bent] != [m.to_dict() for m in ref]

@@ -595,6 +595,8 @@ class _Engine:
         for name in ("xa0", "xa1", "ua0", "ua1", "xh0", "xh1", "be", "ub0", "ub1"):
             if not np.isfinite(B[name][:rows][valid]).all():
                 raise NumericalRangeError(f"log {name!r}", "a non-finite value appeared in the simulation")
+        if not np.isfinite(self.S.ph).all():
+            raise NumericalRangeError("log 'phi_h'", "a non-finite value appeared in the simulation")
         self.acc.add(k0, rows, B, self.n_final, self.t_trig_all)
 
     def _controller(

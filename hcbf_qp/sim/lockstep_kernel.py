@@ -32,9 +32,10 @@ calls the kernel again for it with the answer in ``fbo``), and the global neares
 the RMSE where the grid does not prove the hinted one is it (``NaN`` in the block's ``d2``, -1 for
 a point on the run-out; the engine fills them with :class:`~hcbf_qp.sim.lockstep_path.GridProject`).
 The metrics are accumulated from the block's logged values by :func:`accumulate` (sums per run
-and area compensated, so they differ from ``numpy.sum``'s over the whole run by about one ulp of
-the sum; counts, extremes and episodes exactly) and the chatter power by the engine's Welch
-segments (:class:`~hcbf_qp.sim.lockstep_metrics.MetricAccumulator`).
+and area compensated, so they differ from ``numpy.sum``'s over the whole run by about the
+rounding of the latter; counts, extremes and episodes exactly, from the same per-sample values),
+the chatter power's Welch segments (:class:`~hcbf_qp.sim.lockstep_metrics.MetricAccumulator`)
+transformed by numpy a block at a time.
 
 Compiled once per machine: the first call of a new numba version compiles for some seconds and
 writes the machine code next to this file (``__pycache__``) or, when that folder is read-only, to
@@ -46,9 +47,15 @@ when a cohort runs on the kernel).
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
+
+# Intel's SVML (vectorised transcendental functions, used by numba when icc_rt is installed) is
+# not bit-equal to the C library: switch it off before numba reads its configuration (the loops
+# here are not vectorised anyway; environment() reports what numba uses).
+os.environ.setdefault("NUMBA_DISABLE_INTEL_SVML", "1")
 
 try:  # numba is optional (the "fast" extra); without it the lockstep engine runs on numpy
     import numba
@@ -59,7 +66,7 @@ except ImportError:  # pragma: no cover - exercised where numba is not installed
     numba = None
     HAVE_NUMBA = False
 
-__all__ = ["HAVE_NUMBA", "advance", "environment", "py_hypot"]
+__all__ = ["HAVE_NUMBA", "accumulate", "advance", "environment", "hypot_arrays", "py_hypot"]
 
 
 def _jit(fn: Any) -> Any:
@@ -73,25 +80,45 @@ def _jit(fn: Any) -> Any:
 
 
 def environment() -> dict[str, Any]:
-    """What the kernel runs on: numba's version, whether SVML is used, the cache folder, the CPU.
+    """What the kernel runs on: numba's version, whether SVML is on, the cache folder.
 
     Returns
     -------
     dict
-        ``{"numba", "svml", "cpu", "cache_dir"}`` (``numba`` ``None`` when it is not installed).
+        ``{"numba", "svml", "cache_dir"}``: numba's version (``None`` when it is not installed),
+        whether it uses Intel's SVML, and the folder the compiled kernel is cached in (``None``:
+        compiled in each process, no folder was writable).
     """
     if not HAVE_NUMBA:
-        return {"numba": None, "svml": False, "cpu": None, "cache_dir": None}
-    cfg = numba.config
-    cache = getattr(advance, "stats", None)
-    impl = getattr(advance, "_cache", None)
-    where = getattr(getattr(impl, "_cache_path", None), "__str__", lambda: None)()
+        return {"numba": None, "svml": False, "cache_dir": None}
+    cache = getattr(advance, "_cache", None)
     return {
         "numba": numba.__version__,
-        "svml": bool(getattr(cfg, "USING_SVML", False)),
-        "cpu": getattr(cfg, "CPU_NAME", None) or "host",
-        "cache_dir": where if cache is not None else None,
+        "svml": bool(getattr(numba.config, "USING_SVML", False)),
+        "cache_dir": getattr(cache, "cache_path", None),
     }
+
+
+@_jit
+def _hypot_arrays(x: np.ndarray, y: np.ndarray, cpython: bool) -> np.ndarray:
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = py_hypot(x[i], y[i]) if cpython else math.hypot(x[i], y[i])
+    return out
+
+
+def hypot_arrays(x: np.ndarray, y: np.ndarray, cpython: bool = True) -> np.ndarray:
+    """The kernel's hypotenuses elementwise (for tests): :func:`py_hypot`, or ``math.hypot`` compiled.
+
+    Parameters
+    ----------
+    x, y : ndarray
+        Same length, float64.
+    cpython : bool
+        ``True``: the port of CPython's ``math.hypot``; ``False``: numba's ``math.hypot`` (the C
+        library's, as ``numpy.hypot``; the metrics use it).
+    """
+    return _hypot_arrays(np.ascontiguousarray(x, float), np.ascontiguousarray(y, float), bool(cpython))
 
 
 _TWO_PI = 2.0 * math.pi

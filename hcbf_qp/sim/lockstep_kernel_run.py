@@ -193,6 +193,8 @@ class KernelEngine(_Engine):
                 B3[ri, i_d2, ki] = d2
             for r, slot in kslot.items():
                 self._append_log(r, slot, k0, min(k1, int(n_final[r])) - k0)
+            if not np.isfinite(self.X[alive][:, lk.X_ph0:lk.X_ph1 + 1]).all():
+                raise NumericalRangeError("log 'phi_h'", "a non-finite value appeared in the simulation")
             bad = self.acc.add_compiled(lk.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all)
             if bad >= 0:
                 raise NumericalRangeError(

@@ -37,12 +37,14 @@ Values are Python floats and ints; a quantity that does not apply is ``None`` (n
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
+from .._validate import as_array
 from ..errors import InvalidInputError
 from .loop import SimLog
 
@@ -192,6 +194,25 @@ def chatter(u: Any, dt: float) -> tuple[float, float]:
     return tv, hf
 
 
+_GRIDS: weakref.WeakKeyDictionary[Any, Any] = weakref.WeakKeyDictionary()
+
+
+def _grid(path: Any) -> Any:
+    """The path's :class:`~hcbf_qp.sim.lockstep_path.GridProject` (built once per path, ~40 ms).
+
+    ``Path.project``'s global nearest points, bit for bit, 3-5 times faster: a grid over the plane
+    skips the segments that cannot be nearest (tests/test_sim_lockstep.py and
+    tests/test_sim_metrics.py check the equality).
+    """
+    g = _GRIDS.get(path)
+    if g is None:
+        from .lockstep_path import GridProject
+
+        g = GridProject(path)
+        _GRIDS[path] = g
+    return g
+
+
 def _episodes(mask: np.ndarray) -> int:
     """Number of runs of ``True`` in a boolean array."""
     if mask.size == 0:
@@ -216,7 +237,8 @@ def compute_metrics(log: SimLog, region_law: Any = None) -> RunMetrics:
     dt = log.dt
     n = len(log)
     fin = sc.finish_s
-    s_near, d = sc.path.project(log.x_a)
+    xa = as_array("log.x_a", log.x_a, (n, 2))  # Path.project's check
+    s_near, d = _grid(sc.path).project(xa[:, 0], xa[:, 1])  # = Path.project, bit for bit
     beyond = s_near > fin
     if beyond.any():  # nearest point on the run-out: measure to the end of C instead
         ex, ey = sc.path.point(fin)

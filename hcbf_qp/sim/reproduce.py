@@ -72,16 +72,20 @@ figures in ``docs/simulation.md``)."""
 
 _AREAS = ("A", "B", "C", "all")
 
-ENGINES: tuple[str, ...] = ("auto", "lockstep", "sequential")
-"""How :func:`run_cohort` runs the cohort: ``"lockstep"`` all runs together in arrays
-(:mod:`hcbf_qp.sim.lockstep`), ``"sequential"`` run after run (:func:`~hcbf_qp.sim.loop.simulate`,
-the reference), ``"auto"`` lockstep for cohorts of at least :data:`LOCKSTEP_MIN_RUNS` runs per job
-(where it is the faster), else sequential. Both give the same logs bit for bit and the same metrics
-(sums over a run to about 1e-13 relative)."""
+ENGINES: tuple[str, ...] = ("auto", "lockstep", "lockstep_numpy", "sequential")
+"""How :func:`run_cohort` runs the cohort: ``"lockstep"`` all runs together
+(:mod:`hcbf_qp.sim.lockstep`) on the compiled kernel (:mod:`hcbf_qp.sim.lockstep_kernel`, when numba
+is installed: the ``fast`` extra) or else in numpy arrays, ``"lockstep_numpy"`` in numpy arrays
+whatever is installed, ``"sequential"`` run after run (:func:`~hcbf_qp.sim.loop.simulate`, the
+reference), ``"auto"`` the kernel whenever numba is installed (it is the fastest from one run on),
+else numpy lockstep for cohorts of at least :data:`LOCKSTEP_MIN_RUNS` runs per job and sequential
+below. All give the same logs bit for bit and the same metrics (sums over a run to about 1e-13
+relative)."""
 
 LOCKSTEP_MIN_RUNS = 150
-"""Runs per worker process from which ``engine="auto"`` runs a cohort in lockstep (below it the
-per-operator loop is the faster; ``benchmarks/bench_cohort.py`` measures both)."""
+"""Runs per worker process from which ``engine="auto"`` runs a cohort in numpy lockstep when numba
+is not installed (below it the per-operator loop is the faster; ``benchmarks/bench_cohort.py``
+measures both)."""
 
 
 @dataclass(frozen=True)
@@ -181,8 +185,9 @@ class CohortResult:
         Per run key (``config.run_keys``), one entry per operator.
     logs : dict of str to SimLog
         The representative operator's (operator 0) runs, for the figures.
-    engine : {"lockstep", "sequential"}
-        The engine that ran the cohort (:data:`ENGINES`); not part of :meth:`to_dict`.
+    engine : {"lockstep", "lockstep_numpy", "sequential"}
+        The engine that ran the cohort (:data:`ENGINES`; ``"lockstep"`` the compiled kernel);
+        not part of :meth:`to_dict`.
     """
 
     config: CohortConfig
@@ -332,7 +337,7 @@ def run_cohort(
         Run these operators instead of drawing ``config.operators`` of them (for parameter
         sweeps: e.g. ``dataclasses.replace(op, K_tight=4.0)``); operator ``i`` keeps the
         noise stream of index ``i`` of ``config.seed``, so a sweep compares like with like.
-    engine : {"auto", "lockstep", "sequential"}
+    engine : {"auto", "lockstep", "lockstep_numpy", "sequential"}
         See :data:`ENGINES`. A configuration lockstep does not run (a formulation other than the
         circle, a backend other than the closed form, another vehicle) runs sequentially
         whatever is asked; the engine used is ``CohortResult.engine``.
@@ -363,12 +368,20 @@ def run_cohort(
             if bar is not None:
                 bar.update(1)
 
-    use = (engine == "lockstep" or (engine == "auto" and len(work) >= LOCKSTEP_MIN_RUNS * jobs)) and (
-        _lockstep_ok(cfg, ops[0])
-    )
+    from .lockstep import kernel_available
+
+    fast = kernel_available()
+    if engine == "auto":
+        want = "lockstep" if fast else ("lockstep_numpy" if len(work) >= LOCKSTEP_MIN_RUNS * jobs else "sequential")
+    elif engine == "lockstep" and not fast:
+        want = "lockstep_numpy"
+    else:
+        want = engine
+    use = want != "sequential" and _lockstep_ok(cfg, ops[0])
+    ran = want if use else "sequential"
     try:
         if use:
-            results.extend(_run_lockstep(work, bar))
+            results.extend(_run_lockstep(work, bar, kernel=want == "lockstep"))
         elif jobs == 1:
             collect(_run_job(w) for w in work)
         else:
@@ -384,7 +397,7 @@ def run_cohort(
         if log is not None:
             logs[key] = log
     return CohortResult(
-        config=cfg, operators=ops, runs=runs, logs=logs, engine="lockstep" if use else "sequential"
+        config=cfg, operators=ops, runs=runs, logs=logs, engine=ran
     )
 
 
@@ -398,7 +411,7 @@ def _lockstep_ok(cfg: CohortConfig, op: OperatorParams) -> bool:
     return all(unsupported(SimulatedOperator(op), _make_controller(cfg, key)) is None for key in cfg.run_keys)
 
 
-def _run_lockstep(work: list[Any], bar: Any) -> list[tuple[RunMetrics, SimLog | None]]:
+def _run_lockstep(work: list[Any], bar: Any, *, kernel: bool) -> list[tuple[RunMetrics, SimLog | None]]:
     """The work list of :func:`run_cohort` in lockstep: the same metrics and logs as :func:`_run_job`."""
     from .lockstep import simulate_lockstep
 
@@ -416,7 +429,7 @@ def _run_lockstep(work: list[Any], bar: Any) -> list[tuple[RunMetrics, SimLog | 
             keep.append(r)
     res = simulate_lockstep(
         ops, seeds, runs, scenario=default_scenario(origin=cfg.origin), keep_logs=keep,
-        on_finish=None if bar is None else bar.update,
+        on_finish=None if bar is None else bar.update, kernel=kernel,
     )
     out: list[tuple[RunMetrics, SimLog | None]] = []
     for r, (_, i, key, _, _) in enumerate(work):
@@ -666,7 +679,7 @@ def reproduce(
         Show a tqdm progress bar on stderr.
     figures : bool
         Also write Figs. 4-6 of the representative operator as PNG (default True).
-    engine : {"auto", "lockstep", "sequential"}
+    engine : {"auto", "lockstep", "lockstep_numpy", "sequential"}
         How to run the cohort (:data:`ENGINES`); the results do not depend on it.
 
     Returns
