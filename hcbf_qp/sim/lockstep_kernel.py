@@ -975,7 +975,7 @@ def accumulate(
     idx: np.ndarray, k0: int, rows: int, B: np.ndarray, n_final: np.ndarray, t_trig: np.ndarray,
     region: np.ndarray, ends: np.ndarray, sc: np.ndarray,
     I: np.ndarray, F: np.ndarray, S: np.ndarray, Cm: np.ndarray, first: np.ndarray,
-    ring0: np.ndarray, ring1: np.ndarray, segs: np.ndarray,
+    ring0: np.ndarray, ring1: np.ndarray, segs: np.ndarray, win: np.ndarray, segbuf: np.ndarray,
 ) -> int:
     """The metrics of block ``k0 .. k0 + rows - 1`` of runs ``idx``, sample after sample.
 
@@ -1009,6 +1009,11 @@ def accumulate(
     segs : ndarray of int64 (runs x areas + 1, 3)
         Out: row 0 column 0 the number ``n`` of Welch segments completed in the block, rows
         ``1 .. n`` their ``(run, area, series length at the segment's end)``.
+    win : ndarray (256,)
+        Welch's Hann window.
+    segbuf : ndarray (runs x areas, 2, 256)
+        Out: rows ``0 .. n - 1``, each segment's two axes with their mean removed, windowed
+        (the engine takes their FFT).
 
     Returns
     -------
@@ -1120,4 +1125,16 @@ def accumulate(
                     segs[ns, 1] = j
                     segs[ns, 2] = e
                     segs[0, 0] = ns
+                    m0 = 0.0
+                    m1 = 0.0
+                    for z in range(256):
+                        pz = base + (e - 256 + z) % RING
+                        m0 += ring0[pz]
+                        m1 += ring1[pz]
+                    m0 /= 256.0
+                    m1 /= 256.0
+                    for z in range(256):
+                        pz = base + (e - 256 + z) % RING
+                        segbuf[ns - 1, 0, z] = (ring0[pz] - m0) * win[z]
+                        segbuf[ns - 1, 1, z] = (ring1[pz] - m1) * win[z]
     return -1

@@ -118,11 +118,11 @@ class KernelEngine(_Engine):
         self.fb = np.zeros((R, lk.NFB))
         self.fbo = np.zeros((R, lk.NFBO))
 
-    def _chunk(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The next ``m`` steps of every operator's noise, one row per operator (the kernel's layout)."""
+    def _chunk(self, m: int, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The next ``m`` steps of the noise of the operators with runs ``alive``, one row per operator."""
         if not hasattr(self, "bank"):
             self.bank = NoiseBank([self.noise[i] for i in sorted(self.noise)])
-        return self.bank.next(m)
+        return self.bank.next(m, sorted(set(self.Q[alive, lk.Q_row].tolist())))
 
     def _fallbacks(self) -> None:
         """The scalar law for each run the kernel stopped; its answer is used when the run resumes."""
@@ -155,7 +155,7 @@ class KernelEngine(_Engine):
         ck = 0
         while k0 < N and alive.size:
             if k0 % _CHUNK == 0:
-                MOT, REM, WD2 = self._chunk(min(_CHUNK, N - k0))
+                MOT, REM, WD2 = self._chunk(min(_CHUNK, N - k0), alive)
                 WD = WD2  # type: ignore[assignment]
                 ck = k0
             k1 = min(k0 + BLOCK, N)

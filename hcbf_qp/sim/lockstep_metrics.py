@@ -285,29 +285,23 @@ class MetricAccumulator:
             tx, rr = self._ob
             self._sc = np.array([self.dt, tx, rr, EXIT_TOLERANCE])
             self._segs = np.zeros((R * na + 1, 3), np.int64)
+            self._segbuf = np.zeros((R * na, 2, _SEG))
             self._ends_f = self.ends.astype(float)
+            w = np.where(self._hf_bins, 2.0, 0.0)
+            w[-1] = 1.0 if self._hf_bins[-1] else 0.0  # Nyquist: one-sided once
+            self._hfw = w * self._scale
         bad = fn(idx, k0, rows, B3, n_final, t_trig, self.region, self._ends_f, self._sc,
-                 self._I, self._F, self._S, self._C, self.first, self.ring0, self.ring1, self._segs)
+                 self._I, self._F, self._S, self._C, self.first, self.ring0, self.ring1, self._segs,
+                 np.ascontiguousarray(self._win[0]), self._segbuf)
         n = int(self._segs[0, 0])
-        if n:
-            r, j, e = self._segs[1:n + 1].T
-            self._segments(r, j, e)
+        for b in range(0, n, 512):  # Welch: the segments' power above the cutoff, in batches (cache)
+            r, j, _ = self._segs[1 + b:1 + min(n, b + 512)].T
+            X = np.fft.rfft(self._segbuf[b:b + r.size], axis=-1)
+            P = X.real**2 + X.imag**2
+            hf = (P[:, 0] @ self._hfw) + (P[:, 1] @ self._hfw)
+            self.hf[r, j] += hf
+            self.nseg[r, j] += 1
         return int(bad)
-
-    def _segments(self, r: np.ndarray, j: np.ndarray, e: np.ndarray) -> None:
-        """Welch's segments ``[e - 256, e)`` of series ``j`` of runs ``r`` (one per pair), from the rings."""
-        base = (r * self._na + j) * _RING
-        pos = base[:, None] + (e[:, None] - _SEG + np.arange(_SEG)) % _RING
-        hf = np.zeros(r.size)
-        for rr in (self.ring0, self.ring1):
-            W = rr[pos]  # (segments, 256)
-            W = W - W.mean(axis=1, keepdims=True)
-            X = np.fft.rfft(W * self._win, axis=1)
-            P = (X.real**2 + X.imag**2) * self._scale
-            P[:, 1:-1] *= 2.0
-            hf += P[:, self._hf_bins].sum(axis=1)
-        self.hf[r, j] += hf
-        self.nseg[r, j] += 1
 
     def finish_compiled(self) -> None:
         """Move the compiled accumulation's counts, extremes and sums where :meth:`result` reads them."""

@@ -169,22 +169,28 @@ class NoiseBank:
     def __init__(self, streams: list[NoiseStream]) -> None:
         self.streams = list(streams)
 
-    def next(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The next ``m`` steps of every stream: motor ``(rows, 2, m n_sub)``, remnant ``(rows, 2, m)``, wander ``(rows, m)``.
+    def next(
+        self, m: int, rows: list[int] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The next ``m`` steps of the streams: motor ``(rows, 2, m n_sub)``, remnant ``(rows, 2, m)``, wander ``(rows, m)``.
 
         Parameters
         ----------
         m : int
             Control steps.
+        rows : list of int, optional
+            Only these streams advance (the others' rows are left zero, and they fall behind for
+            good: the operators whose runs have all ended); default all.
         """
         st = self.streams
         n = len(st)
         ns = st[0].n_sub if st else 1
-        MOT = np.empty((n, 2, m * ns))
-        REM = np.empty((n, 2, m))
-        WD = np.empty((n, m))
+        MOT = np.zeros((n, 2, m * ns))
+        REM = np.zeros((n, 2, m))
+        WD = np.zeros((n, m))
         later: list[int] = []
-        for o, x in enumerate(st):
+        for o in range(n) if rows is None else rows:
+            x = st[o]
             if x._first or x.n_sub != ns:
                 p = x.next(m)
                 MOT[o, 0], MOT[o, 1], REM[o, 0], REM[o, 1], WD[o] = p
