@@ -1,6 +1,6 @@
 """Speed of a simulated cohort: the compiled lockstep kernel against numpy lockstep and the per-operator loop.
 
-    python benchmarks/bench_cohort.py --repeats 2 --readme   # writes docs/speed-cohort.md and the README block
+    python benchmarks/bench_cohort.py --repeats 2 --readme  # docs/speed-cohort.md and the README block
     python benchmarks/bench_cohort.py --big 1000             # adds one cohort of 1,000 operators (kernel)
     python benchmarks/bench_cohort.py --numpy-large          # adds the large cohort on numpy lockstep (~70 s)
     python benchmarks/bench_cohort.py --quick                # 2 and 16 operators, no file written
@@ -74,8 +74,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--operators", type=int, default=256, help="the large cohort (default 256)")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats (default 3)")
-    ap.add_argument("--big", type=int, default=0, help="also one cohort of this many operators (default engine)")
-    ap.add_argument("--numpy-large", action="store_true", help="also the large cohort on numpy lockstep, once")
+    ap.add_argument("--big", type=int, default=0, help="also one cohort of this many operators (auto)")
+    ap.add_argument("--numpy-large", action="store_true", help="also the large cohort on numpy lockstep")
     ap.add_argument("--quick", action="store_true", help="2 and 16 operators, 2 repeats; writes nothing")
     ap.add_argument("--readme", action="store_true", help="rewrite the README's block between the markers")
     args = ap.parse_args()
@@ -118,7 +118,8 @@ def main() -> None:
     if args.big:
         extra.append((f"{args.big} operators, auto (once)", job(args.big, "auto")))
     for name, r in extra:
-        print(f"{name}: {r['cpu']:.2f} s CPU, {r['wall']:.2f} s wall, run_cohort {r['sim']:.2f} s", flush=True)
+        print(f"{name}: {r['cpu']:.2f} s CPU, {r['wall']:.2f} s wall, run_cohort {r['sim']:.2f} s",
+              flush=True)
 
     def fmt(v: list[float], unit: str = " s", d: int = 2) -> str:
         a = np.array(v)
@@ -140,7 +141,8 @@ def main() -> None:
         wall = [float(r["wall"]) for r in rr]  # type: ignore[arg-type]
         pst = [per_step(r) for r in rr]
         lines.append(
-            f"| {name} | {rr[0]['runs']} | {fmt(cpu)} | {fmt([q[0] for q in ratios[name]], '')} | {fmt(wall)} | "
+            f"| {name} | {rr[0]['runs']} | {fmt(cpu)} | {fmt([q[0] for q in ratios[name]], '')} | "
+            f"{fmt(wall)} | "
             f"{fmt([q[1] for q in ratios[name]], '')} | {fmt([p[0] for p in pst], ' ms', 3)} | "
             f"{fmt([p[1] for p in pst], ' us', 3)} |"
         )
@@ -156,8 +158,9 @@ def main() -> None:
         nb = f", numba {numba.__version__}"
     except ImportError:
         nb = ", numba not installed"
-    flags = "".join(f" {f}" for f, on in ((f"--repeats {reps}", True), (f"--big {args.big}", args.big),
-                                          ("--numpy-large", args.numpy_large), ("--readme", args.readme)) if on)
+    opts = ((f"--repeats {reps}", True), (f"--big {args.big}", args.big), ("--numpy-large", args.numpy_large),
+            ("--readme", args.readme))
+    flags = "".join(f" {f}" for f, on in opts if on)
     head = (f"`python benchmarks/bench_cohort.py{flags}`: {reps} interleaved repeats, Python "
             f"{platform.python_version()}, numpy {np.__version__}{nb}, {os.cpu_count()} cores shared (load "
             f"average {os.getloadavg()[0]:.1f} at the end); compiling or loading the kernel before the first "

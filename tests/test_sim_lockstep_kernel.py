@@ -147,9 +147,12 @@ def test_the_noise_bank_is_each_stream_bit_for_bit():
 
     one = streams()
     bank = NoiseBank(streams())
-    for m in (2048, 2048, 1000, 7):
-        M, Rm, W = bank.next(m)
+    for m, rows in ((2048, None), (2048, None), (1000, [0, 2, 4]), (7, [2])):
+        M, Rm, W = bank.next(m, rows)
         for o, s in enumerate(one):
+            if rows is not None and o not in rows:  # left behind: zeros, and no draws
+                assert not M[o].any() and not Rm[o].any() and not W[o].any()
+                continue
             p = s.next(m)
             for got, ref in zip((M[o, 0], M[o, 1], Rm[o, 0], Rm[o, 1], W[o]), p):
                 assert np.array_equal(got, ref), (m, o)

@@ -42,6 +42,10 @@ A state the closed form's float64 fast path does not cover (the cases where
 :func:`~hcbf_qp.paper.proposed_law` hands over to its general or extended-range path) is
 computed for that run by the scalar law itself.
 
+The same step compiled (numba, scalar code run after run, bit for bit the same logs) is
+:mod:`hcbf_qp.sim.lockstep_kernel`; :func:`simulate_lockstep` uses it when numba is installed
+(``kernel=None``), the arrays here otherwise or with ``kernel=False``.
+
 What it supports: :class:`~hcbf_qp.sim.operator.SimulatedOperator` on the single integrator of
 the default task, with :class:`~hcbf_qp.sim.controllers.SimpleHSC`,
 :class:`~hcbf_qp.sim.controllers.Automation` or :class:`~hcbf_qp.sim.controllers.Proposed` with
@@ -242,7 +246,9 @@ def simulate_lockstep(
     if kernel is None:
         kernel = kernel_available()
     elif kernel and not kernel_available():
-        raise InvalidInputError("kernel", kernel, "False or None: numba is not installed (pip install 'hcbf-qp[fast]')")
+        raise InvalidInputError(
+            "kernel", kernel, "False or None: numba is not installed (pip install 'hcbf-qp[fast]')"
+        )
     if kernel:
         from .lockstep_kernel_run import KernelEngine
 

@@ -63,14 +63,14 @@ try:  # numba is optional (the "fast" extra); without it the lockstep engine run
 
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised where numba is not installed
-    numba = None
+    numba = None  # type: ignore[assignment]
     HAVE_NUMBA = False
 
 __all__ = ["HAVE_NUMBA", "accumulate", "advance", "environment", "hypot_arrays", "py_hypot"]
 
 
 def _jit(fn: Any) -> Any:
-    """``numba.njit(cache=True)`` (``cache=False`` where no cache folder is writable); ``fn`` without numba."""
+    """``numba.njit(cache=True)`` (``cache=False`` where no cache folder is writable); ``fn`` sans numba."""
     if not HAVE_NUMBA:
         return fn
     try:
@@ -390,7 +390,7 @@ def _law(
     w0 = -2.0 * e0
     w1 = -2.0 * e1
     ww = 4.0 * s
-    l = alpha * alpha - s  # noqa: E741 - the paper's name
+    l = alpha * alpha - s
     a = alpha / alpha_max
     if alpha > 0.0 and a < G[G_TINY]:
         return 0.0, 0.0, False, False

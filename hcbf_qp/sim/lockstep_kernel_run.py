@@ -138,6 +138,7 @@ class KernelEngine(_Engine):
             self.n_fallback += 1
 
     def run(self) -> LockstepResult:
+        """Every block through the kernel, the metrics and the kept logs (see the module docstring)."""
         self._pack()
         self.n_fallback = 0
         N = self.N

@@ -172,7 +172,7 @@ class NoiseBank:
     def next(
         self, m: int, rows: list[int] | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The next ``m`` steps of the streams: motor ``(rows, 2, m n_sub)``, remnant ``(rows, 2, m)``, wander ``(rows, m)``.
+        """The next ``m`` steps: motor ``(rows, 2, m n_sub)``, remnant ``(rows, 2, m)``, wander ``(rows, m)``.
 
         Parameters
         ----------

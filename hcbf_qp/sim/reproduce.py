@@ -372,7 +372,8 @@ def run_cohort(
 
     fast = kernel_available()
     if engine == "auto":
-        want = "lockstep" if fast else ("lockstep_numpy" if len(work) >= LOCKSTEP_MIN_RUNS * jobs else "sequential")
+        big = len(work) >= LOCKSTEP_MIN_RUNS * jobs
+        want = "lockstep" if fast else ("lockstep_numpy" if big else "sequential")
     elif engine == "lockstep" and not fast:
         want = "lockstep_numpy"
     else:
