@@ -151,10 +151,10 @@ def test_the_noise_bank_is_each_stream_bit_for_bit():
         M, Rm, W = bank.next(m, rows)
         for o, s in enumerate(one):
             if rows is not None and o not in rows:  # left behind: zeros, and no draws
-                assert not M[o].any() and not Rm[o].any() and not W[o].any()
+                assert not M[:, o].any() and not Rm[:, o].any() and not W[o].any()
                 continue
             p = s.next(m)
-            for got, ref in zip((M[o, 0], M[o, 1], Rm[o, 0], Rm[o, 1], W[o]), p):
+            for got, ref in zip((M[0, o], M[1, o], Rm[0, o], Rm[1, o], W[o]), p):
                 assert np.array_equal(got, ref), (m, o)
 
 

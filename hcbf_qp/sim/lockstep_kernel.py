@@ -465,8 +465,8 @@ def advance(
     fifo : ndarray (runs, n_lat, 2)
         The HSC torques waiting out the render latency.
     MOT, REM, WD : ndarray
-        The chunk's noise per operator row: motor ``(rows, 2, steps n_sub)``, remnant
-        ``(rows, 2, steps)``, aim wander ``(rows, steps)``.
+        The chunk's noise per operator row: motor ``(2, rows, steps n_sub)``, remnant
+        ``(2, rows, steps)``, aim wander ``(rows, steps)``.
     B : ndarray (runs, 16, block)
         The block's logged quantities (see :data:`~hcbf_qp.sim.lockstep_metrics.BLOCK_FIELDS`).
     KL : ndarray (kept, block, 9)
@@ -834,8 +834,8 @@ def advance(
             c1 = w1 / kj1
             c0 = pm0 if c0 > pm0 else (-pm0 if c0 < -pm0 else c0)
             c1 = pm1 if c1 > pm1 else (-pm1 if c1 < -pm1 else c1)
-            c0 += REM[row, 0, kk]
-            c1 += REM[row, 1, kk]
+            c0 += REM[0, row, kk]
+            c1 += REM[1, row, kk]
             g = dt / p_T_N
             oph0 += g * (c0 - oph0)
             oph1 += g * (c1 - oph1)
@@ -893,8 +893,8 @@ def advance(
                             fifo[r, nfifo, 1] = a1_
                             nfifo += 1
                 js = kk * n_sub + qq
-                n0 = nsd * MOT[row, 0, js]
-                n1 = nsd * MOT[row, 1, js]
+                n0 = nsd * MOT[0, row, js]
+                n1 = nsd * MOT[1, row, js]
                 F0 = loha * tq0 + Ka * (oph0 - x0) - Bv * v0s + ct0 + n0
                 F1 = loha * tq1 + Ka * (oph1 - x1) - Bv * v1s + ct1 + n1
                 v0s = _friction(v0s, F0, tc, inv)

@@ -172,7 +172,7 @@ class NoiseBank:
     def next(
         self, m: int, rows: list[int] | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The next ``m`` steps: motor ``(rows, 2, m n_sub)``, remnant ``(rows, 2, m)``, wander ``(rows, m)``.
+        """The next ``m`` steps: motor ``(2, rows, m n_sub)``, remnant ``(2, rows, m)``, wander ``(rows, m)``.
 
         Parameters
         ----------
@@ -185,15 +185,15 @@ class NoiseBank:
         st = self.streams
         n = len(st)
         ns = st[0].n_sub if st else 1
-        MOT = np.zeros((n, 2, m * ns))
-        REM = np.zeros((n, 2, m))
+        MOT = np.zeros((2, n, m * ns))
+        REM = np.zeros((2, n, m))
         WD = np.zeros((n, m))
         later: list[int] = []
         for o in range(n) if rows is None else rows:
             x = st[o]
             if x._first or x.n_sub != ns:
                 p = x.next(m)
-                MOT[o, 0], MOT[o, 1], REM[o, 0], REM[o, 1], WD[o] = p
+                MOT[0, o], MOT[1, o], REM[0, o], REM[1, o], WD[o] = p
             else:
                 later.append(o)
         if not later:
@@ -215,7 +215,7 @@ class NoiseBank:
                     g.standard_normal(out=W[q])
                     zi[:, q] = st[o]._zb[ax]
                 y, zo = sig.sosfilt(sos, W, axis=-1, zi=zi)
-                MOT[rows, ax] = y / norm
+                _put(MOT[ax], rows, n, y / norm)
                 for q, o in enumerate(rows):
                     st[o]._zb[ax] = zo[:, q].copy()
         for k in range(3):
@@ -223,8 +223,7 @@ class NoiseBank:
             for o in later:
                 fo = st[o]._fo[k]
                 if st[o]._g[2 + k] is None or fo is None:
-                    (REM[o, k] if k < 2 else WD[o])[:] = 0.0
-                    continue
+                    continue  # zeros
                 fgroups.setdefault(fo[0], []).append(o)
             for a, rows in fgroups.items():
                 X = np.empty((len(rows), m))
@@ -237,10 +236,15 @@ class NoiseBank:
                     X[q] *= fo[1]
                     zi[q] = st[o]._zf[k]
                 y, zo = sig.lfilter([1.0], [1.0, -a], X, axis=-1, zi=zi)
-                if k < 2:
-                    REM[rows, k] = y
-                else:
-                    WD[rows] = y
+                _put(REM[k] if k < 2 else WD, rows, n, y)
                 for q, o in enumerate(rows):
                     st[o]._zf[k] = zo[q].copy()
         return MOT, REM, WD
+
+
+def _put(out: np.ndarray, rows: list[int], n: int, y: np.ndarray) -> None:
+    """``out[rows] = y`` (a slice when the rows are all of them, in order: no fancy indexing)."""
+    if len(rows) == n and rows == list(range(n)):
+        out[:] = y
+    else:
+        out[np.asarray(rows, dtype=np.intp)] = y
