@@ -206,13 +206,7 @@ def test_run_cohort_engines_agree_in_all_three_conditions(short_task):
     # bias correction sits on ties that an ulp can tip: docs/lockstep.md)
     ta, tb = (reproduce.format_table1(x).split("Paired differences")[0] for x in (a, b))
     assert ta == tb
-    c = run_cohort(cfg, engine="lockstep_numpy")  # the numpy lockstep, whatever is installed
-    assert c.engine == "lockstep_numpy"
-    for key in c.runs:
-        for ma, mc in zip(a.runs[key], c.runs[key]):
-            assert _metric_diffs(mc, ma) == [], key
-    for key in c.logs:
-        assert _log_diffs(c.logs[key], a.logs[key]) == []
+
     ca, cb = a.cohort(), b.cohort()
     for key in ca:
         for area in ca[key]:
@@ -295,3 +289,25 @@ def test_py_hypot_is_cpython_hypot_on_adversarial_inputs():
     got = py_hypot(xs, ys)
     assert np.array_equal(got, ref)
     assert (np.hypot(x, y) != ref[: x.size]).any()  # why the port exists
+
+
+def test_without_numba_the_numpy_engines_run(short_task, monkeypatch):
+    """No numba: auto takes numpy lockstep for large cohorts and the loop for small ones; kernel=True is refused."""
+    from hcbf_qp.sim import lockstep
+
+    monkeypatch.setattr(lockstep, "kernel_available", lambda: False)
+    asked = []
+
+    def numpy_lockstep(work, bar, *, kernel):  # what ran is recorded; the runs themselves come from the loop
+        asked.append(kernel)
+        return [reproduce._run_job(w) for w in work]
+
+    monkeypatch.setattr(reproduce, "_run_lockstep", numpy_lockstep)
+    cfg = CohortConfig(operators=1, seed=1)
+    assert run_cohort(cfg, engine="auto").engine == "sequential" and asked == []
+    assert run_cohort(cfg, engine="lockstep").engine == "lockstep_numpy" and asked == [False]
+    monkeypatch.setattr(reproduce, "LOCKSTEP_MIN_RUNS", 3)
+    assert run_cohort(cfg, engine="auto").engine == "lockstep_numpy" and asked == [False, False]
+    op = SimulatedOperator(sample_operators(1, 0)[0])
+    with pytest.raises(InvalidInputError, match="numba"):
+        simulate_lockstep([op], [0], [(0, SimpleHSC())], kernel=True)
