@@ -121,7 +121,7 @@ class KernelEngine(_Engine):
     def _chunk(self, m: int, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The next ``m`` steps of the noise of the operators with runs ``alive``, one row per operator."""
         if not hasattr(self, "bank"):
-            self.bank = NoiseBank([self.noise[i] for i in sorted(self.noise)])
+            self.bank = NoiseBank([self.noise[i] for i in sorted(self.noise)], compiled=lk)
         return self.bank.next(m, sorted(set(self.Q[alive, lk.Q_row].tolist())))
 
     def _fallbacks(self) -> None:

@@ -164,10 +164,15 @@ class NoiseBank:
     ----------
     streams : sequence of NoiseStream
         One per operator row.
+    compiled : module, optional
+        :mod:`hcbf_qp.sim.lockstep_kernel`: its compiled copies of the two filter loops
+        (``sosfilt_rows``, ``first_order_rows``) filter the rows in place, without numpy's
+        temporaries (bit for bit the same, tested); default scipy's filters.
     """
 
-    def __init__(self, streams: list[NoiseStream]) -> None:
+    def __init__(self, streams: list[NoiseStream], compiled: Any = None) -> None:
         self.streams = list(streams)
+        self.compiled = compiled
 
     def next(
         self, m: int, rows: list[int] | None = None
@@ -203,9 +208,22 @@ class NoiseBank:
         groups: dict[int, list[int]] = {}
         for o in later:
             groups.setdefault(id(st[o]._sos), []).append(o)
+        cf = self.compiled
         for rows in groups.values():
             sos = st[rows[0]]._sos
             norm = st[rows[0]]._norm
+            if cf is not None:
+                ri = np.asarray(rows, dtype=np.int64)
+                for ax in range(2):
+                    for o in rows:
+                        g = st[o]._g[ax]
+                        assert g is not None
+                        g.standard_normal(out=MOT[ax, o])
+                    zi = np.stack([st[o]._zb[ax] for o in rows])
+                    cf.sosfilt_rows(sos, MOT[ax], ri, zi, norm)
+                    for q, o in enumerate(rows):
+                        st[o]._zb[ax] = zi[q]
+                continue
             for ax in range(2):
                 W = np.empty((len(rows), nb))
                 zi = np.empty((sos.shape[0], len(rows), 2))
@@ -226,6 +244,19 @@ class NoiseBank:
                     continue  # zeros
                 fgroups.setdefault(fo[0], []).append(o)
             for a, rows in fgroups.items():
+                if cf is not None:
+                    out = REM[k] if k < 2 else WD
+                    for o in rows:
+                        g = st[o]._g[2 + k]
+                        assert g is not None
+                        g.standard_normal(out=out[o])
+                    ri = np.asarray(rows, dtype=np.int64)
+                    bb = np.array([st[o]._fo[k][1] for o in rows])  # type: ignore[index]
+                    zz = np.array([float(st[o]._zf[k][0]) for o in rows])
+                    cf.first_order_rows(out, ri, np.full(len(rows), a), bb, zz)
+                    for q, o in enumerate(rows):
+                        st[o]._zf[k] = np.array([zz[q]])
+                    continue
                 X = np.empty((len(rows), m))
                 zi = np.empty((len(rows), 1))
                 for q, o in enumerate(rows):
