@@ -292,7 +292,7 @@ def test_py_hypot_is_cpython_hypot_on_adversarial_inputs():
 
 
 def test_without_numba_the_numpy_engines_run(short_task, monkeypatch):
-    """No numba: auto takes numpy lockstep for large cohorts and the loop for small ones; kernel=True is refused."""
+    """No numba: auto takes numpy lockstep for large cohorts, the loop for small ones; kernel=True refused."""
     from hcbf_qp.sim import lockstep
 
     monkeypatch.setattr(lockstep, "kernel_available", lambda: False)
