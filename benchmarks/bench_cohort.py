@@ -24,6 +24,7 @@ Table 1 (before its paired differences) is checked to be the same from every eng
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import platform
 import tempfile
@@ -37,8 +38,9 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import numpy as np
 
 from hcbf_qp import atomic
-from hcbf_qp.sim import reproduce as rp
 from hcbf_qp.sim.reproduce import CohortConfig, format_table1, reproduce
+
+rp = importlib.import_module("hcbf_qp.sim.reproduce")  # the module (hcbf_qp.sim.reproduce is also a function)
 
 ROOT = Path(__file__).resolve().parents[1]
 START, END = "<!-- bench_cohort:start -->", "<!-- bench_cohort:end -->"
@@ -47,7 +49,7 @@ _SIM: list[float] = []
 _run_cohort = rp.run_cohort
 
 
-def _timed_run_cohort(*a: object, **k: object) -> rp.CohortResult:
+def _timed_run_cohort(*a: object, **k: object) -> object:
     c0 = time.process_time()
     try:
         return _run_cohort(*a, **k)  # type: ignore[arg-type]
