@@ -10,19 +10,21 @@ its display delay, the hand, the stick's sub-steps with the HSC render latency) 
 back. Each run's values are then the per-operator run's bit for bit because they are computed by
 the same operations, not by a vectorised equivalent:
 
-* ``math.atan2``, ``math.sin``, ``math.cos``, ``math.sqrt`` and ``math.hypot`` compile to calls of
-  the C library's functions, the ones CPython's :mod:`math` calls (``numpy.arctan2`` is numpy's
-  own vectorised code and differs in about 7 % of arguments on AVX-512 builds);
+* ``math.atan2``, ``math.sin``, ``math.cos`` and ``math.sqrt`` compile to the C library's
+  functions, the ones CPython's :mod:`math` calls (``numpy.arctan2`` is numpy's own vectorised
+  code and differs in about 7 % of arguments on AVX-512 builds); ``math.hypot`` (used by the
+  metrics, as ``numpy.hypot`` is by the reference's) is the C library's too;
 * CPython's ``math.hypot`` is not the C library's: :func:`py_hypot` ports its algorithm
   (a scaled double-length sum of squares and one correction step, CPython 3.8+), subnormal
   and non-finite arguments included;
 * Python's ``max(a, b)`` and the loop's clips are written as the same comparisons (signed zeros);
 * Python's float ``%`` is numba's ``%`` (Python's semantics: the sign of the divisor);
-* numba does not contract ``a * b + c`` to a fused multiply-add unless ``fastmath`` is set, and the
-  loops here are not vectorised (no SVML call on a transcendental function, whether or not
-  Intel's ``icc_rt`` is installed: ``numba.config.USING_SVML`` is reported by
-  :func:`environment`). The bit-equality tests (``tests/test_sim_lockstep_kernel.py``) would catch
-  either.
+* numba does not contract ``a * b + c`` to a fused multiply-add unless ``fastmath`` is set; Intel's
+  SVML (vectorised transcendental functions, used when ``icc_rt`` is installed) is switched off
+  (``NUMBA_DISABLE_INTEL_SVML=1``, set before numba is imported; :func:`environment` reports it),
+  and the loops here (a run's steps, data-dependent branches) are not vectorised anyway. The
+  bit-equality tests (``tests/test_sim_lockstep.py``, ``tests/test_sim_lockstep_kernel.py``) would
+  catch either.
 
 What the kernel does not do: random draws (numpy's generators, :mod:`hcbf_qp.sim.lockstep_noise`,
 a chunk of steps at a time, handed to the kernel), the closed form's general or extended-range
@@ -37,11 +39,12 @@ rounding of the latter; counts, extremes and episodes exactly, from the same per
 the chatter power's Welch segments (:class:`~hcbf_qp.sim.lockstep_metrics.MetricAccumulator`)
 transformed by numpy a block at a time.
 
-Compiled once per machine: the first call of a new numba version compiles for some seconds and
-writes the machine code next to this file (``__pycache__``) or, when that folder is read-only, to
-numba's user-wide cache (``NUMBA_CACHE_DIR`` overrides both); later processes load it in a
-fraction of a second. Importing :mod:`hcbf_qp` does not import numba (this module is imported
-when a cohort runs on the kernel).
+Compiled once per machine: the first call (or the first after numba or this file changes)
+compiles for some seconds and writes the machine code next to this file (``__pycache__``) or,
+when that folder is not writable, to numba's user-wide cache (``NUMBA_CACHE_DIR`` overrides
+both); where no folder is writable the functions are compiled in each process (:func:`_jit`).
+Later processes load the cached code in about a second. Importing :mod:`hcbf_qp` does not import
+numba (this module is imported when a cohort runs on the kernel, or the noise filters).
 """
 
 from __future__ import annotations

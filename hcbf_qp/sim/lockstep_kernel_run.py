@@ -14,8 +14,13 @@ after run. Between blocks, in Python and numpy:
 * the RMSE's squared distances the kernel could not prove global (``NaN``) are projected with
   :class:`~hcbf_qp.sim.lockstep_path.GridProject` (``Path.project``'s arithmetic), and those on
   the run-out (-1) measured to the end of Area C (``numpy.hypot``), as the numpy engine does;
-* the block goes to :class:`~hcbf_qp.sim.lockstep_metrics.MetricAccumulator` (the numpy engine's
-  metrics, unchanged) and the kept runs' rows to their logs.
+* the block's metrics are accumulated by the compiled
+  :func:`~hcbf_qp.sim.lockstep_kernel.accumulate` into the
+  :class:`~hcbf_qp.sim.lockstep_metrics.MetricAccumulator` (its Welch segments transformed by
+  numpy), and the kept runs' rows go to their logs;
+* the operators' noise for the next chunk is drawn and filtered by a
+  :class:`~hcbf_qp.sim.lockstep_noise.NoiseBank` (the filter loops compiled), only for the
+  operators with runs still going.
 """
 
 from __future__ import annotations
