@@ -311,3 +311,16 @@ def test_without_numba_the_numpy_engines_run(short_task, monkeypatch):
     op = SimulatedOperator(sample_operators(1, 0)[0])
     with pytest.raises(InvalidInputError, match="numba"):
         simulate_lockstep([op], [0], [(0, SimpleHSC())], kernel=True)
+
+
+def test_the_readme_cohort_block_is_the_benchmarks_table():
+    """The README's cohort figures are docs/speed-cohort.md, as benchmarks/bench_cohort.py wrote both."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text()
+    a = readme.index("<!-- bench_cohort:start -->") + len("<!-- bench_cohort:start -->")
+    block = readme[a:readme.index("<!-- bench_cohort:end -->")].strip()
+    table = (root / "docs" / "speed-cohort.md").read_text().split("\n\n", 1)[1].strip()
+    assert block and block == table
+    assert "python benchmarks/bench_cohort.py" in block and "1000 operators" in block
