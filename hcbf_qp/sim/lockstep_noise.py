@@ -23,7 +23,7 @@ import numpy as np
 
 from .operator_params import OperatorParams
 
-__all__ = ["NoiseStream"]
+__all__ = ["NoiseBank", "NoiseStream"]
 
 _NORM_CACHE: dict[tuple[float, float, float], tuple[np.ndarray, float]] = {}
 
@@ -40,6 +40,16 @@ def _band(lo: float, hi: float, dt: float) -> tuple[np.ndarray, float]:
         h = signal.sosfilt(sos, imp)
         _NORM_CACHE[key] = (sos, math.sqrt(float(np.dot(h, h))))
     return _NORM_CACHE[key]
+
+
+_SCRATCH: list[np.ndarray] = [np.empty(0)]
+
+
+def _scratch(n: int) -> np.ndarray:
+    """A reused buffer of ``n`` floats for the draws that are dropped (no allocation per stream)."""
+    if _SCRATCH[0].size < n:
+        _SCRATCH[0] = np.empty(n)
+    return _SCRATCH[0][:n]
 
 
 def _clone(rng: np.random.Generator) -> np.random.Generator:
@@ -80,9 +90,10 @@ class NoiseStream:
         nb = n_steps * self.n_sub
         self._warm = math.ceil(2.0 / (lo * dt_stick))
         self._g: list[np.random.Generator | None] = []
+        drop = _scratch(nb + self._warm)
         for _ in range(2):
             self._g.append(_clone(rng))
-            rng.standard_normal(nb + self._warm)
+            rng.standard_normal(out=drop)
         self._zb = [np.zeros((self._sos.shape[0], 2)), np.zeros((self._sos.shape[0], 2))]
         sd = math.radians(params.remnant_deg)
         self._fo: list[tuple[float, float, float] | None] = []
@@ -93,7 +104,7 @@ class NoiseStream:
             if s > 0.0:
                 self._g.append(_clone(rng))
                 if k < 2:  # the wander is the last sequence: nothing after it to find
-                    rng.standard_normal(n_steps)
+                    rng.standard_normal(out=_scratch(n_steps))
                 a = math.exp(-2.0 * math.pi * fc * dt)
                 self._fo.append((a, s * math.sqrt(1.0 - a * a), s))
             else:
@@ -138,3 +149,133 @@ class NoiseStream:
             out.append(y)
         self._first = False
         return tuple(out)
+
+
+class NoiseBank:
+    """Many operators' :class:`NoiseStream` s, a chunk at a time, filtered together.
+
+    After each stream's first chunk (its filters' warm-up, drawn one by one), the streams whose
+    filters have the same coefficients (the same motor-noise band, the same remnant and wander
+    corners: a sampled cohort's operators all do) are filtered in one ``sosfilt`` / ``lfilter``
+    call over a ``(streams, steps)`` array, with their states stacked: the same C loop per row,
+    so bit for bit each stream's own :meth:`NoiseStream.next` (tested).
+
+    Parameters
+    ----------
+    streams : sequence of NoiseStream
+        One per operator row.
+    compiled : module, optional
+        :mod:`hcbf_qp.sim.lockstep_kernel`: its compiled copies of the two filter loops
+        (``sosfilt_rows``, ``first_order_rows``) filter the rows in place, without numpy's
+        temporaries (bit for bit the same, tested); default scipy's filters.
+    """
+
+    def __init__(self, streams: list[NoiseStream], compiled: Any = None) -> None:
+        self.streams = list(streams)
+        self.compiled = compiled
+
+    def next(
+        self, m: int, rows: list[int] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The next ``m`` steps: motor ``(2, rows, m n_sub)``, remnant ``(2, rows, m)``, wander ``(rows, m)``.
+
+        Parameters
+        ----------
+        m : int
+            Control steps.
+        rows : list of int, optional
+            Only these streams advance (the others' rows are left zero, and they fall behind for
+            good: the operators whose runs have all ended); default all.
+        """
+        st = self.streams
+        n = len(st)
+        ns = st[0].n_sub if st else 1
+        MOT = np.zeros((2, n, m * ns))
+        REM = np.zeros((2, n, m))
+        WD = np.zeros((n, m))
+        later: list[int] = []
+        for o in range(n) if rows is None else rows:
+            x = st[o]
+            if x._first or x.n_sub != ns:
+                p = x.next(m)
+                MOT[0, o], MOT[1, o], REM[0, o], REM[1, o], WD[o] = p
+            else:
+                later.append(o)
+        if not later:
+            return MOT, REM, WD
+        sig = st[later[0]]._signal
+        nb = m * ns
+        groups: dict[int, list[int]] = {}
+        for o in later:
+            groups.setdefault(id(st[o]._sos), []).append(o)
+        cf = self.compiled
+        for rows in groups.values():
+            sos = st[rows[0]]._sos
+            norm = st[rows[0]]._norm
+            if cf is not None:
+                ri = np.asarray(rows, dtype=np.int64)
+                for ax in range(2):
+                    for o in rows:
+                        g = st[o]._g[ax]
+                        assert g is not None
+                        g.standard_normal(out=MOT[ax, o])
+                    zi = np.stack([st[o]._zb[ax] for o in rows])
+                    cf.sosfilt_rows(sos, MOT[ax], ri, zi, norm)
+                    for q, o in enumerate(rows):
+                        st[o]._zb[ax] = zi[q]
+                continue
+            for ax in range(2):
+                W = np.empty((len(rows), nb))
+                zi = np.empty((sos.shape[0], len(rows), 2))
+                for q, o in enumerate(rows):
+                    g = st[o]._g[ax]
+                    assert g is not None
+                    g.standard_normal(out=W[q])
+                    zi[:, q] = st[o]._zb[ax]
+                y, zo = sig.sosfilt(sos, W, axis=-1, zi=zi)
+                _put(MOT[ax], rows, n, y / norm)
+                for q, o in enumerate(rows):
+                    st[o]._zb[ax] = zo[:, q].copy()
+        for k in range(3):
+            fgroups: dict[float, list[int]] = {}
+            for o in later:
+                fo = st[o]._fo[k]
+                if st[o]._g[2 + k] is None or fo is None:
+                    continue  # zeros
+                fgroups.setdefault(fo[0], []).append(o)
+            for a, rows in fgroups.items():
+                if cf is not None:
+                    out = REM[k] if k < 2 else WD
+                    for o in rows:
+                        g = st[o]._g[2 + k]
+                        assert g is not None
+                        g.standard_normal(out=out[o])
+                    ri = np.asarray(rows, dtype=np.int64)
+                    bb = np.array([st[o]._fo[k][1] for o in rows])  # type: ignore[index]
+                    zz = np.array([float(st[o]._zf[k][0]) for o in rows])
+                    cf.first_order_rows(out, ri, np.full(len(rows), a), bb, zz)
+                    for q, o in enumerate(rows):
+                        st[o]._zf[k] = np.array([zz[q]])
+                    continue
+                X = np.empty((len(rows), m))
+                zi = np.empty((len(rows), 1))
+                for q, o in enumerate(rows):
+                    g = st[o]._g[2 + k]
+                    fo = st[o]._fo[k]
+                    assert g is not None and fo is not None
+                    g.standard_normal(out=X[q])
+                    X[q] *= fo[1]
+                    zi[q] = st[o]._zf[k]
+                y, zo = sig.lfilter([1.0], [1.0, -a], X, axis=-1, zi=zi)
+                _put(REM[k] if k < 2 else WD, rows, n, y)
+                for q, o in enumerate(rows):
+                    st[o]._zf[k] = zo[q].copy()
+        return MOT, REM, WD
+
+
+def _put(out: np.ndarray, rows: list[int], n: int, y: np.ndarray) -> None:
+    """``out[rows] = y`` (a slice when the rows are all of them, in order: no fancy indexing)."""
+    if len(rows) == n and rows == list(range(n)):
+        out[:] = y
+    else:
+        out[np.asarray(rows, dtype=np.intp)] = y
