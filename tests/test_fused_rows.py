@@ -311,7 +311,7 @@ class _Custom:
 
 
 def test_shields_the_fused_step_does_not_compile_say_why():
-    assert Shield([ZeroingBarrier(disc(), 1.0)], backend="daqp_native")._fused is None  # not a conic
+    assert Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp")._fused is None  # neither conic nor native
     sh = Shield([_Custom(), ZeroingBarrier(disc(), 1.0)], backend=CONIC[0])
     assert sh._fused is None and "kind" in sh.fused_error
     s = sh.step([0.2, 0.1], [3.0, 0.0], {"x_h": [0.0, 0.0], "alpha": 1.0}, {"x_h": [0.0, 0.0], "alpha": 0.0})

@@ -395,6 +395,7 @@ def test_soft_row_slack_and_penalty():
 
 
 def _faulty(sh, result):
+    sh._fused = None  # the general path's kernel is the one made faulty (a native shield is fused too)
     sh._kernel.solve_raw = lambda: result
     return sh
 

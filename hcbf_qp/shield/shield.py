@@ -332,9 +332,11 @@ class Shield:
     # -- construction helpers -------------------------------------------------
 
     def _make_fused(self) -> Any:
-        """The one-Function step on a CasADi conic, where it applies (else None: the general path).
+        """The compiled step, where it applies (else None: the general path).
 
-        A lone RegionLaw row: :class:`~hcbf_qp.fused.FusedRegionQP`; every other shield whose
+        On ``daqp_native`` / ``osqp_native``: :class:`~hcbf_qp.fused_native.FusedNativeQP` (the rows
+        compiled into the native workspace's buffers). On a CasADi conic: a lone RegionLaw row:
+        :class:`~hcbf_qp.fused.FusedRegionQP`; every other shield whose
         sources are all :func:`~hcbf_qp.fused_rows.fusable`: :class:`~hcbf_qp.fused_rows.FusedRowsQP`.
         ``self._fused_verdict`` is the matching certificate step of :mod:`~hcbf_qp.shield.verdict`.
         """
@@ -343,9 +345,20 @@ class Shield:
 
         self._fused_verdict: Any = verdict.fused
         self.fused_error = ""
-        """Why a shield on a CasADi conic backend has no fused step (empty when it has one)."""
-        if self._closed or not isinstance(self._backend, _CasadiConicBackend):
+        """Why a shield on a CasADi conic or native DAQP/OSQP backend has no fused step (empty when it
+        has one)."""
+        if self._closed:
             return None
+        if not isinstance(self._backend, _CasadiConicBackend):  # daqp_native, osqp_native: rows compiled
+            from ..fused_native import NATIVE_BACKENDS, FusedNativeQP, native_fusable
+
+            if self.backend_name not in NATIVE_BACKENDS:
+                return None
+            self.fused_error = native_fusable(self)
+            if self.fused_error:
+                return None
+            self._fused_verdict = verdict.fused_rows
+            return FusedNativeQP(self)
         if len(self.sources) == 1 and isinstance(self.sources[0], RegionLaw) and not self.soft:
             from ..fused import FusedRegionQP
 

@@ -1,0 +1,489 @@
+r"""A shield's rows compiled once and written straight into a native DAQP or OSQP workspace.
+
+:class:`~hcbf_qp.fused_rows.FusedRowsQP` puts every row, its equilibration and the QP into one
+CasADi Function on a CasADi ``conic`` backend. ``daqp_native`` and ``osqp_native`` solve with the
+``daqp`` and ``osqp`` packages themselves, so the QP cannot be inside the graph; this module does
+the rest of the same step: one SX Function, built once from the same row expressions
+(:func:`hcbf_qp.fused_rows._row`: each source's own compiled Function, the arithmetic of its
+``row_values``), computes
+
+* each row :math:`(a_j, b_j)` and its equilibration by :math:`s_j = \max(\max_k|a_{jk}|, |b_j|)`
+  (:func:`~hcbf_qp.shield.assemble.row_scale`), the soft rows' slack columns :math:`-1/s_j`,
+* the input limits :math:`u_{min} - u_c \le u_b \le u_{max} - u_c` and, for the reference
+  objective, :math:`q = 2 W_n (u_c - u_{ref})`,
+* a regularity flag (rows and terms finite, no zero row :math:`0\cdot u_b \le b < 0`, a region row
+  the law can use, one hard row the limits can meet: as :mod:`hcbf_qp.fused_rows`),
+
+and ``Function.buffer()`` binds its outputs to the very numpy arrays the solver reads: DAQP's
+``A`` (row-major), ``bupper = [u_b upper bounds; b_hat]`` and ``blower``; OSQP's ``A`` values in
+its CSC order (the dense pattern of ``[G; I]``), ``l`` and ``u``. A step is one ``struct`` pack,
+one trigger, the solver's own update and solve, and one unpack. Nothing is rebuilt per step.
+
+The answer is judged exactly as the CasADi fused step's: the output tuple has the layout of
+:attr:`hcbf_qp.fused_rows.FusedRowsQP.layout` (``x``, ``lam_a``, ``lam_x``, the equilibrated rows,
+the rows as the sources give them, the flag) and goes to
+:func:`hcbf_qp.shield.verdict.fused_rows`, which certifies it at ten times the backend's
+tolerance or sends the step to the shield's general path. The multipliers are the solvers' own
+(DAQP's ``lam``; OSQP's ``y`` divided by the objective's scale), with CasADi's sign convention
+(positive at an upper bound).
+
+Anything else takes the general path (rows in Python, the backend's kernel, the certificate and
+the policies), which reports it, and is counted in :attr:`FusedNativeQP.fallbacks`:
+
+* ``"input"``, ``"irregular"``: as :class:`~hcbf_qp.fused_rows.FusedRowsQP` (an irregular step
+  never reaches the solver);
+* ``"solver"``: the solver raised, refused the data, or did not report an optimum (DAQP exit
+  flag not 1 or 2, OSQP status not ``solved``, or a non-finite ``x``): the general path solves the
+  step again through the backend's kernel and maps its status;
+* ``"uncertified"`` (counted by the verdict): the certificate refused the answer.
+
+The solver keeps its state between steps: DAQP starts from the previous active set, OSQP from the
+previous primal-dual pair (its ``warm_starting``). The OSQP settings are the backend's (``eps
+1e-9``, polishing; docs/speed-shield.md says what each costs and what looser ones would give).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import sys
+import time
+from collections import Counter
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .fused_rows import FusedRowsQP, _quiet, _row, fusable
+from .shield.assemble import L1_REG
+from .solvers.base import DISCARD
+
+__all__ = ["NATIVE_BACKENDS", "FusedNativeQP", "native_fusable"]
+
+NATIVE_BACKENDS: tuple[str, ...] = ("daqp_native", "osqp_native")
+"""The backends whose shields take :class:`FusedNativeQP`."""
+
+_perf = time.perf_counter
+_OSQP_INF = 1e30
+_values: Any = FusedRowsQP._values  # the same parameter packing as the CasADi fused step
+
+
+def native_fusable(shield: Any) -> str:
+    """Why ``shield`` cannot take :class:`FusedNativeQP` (an empty string when it can).
+
+    Parameters
+    ----------
+    shield : Shield
+        A shield on ``daqp_native`` or ``osqp_native``.
+    """
+    from .solvers.daqp_native import DaqpNativeBackend
+    from .solvers.osqp_native import OsqpNativeBackend
+
+    if type(shield._backend) not in (DaqpNativeBackend, OsqpNativeBackend):
+        return "not a native DAQP or OSQP backend"
+    if not fusable(shield.sources):
+        return "a row source of a kind the fused step does not compile"
+    if shield.n is None:
+        return "the row sources do not agree on the state dimension"
+    return ""
+
+
+def _osqp_sigma(mp: float, mq: float) -> float:
+    """The objective's power-of-two scale, as :class:`~hcbf_qp.solvers.kernel.OsqpKernel` takes it."""
+    from .solvers.prepare import _pow2
+
+    sigma = _pow2(mp if mp > mq else mq)
+    if sigma < 1.0 and mp > 0.0:  # as prepare: never push P towards underflow
+        sigma = max(sigma, math.ldexp(1.0, -30 - math.frexp(mp)[1]))
+    return sigma
+
+
+class FusedNativeQP:
+    r"""A shield's rows compiled into buffers of a persistent ``daqp`` or ``osqp`` workspace.
+
+    Parameters
+    ----------
+    shield : Shield
+        A shield on ``daqp_native`` or ``osqp_native`` whose sources are all
+        :func:`~hcbf_qp.fused_rows.fusable` (:func:`native_fusable` says why not); its layout,
+        limits, objective, soft rows and backend options are read (nothing is changed).
+
+    Attributes
+    ----------
+    fallbacks : collections.Counter
+        Steps sent to the general path, by reason (module docstring).
+    layout : dict of str to slice
+        Where each output lies in the output tuple (as :attr:`FusedRowsQP.layout`).
+    last_time : float
+        Seconds of the last step's compiled rows, solver update and solve.
+    solver : str
+        ``"daqp"`` or ``"osqp"``.
+    setups : int
+        Workspace setups so far (the first step sets one up; a refused update sets up afresh).
+
+    Raises
+    ------
+    ValueError
+        The shield cannot take this step (:func:`native_fusable`).
+    """
+
+    def __init__(self, shield: Any) -> None:
+        why = native_fusable(shield)
+        if why:
+            raise ValueError(why)
+        from .solvers.daqp_native import DaqpNativeBackend
+
+        sh = shield
+        be = sh._backend
+        lay = sh._layout
+        m, n, rr = sh.m, sh.n, sh.r
+        self.solver = "daqp" if type(be) is DaqpNativeBackend else "osqp"
+        self.m, self.n, self.r = m, n, rr
+        soft_idx = tuple(sh._soft_idx)
+        ns = len(soft_idx)
+        k = m + ns
+        self.k = k
+        self.soft_idx = soft_idx
+        self.reference = sh.objective == "reference"
+        self._options = dict(be.options)
+        dims: dict[str, int] = {}
+        for s in sh.sources:
+            for nm, d in s.parameters.items():
+                if dims.setdefault(nm, int(d)) != int(d):
+                    raise ValueError(f"parameter {nm!r} has two dimensions")
+        self._pspec = tuple((nm, dims[nm]) for nm in sh._param_names)
+        self._rspec = tuple((nm, dims[nm]) for nm in sh._rate_names)
+        n_in = n + m + sum(d for _, d in self._pspec) + sum(d for _, d in self._rspec)
+        n_in += m if self.reference else 0
+        zs = ca.SX.sym("z", n_in)
+        x = zs[:n]
+        uc = zs[n : n + m]
+        off = n + m
+        psym: dict[str, Any] = {}
+        for nm, d in self._pspec:
+            psym[nm] = zs[off : off + d]
+            off += d
+        rsym: dict[str, Any] = {}
+        for nm, d in self._rspec:
+            rsym[nm] = zs[off : off + d]
+            off += d
+        uref = zs[off : off + m] if self.reference else None
+        # -- the rows, equilibrated (the arithmetic of FusedRowsQP) --------------------
+        rows_a: list[list[Any]] = []
+        rows_b: list[Any] = []
+        regular: Any = 1
+        for s in sh.sources:
+            a, b, ok = _row(s, x, uc, psym.__getitem__, rsym.__getitem__, m)
+            rows_a.append(a)
+            rows_b.append(b)
+            a_zero: Any = 1
+            for v in a:
+                a_zero = a_zero * (v == 0)
+            regular = regular * ok * (1 - a_zero * (b < 0))
+        scs, ah, bh = [], [], []
+        for a, b in zip(rows_a, rows_b):
+            sc = ca.fabs(b)
+            for v in a:
+                sc = ca.fmax(sc, ca.fabs(v))
+            sc = ca.if_else(sc > 0, sc, 1.0)
+            scs.append(sc)
+            ah.append([v / sc for v in a])
+            bh.append(b / sc)
+        lim = sh.limits
+        if lim is None:
+            lbu: list[Any] = [-ca.inf] * m
+            ubu: list[Any] = [ca.inf] * m
+        else:
+            lbu = [lo - uc[i] if lo > -math.inf else -ca.inf for i, lo in enumerate(lim.lower)]
+            ubu = [hi - uc[i] if hi < math.inf else ca.inf for i, hi in enumerate(lim.upper)]
+            if rr == 1 and ns == 0:  # one hard row the box cannot meet: the general path
+                lowest: Any = 0.0
+                for i in range(m):
+                    ai = ah[0][i]
+                    lowest = lowest + ca.if_else(ai > 0, ai * lbu[i], ca.if_else(ai < 0, ai * ubu[i], 0.0))
+                regular = regular * (lowest <= bh[0])
+        flag = ca.if_else(regular, 1.0, -1.0)
+        A = [[ah[j][i] for i in range(m)] + [0.0] * ns for j in range(rr)]
+        for col, j in enumerate(soft_idx):
+            A[j][m + col] = -1.0 / scs[j]
+        H = np.zeros((k, k))
+        H[:m, :m] = 2.0 * lay.Wn
+        q_const = np.zeros(k)
+        self.slack_weights = [float(sh.soft[sh.row_names[j]]) for j in soft_idx]
+        for col, rho in enumerate(self.slack_weights):
+            rn = rho / lay.w_max
+            if sh.slack_kind == "l2":
+                H[m + col, m + col] = 2.0 * rn
+            else:
+                H[m + col, m + col] = 2.0 * L1_REG * rn
+                q_const[m + col] = rn
+        self.P_list = H.tolist()
+        self.q_const = q_const.tolist()
+        g: list[Any] = list(self.q_const)
+        if uref is not None:
+            d = uc - uref
+            Wl = lay.Wn.tolist()
+            for i in range(m):
+                acc: Any = 0.0
+                for j in range(m):
+                    acc = acc + Wl[i][j] * d[j]
+                g[i] = 2.0 * acc
+        lbx = lbu + [0.0] * ns
+        ubx = ubu + [ca.inf] * ns
+        self.with_bounds = lim is not None or ns > 0
+        flat_ah = [v for a in ah for v in a]
+        flat_a = [v for a in rows_a for v in a]
+        rest = ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b, flag)
+        self._H = H
+        if self.solver == "daqp":
+            # DAQP: A row-major (r, k); bupper = [ubx; b_hat], blower = [lbx; -inf]
+            outs = [ca.vertcat(*[v for row in A for v in row]), ca.vertcat(*ubx, *bh),
+                    ca.vertcat(*lbx, *([-ca.inf] * rr)), ca.vertcat(*g), rest]
+            sizes = [rr * k, k + rr, k + rr, k, rest.numel()]
+        else:
+            # OSQP: A's values column by column in the dense pattern of [G; I] (I with bounds only);
+            # l = [-inf; lbx], u = [b_hat; ubx], clamped to OSQP's infinity
+            ax: list[Any] = []
+            for i in range(k):
+                ax += [A[j][i] for j in range(rr)]
+                if self.with_bounds:
+                    ax.append(1.0)
+            big = _OSQP_INF
+            lo = [-big] * rr + ([ca.fmax(v, -big) if not _is_inf(v) else -big for v in lbx]
+                                if self.with_bounds else [])
+            hi = list(bh) + ([ca.fmin(v, big) if not _is_inf(v) else big for v in ubx]
+                             if self.with_bounds else [])
+            outs = [ca.vertcat(*ax), ca.vertcat(*hi), ca.vertcat(*lo), ca.vertcat(*g), rest]
+            sizes = [len(ax), len(hi), len(lo), k, rest.numel()]
+        with _quiet(bool(getattr(be, "quiet_setup", True))):
+            self.function = ca.Function(f"{sh.name}_fused_native_rows", [zs],
+                                        [ca.densify(ca.SX(o)) for o in outs])
+            buf, trig = self.function.buffer()
+        self._zin = np.zeros(n_in)
+        arrays = [np.zeros(s) for s in sizes]
+        buf.set_arg(0, memoryview(self._zin))  # type: ignore[call-arg, arg-type]
+        for i, arr in enumerate(arrays):
+            buf.set_res(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
+        self._buf = buf  # keeps the raw pointers alive with the arrays
+        self._run = trig
+        self._A, self._u, self._l, self._q, self._rest = arrays
+        self._A2 = self._A.reshape(rr, k) if self.solver == "daqp" else self._A  # a view: same memory
+        self._pack = struct.Struct(f"{n_in}d").pack_into
+        self._unpack = struct.Struct(f"{self._rest.size}d").unpack_from
+        self._zin_mv = memoryview(self._zin)  # type: ignore[arg-type]
+        self._rest_mv = memoryview(self._rest)  # type: ignore[arg-type]
+        self._np = len(self._pspec)
+        self._nr = len(self._rspec)
+        self._ws: Any = None
+        self._sigma = 1.0
+        self._mp = float(np.abs(H).max())
+        self.setups = 0
+        self.last_time = 0.0
+        self.fallbacks: Counter[str] = Counter()
+        o = 0
+        self.layout: dict[str, slice] = {}
+        for nm, size in (("x", k), ("lam_a", rr), ("lam_x", k), ("a_hat", rr * m), ("b_hat", rr),
+                         ("inv_scale", rr), ("a", rr * m), ("b", rr)):
+            self.layout[nm] = slice(o, o + size)
+            o += size
+        L = self.layout
+        self.one_row: tuple[int, ...] | None = (
+            (L["lam_a"].start, L["a_hat"].start, L["b_hat"].start, L["a"].start, L["b"].start)
+            if rr == 1 and ns == 0 and sh.limits is None else None
+        )
+        """Offsets ``(lam_a, a_hat, b_hat, a, b)`` for one hard row without limits, else None."""
+        if self.solver == "osqp":
+            from .solvers.osqp_ import osqp_status_names
+
+            self._solved = next(c for c, nm in osqp_status_names().items() if nm == "OSQP_SOLVED")
+            self._fast = bool(getattr(be, "fast_path", True))
+
+    # -- the workspaces ----------------------------------------------------------------
+
+    def _setup_daqp(self) -> int:
+        import daqp
+
+        k, rr = self.k, self.r
+        model = daqp.Model()
+        if self._options:
+            model.settings = dict(self._options)
+        self._sense = np.zeros(k + rr, dtype=np.intc)
+        flag = int(model.setup(self._H.copy(), self._q, self._A2, self._u, self._l, self._sense)[0])
+        self.setups += 1
+        self._ws = model if flag >= 0 else None
+        return flag
+
+    def _setup_osqp(self) -> None:
+        import osqp
+        import scipy.sparse as spa
+
+        k, rr = self.k, self.r
+        sigma = self._sigma_now()
+        self._sigma = sigma
+        rows, cols = [], []
+        for j in range(k):
+            for i in range(j + 1):
+                rows.append(i)
+                cols.append(j)
+        self._P_rows, self._P_cols = np.array(rows), np.array(cols)
+        self._Px = self._H[self._P_rows, self._P_cols] * sigma
+        P = spa.csc_matrix((self._Px.copy(), self._P_rows.copy(),
+                            np.concatenate([[0], np.cumsum(np.arange(1, k + 1))])), shape=(k, k))
+        per_col = rr + (1 if self.with_bounds else 0)
+        idx: list[int] = []
+        for j in range(k):
+            idx.extend(range(rr))
+            if self.with_bounds:
+                idx.append(rr + j)
+        mrows = rr + (k if self.with_bounds else 0)
+        A = spa.csc_matrix((self._A.copy(), np.array(idx, dtype=np.int64), np.arange(k + 1) * per_col),
+                           shape=(mrows, k))
+        self._qs = self._q * sigma
+        solver = osqp.OSQP()
+        solver.setup(P=P, q=self._qs.copy(), A=A, l=self._l.copy(), u=self._u.copy(), **self._options)
+        raw = getattr(solver, "_solver", None)
+        self._raw = raw if self._fast and all(
+            hasattr(raw, nm) for nm in ("update_data_vec", "update_data_mat", "solve", "info", "solution")
+        ) else None
+        self._ws = solver
+        self.setups += 1
+
+    def _sigma_now(self) -> float:
+        q = self._q
+        mq = float(max(abs(v) for v in q.tolist())) if q.size else 0.0
+        return _osqp_sigma(self._mp, mq)
+
+    # -- one step ----------------------------------------------------------------------
+
+    def __call__(
+        self, x: list[float], u_c: list[float], params: dict[str, Any], rates: dict[str, Any],
+        u_ref: list[float] | None,
+    ) -> tuple[float, ...] | None:
+        """The step's output tuple (:attr:`layout`), or None: the general path (counted).
+
+        Parameters
+        ----------
+        x, u_c : list of float
+            State and nominal input, validated by the shield.
+        params, rates : dict
+            As :meth:`Shield.step`.
+        u_ref : list of float or None
+            The reference input (``objective="reference"``).
+        """
+        fb = self.fallbacks
+        try:
+            if len(params) != self._np or len(rates) != self._nr or len(x) != self.n:
+                fb["input"] += 1
+                return None
+            vals = x + u_c
+            if not _values(self, vals, params, self._pspec) or not _values(self, vals, rates, self._rspec):
+                fb["input"] += 1
+                return None
+            if u_ref is not None:
+                vals += u_ref
+            self._pack(self._zin_mv, 0, *vals)
+        except (KeyError, TypeError, ValueError, struct.error):
+            fb["input"] += 1
+            return None
+        rest = self._rest
+        rest[-1] = 0.0
+        t0 = _perf()
+        try:
+            self._run()
+        except RuntimeError:  # pragma: no cover - an SX Function of finite arithmetic does not raise
+            fb["solver"] += 1
+            return None
+        if rest[-1] != 1.0:
+            fb["irregular" if rest[-1] == -1.0 else "solver"] += 1
+            return None
+        out = self._daqp() if self.solver == "daqp" else self._osqp()
+        self.last_time = _perf() - t0
+        if out is None:
+            fb["solver"] += 1
+            return None
+        return out + self._unpack(self._rest_mv)
+
+    def _daqp(self) -> tuple[float, ...] | None:
+        model = self._ws
+        try:
+            if model is None:
+                if self._setup_daqp() < 0:
+                    return None
+                model = self._ws
+            else:
+                flag = model.update(f=self._q if self.reference else None, A=self._A2 if self.r else None,
+                                    bupper=self._u, blower=self._l if self.with_bounds else None)
+                if flag < 0:  # refused (e.g. a degenerate row): set up afresh next time
+                    self._ws = None
+                    return None
+            xa, _, exitflag, info = model.solve()
+        except Exception:  # the general path reports it
+            self._ws = None
+            return None
+        if exitflag != 1 and exitflag != 2:
+            return None
+        xl = xa.tolist()
+        if not math.isfinite(sum(xl)):
+            return None
+        lam = info["lam"].tolist()
+        k = self.k
+        return (*xl, *lam[k:], *lam[:k])
+
+    def _osqp(self) -> tuple[float, ...] | None:
+        saved = sys.stdout
+        sys.stdout = DISCARD  # type: ignore[assignment]  # OSQP's polishing note
+        try:
+            if self._ws is None:
+                self._setup_osqp()
+            else:
+                Px = None
+                if self.reference:
+                    sigma = self._sigma_now()
+                    if sigma != self._sigma:
+                        self._sigma = sigma
+                        self._Px = self._H[self._P_rows, self._P_cols] * sigma
+                        Px = self._Px
+                    np.multiply(self._q, sigma, out=self._qs)
+                raw = self._raw
+                if raw is not None:
+                    raw.update_data_vec(q=self._qs if self.reference else None,
+                                        l=self._l if self.with_bounds else None, u=self._u)
+                    raw.update_data_mat(P_x=Px, P_i=None, A_x=self._A, A_i=None)
+                else:
+                    kw: dict[str, Any] = {"u": self._u, "Ax": self._A}
+                    if self.reference:
+                        kw["q"] = self._qs
+                    if self.with_bounds:
+                        kw["l"] = self._l
+                    if Px is not None:
+                        kw["Px"] = Px
+                    self._ws.update(**kw)
+            raw = self._raw
+            if raw is not None:
+                raw.solve()
+                status = raw.info.status_val
+                sol = raw.solution
+                xa, y = sol.x, sol.y
+            else:
+                res = self._ws.solve(raise_error=False)
+                status = res.info.status_val
+                xa, y = res.x, res.y
+        except Exception:  # the general path reports it
+            self._ws = None
+            return None
+        finally:
+            sys.stdout = saved
+        if status != self._solved:
+            return None
+        xl = xa.tolist()
+        if not math.isfinite(sum(xl)):
+            return None
+        s = self._sigma
+        yl = y.tolist() if s == 1.0 else (y / s).tolist()
+        rr = self.r
+        lam_x = yl[rr:] if self.with_bounds else [0.0] * self.k
+        return (*xl, *yl[:rr], *lam_x)
+
+
+def _is_inf(v: Any) -> bool:
+    return isinstance(v, float) and math.isinf(v)
