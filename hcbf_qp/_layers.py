@@ -48,8 +48,8 @@ LAYERS: tuple[Layer, ...] = (
     Layer(
         "shield",
         3,
-        ("hcbf_qp.shield", "hcbf_qp.fused", "hcbf_qp.fused_rows", "hcbf_qp.fused_native", "hcbf_qp.batch", "hcbf_qp.sampled",
-         "hcbf_qp.discrete", "hcbf_qp.rows"),
+        ("hcbf_qp.shield", "hcbf_qp.fused", "hcbf_qp.fused_rows", "hcbf_qp.fused_native", "hcbf_qp.batch",
+         "hcbf_qp.sampled", "hcbf_qp.discrete", "hcbf_qp.rows"),
     ),
     Layer("formulations", 4, ("hcbf_qp.formulation", "hcbf_qp.formulations", "hcbf_qp.crosscheck",
                                    "hcbf_qp.crosscheck_cases")),

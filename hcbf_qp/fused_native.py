@@ -64,6 +64,7 @@ NATIVE_BACKENDS: tuple[str, ...] = ("daqp_native", "osqp_native")
 """The backends whose shields take :class:`FusedNativeQP`."""
 
 _perf = time.perf_counter
+_isfinite = math.isfinite
 _OSQP_INF = 1e30
 _values: Any = FusedRowsQP._values  # the same parameter packing as the CasADi fused step
 
@@ -275,6 +276,13 @@ class FusedNativeQP:
         self._np = len(self._pspec)
         self._nr = len(self._rspec)
         self._ws: Any = None
+        self._raw: Any = None
+        self._update: Any = None
+        # what a step hands the solver's update: the objective only for the reference objective,
+        # the lower bounds only when there are bounds (else both stay as set up)
+        self._f_arg = self._q if self.reference else None
+        self._l_arg = self._l if self.with_bounds else None
+        self._zeros_k = (0.0,) * k
         self._sigma = 1.0
         self._mp = float(np.abs(H).max())
         self.setups = 0
@@ -311,6 +319,7 @@ class FusedNativeQP:
         flag = int(model.setup(self._H.copy(), self._q, self._A2, self._u, self._l, self._sense)[0])
         self.setups += 1
         self._ws = model if flag >= 0 else None
+        self._update = model.update
         return flag
 
     def _setup_osqp(self) -> None:
@@ -410,12 +419,9 @@ class FusedNativeQP:
                 if self._setup_daqp() < 0:
                     return None
                 model = self._ws
-            else:
-                flag = model.update(f=self._q if self.reference else None, A=self._A2 if self.r else None,
-                                    bupper=self._u, blower=self._l if self.with_bounds else None)
-                if flag < 0:  # refused (e.g. a degenerate row): set up afresh next time
-                    self._ws = None
-                    return None
+            elif self._update(f=self._f_arg, A=self._A2, bupper=self._u, blower=self._l_arg) < 0:
+                self._ws = None  # refused (e.g. a degenerate row): set up afresh next time
+                return None
             xa, _, exitflag, info = model.solve()
         except Exception:  # the general path reports it
             self._ws = None
@@ -423,7 +429,7 @@ class FusedNativeQP:
         if exitflag != 1 and exitflag != 2:
             return None
         xl = xa.tolist()
-        if not math.isfinite(sum(xl)):
+        if not _isfinite(sum(xl)):
             return None
         lam = info["lam"].tolist()
         k = self.k
@@ -433,32 +439,15 @@ class FusedNativeQP:
         saved = sys.stdout
         sys.stdout = DISCARD  # type: ignore[assignment]  # OSQP's polishing note
         try:
+            raw = self._raw
             if self._ws is None:
                 self._setup_osqp()
-            else:
-                Px = None
-                if self.reference:
-                    sigma = self._sigma_now()
-                    if sigma != self._sigma:
-                        self._sigma = sigma
-                        self._Px = self._H[self._P_rows, self._P_cols] * sigma
-                        Px = self._Px
-                    np.multiply(self._q, sigma, out=self._qs)
                 raw = self._raw
-                if raw is not None:
-                    raw.update_data_vec(q=self._qs if self.reference else None,
-                                        l=self._l if self.with_bounds else None, u=self._u)
-                    raw.update_data_mat(P_x=Px, P_i=None, A_x=self._A, A_i=None)
-                else:
-                    kw: dict[str, Any] = {"u": self._u, "Ax": self._A}
-                    if self.reference:
-                        kw["q"] = self._qs
-                    if self.with_bounds:
-                        kw["l"] = self._l
-                    if Px is not None:
-                        kw["Px"] = Px
-                    self._ws.update(**kw)
-            raw = self._raw
+            elif raw is not None and not self.reference:
+                raw.update_data_vec(q=None, l=self._l_arg, u=self._u)
+                raw.update_data_mat(P_x=None, P_i=None, A_x=self._A, A_i=None)
+            else:
+                self._osqp_update(raw)
             if raw is not None:
                 raw.solve()
                 status = raw.info.status_val
@@ -476,13 +465,36 @@ class FusedNativeQP:
         if status != self._solved:
             return None
         xl = xa.tolist()
-        if not math.isfinite(sum(xl)):
+        if not _isfinite(sum(xl)):
             return None
         s = self._sigma
         yl = y.tolist() if s == 1.0 else (y / s).tolist()
-        rr = self.r
-        lam_x = yl[rr:] if self.with_bounds else [0.0] * self.k
-        return (*xl, *yl[:rr], *lam_x)
+        if self.with_bounds:
+            return (*xl, *yl)  # y = [rows; bounds]: lam_a then lam_x
+        return (*xl, *yl, *self._zeros_k)
+
+    def _osqp_update(self, raw: Any) -> None:
+        """The update of the reference objective (its ``q`` and scale) or of OSQP's public API."""
+        Px = None
+        if self.reference:
+            sigma = self._sigma_now()
+            if sigma != self._sigma:
+                self._sigma = sigma
+                self._Px = self._H[self._P_rows, self._P_cols] * sigma
+                Px = self._Px
+            np.multiply(self._q, sigma, out=self._qs)
+        if raw is not None:
+            raw.update_data_vec(q=self._qs if self.reference else None, l=self._l_arg, u=self._u)
+            raw.update_data_mat(P_x=Px, P_i=None, A_x=self._A, A_i=None)
+            return
+        kw: dict[str, Any] = {"u": self._u, "Ax": self._A}
+        if self.reference:
+            kw["q"] = self._qs
+        if self.with_bounds:
+            kw["l"] = self._l
+        if Px is not None:
+            kw["Px"] = Px
+        self._ws.update(**kw)
 
 
 def _is_inf(v: Any) -> bool:

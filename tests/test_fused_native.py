@@ -1,0 +1,233 @@
+"""The compiled rows of daqp_native / osqp_native shields (hcbf_qp.fused_native).
+
+The native fused route must give the general route's answer (rows in Python, the kernel, the
+certificate) and, for a hard QP, a brute-force KKT enumeration's, to the solver's tolerance on
+random problems of every row kind; the solvers' warm start (DAQP's active set, OSQP's primal-dual
+pair) must never change a verdict; a failure of the solver (injected: it raises, it reports no
+optimum, it returns a wrong answer, the graph writes nothing) must fall back to the general
+path, be counted, and, if the general path fails too, be reported with its status.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_fused_rows import KINDS, _Custom, circle_args, disc, exact_qp, make, outcome, uref_of
+
+from hcbf_qp import solvers
+from hcbf_qp.barrier import ZeroingBarrier
+from hcbf_qp.errors import HcbfError, SolverError
+from hcbf_qp.fused_native import FusedNativeQP
+from hcbf_qp.qp import Status
+from hcbf_qp.shield import Shield
+
+NATIVE = [b for b in ("daqp_native", "osqp_native") if b in solvers.available_backends()]
+pytestmark = pytest.mark.skipif(not NATIVE, reason="neither daqp nor osqp installed")
+
+
+@pytest.mark.parametrize("backend", NATIVE)
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_native_fused_route_gives_the_general_and_the_exact_answer(kind, backend):
+    sh, ref, argf = make(kind, backend)
+    assert isinstance(sh._fused, FusedNativeQP), sh.fused_error
+    rng = np.random.default_rng(100 + sorted(KINDS).index(kind))
+    tol = 100 * sh.tolerance
+    fused = 0
+    for a in argf(rng, 60):
+        s1, s2 = outcome(sh, a), outcome(ref, a)
+        if isinstance(s1, str) or isinstance(s2, str):
+            assert s1 == s2, (s1, s2)
+            continue
+        fused += s1.message == "fused"
+        assert s1.backend == backend
+        if s1.status is Status.OPTIMAL:
+            assert not np.isnan(s1.u_b).any()
+            scale = max(1.0, float(np.abs(s2.u_b).max()))
+            assert np.abs(s1.u_b - s2.u_b).max() <= tol * scale, (s1.u_b, s2.u_b)
+            for r1, r2 in zip(s1.rows, s2.rows):  # the rows reported are the sources' own
+                np.testing.assert_allclose(r1.a, r2.a, rtol=1e-12, atol=1e-14)
+                assert abs(r1.b - r2.b) <= 1e-12 * max(1.0, abs(r2.b))
+            if s2.status is not Status.OPTIMAL:  # the general path's certificate recovers its own
+                assert s1.message == "fused" and s2.status is Status.OPTIMAL_INACCURATE  # multipliers
+            if not sh.soft:
+                prob = ref.build(*a, u_ref=uref_of(sh, a))
+                x = exact_qp(prob.P, prob.q, prob.G, prob.h,
+                             prob.lb if prob.lb is not None else np.full(sh.m, -np.inf),
+                             prob.ub if prob.ub is not None else np.full(sh.m, np.inf))
+                if x is not None:
+                    assert np.abs(s1.u_b - x).max() <= tol * max(1.0, float(np.abs(x).max()))
+        else:  # not certified on the fused route: the general path's own verdict
+            assert s1.message != "fused" and s1.status is s2.status, (s1.status, s2.status)
+    assert fused >= 30, (fused, sh._fused.fallbacks)
+
+
+@pytest.mark.parametrize("backend", NATIVE)
+def test_warm_start_never_changes_a_verdict(backend):
+    """One shield stepped through states in two orders, and a fresh shield per state: the same
+    statuses and answers (DAQP starts from the last active set, OSQP from the last iterate)."""
+    srcs, opts, argf = KINDS["two_rows_limits"]
+    rng = np.random.default_rng(21)
+    args = argf(rng, 50)
+    warm = Shield(srcs(), backend=backend, **opts)
+    fwd = [outcome(warm, a) for a in args]
+    back = [outcome(warm, a) for a in reversed(args)][::-1]
+    tol = 100 * warm.tolerance
+    for k, a in enumerate(args):
+        cold = outcome(Shield(srcs(), backend=backend, **opts), a)
+        for s in (fwd[k], back[k]):
+            if isinstance(cold, str):
+                assert s == cold
+                continue
+            assert s.status is cold.status, (k, s.status, cold.status)
+            if cold.u_b is not None and s.status.has_x:
+                assert np.abs(s.u_b - cold.u_b).max() <= tol * max(1.0, float(np.abs(cold.u_b).max()))
+    assert warm._fused.setups == 1  # one workspace, updated in place
+
+
+def _first_optimal(backend, kind="limits"):
+    sh, ref, argf = make(kind, backend)
+    for a in argf(np.random.default_rng(4), 100):
+        s = outcome(ref, a)
+        if not isinstance(s, str) and s.status is Status.OPTIMAL and s.active_rows:
+            return sh, ref, a, s
+    raise AssertionError("no case with an active row")  # pragma: no cover
+
+
+class _Raises:
+    def __getattr__(self, name):
+        def boom(*args, **kwargs):
+            raise RuntimeError("injected")
+        return boom
+
+
+@pytest.mark.parametrize("backend", NATIVE)
+def test_a_raising_solver_falls_back_and_is_counted(backend):
+    sh, _ref, a, want = _first_optimal(backend)
+    f = sh._fused
+    sh.step(*a)  # the workspace is set up
+    f._ws = f._raw = _Raises()
+    f._update = _Raises().update
+    got = sh.step(*a)
+    assert f.fallbacks["solver"] == 1 and got.message != "fused"
+    assert got.status is Status.OPTIMAL
+    np.testing.assert_allclose(got.u_b, want.u_b, atol=100 * sh.tolerance)
+    again = sh.step(*a)  # the workspace is set up afresh
+    assert again.message == "fused" and f.setups == 2
+
+
+def _not_optimal(f, backend):
+    """Make the fused solver report no optimum (DAQP exit flag -3, OSQP max_iter)."""
+    if backend == "daqp_native":
+        model = f._ws
+
+        class Unsolved:
+            def solve(self):
+                x, fval, _, info = model.solve()
+                return x, fval, -3, info
+
+        f._ws = Unsolved()
+    else:
+        raw = f._raw
+
+        class Info:
+            status_val = 7  # not OSQP_SOLVED
+
+        class Unsolved:
+            def __getattr__(self, name):
+                return Info() if name == "info" else getattr(raw, name)
+
+        f._raw = Unsolved()
+
+
+@pytest.mark.parametrize("backend", NATIVE)
+def test_a_solver_without_an_optimum_hands_the_step_on_and_its_status_is_reported(backend):
+    sh, _ref, a, want = _first_optimal(backend)
+    f = sh._fused
+    sh.step(*a)
+    _not_optimal(f, backend)
+    got = sh.step(*a)
+    assert f.fallbacks["solver"] == 1 and got.message != "fused" and got.status is Status.OPTIMAL
+    np.testing.assert_allclose(got.u_b, want.u_b, atol=100 * sh.tolerance)
+    # the general path fails too: its status is reported, never swallowed
+    sh._kernel.solve_raw = lambda: (Status.MAX_ITER, None, "injected", 0.0)
+    with pytest.raises(SolverError) as info:
+        sh.step(*a)
+    assert info.value.status is Status.MAX_ITER and "injected" in str(info.value)
+    assert f.fallbacks["solver"] == 2
+
+
+@pytest.mark.parametrize("backend", NATIVE)
+def test_a_wrong_answer_is_refused_by_the_certificate(backend):
+    sh, _ref, a, want = _first_optimal(backend)
+    f = sh._fused
+    inner = f._daqp if backend == "daqp_native" else f._osqp
+
+    def corrupt():
+        o = inner()
+        return None if o is None else (o[0] + 1e-3, *o[1:])  # x off the optimum
+
+    setattr(f, "_daqp" if backend == "daqp_native" else "_osqp", corrupt)
+    got = sh.step(*a)
+    assert f.fallbacks["uncertified"] == 1
+    assert got.message != "fused" and got.status is Status.OPTIMAL
+    np.testing.assert_allclose(got.u_b, want.u_b, atol=100 * sh.tolerance)
+
+
+@pytest.mark.parametrize("backend", NATIVE)
+def test_a_graph_that_writes_nothing_is_never_read(backend):
+    sh, _ref, a, want = _first_optimal(backend)
+    f = sh._fused
+    sh.step(*circle_args(np.random.default_rng(9), 1)[0])  # another step's rows in the buffers
+    f._run = lambda: None
+    got = sh.step(*a)
+    assert f.fallbacks["solver"] == 1
+    np.testing.assert_allclose(got.u_b, want.u_b, atol=100 * sh.tolerance)
+    assert [r.b for r in got.rows] == [r.b for r in want.rows]
+
+
+def _step(sh, x, u, p, r, u_ref):
+    try:
+        return sh.step(x, u, p, r, u_ref=u_ref)
+    except HcbfError as exc:
+        return type(exc).__name__
+
+
+def test_osqp_reference_objective_scaled_and_the_public_api():
+    """A large reference offset makes OSQP's objective scale a power of two other than 1 (as the
+    kernel's); the public update/solve route (``fast_path=False``) gives the same answers."""
+    if "osqp_native" not in NATIVE:
+        pytest.skip("osqp not installed")
+    srcs, opts, argf = KINDS["reference_weighted"]
+    fast = Shield(srcs(), backend="osqp_native", **opts)
+    public = Shield(srcs(), backend="osqp_native", backend_options={"fast_path": False}, **opts)
+    ref = Shield(srcs(), backend="osqp_native", **opts)
+    ref._fused = None
+    rng = np.random.default_rng(8)
+    scaled = fused = 0
+    for x, u, p, r in argf(rng, 40):
+        u_ref = [v + 300.0 * float(rng.normal()) for v in u]
+        outs = [_step(sh, x, u, p, r, u_ref) for sh in (fast, public, ref)]
+        if any(isinstance(s, str) for s in outs):
+            assert len({s if isinstance(s, str) else "" for s in outs}) == 1
+            continue
+        s1, s2, s3 = outs
+        assert s1.status is s3.status and s2.status is s3.status
+        if s3.status is Status.OPTIMAL:
+            for s in (s1, s2):
+                scale = max(1.0, float(np.abs(s3.u_b).max()))
+                assert np.abs(s.u_b - s3.u_b).max() <= 100 * fast.tolerance * scale
+        scaled += fast._fused._sigma != 1.0
+        fused += s1.message == "fused" and s2.message == "fused"
+    assert scaled >= 10 and fused >= 20
+    assert public._fused._raw is None
+
+
+def test_native_shields_the_route_does_not_compile_say_why():
+    for backend in NATIVE:
+        sh = Shield([_Custom(), ZeroingBarrier(disc(), 1.0)], backend=backend)
+        assert sh._fused is None and "kind" in sh.fused_error
+        s = sh.step([0.2, 0.1], [3.0, 0.0], {"x_h": [0.0, 0.0], "alpha": 1.0},
+                    {"x_h": [0.0, 0.0], "alpha": 0.0})
+        assert s.status is Status.OPTIMAL and s.message != "fused"
+    with pytest.raises(ValueError, match="native"):
+        FusedNativeQP(Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp"))
