@@ -5,6 +5,13 @@
     python benchmarks/bench_shield.py --backends closed_form casadi_daqp
     python benchmarks/bench_shield.py --kinds --repeat 3 [--write-readme]   # every row kind, ~1 min
     python benchmarks/bench_shield.py --breakdown [--write-readme]   # where each kind's step goes
+    python benchmarks/bench_shield.py --native --repeat 3 [--write-readme]   # daqp/osqp_native vs casadi_daqp
+
+``--native``: per row-source kind, ``daqp_native`` and ``osqp_native`` (their compiled rows,
+:mod:`hcbf_qp.fused_native`, and their general path: rows in Python and the kernel, what every
+native step was before) against ``casadi_daqp``'s fused step, interleaved in the same rounds;
+``ratio`` = median step / median ``casadi_daqp`` step of that round, the median over rounds and
+the rounds' range. ``--write-readme`` writes it between the ``bench_shield:native`` markers.
 
 ``--kinds``: one shield per row-source kind (RegionLaw, ZeroingBarrier, GrowthBarrier,
 HighOrderBarrier, input limits, a soft row, several rows; :mod:`_shield_problems`) on each of
@@ -196,6 +203,77 @@ def breakdown_table(n: int) -> str:
     return "\n".join(out)
 
 
+NATIVE_BACKENDS = ("daqp_native", "osqp_native")
+NATIVE_BEGIN = "<!-- bench_shield:native:begin -->"
+NATIVE_END = "<!-- bench_shield:native:end -->"
+
+
+def native_table(rounds: int, n: int, quick: bool, kinds_wanted: int | None = None) -> str:
+    """daqp_native / osqp_native against casadi_daqp per row kind, as markdown (see the docstring)."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _shield_problems import kinds
+
+    clock = time.perf_counter_ns
+    configs = []
+    for label, kw, src, args in kinds()[:kinds_wanted]:
+        shields = {"casadi_daqp": Shield(src, backend="casadi_daqp", **kw)}
+        for be in NATIVE_BACKENDS:
+            shields[be] = Shield(src, backend=be, **kw)
+            general = Shield(src, backend=be, **kw)
+            general._fused = None  # rows in Python and the kernel: the native step before fused_native
+            shields[be + ":general"] = general
+        ok = []
+        for a in args[:n]:
+            try:
+                if all(sh.step(*a).status.name == "OPTIMAL" for sh in shields.values()):
+                    ok.append(a)
+            except HcbfErrorAlias:
+                pass
+        for sh in shields.values():
+            f = sh._fused
+            if f is not None and hasattr(f, "fallbacks"):
+                f.fallbacks.clear()
+        configs.append((label, shields, ok, len(args[:n]) - len(ok)))
+    reps = 1 if quick else 3
+    meds: dict[tuple[str, str], list[float]] = {}
+    for _ in range(rounds):
+        for label, shields, ok, _ in configs:
+            for be, sh in shields.items():
+                ts = []
+                for _ in range(reps):
+                    for a in ok:
+                        t0 = clock()
+                        sh.step(*a)
+                        ts.append(clock() - t0)
+                meds.setdefault((label, be), []).append(float(np.median(ts)) / 1e3)
+    cols = [f"`{be}`{' general path' if be.endswith(':general') else ''}".replace(":general", "")
+            for be in ("daqp_native", "daqp_native:general", "osqp_native", "osqp_native:general")]
+    head = " | ".join(f"{c} (us, x casadi_daqp)" for c in cols)
+    lines = [f"| row sources | `casadi_daqp` fused (us) | {head} |", "|---|---|" + "---|" * len(cols)]
+    for label, shields, ok, dropped in configs:
+        base = meds[(label, "casadi_daqp")]
+        cells = [f"{np.median(base):.1f} ({min(base):.1f}-{max(base):.1f})"]
+        for be in ("daqp_native", "daqp_native:general", "osqp_native", "osqp_native:general"):
+            tm = meds[(label, be)]
+            ratios = [t / b for t, b in zip(tm, base)]
+            f = shields[be]._fused
+            fb = sum(f.fallbacks.values()) if f is not None and hasattr(f, "fallbacks") else 0
+            note = f", {fb} of {rounds * reps * len(ok)} steps on the general path" if fb else ""
+            cells.append(f"{np.median(tm):.1f}: **{np.median(ratios):.2f} x** ({min(ratios):.2f}-"
+                         f"{max(ratios):.2f}){note}")
+        drop = f" ({dropped} states not OPTIMAL on every route left out)" if dropped else ""
+        lines.append(f"| {label}{drop} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"Medians per step over each kind's states x {reps} passes (of the first {n} states of its "
+                 f"pool, those every route solves OPTIMAL), {rounds} interleaved rounds: the median of the "
+                 "rounds' medians, in brackets the rounds' range; ratios to `casadi_daqp`'s fused step of "
+                 "the same round. `general path`: the same backend with the compiled rows switched off "
+                 "(rows in Python, the kernel, the certificate), which is how every native step ran before "
+                 f"`hcbf_qp.fused_native`. Python {platform.python_version()}, {os.cpu_count()} cores shared"
+                 f" (load average {os.getloadavg()[0]:.1f} at the end).")
+    return "\n".join(lines)
+
+
 def write_block(path: str, begin: str, end: str, cmd: str, table: str) -> None:
     from hcbf_qp.atomic import write_text
 
@@ -229,6 +307,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="interleaved rounds of --kinds")
     ap.add_argument("--states", type=int, default=1000, help="states per kind of --kinds")
     ap.add_argument("--write-readme", action="store_true", help="write the --kinds table into README.md")
+    ap.add_argument("--native", action="store_true",
+                    help="daqp_native and osqp_native against casadi_daqp per row kind (see above)")
     ap.add_argument("--breakdown", action="store_true",
                     help="where each kind's step goes (with --write-readme: into docs/speed-shield.md)")
     args = ap.parse_args()
@@ -240,6 +320,14 @@ def main() -> None:
             write_block(os.path.join(root, "docs", "speed-shield.md"),
                         "<!-- bench_shield:breakdown:begin -->", "<!-- bench_shield:breakdown:end -->",
                         "python benchmarks/bench_shield.py --breakdown --write-readme", table)
+        return
+    if args.native:
+        table = native_table(args.repeat, args.states, args.quick)
+        print(table)
+        if args.write_readme:
+            root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+            write_block(os.path.join(root, "README.md"), NATIVE_BEGIN, NATIVE_END,
+                        "python benchmarks/bench_shield.py --native --repeat 3 --write-readme", table)
         return
     if args.kinds:
         print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")

@@ -3,6 +3,15 @@
     python benchmarks/bench_solvers.py                 # ~1 min
     python benchmarks/bench_solvers.py --quick         # ~10 s
     python benchmarks/bench_solvers.py --backends daqp_native casadi_daqp closed_form
+    python benchmarks/bench_solvers.py --osqp-anatomy [--write-docs]   # where osqp_native's solve goes
+
+``--osqp-anatomy``: OSQP's own cost on the shield's one-row QP (``P = 2I``, the row equilibrated),
+through the compiled solver object ``osqp_native`` uses, in two streams: the random states of
+``bench_shield.py`` and the smooth trajectory below (a control loop, where the warm start helps).
+Per setting: update + solve + reading the answer, the iterations, and how many answers the
+shield's certificate accepts at ``osqp_native``'s tolerance (ten times 1e-6) and how many are
+exact (1e-12 relative to the closed form); then the cost of each part (the updates, an ADMM
+iteration, polishing, reading the solution). ``--write-docs`` writes it into docs/speed-native.md.
 
 The QP is the paper's law as a QP (eq. 9): minimise 1/2 |u_b|^2 subject to
 w . u_b <= q - i - j, with w, i, q, j the scaled terms of ``paper.proposed_law`` along a
@@ -132,13 +141,211 @@ def us(ts: np.ndarray, pct: float) -> float:
     return float(np.percentile(ts, pct)) / 1e3
 
 
+OSQP_SETTINGS: tuple[tuple[str, dict], ...] = (
+    ("osqp_native's (eps 1e-9, polishing, check every 25, adaptive rho on a timed interval)", {}),
+    ("adaptive rho every 25 iterations (not timed)", {"adaptive_rho_interval": 25}),
+    ("+ scaling 1 (one Ruiz pass instead of 10)", {"adaptive_rho_interval": 25, "scaling": 1}),
+    ("+ check termination every iteration", {"adaptive_rho_interval": 25, "check_termination": 1}),
+    ("+ check termination every 10", {"adaptive_rho_interval": 25, "check_termination": 10}),
+    ("no warm start", {"adaptive_rho_interval": 25, "warm_starting": False}),
+    ("no polishing", {"adaptive_rho_interval": 25, "polishing": False}),
+    ("eps 1e-6, polishing", {"adaptive_rho_interval": 25, "eps_abs": 1e-6, "eps_rel": 1e-6}),
+    ("eps 1e-4, polishing", {"adaptive_rho_interval": 25, "eps_abs": 1e-4, "eps_rel": 1e-4}),
+)
+
+
+def _shield_rows(n: int) -> tuple[list[tuple[np.ndarray, float]], list[tuple[np.ndarray, float]]]:
+    """The equilibrated rows (g, h) of the random-state pool and of the smooth trajectory."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _shield_problems import kinds
+
+    from hcbf_qp.shield import Shield
+    from hcbf_qp.shield.assemble import row_scale
+
+    _, kw, src, args = kinds()[0]
+    sh = Shield(src, backend="daqp_native", **kw)
+    pool = []
+    for a in args[:n]:
+        p = sh.build(*a)
+        pool.append((np.array(p.G[0]), float(p.h[0])))
+    traj = []
+    for _P, _q, G, h in paper_data(n):
+        sc = row_scale(G[0].tolist(), float(h[0]))
+        traj.append((G[0] / sc, float(h[0]) / sc))
+    return pool, traj
+
+
+def _dense_row(g: np.ndarray):
+    """The row as a CSC matrix with both entries stored (a zero too), so any later row fits."""
+    import scipy.sparse as spa
+
+    return spa.csc_matrix((np.array(g, dtype=float), np.array([0, 0]), np.array([0, 1, 2])), shape=(1, 2))
+
+
+def _osqp_stream(rows, settings: dict, reps: int):
+    """update + solve + read per call (ns), iterations, certified and exact shares."""
+    import osqp
+    import scipy.sparse as spa
+
+    from hcbf_qp.certificate import _certify_row
+    from hcbf_qp.solvers.osqp_native import DEFAULT_OPTIONS
+
+    P = spa.csc_matrix(np.triu(2.0 * np.eye(2)))
+    g0, h0 = rows[0]
+    solver = osqp.OSQP()
+    solver.setup(P=P, q=np.zeros(2), A=_dense_row(g0), l=np.array([-1e30]),
+                 u=np.array([h0]), **{**DEFAULT_OPTIONS, **settings})
+    raw = solver._solver
+    u = np.zeros(1)
+    ax = np.zeros(2)
+    clock = time.perf_counter_ns
+    ts, its = [], []
+    cert = exact = 0
+    Pl = [[2.0, 0.0], [0.0, 2.0]]
+    saved = sys.stdout
+    sys.stdout = DISCARD  # OSQP's polishing note
+    try:
+        for _ in range(reps):
+            for g, h in rows:
+                ax[:] = g
+                u[0] = h
+                t0 = clock()
+                raw.update_data_vec(q=None, l=None, u=u)
+                raw.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+                raw.solve()
+                info = raw.info
+                status = info.status_val
+                sol = raw.solution
+                x, y = sol.x, sol.y
+                ts.append(clock() - t0)
+                its.append(info.iter)
+                xl = x.tolist()
+                if status == 1 and _certify_row(Pl, [0.0, 0.0], xl, g.tolist(), h, float(y[0]), 1e-5).ok:
+                    cert += 1
+                xe = g * (h / float(g @ g)) if h < 0 else np.zeros(2)
+                exact += bool(np.abs(x - xe).max() <= 1e-12 * max(1.0, float(np.abs(xe).max())))
+    finally:
+        sys.stdout = saved
+    n = len(ts)
+    return np.array(ts), np.array(its), cert / n, exact / n
+
+
+def _osqp_parts(rows, reps: int) -> list[tuple[str, float]]:
+    """Median cost (us) of each part of one osqp_native solve, default settings."""
+    import osqp
+    import scipy.sparse as spa
+
+    from hcbf_qp.solvers.osqp_native import DEFAULT_OPTIONS
+
+    def setup(**extra):
+        s = osqp.OSQP()
+        g0, h0 = rows[0]
+        s.setup(P=spa.csc_matrix(np.triu(2.0 * np.eye(2))), q=np.zeros(2), A=_dense_row(g0),
+                l=np.array([-1e30]), u=np.array([h0]), **{**DEFAULT_OPTIONS, **extra})
+        return s._solver
+
+    clock = time.perf_counter_ns
+    raw = setup()
+    u = np.zeros(1)
+    ax = np.zeros(2)
+    parts: dict[str, list[int]] = {}
+    saved = sys.stdout
+    sys.stdout = DISCARD
+    try:
+        for _ in range(reps):
+            for g, h in rows:
+                ax[:] = g
+                u[0] = h
+                t0 = clock()
+                raw.update_data_vec(q=None, l=None, u=u)
+                t1 = clock()
+                raw.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+                t2 = clock()
+                raw.solve()
+                t3 = clock()
+                info = raw.info
+                _ = info.status_val
+                sol = raw.solution
+                _ = (sol.x, sol.y)
+                t4 = clock()
+                for k, v in (("update_data_vec (u)", t1 - t0),
+                             ("update_data_mat (A: rescale, refactor)", t2 - t1),
+                             ("solve (ADMM and polishing)", t3 - t2), ("reading status, x and y", t4 - t3)):
+                    parts.setdefault(k, []).append(v)
+        # an ADMM iteration: solves of exactly N iterations (no termination check, no polishing)
+        per_n = {}
+        for n_it in (25, 100):
+            r = setup(max_iter=n_it, check_termination=0, polishing=False, warm_starting=False)
+            ts = []
+            for g, h in rows:
+                ax[:] = g
+                u[0] = h
+                r.update_data_vec(q=None, l=None, u=u)
+                r.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+                t0 = clock()
+                r.solve()
+                ts.append(clock() - t0)
+            per_n[n_it] = float(np.median(ts))
+    finally:
+        sys.stdout = saved
+    out = [(k, float(np.median(v)) / 1e3) for k, v in parts.items()]
+    slope = (per_n[100] - per_n[25]) / 75
+    out.append(("one ADMM iteration (slope of 25 -> 100 fixed iterations)", slope / 1e3))
+    out.append(("a solve's fixed part (25 iterations less 25 x the slope)",
+                (per_n[25] - 25 * slope) / 1e3))
+    return out
+
+
+def osqp_anatomy(n: int, reps: int) -> str:
+    """The --osqp-anatomy tables (see the module docstring), as markdown."""
+    pool, traj = _shield_rows(n)
+    lines = ["| OSQP settings | stream | update + solve + read, median (p90) us | iterations median (max) "
+             "| certified | exact to 1e-12 |", "|---|---|---|---|---|---|"]
+    for label, st in OSQP_SETTINGS:
+        for sname, rows in (("random states", pool), ("trajectory", traj)):
+            ts, its, c, e = _osqp_stream(rows, st, reps)
+            t50, t90 = np.median(ts) / 1e3, np.percentile(ts, 90) / 1e3
+            lines.append(f"| {label} | {sname} | {t50:.1f} ({t90:.1f}) | {np.median(its):.0f} ({its.max()}) "
+                         f"| {100 * c:.1f} % | {100 * e:.1f} % |")
+    lines += ["", "| part of one solve (osqp_native's settings, random states) | median us |", "|---|---|"]
+    for k, v in _osqp_parts(pool, reps):
+        lines.append(f"| {k} | {v:.2f} |")
+    import osqp
+
+    lines.append("")
+    lines.append(f"{n} states per stream x {reps} passes; osqp {osqp.__version__}, Python "
+                 f"{platform.python_version()}, {os.cpu_count()} cores shared (load average "
+                 f"{os.getloadavg()[0]:.1f} at the end).")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=5000, help="calls per backend (default 5000)")
     parser.add_argument("--slow-calls", type=int, default=1000, help="calls for highs/osqp/clarabel")
     parser.add_argument("--backends", nargs="*", default=None, help="subset (default: all installed)")
     parser.add_argument("--quick", action="store_true", help="1000 calls, 200 for the slow backends")
+    parser.add_argument("--osqp-anatomy", action="store_true", help="where osqp_native's solve goes (above)")
+    parser.add_argument("--write-docs", action="store_true",
+                        help="write --osqp-anatomy into docs/speed-native.md")
     args = parser.parse_args(argv)
+    if args.osqp_anatomy:
+        table = osqp_anatomy(300 if args.quick else 1000, 1 if args.quick else 2)
+        print(table)
+        if args.write_docs:
+            from hcbf_qp.atomic import write_text
+
+            path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs",
+                                "speed-native.md")
+            begin, end = "<!-- bench_solvers:osqp:begin -->", "<!-- bench_solvers:osqp:end -->"
+            with open(path, encoding="utf-8") as fh:
+                text = fh.read()
+            i, j = text.find(begin), text.find(end)
+            if i < 0 or j < i:
+                raise SystemExit(f"{path} has no {begin} ... {end} block")
+            cmd = "python benchmarks/bench_solvers.py --osqp-anatomy --write-docs"
+            write_text(path, text[:i] + f"{begin}\n<!-- written by `{cmd}` -->\n{table}\n" + text[j:])
+        return
     if args.quick:
         args.calls, args.slow_calls = 1000, 200
     names = args.backends or list(available_backends())

@@ -444,10 +444,13 @@ class FusedNativeQP:
                 self._setup_osqp()
                 raw = self._raw
             elif raw is not None and not self.reference:
-                raw.update_data_vec(q=None, l=self._l_arg, u=self._u)
-                raw.update_data_mat(P_x=None, P_i=None, A_x=self._A, A_i=None)
-            else:
-                self._osqp_update(raw)
+                if (raw.update_data_vec(q=None, l=self._l_arg, u=self._u)
+                        or raw.update_data_mat(P_x=None, P_i=None, A_x=self._A, A_i=None)):
+                    self._ws = None  # OSQP refused the data (its nonzero flag): set up afresh next time
+                    return None
+            elif self._osqp_update(raw):
+                self._ws = None
+                return None
             if raw is not None:
                 raw.solve()
                 status = raw.info.status_val
@@ -473,8 +476,11 @@ class FusedNativeQP:
             return (*xl, *yl)  # y = [rows; bounds]: lam_a then lam_x
         return (*xl, *yl, *self._zeros_k)
 
-    def _osqp_update(self, raw: Any) -> None:
-        """The update of the reference objective (its ``q`` and scale) or of OSQP's public API."""
+    def _osqp_update(self, raw: Any) -> bool:
+        """The update of the reference objective (its ``q`` and scale) or of OSQP's public API.
+
+        Returns True when OSQP refused the data (a nonzero flag of its compiled update).
+        """
         Px = None
         if self.reference:
             sigma = self._sigma_now()
@@ -484,9 +490,8 @@ class FusedNativeQP:
                 Px = self._Px
             np.multiply(self._q, sigma, out=self._qs)
         if raw is not None:
-            raw.update_data_vec(q=self._qs if self.reference else None, l=self._l_arg, u=self._u)
-            raw.update_data_mat(P_x=Px, P_i=None, A_x=self._A, A_i=None)
-            return
+            return bool(raw.update_data_vec(q=self._qs if self.reference else None, l=self._l_arg, u=self._u)
+                        or raw.update_data_mat(P_x=Px, P_i=None, A_x=self._A, A_i=None))
         kw: dict[str, Any] = {"u": self._u, "Ax": self._A}
         if self.reference:
             kw["q"] = self._qs
@@ -495,6 +500,7 @@ class FusedNativeQP:
         if Px is not None:
             kw["Px"] = Px
         self._ws.update(**kw)
+        return False
 
 
 def _is_inf(v: Any) -> bool:

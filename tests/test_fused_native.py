@@ -231,3 +231,25 @@ def test_native_shields_the_route_does_not_compile_say_why():
         assert s.status is Status.OPTIMAL and s.message != "fused"
     with pytest.raises(ValueError, match="native"):
         FusedNativeQP(Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp"))
+
+
+def test_osqp_native_starts_cold_and_a_given_warm_start_does_not_stick():
+    """osqp_native's workspace starts every solve from zero (DEFAULT_OPTIONS says why); OSQP turns
+    warm starting on for good when given a start, so the backend turns it off again."""
+    if "osqp_native" not in NATIVE:
+        pytest.skip("osqp not installed")
+    from hcbf_qp.qp import QPProblem
+    from hcbf_qp.solvers.osqp_native import DEFAULT_OPTIONS
+
+    assert DEFAULT_OPTIONS["warm_starting"] is False and DEFAULT_OPTIONS["adaptive_rho_interval"] == 25
+    be = solvers.get_backend("osqp_native")
+    prob = QPProblem(2.0 * np.eye(2), [0.0, 0.0], [[1.0, 0.5]], [-1.0])
+    first = be.solve(prob)
+    settings = be._ws.solver._solver.get_settings
+    assert settings().warm_starting == 0
+    again = be.solve(prob, warm_start=[0.3, -0.2])
+    assert settings().warm_starting == 0
+    exact = np.array([1.0, 0.5]) * (-1.0 / 1.25)
+    for s in (first, again):
+        assert s.status is Status.OPTIMAL
+        np.testing.assert_allclose(s.x, exact, atol=1e-12)

@@ -3,7 +3,8 @@ r"""OSQP with a persistent workspace, for the control loop.
 One ``osqp.OSQP`` workspace is set up for a problem structure and updated in place
 for every later problem with the same structure: :math:`q`, :math:`l`, :math:`u` each
 call, the values of :math:`P` (upper triangle) and :math:`A` only when they changed.
-OSQP then warm-starts from the previous primal-dual pair. A new structure (other
+Each solve starts cold (``DEFAULT_OPTIONS`` says why; ``warm_start`` of :meth:`solve` still
+starts from the given ``x``). A new structure (other
 ``k``, ``r``, or bounds appearing/disappearing) triggers a new setup, counted in
 ``extras["setups"]``.
 
@@ -36,8 +37,23 @@ from .osqp_ import DISCARD, STATUS_MAP, osqp_option_names, osqp_status_names
 
 __all__ = ["DEFAULT_OPTIONS", "STATUS_MAP", "OsqpNativeBackend"]
 
-DEFAULT_OPTIONS: dict[str, Any] = {k: v for k, v in _QPSOLVERS_OPTIONS.items() if k != "raise_error"}
-"""OSQP settings passed to ``setup`` (``warm_starting`` is on by OSQP's default)."""
+DEFAULT_OPTIONS: dict[str, Any] = {
+    **{k: v for k, v in _QPSOLVERS_OPTIONS.items() if k != "raise_error"},
+    "warm_starting": False,
+    "adaptive_rho_interval": 25,
+}
+"""OSQP settings passed to ``setup``: the qpsolvers route's (eps 1e-9, polishing), and
+
+* ``warm_starting=False``: every solve starts from zero. Measured on the shield's one-row QP
+  (``python benchmarks/bench_solvers.py --osqp-anatomy``, docs/speed-native.md): the warm start
+  saves no iteration (converged at the second termination check, iteration 50, either way, on
+  random states and on a smooth trajectory), and from the previous answer an inactive row ends
+  within ``eps`` of ``u_b = 0`` instead of at it (polishing is skipped when no row is active): 75 %
+  of the answers exact to 1e-12 with it, 100 % without, at the same time.
+* ``adaptive_rho_interval=25``: ``rho`` is adapted every 25 iterations, not on an interval
+  OSQP derives from its measured setup time (``0``, its default), so that the iterations, and the
+  answers to the last bits, do not depend on the machine's load.
+"""
 
 _perf = time.perf_counter
 
@@ -171,14 +187,14 @@ def _rows(problem: QPProblem) -> np.ndarray:
 
 
 class OsqpNativeBackend(Backend):
-    """OSQP with a persistent, warm-started workspace (re-setup on structure change)."""
+    """OSQP with a persistent workspace updated in place (re-setup on structure change)."""
 
     name: ClassVar[str] = "osqp_native"
     kind: ClassVar[str] = "ADMM"
     tolerance: ClassVar[float] = 1e-6
     persistent: ClassVar[bool] = True
     description: ClassVar[str] = (
-        "OSQP persistent workspace updated in place, warm-started, eps 1e-9 + polishing; "
+        "OSQP persistent workspace updated in place, eps 1e-9 + polishing; "
         "handles semidefinite P"
     )
     STATUS_MAP: ClassVar[dict[Any, Status]] = STATUS_MAP
@@ -226,9 +242,11 @@ class OsqpNativeBackend(Backend):
             else:
                 ws.update(problem)
             if x0 is not None:
-                ws.solver.warm_start(x=x0)
+                ws.solver.warm_start(x=x0)  # OSQP turns warm_starting on for good: off again below
             t1 = _perf()
             status_val, iters, polish, x, y = ws.run()
+            if x0 is not None and not self.options.get("warm_starting", True):
+                ws.solver.update_settings(warm_starting=False)
         except Exception as exc:  # a backend failure never escapes as an exception
             self._ws = None
             return failure(self, Status.SOLVER_ERROR, exception_message(exc), extras={"exception": exc})
