@@ -6,6 +6,7 @@
     python benchmarks/bench_shield.py --kinds --repeat 3 [--write-readme]   # every row kind, ~1 min
     python benchmarks/bench_shield.py --breakdown [--write-readme]   # where each kind's step goes
     python benchmarks/bench_shield.py --native --repeat 3 [--write-readme]   # daqp/osqp_native vs casadi_daqp
+    python benchmarks/bench_shield.py --native-profile [--write-readme]   # where a native step goes
 
 ``--native``: per row-source kind, ``daqp_native`` and ``osqp_native`` (their compiled rows,
 :mod:`hcbf_qp.fused_native`, and their general path: rows in Python and the kernel, what every
@@ -274,6 +275,80 @@ def native_table(rounds: int, n: int, quick: bool, kinds_wanted: int | None = No
     return "\n".join(lines)
 
 
+def native_profile(n: int) -> str:
+    """Where a daqp_native / osqp_native step goes, fused and on its general path (us, medians).
+
+    Fused: the compiled call (parameters packed, the rows' trigger, the solver's update, solve and
+    reading, the outputs unpacked), of it the rows' trigger alone and the solver alone (timed
+    again on the same data), the verdict (certificate and Solution), the whole step. General path
+    (rows in Python and the kernel, as every native step ran before ``hcbf_qp.fused_native``):
+    the rows, writing them into the kernel, its solve, the certificate, the verdict, the step.
+    """
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _shield_problems import kinds
+
+    from hcbf_qp.shield import verdict
+    from hcbf_qp.shield.assemble import load
+
+    pc = time.perf_counter_ns
+    out = ["| row sources | backend | route | step (us) | phases (us, medians) |", "|---|---|---|---|---|"]
+    for label, kw, src, args in kinds()[:2]:
+        for be in NATIVE_BACKENDS:
+            fused = Shield(src, backend=be, **kw)
+            general = Shield(src, backend=be, **kw)
+            general._fused = None
+            f = fused._fused
+            solve = f._daqp if f.solver == "daqp" else f._osqp
+            ph: dict[str, dict[str, list[int]]] = {"fused": {}, "general path": {}}
+            for _ in range(3):
+                for a in args[:n]:
+                    x, u, p, r = a
+                    t0 = pc()
+                    o = f(x, u, p, r, None)
+                    t1 = pc()
+                    if o is None or fused._fused_verdict(fused, o, u, None) is None:
+                        continue
+                    t2 = pc()
+                    f._run()
+                    t3 = pc()
+                    solve()
+                    t4 = pc()
+                    fused.step(*a)
+                    t5 = pc()
+                    for k, v in (("compiled call", t1 - t0), ("of it the rows' trigger", t3 - t2),
+                                 ("and the solver's update, solve and reading", t4 - t3),
+                                 ("verdict", t2 - t1), ("step", t5 - t4)):
+                        ph["fused"].setdefault(k, []).append(v)
+                    kern, lay = general._kernel, general._layout
+                    t0 = pc()
+                    rows = general._rows(x, u, p, r)
+                    t1 = pc()
+                    load(kern, lay, rows, u, None)
+                    t2 = pc()
+                    res = kern.solve_raw()
+                    t3 = pc()
+                    if res[1] is None:
+                        continue
+                    cert = verdict.kernel_certificate(kern, res[1], rows, None, None, u, general._tol)
+                    t4 = pc()
+                    verdict.kernel(general, kern, res, cert, rows, u, None, "", general.backend_name)
+                    t5 = pc()
+                    general.step(*a)
+                    t6 = pc()
+                    for k, v in (("rows", t1 - t0), ("load", t2 - t1), ("solve", t3 - t2),
+                                 ("certificate", t4 - t3), ("verdict", t5 - t4), ("step", t6 - t5)):
+                        ph["general path"].setdefault(k, []).append(v)
+            for route, d in ph.items():
+                step = np.median(d.pop("step")) / 1e3
+                cells = ", ".join(f"{k} {np.median(v) / 1e3:.1f}" for k, v in d.items())
+                out.append(f"| {label} | `{be}` | {route} | {step:.1f} | {cells} |")
+    out.append("")
+    out.append(f"The first {n} states of each pool x 3 passes; perf_counter_ns around each phase (the "
+               "machine is shared: read the phases against each other). Python "
+               f"{platform.python_version()}, load average {os.getloadavg()[0]:.1f} at the end.")
+    return "\n".join(out)
+
+
 def write_block(path: str, begin: str, end: str, cmd: str, table: str) -> None:
     from hcbf_qp.atomic import write_text
 
@@ -309,6 +384,8 @@ def main() -> None:
     ap.add_argument("--write-readme", action="store_true", help="write the --kinds table into README.md")
     ap.add_argument("--native", action="store_true",
                     help="daqp_native and osqp_native against casadi_daqp per row kind (see above)")
+    ap.add_argument("--native-profile", action="store_true",
+                    help="where a native step goes, fused and general (--write-readme: docs/speed-native.md)")
     ap.add_argument("--breakdown", action="store_true",
                     help="where each kind's step goes (with --write-readme: into docs/speed-shield.md)")
     args = ap.parse_args()
@@ -320,6 +397,16 @@ def main() -> None:
             write_block(os.path.join(root, "docs", "speed-shield.md"),
                         "<!-- bench_shield:breakdown:begin -->", "<!-- bench_shield:breakdown:end -->",
                         "python benchmarks/bench_shield.py --breakdown --write-readme", table)
+        return
+    if args.native_profile:
+        table = native_profile(min(args.states, 400))
+        print(table)
+        if args.write_readme:
+            root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+            write_block(os.path.join(root, "docs", "speed-native.md"),
+                        "<!-- bench_shield:native-profile:begin -->",
+                        "<!-- bench_shield:native-profile:end -->",
+                        "python benchmarks/bench_shield.py --native-profile --write-readme", table)
         return
     if args.native:
         table = native_table(args.repeat, args.states, args.quick)
