@@ -141,17 +141,22 @@ def us(ts: np.ndarray, pct: float) -> float:
     return float(np.percentile(ts, pct)) / 1e3
 
 
+_OSQP_BASE = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000, "verbose": False}
+_COLD = {"warm_starting": False, "adaptive_rho_interval": 25}
 OSQP_SETTINGS: tuple[tuple[str, dict], ...] = (
-    ("osqp_native's (eps 1e-9, polishing, check every 25, adaptive rho on a timed interval)", {}),
-    ("adaptive rho every 25 iterations (not timed)", {"adaptive_rho_interval": 25}),
-    ("+ scaling 1 (one Ruiz pass instead of 10)", {"adaptive_rho_interval": 25, "scaling": 1}),
-    ("+ check termination every iteration", {"adaptive_rho_interval": 25, "check_termination": 1}),
-    ("+ check termination every 10", {"adaptive_rho_interval": 25, "check_termination": 10}),
-    ("no warm start", {"adaptive_rho_interval": 25, "warm_starting": False}),
-    ("no polishing", {"adaptive_rho_interval": 25, "polishing": False}),
-    ("eps 1e-6, polishing", {"adaptive_rho_interval": 25, "eps_abs": 1e-6, "eps_rel": 1e-6}),
-    ("eps 1e-4, polishing", {"adaptive_rho_interval": 25, "eps_abs": 1e-4, "eps_rel": 1e-4}),
+    ("before: OSQP's own (warm start, rho adapted on a timed interval)",
+     {"warm_starting": True, "adaptive_rho_interval": 0}),
+    ("warm start, rho adapted every 25 iterations", {"warm_starting": True, "adaptive_rho_interval": 25}),
+    ("**osqp_native now**: cold start, rho every 25 iterations", _COLD),
+    ("cold, + scaling 1 (one Ruiz pass instead of 10)", {**_COLD, "scaling": 1}),
+    ("cold, + check termination every iteration", {**_COLD, "check_termination": 1}),
+    ("cold, + check termination every 10", {**_COLD, "check_termination": 10}),
+    ("cold, no polishing", {**_COLD, "polishing": False}),
+    ("cold, eps 1e-6", {**_COLD, "eps_abs": 1e-6, "eps_rel": 1e-6}),
+    ("cold, eps 1e-4", {**_COLD, "eps_abs": 1e-4, "eps_rel": 1e-4}),
 )
+"""``--osqp-anatomy``'s settings: each on top of eps 1e-9, polishing, checks every 25 iterations,
+scaling 10 (OSQP's) unless it says otherwise."""
 
 
 def _shield_rows(n: int) -> tuple[list[tuple[np.ndarray, float]], list[tuple[np.ndarray, float]]]:
@@ -188,13 +193,12 @@ def _osqp_stream(rows, settings: dict, reps: int):
     import scipy.sparse as spa
 
     from hcbf_qp.certificate import _certify_row
-    from hcbf_qp.solvers.osqp_native import DEFAULT_OPTIONS
 
     P = spa.csc_matrix(np.triu(2.0 * np.eye(2)))
     g0, h0 = rows[0]
     solver = osqp.OSQP()
     solver.setup(P=P, q=np.zeros(2), A=_dense_row(g0), l=np.array([-1e30]),
-                 u=np.array([h0]), **{**DEFAULT_OPTIONS, **settings})
+                 u=np.array([h0]), **{**_OSQP_BASE, **settings})
     raw = solver._solver
     u = np.zeros(1)
     ax = np.zeros(2)
@@ -301,9 +305,18 @@ def osqp_anatomy(n: int, reps: int) -> str:
     pool, traj = _shield_rows(n)
     lines = ["| OSQP settings | stream | update + solve + read, median (p90) us | iterations median (max) "
              "| certified | exact to 1e-12 |", "|---|---|---|---|---|---|"]
-    for label, st in OSQP_SETTINGS:
-        for sname, rows in (("random states", pool), ("trajectory", traj)):
-            ts, its, c, e = _osqp_stream(rows, st, reps)
+    got: dict[tuple[str, str], list] = {}
+    for _ in range(reps):  # interleaved: every setting once per round
+        for label, st in OSQP_SETTINGS:
+            for sname, rows in (("random states", pool), ("trajectory", traj)):
+                got.setdefault((label, sname), []).append(_osqp_stream(rows, st, 1))
+    for label, _st in OSQP_SETTINGS:
+        for sname in ("random states", "trajectory"):
+            runs = got[(label, sname)]
+            ts = np.concatenate([r[0] for r in runs])
+            its = np.concatenate([r[1] for r in runs])
+            c = float(np.mean([r[2] for r in runs]))
+            e = float(np.mean([r[3] for r in runs]))
             t50, t90 = np.median(ts) / 1e3, np.percentile(ts, 90) / 1e3
             lines.append(f"| {label} | {sname} | {t50:.1f} ({t90:.1f}) | {np.median(its):.0f} ({its.max()}) "
                          f"| {100 * c:.1f} % | {100 * e:.1f} % |")
@@ -313,7 +326,7 @@ def osqp_anatomy(n: int, reps: int) -> str:
     import osqp
 
     lines.append("")
-    lines.append(f"{n} states per stream x {reps} passes; osqp {osqp.__version__}, Python "
+    lines.append(f"{n} states per stream x {reps} interleaved rounds; osqp {osqp.__version__}, Python "
                  f"{platform.python_version()}, {os.cpu_count()} cores shared (load average "
                  f"{os.getloadavg()[0]:.1f} at the end).")
     return "\n".join(lines)
@@ -330,7 +343,7 @@ def main(argv: list[str] | None = None) -> None:
                         help="write --osqp-anatomy into docs/speed-native.md")
     args = parser.parse_args(argv)
     if args.osqp_anatomy:
-        table = osqp_anatomy(300 if args.quick else 1000, 1 if args.quick else 2)
+        table = osqp_anatomy(300 if args.quick else 1000, 1 if args.quick else 3)
         print(table)
         if args.write_docs:
             from hcbf_qp.atomic import write_text
