@@ -37,9 +37,10 @@ the policies), which reports it, and is counted in :attr:`FusedNativeQP.fallback
   step again through the backend's kernel and maps its status;
 * ``"uncertified"`` (counted by the verdict): the certificate refused the answer.
 
-The solver keeps its state between steps: DAQP starts from the previous active set, OSQP from the
-previous primal-dual pair (its ``warm_starting``). The OSQP settings are the backend's (``eps
-1e-9``, polishing; docs/speed-shield.md says what each costs and what looser ones would give).
+The solver keeps its workspace between steps: DAQP starts from the previous active set; OSQP
+runs with the backend's settings (``eps 1e-9``, polishing, a cold start, ``rho`` adapted every 25
+iterations: :data:`hcbf_qp.solvers.osqp_native.DEFAULT_OPTIONS`, and docs/speed-native.md for
+what each setting buys).
 """
 
 from __future__ import annotations

@@ -45,14 +45,16 @@ DEFAULT_OPTIONS: dict[str, Any] = {
 """OSQP settings passed to ``setup``: the qpsolvers route's (eps 1e-9, polishing), and
 
 * ``warm_starting=False``: every solve starts from zero. Measured on the shield's one-row QP
-  (``python benchmarks/bench_solvers.py --osqp-anatomy``, docs/speed-native.md): the warm start
-  saves no iteration (converged at the second termination check, iteration 50, either way, on
-  random states and on a smooth trajectory), and from the previous answer an inactive row ends
-  within ``eps`` of ``u_b = 0`` instead of at it (polishing is skipped when no row is active): 75 %
-  of the answers exact to 1e-12 with it, 100 % without, at the same time.
+  (``python benchmarks/bench_solvers.py --osqp-anatomy``, docs/speed-native.md): from zero the
+  random states converge by the first termination check (25 iterations in the median, where the
+  warm start takes 50; 50 either way on a smooth trajectory), and from the previous answer an
+  inactive row ends within ``eps`` of ``u_b = 0`` instead of at it (polishing is skipped when no
+  row is active): about 74 % of the answers exact to 1e-12 with the warm start, 100 % without.
 * ``adaptive_rho_interval=25``: ``rho`` is adapted every 25 iterations, not on an interval
-  OSQP derives from its measured setup time (``0``, its default), so that the iterations, and the
-  answers to the last bits, do not depend on the machine's load.
+  OSQP derives from its measured setup time (``0``, its default), so that the iterations, the
+  time and the answers to the last bits do not depend on the machine's load (under load the
+  timed interval took 150 iterations in the median on the same states). The relaxed QP of
+  issue 10 then takes 3,075 iterations instead of 1,500.
 """
 
 _perf = time.perf_counter
