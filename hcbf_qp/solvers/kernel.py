@@ -412,19 +412,26 @@ class OsqpKernel(_DirectKernel):
     """
 
     def solve_raw(self) -> tuple[Status, list[float] | None, str, float]:
-        """Write the arrays into the workspace, solve; the slow route for anything but an optimum."""
+        """Write the arrays into the workspace, solve; the slow route for anything but an optimum.
+
+        Per call: which bounds are finite (the structure) and the objective's scale from ``max|q|``
+        (``max|P|`` is kept until ``P`` changes); ``q`` and ``P`` reach OSQP only when they (or the
+        scale) changed, the rows and bounds every call, through views made at setup.
+        """
         t0 = _perf()
-        r = self.r
         ws = self._ws
         saved = sys.stdout
         sys.stdout = DISCARD  # type: ignore[assignment]  # OSQP's polishing note
         try:
             lbs, ubs = self.lb.tolist(), self.ub.tolist()
             bounds = any(v > -_INF for v in lbs) or any(v < _INF for v in ubs)
-            Pl = self.P.tolist()
+            pb = self.P.tobytes()
+            if pb != self._P_bytes or ws is None:
+                Pl = self.P.tolist()
+                self._mp = max(abs(v) for row in Pl for v in row)
+            mp = self._mp
             ql = self.q.tolist()
-            mp = max(abs(v) for row in Pl for v in row)
-            mq = max(abs(v) for v in ql)
+            mq = max(abs(v) for v in ql) if ql else 0.0
             sigma = _pow2(mp if mp > mq else mq)
             if sigma < 1.0 and mp > 0.0:  # as prepare: never push P towards underflow
                 sigma = max(sigma, math.ldexp(1.0, -30 - math.frexp(mp)[1]))
@@ -440,35 +447,45 @@ class OsqpKernel(_DirectKernel):
                 ws = _Workspace(prob, self.backend.options, bool(getattr(self.backend, "fast_path", True)))
                 self._ws = ws
                 self._sigma = sigma
-                self._P_bytes = self.P.tobytes()
+                self._P_bytes = pb
+                self._q_list = ql
+                r = self.r
+                self._views = (ws.u[:r], ws.Ax_view[:, :r], ws.l[r:], ws.u[r:])
             else:
+                u_rows, ax_rows, l_box, u_box = self._views
                 inf = ws.inf
-                if r:
-                    np.minimum(self.h, inf, out=ws.u[:r])
-                    ws.Ax_view[:, :r] = self.G.T
+                if self.r:
+                    np.minimum(self.h, inf, out=u_rows)
+                    ax_rows[...] = self.G.T
                 if bounds:
-                    np.maximum(self.lb, -inf, out=ws.l[r:])
-                    np.minimum(self.ub, inf, out=ws.u[r:])
-                if sigma == 1.0:
-                    ws.q[:] = self.q
-                else:
-                    np.multiply(self.q, sigma, out=ws.q)
+                    np.maximum(self.lb, -inf, out=l_box)
+                    np.minimum(self.ub, inf, out=u_box)
+                q = None
+                if ql != self._q_list:
+                    self._q_list = ql
+                    if sigma == 1.0:
+                        ws.q[:] = ql
+                    else:
+                        np.multiply(self.q, sigma, out=ws.q)
+                    q = ws.q
                 Px = None
-                pb = self.P.tobytes()
                 if pb != self._P_bytes:
                     ws.Px[:] = self.P[ws.P_rows, ws.P_cols] * sigma
                     Px = ws.Px
                     self._P_bytes = pb
                 raw = ws.raw
                 if raw is not None:
-                    raw.update_data_vec(q=ws.q, l=ws.l, u=ws.u)
-                    if r or Px is not None:
-                        raw.update_data_mat(P_x=Px, P_i=None, A_x=ws.Ax if r else None, A_i=None)
+                    Ax = ws.Ax if self.r else None
+                    if (raw.update_data_vec(q=q, l=ws.l if bounds else None, u=ws.u)
+                            or raw.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)):
+                        raise RuntimeError("OSQP refused the data")  # the slow route reports it
                 else:
-                    kwargs: dict[str, Any] = {"q": ws.q, "l": ws.l, "u": ws.u}
+                    kwargs: dict[str, Any] = {"l": ws.l, "u": ws.u}
+                    if q is not None:
+                        kwargs["q"] = q
                     if Px is not None:
                         kwargs["Px"] = Px
-                    if r:
+                    if self.r:
                         kwargs["Ax"] = ws.Ax
                     ws.solver.update(**kwargs)
             status_val, _, _, x, y = ws.run()
@@ -482,9 +499,17 @@ class OsqpKernel(_DirectKernel):
             return self._slow_solve(t0)
         # OSQP's y of a row l <= G x <= u is >= 0 at its upper side: the certificate's sign;
         # divided by the objective's scale, the multiplier of the kernel's own problem
-        self.z_rows = (y[:r] / self._sigma).tolist() if r else None
+        r = self.r
+        if r:
+            s = self._sigma
+            self.z_rows = (y[:r] if s == 1.0 else y[:r] / s).tolist()
+        else:
+            self.z_rows = None
         return self._finish(x, "OSQP_SOLVED", t0)
 
+    _mp = 0.0
+    _q_list: list[float] | None = None
+    _views: tuple[Any, ...] = ()
     _sigma = 1.0
 
     @property
