@@ -49,6 +49,7 @@ import warnings
 import numpy as np
 
 from hcbf_qp import paper
+from hcbf_qp.fused_native import HARD_ROW_OSQP_SETTINGS
 from hcbf_qp.qp import QPProblem
 from hcbf_qp.solvers import available_backends, get_backend
 from hcbf_qp.solvers._qpsolvers import QpsolversBackend
@@ -143,6 +144,7 @@ def us(ts: np.ndarray, pct: float) -> float:
 
 _OSQP_BASE = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000, "verbose": False}
 _COLD = {"warm_starting": False, "adaptive_rho_interval": 25}
+_HARD = dict(HARD_ROW_OSQP_SETTINGS)
 OSQP_SETTINGS: tuple[tuple[str, dict], ...] = (
     ("before: OSQP's own (warm start, rho adapted on a timed interval)",
      {"warm_starting": True, "adaptive_rho_interval": 0}),
@@ -154,6 +156,10 @@ OSQP_SETTINGS: tuple[tuple[str, dict], ...] = (
     ("cold, no polishing", {**_COLD, "polishing": False}),
     ("cold, eps 1e-6", {**_COLD, "eps_abs": 1e-6, "eps_rel": 1e-6}),
     ("cold, eps 1e-4", {**_COLD, "eps_abs": 1e-4, "eps_rel": 1e-4}),
+    ("cold, no scaling", {**_COLD, "scaling": 0}),
+    ("**the compiled route, hard rows**: cold, no scaling, eps 1e-6, check every 5", {**_COLD, **_HARD}),
+    ("the compiled route, with one refinement step of the polish instead of 3",
+     {**_COLD, **_HARD, "polish_refine_iter": 1}),
 )
 """``--osqp-anatomy``'s settings: each on top of eps 1e-9, polishing, checks every 25 iterations,
 scaling 10 (OSQP's) unless it says otherwise."""

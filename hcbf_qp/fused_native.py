@@ -40,7 +40,17 @@ the policies), which reports it, and is counted in :attr:`FusedNativeQP.fallback
 The solver keeps its workspace between steps: DAQP starts from the previous active set; OSQP
 runs with the backend's settings (``eps 1e-9``, polishing, a cold start, ``rho`` adapted every 25
 iterations: :data:`hcbf_qp.solvers.osqp_native.DEFAULT_OPTIONS`, and docs/speed-native.md for
-what each setting buys).
+what each setting buys), except on a shield of hard rows only (no soft row, ``W / w_max`` with
+smallest eigenvalue at least :data:`SCALING_OFF_MIN_EIG`), where, for the settings the user did
+not set, :data:`HARD_ROW_OSQP_SETTINGS` apply: no Ruiz scaling (the rows are already
+equilibrated and the weight normalised, ``P = 2 W / w_max``; scaling would cost a rescale on every
+new row, about 1.4 us of a step), and ADMM to ``osqp_native``'s stated tolerance, 1e-6, checked
+every 5 iterations, then OSQP's polishing, which solves the active set's KKT system: exact
+answers (100 % to 1e-12 on the one-row QP's random states and trajectory, 2 us less per step than
+``eps 1e-9`` with a check every 25). An answer polishing does not make exact is refused by the
+certificate and solved again on the general path with the backend's own settings. Soft rows (an
+l1 slack's penalty beside ``P = 2``) keep the backend's: there the scaling is what makes ADMM
+converge.
 """
 
 from __future__ import annotations
@@ -59,10 +69,21 @@ from .fused_rows import FusedRowsQP, _quiet, _row, fusable
 from .shield.assemble import L1_REG
 from .solvers.base import DISCARD
 
-__all__ = ["NATIVE_BACKENDS", "FusedNativeQP", "native_fusable"]
+__all__ = ["HARD_ROW_OSQP_SETTINGS", "NATIVE_BACKENDS", "SCALING_OFF_MIN_EIG", "FusedNativeQP",
+           "native_fusable"]
 
 NATIVE_BACKENDS: tuple[str, ...] = ("daqp_native", "osqp_native")
 """The backends whose shields take :class:`FusedNativeQP`."""
+
+SCALING_OFF_MIN_EIG = 1e-3
+"""The smallest eigenvalue of ``W / w_max`` at which :class:`FusedNativeQP` takes
+:data:`HARD_ROW_OSQP_SETTINGS` for a shield of hard rows (a worse-conditioned weight keeps the
+backend's)."""
+
+HARD_ROW_OSQP_SETTINGS: dict[str, Any] = {"scaling": 0, "eps_abs": 1e-6, "eps_rel": 1e-6,
+                                          "check_termination": 5}
+"""OSQP's settings on the compiled route of a shield of hard rows (module notes): no Ruiz scaling,
+ADMM to ``osqp_native``'s stated tolerance and checked every 5 iterations, then polishing."""
 
 _perf = time.perf_counter
 _isfinite = math.isfinite
@@ -237,6 +258,15 @@ class FusedNativeQP:
         flat_a = [v for a in rows_a for v in a]
         rest = ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b, flag)
         self._H = H
+        self.osqp_settings: dict[str, Any] = {}
+        """OSQP only: the settings this route sets in place of the backend's (module notes)."""
+        if self.solver == "osqp" and not ns and float(np.linalg.eigvalsh(lay.Wn)[0]) >= SCALING_OFF_MIN_EIG:
+            from .solvers.osqp_native import DEFAULT_OPTIONS as _OSQP_DEFAULTS
+
+            for key, v in HARD_ROW_OSQP_SETTINGS.items():  # unless the user set them
+                if self._options.get(key, _OSQP_DEFAULTS.get(key)) == _OSQP_DEFAULTS.get(key):
+                    self._options[key] = v
+                    self.osqp_settings[key] = v
         if self.solver == "daqp":
             # DAQP: A row-major (r, k); bupper = [ubx; b_hat], blower = [lbx; -inf]
             outs = [ca.vertcat(*[v for row in A for v in row]), ca.vertcat(*ubx, *bh),
