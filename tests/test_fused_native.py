@@ -253,3 +253,27 @@ def test_osqp_native_starts_cold_and_a_given_warm_start_does_not_stick():
     for s in (first, again):
         assert s.status is Status.OPTIMAL
         np.testing.assert_allclose(s.x, exact, atol=1e-12)
+
+
+def test_hard_row_osqp_settings_apply_only_where_they_may():
+    """No scaling, eps 1e-6 and a check every 5 iterations on a shield of hard rows, for the
+    settings the user did not set; soft rows and an ill-conditioned weight keep the backend's."""
+    if "osqp_native" not in NATIVE:
+        pytest.skip("osqp not installed")
+    from hcbf_qp.fused_native import HARD_ROW_OSQP_SETTINGS
+
+    hard = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native")
+    assert hard._fused.osqp_settings == HARD_ROW_OSQP_SETTINGS
+    sol = hard.step(*circle_args(np.random.default_rng(0), 1)[0])
+    raw = hard._fused._raw
+    got = raw.get_settings()
+    assert got.scaling == 0 and got.eps_abs == 1e-6 and got.check_termination == 5
+    assert sol.message == "fused"
+    user = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native",
+                  backend_options={"scaling": 4, "eps_abs": 1e-8})
+    assert "scaling" not in user._fused.osqp_settings and "eps_abs" not in user._fused.osqp_settings
+    assert user._fused._options["scaling"] == 4 and user._fused._options["eps_abs"] == 1e-8
+    soft = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", soft={"disc": 10.0})
+    assert soft._fused.osqp_settings == {}
+    skew = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", weight=[1.0, 1e-5])
+    assert skew._fused.osqp_settings == {}
