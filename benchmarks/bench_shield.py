@@ -224,21 +224,24 @@ def native_table(rounds: int, n: int, quick: bool, kinds_wanted: int | None = No
             general._fused = None  # rows in Python and the kernel: the native step before fused_native
             shields[be + ":general"] = general
         ok = []
+        active = 0
         for a in args[:n]:
             try:
-                if all(sh.step(*a).status.name == "OPTIMAL" for sh in shields.values()):
-                    ok.append(a)
+                sols = [sh.step(*a) for sh in shields.values()]
             except HcbfErrorAlias:
-                pass
+                continue
+            if all(sol.status.name == "OPTIMAL" for sol in sols):
+                ok.append(a)
+                active += bool(sols[0].active_rows)
         for sh in shields.values():
             f = sh._fused
             if f is not None and hasattr(f, "fallbacks"):
                 f.fallbacks.clear()
-        configs.append((label, shields, ok, len(args[:n]) - len(ok)))
+        configs.append((label, shields, ok, len(args[:n]) - len(ok), active / max(1, len(ok))))
     reps = 1 if quick else 3
     meds: dict[tuple[str, str], list[float]] = {}
     for _ in range(rounds):
-        for label, shields, ok, _ in configs:
+        for label, shields, ok, _, _ in configs:
             for be, sh in shields.items():
                 ts = []
                 for _ in range(reps):
@@ -251,7 +254,7 @@ def native_table(rounds: int, n: int, quick: bool, kinds_wanted: int | None = No
             for be in ("daqp_native", "daqp_native:general", "osqp_native", "osqp_native:general")]
     head = " | ".join(f"{c} (us, x casadi_daqp)" for c in cols)
     lines = [f"| row sources | `casadi_daqp` fused (us) | {head} |", "|---|---|" + "---|" * len(cols)]
-    for label, shields, ok, dropped in configs:
+    for label, shields, ok, dropped, active in configs:
         base = meds[(label, "casadi_daqp")]
         cells = [f"{np.median(base):.1f} ({min(base):.1f}-{max(base):.1f})"]
         for be in ("daqp_native", "daqp_native:general", "osqp_native", "osqp_native:general"):
@@ -262,8 +265,9 @@ def native_table(rounds: int, n: int, quick: bool, kinds_wanted: int | None = No
             note = f", {fb} of {rounds * reps * len(ok)} steps on the general path" if fb else ""
             cells.append(f"{np.median(tm):.1f}: **{np.median(ratios):.2f} x** ({min(ratios):.2f}-"
                          f"{max(ratios):.2f}){note}")
-        drop = f" ({dropped} states not OPTIMAL on every route left out)" if dropped else ""
-        lines.append(f"| {label}{drop} | " + " | ".join(cells) + " |")
+        drop = f", {dropped} states not OPTIMAL on every route left out" if dropped else ""
+        lines.append(f"| {label} (a row active at {100 * active:.0f} % of the states{drop}) | "
+                     + " | ".join(cells) + " |")
     lines.append("")
     lines.append(f"Medians per step over each kind's states x {reps} passes (of the first {n} states of its "
                  f"pool, those every route solves OPTIMAL), {rounds} interleaved rounds: the median of the "
