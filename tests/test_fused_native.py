@@ -277,3 +277,24 @@ def test_hard_row_osqp_settings_apply_only_where_they_may():
     assert soft._fused.osqp_settings == {}
     skew = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", weight=[1.0, 1e-5])
     assert skew._fused.osqp_settings == {}
+
+
+@pytest.mark.parametrize("backend", NATIVE)
+def test_infeasible_rows_reach_the_relax_policy_as_on_the_general_path(backend):
+    srcs, opts, argf = KINDS["two_rows_limits"]
+    sh = Shield(srcs(), backend=backend, infeasible="relax", **opts)
+    ref = Shield(srcs(), backend=backend, infeasible="relax", **opts)
+    ref._fused = None
+    rng = np.random.default_rng(2)
+    relaxed = 0
+    for a in argf(rng, 300):
+        s1, s2 = outcome(sh, a), outcome(ref, a)
+        if isinstance(s2, str):
+            assert s1 == s2
+            continue
+        assert s1.status is s2.status, (s1.status, s2.status)
+        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=1e-6)
+        relaxed += s1.status is Status.RELAXED
+        if s1.status is Status.RELAXED:
+            assert s1.message != "fused"  # the relaxed QP is the general path's
+    assert relaxed >= 3 and sh._fused.fallbacks["solver"] + sh._fused.fallbacks["uncertified"] >= relaxed
