@@ -16,6 +16,9 @@ reads a :class:`KernelResult`; nothing is validated or rebuilt per call. This is
   solved again through :class:`ProblemKernel` (the backend's own ``prepare`` and failure
   verdicts: infeasibility confirmed by its LP, statuses mapped as before), so that only the
   optimal answers take the short route, and the caller certifies every one of them.
+  A shield whose row sources :mod:`hcbf_qp.fused_rows` can compile takes
+  :class:`hcbf_qp.fused_native.FusedNativeQP` on its fast path instead (its rows computed into
+  the solver's own buffers); these kernels are its general path.
 * :class:`ProblemKernel` (every other backend): the arrays are copied into a validated
   :class:`~hcbf_qp.qp.QPProblem` and solved with :meth:`Backend.solve`; persistent
   backends keep their workspace across calls.
