@@ -48,9 +48,9 @@ LAYERS: tuple[Layer, ...] = (
     Layer(
         "shield",
         3,
-        ("hcbf_qp.shield", "hcbf_qp.fused", "hcbf_qp.fused_rows", "hcbf_qp.batch", "hcbf_qp.sampled",
-         "hcbf_qp.discrete", "hcbf_qp.rows", "hcbf_qp.batch_active_set", "hcbf_qp.batch_args",
-         "hcbf_qp.batch_closed_form", "hcbf_qp.batch_result", "hcbf_qp.batch_rows"),
+        ("hcbf_qp.shield", "hcbf_qp.fused", "hcbf_qp.fused_rows", "hcbf_qp.fused_native", "hcbf_qp.batch",
+         "hcbf_qp.sampled", "hcbf_qp.discrete", "hcbf_qp.rows", "hcbf_qp.batch_active_set",
+         "hcbf_qp.batch_args", "hcbf_qp.batch_closed_form", "hcbf_qp.batch_result", "hcbf_qp.batch_rows"),
     ),
     Layer("formulations", 4, ("hcbf_qp.formulation", "hcbf_qp.formulations", "hcbf_qp.crosscheck",
                                    "hcbf_qp.crosscheck_cases")),
