@@ -5,6 +5,14 @@
     python benchmarks/bench_shield.py --backends closed_form casadi_daqp
     python benchmarks/bench_shield.py --kinds --repeat 3 [--write-readme]   # every row kind, ~1 min
     python benchmarks/bench_shield.py --breakdown [--write-readme]   # where each kind's step goes
+    python benchmarks/bench_shield.py --native --repeat 3 [--write-readme]   # daqp/osqp_native vs casadi_daqp
+    python benchmarks/bench_shield.py --native-profile [--write-readme]   # where a native step goes
+
+``--native``: per row-source kind, ``daqp_native`` and ``osqp_native`` (their compiled rows,
+:mod:`hcbf_qp.fused_native`, and their general path: rows in Python and the kernel, what every
+native step was before) against ``casadi_daqp``'s fused step, interleaved in the same rounds;
+``ratio`` = median step / median ``casadi_daqp`` step of that round, the median over rounds and
+the rounds' range. ``--write-readme`` writes it between the ``bench_shield:native`` markers.
 
 ``--kinds``: one shield per row-source kind (RegionLaw, ZeroingBarrier, GrowthBarrier,
 HighOrderBarrier, input limits, a soft row, several rows; :mod:`_shield_problems`) on each of
@@ -196,6 +204,155 @@ def breakdown_table(n: int) -> str:
     return "\n".join(out)
 
 
+NATIVE_BACKENDS = ("daqp_native", "osqp_native")
+NATIVE_BEGIN = "<!-- bench_shield:native:begin -->"
+NATIVE_END = "<!-- bench_shield:native:end -->"
+
+
+def native_table(rounds: int, n: int, quick: bool, kinds_wanted: int | None = None) -> str:
+    """daqp_native / osqp_native against casadi_daqp per row kind, as markdown (see the docstring)."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _shield_problems import kinds
+
+    clock = time.perf_counter_ns
+    configs = []
+    for label, kw, src, args in kinds()[:kinds_wanted]:
+        shields = {"casadi_daqp": Shield(src, backend="casadi_daqp", **kw)}
+        for be in NATIVE_BACKENDS:
+            shields[be] = Shield(src, backend=be, **kw)
+            general = Shield(src, backend=be, **kw)
+            general._fused = None  # rows in Python and the kernel: the native step before fused_native
+            shields[be + ":general"] = general
+        ok = []
+        active = 0
+        for a in args[:n]:
+            try:
+                sols = [sh.step(*a) for sh in shields.values()]
+            except HcbfErrorAlias:
+                continue
+            if all(sol.status.name == "OPTIMAL" for sol in sols):
+                ok.append(a)
+                active += bool(sols[0].active_rows)
+        for sh in shields.values():
+            f = sh._fused
+            if f is not None and hasattr(f, "fallbacks"):
+                f.fallbacks.clear()
+        configs.append((label, shields, ok, len(args[:n]) - len(ok), active / max(1, len(ok))))
+    reps = 1 if quick else 3
+    meds: dict[tuple[str, str], list[float]] = {}
+    for _ in range(rounds):
+        for label, shields, ok, _, _ in configs:
+            for be, sh in shields.items():
+                ts = []
+                for _ in range(reps):
+                    for a in ok:
+                        t0 = clock()
+                        sh.step(*a)
+                        ts.append(clock() - t0)
+                meds.setdefault((label, be), []).append(float(np.median(ts)) / 1e3)
+    cols = [f"`{be}`{' general path' if be.endswith(':general') else ''}".replace(":general", "")
+            for be in ("daqp_native", "daqp_native:general", "osqp_native", "osqp_native:general")]
+    head = " | ".join(f"{c} (us, x casadi_daqp)" for c in cols)
+    lines = [f"| row sources | `casadi_daqp` fused (us) | {head} |", "|---|---|" + "---|" * len(cols)]
+    for label, shields, ok, dropped, active in configs:
+        base = meds[(label, "casadi_daqp")]
+        cells = [f"{np.median(base):.1f} ({min(base):.1f}-{max(base):.1f})"]
+        for be in ("daqp_native", "daqp_native:general", "osqp_native", "osqp_native:general"):
+            tm = meds[(label, be)]
+            ratios = [t / b for t, b in zip(tm, base)]
+            f = shields[be]._fused
+            fb = sum(f.fallbacks.values()) if f is not None and hasattr(f, "fallbacks") else 0
+            note = f", {fb} of {rounds * reps * len(ok)} steps on the general path" if fb else ""
+            cells.append(f"{np.median(tm):.1f}: **{np.median(ratios):.2f} x** ({min(ratios):.2f}-"
+                         f"{max(ratios):.2f}){note}")
+        drop = f", {dropped} states not OPTIMAL on every route left out" if dropped else ""
+        lines.append(f"| {label} (a row active at {100 * active:.0f} % of the states{drop}) | "
+                     + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"Medians per step over each kind's states x {reps} passes (of the first {n} states of its "
+                 f"pool, those every route solves OPTIMAL), {rounds} interleaved rounds: the median of the "
+                 "rounds' medians, in brackets the rounds' range; ratios to `casadi_daqp`'s fused step of "
+                 "the same round. `general path`: the same backend with the compiled rows switched off "
+                 "(rows in Python, the kernel, the certificate), which is how every native step ran before "
+                 f"`hcbf_qp.fused_native`. Python {platform.python_version()}, {os.cpu_count()} cores shared"
+                 f" (load average {os.getloadavg()[0]:.1f} at the end).")
+    return "\n".join(lines)
+
+
+def native_profile(n: int) -> str:
+    """Where a daqp_native / osqp_native step goes, fused and on its general path (us, medians).
+
+    Fused: the compiled call (parameters packed, the rows' trigger, the solver's update, solve and
+    reading, the outputs unpacked), of it the rows' trigger alone and the solver alone (timed
+    again on the same data), the verdict (certificate and Solution), the whole step. General path
+    (rows in Python and the kernel, as every native step ran before ``hcbf_qp.fused_native``):
+    the rows, writing them into the kernel, its solve, the certificate, the verdict, the step.
+    """
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _shield_problems import kinds
+
+    from hcbf_qp.shield import verdict
+    from hcbf_qp.shield.assemble import load
+
+    pc = time.perf_counter_ns
+    out = ["| row sources | backend | route | step (us) | phases (us, medians) |", "|---|---|---|---|---|"]
+    for label, kw, src, args in kinds()[:2]:
+        for be in NATIVE_BACKENDS:
+            fused = Shield(src, backend=be, **kw)
+            general = Shield(src, backend=be, **kw)
+            general._fused = None
+            f = fused._fused
+            solve = f._daqp if f.solver == "daqp" else f._osqp
+            ph: dict[str, dict[str, list[int]]] = {"fused": {}, "general path": {}}
+            for _ in range(3):
+                for a in args[:n]:
+                    x, u, p, r = a
+                    t0 = pc()
+                    o = f(x, u, p, r, None)
+                    t1 = pc()
+                    if o is None or fused._fused_verdict(fused, o, u, None) is None:
+                        continue
+                    t2 = pc()
+                    f._run()
+                    t3 = pc()
+                    solve()
+                    t4 = pc()
+                    fused.step(*a)
+                    t5 = pc()
+                    for k, v in (("compiled call", t1 - t0), ("of it the rows' trigger", t3 - t2),
+                                 ("and the solver's update, solve and reading", t4 - t3),
+                                 ("verdict", t2 - t1), ("step", t5 - t4)):
+                        ph["fused"].setdefault(k, []).append(v)
+                    kern, lay = general._kernel, general._layout
+                    t0 = pc()
+                    rows = general._rows(x, u, p, r)
+                    t1 = pc()
+                    load(kern, lay, rows, u, None)
+                    t2 = pc()
+                    res = kern.solve_raw()
+                    t3 = pc()
+                    if res[1] is None:
+                        continue
+                    cert = verdict.kernel_certificate(kern, res[1], rows, None, None, u, general._tol)
+                    t4 = pc()
+                    verdict.kernel(general, kern, res, cert, rows, u, None, "", general.backend_name)
+                    t5 = pc()
+                    general.step(*a)
+                    t6 = pc()
+                    for k, v in (("rows", t1 - t0), ("load", t2 - t1), ("solve", t3 - t2),
+                                 ("certificate", t4 - t3), ("verdict", t5 - t4), ("step", t6 - t5)):
+                        ph["general path"].setdefault(k, []).append(v)
+            for route, d in ph.items():
+                step = np.median(d.pop("step")) / 1e3
+                cells = ", ".join(f"{k} {np.median(v) / 1e3:.1f}" for k, v in d.items())
+                out.append(f"| {label} | `{be}` | {route} | {step:.1f} | {cells} |")
+    out.append("")
+    out.append(f"The first {n} states of each pool x 3 passes; perf_counter_ns around each phase (the "
+               "machine is shared: read the phases against each other). Python "
+               f"{platform.python_version()}, load average {os.getloadavg()[0]:.1f} at the end.")
+    return "\n".join(out)
+
+
 def write_block(path: str, begin: str, end: str, cmd: str, table: str) -> None:
     from hcbf_qp.atomic import write_text
 
@@ -229,6 +386,10 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="interleaved rounds of --kinds")
     ap.add_argument("--states", type=int, default=1000, help="states per kind of --kinds")
     ap.add_argument("--write-readme", action="store_true", help="write the --kinds table into README.md")
+    ap.add_argument("--native", action="store_true",
+                    help="daqp_native and osqp_native against casadi_daqp per row kind (see above)")
+    ap.add_argument("--native-profile", action="store_true",
+                    help="where a native step goes, fused and general (--write-readme: docs/speed-native.md)")
     ap.add_argument("--breakdown", action="store_true",
                     help="where each kind's step goes (with --write-readme: into docs/speed-shield.md)")
     args = ap.parse_args()
@@ -240,6 +401,24 @@ def main() -> None:
             write_block(os.path.join(root, "docs", "speed-shield.md"),
                         "<!-- bench_shield:breakdown:begin -->", "<!-- bench_shield:breakdown:end -->",
                         "python benchmarks/bench_shield.py --breakdown --write-readme", table)
+        return
+    if args.native_profile:
+        table = native_profile(min(args.states, 400))
+        print(table)
+        if args.write_readme:
+            root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+            write_block(os.path.join(root, "docs", "speed-native.md"),
+                        "<!-- bench_shield:native-profile:begin -->",
+                        "<!-- bench_shield:native-profile:end -->",
+                        "python benchmarks/bench_shield.py --native-profile --write-readme", table)
+        return
+    if args.native:
+        table = native_table(args.repeat, args.states, args.quick)
+        print(table)
+        if args.write_readme:
+            root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+            write_block(os.path.join(root, "README.md"), NATIVE_BEGIN, NATIVE_END,
+                        "python benchmarks/bench_shield.py --native --repeat 3 --write-readme", table)
         return
     if args.kinds:
         print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")

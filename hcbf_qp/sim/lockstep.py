@@ -42,6 +42,10 @@ A state the closed form's float64 fast path does not cover (the cases where
 :func:`~hcbf_qp.paper.proposed_law` hands over to its general or extended-range path) is
 computed for that run by the scalar law itself.
 
+The same step compiled (numba, scalar code run after run, bit for bit the same logs) is
+:mod:`hcbf_qp.sim.lockstep_kernel`; :func:`simulate_lockstep` uses it when numba is installed
+(``kernel=None``), the arrays here otherwise or with ``kernel=False``.
+
 What it supports: :class:`~hcbf_qp.sim.operator.SimulatedOperator` on the single integrator of
 the default task, with :class:`~hcbf_qp.sim.controllers.SimpleHSC`,
 :class:`~hcbf_qp.sim.controllers.Automation` or :class:`~hcbf_qp.sim.controllers.Proposed` with
@@ -76,7 +80,7 @@ from .operator import SimulatedOperator
 from .region_law import CircleClosedForm
 from .scenario import Scenario, default_scenario
 
-__all__ = ["LockstepResult", "simulate_lockstep", "unsupported"]
+__all__ = ["LockstepResult", "kernel_available", "simulate_lockstep", "unsupported"]
 
 _CHUNK = 2048  # control steps of noise drawn at a time
 
@@ -93,11 +97,15 @@ class LockstepResult:
         The full logs of the runs asked for (``keep_logs``), by run index.
     steps : int
         Control steps the cohort took (its longest run).
+    engine : {"kernel", "numpy"}
+        What advanced the runs: the compiled kernel (:mod:`hcbf_qp.sim.lockstep_kernel`) or numpy
+        arrays.
     """
 
     metrics: list[RunMetrics]
     logs: dict[int, SimLog] = field(default_factory=dict)
     steps: int = 0
+    engine: str = "numpy"
 
 
 def unsupported(operator: Any, controller: Any) -> str | None:
@@ -165,6 +173,7 @@ def simulate_lockstep(
     t_max: float | None = None,
     keep_logs: Sequence[int] = (),
     on_finish: Callable[[int], None] | None = None,
+    kernel: bool | None = None,
 ) -> LockstepResult:
     r"""Run every ``(operator index, controller)`` of ``runs`` together; their metrics (and some logs).
 
@@ -194,7 +203,12 @@ def simulate_lockstep(
     keep_logs : sequence of int
         Runs whose full :class:`SimLog` to return.
     on_finish : callable, optional
-        Called with the number of runs that finished (or hit ``t_max``) at a step.
+        Called with the number of runs that finished (or hit ``t_max``) at a step (per block of
+        steps on the kernel).
+    kernel : bool, optional
+        ``True``: the compiled kernel (:mod:`hcbf_qp.sim.lockstep_kernel`; numba must be
+        installed); ``False``: numpy arrays; ``None`` (default): the kernel when numba is
+        installed. Both give the same logs bit for bit. ``LockstepResult.engine`` says which ran.
 
     Returns
     -------
@@ -229,8 +243,30 @@ def simulate_lockstep(
     for r in keep:
         if not 0 <= r < len(runs):
             raise InvalidInputError("keep_logs", r, f"a run index in [0, {len(runs) - 1}]")
+    if kernel is None:
+        kernel = kernel_available()
+    elif kernel and not kernel_available():
+        raise InvalidInputError(
+            "kernel", kernel, "False or None: numba is not installed (pip install 'hcbf-qp[fast]')"
+        )
+    if kernel:
+        from .lockstep_kernel_run import KernelEngine
+
+        return KernelEngine(ops, list(seeds), runs, sc, dev, dt, dts, N, keep, on_finish).run()
     eng = _Engine(ops, list(seeds), runs, sc, dev, dt, dts, N, keep, on_finish)
     return eng.run()
+
+
+def kernel_available() -> bool:
+    """Whether numba is installed, so the compiled lockstep kernel can run (numba is not imported here).
+
+    Returns
+    -------
+    bool
+    """
+    import importlib.util
+
+    return importlib.util.find_spec("numba") is not None
 
 
 class _Engine:
@@ -565,6 +601,8 @@ class _Engine:
         for name in ("xa0", "xa1", "ua0", "ua1", "xh0", "xh1", "be", "ub0", "ub1"):
             if not np.isfinite(B[name][:rows][valid]).all():
                 raise NumericalRangeError(f"log {name!r}", "a non-finite value appeared in the simulation")
+        if not np.isfinite(self.S.ph).all():
+            raise NumericalRangeError("log 'phi_h'", "a non-finite value appeared in the simulation")
         self.acc.add(k0, rows, B, self.n_final, self.t_trig_all)
 
     def _controller(
