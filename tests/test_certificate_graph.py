@@ -468,3 +468,36 @@ def test_many_rows_read_the_active_flags_instead_of_the_code():
             assert list(s1.active_rows) == names
         np.testing.assert_allclose(s1.u_b, s2.u_b, atol=1e-6)
     assert fused >= 10, fused
+
+
+@pytest.mark.parametrize("backend", NATIVE)
+@pytest.mark.parametrize("kind", KERNEL_KINDS)
+def test_native_fused_steps_certify_as_the_general_routine(kind, backend):
+    """FusedNativeQP's outputs (the former fused-rows layout) certified through the compiled
+    certificate: the verdict and active set of ``_certify_lists`` on the same outputs, every state."""
+    from hcbf_qp.fused_native import FusedNativeQP
+
+    srcs, opts, argf = KINDS[kind]
+    sh = Shield(srcs(), backend=backend, **opts)
+    f = sh._fused
+    if not isinstance(f, FusedNativeQP):
+        pytest.skip(sh.fused_error)
+    rng = np.random.default_rng(21)
+    n = {True: 0, False: 0}
+    for a in argf(rng, 400):
+        x, u, p, r = a
+        o = f(x, u, p, r, None)
+        if o is None:
+            continue
+        want = fused_rows_certificate(sh, o, u, None)
+        before = f.fallbacks["uncertified"]
+        got = sh._fused_verdict(sh, o, u, None)
+        n[want.ok] += 1
+        if not want.ok:
+            assert got is None and f.fallbacks["uncertified"] == before + 1
+            continue
+        names = [sh.row_names[j] for j in want.active]
+        names += [f"u_min[{i}]" for i in want.active_lower if i < f.m]
+        names += [f"u_max[{i}]" for i in want.active_upper if i < f.m]
+        assert got is not None and got.status is Status.OPTIMAL and list(got.active_rows) == names
+    assert n[True] >= 200, n

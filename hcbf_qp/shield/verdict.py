@@ -340,8 +340,10 @@ def fused_native(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[floa
 
     Its outputs have the layout :class:`~hcbf_qp.fused_rows.FusedRowsQP` had before its certificate
     moved into its graph (``x``, ``lam_a``, ``lam_x``, the equilibrated rows, the own rows, the
-    flag; offsets in its own ``layout``), and they are certified here, in Python: the one-row
-    certificate, or the general routine (``_certify_lists``) with the solver's multipliers.
+    flag; offsets in its own ``layout``), and they are certified here: the one-row certificate,
+    or the general routine's verdict with the solver's multipliers through
+    :class:`~hcbf_qp.certificate_graph.CompiledCertificate` (``_certify_lists``' residuals to the
+    bit).
 
     The certificate judges the conic's ``x`` and multipliers on the equilibrated rows it solved
     (slack columns and input limits included), at ten times the backend's tolerance, as
@@ -421,10 +423,17 @@ def fused_native(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[floa
                 lb[i] = lim.lower[i] - ul[i]
                 ub[i] = lim.upper[i] - ul[i]
         lam_x = list(o[L["lam_x"]])
-    cert = _certify_lists(f.P_list, q, list(x), G, list(bh), [], [], lb, ub, list(lam), None, lam_x, tol)
-    if not cert.ok:
+    # the general routine's verdict with the solver's multipliers, from the compiled certificate
+    # (hcbf_qp.certificate_graph: the same residuals to the bit), built once per fused step
+    cc = getattr(f, "_compiled_certificate", None)
+    if cc is None:
+        cc = f._compiled_certificate = _compiled(f, r, None, None, lb, ub)
+    zl = list(lam)
+    oc = cc.raw(list(x), zl, lam_x, G, list(bh), q, lb, ub, tol, f.P_list)
+    if oc[0] != 1.0:
         f.fallbacks["uncertified"] += 1
         return None
+    cert = cc.certificate(oc, zl, lam_x, tol)
     names = sh.row_names
     active = [names[j] for j in cert.active]
     active += [f"u_min[{i}]" for i in cert.active_lower if i < m]
