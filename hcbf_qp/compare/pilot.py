@@ -4,7 +4,10 @@
 its options, an operator of the seed's cohort and its noise seed) through the simulator
 (:func:`hcbf_qp.sim.loop.simulate` with the proposed controller) and reduces the log with
 :func:`hcbf_qp.sim.metrics.compute_metrics` to a :class:`~hcbf_qp.compare.records.RunRecord`.
-The reference row ``paper`` is the paper's closed form, timed per call (:class:`_TimedPaper`).
+The reference row ``paper`` is the paper's closed form: the circle formulation's fast step
+(:meth:`Circle.fast_step <hcbf_qp.formulation.Formulation.fast_step>`, bit for bit
+:func:`hcbf_qp.paper.proposed_law`), each call timed by the controller (``Proposed(...,
+time_steps=True)``), as the other rows' shield steps are.
 The simulator is imported inside the functions: importing :mod:`hcbf_qp.compare` stays light.
 """
 
@@ -22,7 +25,11 @@ __all__: list[str] = []
 
 
 class _TimedPaper:
-    """The paper's closed form (:class:`~hcbf_qp.sim.region_law.CircleClosedForm`) with its call timed."""
+    """Deprecated: the closed form (:class:`~hcbf_qp.sim.region_law.CircleClosedForm`), its call timed.
+
+    Kept importable for old imports only; the ``paper`` row steps ``Proposed("circle",
+    "closed_form", time_steps=True)`` (no deprecated seam).
+    """
 
     formulation = PAPER
     backend = "closed_form"
@@ -63,9 +70,9 @@ def _pilot_run(job: tuple[Any, ...]) -> RunRecord:
 
         ctrl: Any = pilot_controller(vehicle, formulation=spec, backend=backend)
         law, plant, sc = ctrl.law, ctrl.plant, pilot_scenario(vehicle)
-    elif spec == PAPER:
-        ctrl, sc = Proposed(_TimedPaper(**options)), default_scenario()
-        law = ctrl.law
+    elif spec == PAPER:  # the circle's fast step (the paper's law), each call timed
+        ctrl = Proposed("circle", "closed_form", options=options, time_steps=True)
+        sc, law = default_scenario(), ctrl
     else:  # the formulation's own shield on this backend, stepped by the simulator with a Context
         ctrl, sc = Proposed(spec, backend, options=options, fast_step=False), default_scenario()
         law = ctrl

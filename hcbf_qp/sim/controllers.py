@@ -31,6 +31,7 @@ from __future__ import annotations
 import inspect
 import math
 from collections.abc import Mapping
+from time import perf_counter
 from typing import Any, cast
 
 import numpy as np
@@ -101,6 +102,11 @@ class Proposed:
         vector, as the vehicle's own saturation would; with F-AC moving across the
         radius it takes radial speed away and the vehicle can slip out of a region that
         contracts at the limit (``docs/simulation.md``).
+    time_steps : bool
+        Record the wall time of every fast step in :attr:`times` (default ``False``: the fast
+        step records none). A ``perf_counter`` pair around the formulation's
+        :meth:`~hcbf_qp.formulation.Formulation.fast_step` (about 0.1 us); a shield's steps
+        are timed always (their ``Solution.total_time``).
 
     Attributes
     ----------
@@ -116,7 +122,8 @@ class Proposed:
         ``None`` for the circle (the paper's contraction limit); otherwise the shape's
         :attr:`~hcbf_qp.formulation.Formulation.boundary_gain` (the conservative limit).
     times : list of float
-        Every shield step's ``Solution.total_time`` (s) since the last :meth:`reset`.
+        Every shield step's ``Solution.total_time`` (s) since the last :meth:`reset`; under the
+        fast step, each step's wall time (s) with ``time_steps=True``, else empty.
     history : dict of str to list
         The recorded task fields (``path_angle``, ``path_rate``, ``obstacle``) the formulation
         needs, one per step since the last :meth:`reset` (for :meth:`excursion`).
@@ -151,6 +158,7 @@ class Proposed:
         v_max: float = 2.0,
         allow_growth: bool = False,
         saturation: str = "priority",
+        time_steps: bool = False,
     ) -> None:
         self.saturation = check_choice("saturation", saturation, SATURATIONS)
         self.eps = as_float("eps", eps, positive=True)
@@ -161,6 +169,8 @@ class Proposed:
             raise InvalidInputError("backend", backend, "a backend name (str)")
         if not isinstance(fast_step, bool):
             raise InvalidInputError("fast_step", fast_step, "a bool")
+        if not isinstance(time_steps, bool):
+            raise InvalidInputError("time_steps", time_steps, "a bool")
         if options is not None and not isinstance(options, Mapping):
             raise InvalidInputError("options", options, "a mapping of option names to values")
         self.formulation: Formulation | None = None
@@ -180,9 +190,13 @@ class Proposed:
                 raise InvalidInputError(
                     "backend", backend, "'auto' and no options with a region-law object (it is built already)"
                 )
+            if time_steps:
+                raise InvalidInputError(
+                    "time_steps", time_steps, "False with a region-law object (it keeps its own times)"
+                )
             self._init_legacy(formulation)
         else:
-            self._init_formulation(formulation, backend, dict(options or {}), fast_step)
+            self._init_formulation(formulation, backend, dict(options or {}), fast_step, time_steps)
         self._v_lim = self.v_max  # the speed the contraction limit counts on
         if self._speed_limit is not None:  # the law limits the input: count on no more than it
             self._v_lim = min(self.v_max, as_float("speed_limit", self._speed_limit, positive=True))
@@ -207,7 +221,9 @@ class Proposed:
         self._speed_limit = getattr(law, "speed_limit", None)
         self.alpha_max = law.alpha_max
 
-    def _init_formulation(self, spec: Any, backend: str, options: dict[str, Any], fast: bool) -> None:
+    def _init_formulation(
+        self, spec: Any, backend: str, options: dict[str, Any], fast: bool, timed: bool
+    ) -> None:
         form = make_formulation(spec, **options)
         if form.n < 2:
             raise InvalidInputError(
@@ -240,7 +256,7 @@ class Proposed:
             and not self._needs_task
         ):  # the fast step gets the loop's planar floats as they are
             self._fast = form.fast_step
-            self._law = self._fast_law
+            self._law = self._timed_fast_law if timed else self._fast_law
         else:
             self.shield = form.shield(backend)
             self.backend = self.shield.backend_name
@@ -407,6 +423,22 @@ class Proposed:
         ctx.alpha_dot = alpha_dot
         ctx.u_c = u_c
         return self._fast(ctx)
+
+    def _timed_fast_law(
+        self, x_a: list[float], x_h: list[float], xh_dot: list[float], alpha: float, alpha_dot: float,
+        u_c: list[float],
+    ) -> tuple[list[float], bool]:
+        ctx = self._ctx
+        ctx.x_a = x_a
+        ctx.x_h = x_h
+        ctx.xh_dot = xh_dot
+        ctx.alpha = alpha
+        ctx.alpha_dot = alpha_dot
+        ctx.u_c = u_c
+        t0 = perf_counter()
+        out = self._fast(ctx)
+        self.times.append(perf_counter() - t0)
+        return out
 
     def _shield_law(
         self, x_a: list[float], x_h: list[float], xh_dot: list[float], alpha: float, alpha_dot: float,
