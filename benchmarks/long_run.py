@@ -133,10 +133,13 @@ def main() -> None:
               f"{max(r['worst_wide'], 0.0):.2e} | {max(r['worst_any'], 0.0):.2e} | "
               f"{r['rss_mb']:.1f} | {r['heap_mb']:.2f} |", flush=True)
 
+    c0 = time.process_time()
     out = run(args.minutes, args.rate, args.backend, args.seed, report, trace=args.trace)
+    cpu = time.process_time() - c0
     rows = out["rows"]
     print(f"\n{out['steps']:,} steps in {out['wall_s']:.1f} s wall "
-          f"({out['wall_s'] / out['steps'] * 1e6:.1f} us per step, loop included)")
+          f"({out['wall_s'] / out['steps'] * 1e6:.1f} us per step, loop included); CPU {cpu:.1f} s "
+          f"({cpu / out['steps'] * 1e6:.1f} us per step)")
     print(f"NaN: {sum(r['nan'] for r in rows)}; not OPTIMAL: {sum(r['not_optimal'] for r in rows)}")
     print(f"deepest exit with beta >= 1 cm: {max(r['worst_wide'] for r in rows):.2e} m; "
           f"RSS first/last minute: {rows[0]['rss_mb']:.1f} / {rows[-1]['rss_mb']:.1f} MB; "
