@@ -3,6 +3,7 @@
     python docs/make_speed_table.py --write          # 5 interleaved rounds (~1 min), README + JSON
     python docs/make_speed_table.py --check          # the README block is what the JSON renders to
     python docs/make_speed_table.py --quick          # a smoke run (a few seconds), printed only
+    python docs/make_speed_table.py --write --from-json   # re-render the stored figures (no run)
 
 Every row of the table is the quantity its benchmark (the ``command`` column) measures, on the
 same workload, measured here in several interleaved rounds: each round measures every row and
@@ -408,13 +409,15 @@ def render(doc: dict[str, Any]) -> str:
         cells.append(row.baseline)
         lines.append("| " + " | ".join(cells) + " |")
     m, lr, sz = doc["machine"], doc["long_run"], doc["sizes"]
+    busy = " (above the core count: other work competed for the cores)" if max(
+        doc["load_average"]) > (m["cores"] or 1) else ""
     lines += [
         "",
         f"Written by `python docs/make_speed_table.py --write` on {doc['date']}: {doc['rounds']} interleaved "
         f"rounds{' (--quick)' if doc['quick'] else ''} on a shared virtual machine, {m['cpu']}, {m['cores']} "
         f"cores, Python {m['python']}, numpy {m['numpy']}, casadi {m['casadi']}; load average "
-        f"{doc['load_average'][0]} at the start, {doc['load_average'][1]} at the end (other work ran "
-        "beside it). Each row's command measures the same quantity in more detail (its own p99, "
+        f"{doc['load_average'][0]} at the start, {doc['load_average'][1]} at the end"
+        f"{busy}. Each row's command measures the same quantity in more detail (its own p99, "
         "other variants).",
         "Per-call rows: median of `perf_counter_ns` pairs around single calls (timer included), "
         f"{sz['calls']} states cycled through {sz['passes']} pass(es) per round; batch rows: "
@@ -490,6 +493,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="a small workload (a smoke run)")
     ap.add_argument("--write", action="store_true", help="write the JSON and the README block")
     ap.add_argument("--check", action="store_true", help="compare the README block with the JSON's rendering")
+    ap.add_argument("--from-json", action="store_true",
+                    help="with --write: render the figures stored in --json instead of measuring")
     ap.add_argument("--readme", type=Path, default=README, help="the README to write or check")
     ap.add_argument("--json", type=Path, default=JSON, help="the figures' JSON to write or read")
     args = ap.parse_args(argv)
@@ -511,7 +516,14 @@ def main(argv: list[str] | None = None) -> int:
         check_writable_file(args.json, what="--json")
         if readme_block(args.readme.read_text(encoding="utf-8")) is None:
             raise SystemExit(f"{args.readme}: no {BEGIN} ... {END} block")
-    doc = measure(rounds, quick=args.quick, progress=lambda s: print(s, file=sys.stderr, flush=True))
+    if args.from_json:
+        import json
+
+        if not args.write:
+            raise SystemExit("--from-json goes with --write")
+        doc = json.loads(args.json.read_text(encoding="utf-8"))
+    else:
+        doc = measure(rounds, quick=args.quick, progress=lambda s: print(s, file=sys.stderr, flush=True))
     print(render(doc))
     if args.write:
         write(doc, args.readme, args.json)

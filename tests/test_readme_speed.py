@@ -130,3 +130,16 @@ def test_a_quick_run_writes_a_block_that_checks_and_leaves_the_rest_of_the_readm
     assert all(len(v) == 1 and math.isfinite(v[0]) and v[0] > 0 for v in doc["seconds"].values())
     assert doc["long_run"]["nan"] == 0 and doc["long_run"]["not_optimal"] == 0
     assert mst.main(["--check", "--readme", str(README), "--json", str(figures)]) == 1  # other figures
+
+
+def test_write_from_json_restores_a_hand_edited_block_without_measuring(tmp_path):
+    text = README.read_text(encoding="utf-8")
+    block = mst.readme_block(text)
+    first = _rows(block)[0]
+    readme, figures = tmp_path / "README.md", tmp_path / "speed-top.json"
+    readme.write_text(text.replace(f"| {first[2]} |", "| 0.01 us |", 1), encoding="utf-8")
+    figures.write_text(JSON.read_text(encoding="utf-8"), encoding="utf-8")
+    args = ["--readme", str(readme), "--json", str(figures)]
+    assert mst.main(["--check", *args]) == 1
+    assert mst.main(["--write", "--from-json", *args]) == 0
+    assert readme.read_text(encoding="utf-8") == text
