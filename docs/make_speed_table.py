@@ -334,8 +334,11 @@ def measure(
     w = Workloads(sizes)
     fns = w.measurements()
     warm = Workloads(QUICK) if not quick else w
-    for f in warm.measurements().values():  # imports, caches, the barrier's JIT compile
+    for f in warm.measurements().values():  # imports, caches, first constructions
         f()
+    for k, f in fns.items():  # this workload's own objects (the barrier's JIT compile, lazy set-ups)
+        if k not in ("task_cf", "task_daqp", "hour"):
+            f()
     w.long_notes.clear()
     groups = _groups()
     raw: dict[str, list[float]] = {k: [] for k in fns}
