@@ -183,6 +183,7 @@ class Workloads:
         self.op_seed = operator_streams(1, 0)[0][1]
         self._long = _bench("long_run")
         self.long_notes: list[dict[str, Any]] = []
+        self.stretch: list[float] = []  # wall over CPU time of each whole run (the load's stretch)
 
     # -- one measurement each: seconds per unit (call, state, 2 ms step, 1 ms step) -------------
 
@@ -268,17 +269,20 @@ class Workloads:
         from hcbf_qp.sim.operator import SimulatedOperator
 
         kw = {} if self.sizes.task_t_max is None else {"t_max": self.sizes.task_t_max}
-        t0 = time.process_time()
+        t0, w0 = time.process_time(), time.perf_counter()
         ctrl = Proposed() if backend is None else Proposed("circle", backend)
         log = simulate(SimulatedOperator(self.op), ctrl, seed=self.op_seed, **kw)
-        return (time.process_time() - t0) / len(log)
+        cpu = time.process_time() - t0
+        self.stretch.append((time.perf_counter() - w0) / cpu)
+        return cpu / len(log)
 
     def _hour(self) -> float:
         """CPU seconds per 1 ms step of long_run's closed loop (closed form), a short piece of it."""
-        t0 = time.process_time()
+        t0, w0 = time.process_time(), time.perf_counter()
         out = self._long.run(self.sizes.long_minutes, 1000.0, "closed_form", len(self.long_notes),
                              lambda row: None)
         dt = time.process_time() - t0
+        self.stretch.append((time.perf_counter() - w0) / dt)
         rows = out["rows"]
         self.long_notes.append({
             "steps": out["steps"], "nan": sum(r["nan"] for r in rows),
@@ -340,6 +344,7 @@ def measure(
         if k not in ("task_cf", "task_daqp", "hour"):
             f()
     w.long_notes.clear()
+    w.stretch.clear()
     groups = _groups()
     raw: dict[str, list[float]] = {k: [] for k in fns}
     for r in range(rounds):
@@ -358,6 +363,7 @@ def measure(
         "machine": _machine(),
         "load_average": [round(load0, 1), round(os.getloadavg()[0], 1)],
         "seconds": raw,
+        "wall_over_cpu": [round(x, 3) for x in w.stretch],
         "long_run": {
             "minutes": sizes.long_minutes * rounds,
             "steps": sum(n["steps"] for n in long),
@@ -432,7 +438,9 @@ def render(doc: dict[str, Any]) -> str:
         "step over its baseline's in the same round (below 1: faster than the baseline), median and "
         "range over the rounds. The slower shield step sits "
         f"{2e-3 / max(statistics.median(sec['shield_cf']), statistics.median(sec['shield_daqp'])):.0f} "
-        "times inside the paper's 2 ms control period.",
+        "times inside the paper's 2 ms control period. The whole runs' wall time was "
+        f"{statistics.median(doc['wall_over_cpu']):.2f} times their CPU time (median; "
+        f"{min(doc['wall_over_cpu']):.2f}-{max(doc['wall_over_cpu']):.2f}): the load's stretch.",
         f"Long run, {lr['minutes']:g} simulated minutes over the rounds ({lr['steps']:,} steps): "
         f"{lr['nan']} NaN, {lr['not_optimal']} steps not OPTIMAL; resident memory of this process (every "
         f"workload loaded) {lr['rss_mb'][0]:.1f} MB after the first round's piece, {lr['rss_mb'][1]:.1f} MB "

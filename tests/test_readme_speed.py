@@ -89,6 +89,8 @@ def test_the_figures_are_the_medians_ranges_and_same_round_ratios_of_the_stored_
             rmed, rlo, rhi = re.findall(r"[0-9.]+", cells[4])
             assert _shows(rmed, float(np.median(ratio))), (row.key, cells[4])
             assert _shows(rlo, ratio.min()) and _shows(rhi, ratio.max()), (row.key, cells[4])
+    stretch = doc["wall_over_cpu"]  # one per whole run: two pilot tasks and a long-run piece per round
+    assert len(stretch) == 3 * doc["rounds"] and min(stretch) > 0.5
     lr = doc["long_run"]
     assert lr["nan"] == 0 and lr["not_optimal"] == 0
     assert lr["steps"] == round(lr["minutes"] * 60_000)
