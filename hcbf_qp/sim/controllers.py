@@ -104,9 +104,9 @@ class Proposed:
         contracts at the limit (``docs/simulation.md``).
     time_steps : bool
         Record the wall time of every fast step in :attr:`times` (default ``False``: the fast
-        step records none). A ``perf_counter`` pair around the formulation's
-        :meth:`~hcbf_qp.formulation.Formulation.fast_step` (about 0.1 us); a shield's steps
-        are timed always (their ``Solution.total_time``).
+        step records none): a ``perf_counter`` pair around each call of the formulation's
+        :meth:`~hcbf_qp.formulation.Formulation.fast_step`. A shield's steps are timed always
+        (their ``Solution.total_time``).
 
     Attributes
     ----------
