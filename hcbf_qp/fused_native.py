@@ -19,11 +19,12 @@ and ``Function.buffer()`` binds its outputs to the very numpy arrays the solver 
 its CSC order (the dense pattern of ``[G; I]``), ``l`` and ``u``. A step is one ``struct`` pack,
 one trigger, the solver's own update and solve, and one unpack. Nothing is rebuilt per step.
 
-The answer is judged exactly as the CasADi fused step's: the output tuple has the layout of
-:attr:`hcbf_qp.fused_rows.FusedRowsQP.layout` (``x``, ``lam_a``, ``lam_x``, the equilibrated rows,
-the rows as the sources give them, the flag) and goes to
-:func:`hcbf_qp.shield.verdict.fused_rows`, which certifies it at ten times the backend's
-tolerance or sends the step to the shield's general path. The multipliers are the solvers' own
+The answer is judged by the same certificate as the CasADi fused step's: the output tuple has
+the layout :attr:`hcbf_qp.fused_rows.FusedRowsQP.layout` had before that step's certificate
+moved into its graph (``x``, ``lam_a``, ``lam_x``, the equilibrated rows, the rows as the
+sources give them, the flag) and goes to :func:`hcbf_qp.shield.verdict.fused_native`, which
+certifies it in Python at ten times the backend's tolerance or sends the step to the shield's
+general path. The multipliers are the solvers' own
 (DAQP's ``lam``; OSQP's ``y`` divided by the objective's scale), with CasADi's sign convention
 (positive at an upper bound).
 
@@ -136,7 +137,8 @@ class FusedNativeQP:
     fallbacks : collections.Counter
         Steps sent to the general path, by reason (module docstring).
     layout : dict of str to slice
-        Where each output lies in the output tuple (as :attr:`FusedRowsQP.layout`).
+        Where each output lies in the output tuple (as :attr:`FusedRowsQP.layout` was before its
+        certificate moved into the graph; read by :func:`hcbf_qp.shield.verdict.fused_native`).
     last_time : float
         Seconds of the last step's compiled rows, solver update and solve.
     solver : str

@@ -24,9 +24,11 @@ limits :math:`u_{min} - u_c \le u_b \le u_{max} - u_c` and the reference objecti
 ``Function.buffer()`` binds it to numpy arrays: a step is one ``struct`` pack, one trigger and
 one unpack.
 
-The answer is not judged here: the shield hands the conic's ``x`` and multipliers, on the
-equilibrated rows the conic solved, to the certificate (:mod:`hcbf_qp.certificate`) like every
-other route's (:func:`hcbf_qp.shield.verdict.fused_rows`).
+The answer is judged in the same call: after the conic, the graph runs the certificate
+(:mod:`hcbf_qp.certificate_graph`: the residuals of :func:`hcbf_qp.certificate._certify_lists`,
+to the bit, on the equilibrated rows the conic solved, with the conic's multipliers, slack
+columns and input limits included) and writes its verdict and active set beside the answer;
+:func:`hcbf_qp.shield.verdict.fused_rows` reads them.
 
 Anything unusual takes the shield's general path, which reports it properly, and is counted
 in :attr:`FusedRowsQP.fallbacks` by reason:
@@ -44,7 +46,9 @@ in :attr:`FusedRowsQP.fallbacks` by reason:
   failed solve is known by its answer alone; the general path solves the step again, maps the
   status and applies the policy;
 * ``"solver"``: the compiled call raised, or stopped before it wrote its output (the flag slot
-  is cleared before each call, so that a stale output from the previous step is never read).
+  is cleared and the verdict slot marked unwritten before each call, so that a stale output
+  from the previous step is never read: a qpOASES conic that fails on an infeasible problem
+  stops the graph after the rows' flag is written and before the certificate runs).
 """
 
 from __future__ import annotations
@@ -59,6 +63,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .certificate_graph import OUT as CERT_OUT
+from .certificate_graph import certificate_function
 from .shield.assemble import L1_REG
 from .solvers.base import DISCARD, quiet_stdout
 
@@ -127,7 +133,7 @@ def _dot(a: Any, b: Any, m: int) -> Any:
 
 
 def _finite(e: Any) -> Any:
-    return e * 0 == 0
+    return ca.fabs(e) < ca.inf  # 0 for +-inf and NaN (``e * 0 == 0`` is simplified to 1 by CasADi)
 
 
 def _row(src: Any, x: Any, uc: Any, P: Any, R: Any, m: int) -> tuple[list[Any], Any, Any]:
@@ -206,10 +212,18 @@ class FusedRowsQP:
     fallbacks : collections.Counter
         Steps sent to the general path, by reason (module docstring).
     layout : dict of str to slice
-        Where each output lies in the output tuple: ``x`` (``k = m +`` soft rows), ``lam_a``
-        (r), ``lam_x`` (k), ``a_hat`` (r*m, row by row), ``b_hat`` (r), ``inv_scale`` (r: the
-        slack column of each equilibrated row is ``-inv_scale``), ``a`` (r*m), ``b`` (r: the rows
-        as the sources give them) and the flag (last).
+        Where each output lies in the output tuple: ``flag`` (1 regular, -1 not, 0 the graph
+        did not finish), ``ok`` and ``code`` (the certificate's verdict and active-set code),
+        ``x`` (``k = m +`` soft rows), ``a`` (r*m), ``b`` (r: the rows as the sources give
+        them), then, beyond what a step reads, ``lam_a`` (r), ``lam_x`` (k), ``a_hat`` (r*m, row
+        by row), ``b_hat`` (r), ``inv_scale`` (r: the slack column of each equilibrated row is
+        ``-inv_scale``) and ``cert`` (the certificate of the answer, computed in the same call:
+        :data:`hcbf_qp.certificate_graph.OUT`, then the active flags of the rows, the lower and
+        the upper bounds).
+    n_read : int
+        How many outputs a step unpacks (through ``b``).
+    tol : float
+        The certificate's tolerance (the shield's, ten times the backend's).
     last_time : float
         Seconds of the last compiled call.
     """
@@ -328,10 +342,10 @@ class FusedRowsQP:
         post = ca.Function(
             f"{sh.name}_fused_rows", [zs],
             [ca.densify(A), ca.vertcat(*bh), g, lbx, ubx,
-             ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b, flag)],
+             ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs]), ca.vertcat(*flat_a, *rows_b), flag],
         )
         zm = ca.MX.sym("zm", n_in)
-        A_m, bh_m, g_m, lbx_m, ubx_m, rest_m = post(zm)
+        A_m, bh_m, g_m, lbx_m, ubx_m, eq_m, own_m, flag_m = post(zm)
         with _quiet(be.quiet_setup):
             qp = ca.conic(
                 f"{sh.name}_fused_rows_qp", be.plugin,
@@ -342,7 +356,18 @@ class FusedRowsQP:
                 {**dict(be.options), "error_on_fail": False},
             )
         sol = qp(h=ca.DM(H), g=g_m, a=A_m, lba=-ca.inf, uba=bh_m, lbx=lbx_m, ubx=ubx_m)
-        out = ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], rest_m)
+        # the certificate of the conic's answer, in the same graph (hcbf_qp.certificate_graph):
+        # the general routine's residuals on the equilibrated rows, with the conic's multipliers
+        box = lim is not None or ns > 0
+        lower = [i >= m or (lim is not None and bool(np.isfinite(lim.lower[i]))) for i in range(k)]
+        upper = [lim is not None and i < m and bool(np.isfinite(lim.upper[i])) for i in range(k)]
+        self.tol = float(sh._tol)
+        cert = certificate_function(self.P_list, rr, lower, upper, box, name=f"{sh.name}_fused_rows_cert")
+        c_out = cert(ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], ca.vec(A_m.T), bh_m, g_m, g_m, lbx_m,
+                                ubx_m, ca.DM(H).T.reshape((k * k, 1)), self.tol))
+        # what the verdict reads first (one short unpack), the rest after it
+        out = ca.vertcat(flag_m, c_out[0], c_out[CERT_OUT.index("code")], sol["x"], own_m, sol["lam_a"],
+                         sol["lam_x"], eq_m, c_out)
         with _quiet(be.quiet_setup):
             self.function = ca.Function(f"{sh.name}_fused_rows_step", [zm], [out])
         self._zin = np.zeros(self.function.nnz_in(0))
@@ -354,7 +379,12 @@ class FusedRowsQP:
         self._buf = buf  # keeps the raw pointers alive with the arrays
         self._run = trig
         self._pack = struct.Struct(f"{self._zin.size}d").pack_into
-        self._unpack = struct.Struct(f"{self._zout.size}d").unpack_from
+        self._unpack_all = struct.Struct(f"{self._zout.size}d").unpack_from
+        self._code_exact = rr + 2 * k <= 52  # the active-set code is an exact integer in a double
+        self.n_read = 3 + k + rr * m + rr if self._code_exact else self._zout.size
+        """How many outputs a step reads (``flag, ok, code, x, a, b``, or all of them where the
+        rows and bounds are too many for the active-set code; :attr:`layout`)."""
+        self._unpack = struct.Struct(f"{self.n_read}d").unpack_from
         self._zin_mv = memoryview(self._zin)  # type: ignore[arg-type]
         self._zout_mv = memoryview(self._zout)  # type: ignore[arg-type]
         self._np = len(self._pspec)
@@ -364,17 +394,61 @@ class FusedRowsQP:
         self.fallbacks: Counter[str] = Counter()
         o = 0
         self.layout: dict[str, slice] = {}
-        for nm, size in (("x", k), ("lam_a", rr), ("lam_x", k), ("a_hat", rr * m), ("b_hat", rr),
-                         ("inv_scale", rr), ("a", rr * m), ("b", rr)):
+        for nm, size in (("flag", 1), ("ok", 1), ("code", 1), ("x", k), ("a", rr * m), ("b", rr),
+                         ("lam_a", rr), ("lam_x", k), ("a_hat", rr * m), ("b_hat", rr), ("inv_scale", rr),
+                         ("cert", len(CERT_OUT) + rr + 2 * k)):
             self.layout[nm] = slice(o, o + size)
             o += size
         L = self.layout
+        self.cert_at = L["cert"].start
+        """Where the certificate's whole output (:data:`hcbf_qp.certificate_graph.OUT`, then its
+        flags) starts in :meth:`output`."""
+        o_a, o_b = L["a"].start, L["b"].start
+        self.rows_at = tuple((o_a + j * m, o_a + (j + 1) * m, o_b + j) for j in range(rr))
+        """Where each row ``(a, b)`` as its source gave it lies: ``(start of a, end of a, b)``."""
+        self._names = tuple(sh.row_names)
+        self._active: dict[float, tuple[str, ...]] = {}
         self.one_row: tuple[int, ...] | None = (
             (L["lam_a"].start, L["a_hat"].start, L["b_hat"].start, L["a"].start, L["b"].start)
             if rr == 1 and ns == 0 and sh.limits is None else None
         )
         """Offsets ``(lam_a, a_hat, b_hat, a, b)`` for one hard row without limits (its verdict's
         shortcut), else None."""
+
+    def active(self, o: tuple[float, ...]) -> tuple[str, ...]:
+        """The active rows and bounds of a step's outputs ``o`` (its code, or its flags).
+
+        Parameters
+        ----------
+        o : tuple of float
+            What the step returned (its first :attr:`n_read` outputs).
+        """
+        if self._code_exact:
+            return self.active_names(o[2])
+        r, k, m = self.r, self.k, self.m
+        at = self.cert_at + len(CERT_OUT)
+        fl = o[at : at + r + 2 * k]
+        return tuple([nm for j, nm in enumerate(self._names) if fl[j] == 1.0]
+                     + [f"u_min[{i}]" for i in range(m) if fl[r + i] == 1.0]
+                     + [f"u_max[{i}]" for i in range(m) if fl[r + k + i] == 1.0])
+
+    def active_names(self, code: float) -> tuple[str, ...]:
+        """The active rows and bounds (``u_min[i]``, ``u_max[i]``) of the certificate's ``code``.
+
+        Parameters
+        ----------
+        code : float
+            The certificate's active-set code (:data:`hcbf_qp.certificate_graph.OUT`).
+        """
+        got = self._active.get(code)
+        if got is None:
+            c, r, k, m = int(code), self.r, self.k, self.m
+            got = tuple([nm for j, nm in enumerate(self._names) if c >> j & 1]
+                        + [f"u_min[{i}]" for i in range(m) if c >> (r + i) & 1]
+                        + [f"u_max[{i}]" for i in range(m) if c >> (r + k + i) & 1])
+            if len(self._active) < 4096:
+                self._active[code] = got
+        return got
 
     def _values(self, vals: list[float], given: Any, spec: tuple[tuple[str, int], ...]) -> bool:
         """Append the floats of ``given`` by ``spec``; False for anything unusual."""
@@ -408,7 +482,7 @@ class FusedRowsQP:
         self, x: list[float], u_c: list[float], params: dict[str, Any], rates: dict[str, Any],
         u_ref: list[float] | None,
     ) -> tuple[float, ...] | None:
-        """The step's output tuple (:attr:`layout`), or None: the general path (counted).
+        """The step's first :attr:`n_read` outputs (:attr:`layout`), or None: the general path (counted).
 
         Parameters
         ----------
@@ -434,8 +508,11 @@ class FusedRowsQP:
         except (KeyError, TypeError, ValueError, struct.error):
             fb["input"] += 1
             return None
-        zout = self._zout
-        zout[-1] = 0.0  # a failed conic stops the graph before the output is written: not regular
+        # a failed conic stops the graph: the flag (written by the rows' function, before the
+        # conic) cleared, and the verdict (written only by the certificate, after it) marked unwritten
+        mv = self._zout_mv
+        mv[0] = 0.0  # type: ignore[call-overload]
+        mv[1] = -1.0  # type: ignore[call-overload]
         try:
             t0 = _perf()
             if self._quiet_calls:
@@ -451,8 +528,13 @@ class FusedRowsQP:
         except RuntimeError:  # the QP failed (error_on_fail): the general path reports it
             fb["solver"] += 1
             return None
-        o: tuple[float, ...] = self._unpack(self._zout_mv)
-        if o[-1] != 1.0:
-            fb["irregular" if o[-1] == -1.0 else "solver"] += 1
+        o: tuple[float, ...] = self._unpack(mv)
+        if o[0] != 1.0 or o[1] == -1.0:
+            fb["irregular" if o[0] == -1.0 else "solver"] += 1
             return None
         return o
+
+    def output(self) -> tuple[float, ...]:
+        """Every output of the last call (:attr:`layout`); a step reads only the first :attr:`n_read`."""
+        out: tuple[float, ...] = self._unpack_all(self._zout_mv)
+        return out

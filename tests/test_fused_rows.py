@@ -87,6 +87,7 @@ KINDS = {
     "two_rows_limits": (lambda: [ZeroingBarrier(disc(), 1.0), ZeroingBarrier(core(), 5.0)], {**BOX, **SHARED},
                         circle_args),
     "region_and_zeroing": (lambda: [LAW, ZeroingBarrier(disc(), 1.0)], SHARED, circle_args),
+    "region_limits": (lambda: [LAW], BOX, circle_args),
     "soft_l2": (lambda: [ZeroingBarrier(disc(), 1.0)], {"soft": {"disc": 50.0}}, circle_args),
     "soft_l1_two_rows": (lambda: [ZeroingBarrier(disc(), 1.0), ZeroingBarrier(core(), 5.0)],
                          {**SHARED, **BOX, "soft": {"disc": 30.0}, "slack_kind": "l1"}, circle_args),
@@ -235,21 +236,9 @@ def test_injected_stale_output_is_never_read():
     assert [r.b for r in got.rows] == [r.b for r in want.rows]
 
 
-def test_injected_wrong_answer_is_refused_by_the_certificate():
-    sh, _ref, a, want = _one()
-    f = sh._fused
-    real = f._unpack
-
-    def corrupt(mv):
-        o = list(real(mv))
-        o[0] += 1e-3  # x off the optimum
-        return tuple(o)
-
-    f._unpack = corrupt
-    got = sh.step(*a)
-    assert f.fallbacks["uncertified"] == 1
-    assert got.message != "fused" and got.status is Status.OPTIMAL
-    np.testing.assert_allclose(got.u_b, want.u_b, atol=1e-9)
+# A wrong answer is refused by the certificate inside the graph (it judges the conic's answer
+# before anything leaves the call): tests/test_certificate_graph.py injects them into the graph
+# (x off the optimum, a point off a bound, negative multipliers, a violated row, NaN).
 
 
 def test_unusual_inputs_take_the_general_path_and_its_errors():
@@ -382,10 +371,10 @@ def test_direct_kernel_failure_takes_the_slow_route():
 
 @pytest.mark.parametrize("weight", [None, [3.0, 0.5], [[2.0, 0.4], [0.4, 1.0]]])
 def test_row_in_box_shortcut_is_the_general_certificate(weight):
-    """With no bound multiplier, the one-row-in-a-box shortcut accepts exactly what
-    _certify_lists accepts, with the same active rows and bounds (near-boundary answers included)."""
+    """With no bound multiplier, the one-row-in-a-box shortcut of the kernel routes accepts exactly
+    what _certify_lists accepts, every field the same (near-boundary answers included)."""
     from hcbf_qp.certificate import _certify_lists
-    from hcbf_qp.shield.verdict import _row_box_certificate, _row_in_box
+    from hcbf_qp.shield.verdict import _row_box_certificate
 
     rng = np.random.default_rng(0 if weight is None else len(weight))
     agree = {True: 0, False: 0}
@@ -419,15 +408,10 @@ def test_row_in_box_shortcut_is_the_general_certificate(weight):
             lb = [lo[i] - ul[i] for i in range(2)]
             ub = [hi[i] - ul[i] for i in range(2)]
             full = _certify_lists(sh._Pn_list, q, x, [a], [b], [], [], lb, ub, [z], None, [0.0, 0.0], tol)
-            got = _row_in_box(sh, q, x, a, b, z, sh.limits, ul, tol)
-            assert (got is not None) == full.ok, (x, a, b, z, full)
+            short = _row_box_certificate(sh._Pn_list, q, x, a, b, z, tol, sh._pmax_n, sh._pdiag_n, lb, ub)
+            assert (short is not None) == full.ok, (x, a, b, z, full)
             agree[full.ok] += 1
             if full.ok:
-                want = [sh.row_names[0]] if full.active else []
-                want += [f"u_min[{i}]" for i in full.active_lower]
-                want += [f"u_max[{i}]" for i in full.active_upper]
-                assert list(got[0]) == want
-                short = _row_box_certificate(sh._Pn_list, q, x, a, b, z, tol, sh._pmax_n, sh._pdiag_n, lb, ub)
                 assert short == full, (short, full)  # every field, bit for bit
     assert agree[True] > 100 and agree[False] > 100, agree
 

@@ -335,9 +335,10 @@ class Shield:
         """The compiled step, where it applies (else None: the general path).
 
         On ``daqp_native`` / ``osqp_native``: :class:`~hcbf_qp.fused_native.FusedNativeQP` (the rows
-        compiled into the native workspace's buffers). On a CasADi conic: a lone RegionLaw row:
-        :class:`~hcbf_qp.fused.FusedRegionQP`; every other shield whose
-        sources are all :func:`~hcbf_qp.fused_rows.fusable`: :class:`~hcbf_qp.fused_rows.FusedRowsQP`.
+        compiled into the native workspace's buffers). On a CasADi conic: a lone RegionLaw row
+        without input limits: :class:`~hcbf_qp.fused.FusedRegionQP`; every other shield whose
+        sources are all :func:`~hcbf_qp.fused_rows.fusable` (a RegionLaw in limits too: its
+        certificate is computed in the graph): :class:`~hcbf_qp.fused_rows.FusedRowsQP`.
         ``self._fused_verdict`` is the matching certificate step of :mod:`~hcbf_qp.shield.verdict`.
         """
         from ..region import RegionLaw
@@ -357,9 +358,10 @@ class Shield:
             self.fused_error = native_fusable(self)
             if self.fused_error:
                 return None
-            self._fused_verdict = verdict.fused_rows
+            self._fused_verdict = verdict.fused_native  # FusedRowsQP's former layout, certified in Python
             return FusedNativeQP(self)
-        if len(self.sources) == 1 and isinstance(self.sources[0], RegionLaw) and not self.soft:
+        if len(self.sources) == 1 and isinstance(self.sources[0], RegionLaw) and not self.soft \
+                and self.limits is None:
             from ..fused import FusedRegionQP
 
             limits = None if self.limits is None else (self.limits.lower, self.limits.upper)

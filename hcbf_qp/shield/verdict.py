@@ -16,11 +16,13 @@ from typing import Any
 import numpy as np
 
 from ..certificate import Certificate, _certify_lists, _certify_row, _residuals2
+from ..certificate_graph import CompiledCertificate
 from ..qp import Status
 from .assemble import L1_REG, row_scale
 from .solution import Solution
 
-__all__ = ["closed_form", "fused", "fused_rows", "kernel", "kernel_certificate", "status_of"]
+__all__ = ["closed_form", "fused", "fused_native", "fused_rows", "fused_rows_certificate", "kernel",
+           "kernel_certificate", "status_of"]
 
 _INF = math.inf
 _array = np.array
@@ -100,7 +102,40 @@ def kernel_certificate(
             for i in range(m):
                 lb[i] = lower[i] - ul[i]
                 ub[i] = upper[i] - ul[i]
+    z = getattr(kern, "z_rows", None)
+    zb = getattr(kern, "z_box", None)
+    if z is not None and len(z) == len(rv) and (lb is None or zb is not None):
+        # the solver's multipliers (on the equilibrated rows: z / row_scale in the rows' own units),
+        # certified by the compiled certificate; kept only if it accepts (else recovered below)
+        if type(lower) is list or type(upper) is list:  # the cache's key: hashable limits
+            lower, upper = tuple(lower), tuple(upper)
+        cache = getattr(kern, "_compiled_certificates", None)
+        cc = None if cache is None else cache.get((len(rv), lower, upper))
+        if cc is None:
+            cc = _compiled(kern, len(rv), lower, upper, lb, ub)
+        zo = [zj / row_scale(a, b) for zj, (a, b) in zip(z, rv)]
+        o = cc.raw(x, zo, zb if lb is not None else None, G, h, kern.q_list, lb, ub, tol, kern.P_list)
+        if o[0] == 1.0:
+            return cc.certificate(o, zo, zb if lb is not None else None, tol)
     return _certify_lists(kern.P_list, kern.q_list, x, G, h, [], [], lb, ub, None, None, None, tol)
+
+
+def _compiled(
+    kern: Any, r: int, lower: Any, upper: Any, lb: list[float] | None, ub: list[float] | None
+) -> CompiledCertificate:
+    """The kernel's :class:`~hcbf_qp.certificate_graph.CompiledCertificate` of ``r`` rows in limits.
+
+    Built from the limits ``lower``, ``upper`` (their finite bounds and the slack columns' lower
+    bounds: ``lb``, ``ub``) once, and kept on the kernel by ``(r, lower, upper)``.
+    """
+    cache = getattr(kern, "_compiled_certificates", None)
+    if cache is None:
+        cache = kern._compiled_certificates = {}
+    k = len(kern.P_list)
+    lo_pat = (False,) * k if lb is None else tuple(v > -_INF for v in lb)
+    up_pat = (False,) * k if ub is None else tuple(v < _INF for v in ub)
+    cc = cache[(r, lower, upper)] = CompiledCertificate(kern.P_list, r, lo_pat, up_pat, lb is not None)
+    return cc
 
 
 def kernel(
@@ -191,8 +226,12 @@ def closed_form(
                     0.0, rv, "", message, sh, ul, uref)
 
 
-def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution:
-    """The Solution of a fused step's outputs (x, multipliers, the equilibrated and the own row).
+def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution | None:
+    """The Solution of a fused step's outputs (x, multipliers, the equilibrated and the own row), or None.
+
+    None when the certificate refuses the answer: the conic runs without ``error_on_fail``, so
+    a failed solve is known by its answer alone, and the shield's general path solves the step
+    again and reports it (status, policy).
 
     Parameters
     ----------
@@ -226,17 +265,17 @@ def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | No
                                 sh.backend_name, _OPTIMAL, f.last_time, [(list(o[ka : ka + m]), o[ka + m])],
                                 "", "fused", sh, ul, uref)
         cert = _certify_row(sh._Pn_list, q, x, ah, bh, lam, sh._tol, sh._pmax_n, pdiag)
-        if cert.ok:
-            status, message = _OPTIMAL, "fused"
-        else:
-            status, message = status_of(cert, "fused")
-        return Solution(_array(x), status, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
-                        _OPTIMAL, f.last_time, [(list(o[ka : ka + m]), o[ka + m])], "", message, sh, ul, uref)
+        if not cert.ok:  # a failed or inaccurate solve (no error_on_fail): the general path
+            return None
+        return Solution(_array(x), _OPTIMAL, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
+                        _OPTIMAL, f.last_time, [(list(o[ka : ka + m]), o[ka + m])], "", "fused", sh, ul, uref)
     lb = [lo - c for lo, c in zip(lim.lower, ul)]
     ubd = [hi - c for hi, c in zip(lim.upper, ul)]
     cert = _certify_lists(sh._Pn_list, q, list(x), [list(ah)], [bh], [], [], lb, ubd, [lam], None,
                           list(o[m + 1 : 2 * m + 1]), sh._tol)
-    status, message = status_of(cert, "fused")
+    if not cert.ok:
+        return None
+    status, message = _OPTIMAL, "fused"
     act = list(sh._row0) if cert.active else []
     act += [f"u_min[{i}]" for i in cert.active_lower]
     act += [f"u_max[{i}]" for i in cert.active_upper]
@@ -247,6 +286,64 @@ def fused(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | No
 
 def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution | None:
     """The Solution of a :class:`~hcbf_qp.fused_rows.FusedRowsQP` step, certified, or None.
+
+    The certificate judged the conic's ``x`` and multipliers on the equilibrated rows it solved
+    (slack columns and input limits included), at ten times the backend's tolerance, inside the
+    compiled call (:mod:`hcbf_qp.certificate_graph`: the verdict of
+    :func:`~hcbf_qp.certificate._certify_lists`, which :func:`fused_rows_certificate` computes
+    for the tests); here its verdict and active set are read. An answer it did not accept
+    returns None (counted in ``fallbacks["uncertified"]``): the conic runs without
+    ``error_on_fail``, so a failed solve is known only by its answer, and the shield's general
+    path solves the step again and reports it (status, policy).
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step (its options, workspaces and names).
+    o : tuple of float
+        The fused step's outputs it read (:attr:`hcbf_qp.fused_rows.FusedRowsQP.layout`, the first
+        ``n_read``).
+    ul : list of float
+        The nominal input :math:`u_c`.
+    uref : list of float or None
+        The reference input (``objective="reference"``), else None.
+    """
+    f = sh._fused
+    if o[1] != 1.0:  # the certificate in the graph refused the answer
+        f.fallbacks["uncertified"] += 1
+        return None
+    m = f.m
+    if f.one_row:  # one hard row, no limits, no slack
+        o_a = 3 + m  # x (m), then the row
+        return Solution(_array(o[3:o_a]), _OPTIMAL, f.active(o), {}, 0.0, sh.backend_name,
+                        _OPTIMAL, f.last_time, [(list(o[o_a : o_a + m]), o[o_a + m])], "", "fused", sh, ul,
+                        uref)
+    rv = []
+    for s0, s1, bj in f.rows_at:
+        rv.append((list(o[s0:s1]), o[bj]))
+    slack: dict[str, float] = {}
+    penalty = 0.0
+    if f.k > m:
+        names = sh.row_names
+        l2 = sh.slack_kind == "l2"
+        for col, j in enumerate(f.soft_idx):
+            sj = max(o[3 + m + col], 0.0)
+            slack[names[j]] = sj
+            rho = f.slack_weights[col]
+            penalty += rho * sj * sj if l2 else rho * (sj + L1_REG * sj * sj)
+    return Solution(_array(o[3 : 3 + m]), _OPTIMAL, f.active(o), slack, penalty, sh.backend_name,
+                    _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
+
+
+def fused_native(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution | None:
+    """The Solution of a :class:`~hcbf_qp.fused_native.FusedNativeQP` step, certified, or None.
+
+    Its outputs have the layout :class:`~hcbf_qp.fused_rows.FusedRowsQP` had before its certificate
+    moved into its graph (``x``, ``lam_a``, ``lam_x``, the equilibrated rows, the own rows, the
+    flag; offsets in its own ``layout``), and they are certified here: the one-row certificate,
+    or the general routine's verdict with the solver's multipliers through
+    :class:`~hcbf_qp.certificate_graph.CompiledCertificate` (``_certify_lists``' residuals to the
+    bit).
 
     The certificate judges the conic's ``x`` and multipliers on the equilibrated rows it solved
     (slack columns and input limits included), at ten times the backend's tolerance, as
@@ -260,7 +357,7 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
     sh : Shield
         The shield of the step (its options, workspaces and names).
     o : tuple of float
-        The fused Function's outputs (:attr:`hcbf_qp.fused_rows.FusedRowsQP.layout`).
+        The fused Function's outputs (:attr:`hcbf_qp.fused_native.FusedNativeQP.layout`).
     ul : list of float
         The nominal input :math:`u_c`.
     uref : list of float or None
@@ -326,10 +423,17 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
                 lb[i] = lim.lower[i] - ul[i]
                 ub[i] = lim.upper[i] - ul[i]
         lam_x = list(o[L["lam_x"]])
-    cert = _certify_lists(f.P_list, q, list(x), G, list(bh), [], [], lb, ub, list(lam), None, lam_x, tol)
-    if not cert.ok:
+    # the general routine's verdict with the solver's multipliers, from the compiled certificate
+    # (hcbf_qp.certificate_graph: the same residuals to the bit), built once per fused step
+    cc = getattr(f, "_compiled_certificate", None)
+    if cc is None:
+        cc = f._compiled_certificate = _compiled(f, r, None, None, lb, ub)
+    zl = list(lam)
+    oc = cc.raw(list(x), zl, lam_x, G, list(bh), q, lb, ub, tol, f.P_list)
+    if oc[0] != 1.0:
         f.fallbacks["uncertified"] += 1
         return None
+    cert = cc.certificate(oc, zl, lam_x, tol)
     names = sh.row_names
     active = [names[j] for j in cert.active]
     active += [f"u_min[{i}]" for i in cert.active_lower if i < m]
@@ -343,6 +447,57 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
         penalty += rho * sj * sj if sh.slack_kind == "l2" else rho * (sj + L1_REG * sj * sj)
     return Solution(_array(x[:m]), _OPTIMAL, tuple(active), slack, penalty, sh.backend_name, _OPTIMAL,
                     f.last_time, rv, "", "fused", sh, ul, uref)
+
+
+def fused_rows_certificate(
+    sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None
+) -> Certificate:
+    """What :func:`~hcbf_qp.certificate._certify_lists` says of a fused step's answer (the reference).
+
+    The general routine on the equilibrated rows, slack columns, bounds and multipliers of a
+    :class:`~hcbf_qp.fused_rows.FusedRowsQP` output, as the fused route certified them before
+    the certificate moved into the graph; the graph's verdict is tested against it.
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield of the step.
+    o : tuple of float
+        Every output of the fused Function (:meth:`hcbf_qp.fused_rows.FusedRowsQP.output`).
+    ul : list of float
+        The nominal input.
+    uref : list of float or None
+        The reference input, else None.
+    """
+    f = sh._fused
+    m, k, r = f.m, f.k, f.r
+    L = f.layout
+    x = o[L["x"]]
+    lam = o[L["lam_a"]]
+    ah = o[L["a_hat"]]
+    bh = o[L["b_hat"]]
+    if uref is None:
+        q = f.q_const
+    else:
+        q = [2.0 * sum(w * (c - rf) for w, c, rf in zip(row, ul, uref)) for row in sh._layout.Wnl]
+        q += f.q_const[m:]
+    lim = sh.limits
+    G = [list(ah[j * m : (j + 1) * m]) + [0.0] * (k - m) for j in range(r)]
+    inv = o[L["inv_scale"]]
+    for col, j in enumerate(f.soft_idx):
+        G[j][m + col] = -inv[j]
+    lb: list[float] | None = None
+    ub: list[float] | None = None
+    lam_x: list[float] | None = None
+    if lim is not None or k > m:
+        lb = [-_INF] * m + [0.0] * (k - m)
+        ub = [_INF] * k
+        if lim is not None:
+            for i in range(m):
+                lb[i] = lim.lower[i] - ul[i]
+                ub[i] = lim.upper[i] - ul[i]
+        lam_x = list(o[L["lam_x"]])
+    return _certify_lists(f.P_list, q, list(x), G, list(bh), [], [], lb, ub, list(lam), None, lam_x, sh._tol)
 
 
 def _row_box_certificate(
