@@ -66,6 +66,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .certificate_graph import OUT as CERT_OUT
+from .certificate_graph import certificate_function
 from .fused_rows import FusedRowsQP, _quiet, _row, fusable
 from .shield.assemble import L1_REG
 from .solvers.base import DISCARD
@@ -269,6 +271,10 @@ class FusedNativeQP:
                 if self._options.get(key, _OSQP_DEFAULTS.get(key)) == _OSQP_DEFAULTS.get(key):
                     self._options[key] = v
                     self.osqp_settings[key] = v
+        # the certificate's rows, objective and bounds, in its input's layout
+        # (hcbf_qp.certificate_graph: G row by row, h, q, q again, lb, ub): written by this
+        # Function straight into the certificate's input buffer
+        cert_rows = ca.vertcat(*[v for row in A for v in row], *bh, *g, *g, *lbx, *ubx)
         if self.solver == "daqp":
             # DAQP: A row-major (r, k); bupper = [ubx; b_hat], blower = [lbx; -inf]
             outs = [ca.vertcat(*[v for row in A for v in row]), ca.vertcat(*ubx, *bh),
@@ -289,6 +295,11 @@ class FusedNativeQP:
                              if self.with_bounds else [])
             outs = [ca.vertcat(*ax), ca.vertcat(*hi), ca.vertcat(*lo), ca.vertcat(*g), rest]
             sizes = [len(ax), len(hi), len(lo), k, rest.numel()]
+        self.one_row_certificate = rr == 1 and ns == 0 and lim is None
+        """Whether the step is one hard row without limits (the verdict's one-row certificate in
+        Python); otherwise the compiled certificate runs in the step (:attr:`certificate`)."""
+        if not self.one_row_certificate:
+            outs.append(cert_rows)
         with _quiet(bool(getattr(be, "quiet_setup", True))):
             self.function = ca.Function(f"{sh.name}_fused_native_rows", [zs],
                                         [ca.densify(ca.SX(o)) for o in outs])
@@ -298,12 +309,53 @@ class FusedNativeQP:
         buf.set_arg(0, memoryview(self._zin))  # type: ignore[call-arg, arg-type]
         for i, arr in enumerate(arrays):
             buf.set_res(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
+        self.certificate: ca.Function | None = None
+        """The compiled certificate of a step's answer (:func:`_native_certificate`; None for one
+        hard row without limits), bound to :attr:`cert_in` and :attr:`cert_out`."""
+        self.cert_in = np.zeros(0)
+        """The certificate's input: ``[x (k), the solver's multipliers, G, h, q, q, lb, ub, P,
+        tol]`` (module notes); the rows Function writes ``G`` to ``ub`` into it, a step copies
+        the solver's ``x`` and multipliers, ``P`` and ``tol`` are written once."""
+        self.cert_out = np.zeros(0)
+        """The certificate's output (:data:`hcbf_qp.certificate_graph.OUT`, then the flags)."""
+        if not self.one_row_certificate:
+            lower = [i >= m or (lim is not None and math.isfinite(lim.lower[i])) for i in range(k)]
+            upper = [lim is not None and i < m and math.isfinite(lim.upper[i]) for i in range(k)]
+            box = lim is not None or ns > 0
+            self.tol = float(sh._tol)
+            with _quiet(bool(getattr(be, "quiet_setup", True))):
+                self.certificate = _native_certificate(self.P_list, rr, lower, upper, box, self.solver,
+                                                       f"{sh.name}_fused_native_cert")
+                cbuf, ctrig = self.certificate.buffer()
+            self.cert_in = np.zeros(self.certificate.nnz_in(0))
+            self.cert_out = np.zeros(self.certificate.nnz_out(0))
+            at = 2 * k + rr
+            n_rows = rr * k + rr + 4 * k
+            self._cert_rows = self.cert_in[at : at + n_rows]  # a view: the rows Function writes here
+            self.cert_in[at + n_rows : at + n_rows + k * k] = H.ravel()
+            self.cert_in[-1] = self.tol
+            buf.set_res(len(outs) - 1, memoryview(self._cert_rows))  # type: ignore[call-arg, arg-type]
+            cbuf.set_arg(0, memoryview(self.cert_in))  # type: ignore[call-arg, arg-type]
+            cbuf.set_res(0, memoryview(self.cert_out))  # type: ignore[call-arg, arg-type]
+            self._cbuf = cbuf
+            self._cert_run = ctrig
+            self._cert_x = self.cert_in[:k]
+            self._cert_z = self.cert_in[k:at]  # DAQP: lam = [bounds; rows]; OSQP: y = [rows; bounds]
+            self._cert_y = self.cert_in[k : k + rr + (k if self.with_bounds else 0)]
+            self._cert_xs = self.cert_in[m:k]  # the slack columns
+            self._code_exact = rr + 2 * k <= 52
+            self._cert_head = struct.Struct(f"{len(CERT_OUT)}d").unpack_from
+            self._cert_mv = memoryview(self.cert_out)  # type: ignore[arg-type]
+            self._names = tuple(sh.row_names)
+            self._active: dict[float, tuple[str, ...]] = {}
         self._buf = buf  # keeps the raw pointers alive with the arrays
         self._run = trig
         self._A, self._u, self._l, self._q, self._rest = arrays
         self._A2 = self._A.reshape(rr, k) if self.solver == "daqp" else self._A  # a view: same memory
         self._pack = struct.Struct(f"{n_in}d").pack_into
         self._unpack = struct.Struct(f"{self._rest.size}d").unpack_from
+        self._own = struct.Struct(f"{rr * m + rr}d").unpack_from  # the rows as the sources give them
+        self._own_at = 8 * (rr * m + 2 * rr)  # their byte offset in the rest
         self._zin_mv = memoryview(self._zin)  # type: ignore[arg-type]
         self._rest_mv = memoryview(self._rest)  # type: ignore[arg-type]
         self._np = len(self._pspec)
@@ -443,7 +495,59 @@ class FusedNativeQP:
         if out is None:
             fb["solver"] += 1
             return None
-        return out + self._unpack(self._rest_mv)
+        if self.certificate is None:  # one hard row: certified by the verdict in Python
+            self.last_time = _perf() - t0
+            return out + self._unpack(self._rest_mv)
+        self._cert_run()  # the solver's x and multipliers are in cert_in, the rows were written there
+        self.last_time = _perf() - t0
+        head: tuple[float, ...] = self._cert_head(self._cert_mv)
+        if head[0] != 1.0 and not _isfinite(sum(self._cert_x.tolist())):
+            fb["solver"] += 1  # no finite answer: the solver's failure, not the certificate's refusal
+            return None
+        return head + self._own(self._rest_mv, self._own_at)
+
+    def active_names(self, code: float) -> tuple[str, ...]:
+        """The active rows and bounds (``u_min[i]``, ``u_max[i]``) of the certificate's ``code``.
+
+        Parameters
+        ----------
+        code : float
+            The certificate's active-set code (:data:`hcbf_qp.certificate_graph.OUT`).
+        """
+        got = self._active.get(code)
+        if got is None:
+            c, r, k, m = int(code), self.r, self.k, self.m
+            got = tuple([nm for j, nm in enumerate(self._names) if c >> j & 1]
+                        + [f"u_min[{i}]" for i in range(m) if c >> (r + i) & 1]
+                        + [f"u_max[{i}]" for i in range(m) if c >> (r + k + i) & 1])
+            if len(self._active) < 4096:
+                self._active[code] = got
+        return got
+
+    def active(self) -> tuple[str, ...]:
+        """The active rows and bounds of the last certified step (its code, or its flags)."""
+        if self._code_exact:
+            return self.active_names(float(self.cert_out[CERT_OUT.index("code")]))
+        r, k, m = self.r, self.k, self.m
+        at = len(CERT_OUT)
+        fl = self.cert_out[at : at + r + 2 * k].tolist()
+        return tuple([nm for j, nm in enumerate(self._names) if fl[j] == 1.0]
+                     + [f"u_min[{i}]" for i in range(m) if fl[r + i] == 1.0]
+                     + [f"u_max[{i}]" for i in range(m) if fl[r + k + i] == 1.0])
+
+    def output(self) -> tuple[float, ...]:
+        """The last step's answer and rows in :attr:`layout` (a step that ran the certificate).
+
+        ``x``, ``lam_a``, ``lam_x`` (zero without bounds) read back from :attr:`cert_in`, then
+        the rows; what :func:`hcbf_qp.shield.verdict.fused_rows_certificate` takes.
+        """
+        k, rr = self.k, self.r
+        ci = self.cert_in.tolist()
+        if self.solver == "daqp":
+            lam_a, lam_x = ci[2 * k : 2 * k + rr], ci[k : 2 * k]
+        else:
+            lam_a, lam_x = ci[k : k + rr], ci[k + rr : 2 * k + rr]
+        return (*ci[:k], *lam_a, *lam_x, *self._rest.tolist())
 
     def _daqp(self) -> tuple[float, ...] | None:
         model = self._ws
@@ -461,6 +565,10 @@ class FusedNativeQP:
             return None
         if exitflag != 1 and exitflag != 2:
             return None
+        if self.certificate is not None:  # into the certificate's input: x, then lam = [bounds; rows]
+            self._cert_x[:] = xa
+            self._cert_z[:] = info["lam"]
+            return ()
         xl = xa.tolist()
         if not _isfinite(sum(xl)):
             return None
@@ -500,6 +608,13 @@ class FusedNativeQP:
             sys.stdout = saved
         if status != self._solved:
             return None
+        if self.certificate is not None:  # into the certificate's input: x, then y = [rows; bounds]
+            self._cert_x[:] = xa
+            if self._sigma == 1.0:
+                self._cert_y[:] = y
+            else:
+                np.divide(y, self._sigma, out=self._cert_y)
+            return ()
         xl = xa.tolist()
         if not _isfinite(sum(xl)):
             return None
@@ -534,6 +649,26 @@ class FusedNativeQP:
             kw["Px"] = Px
         self._ws.update(**kw)
         return False
+
+
+def _native_certificate(
+    P: list[list[float]], r: int, lower: list[bool], upper: list[bool], box: bool, solver: str, name: str,
+) -> ca.Function:
+    """:func:`~hcbf_qp.certificate_graph.certificate_function` with the multipliers in the solver's order.
+
+    The input is the certificate's (``[x, z, z_box, G, h, q, q, lb, ub, P, tol]``) with the
+    multipliers as the solver gives them, so that a step copies them in one slice: DAQP's
+    ``lam = [bounds (k); rows (r)]``, OSQP's ``y = [rows (r); bounds (k)]`` (the certificate's
+    own order). The symbols are only permuted: the arithmetic is the certificate's, to the bit.
+    """
+    k = len(P)
+    inner = certificate_function(P, r, lower, upper, box, name=f"{name}_inner")
+    v = ca.SX.sym("v", inner.nnz_in(0))
+    if solver == "daqp":
+        w = ca.vertcat(v[:k], v[2 * k : 2 * k + r], v[k : 2 * k], v[2 * k + r :])
+    else:
+        w = v
+    return ca.Function(name, [v], [inner(w)])
 
 
 def _is_inf(v: Any) -> bool:

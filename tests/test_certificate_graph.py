@@ -473,8 +473,10 @@ def test_many_rows_read_the_active_flags_instead_of_the_code():
 @pytest.mark.parametrize("backend", NATIVE)
 @pytest.mark.parametrize("kind", KERNEL_KINDS)
 def test_native_fused_steps_certify_as_the_general_routine(kind, backend):
-    """FusedNativeQP's outputs (the former fused-rows layout) certified through the compiled
-    certificate: the verdict and active set of ``_certify_lists`` on the same outputs, every state."""
+    """FusedNativeQP's compiled certificate, run in the step on the buffers the rows Function and
+    the solver wrote: every residual, the scale, the verdict and the active set of
+    ``_certify_lists`` on the same answer (:meth:`FusedNativeQP.output`, the former layout), to
+    the bit, every state."""
     from hcbf_qp.fused_native import FusedNativeQP
 
     srcs, opts, argf = KINDS[kind]
@@ -489,7 +491,12 @@ def test_native_fused_steps_certify_as_the_general_routine(kind, backend):
         o = f(x, u, p, r, None)
         if o is None:
             continue
-        want = fused_rows_certificate(sh, o, u, None)
+        assert f.certificate is not None
+        want = fused_rows_certificate(sh, f.output(), u, None)
+        c = f.cert_out.tolist()
+        assert c[0] == float(want.ok)
+        assert (c[1], c[2], c[3], c[4], c[5]) == (want.primal, want.stationarity, want.dual_sign,
+                                                   want.complementarity, want.scale), (c[:6], want)
         before = f.fallbacks["uncertified"]
         got = sh._fused_verdict(sh, o, u, None)
         n[want.ok] += 1

@@ -156,19 +156,36 @@ def test_a_solver_without_an_optimum_hands_the_step_on_and_its_status_is_reporte
     assert f.fallbacks["solver"] == 2
 
 
-@pytest.mark.parametrize("backend", NATIVE)
-def test_a_wrong_answer_is_refused_by_the_certificate(backend):
-    sh, _ref, a, want = _first_optimal(backend)
-    f = sh._fused
-    inner = f._daqp if backend == "daqp_native" else f._osqp
+def _corrupt(f, backend, where):
+    """Make the solver's answer wrong after it solved: ``x`` off the optimum, or a multiplier."""
+    name = "_daqp" if backend == "daqp_native" else "_osqp"
+    inner = getattr(f, name)
 
     def corrupt():
         o = inner()
-        return None if o is None else (o[0] + 1e-3, *o[1:])  # x off the optimum
+        if o is None:
+            return None
+        if f.certificate is None:  # the one-row route: the tuple the verdict certifies
+            return (o[0] + 1e-3, *o[1:]) if where == "x" else (*o[: f.k], o[f.k] + 1.0, *o[f.k + 1 :])
+        if where == "x":  # the compiled route: the certificate's input, as the solver wrote it
+            f.cert_in[0] += 1e-3
+        else:  # the first row's multiplier, in the solver's order
+            f.cert_in[2 * f.k if backend == "daqp_native" else f.k] += 1.0
+        return o
 
-    setattr(f, "_daqp" if backend == "daqp_native" else "_osqp", corrupt)
+    setattr(f, name, corrupt)
+
+
+@pytest.mark.parametrize("backend", NATIVE)
+@pytest.mark.parametrize("kind", ["zeroing", "limits", "two_rows_limits", "soft_l1_two_rows"])
+@pytest.mark.parametrize("where", ["x", "multiplier"])
+def test_a_wrong_answer_is_refused_by_the_certificate(backend, kind, where):
+    sh, _ref, a, want = _first_optimal(backend, kind)
+    f = sh._fused
+    assert (f.certificate is None) == (kind == "zeroing")
+    _corrupt(f, backend, where)
     got = sh.step(*a)
-    assert f.fallbacks["uncertified"] == 1
+    assert f.fallbacks["uncertified"] == 1, f.fallbacks
     assert got.message != "fused" and got.status is Status.OPTIMAL
     np.testing.assert_allclose(got.u_b, want.u_b, atol=100 * sh.tolerance)
 

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..certificate import Certificate, _certify_lists, _certify_row, _residuals2
+from ..certificate_graph import OUT as _CERT_OUT
 from ..certificate_graph import CompiledCertificate
 from ..qp import Status
 from .assemble import L1_REG, row_scale
@@ -28,6 +29,8 @@ _INF = math.inf
 _array = np.array
 _OPTIMAL = Status.OPTIMAL
 _INACCURATE = Status.OPTIMAL_INACCURATE
+_N_CERT = len(_CERT_OUT)
+_CODE = _CERT_OUT.index("code")
 
 
 def status_of(cert: Certificate, message: str) -> tuple[Status, str]:
@@ -338,12 +341,15 @@ def fused_rows(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float]
 def fused_native(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[float] | None) -> Solution | None:
     """The Solution of a :class:`~hcbf_qp.fused_native.FusedNativeQP` step, certified, or None.
 
-    Its outputs have the layout :class:`~hcbf_qp.fused_rows.FusedRowsQP` had before its certificate
-    moved into its graph (``x``, ``lam_a``, ``lam_x``, the equilibrated rows, the own rows, the
-    flag; offsets in its own ``layout``), and they are certified here: the one-row certificate,
-    or the general routine's verdict with the solver's multipliers through
-    :class:`~hcbf_qp.certificate_graph.CompiledCertificate` (``_certify_lists``' residuals to the
-    bit).
+    One hard row without limits (``f.one_row``): the outputs have the layout
+    :attr:`~hcbf_qp.fused_native.FusedNativeQP.layout` (``x``, ``lam_a``, ``lam_x``, the
+    equilibrated rows, the own rows, the flag) and are certified here by the one-row certificate.
+    Any other shape: the step has already run its compiled certificate
+    (:attr:`~hcbf_qp.fused_native.FusedNativeQP.certificate`, the verdict of
+    :func:`~hcbf_qp.certificate._certify_lists` to the bit, on buffers the rows Function and the
+    solver wrote), and ``o`` is its head (:data:`hcbf_qp.certificate_graph.OUT`) followed by the
+    rows as the sources gave them; here its verdict and active-set code are read, as
+    :func:`fused_rows` reads the in-graph certificate.
 
     The certificate judges the conic's ``x`` and multipliers on the equilibrated rows it solved
     (slack columns and input limits included), at ten times the backend's tolerance, as
@@ -357,7 +363,7 @@ def fused_native(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[floa
     sh : Shield
         The shield of the step (its options, workspaces and names).
     o : tuple of float
-        The fused Function's outputs (:attr:`hcbf_qp.fused_native.FusedNativeQP.layout`).
+        The step's outputs (above).
     ul : list of float
         The nominal input :math:`u_c`.
     uref : list of float or None
@@ -365,9 +371,9 @@ def fused_native(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[floa
     """
     f = sh._fused
     m, k, r = f.m, f.k, f.r
-    x = o[:k]
-    tol = sh._tol
     if f.one_row:  # one hard row, no limits: the one-row certificate
+        x = o[:k]
+        tol = sh._tol
         o_lam, o_ah, o_bh, o_a, o_b = f.one_row
         rv = [(list(o[o_a:o_b]), o[o_b])]
         ah = o[o_ah:o_bh]
@@ -389,63 +395,25 @@ def fused_native(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[floa
             return None
         return Solution(_array(x), _OPTIMAL, sh._row0 if cert.active else (), {}, 0.0, sh.backend_name,
                         _OPTIMAL, f.last_time, rv, "", "fused", sh, ul, uref)
-    L = f.layout
-    lam = o[L["lam_a"]]
-    ah = o[L["a_hat"]]
-    bh = o[L["b_hat"]]
-    a_own = o[L["a"]]
-    b_own = o[L["b"]]
-    rv = [(list(a_own[j * m : (j + 1) * m]), b_own[j]) for j in range(r)]
-    if uref is None:
-        q = f.q_const
-    else:
-        q = [2.0 * sum(w * (c - rf) for w, c, rf in zip(row, ul, uref)) for row in sh._layout.Wnl]
-        q += f.q_const[m:]
-    lim = sh.limits
-    if r == 1 and k == m and lim is not None:
-        if not any(o[L["lam_x"]]):  # no bound multiplier: the one-row certificate and the bounds' slacks
-            got = _row_in_box(sh, q, x, ah, bh[0], lam[0], lim, ul, tol)
-            if got is not None:
-                return Solution(_array(x), _OPTIMAL, got[0], {}, 0.0, sh.backend_name, _OPTIMAL,
-                                f.last_time, rv, "", "fused", sh, ul, uref)
-    G = [list(ah[j * m : (j + 1) * m]) + [0.0] * (k - m) for j in range(r)]
-    inv = o[L["inv_scale"]]
-    for col, j in enumerate(f.soft_idx):
-        G[j][m + col] = -inv[j]
-    lb: list[float] | None = None
-    ub: list[float] | None = None
-    lam_x: list[float] | None = None
-    if lim is not None or k > m:
-        lb = [-_INF] * m + [0.0] * (k - m)
-        ub = [_INF] * k
-        if lim is not None:
-            for i in range(m):
-                lb[i] = lim.lower[i] - ul[i]
-                ub[i] = lim.upper[i] - ul[i]
-        lam_x = list(o[L["lam_x"]])
-    # the general routine's verdict with the solver's multipliers, from the compiled certificate
-    # (hcbf_qp.certificate_graph: the same residuals to the bit), built once per fused step
-    cc = getattr(f, "_compiled_certificate", None)
-    if cc is None:
-        cc = f._compiled_certificate = _compiled(f, r, None, None, lb, ub)
-    zl = list(lam)
-    oc = cc.raw(list(x), zl, lam_x, G, list(bh), q, lb, ub, tol, f.P_list)
-    if oc[0] != 1.0:
+    if o[0] != 1.0:  # the compiled certificate refused the solver's answer
         f.fallbacks["uncertified"] += 1
         return None
-    cert = cc.certificate(oc, zl, lam_x, tol)
-    names = sh.row_names
-    active = [names[j] for j in cert.active]
-    active += [f"u_min[{i}]" for i in cert.active_lower if i < m]
-    active += [f"u_max[{i}]" for i in cert.active_upper if i < m]
+    at = _N_CERT  # the rows as the sources gave them follow the certificate's head
+    ob = at + r * m
+    rv = [(list(o[at + j * m : at + (j + 1) * m]), o[ob + j]) for j in range(r)]
+    active = f.active_names(o[_CODE]) if f._code_exact else f.active()
     slack: dict[str, float] = {}
     penalty = 0.0
-    for col, j in enumerate(f.soft_idx):
-        sj = max(x[m + col], 0.0)
-        slack[names[j]] = sj
-        rho = f.slack_weights[col]
-        penalty += rho * sj * sj if sh.slack_kind == "l2" else rho * (sj + L1_REG * sj * sj)
-    return Solution(_array(x[:m]), _OPTIMAL, tuple(active), slack, penalty, sh.backend_name, _OPTIMAL,
+    if k > m:
+        names = sh.row_names
+        l2 = sh.slack_kind == "l2"
+        xs = f._cert_xs.tolist()
+        for col, j in enumerate(f.soft_idx):
+            sj = max(xs[col], 0.0)
+            slack[names[j]] = sj
+            rho = f.slack_weights[col]
+            penalty += rho * sj * sj if l2 else rho * (sj + L1_REG * sj * sj)
+    return Solution(f._cert_x[:m].copy(), _OPTIMAL, active, slack, penalty, sh.backend_name, _OPTIMAL,
                     f.last_time, rv, "", "fused", sh, ul, uref)
 
 
