@@ -315,3 +315,81 @@ def test_infeasible_rows_reach_the_relax_policy_as_on_the_general_path(backend):
         if s1.status is Status.RELAXED:
             assert s1.message != "fused"  # the relaxed QP is the general path's
     assert relaxed >= 3 and sh._fused.fallbacks["solver"] + sh._fused.fallbacks["uncertified"] >= relaxed
+
+
+def _fields(c, want):
+    """The compiled certificate's head against ``_certify_lists``' Certificate, to the bit."""
+    assert c[0] == float(want.ok)
+    assert (c[1], c[2], c[3], c[4], c[5]) == (want.primal, want.stationarity, want.dual_sign,
+                                               want.complementarity, want.scale), (c[:6], want)
+
+
+@pytest.mark.parametrize("backend", NATIVE)
+def test_reference_objective_in_limits_certified_in_the_step_as_the_general_routine(backend):
+    """Two rows in the limits with the reference objective: ``q`` is the rows Function's (written
+    twice into the certificate's input); on OSQP a large offset makes the objective's scale a power
+    of two other than 1, so the multipliers are divided by it. Every field of ``_certify_lists``'
+    certificate, the active set and the general path's answer."""
+    from hcbf_qp.shield.verdict import fused_rows_certificate
+    from test_fused_rows import BOX, SHARED, core
+
+    srcs = lambda: [ZeroingBarrier(disc(), 1.0), ZeroingBarrier(core(), 5.0)]  # noqa: E731
+    opts = {**BOX, **SHARED, "objective": "reference", "weight": [[2.0, 0.3], [0.3, 1.0]]}
+    sh = Shield(srcs(), backend=backend, **opts)
+    ref = Shield(srcs(), backend=backend, **opts)
+    ref._fused = None
+    f = sh._fused
+    assert isinstance(f, FusedNativeQP) and f.certificate is not None and f.reference
+    rng = np.random.default_rng(12)
+    fused = scaled = 0
+    for x, u, p, r in circle_args(rng, 80):
+        big = 300.0 if rng.random() < 0.5 else 1.0
+        u_ref = [v + big * float(rng.normal()) for v in u]
+        s1, s2 = _step(sh, x, u, p, r, u_ref), _step(ref, x, u, p, r, u_ref)
+        if isinstance(s1, str) or isinstance(s2, str):
+            assert s1 == s2
+            continue
+        assert s1.status is s2.status
+        if s1.message != "fused":
+            continue
+        fused += 1
+        scaled += backend == "osqp_native" and f._sigma != 1.0
+        want = fused_rows_certificate(sh, f.output(), u, u_ref)
+        _fields(f.cert_out.tolist(), want)
+        assert want.ok
+        names = [sh.row_names[j] for j in want.active]
+        names += [f"u_min[{i}]" for i in want.active_lower if i < f.m]
+        names += [f"u_max[{i}]" for i in want.active_upper if i < f.m]
+        assert list(s1.active_rows) == names
+        scale = max(1.0, float(np.abs(s2.u_b).max()))
+        assert np.abs(s1.u_b - s2.u_b).max() <= 100 * sh.tolerance * scale
+    assert fused >= 40, (fused, f.fallbacks)
+    assert backend == "daqp_native" or scaled >= 10, scaled
+
+
+@pytest.mark.parametrize("backend", NATIVE)
+def test_many_native_rows_read_the_active_flags_instead_of_the_code(backend):
+    """More rows and bounds than a double's integer holds: the verdict reads the flags."""
+    from hcbf_qp.shield.verdict import fused_rows_certificate
+    from test_fused_rows import SHARED
+
+    rows = [ZeroingBarrier(disc(f"d{j}"), 1.0 + 0.1 * j) for j in range(50)]
+    sh = Shield(rows, backend=backend, input_limits=([-3.0, -3.0], [3.0, 3.0]), **SHARED)
+    ref = Shield(rows, backend=backend, input_limits=([-3.0, -3.0], [3.0, 3.0]), **SHARED)
+    ref._fused = None
+    f = sh._fused
+    assert isinstance(f, FusedNativeQP) and not f._code_exact
+    fused = 0
+    for a in circle_args(np.random.default_rng(2), 40):
+        s1, s2 = outcome(sh, a), outcome(ref, a)
+        if isinstance(s2, str) or s2.status is not Status.OPTIMAL:
+            continue
+        if s1.message == "fused":
+            fused += 1
+            want = fused_rows_certificate(sh, f.output(), a[1], None)
+            _fields(f.cert_out.tolist(), want)
+            names = [sh.row_names[j] for j in want.active]
+            names += [f"u_min[{i}]" for i in want.active_lower] + [f"u_max[{i}]" for i in want.active_upper]
+            assert list(s1.active_rows) == names
+        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=1e-6)
+    assert fused >= 10, fused
