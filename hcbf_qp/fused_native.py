@@ -19,14 +19,21 @@ and ``Function.buffer()`` binds its outputs to the very numpy arrays the solver 
 its CSC order (the dense pattern of ``[G; I]``), ``l`` and ``u``. A step is one ``struct`` pack,
 one trigger, the solver's own update and solve, and one unpack. Nothing is rebuilt per step.
 
-The answer is judged by the same certificate as the CasADi fused step's: the output tuple has
-the layout :attr:`hcbf_qp.fused_rows.FusedRowsQP.layout` had before that step's certificate
-moved into its graph (``x``, ``lam_a``, ``lam_x``, the equilibrated rows, the rows as the
-sources give them, the flag) and goes to :func:`hcbf_qp.shield.verdict.fused_native`, which
-certifies it in Python at ten times the backend's tolerance or sends the step to the shield's
-general path. The multipliers are the solvers' own
-(DAQP's ``lam``; OSQP's ``y`` divided by the objective's scale), with CasADi's sign convention
-(positive at an upper bound).
+The answer is judged by the same certificate as the CasADi fused step's, at ten times the
+backend's tolerance. One hard row without limits: the output tuple has the layout
+:attr:`FusedNativeQP.layout` (``x``, ``lam_a``, ``lam_x``, the equilibrated rows, the rows as the
+sources give them, the flag) and :func:`hcbf_qp.shield.verdict.fused_native` certifies it with
+the one-row certificate in Python. Any other shape (limits, soft rows, several rows): the step
+runs the compiled certificate itself (:mod:`hcbf_qp.certificate_graph`, the verdict of
+:func:`~hcbf_qp.certificate._certify_lists` to the bit) on one persistent input buffer,
+:attr:`FusedNativeQP.cert_in`: the rows Function writes the equilibrated rows ``G`` (slack
+columns included), ``h``, ``q`` (twice: the certificate's two symbols) and the bounds straight into
+it, ``P`` and the tolerance are written once, and a step copies the solver's ``x`` and its
+multipliers, each in one slice in the solver's own order (DAQP's ``lam = [bounds; rows]``,
+permuted inside the Function; OSQP's ``y = [rows; bounds]`` divided by the objective's scale, a
+power of two). No list is built for it; the verdict reads the certificate's ``ok`` and its
+active-set code, as :func:`~hcbf_qp.shield.verdict.fused_rows` reads the in-graph certificate.
+The multipliers are the solvers' own, with CasADi's sign convention (positive at an upper bound).
 
 Anything else takes the general path (rows in Python, the backend's kernel, the certificate and
 the policies), which reports it, and is counted in :attr:`FusedNativeQP.fallbacks`:
@@ -139,10 +146,11 @@ class FusedNativeQP:
     fallbacks : collections.Counter
         Steps sent to the general path, by reason (module docstring).
     layout : dict of str to slice
-        Where each output lies in the output tuple (as :attr:`FusedRowsQP.layout` was before its
-        certificate moved into the graph; read by :func:`hcbf_qp.shield.verdict.fused_native`).
+        Where each output lies in the one-row step's output tuple and in :meth:`output` (as
+        :attr:`FusedRowsQP.layout` was before its certificate moved into the graph).
     last_time : float
-        Seconds of the last step's compiled rows, solver update and solve.
+        Seconds of the last step's compiled rows, solver update and solve, and compiled
+        certificate (where it runs in the step).
     solver : str
         ``"daqp"`` or ``"osqp"``.
     setups : int
@@ -453,7 +461,12 @@ class FusedNativeQP:
         self, x: list[float], u_c: list[float], params: dict[str, Any], rates: dict[str, Any],
         u_ref: list[float] | None,
     ) -> tuple[float, ...] | None:
-        """The step's output tuple (:attr:`layout`), or None: the general path (counted).
+        """The step's outputs, or None: the general path (counted).
+
+        One hard row without limits: the tuple in :attr:`layout`. Otherwise the compiled
+        certificate's head (:data:`hcbf_qp.certificate_graph.OUT`: ``ok``, the residuals, the
+        scale, the active-set code) and the rows as the sources gave them (``a`` row by row,
+        then ``b``); the answer stays in :attr:`cert_in`, the active flags in :attr:`cert_out`.
 
         Parameters
         ----------

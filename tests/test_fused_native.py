@@ -330,8 +330,9 @@ def test_reference_objective_in_limits_certified_in_the_step_as_the_general_rout
     twice into the certificate's input); on OSQP a large offset makes the objective's scale a power
     of two other than 1, so the multipliers are divided by it. Every field of ``_certify_lists``'
     certificate, the active set and the general path's answer."""
-    from hcbf_qp.shield.verdict import fused_rows_certificate
     from test_fused_rows import BOX, SHARED, core
+
+    from hcbf_qp.shield.verdict import fused_rows_certificate
 
     srcs = lambda: [ZeroingBarrier(disc(), 1.0), ZeroingBarrier(core(), 5.0)]  # noqa: E731
     opts = {**BOX, **SHARED, "objective": "reference", "weight": [[2.0, 0.3], [0.3, 1.0]]}
@@ -370,8 +371,9 @@ def test_reference_objective_in_limits_certified_in_the_step_as_the_general_rout
 @pytest.mark.parametrize("backend", NATIVE)
 def test_many_native_rows_read_the_active_flags_instead_of_the_code(backend):
     """More rows and bounds than a double's integer holds: the verdict reads the flags."""
-    from hcbf_qp.shield.verdict import fused_rows_certificate
     from test_fused_rows import SHARED
+
+    from hcbf_qp.shield.verdict import fused_rows_certificate
 
     rows = [ZeroingBarrier(disc(f"d{j}"), 1.0 + 0.1 * j) for j in range(50)]
     sh = Shield(rows, backend=backend, input_limits=([-3.0, -3.0], [3.0, 3.0]), **SHARED)

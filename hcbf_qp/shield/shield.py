@@ -358,7 +358,7 @@ class Shield:
             self.fused_error = native_fusable(self)
             if self.fused_error:
                 return None
-            self._fused_verdict = verdict.fused_native  # FusedRowsQP's former layout, certified in Python
+            self._fused_verdict = verdict.fused_native  # its compiled certificate's verdict read
             return FusedNativeQP(self)
         if len(self.sources) == 1 and isinstance(self.sources[0], RegionLaw) and not self.soft \
                 and self.limits is None:
