@@ -34,7 +34,8 @@ LAYERS: tuple[Layer, ...] = (
     Layer("base", 0, ("hcbf_qp", "hcbf_qp.errors", "hcbf_qp._validate", "hcbf_qp.atomic", "hcbf_qp._layers",
                       "hcbf_qp._recipe", "hcbf_qp._deprecate")),
     Layer("reference law", 1, ("hcbf_qp.paper",)),
-    Layer("QP layer", 1, ("hcbf_qp.qp", "hcbf_qp.infeasibility", "hcbf_qp.certificate", "hcbf_qp.solvers")),
+    Layer("QP layer", 1, ("hcbf_qp.qp", "hcbf_qp.infeasibility", "hcbf_qp.certificate", "hcbf_qp.multipliers",
+                               "hcbf_qp.solvers")),
     Layer(
         "symbolic layer",
         2,

@@ -565,6 +565,12 @@ def _certify_lists(
             comp = t * s
             comp_where = f"{'upper' if zi > 0.0 else 'lower'} bound of x{i}"
     reason = _reason(primal, where, stat, wi, dual, dual_where, comp, comp_where, recovered, tol)
+    if reason and recovered and primal <= tol:  # a dependent near-active set: refit in slack order
+        from .multipliers import refit_by_slack
+
+        refit = refit_by_slack(P, q, x, G, h, A, b, lb, ub, tol, g, scale0, slack, lo_sl, up_sl, act_tol)
+        if refit is not None:
+            return refit
     act: tuple[int, ...] = ()
     for j in range(r):
         if -tol <= slack[j] <= tol:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import HcbfError, InvalidInputError
+from ..qp import Status
 from .base import Context, Formulation
 from .contexts import random_contexts
 from .loader import make_formulation
@@ -541,7 +542,8 @@ def run_backends(
                 us.append(None)
                 errs.append(None)
                 st = type(exc).__name__
-                sts.append(st)
+                status = getattr(exc, "status", None)  # shown with the error: "SolverError (max_iter)"
+                sts.append(f"{st} ({status.value})" if isinstance(status, Status) else st)
                 res.statuses[st] = res.statuses.get(st, 0) + 1
                 if exact is not None:
                     res.failures.append(f"{type(exc).__name__}: {exc}")

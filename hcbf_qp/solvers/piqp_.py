@@ -1,4 +1,4 @@
-"""PIQP (proximal interior point) through ``qpsolvers.solve_problem``.
+r"""PIQP (proximal interior point) through ``qpsolvers.solve_problem``.
 
 Options: ``eps_abs = eps_rel = 1e-12`` and duality-gap tolerances 1e-12. At its
 defaults PIQP missed the degenerate ``redundant_rows`` reference problem by 3e-5; at
@@ -9,6 +9,20 @@ as the paper's CBF row near the region's centre (``x* = 0``, a row 490 units awa
 absolute duality-gap target is out of reach there. 1e-12 with the gap tolerances solves
 both (checked by the tests and ``benchmarks/solver_sweep.py``).
 ``warm_start`` is ignored (PIQP has none).
+
+Rows with a large right-hand side
+---------------------------------
+PIQP stops at its iteration limit on an inactive row whose right-hand side is large beside its
+coefficients: ``min |x|^2`` subject to ``x0 <= 2e6`` and ``x1 <= 1000`` (both inactive, ``x* =
+0``) never meets the 1e-12 gap targets, for the gap carries :math:`h_j z_j` and :math:`z_j` must
+fall below :math:`10^{-18}`; the same row written ``5e-7 x0 <= 1`` solves in 5 iterations. Far
+rows are screened (:mod:`~hcbf_qp.solvers.prepare`), but a second, nearer row lifts the length
+scale by which a row is far (the ``per_axis`` cross-check, case 12 of seed 0: rows
+``-1.8e-7 u0 <= 1`` and ``-6.5e-4 u1 <= 1``, which ``prepare`` normalises to ``|h| = 4e6`` and
+``2e3``). So each row whose ``|h_j|`` exceeds :math:`2^4 \max_i |G_{ji}|` is divided by the power of
+two nearest to :math:`|h_j|` before PIQP sees it (exact in floating point; the feasible set and
+the minimiser are unchanged) and its multiplier multiplied back, :math:`z_j = \hat z_j / s_j`
+(:func:`rhs_equilibrated`; ``tests/test_crosscheck_robust.py``).
 """
 
 from __future__ import annotations
@@ -27,7 +41,7 @@ from .base import quiet_stdout
 
 _PIQP_INF = 1e29  # PIQP treats |h| near its infinity (1e30) as absent, and says so on stdout
 
-__all__ = ["DEFAULT_OPTIONS", "STATUS_MAP", "PiqpBackend"]
+__all__ = ["DEFAULT_OPTIONS", "STATUS_MAP", "PiqpBackend", "rhs_equilibrated"]
 
 STATUS_MAP: dict[Hashable, Status] = {
     "PIQP_SOLVED": Status.OPTIMAL,
@@ -79,6 +93,16 @@ class PiqpBackend(QpsolversBackend):
         return int(sol.extras["info"].iter)
 
     def _solve(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
+        """Solve with large right-hand sides equilibrated (module notes), multipliers mapped back."""
+        scaled = rhs_equilibrated(problem)
+        if scaled is None:
+            return self._solve_quiet(problem, x0)
+        sol = self._solve_quiet(scaled[0], x0)
+        if sol.z is not None:
+            sol.z = np.asarray(sol.z, dtype=np.float64) * scaled[1]
+        return sol
+
+    def _solve_quiet(self, problem: QPProblem, x0: np.ndarray | None) -> QPSolution:
         """Solve; PIQP's C note on rows with ``|h| >= 1e30`` (it drops them) is silenced.
 
         PIQP writes "h_l[i] and h_u[i] are both close to -/+ infinity ..." to the C ``stderr``
@@ -94,6 +118,44 @@ class PiqpBackend(QpsolversBackend):
             with quiet_stdout(), _quiet_stderr():
                 return super()._solve(problem, x0)
         return super()._solve(problem, x0)
+
+
+def rhs_equilibrated(problem: QPProblem) -> tuple[QPProblem, np.ndarray] | None:
+    r"""``problem`` with every row of large right-hand side divided by it, and the row factors.
+
+    A finite row with :math:`|h_j| > 2^4 \max_i |G_{ji}|` (and :math:`|h_j| < 10^{29}`, which
+    PIQP drops itself) is multiplied by :math:`s_j`, the power of two nearest to
+    :math:`1/|h_j|`; every other row keeps :math:`s_j = 1`. The multipliers of the scaled rows
+    map back as :math:`z_j = s_j \hat z_j`.
+
+    Parameters
+    ----------
+    problem : QPProblem
+        The problem PIQP is to solve (already prepared).
+
+    Returns
+    -------
+    (QPProblem, ndarray) or None
+        The scaled problem (bounds, equalities and objective unchanged) and :math:`s`; None
+        when no row needs it.
+    """
+    P, q, G, h, lb, ub = problem._w
+    if G is None or h is None:
+        return None
+    norms = np.abs(G).max(axis=1)
+    mag = np.abs(h)
+    big = np.isfinite(h) & (mag > 16.0 * norms) & (mag < _PIQP_INF) & (mag > 0.0)
+    if not big.any():
+        return None
+    s = np.ones(h.shape[0])
+    s[big] = np.ldexp(1.0, -np.round(np.log2(mag[big])).astype(int))
+    A, b = problem._e
+    scaled = QPProblem._trusted(P, q, G * s[:, None], h * s, lb, ub, problem.row_names, problem.var_names,
+                                A, b, problem.eq_names, copy=False)
+    if "_definite" in problem.__dict__:
+        scaled.__dict__["_definite"] = problem.__dict__["_definite"]
+    scaled.__dict__["_sparse"] = problem._sparse
+    return scaled, s
 
 
 @contextlib.contextmanager
