@@ -111,16 +111,18 @@ OPT_IN_ROUTES: dict[str, str] = {
 FD_RANGE: tuple[float, float] = (1e-4, 1e4)
 """Scales (m, m/s, and the gains) at which the circle's cases also get finite differences: a case
 with a magnitude above the upper end, a radius below the lower one (but not 0) or gains outside
-it is checked by every route, not by differences of step 1e-6 (the report counts the cases).
-So is a case within :data:`FD_CENTRE` of the region's centre."""
+it is checked by every route, not by differences of step 1e-6 (the report counts the cases)."""
 
-FD_CENTRE = 1e-2
-r"""Relative distance :math:`\|x_a - x_h\|_\infty / \max(1, \|x_a\|_\infty)` below which a
-circle case gets no finite differences: there :math:`B = s^3/l^2` vanishes like
-:math:`\|x_a - x_h\|^6`, and a central difference of step :math:`h = 10^{-6}\max(1, |x|)` is
-off by about :math:`3.3 (h/\|x_a - x_h\|)^2` relative (1e-5 at 6e-4 m: it failed 4 of the
-first 20 random seeds of 300 cases, ``tests/test_crosscheck.py``). At 1e-2 the truncation is
-below 1e-7, a hundredth of the check's tolerance."""
+FD_CENTRE = 0.0
+r"""Retired (0: no case is left out for being near the centre); kept importable for a release.
+
+It was the relative distance :math:`\|x_a - x_h\|_\infty / \max(1, \|x_a\|_\infty)` (1e-2) below
+which a circle case got no finite differences, for there :math:`B = s^3/l^2` vanishes like
+:math:`\|x_a - x_h\|^6` and a central difference of the fixed step :math:`10^{-6}\max(1, |x|)` is
+off by about :math:`3.3 (h/\|x_a - x_h\|)^2` relative. The differences now control their own
+error (:func:`hcbf_qp.formulation.checks._difference`: the step is cut until a Richardson pair
+agrees), which resolves the centre of every formulation; a case no step resolves is counted as
+unresolved, never compared."""
 
 SYMBOLIC_TOLERANCE = 1e-12
 """Stated tolerance of the symbolic route and of the closed-form shield (relative, see above)."""
@@ -268,6 +270,8 @@ class CrosscheckReport:
                 lines.append(
                     f"  {d.quantity:<34} {d.cases:5d} cases  max {d.max_rel_error:9.2e}  "
                     f"tol {d.tolerance:7.1e}  " + ("ok" if d.ok else "FAILED")
+                    + (f"  ({d.unresolved} unresolved: no step resolves the function there)"
+                       if d.unresolved else "")
                 )
         lines += ["", "verdict: " + ("ok" if self.ok else "FAILED")]
         return "\n".join(lines)
@@ -282,7 +286,7 @@ class CrosscheckReport:
 
         ``formulation``, ``cases``, ``reference`` (``"closed_form"`` or ``"exact_qp"``),
         ``relative_error``, ``routes`` (each :meth:`RouteResult.to_json`), ``left_out``,
-        ``derivatives`` (quantity, cases, max_rel_error, tolerance, ok) and ``ok``; a formulation
+        ``derivatives`` (quantity, cases, max_rel_error, tolerance, unresolved, ok) and ``ok``; a formulation
         other than the circle adds ``backends``, the summaries of
         :func:`hcbf_qp.formulation.check_backends` (the fields ``compare-formulations
         --crosscheck`` wrote).
@@ -552,9 +556,6 @@ def _circle_derivatives(cases: Sequence[Case]) -> list[Any]:
             FD_RANGE[0] <= v <= FD_RANGE[1] for v in (c.K, c.C, c.alpha_max)
         ):
             continue  # a difference step of 1e-6 is meaningless (or overflows) at such scales
-        off = max(abs(a - b) for a, b in zip(c.x_a, c.x_h))
-        if off < FD_CENTRE * max(1.0, *(abs(v) for v in c.x_a)):
-            continue  # next to the centre B ~ |x_a - x_h|^6: the step does not resolve it
         ctx = Context(x_a=list(c.x_a), x_h=list(c.x_h), xh_dot=list(c.xh_dot), alpha=c.alpha,
                       alpha_dot=c.alpha_dot, u_c=list(c.u_c))
         groups.setdefault((c.K, c.C, c.alpha_max), []).append(("case", ctx))
@@ -568,6 +569,7 @@ def _circle_derivatives(cases: Sequence[Case]) -> list[Any]:
             else:
                 m.cases += d.cases
                 m.max_rel_error = max(m.max_rel_error, d.max_rel_error)
+                m.unresolved += d.unresolved
     return list(merged.values())
 
 

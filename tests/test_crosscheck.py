@@ -229,16 +229,24 @@ def test_batch_shield_route_is_the_closed_form_shield_bit_for_bit(monkeypatch):
     assert not r.within_tolerance and not bad.ok and r.max_abs_error == pytest.approx(1e-6, rel=1e-6)
 
 
-def test_finite_differences_pass_on_every_seed_away_from_the_centre(monkeypatch):
+def test_finite_differences_pass_on_every_seed_next_to_the_centre_too(monkeypatch):
     """Was: `hcbf-qp crosscheck --seed N` failed its finite differences on 4 of 20 seeds (300 cases):
-    cases a millimetre from the region's centre, where B ~ |x_a - x_h|^6 and a step of 1e-6 is too
-    coarse (the figure in crosscheck.FD_CENTRE's docstring). Now those cases get no differences."""
+    cases a millimetre from the region's centre, where B ~ |x_a - x_h|^6 and a fixed step of 1e-6
+    is too coarse. Then those cases got no differences (FD_CENTRE = 1e-2); now every case gets
+    them, each difference controlling its own error (checks._difference), and none is unresolved."""
     import hcbf_qp.crosscheck as cc
+    import hcbf_qp.formulation.checks as checks
 
     def failing_seeds():
-        checks = {s: cc._circle_derivatives(random_cases(300, seed=s)) for s in range(20)}
-        return [s for s, ds in checks.items() if not all(d.ok for d in ds)]
+        ds = {s: cc._circle_derivatives(random_cases(300, seed=s)) for s in range(20)}
+        assert all(d.unresolved == 0 for v in ds.values() for d in v)
+        return [s for s, v in ds.items() if not all(d.ok for d in v)]
 
+    assert cc.FD_CENTRE == 0.0
     assert failing_seeds() == []
-    monkeypatch.setattr(cc, "FD_CENTRE", 0.0)  # the old rule: only x_a == x_h skipped
-    assert len(failing_seeds()) == 4
+
+    def fixed_step(f, v0, step, scale, tol, tries=checks.DIFF_STEPS):  # the old difference
+        return (f(v0 + step) - f(v0 - step)) / (2 * step)
+
+    monkeypatch.setattr(checks, "_difference", fixed_step)
+    assert failing_seeds() == [3, 4, 10, 17]

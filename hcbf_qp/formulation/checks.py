@@ -11,7 +11,7 @@ import itertools
 import math
 import time
 import warnings
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -66,21 +66,45 @@ def _barrier_value(source: Any, x: list[float], params: Mapping[str, Any]) -> fl
     """The barrier value (B or h) of one row source at ``x`` for ``params`` (its own names)."""
     from ..barrier import GrowthBarrier, ZeroingBarrier
     from ..region import RegionLaw
+    from ..sampled import SampledMargin
 
     if isinstance(source, Renamed):
         return _barrier_value(source.source, x, source._back(params))
+    if isinstance(source, SampledMargin):  # the margin moves the row, not the barrier
+        return _barrier_value(source.source, x, params)
     if isinstance(source, RegionLaw):
         reg = source.region
         theta = {k: params[k] for k in reg.theta}
         return reg.barrier(x, params["x_h"], params["alpha"], theta).B
     if isinstance(source, (ZeroingBarrier, GrowthBarrier)):
         return source.barrier.value(x, {k: params[k] for k in source.parameters})
-    raise InvalidInputError("source", source, "a RegionLaw, ZeroingBarrier, GrowthBarrier or Renamed of one")
+    raise InvalidInputError(
+        "source", source, "a RegionLaw, ZeroingBarrier, GrowthBarrier, or a Renamed or SampledMargin of one"
+    )
 
 
 
 def _inner(source: Any) -> Any:
-    return source.source if isinstance(source, Renamed) else source
+    """The row source under a :class:`Renamed` and a :class:`~hcbf_qp.sampled.SampledMargin`."""
+    from ..sampled import SampledMargin
+
+    inner = source.source if isinstance(source, Renamed) else source
+    return inner.source if isinstance(inner, SampledMargin) else inner
+
+
+def _motion_source(source: Any) -> Any:
+    """The source whose row predicts the barrier's rate (None: not predicted).
+
+    A sampled margin's own source (the margin moves ``b`` by its ``nu``); None for a renamed
+    margin.
+    """
+    from ..sampled import SampledMargin
+
+    if isinstance(source, SampledMargin):
+        return source.source
+    if isinstance(source, Renamed) and isinstance(source.source, SampledMargin):
+        return None
+    return source
 
 
 def _predicted_rate(source: Any, row: Any, u_b: np.ndarray, params: Mapping[str, Any]) -> float | None:
@@ -125,12 +149,16 @@ class DerivativeCheck:
     max_rel_error : float
         The largest relative error.
     tolerance : float
+    unresolved : int
+        Cases (components) where no difference step resolved the function (flat to rounding
+        or not smooth there: :func:`_difference`), so nothing was compared; not in ``cases``.
     """
 
     quantity: str
     cases: int
     max_rel_error: float
     tolerance: float
+    unresolved: int = 0
 
     @property
     def ok(self) -> bool:
@@ -224,6 +252,68 @@ class FormulationCheck:
         }
 
 
+DIFF_STEPS = 6
+r"""Step sizes a difference may try, each a tenth of the last (from ``h`` down to ``1e-5 h``)."""
+
+_SPREAD = 0.1
+"""A difference is resolved when its two stencils agree to this fraction of the tolerance."""
+
+
+def _difference(
+    f: Callable[[float], float], v0: float, step: float, scale: float, tol: float, tries: int = DIFF_STEPS
+) -> float | None:
+    r"""The derivative of ``f`` at ``v0`` by central differences with their own error control, or None.
+
+    At each step :math:`t` (``step``, then a tenth of it, ... ``tries`` sizes) the central
+    differences of steps :math:`t` and :math:`2t`,
+
+    .. math::
+
+        D_t = \frac{f(v_0 + t) - f(v_0 - t)}{2t},\qquad
+        R = \frac{4 D_t - D_{2t}}{3} \quad (\text{Richardson: error } O(t^4)),
+
+    are accepted when they agree, :math:`|D_t - D_{2t}| \le 0.1\,tol\,\max(|R|, scale)`: their
+    difference is three times the :math:`t^2` term of :math:`D_t`'s error (and carries the
+    rounding noise of both), so :math:`R` is then within a tenth of the tolerance of the
+    derivative. A function that varies on a scale :math:`\ell` below the step (the paper's
+    :math:`B \sim \|x_a - x_h\|^6` next to the centre: :math:`D_t` is off by
+    :math:`3.3 (t/\|x_a - x_h\|)^2` relative) gets a smaller step; where no step of the
+    sequence resolves it (flat to rounding, or not smooth there) the answer is None and the
+    caller counts the case as *unresolved* instead of comparing. The steps are the ones the
+    floating-point points really differ by, :math:`(v_0 + t) - v_0` and
+    :math:`v_0 - (v_0 - t)`.
+
+    Parameters
+    ----------
+    f : callable
+        ``f(v)``: the function of the one variable.
+    v0 : float
+        Where the derivative is taken.
+    step : float
+        The first (largest) step.
+    scale : float
+        The floor of the agreement test (a derivative's size below which it counts as 0).
+    tol : float
+        The check's relative tolerance.
+    tries : int
+        Step sizes tried.
+
+    Returns
+    -------
+    float or None
+    """
+    t = step
+    for _ in range(tries):
+        p1, m1, p2, m2 = v0 + t, v0 - t, v0 + 2.0 * t, v0 - 2.0 * t
+        d1 = (f(p1) - f(m1)) / (p1 - m1)
+        d2 = (f(p2) - f(m2)) / (p2 - m2)
+        r = (4.0 * d1 - d2) / 3.0
+        if math.isfinite(r) and abs(d1 - d2) <= _SPREAD * tol * max(abs(r), scale):
+            return r
+        t *= 0.1
+    return None
+
+
 def check_derivatives(
     form: Formulation, contexts: Iterable[tuple[str, Context]], *, h: float = 1e-6, tolerance: float = 1e-5
 ) -> list[DerivativeCheck]:
@@ -241,9 +331,16 @@ def check_derivatives(
       :meth:`Context.advanced` with :math:`\dot x_a = f + g(u_c + u_b)` and the formulation's
       own ``params``: this checks the context-to-rates mapping too.
 
+    Each difference controls its own error (:func:`_difference`: a Richardson pair of central
+    differences, the step cut by ten until the pair agrees), so it is sound where the function
+    varies on a scale below the first step, as every region's :math:`B \sim s^3` next to its
+    centre does. A difference no step resolves is not compared; the case is counted in
+    :attr:`DerivativeCheck.unresolved`.
+
     Cases within 5 % of the boundary (:math:`|l| < 0.05\alpha^2`: B jumps at the boundary and
-    varies like :math:`1/l^2` inside it) and at :math:`x_a = x_h` are skipped for the differences, and
-    the motion's difference where a step of it would take the radius below 0.
+    varies like :math:`1/l^2` inside it) and at the centre itself (:math:`s = 0`: B and every
+    derivative are 0) are skipped for the differences, and the motion's difference where a step
+    of it would take the radius below 0.
 
     Parameters
     ----------
@@ -251,7 +348,7 @@ def check_derivatives(
     contexts : iterable of (str, Context)
         From :func:`random_contexts`.
     h : float
-        Difference step (relative to ``max(1, |value|)``; s for the motion).
+        First difference step (relative to ``max(1, |value|)``; s for the motion).
     tolerance : float
         The largest relative error accepted.
 
@@ -265,12 +362,36 @@ def check_derivatives(
 
     srcs = form.sources
     errs: dict[str, list[float]] = {}
+    unresolved: dict[str, int] = {}
     rng = np.random.default_rng(12345)
 
     def rel(a: float, b: float, scale: float) -> float:
         # relative to the larger value, floored at 1e-3 of the case's gradient scale (components
         # that vanish, e.g. d|u|^p/du at u = 0, are compared with the gradient's size)
         return abs(a - b) / max(abs(a), abs(b), scale, 1e-300)
+
+    def compare(
+        q: str, f: Callable[[float], float], v0: float, step: float, exact: float, scale: float
+    ) -> None:
+        fd = _difference(f, v0, step, scale, tolerance)
+        errs.setdefault(q, [])
+        if fd is None:
+            unresolved[q] = unresolved.get(q, 0) + 1
+        else:
+            errs[q].append(rel(fd, exact, scale))
+
+    def along(fn: Callable[[Any], float], base: Any, k: int) -> Callable[[float], float]:
+        vals = [float(v) for v in np.atleast_1d(np.asarray(base, dtype=float))]
+        scalar = not isinstance(base, (list, tuple, np.ndarray))
+
+        def f(v: float) -> float:
+            if scalar:
+                return fn(v)
+            w = list(vals)
+            w[k] = v
+            return fn(w)
+
+        return f
 
     for _, ctx in contexts:
         p, r = form.params(ctx)
@@ -283,8 +404,8 @@ def check_derivatives(
                 reg = inner.region
                 theta = {k: own_p[k] for k in reg.theta}
                 bv = reg.barrier(x, own_p["x_h"], own_p["alpha"], theta)
-                if abs(bv.l) < 0.05 * float(own_p["alpha"]) ** 2 + 1e-4 or bv.s < 1e-8:
-                    continue  # B jumps at the boundary and varies like 1/l^2 next to it
+                if abs(bv.l) < 0.05 * float(own_p["alpha"]) ** 2 + 1e-4 or bv.s == 0.0:
+                    continue  # B jumps at the boundary and varies like 1/l^2 next to it; 0 at the centre
                 scale = 1e-3 * (float(np.abs(bv.dB_dx_a).max()) + abs(bv.B))
 
                 def B(
@@ -297,105 +418,82 @@ def check_derivatives(
                     _x: Any = x,
                     _t: Any = theta,
                 ) -> float:
-                    return _reg.barrier(
+                    return float(_reg.barrier(
                         _x if xa is None else xa,
                         _p["x_h"] if xh is None else xh,
                         _p["alpha"] if al is None else al,
                         _t if th is None else th,
-                    ).B
+                    ).B)
 
-                q = f"{src.name}: dB/dx_a"
                 for k in range(len(x)):
-                    hk = h * max(1.0, abs(x[k]))
-                    xp = list(x)
-                    xm = list(x)
-                    xp[k] += hk
-                    xm[k] -= hk
-                    errs.setdefault(q, []).append(rel((B(xa=xp) - B(xa=xm)) / (2 * hk), bv.dB_dx_a[k], scale))
+                    compare(f"{src.name}: dB/dx_a", along(lambda v: B(xa=v), x, k), x[k],
+                            h * max(1.0, abs(x[k])), float(bv.dB_dx_a[k]), scale)
                 xh0 = [float(v) for v in own_p["x_h"]]
-                q = f"{src.name}: dB/dx_h"
                 for k in range(len(xh0)):
-                    hk = h * max(1.0, abs(xh0[k]))
-                    hp = list(xh0)
-                    hm = list(xh0)
-                    hp[k] += hk
-                    hm[k] -= hk
-                    errs.setdefault(q, []).append(rel((B(xh=hp) - B(xh=hm)) / (2 * hk), bv.dB_dx_h[k], scale))
+                    compare(f"{src.name}: dB/dx_h", along(lambda v: B(xh=v), xh0, k), xh0[k],
+                            h * max(1.0, abs(xh0[k])), float(bv.dB_dx_h[k]), scale)
                 al = float(own_p["alpha"])
-                if al > 2 * h:
-                    fd = (B(al=al + h) - B(al=al - h)) / (2 * h)
-                    errs.setdefault(f"{src.name}: dB/dalpha", []).append(rel(fd, bv.dB_dalpha, scale))
+                if al > 4 * h:
+                    compare(f"{src.name}: dB/dalpha", lambda v: B(al=v), al, h, float(bv.dB_dalpha), scale)
                 for name, dim in reg.theta.items():
                     val = np.atleast_1d(np.asarray(theta[name], dtype=float))
+
+                    def Bth(v: Any, _name: str = name, _dim: int = dim, _theta: Any = theta) -> float:
+                        th = dict(_theta)
+                        th[_name] = v if _dim > 1 else float(np.atleast_1d(v)[0])
+                        return B(th=th)
+
                     for k in range(dim):
-                        hk = h * max(1.0, abs(val[k]))
-                        tp = dict(theta)
-                        tm = dict(theta)
-                        vp = val.copy()
-                        vm = val.copy()
-                        vp[k] += hk
-                        vm[k] -= hk
-                        tp[name] = vp.tolist() if dim > 1 else float(vp[0])
-                        tm[name] = vm.tolist() if dim > 1 else float(vm[0])
-                        fd = (B(th=tp) - B(th=tm)) / (2 * hk)
-                        errs.setdefault(f"{src.name}: dB/d{name}", []).append(
-                            rel(fd, bv.dB_dtheta[name][k], scale)
-                        )
+                        compare(f"{src.name}: dB/d{name}", along(Bth, val.tolist(), k), float(val[k]),
+                                h * max(1.0, abs(val[k])), float(bv.dB_dtheta[name][k]), scale)
             elif isinstance(inner, (ZeroingBarrier, GrowthBarrier)):
                 bar = inner.barrier
                 own_r = src._back(rs) if isinstance(src, Renamed) else rs
                 ev = bar.evaluate(x, own_p, {k: own_r[k] for k in bar.varying})
                 scale = 1e-3 * (float(np.abs(ev.dB_dx).max()) + abs(ev.B))
-                q = f"{src.name}: dh/dx"
+                def hx(v: Any, _b: Any = bar, _p: Any = own_p) -> float:
+                    return float(_b.value(v, _p))
+
                 for k in range(len(x)):
-                    hk = h * max(1.0, abs(x[k]))
-                    xp = list(x)
-                    xm = list(x)
-                    xp[k] += hk
-                    xm[k] -= hk
-                    fd = (bar.value(xp, own_p) - bar.value(xm, own_p)) / (2 * hk)
-                    errs.setdefault(q, []).append(rel(fd, ev.dB_dx[k], scale))
+                    compare(f"{src.name}: dh/dx", along(hx, x, k), x[k], h * max(1.0, abs(x[k])),
+                            float(ev.dB_dx[k]), scale)
                 for name, dim in bar.parameters.items():
                     val = np.atleast_1d(np.asarray(own_p[name], dtype=float))
+
+                    def hp(v: Any, _name: str = name, _dim: int = dim, _b: Any = bar, _p: Any = own_p,
+                           _x: Any = x) -> float:
+                        pp = dict(_p)
+                        pp[_name] = v if _dim > 1 else float(np.atleast_1d(v)[0])
+                        return float(_b.value(_x, pp))
+
                     for k in range(dim):
-                        hk = h * max(1.0, abs(val[k]))
-                        vp = val.copy()
-                        vm = val.copy()
-                        vp[k] += hk
-                        vm[k] -= hk
-                        pp = dict(own_p)
-                        pm = dict(own_p)
-                        pp[name] = vp.tolist() if dim > 1 else float(vp[0])
-                        pm[name] = vm.tolist() if dim > 1 else float(vm[0])
-                        fd = (bar.value(x, pp) - bar.value(x, pm)) / (2 * hk)
-                        errs.setdefault(f"{src.name}: dh/d{name}", []).append(
-                            rel(fd, ev.dB_dp[name][k], scale)
-                        )
+                        compare(f"{src.name}: dh/d{name}", along(hp, val.tolist(), k), float(val[k]),
+                                h * max(1.0, abs(val[k])), float(ev.dB_dp[name][k]), scale)
             else:
                 continue
             # B' along the motion for a random correction
-            rows = src.rows(x, list(ctx.u_c), ps, rs)
             u_b = rng.normal(size=src.m)
+            msrc = _motion_source(src)
+            if msrc is None:
+                continue
+            rows = msrc.rows(x, list(ctx.u_c), ps, rs)
             pred = _predicted_rate(src, rows[0], u_b, own_p)
-            if pred is None or ctx.alpha < h * abs(ctx.alpha_dot):
+            if pred is None or ctx.alpha < 2 * h * abs(ctx.alpha_dot):
                 continue  # (a difference step would take the radius below 0)
             u = np.asarray(ctx.u_c, dtype=float) + u_b
             xdot = form.dynamics.xdot(x, u).tolist()
-            vals = []
-            for sgn in (1.0, -1.0):
-                c2 = ctx.advanced(sgn * h, xdot)
+
+            def moved(t: float, _src: Any = src, _ctx: Any = ctx, _xdot: Any = xdot) -> float:
+                c2 = _ctx.advanced(t, _xdot)
                 p2, _ = form.params(c2)
-                vals.append(
-                    _barrier_value(src, [float(v) for v in c2.x_a], {k: p2[k] for k in src.parameters})
-                )
-            fd = (vals[0] - vals[1]) / (2 * h)
+                return _barrier_value(_src, [float(v) for v in c2.x_a], {k: p2[k] for k in _src.parameters})
+
             B0 = _barrier_value(src, x, ps)
-            errs.setdefault(f"{src.name}: B' along the motion", []).append(
-                rel(fd, pred, 1e-3 * (abs(B0) + 1e-6))
-            )
+            compare(f"{src.name}: B' along the motion", moved, 0.0, h, pred, 1e-3 * (abs(B0) + 1e-6))
     order = [s.name for s in srcs]
     keys = sorted(errs, key=lambda q: order.index(q.split(":", 1)[0]) if q.split(":", 1)[0] in order else 0)
-    return [DerivativeCheck(q, len(errs[q]), float(max(errs[q])), tolerance) for q in keys]
+    return [DerivativeCheck(q, len(errs[q]), float(max(errs[q], default=0.0)), tolerance,
+                            unresolved.get(q, 0)) for q in keys]
 
 
 def _exact_qp(problem: Any) -> np.ndarray | None:
