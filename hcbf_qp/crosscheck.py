@@ -48,11 +48,13 @@ for every installed backend that supports it and ``batch_shield`` (its default s
 case, where that shield is a QP shield without soft rows or the ``human`` policy; otherwise the report
 says why not), and the reference (``exact_qp``) is the exact answer of each step's built QP by
 enumeration of its active sets (where the QP is infeasible the policy decides: every route must then
-agree with the first one, :func:`hcbf_qp.formulation.run_backends`). A route's tolerance there is 100
-times the backend's stated one (the shield's own certificate allows 10 times). Every report, the
-circle's too, also carries central finite differences of every derivative the formulation's rows use
-(:func:`hcbf_qp.formulation.check_derivatives`), and its verdict requires them within their tolerance:
-one JSON contract (:meth:`CrosscheckReport.to_json`).
+report the first one's status, and its ``u_b`` is held to the exact answer of the relaxed QP the
+``relax`` policy solved, or, where none was, to the first route's:
+:func:`hcbf_qp.formulation.run_backends`). A route's tolerance there is 100 times the backend's
+stated one (the shield's own certificate allows 10 times). Every report, the circle's too, also
+carries finite differences of every derivative the formulation's rows use
+(:func:`hcbf_qp.formulation.check_derivatives`, each difference controlling its own error), and its
+verdict requires them within their tolerance: one JSON contract (:meth:`CrosscheckReport.to_json`).
 """
 
 from __future__ import annotations
@@ -241,7 +243,8 @@ class CrosscheckReport:
         head = (f"{'route':<22} {'tolerance':>9} {'max abs err':>11} {'max rel err':>11} "
                 f"{'median us':>9} {'p99 us':>8} {'failures':>8} {'flagged':>7}  verdict")
         against = ("the closed form" if self.reference == "closed_form"
-                   else "the exact QP answer (active sets; infeasible: the first route)")
+                   else "the exact QP answer (active sets; infeasible: the relaxed QP's, or where no "
+                        "relaxed QP was solved the first route's)")
         lines = [f"cross-check of formulation {self.formulation!r}: {len(self.cases)} cases against "
                  f"{against} (relative error: |du_b|_inf / max(1, |u_b|_inf))", head, "-" * len(head)]
         for r in self.routes:

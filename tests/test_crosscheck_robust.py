@@ -163,3 +163,35 @@ def test_a_raised_solver_failure_names_its_status(monkeypatch):
     assert not rep.ok
     assert bad.status == ["SolverError (max_iter)"] * 3, bad.status
     assert "case 0: SolverError (max_iter)" in rep.table()
+
+
+# -- an infeasible step: every backend against the exact answer of the relaxed QP ----------------
+
+
+def test_relaxed_steps_are_held_to_the_exact_relaxed_answer(monkeypatch):
+    """Where the step's QP is infeasible the reference was the first backend's answer, so the first
+    backend was never checked there (error 0 by construction). Now the relaxed QP the policy solved
+    is solved exactly too: a first backend 1e-5 off on relaxed steps is caught."""
+    from hcbf_qp.shield import policies
+
+    form = make_formulation("obstacle")
+    ctxs = random_contexts(form, 30, 0)
+    good = crosscheck(ctxs, ["shield:daqp_native", "shield:quadprog"], formulation=form)
+    assert good.ok, good.table()
+    relaxed = [i for i, s in enumerate(good.routes[0].status) if s == "relaxed"]
+    assert len(relaxed) >= 5
+    assert 0.0 < good.routes[0].max_abs_error < 1e-9  # compared now: not 0 by construction
+
+    real = policies.relax
+
+    def off(sh, *a, **kw):
+        sol = real(sh, *a, **kw)
+        if sh.backend_name == "daqp_native":
+            sol.u_b[0] += 1e-5
+        return sol
+
+    monkeypatch.setattr(policies, "relax", off)
+    bad = crosscheck(ctxs, ["shield:daqp_native", "shield:quadprog"], formulation=form)
+    first = bad.routes[0]
+    assert not first.within_tolerance and first.max_abs_error == pytest.approx(1e-5, rel=1e-3)
+    assert bad.routes[1].within_tolerance  # the second backend agrees with the exact answer

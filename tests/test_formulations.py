@@ -290,14 +290,8 @@ def test_every_installed_backend_gives_the_same_answer(name):
     form = make_formulation(name)
     res = F.check_backends(form, F.random_contexts(form, 24, 31))
     assert {r.backend for r in res} == set(form.backends())
-    for r in res:
-        if r.backend == "proxqp":  # a quirk, reported: MAX_ITER on the relax policy's exact-penalty QP
-            assert all(f == "raised SolverError, the first backend gave relaxed" for f in r.failures), (
-                r.failures
-            )
-            assert r.max_rel_error <= 100 * r.tolerance
-        else:
-            assert r.ok, (r.backend, r.max_rel_error, r.failures[:2])
+    for r in res:  # proxqp too (it used to stop at MAX_ITER on the relax policy's exact-penalty QP)
+        assert r.ok, (r.backend, r.max_rel_error, r.failures[:2])
         assert r.cases >= 8
 
 

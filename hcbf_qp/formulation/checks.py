@@ -168,7 +168,7 @@ class DerivativeCheck:
 
 @dataclass
 class BackendCheck:
-    r"""One backend against the exact QP answer (or the reference backend where relaxed).
+    r"""One backend against the exact QP answer (of the relaxed QP where relaxed).
 
     Attributes
     ----------
@@ -535,16 +535,34 @@ def _exact_qp(problem: Any) -> np.ndarray | None:
     return None if best is None else best[1]
 
 
+def _relaxed_exact(shield: Any, m: int) -> np.ndarray | None:
+    """The exact ``u_b`` of the relaxed QP the ``relax`` policy just solved, or None.
+
+    The shield's relax kernel holds the last relaxed QP (slack columns, their weights, the
+    limits); :func:`_exact_qp` solves it by enumeration, so every backend's relaxed answer is
+    held to the exact answer of the same problem, as a feasible step's is.
+    """
+    if getattr(shield, "infeasible", None) != "relax":
+        return None
+    kern = getattr(shield, "_relax_kernel", None)
+    if kern is None:
+        return None
+    x = _exact_qp(kern.problem())
+    return None if x is None else x[:m]
+
+
 def check_backends(
     form: Formulation, contexts: Iterable[tuple[str, Context]], backends: Sequence[str] | None = None
 ) -> list[BackendCheck]:
     r"""Every backend's ``u_b`` against the exact QP answer, case by case.
 
     The exact answer enumerates the active sets of the step's built QP
-    (:meth:`~hcbf_qp.shield.Shield.build`). Where the QP is infeasible there is no exact answer:
-    every backend must then report the same policy outcome (status), and ``u_b`` is compared with
-    the first backend's. Each backend must stay within 100 times its stated tolerance, relative to
-    :math:`\max(1, \|u_b\|_\infty)`.
+    (:meth:`~hcbf_qp.shield.Shield.build`). Where the QP is infeasible every backend must report
+    the first backend's policy outcome (status), and ``u_b`` is compared with the exact answer of
+    the relaxed QP the ``relax`` policy solved (the same enumeration on the shield's relax
+    kernel: like with like, the first backend included), or, where no relaxed QP was solved
+    (another policy), with the first backend's. Each backend must stay within 100 times its stated
+    tolerance, relative to :math:`\max(1, \|u_b\|_\infty)`.
 
     Parameters
     ----------
@@ -656,7 +674,10 @@ def run_backends(
             res.statuses[st] = res.statuses.get(st, 0) + 1
             if exact is None:
                 if ref is None:
-                    ref, ref_status = sol.u_b, st
+                    ref_status = st
+                    ref = _relaxed_exact(shields[b], form.dynamics.m)
+                if ref is None:  # no relaxed QP to solve exactly: the first backend's answer
+                    ref = sol.u_b
                     us.append(sol.u_b.tolist())
                     sts.append("ok" if st == "optimal" else st)
                     errs.append(0.0)
