@@ -104,8 +104,18 @@ def test_region_and_zeroing_general_path_was_inaccurate_with_the_first_fit(first
 def test_per_axis_piqp_solves_case_12():
     """`hcbf-qp crosscheck per_axis`: case 12 has rows -1.8e-7 u0 <= 1 and -6.5e-4 u1 <= 1 (x* = 0);
     PIQP ran to its iteration limit (SolverError) on them as `prepare` normalised them."""
+    from hcbf_qp.solvers.prepare import prepare
+
     form = make_formulation("per_axis")
-    rep = crosscheck(random_contexts(form, 60, 0), ["shield:daqp_native", "shield:piqp"], formulation=form)
+    ctxs = random_contexts(form, 60, 0)
+    ctx = ctxs[12][1]
+    qp = form.shield("piqp").build(ctx.x_a, ctx.u_c, *form.params(ctx))
+    assert qp.G[0, 1] == qp.G[1, 0] == 0.0 and qp.h.tolist() == [1.0, 1.0]
+    assert qp.G[0, 0] == pytest.approx(-1.757e-7, rel=1e-3)
+    assert qp.G[1, 1] == pytest.approx(-6.476e-4, rel=1e-3)
+    prepared = prepare(qp).problem  # the rows PIQP got
+    assert prepared.h[0] == 2.0**22 and prepared.G[0, 0] == pytest.approx(-0.737, rel=1e-3)
+    rep = crosscheck(ctxs, ["shield:daqp_native", "shield:piqp"], formulation=form)
     assert rep.ok, rep.table()
     assert rep.routes[1].status[12] == "ok"
 
