@@ -15,13 +15,13 @@ Rows with a large right-hand side
 PIQP stops at its iteration limit on an inactive row whose right-hand side is large beside its
 coefficients: ``min |x|^2`` subject to ``x0 <= 2e6`` and ``x1 <= 1000`` (both inactive, ``x* =
 0``) never meets the 1e-12 gap targets, for the gap carries :math:`h_j z_j` and :math:`z_j` must
-fall below :math:`10^{-18}`; the same row written ``5e-7 x0 <= 1`` solves in 5 iterations. Far
+fall below :math:`10^{-18}`; the same row written ``5e-7 x0 <= 1`` solves. Far
 rows are screened (:mod:`~hcbf_qp.solvers.prepare`), but a second, nearer row lifts the length
 scale by which a row is far (the ``per_axis`` cross-check, case 12 of seed 0: rows
 ``-1.8e-7 u0 <= 1`` and ``-6.5e-4 u1 <= 1``, which ``prepare`` normalises to ``|h| = 4e6`` and
 ``2e3``). So each row whose ``|h_j|`` exceeds :math:`2^4 \max_i |G_{ji}|` is divided by the power of
 two nearest to :math:`|h_j|` before PIQP sees it (exact in floating point; the feasible set and
-the minimiser are unchanged) and its multiplier multiplied back, :math:`z_j = \hat z_j / s_j`
+the minimiser are unchanged) and its multiplier mapped back, :math:`z_j = s_j \hat z_j`
 (:func:`rhs_equilibrated`; ``tests/test_crosscheck_robust.py``).
 """
 
