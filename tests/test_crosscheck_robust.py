@@ -205,3 +205,29 @@ def test_relaxed_steps_are_held_to_the_exact_relaxed_answer(monkeypatch):
     first = bad.routes[0]
     assert not first.within_tolerance and first.max_abs_error == pytest.approx(1e-5, rel=1e-3)
     assert bad.routes[1].within_tolerance  # the second backend agrees with the exact answer
+
+
+# -- HiGHS and a far row (found by the full suite: tests/test_shield.py hung) ---------------------
+
+
+@pytest.mark.skipif(not solvers.is_available("highs"), reason="highs not installed")
+def test_highs_gets_far_rows_screened():
+    """The paper's row next to the centre (a = (4.2e-5, -3.6e-3), b = 1.2e10): HiGHS never returned
+    on it (more than a minute); screened, the step is the closed form's u_b = 0."""
+    from hcbf_qp.region import circle
+    from hcbf_qp.shield import Shield
+    from hcbf_qp.solvers.highs_ import HighsBackend
+    from hcbf_qp.solvers.prepare import prepare
+
+    assert HighsBackend.screen_far_rows
+    x = [-0.9593469604257858, -0.47389492259088367]
+    uc = [-4.589299215818214, -0.22665513071391502]
+    p = {"x_h": [-0.9593677211408128, -0.4720997546111151], "alpha": 0.9414800531506948}
+    r = {"x_h": [-1.0783240867993023, 0.009267074961494258], "alpha": 0.6591600673599167}
+    sh = Shield(circle().law(K=1.0, C=1.0, alpha_max=2.0), backend="highs")
+    qp = sh.build(x, uc, p, r)
+    assert qp.h[0] == 1.0 and abs(qp.G).max() < 1e-12  # the shield's equilibrated row: far
+    assert prepare(qp, screen=True).far.tolist() == [0]
+    sol = sh.step(x, uc, p, r)
+    ref = Shield(circle().law(K=1.0, C=1.0, alpha_max=2.0), backend="closed_form").step(x, uc, p, r)
+    assert sol.status is Status.OPTIMAL and np.abs(sol.u_b - ref.u_b).max() <= 1e-12

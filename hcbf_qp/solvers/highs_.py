@@ -39,6 +39,12 @@ Quirks found
   and recovers the status of a failure with one native HiGHS solve of the same data
   (failure path only).
 * The slowest backend here (~800 us per call, building a model every time).
+* HiGHS 1.16's QP solver never returns on a far row: the paper's row next to the region's
+  centre, ``4.2e-5 u0 - 3.6e-3 u1 <= 1.2e10`` (``x* = 0``), which ``prepare`` hands on as
+  ``0.015 u0 - 1.3 u1 <= 4.4e12``, ran for minutes (``tests/test_shield.py`` draws its cases from
+  ``hash()``, so the suite hung on some runs). Far rows are therefore screened for HiGHS as for
+  the interior-point backends (``screen_far_rows``; a dropped row is checked at the answer and the
+  problem solved again with it where it fails; ``tests/test_crosscheck_robust.py``).
 """
 
 from __future__ import annotations
@@ -162,6 +168,7 @@ class HighsBackend(QpsolversBackend):
     tolerance: ClassVar[float] = 1e-3
     requires_definite: ClassVar[bool] = True
     accepts_sparse: ClassVar[bool] = True
+    screen_far_rows: ClassVar[bool] = True  # it never returns on a far row (module notes)
     description: ClassVar[str] = (
         "HiGHS active-set QP via qpsolvers, regularisation off, tolerances 1e-10; "
         "P must be positive definite; ~850 us per call"
