@@ -3,6 +3,15 @@
     python benchmarks/bench_solvers.py                 # ~1 min
     python benchmarks/bench_solvers.py --quick         # ~10 s
     python benchmarks/bench_solvers.py --backends daqp_native casadi_daqp closed_form
+    python benchmarks/bench_solvers.py --osqp-anatomy [--write-docs]   # where osqp_native's solve goes
+
+``--osqp-anatomy``: OSQP's own cost on the shield's one-row QP (``P = 2I``, the row equilibrated),
+through the compiled solver object ``osqp_native`` uses, in two streams: the random states of
+``bench_shield.py`` and the smooth trajectory below (a control loop, where the warm start helps).
+Per setting: update + solve + reading the answer, the iterations, and how many answers the
+shield's certificate accepts at ``osqp_native``'s tolerance (ten times 1e-6) and how many are
+exact (1e-12 relative to the closed form); then the cost of each part (the updates, an ADMM
+iteration, polishing, reading the solution). ``--write-docs`` writes it into docs/speed-native.md.
 
 The QP is the paper's law as a QP (eq. 9): minimise 1/2 |u_b|^2 subject to
 w . u_b <= q - i - j, with w, i, q, j the scaled terms of ``paper.proposed_law`` along a
@@ -40,6 +49,7 @@ import warnings
 import numpy as np
 
 from hcbf_qp import paper
+from hcbf_qp.fused_native import HARD_ROW_OSQP_SETTINGS
 from hcbf_qp.qp import QPProblem
 from hcbf_qp.solvers import available_backends, get_backend
 from hcbf_qp.solvers._qpsolvers import QpsolversBackend
@@ -132,13 +142,229 @@ def us(ts: np.ndarray, pct: float) -> float:
     return float(np.percentile(ts, pct)) / 1e3
 
 
+_OSQP_BASE = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000, "verbose": False}
+_COLD = {"warm_starting": False, "adaptive_rho_interval": 25}
+_HARD = dict(HARD_ROW_OSQP_SETTINGS)
+OSQP_SETTINGS: tuple[tuple[str, dict], ...] = (
+    ("before: OSQP's own (warm start, rho adapted on a timed interval)",
+     {"warm_starting": True, "adaptive_rho_interval": 0}),
+    ("warm start, rho adapted every 25 iterations", {"warm_starting": True, "adaptive_rho_interval": 25}),
+    ("**osqp_native now**: cold start, rho every 25 iterations", _COLD),
+    ("cold, + scaling 1 (one Ruiz pass instead of 10)", {**_COLD, "scaling": 1}),
+    ("cold, + check termination every iteration", {**_COLD, "check_termination": 1}),
+    ("cold, + check termination every 10", {**_COLD, "check_termination": 10}),
+    ("cold, no polishing", {**_COLD, "polishing": False}),
+    ("cold, eps 1e-6", {**_COLD, "eps_abs": 1e-6, "eps_rel": 1e-6}),
+    ("cold, eps 1e-4", {**_COLD, "eps_abs": 1e-4, "eps_rel": 1e-4}),
+    ("cold, no scaling", {**_COLD, "scaling": 0}),
+    ("**the compiled route, hard rows**: cold, no scaling, eps 1e-6, check every 5", {**_COLD, **_HARD}),
+    ("the compiled route, with one refinement step of the polish instead of 3",
+     {**_COLD, **_HARD, "polish_refine_iter": 1}),
+)
+"""``--osqp-anatomy``'s settings: each on top of eps 1e-9, polishing, checks every 25 iterations,
+scaling 10 (OSQP's) unless it says otherwise."""
+
+
+def _shield_rows(n: int) -> tuple[list[tuple[np.ndarray, float]], list[tuple[np.ndarray, float]]]:
+    """The equilibrated rows (g, h) of the random-state pool and of the smooth trajectory."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _shield_problems import kinds
+
+    from hcbf_qp.shield import Shield
+    from hcbf_qp.shield.assemble import row_scale
+
+    _, kw, src, args = kinds()[0]
+    sh = Shield(src, backend="daqp_native", **kw)
+    pool = []
+    for a in args[:n]:
+        p = sh.build(*a)
+        pool.append((np.array(p.G[0]), float(p.h[0])))
+    traj = []
+    for _P, _q, G, h in paper_data(n):
+        sc = row_scale(G[0].tolist(), float(h[0]))
+        traj.append((G[0] / sc, float(h[0]) / sc))
+    return pool, traj
+
+
+def _dense_row(g: np.ndarray):
+    """The row as a CSC matrix with both entries stored (a zero too), so any later row fits."""
+    import scipy.sparse as spa
+
+    return spa.csc_matrix((np.array(g, dtype=float), np.array([0, 0]), np.array([0, 1, 2])), shape=(1, 2))
+
+
+def _osqp_stream(rows, settings: dict, reps: int):
+    """update + solve + read per call (ns), iterations, certified and exact shares."""
+    import osqp
+    import scipy.sparse as spa
+
+    from hcbf_qp.certificate import _certify_row
+
+    P = spa.csc_matrix(np.triu(2.0 * np.eye(2)))
+    g0, h0 = rows[0]
+    solver = osqp.OSQP()
+    solver.setup(P=P, q=np.zeros(2), A=_dense_row(g0), l=np.array([-1e30]),
+                 u=np.array([h0]), **{**_OSQP_BASE, **settings})
+    raw = solver._solver
+    u = np.zeros(1)
+    ax = np.zeros(2)
+    clock = time.perf_counter_ns
+    ts, its = [], []
+    cert = exact = 0
+    Pl = [[2.0, 0.0], [0.0, 2.0]]
+    saved = sys.stdout
+    sys.stdout = DISCARD  # OSQP's polishing note
+    try:
+        for _ in range(reps):
+            for g, h in rows:
+                ax[:] = g
+                u[0] = h
+                t0 = clock()
+                raw.update_data_vec(q=None, l=None, u=u)
+                raw.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+                raw.solve()
+                info = raw.info
+                status = info.status_val
+                sol = raw.solution
+                x, y = sol.x, sol.y
+                ts.append(clock() - t0)
+                its.append(info.iter)
+                xl = x.tolist()
+                if status == 1 and _certify_row(Pl, [0.0, 0.0], xl, g.tolist(), h, float(y[0]), 1e-5).ok:
+                    cert += 1
+                xe = g * (h / float(g @ g)) if h < 0 else np.zeros(2)
+                exact += bool(np.abs(x - xe).max() <= 1e-12 * max(1.0, float(np.abs(xe).max())))
+    finally:
+        sys.stdout = saved
+    n = len(ts)
+    return np.array(ts), np.array(its), cert / n, exact / n
+
+
+def _osqp_parts(rows, reps: int) -> list[tuple[str, float]]:
+    """Median cost (us) of each part of one osqp_native solve, default settings."""
+    import osqp
+    import scipy.sparse as spa
+
+    from hcbf_qp.solvers.osqp_native import DEFAULT_OPTIONS
+
+    def setup(**extra):
+        s = osqp.OSQP()
+        g0, h0 = rows[0]
+        s.setup(P=spa.csc_matrix(np.triu(2.0 * np.eye(2))), q=np.zeros(2), A=_dense_row(g0),
+                l=np.array([-1e30]), u=np.array([h0]), **{**DEFAULT_OPTIONS, **extra})
+        return s._solver
+
+    clock = time.perf_counter_ns
+    raw = setup()
+    u = np.zeros(1)
+    ax = np.zeros(2)
+    parts: dict[str, list[int]] = {}
+    saved = sys.stdout
+    sys.stdout = DISCARD
+    try:
+        for _ in range(reps):
+            for g, h in rows:
+                ax[:] = g
+                u[0] = h
+                t0 = clock()
+                raw.update_data_vec(q=None, l=None, u=u)
+                t1 = clock()
+                raw.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+                t2 = clock()
+                raw.solve()
+                t3 = clock()
+                info = raw.info
+                _ = info.status_val
+                sol = raw.solution
+                _ = (sol.x, sol.y)
+                t4 = clock()
+                for k, v in (("update_data_vec (u)", t1 - t0),
+                             ("update_data_mat (A: rescale, refactor)", t2 - t1),
+                             ("solve (ADMM and polishing)", t3 - t2), ("reading status, x and y", t4 - t3)):
+                    parts.setdefault(k, []).append(v)
+        # an ADMM iteration: solves of exactly N iterations (no termination check, no polishing)
+        per_n = {}
+        for n_it in (25, 100):
+            r = setup(max_iter=n_it, check_termination=0, polishing=False, warm_starting=False)
+            ts = []
+            for g, h in rows:
+                ax[:] = g
+                u[0] = h
+                r.update_data_vec(q=None, l=None, u=u)
+                r.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+                t0 = clock()
+                r.solve()
+                ts.append(clock() - t0)
+            per_n[n_it] = float(np.median(ts))
+    finally:
+        sys.stdout = saved
+    out = [(k, float(np.median(v)) / 1e3) for k, v in parts.items()]
+    slope = (per_n[100] - per_n[25]) / 75
+    out.append(("one ADMM iteration (slope of 25 -> 100 fixed iterations)", slope / 1e3))
+    out.append(("a solve's fixed part (25 iterations less 25 x the slope)",
+                (per_n[25] - 25 * slope) / 1e3))
+    return out
+
+
+def osqp_anatomy(n: int, reps: int) -> str:
+    """The --osqp-anatomy tables (see the module docstring), as markdown."""
+    pool, traj = _shield_rows(n)
+    lines = ["| OSQP settings | stream | update + solve + read, median (p90) us | iterations median (max) "
+             "| certified | exact to 1e-12 |", "|---|---|---|---|---|---|"]
+    got: dict[tuple[str, str], list] = {}
+    for _ in range(reps):  # interleaved: every setting once per round
+        for label, st in OSQP_SETTINGS:
+            for sname, rows in (("random states", pool), ("trajectory", traj)):
+                got.setdefault((label, sname), []).append(_osqp_stream(rows, st, 1))
+    for label, _st in OSQP_SETTINGS:
+        for sname in ("random states", "trajectory"):
+            runs = got[(label, sname)]
+            ts = np.concatenate([r[0] for r in runs])
+            its = np.concatenate([r[1] for r in runs])
+            c = float(np.mean([r[2] for r in runs]))
+            e = float(np.mean([r[3] for r in runs]))
+            t50, t90 = np.median(ts) / 1e3, np.percentile(ts, 90) / 1e3
+            lines.append(f"| {label} | {sname} | {t50:.1f} ({t90:.1f}) | {np.median(its):.0f} ({its.max()}) "
+                         f"| {100 * c:.1f} % | {100 * e:.1f} % |")
+    lines += ["", "| part of one solve (osqp_native's settings, random states) | median us |", "|---|---|"]
+    for k, v in _osqp_parts(pool, reps):
+        lines.append(f"| {k} | {v:.2f} |")
+    import osqp
+
+    lines.append("")
+    lines.append(f"{n} states per stream x {reps} interleaved rounds; osqp {osqp.__version__}, Python "
+                 f"{platform.python_version()}, {os.cpu_count()} cores shared (load average "
+                 f"{os.getloadavg()[0]:.1f} at the end).")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=5000, help="calls per backend (default 5000)")
     parser.add_argument("--slow-calls", type=int, default=1000, help="calls for highs/osqp/clarabel")
     parser.add_argument("--backends", nargs="*", default=None, help="subset (default: all installed)")
     parser.add_argument("--quick", action="store_true", help="1000 calls, 200 for the slow backends")
+    parser.add_argument("--osqp-anatomy", action="store_true", help="where osqp_native's solve goes (above)")
+    parser.add_argument("--write-docs", action="store_true",
+                        help="write --osqp-anatomy into docs/speed-native.md")
     args = parser.parse_args(argv)
+    if args.osqp_anatomy:
+        table = osqp_anatomy(300 if args.quick else 1000, 1 if args.quick else 3)
+        print(table)
+        if args.write_docs:
+            from hcbf_qp.atomic import write_text
+
+            path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs",
+                                "speed-native.md")
+            begin, end = "<!-- bench_solvers:osqp:begin -->", "<!-- bench_solvers:osqp:end -->"
+            with open(path, encoding="utf-8") as fh:
+                text = fh.read()
+            i, j = text.find(begin), text.find(end)
+            if i < 0 or j < i:
+                raise SystemExit(f"{path} has no {begin} ... {end} block")
+            cmd = "python benchmarks/bench_solvers.py --osqp-anatomy --write-docs"
+            write_text(path, text[:i] + f"{begin}\n<!-- written by `{cmd}` -->\n{table}\n" + text[j:])
+        return
     if args.quick:
         args.calls, args.slow_calls = 1000, 200
     names = args.backends or list(available_backends())
