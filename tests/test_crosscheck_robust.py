@@ -94,7 +94,7 @@ def test_region_and_zeroing_general_path_certifies_what_the_fused_route_does():
 
 
 def test_region_and_zeroing_general_path_was_inaccurate_with_the_first_fit(first_fit_only):
-    got = _statuses("daqp_native", _states(100))
+    got = _statuses("quadprog", _states(100))  # recovered multipliers (qpsolvers gives none here)
     assert [i for i, (s, _) in enumerate(got) if s == "optimal_inaccurate"] == [2, 29, 32, 95]
 
 
