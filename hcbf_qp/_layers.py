@@ -35,7 +35,7 @@ LAYERS: tuple[Layer, ...] = (
                       "hcbf_qp._recipe", "hcbf_qp._deprecate")),
     Layer("reference law", 1, ("hcbf_qp.paper",)),
     Layer("QP layer", 1, ("hcbf_qp.qp", "hcbf_qp.infeasibility", "hcbf_qp.certificate",
-                          "hcbf_qp.certificate_graph", "hcbf_qp.solvers")),
+                          "hcbf_qp.certificate_graph", "hcbf_qp.multipliers", "hcbf_qp.solvers")),
     Layer(
         "symbolic layer",
         2,
