@@ -353,12 +353,15 @@ KERNEL_KINDS = ["limits", "two_rows_limits", "region_and_zeroing", "soft_l2", "s
 
 @pytest.mark.parametrize("backend", [*NATIVE, CONIC[0]])
 @pytest.mark.parametrize("kind", KERNEL_KINDS)
-def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_ones(kind, backend):
+def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_ones(kind, backend, monkeypatch):
     """The kernel routes try the solver's multipliers in the compiled certificate first; where it
     refuses, the recovered certificate is the verdict (every field). Where it accepts, the
     active set is the recovered certificate's, and where the recovered one refuses (its least
     squares put weight on a row near, not at, activity: a complementarity failure) the answer
-    is the exact optimum of a brute-force KKT enumeration: the solver's multipliers proved it."""
+    is the exact optimum of a brute-force KKT enumeration: the solver's multipliers proved it.
+    The recovered certificate's refit in slack order (:mod:`hcbf_qp.multipliers`) rescues the same
+    answers on its own: it is switched off for the recovered verdict to expose the refusals, and
+    each rescued answer is then certified again with it switched on."""
     from types import SimpleNamespace
 
     from test_fused_rows import exact_qp
@@ -392,8 +395,11 @@ def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_on
         got = verdict.kernel_certificate(kern, res[1], rows, lo, hi, u, sh._tol)
         blind = SimpleNamespace(P_list=kern.P_list, q_list=kern.q_list, slack_rows=kern.slack_rows,
                                 cert_pmax=kern.cert_pmax, cert_pdiag=kern.cert_pdiag)
-        want = verdict.kernel_certificate(blind, res[1], rows, lo, hi, u, sh._tol)
-        assert want.recovered
+        with monkeypatch.context() as mp:
+            mp.setattr("hcbf_qp.multipliers.refit_by_slack", lambda *a: None)
+            want = verdict.kernel_certificate(blind, res[1], rows, lo, hi, u, sh._tol)
+        want_refit = verdict.kernel_certificate(blind, res[1], rows, lo, hi, u, sh._tol)
+        assert want.recovered and want_refit.recovered
         if not got.recovered:
             given += 1
             assert got.ok
@@ -403,6 +409,7 @@ def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_on
             if not want.ok:
                 rescued += 1
                 assert "complementarity" in want.reason and "primal" not in want.reason, want.reason
+                assert want_refit.ok, want_refit.reason
                 if not sh.soft:
                     prob = sh.build(x, u, p, r)
                     m = sh.m
@@ -413,7 +420,7 @@ def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_on
                     scale = max(1.0, float(np.abs(xe).max()))
                     assert np.abs(np.array(res[1][:m]) - xe).max() <= 100 * sh.tolerance * scale
         else:
-            assert got == want
+            assert got == want_refit
     assert given >= 50 or (backend == "osqp_native" and kind != "region_and_zeroing"), given
     if kind == "region_and_zeroing" and backend != CONIC[0]:
         assert rescued >= 5, rescued  # the recovered certificate's false refusals are in the pool
