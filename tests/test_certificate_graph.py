@@ -353,7 +353,8 @@ KERNEL_KINDS = ["limits", "two_rows_limits", "region_and_zeroing", "soft_l2", "s
 
 @pytest.mark.parametrize("backend", [*NATIVE, CONIC[0]])
 @pytest.mark.parametrize("kind", KERNEL_KINDS)
-def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_ones(kind, backend, monkeypatch):
+def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_ones(
+        kind, backend, monkeypatch):
     """The kernel routes try the solver's multipliers in the compiled certificate first; where it
     refuses, the recovered certificate is the verdict (every field). Where it accepts, the
     active set is the recovered certificate's, and where the recovered one refuses (its least
