@@ -428,15 +428,8 @@ class Proposed:
         self, x_a: list[float], x_h: list[float], xh_dot: list[float], alpha: float, alpha_dot: float,
         u_c: list[float],
     ) -> tuple[list[float], bool]:
-        ctx = self._ctx
-        ctx.x_a = x_a
-        ctx.x_h = x_h
-        ctx.xh_dot = xh_dot
-        ctx.alpha = alpha
-        ctx.alpha_dot = alpha_dot
-        ctx.u_c = u_c
-        t0 = perf_counter()
-        out = self._fast(ctx)
+        t0 = perf_counter()  # the context's writes are timed with the law, as a region law's call is
+        out = self._fast_law(x_a, x_h, xh_dot, alpha, alpha_dot, u_c)
         self.times.append(perf_counter() - t0)
         return out
 
