@@ -109,3 +109,44 @@ def test_run_cohort_with_given_operators_matches_the_drawn_cohort():
     assert stiff.runs["simple_hsc"][0].to_dict() != drawn.runs["simple_hsc"][0].to_dict()
     with pytest.raises(InvalidInputError, match="operators"):
         run_cohort(cfg, operators=[])
+
+
+def test_the_paired_differences_are_computed_once_and_again_when_a_run_changes(monkeypatch):
+    """The table, the checks and the JSON share one bootstrap per set of values; a changed run's
+    metrics give fresh differences equal to an uncached computation."""
+    import importlib
+    from dataclasses import replace as dc_replace
+
+    reproduce = importlib.import_module("hcbf_qp.sim.reproduce")  # the package's name is a function
+
+    res = run_cohort(CohortConfig(operators=3, seed=2))
+    calls = []
+    real = reproduce.paired_difference
+
+    def counting(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(reproduce, "paired_difference", counting)
+    first = res.differences()
+    n = len(calls)
+    assert n == 8  # rmse and time over A, B, C and all areas
+    format_table1(res)
+    res.checks()
+    res.to_dict()
+    assert len(calls) == n  # served from the cache
+    again = res.differences()
+    assert again == first and again is not first  # a fresh dict each time: a caller may edit it
+    again["rmse"].clear()
+    assert res.differences()["rmse"] == first["rmse"]
+    # change one operator's Area A rmse: the cache must not answer for the new values
+    r0 = res.runs["proposed"][0]
+    areas = dict(r0.areas)
+    areas["A"] = dc_replace(areas["A"], rmse=areas["A"].rmse + 0.25)
+    res.runs["proposed"][0] = dc_replace(r0, areas=areas)
+    changed = res.differences()
+    assert len(calls) == 2 * n
+    assert changed["rmse"]["A"].mean == pytest.approx(first["rmse"]["A"].mean + 0.25 / 3, rel=1e-12)
+    monkeypatch.setattr(reproduce, "paired_difference", real)
+    fresh = reproduce.CohortResult(res.config, res.operators, res.runs, res.logs).differences()
+    assert changed == fresh

@@ -195,6 +195,7 @@ class CohortResult:
     runs: dict[str, list[RunMetrics]]
     logs: dict[str, SimLog]
     engine: str = "sequential"
+    _differences: tuple[Any, Any] | None = field(default=None, init=False, repr=False, compare=False)
 
     def cohort(self) -> dict[str, Any]:
         """Cohort statistics per run key, area and metric."""
@@ -208,11 +209,20 @@ class CohortResult:
         p-values and the effect sizes of :func:`hcbf_qp.stats.paired_difference`.
         """
         p, h = self.runs["proposed"], self.runs["simple_hsc"]
-        return {
+        values = {
+            (metric, area): (tuple(getattr(r.areas[area], metric) for r in p),
+                             tuple(getattr(r.areas[area], metric) for r in h))
+            for metric in ("rmse", "time") for area in _AREAS
+        }
+        # the bootstrap is the costly part (a second at 1,000 operators): computed once per set of
+        # values (the table, the checks and the JSON all ask), again if a run's metrics change
+        if self._differences is not None and self._differences[0] == values:
+            return {m: dict(v) for m, v in self._differences[1].items()}
+        out = {
             metric: {
                 area: paired_difference(
-                    [getattr(r.areas[area], metric) for r in p],
-                    [getattr(r.areas[area], metric) for r in h],
+                    list(values[metric, area][0]),
+                    list(values[metric, area][1]),
                     label=f"{metric} {area}: proposed - simple_hsc",
                     seed=0,
                 )
@@ -220,6 +230,8 @@ class CohortResult:
             }
             for metric in ("rmse", "time")
         }
+        self._differences = (values, out)
+        return {m: dict(v) for m, v in out.items()}
 
     def checks(self) -> dict[str, Any]:
         """The paper's qualitative findings, checked on this cohort (mean and per operator).
