@@ -75,7 +75,7 @@ import numpy as np
 
 from .certificate_graph import OUT as CERT_OUT
 from .certificate_graph import certificate_function
-from .fused_rows import FusedRowsQP, _quiet, _row, fusable
+from .fused_rows import FusedRowsQP, _quiet, fusable, row_graph
 from .shield.assemble import L1_REG
 from .solvers.base import DISCARD
 
@@ -181,49 +181,11 @@ class FusedNativeQP:
         self.soft_idx = soft_idx
         self.reference = sh.objective == "reference"
         self._options = dict(be.options)
-        dims: dict[str, int] = {}
-        for s in sh.sources:
-            for nm, d in s.parameters.items():
-                if dims.setdefault(nm, int(d)) != int(d):
-                    raise ValueError(f"parameter {nm!r} has two dimensions")
-        self._pspec = tuple((nm, dims[nm]) for nm in sh._param_names)
-        self._rspec = tuple((nm, dims[nm]) for nm in sh._rate_names)
-        n_in = n + m + sum(d for _, d in self._pspec) + sum(d for _, d in self._rspec)
-        n_in += m if self.reference else 0
-        zs = ca.SX.sym("z", n_in)
-        x = zs[:n]
-        uc = zs[n : n + m]
-        off = n + m
-        psym: dict[str, Any] = {}
-        for nm, d in self._pspec:
-            psym[nm] = zs[off : off + d]
-            off += d
-        rsym: dict[str, Any] = {}
-        for nm, d in self._rspec:
-            rsym[nm] = zs[off : off + d]
-            off += d
-        uref = zs[off : off + m] if self.reference else None
-        # -- the rows, equilibrated (the arithmetic of FusedRowsQP) --------------------
-        rows_a: list[list[Any]] = []
-        rows_b: list[Any] = []
-        regular: Any = 1
-        for s in sh.sources:
-            a, b, ok = _row(s, x, uc, psym.__getitem__, rsym.__getitem__, m)
-            rows_a.append(a)
-            rows_b.append(b)
-            a_zero: Any = 1
-            for v in a:
-                a_zero = a_zero * (v == 0)
-            regular = regular * ok * (1 - a_zero * (b < 0))
-        scs, ah, bh = [], [], []
-        for a, b in zip(rows_a, rows_b):
-            sc = ca.fabs(b)
-            for v in a:
-                sc = ca.fmax(sc, ca.fabs(v))
-            sc = ca.if_else(sc > 0, sc, 1.0)
-            scs.append(sc)
-            ah.append([v / sc for v in a])
-            bh.append(b / sc)
+        rg = row_graph(sh, self.reference)  # the rows, equilibrated: FusedRowsQP's arithmetic
+        self._pspec, self._rspec = rg.pspec, rg.rspec
+        zs, uc, uref = rg.zs, rg.uc, rg.uref
+        n_in = zs.numel()
+        rows_a, rows_b, regular, scs, ah, bh = rg.rows_a, rg.rows_b, rg.regular, rg.scs, rg.ah, rg.bh
         lim = sh.limits
         if lim is None:
             lbu: list[Any] = [-ca.inf] * m

@@ -58,7 +58,7 @@ import struct
 import sys
 import time
 from collections import Counter
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -198,6 +198,91 @@ def _row(src: Any, x: Any, uc: Any, P: Any, R: Any, m: int) -> tuple[list[Any], 
     return [a[k] for k in range(m)], b, ok
 
 
+class RowGraph(NamedTuple):
+    """A shield's rows in CasADi symbols, equilibrated.
+
+    What :class:`FusedRowsQP` and :class:`hcbf_qp.fused_native.FusedNativeQP` both build before
+    their QPs.
+
+    ``zs`` is the step's input ``z = (x, u_c, parameters, rates[, u_ref])`` by the shield's
+    names (``pspec``/``rspec``: name and dimension); row ``j`` is ``a_j . u_b <= b_j`` as its
+    source gives it (``rows_a``, ``rows_b``) and divided by ``s_j = max(|b_j|, |a_j|_inf)`` (1 where
+    that is 0): ``ah``, ``bh``, ``scs``. ``regular`` is 1 where every row is finite and no row is
+    ``0 . u_b <= b < 0`` (the general path takes such a step).
+    """
+
+    pspec: tuple[tuple[str, int], ...]
+    rspec: tuple[tuple[str, int], ...]
+    zs: Any
+    x: Any
+    uc: Any
+    uref: Any
+    rows_a: list[list[Any]]
+    rows_b: list[Any]
+    regular: Any
+    scs: list[Any]
+    ah: list[list[Any]]
+    bh: list[Any]
+
+
+def row_graph(sh: Any, reference: bool) -> RowGraph:
+    """The shield's rows in symbols, equilibrated (:class:`RowGraph`).
+
+    Parameters
+    ----------
+    sh : Shield
+        The shield (its sources, dimensions and parameter and rate names are read).
+    reference : bool
+        Whether the input ends with the reference input ``u_ref`` (``m`` more entries).
+    """
+    m, n = sh.m, sh.n
+    dims: dict[str, int] = {}
+    for s in sh.sources:
+        for nm, d in s.parameters.items():
+            if dims.setdefault(nm, int(d)) != int(d):
+                raise ValueError(f"parameter {nm!r} has two dimensions")
+    pspec = tuple((nm, dims[nm]) for nm in sh._param_names)
+    rspec = tuple((nm, dims[nm]) for nm in sh._rate_names)
+    n_in = n + m + sum(d for _, d in pspec) + sum(d for _, d in rspec)
+    n_in += m if reference else 0
+    zs = ca.SX.sym("z", n_in)
+    x = zs[:n]
+    uc = zs[n : n + m]
+    off = n + m
+    psym: dict[str, Any] = {}
+    for nm, d in pspec:
+        psym[nm] = zs[off : off + d]
+        off += d
+    rsym: dict[str, Any] = {}
+    for nm, d in rspec:
+        rsym[nm] = zs[off : off + d]
+        off += d
+    uref = zs[off : off + m] if reference else None
+    rows_a: list[list[Any]] = []
+    rows_b: list[Any] = []
+    regular: Any = 1
+    for s in sh.sources:
+        a, b, ok = _row(s, x, uc, psym.__getitem__, rsym.__getitem__, m)
+        rows_a.append(a)
+        rows_b.append(b)
+        a_zero: Any = 1
+        for v in a:
+            a_zero = a_zero * (v == 0)
+        regular = regular * ok * (1 - a_zero * (b < 0))  # 0 . u_b <= b < 0: the general path
+    scs: list[Any] = []
+    ah: list[list[Any]] = []
+    bh: list[Any] = []
+    for a, b in zip(rows_a, rows_b):
+        sc = ca.fabs(b)
+        for v in a:
+            sc = ca.fmax(sc, ca.fabs(v))
+        sc = ca.if_else(sc > 0, sc, 1.0)
+        scs.append(sc)
+        ah.append([v / sc for v in a])
+        bh.append(b / sc)
+    return RowGraph(pspec, rspec, zs, x, uc, uref, rows_a, rows_b, regular, scs, ah, bh)
+
+
 class FusedRowsQP:
     r"""Every row of a shield and its QP compiled into one buffer-bound Function.
 
@@ -242,51 +327,11 @@ class FusedRowsQP:
         self.k = k
         self.soft_idx = soft_idx
         self.reference = sh.objective == "reference"
-        # the parameters' and rates' dimensions, by the shield's names
-        dims: dict[str, int] = {}
-        for s in sh.sources:
-            for nm, d in s.parameters.items():
-                if dims.setdefault(nm, int(d)) != int(d):
-                    raise ValueError(f"parameter {nm!r} has two dimensions")
-        self._pspec = tuple((nm, dims[nm]) for nm in sh._param_names)
-        self._rspec = tuple((nm, dims[nm]) for nm in sh._rate_names)
-        n_in = n + m + sum(d for _, d in self._pspec) + sum(d for _, d in self._rspec)
-        n_in += m if self.reference else 0
-        zs = ca.SX.sym("z", n_in)
-        x = zs[:n]
-        uc = zs[n : n + m]
-        off = n + m
-        psym: dict[str, Any] = {}
-        for nm, d in self._pspec:
-            psym[nm] = zs[off : off + d]
-            off += d
-        rsym: dict[str, Any] = {}
-        for nm, d in self._rspec:
-            rsym[nm] = zs[off : off + d]
-            off += d
-        uref = zs[off : off + m] if self.reference else None
-        # -- the rows, equilibrated --------------------------------------------------
-        rows_a: list[list[Any]] = []
-        rows_b: list[Any] = []
-        regular: Any = 1
-        for s in sh.sources:
-            a, b, ok = _row(s, x, uc, psym.__getitem__, rsym.__getitem__, m)
-            rows_a.append(a)
-            rows_b.append(b)
-            a_zero: Any = 1
-            for v in a:
-                a_zero = a_zero * (v == 0)
-            regular = regular * ok * (1 - a_zero * (b < 0))  # 0 . u_b <= b < 0: the general path
-        scs = []
-        ah0, bh0 = [], []
-        for a, b in zip(rows_a, rows_b):
-            sc = ca.fabs(b)
-            for v in a:
-                sc = ca.fmax(sc, ca.fabs(v))
-            sc = ca.if_else(sc > 0, sc, 1.0)
-            scs.append(sc)
-            ah0.append([v / sc for v in a])
-            bh0.append(b / sc)
+        rg = row_graph(sh, self.reference)
+        self._pspec, self._rspec = rg.pspec, rg.rspec
+        zs, uc, uref = rg.zs, rg.uc, rg.uref
+        n_in = zs.numel()
+        rows_a, rows_b, regular, scs, ah0, bh0 = rg.rows_a, rg.rows_b, rg.regular, rg.scs, rg.ah, rg.bh
         lim = sh.limits
         if lim is None:
             lbu = [-ca.inf] * m
