@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import zlib
 
 import casadi as ca
 import numpy as np
@@ -99,7 +100,7 @@ def reference(c):
 @pytest.mark.parametrize("where", ["inside", "outside", "boundary"])
 def test_every_backend_reproduces_the_paper_law(backend, where):
     sh = SHIELDS[backend]
-    rng = np.random.default_rng(hash((backend, where)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{backend}:{where}".encode()))  # the same cases in every process
     tol = sh.tolerance
     for _ in range(40):
         c = case(rng, where)
