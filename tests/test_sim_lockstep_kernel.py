@@ -139,7 +139,7 @@ def test_a_non_finite_state_raises_as_the_reference_does(kernel):
 
 @pytest.mark.parametrize("compiled", [False, True], ids=["scipy", "compiled"])
 def test_the_noise_bank_is_each_stream_bit_for_bit(compiled):
-    from hcbf_qp.sim import lockstep_kernel
+    from hcbf_qp.sim import lockstep_kernel_noise
 
     ps = sample_operators(5, 1)
     ps[2] = dataclasses.replace(ps[2], noise_band=(3.0, 10.0), remnant_cutoff=2.0)  # groups of their own
@@ -149,7 +149,7 @@ def test_the_noise_bank_is_each_stream_bit_for_bit(compiled):
         return [NoiseStream(p, np.random.SeedSequence(i), 9000, 0.002, 0.001) for i, p in enumerate(ps)]
 
     one = streams()
-    bank = NoiseBank(streams(), compiled=lockstep_kernel if compiled else None)
+    bank = NoiseBank(streams(), compiled=lockstep_kernel_noise if compiled else None)
     for m, rows in ((2048, None), (2048, None), (1000, [0, 2, 4]), (7, [2])):
         M, Rm, W = bank.next(m, rows)
         for o, s in enumerate(one):

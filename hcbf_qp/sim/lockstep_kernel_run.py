@@ -15,7 +15,7 @@ after run. Between blocks, in Python and numpy:
   :class:`~hcbf_qp.sim.lockstep_path.GridProject` (``Path.project``'s arithmetic), and those on
   the run-out (-1) measured to the end of Area C (``numpy.hypot``), as the numpy engine does;
 * the block's metrics are accumulated by the compiled
-  :func:`~hcbf_qp.sim.lockstep_kernel.accumulate` into the
+  :func:`~hcbf_qp.sim.lockstep_kernel_metrics.accumulate` into the
   :class:`~hcbf_qp.sim.lockstep_metrics.MetricAccumulator` (its Welch segments transformed by
   numpy), and the kept runs' rows go to their logs;
 * the operators' noise for the next chunk is drawn and filtered by a
@@ -30,6 +30,8 @@ import numpy as np
 from ..errors import NumericalRangeError
 from ..paper.ranges import _J_LO, _R_LO, _S_HI, _S_LO, _TINY
 from . import lockstep_kernel as lk
+from . import lockstep_kernel_metrics as lkm
+from . import lockstep_kernel_noise as lkn
 from .lockstep import _CHUNK, LockstepResult, _Engine
 from .lockstep_metrics import BLOCK_FIELDS, MAX_BLOCK
 from .lockstep_noise import NoiseBank
@@ -126,7 +128,7 @@ class KernelEngine(_Engine):
     def _chunk(self, m: int, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The next ``m`` steps of the noise of the operators with runs ``alive``, one row per operator."""
         if not hasattr(self, "bank"):
-            self.bank = NoiseBank([self.noise[i] for i in sorted(self.noise)], compiled=lk)
+            self.bank = NoiseBank([self.noise[i] for i in sorted(self.noise)], compiled=lkn)
         return self.bank.next(m, sorted(set(self.Q[alive, lk.Q_row].tolist())))
 
     def _fallbacks(self) -> None:
@@ -201,7 +203,7 @@ class KernelEngine(_Engine):
                 self._append_log(r, slot, k0, min(k1, int(n_final[r])) - k0)
             if not np.isfinite(self.X[alive][:, lk.X_ph0:lk.X_ph1 + 1]).all():
                 raise NumericalRangeError("log 'phi_h'", "a non-finite value appeared in the simulation")
-            bad = self.acc.add_compiled(lk.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all)
+            bad = self.acc.add_compiled(lkm.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all)
             if bad >= 0:
                 raise NumericalRangeError(
                     f"log {BLOCK_FIELDS[bad]!r}", "a non-finite value appeared in the simulation"

@@ -249,12 +249,12 @@ class MetricAccumulator:
         self, fn: Any, idx: np.ndarray, k0: int, rows: int, B3: np.ndarray, n_final: np.ndarray,
         t_trig: np.ndarray,
     ) -> int:
-        """:meth:`add` by the compiled :func:`~hcbf_qp.sim.lockstep_kernel.accumulate` (``fn``).
+        """:meth:`add` by the compiled :func:`~hcbf_qp.sim.lockstep_kernel_metrics.accumulate` (``fn``).
 
         Parameters
         ----------
         fn : callable
-            :func:`hcbf_qp.sim.lockstep_kernel.accumulate`.
+            :func:`hcbf_qp.sim.lockstep_kernel_metrics.accumulate`.
         idx : ndarray of int64
             Runs with samples in the block.
         k0, rows : int

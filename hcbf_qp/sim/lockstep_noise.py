@@ -165,7 +165,7 @@ class NoiseBank:
     streams : sequence of NoiseStream
         One per operator row.
     compiled : module, optional
-        :mod:`hcbf_qp.sim.lockstep_kernel`: its compiled copies of the two filter loops
+        :mod:`hcbf_qp.sim.lockstep_kernel_noise`: its compiled copies of the two filter loops
         (``sosfilt_rows``, ``first_order_rows``) filter the rows in place, without numpy's
         temporaries (bit for bit the same, tested); default scipy's filters.
     """
