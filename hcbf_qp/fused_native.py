@@ -75,7 +75,7 @@ import numpy as np
 
 from .certificate_graph import OUT as CERT_OUT
 from .certificate_graph import certificate_function
-from .fused_rows import FusedRowsQP, _quiet, fusable, row_graph
+from .fused_rows import FusedRowsQP, _quiet, coded_names, flagged_names, fusable, row_graph
 from .shield.assemble import L1_REG
 from .solvers.base import DISCARD
 
@@ -489,26 +489,15 @@ class FusedNativeQP:
         code : float
             The certificate's active-set code (:data:`hcbf_qp.certificate_graph.OUT`).
         """
-        got = self._active.get(code)
-        if got is None:
-            c, r, k, m = int(code), self.r, self.k, self.m
-            got = tuple([nm for j, nm in enumerate(self._names) if c >> j & 1]
-                        + [f"u_min[{i}]" for i in range(m) if c >> (r + i) & 1]
-                        + [f"u_max[{i}]" for i in range(m) if c >> (r + k + i) & 1])
-            if len(self._active) < 4096:
-                self._active[code] = got
-        return got
+        return coded_names(self._active, self._names, code, self.r, self.k, self.m)
 
     def active(self) -> tuple[str, ...]:
         """The active rows and bounds of the last certified step (its code, or its flags)."""
         if self._code_exact:
             return self.active_names(float(self.cert_out[CERT_OUT.index("code")]))
-        r, k, m = self.r, self.k, self.m
         at = len(CERT_OUT)
-        fl = self.cert_out[at : at + r + 2 * k].tolist()
-        return tuple([nm for j, nm in enumerate(self._names) if fl[j] == 1.0]
-                     + [f"u_min[{i}]" for i in range(m) if fl[r + i] == 1.0]
-                     + [f"u_max[{i}]" for i in range(m) if fl[r + k + i] == 1.0])
+        fl = self.cert_out[at : at + self.r + 2 * self.k].tolist()
+        return flagged_names(self._names, fl, self.r, self.k, self.m)
 
     def output(self) -> tuple[float, ...]:
         """The last step's answer and rows in :attr:`layout` (a step that ran the certificate).

@@ -283,6 +283,51 @@ def row_graph(sh: Any, reference: bool) -> RowGraph:
     return RowGraph(pspec, rspec, zs, x, uc, uref, rows_a, rows_b, regular, scs, ah, bh)
 
 
+def coded_names(cache: dict[float, tuple[str, ...]], names: Any, code: float, r: int, k: int,
+                m: int) -> tuple[str, ...]:
+    """The rows and bounds the certificate's active-set ``code`` marks, kept in ``cache``.
+
+    Bit ``j`` is row ``j``, bit ``r + i`` the lower and ``r + k + i`` the upper bound of input ``i``.
+
+    Parameters
+    ----------
+    cache : dict
+        Codes seen before and their names (up to 4,096 kept).
+    names : sequence of str
+        The rows' names.
+    code : float
+        The certificate's active-set code (:data:`hcbf_qp.certificate_graph.OUT`).
+    r, k, m : int
+        Rows, QP variables, inputs.
+    """
+    got = cache.get(code)
+    if got is None:
+        c = int(code)
+        got = tuple([nm for j, nm in enumerate(names) if c >> j & 1]
+                    + [f"u_min[{i}]" for i in range(m) if c >> (r + i) & 1]
+                    + [f"u_max[{i}]" for i in range(m) if c >> (r + k + i) & 1])
+        if len(cache) < 4096:
+            cache[code] = got
+    return got
+
+
+def flagged_names(names: Any, fl: Any, r: int, k: int, m: int) -> tuple[str, ...]:
+    """The rows and bounds the certificate's flags ``fl`` (rows, lower, upper bounds) mark active.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The rows' names.
+    fl : sequence of float
+        ``r + 2 k`` flags, 1.0 where active.
+    r, k, m : int
+        Rows, QP variables, inputs (bounds beyond ``m`` are the slacks', not reported).
+    """
+    return tuple([nm for j, nm in enumerate(names) if fl[j] == 1.0]
+                 + [f"u_min[{i}]" for i in range(m) if fl[r + i] == 1.0]
+                 + [f"u_max[{i}]" for i in range(m) if fl[r + k + i] == 1.0])
+
+
 class FusedRowsQP:
     r"""Every row of a shield and its QP compiled into one buffer-bound Function.
 
@@ -470,12 +515,8 @@ class FusedRowsQP:
         """
         if self._code_exact:
             return self.active_names(o[2])
-        r, k, m = self.r, self.k, self.m
         at = self.cert_at + len(CERT_OUT)
-        fl = o[at : at + r + 2 * k]
-        return tuple([nm for j, nm in enumerate(self._names) if fl[j] == 1.0]
-                     + [f"u_min[{i}]" for i in range(m) if fl[r + i] == 1.0]
-                     + [f"u_max[{i}]" for i in range(m) if fl[r + k + i] == 1.0])
+        return flagged_names(self._names, o[at : at + self.r + 2 * self.k], self.r, self.k, self.m)
 
     def active_names(self, code: float) -> tuple[str, ...]:
         """The active rows and bounds (``u_min[i]``, ``u_max[i]``) of the certificate's ``code``.
@@ -485,15 +526,7 @@ class FusedRowsQP:
         code : float
             The certificate's active-set code (:data:`hcbf_qp.certificate_graph.OUT`).
         """
-        got = self._active.get(code)
-        if got is None:
-            c, r, k, m = int(code), self.r, self.k, self.m
-            got = tuple([nm for j, nm in enumerate(self._names) if c >> j & 1]
-                        + [f"u_min[{i}]" for i in range(m) if c >> (r + i) & 1]
-                        + [f"u_max[{i}]" for i in range(m) if c >> (r + k + i) & 1])
-            if len(self._active) < 4096:
-                self._active[code] = got
-        return got
+        return coded_names(self._active, self._names, code, self.r, self.k, self.m)
 
     def _values(self, vals: list[float], given: Any, spec: tuple[tuple[str, int], ...]) -> bool:
         """Append the floats of ``given`` by ``spec``; False for anything unusual."""
