@@ -8,10 +8,20 @@ warm`` normals each), then the operator's remnant for axis 0, axis 1 and the aim
 operators would hold gigabytes that way, most of it past the step where the run ends.
 
 :class:`NoiseStream` gives the same values a chunk of control steps at a time: one generator per
-sequence, started where the per-operator run's generator stands when that sequence begins
-(found once by drawing and dropping the earlier sequences), and the filters carried across
-chunks with their state (``scipy.signal.sosfilt`` / ``lfilter`` with ``zi``). Chunked normals,
-chunked filtering and the normalisation are bit-equal to the one-shot calls (tested).
+sequence, started where the per-operator run's generator stands when that sequence begins, and
+the filters carried across chunks with their state (``scipy.signal.sosfilt`` / ``lfilter`` with
+``zi``). Chunked normals, chunked filtering and the normalisation are bit-equal to the one-shot
+calls (tested).
+
+Where a sequence begins depends on how many 64-bit words numpy's normal sampler consumed for the
+earlier ones (a variable number: about 1.2 % of normals take more than one). On numpy alone the
+earlier sequences are drawn and dropped (about 450,000 normals per operator, 5 ms here). The
+kernel engine's :class:`NoiseBank` places its streams with
+:func:`~hcbf_qp.sim.lockstep_kernel_noise.skip_normals` instead, numpy's sampler compiled to count
+the words without making the normals (about three times sooner, the same generator state), and
+draws every later normal with :func:`~hcbf_qp.sim.lockstep_kernel_noise.normals` (bit for bit
+``standard_normal``); both checked against numpy once per process, falling back to numpy's own
+sampler if they ever differ (tests/test_sim_lockstep_noise.py).
 """
 
 from __future__ import annotations
@@ -52,6 +62,11 @@ def _scratch(n: int) -> np.ndarray:
     return _SCRATCH[0][:n]
 
 
+def _drop(rng: np.random.Generator, n: int) -> None:
+    """Move ``rng`` past ``n`` normals by drawing them (into a reused buffer)."""
+    rng.standard_normal(out=_scratch(n))
+
+
 def _clone(rng: np.random.Generator) -> np.random.Generator:
     bg = type(rng.bit_generator)()
     bg.state = rng.bit_generator.state
@@ -83,35 +98,64 @@ class NoiseStream:
         from scipy import signal
 
         self._signal = signal
-        rng = np.random.default_rng(seed)
+        self._rng = np.random.default_rng(seed)
+        self._n_steps = n_steps
         self.n_sub = round(dt / dt_stick)
         lo, hi = params.noise_band
         self._sos, self._norm = _band(float(lo), float(hi), dt_stick)
-        nb = n_steps * self.n_sub
         self._warm = math.ceil(2.0 / (lo * dt_stick))
-        self._g: list[np.random.Generator | None] = []
-        drop = _scratch(nb + self._warm)
-        for _ in range(2):
-            self._g.append(_clone(rng))
-            rng.standard_normal(out=drop)
         self._zb = [np.zeros((self._sos.shape[0], 2)), np.zeros((self._sos.shape[0], 2))]
         sd = math.radians(params.remnant_deg)
         self._fo: list[tuple[float, float, float] | None] = []
-        for k, (s, fc) in enumerate(
-            ((sd, params.remnant_cutoff), (sd, params.remnant_cutoff),
-             (params.aim_wander_sd, params.aim_wander_cutoff))
-        ):
+        for s, fc in ((sd, params.remnant_cutoff), (sd, params.remnant_cutoff),
+                      (params.aim_wander_sd, params.aim_wander_cutoff)):
             if s > 0.0:
-                self._g.append(_clone(rng))
-                if k < 2:  # the wander is the last sequence: nothing after it to find
-                    rng.standard_normal(out=_scratch(n_steps))
                 a = math.exp(-2.0 * math.pi * fc * dt)
                 self._fo.append((a, s * math.sqrt(1.0 - a * a), s))
             else:
-                self._g.append(None)
                 self._fo.append(None)
+        self._g: list[np.random.Generator | None] = []  # placed by _position, on first use
+        self._zig: Any = None
         self._zf = [np.zeros(1), np.zeros(1), np.zeros(1)]
         self._first = True
+
+    def _position(self, compiled: Any = None) -> None:
+        """One generator per sequence, where the per-operator run's generator stands when it begins.
+
+        The earlier sequences are skipped: drawn and dropped, or with ``compiled``
+        (:mod:`~hcbf_qp.sim.lockstep_kernel_noise`, when its sampler passes its check) only
+        counted (:func:`~hcbf_qp.sim.lockstep_kernel_noise.skip_normals`, the same state about three
+        times sooner); the later draws of this stream then use its sampler too.
+
+        Parameters
+        ----------
+        compiled : module, optional
+            :mod:`hcbf_qp.sim.lockstep_kernel_noise`.
+        """
+        if self._g:
+            return
+        rng = self._rng
+        fast = compiled is not None and compiled.ziggurat_checked(rng)
+        skip = compiled.skip_normals if fast else _drop
+        self._zig = compiled if fast else None
+        nb = self._n_steps * self.n_sub
+        for _ in range(2):
+            self._g.append(_clone(rng))
+            skip(rng, nb + self._warm)
+        for k, fo in enumerate(self._fo):
+            if fo is not None:
+                self._g.append(_clone(rng))
+                if k < 2:  # the wander is the last sequence: nothing after it to find
+                    skip(rng, self._n_steps)
+            else:
+                self._g.append(None)
+
+    def _fill(self, g: np.random.Generator, out: np.ndarray) -> None:
+        """``g.standard_normal(out=out)`` (by the compiled sampler where :meth:`_position` chose it)."""
+        if self._zig is not None:
+            self._zig.normals(g, out)
+        else:
+            g.standard_normal(out=out)
 
     def next(self, m: int) -> tuple[np.ndarray, ...]:
         """The next ``m`` control steps: ``(motor0, motor1, remnant0, remnant1, wander)``.
@@ -121,18 +165,18 @@ class NoiseStream:
         m : int
             Control steps.
         """
+        self._position()
         sig = self._signal
         out: list[np.ndarray] = []
         nb = m * self.n_sub
         for ax in range(2):
             g = self._g[ax]
             assert g is not None
+            w = np.empty(nb + self._warm if self._first else nb)
+            self._fill(g, w)
+            y, self._zb[ax] = sig.sosfilt(self._sos, w, zi=self._zb[ax])
             if self._first:
-                w = g.standard_normal(nb + self._warm)
-                y, self._zb[ax] = sig.sosfilt(self._sos, w, zi=self._zb[ax])
                 y = y[self._warm:]
-            else:
-                y, self._zb[ax] = sig.sosfilt(self._sos, g.standard_normal(nb), zi=self._zb[ax])
             out.append(y / self._norm)
         for k in range(3):
             g = self._g[2 + k]
@@ -141,7 +185,8 @@ class NoiseStream:
                 out.append(np.zeros(m))
                 continue
             a, b, sd = fo
-            w = g.standard_normal(m)
+            w = np.empty(m)
+            self._fill(g, w)
             x = w * b
             if self._first:
                 x[0] = sd * w[0]
@@ -153,6 +198,9 @@ class NoiseStream:
 
 class NoiseBank:
     """Many operators' :class:`NoiseStream` s, a chunk at a time, filtered together.
+
+    With ``compiled`` the streams are placed (and later drawn) by its compiled sampler, where it
+    passes its check (:func:`~hcbf_qp.sim.lockstep_kernel_noise.ziggurat_checked`).
 
     After each stream's first chunk (its filters' warm-up, drawn one by one), the streams whose
     filters have the same coefficients (the same motor-noise band, the same remnant and wander
@@ -173,6 +221,8 @@ class NoiseBank:
     def __init__(self, streams: list[NoiseStream], compiled: Any = None) -> None:
         self.streams = list(streams)
         self.compiled = compiled
+        for x in self.streams:
+            x._position(compiled)
 
     def next(
         self, m: int, rows: list[int] | None = None
@@ -218,7 +268,7 @@ class NoiseBank:
                     for o in rows:
                         g = st[o]._g[ax]
                         assert g is not None
-                        g.standard_normal(out=MOT[ax, o])
+                        st[o]._fill(g, MOT[ax, o])
                     zi = np.stack([st[o]._zb[ax] for o in rows])
                     cf.sosfilt_rows(sos, MOT[ax], ri, zi, norm)
                     for q, o in enumerate(rows):
@@ -230,7 +280,7 @@ class NoiseBank:
                 for q, o in enumerate(rows):
                     g = st[o]._g[ax]
                     assert g is not None
-                    g.standard_normal(out=W[q])
+                    st[o]._fill(g, W[q])
                     zi[:, q] = st[o]._zb[ax]
                 y, zo = sig.sosfilt(sos, W, axis=-1, zi=zi)
                 _put(MOT[ax], rows, n, y / norm)
@@ -249,7 +299,7 @@ class NoiseBank:
                     for o in rows:
                         g = st[o]._g[2 + k]
                         assert g is not None
-                        g.standard_normal(out=out[o])
+                        st[o]._fill(g, out[o])
                     ri = np.asarray(rows, dtype=np.int64)
                     bb = np.array([st[o]._fo[k][1] for o in rows])  # type: ignore[index]
                     zz = np.array([float(st[o]._zf[k][0]) for o in rows])
@@ -263,7 +313,7 @@ class NoiseBank:
                     g = st[o]._g[2 + k]
                     fo = st[o]._fo[k]
                     assert g is not None and fo is not None
-                    g.standard_normal(out=X[q])
+                    st[o]._fill(g, X[q])
                     X[q] *= fo[1]
                     zi[q] = st[o]._zf[k]
                 y, zo = sig.lfilter([1.0], [1.0, -a], X, axis=-1, zi=zi)
