@@ -51,7 +51,6 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from scipy import stats as _st
 
 from .errors import InvalidInputError, NonFiniteInputError, OutOfRangeError, UnknownNameError
 
@@ -233,7 +232,7 @@ def _rank_biserial(d: np.ndarray) -> float | None:
     nz = d[d != 0.0]
     if nz.size == 0:
         return None
-    ranks = _st.rankdata(np.abs(nz))
+    ranks = _scipy_stats().rankdata(np.abs(nz))
     tp = float(ranks[nz > 0].sum())
     tn = float(ranks[nz < 0].sum())
     return (tp - tn) / (tp + tn)
@@ -340,7 +339,8 @@ def paired_difference(
             wmethod = "approx"
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                wp = _finite_or_none(_st.wilcoxon(nz, zero_method="wilcox", method="approx").pvalue)
+                wx = _scipy_stats().wilcoxon(nz, zero_method="wilcox", method="approx")
+                wp = _finite_or_none(wx.pvalue)
         elif ties:
             wmethod = "exact_ties"
             wp = _signed_rank_exact_ties(nz)
@@ -348,7 +348,7 @@ def paired_difference(
             wmethod = "exact"
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                wp = _finite_or_none(_st.wilcoxon(nz, zero_method="wilcox", method="exact").pvalue)
+                wp = _finite_or_none(_scipy_stats().wilcoxon(nz, zero_method="wilcox", method="exact").pvalue)
         min_wp = min(1.0, 2.0 / 2.0**m)
         if zero:
             caveats.append(f"{zero} zero difference(s) dropped from the Wilcoxon test")
@@ -366,7 +366,7 @@ def paired_difference(
     if n > 1 and not constant:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            tp = _finite_or_none(_st.ttest_rel(x, y).pvalue)
+            tp = _finite_or_none(_scipy_stats().ttest_rel(x, y).pvalue)
         dz = mean / sd if sd > 0 else None
     elif n > 1:
         caveats.append("constant differences: no t-test, no d_z (zero variance)")
@@ -402,7 +402,7 @@ def _signed_rank_exact_ties(nz: np.ndarray) -> float:
     (integers) the distribution of :math:`2T^+` is counted exactly by a subset-sum recursion.
     The p-value is :math:`P(|T^+ - \mu| \ge |t - \mu|)`, :math:`\mu = \sum_i w_i / 2`.
     """
-    w2 = np.rint(2.0 * _st.rankdata(np.abs(nz))).astype(np.int64)
+    w2 = np.rint(2.0 * _scipy_stats().rankdata(np.abs(nz))).astype(np.int64)
     total = int(w2.sum())
     counts = np.zeros(total + 1, dtype=np.float64)  # 2^50 < 2^53: exact in float64
     counts[0] = 1.0
@@ -431,7 +431,7 @@ def _bootstrap(
 ) -> tuple[float | None, float | None]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = _st.bootstrap(
+        res = _scipy_stats().bootstrap(
             (d,),
             _sorted_mean,
             n_resamples=n_res,
@@ -497,3 +497,10 @@ def paired_differences(
         )
         for k in a
     }
+
+
+def _scipy_stats() -> Any:
+    """:mod:`scipy.stats`, imported on first use (about a second: not at ``import hcbf_qp.sim``)."""
+    from scipy import stats
+
+    return stats

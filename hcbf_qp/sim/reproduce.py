@@ -21,12 +21,11 @@ from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path as FilePath
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .. import paper
 from .._validate import as_float, check_choice
 from ..errors import InvalidInputError, OutOfRangeError
-from ..stats import PairedDifference, paired_difference
 from .controllers import SATURATIONS, Proposed, SimpleHSC
 from .loop import SimLog, simulate
 from .metrics import RunMetrics, cohort_summary, compute_metrics
@@ -34,6 +33,9 @@ from .operator import SimulatedOperator
 from .operator_params import OperatorParams, operator_streams, sample_operators
 from .scenario import default_scenario
 from .vehicle import check_pilot_options, check_vehicle, pilot_run
+
+if TYPE_CHECKING:
+    from ..stats import PairedDifference
 
 __all__ = [
     "ENGINES",
@@ -218,6 +220,8 @@ class CohortResult:
         # values (the table, the checks and the JSON all ask), again if a run's metrics change
         if self._differences is not None and self._differences[0] == values:
             return {m: dict(v) for m, v in self._differences[1].items()}
+        from ..stats import paired_difference  # scipy.stats: imported when the statistics run
+
         out = {
             metric: {
                 area: paired_difference(
@@ -599,9 +603,12 @@ def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: boo
     """
     from ..atomic import OutputSet
 
-    doc = json.dumps(result.to_dict(), indent=2, sort_keys=True, allow_nan=False) + "\n"
     out = OutputSet(out_dir, replaces=OUTPUT_FILES)
+    painter: _FigureProcess | None = None
     try:
+        if figures and result.logs:
+            painter = _FigureProcess.start(result, out)  # drawn beside the statistics and the JSON
+        doc = json.dumps(result.to_dict(), indent=2, sort_keys=True, allow_nan=False) + "\n"
         out.path("metrics.json").write_text(doc, encoding="utf-8")
         cfg = result.config
         with out.path("metrics.csv").open("w", newline="", encoding="utf-8") as fh:
@@ -625,24 +632,27 @@ def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: boo
                         )
                         wr.writerow(row)
         out.path("table1.txt").write_text(format_table1(result) + "\n", encoding="utf-8")
-        if figures and result.logs:
+        if painter is not None:
+            painter.finish()
+            painter = None
+        elif figures and result.logs:
             _write_figures(result, out)
     except BaseException:  # KeyboardInterrupt too: the previous set stays as it was
+        if painter is not None:
+            painter.stop()
         out.discard()
         raise
     written = {p.name: p for p in out.commit()}
     return [written[name] for name in OUTPUT_FILES if name in written]
 
 
-def _write_figures(result: CohortResult, out: Any) -> None:
-    """Figs. 4-6 of the representative operator into the staging folder ``out``."""
-    import matplotlib.pyplot as plt
-
+def _figure_makers(result: CohortResult) -> list[tuple[str, Any]]:
+    """``(file name, function drawing it)`` of Figs. 4-6 of the representative operator."""
     from .. import plots
 
     logs = result.logs
     t = "representative operator (operator 0)"
-    makers = [
+    makers: list[tuple[str, Any]] = [
         (
             "fig4_trajectories.png",
             lambda: plots.plot_trajectories(
@@ -660,12 +670,100 @@ def _write_figures(result: CohortResult, out: Any) -> None:
                 lambda: plots.plot_inputs(logs["proposed"], f"Inputs under the proposed method, {t}"),
             )
         )
-    for name, make in makers:
-        fig = make()
+    return makers
+
+
+def _write_figures(result: CohortResult, out: Any, only: Sequence[str] | None = None) -> None:
+    """Figs. 4-6 of the representative operator (or those named in ``only``) into the staging folder ``out``.
+
+    The figures are :class:`matplotlib.figure.Figure` s that no pyplot manages (:mod:`hcbf_qp.plots`):
+    nothing to close, and :mod:`matplotlib.pyplot` (half a second to import) is not needed.
+    """
+    from .. import plots
+
+    for name, make in _figure_makers(result):
+        if only is None or name in only:
+            plots.save_figure(make(), out.path(name))
+
+
+FIGURE_PROCESS = True
+"""Draw the figures in forked processes, one per figure, while this one computes the statistics and
+writes the JSON (Linux; elsewhere, or ``False``, in this process). The same files either way
+(tested)."""
+
+
+class _FigureProcess:
+    """:func:`_write_figures` in forked children, one per figure: the same matplotlib, the same bytes."""
+
+    def __init__(self, children: list[tuple[Any, Any]]) -> None:
+        self.children = children
+
+    @classmethod
+    def start(cls, result: CohortResult, out: Any) -> _FigureProcess | None:
+        """The children drawing into ``out``'s staging folder, or ``None`` where forking is not used."""
+        import multiprocessing as mp
+
+        if not FIGURE_PROCESS or not sys.platform.startswith("linux"):
+            return None
+        from .. import plots  # noqa: F401 - matplotlib imported once, here: the children inherit it
+
+        ctx = mp.get_context("fork")
+        children = []
         try:
-            plots.save_figure(fig, out.path(name))
-        finally:
-            plt.close(fig)
+            for name, _ in _figure_makers(result):
+                recv, send = ctx.Pipe(duplex=False)
+                proc = ctx.Process(
+                    target=_figure_child, args=(result, out, name, send), name=f"hcbf-qp {name}", daemon=True
+                )
+                proc.start()
+                send.close()
+                children.append((proc, recv))
+        except BaseException:
+            cls(children).stop()
+            raise
+        return cls(children)
+
+    def finish(self) -> None:
+        """Wait for the figures; raise the first error a child raised."""
+        errors = []
+        for proc, conn in self.children:
+            try:
+                err = conn.recv()
+            except EOFError:
+                err = RuntimeError(f"{proc.name} ended without a word (exit code {proc.exitcode})")
+            finally:
+                conn.close()
+                proc.join()
+            if err is not None:
+                errors.append(err)
+        self.children = []
+        if errors:
+            raise errors[0]
+
+    def stop(self) -> None:
+        """End the children (an error or an interrupt here)."""
+        for proc, conn in self.children:
+            proc.kill()
+            proc.join()
+            conn.close()
+        self.children = []
+
+
+def _figure_child(result: CohortResult, out: Any, name: str, conn: Any) -> None:
+    err: BaseException | None = None
+    try:
+        _write_figures(result, out, only=(name,))
+    except BaseException as e:  # handed to the parent, raised there
+        err = e
+    if err is not None:
+        import pickle
+
+        try:  # an exception that does not come back whole from pickle travels as its text
+            pickle.loads(pickle.dumps(err))
+        except Exception:
+            err = RuntimeError(f"drawing {name} failed: {type(err).__name__}: {err}")
+    conn.send(err)
+    conn.close()
 
 
 def reproduce(
