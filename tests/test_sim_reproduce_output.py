@@ -34,14 +34,12 @@ def _files(folder):
 
 @linux
 def test_figures_drawn_in_the_child_are_the_in_process_figures(cohort, tmp_path, monkeypatch):
-    monkeypatch.setattr(R, "FIGURE_PROCESS", False)
     write_results(cohort, tmp_path / "here")
     started = []
     real = R._FigureProcess.start
-    monkeypatch.setattr(R, "FIGURE_PROCESS", True)
     spy = classmethod(lambda cls, r, o: started.append(1) or real(r, o))
     monkeypatch.setattr(R._FigureProcess, "start", spy)
-    write_results(cohort, tmp_path / "child")
+    write_results(cohort, tmp_path / "child", figure_processes=True)
     assert started == [1]
     here, child = _files(tmp_path / "here"), _files(tmp_path / "child")
     assert set(here) == set(child) == set(OUTPUT_FILES)
@@ -62,12 +60,11 @@ def _die(result, out, only=None):
 def test_a_failure_in_the_child_reaches_the_caller_and_keeps_the_previous_set(cohort, tmp_path, monkeypatch,
                                                                               fail, err):
     out = tmp_path / "res"
-    monkeypatch.setattr(R, "FIGURE_PROCESS", True)
-    write_results(cohort, out)
+    write_results(cohort, out, figure_processes=True)
     before = _files(out)
     monkeypatch.setattr(R, "_write_figures", fail)
     with pytest.raises(err):
-        write_results(cohort, out)
+        write_results(cohort, out, figure_processes=True)
     assert _files(out) == before  # nothing replaced, no staging folder left
     assert not [p for p in out.iterdir() if p.name.startswith(".hcbf-staging")]
 
@@ -79,9 +76,8 @@ def test_scipy_stats_and_matplotlib_are_not_imported_with_hcbf_qp_sim_and_pyplot
         R = importlib.import_module("hcbf_qp.sim.reproduce")
         bad = [m for m in ("scipy.stats", "matplotlib") if m in sys.modules]
         assert not bad, bad
-        R.FIGURE_PROCESS = False  # in this process, to see what it imports
         res = R.run_cohort(R.CohortConfig(operators=1, seed=2))  # scipy.signal imports scipy.stats
-        R.write_results(res, {str(tmp_path / "out")!r})
+        R.write_results(res, {str(tmp_path / "out")!r})  # in this process: what it imports
         assert "matplotlib.figure" in sys.modules
         assert "matplotlib.pyplot" not in sys.modules
         print("ok")

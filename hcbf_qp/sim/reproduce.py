@@ -220,11 +220,10 @@ class CohortResult:
         # values (the table, the checks and the JSON all ask), again if a run's metrics change
         if self._differences is not None and self._differences[0] == values:
             return {m: dict(v) for m, v in self._differences[1].items()}
-        from ..stats import paired_difference  # scipy.stats: imported when the statistics run
-
+        pd = _paired_difference()  # scipy.stats: imported when the statistics run
         out = {
             metric: {
-                area: paired_difference(
+                area: pd(
                     list(values[metric, area][0]),
                     list(values[metric, area][1]),
                     label=f"{metric} {area}: proposed - simple_hsc",
@@ -301,6 +300,25 @@ class CohortResult:
             "checks": self.checks(),
             "differences": {m: {a: d.to_dict() for a, d in v.items()} for m, v in self.differences().items()},
         }
+
+
+def _paired_difference() -> Any:
+    """:func:`hcbf_qp.stats.paired_difference`, imported on first use (or what replaced it here)."""
+    g = globals()
+    if "paired_difference" not in g:
+        from ..stats import paired_difference
+
+        g["paired_difference"] = paired_difference
+    return g["paired_difference"]
+
+
+def __getattr__(name: str) -> Any:
+    """``paired_difference``, ``PairedDifference`` of :mod:`hcbf_qp.stats`, imported when first asked for."""
+    if name in ("paired_difference", "PairedDifference"):
+        from .. import stats
+
+        return getattr(stats, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _make_controller(cfg: CohortConfig, key: str) -> Proposed | SimpleHSC:
@@ -574,7 +592,9 @@ OUTPUT_FILES: tuple[str, ...] = (
 """The files a run writes into its output folder (as one set: an earlier run's are replaced)."""
 
 
-def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: bool = True) -> list[FilePath]:
+def write_results(
+    result: CohortResult, out_dir: str | FilePath, *, figures: bool = True, figure_processes: bool = False
+) -> list[FilePath]:
     """Write ``metrics.json``, ``metrics.csv``, ``table1.txt`` and (optionally) the figures to ``out_dir``.
 
     The files are written as one set (:class:`hcbf_qp.atomic.OutputSet`): into a staging folder
@@ -590,6 +610,11 @@ def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: boo
         The output folder (created if needed).
     figures : bool
         Also write Figs. 4-6 (default True).
+    figure_processes : bool
+        Draw the figures in forked child processes, one per figure, while this process computes
+        the statistics and writes the JSON (Linux only; elsewhere in this process): the same
+        files byte for byte, an error in a child raised here. Default False (:func:`reproduce`,
+        the command's path, sets it).
 
     Returns
     -------
@@ -607,7 +632,7 @@ def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: boo
     painter: _FigureProcess | None = None
     try:
         if figures and result.logs:
-            painter = _FigureProcess.start(result, out)  # drawn beside the statistics and the JSON
+            painter = _FigureProcess.start(result, out) if figure_processes else None
         doc = json.dumps(result.to_dict(), indent=2, sort_keys=True, allow_nan=False) + "\n"
         out.path("metrics.json").write_text(doc, encoding="utf-8")
         cfg = result.config
@@ -686,12 +711,6 @@ def _write_figures(result: CohortResult, out: Any, only: Sequence[str] | None = 
             plots.save_figure(make(), out.path(name))
 
 
-FIGURE_PROCESS = True
-"""Draw the figures in forked processes, one per figure, while this one computes the statistics and
-writes the JSON (Linux; elsewhere, or ``False``, in this process). The same files either way
-(tested)."""
-
-
 class _FigureProcess:
     """:func:`_write_figures` in forked children, one per figure: the same matplotlib, the same bytes."""
 
@@ -703,7 +722,7 @@ class _FigureProcess:
         """The children drawing into ``out``'s staging folder, or ``None`` where forking is not used."""
         import multiprocessing as mp
 
-        if not FIGURE_PROCESS or not sys.platform.startswith("linux"):
+        if not sys.platform.startswith("linux"):  # fork: the figures need this process's state
             return None
         from .. import plots  # noqa: F401 - matplotlib imported once, here: the children inherit it
 
@@ -774,6 +793,7 @@ def reproduce(
     progress: bool = False,
     figures: bool = True,
     engine: str = "auto",
+    figure_processes: bool = True,
 ) -> tuple[CohortResult, list[FilePath]]:
     """Run the cohort and write its results; return the result and the files written.
 
@@ -792,6 +812,9 @@ def reproduce(
         Also write Figs. 4-6 of the representative operator as PNG (default True).
     engine : {"auto", "lockstep", "lockstep_numpy", "sequential"}
         How to run the cohort (:data:`ENGINES`); the results do not depend on it.
+    figure_processes : bool
+        Draw the figures in forked processes beside the statistics (:func:`write_results`;
+        Linux); default True. The files do not depend on it.
 
     Returns
     -------
@@ -811,4 +834,4 @@ def reproduce(
     check_writable_dir(out_dir, what="out_dir")  # at once: never lose a run to a bad folder
     check_choice("engine", engine, ENGINES)
     res = run_cohort(config, jobs=jobs, progress=progress, engine=engine)
-    return res, write_results(res, out_dir, figures=figures)
+    return res, write_results(res, out_dir, figures=figures, figure_processes=figure_processes)
