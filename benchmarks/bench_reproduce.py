@@ -39,15 +39,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 _PHASES = r"""
-import importlib, inspect, json, sys, time
+import importlib, json, sys, time
 t0 = time.perf_counter(); c0 = time.process_time()
 from hcbf_qp import cli  # noqa: F401 - what the command imports first
 R = importlib.import_module("hcbf_qp.sim.reproduce")
 t1 = time.perf_counter(); c1 = time.process_time()
 res = R.run_cohort(R.CohortConfig(operators=int(sys.argv[1])))
 t2 = time.perf_counter(); c2 = time.process_time()
-kw = {"figure_processes": True} if "figure_processes" in inspect.signature(R.write_results).parameters else {}
-R.write_results(res, sys.argv[2], **kw)  # as the command does
+R.write_results(res, sys.argv[2])  # as the command does
 t3 = time.perf_counter(); c3 = time.process_time()
 print(json.dumps({"import": [t1 - t0, c1 - c0], "cohort": [t2 - t1, c2 - c1], "write": [t3 - t2, c3 - c2]}))
 """

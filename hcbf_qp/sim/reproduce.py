@@ -613,8 +613,8 @@ def write_results(
     figure_processes : bool
         Draw the figures in forked child processes, one per figure, while this process computes
         the statistics and writes the JSON (Linux only; elsewhere in this process): the same
-        files byte for byte, an error in a child raised here. Default False (:func:`reproduce`,
-        the command's path, sets it).
+        files byte for byte, an error in a child raised here. Faster where a core is idle, slower
+        where none is (more processes, each loading the fonts); default False.
 
     Returns
     -------
@@ -793,7 +793,7 @@ def reproduce(
     progress: bool = False,
     figures: bool = True,
     engine: str = "auto",
-    figure_processes: bool = True,
+    figure_processes: bool = False,
 ) -> tuple[CohortResult, list[FilePath]]:
     """Run the cohort and write its results; return the result and the files written.
 
@@ -814,7 +814,7 @@ def reproduce(
         How to run the cohort (:data:`ENGINES`); the results do not depend on it.
     figure_processes : bool
         Draw the figures in forked processes beside the statistics (:func:`write_results`;
-        Linux); default True. The files do not depend on it.
+        Linux); default False. The files do not depend on it.
 
     Returns
     -------
