@@ -8,8 +8,25 @@ objective, :math:`q = 2W(u_c - u_{ref})` change (:func:`load`). :func:`assemble`
 numbers as a validated :class:`~hcbf_qp.qp.QPProblem` (printable; :meth:`Shield.build`).
 
 Rows are equilibrated before a backend sees them: row :math:`j` is divided by
-:math:`\max(\max|a_j|, |b_j|)` (:func:`row_scale`), its slack column included, so that the
-slack stays in the row's own units and far-inactive rows do not stall interior-point solvers.
+:math:`c_j = \max(\max|a_j|, |b_j|)` (:func:`row_scale`), so that far-inactive rows do not
+stall interior-point solvers, and its slack column is in the equilibrated row's units
+(docs/slack-units.md). A soft row :math:`a_j u_b - \sigma_j \le b_j` (:math:`\sigma_j \ge 0`, in
+the row's own units, what :attr:`Solution.slack` reports) reaches the backend as
+
+.. math::
+
+    \frac{a_j}{c_j} u_b - \sigma_j' \le \frac{b_j}{c_j},\qquad \sigma_j = c_j \sigma_j',
+
+with the penalty carried over so that the problem is the same one in other variables (the same
+:math:`u_b`, the same :math:`\sigma_j`): l2 :math:`\rho\sigma^2 = (\rho c^2)\sigma'^2`, l1
+:math:`\rho(\sigma + 10^{-6}\sigma^2) = (\rho c)\sigma' + (10^{-6}\rho c^2)\sigma'^2`. Before,
+the column was :math:`-1/c_j` and :math:`\sigma` stayed in the row's own units: a slack of 200
+beside :math:`u_b \approx 2` under a weight of :math:`10^4`, which OSQP did not solve in 20,000
+iterations (``hcbf-qp crosscheck input_limited --cases 120 --seed 1``, cases 7, 64, 82); the
+same problems in :math:`\sigma'` take it about a hundred. The slack's penalty entries of ``P``
+and ``q`` therefore change with the row's scale at every step (:func:`load`);
+:func:`row_units` maps a backend's answer back to :math:`\sigma`, on which the certificate
+judges it (the problem in the rows' own units, as before).
 """
 
 from __future__ import annotations
@@ -24,7 +41,7 @@ from ..qp import QPProblem
 from .limits import InputLimits
 
 __all__ = ["L1_REG", "Layout", "assemble", "floats_fast", "load", "make_kernel", "relax_weights",
-           "row_scale", "zero_row"]
+           "row_scale", "row_units", "slack_penalty", "zero_row"]
 
 L1_REG = 1e-6
 """The quadratic regularisation of an l1 slack: :math:`\\rho(\\sigma + 10^{-6}\\sigma^2)`, P definite."""
@@ -176,13 +193,14 @@ def make_kernel(
     kern.q[:] = 0.0
     kern.G[:] = 0.0
     for col, j in enumerate(slack_rows):
-        kern.G[j, m + col] = -1.0
+        kern.G[j, m + col] = -1.0  # the slack in the equilibrated row's units (module notes)
         kern.lb[m + col] = 0.0
         kern.ub[m + col] = _INF
     kern.lb[:m] = -_INF
     kern.ub[:m] = _INF
     kern.slack_rows = slack_rows  # type: ignore[attr-defined]
     kern.slack_kind = kind  # type: ignore[attr-defined]
+    kern.slack_scales = [1.0] * ns  # type: ignore[attr-defined]  # the rows' scales c (load)
     set_weights(kern, lay, [weights[lay.row_names[j]] for j in slack_rows])
     # the one-row certificate's shortcut (no slack: P = 2 W / w_max): max|P| and a diagonal P
     kern.cert_pmax = float(np.abs(2.0 * lay.Wn).max())  # type: ignore[attr-defined]
@@ -197,22 +215,83 @@ def make_kernel(
 
 
 def set_weights(kern: Any, lay: Layout, weights: list[float]) -> None:
-    """Write the slacks' penalty weights into a kernel's ``P`` and ``q`` (and their list copies).
+    r"""Set the slacks' penalty weights of a kernel (the certificate's ``P_list``, ``q_list`` with them).
 
     Divided by ``lay.w_max`` like the rest of the objective; ``kern.slack_weights`` keeps the
-    weights themselves (the penalty reported in :attr:`Solution.slack_penalty`).
+    weights themselves (the penalty reported in :attr:`Solution.slack_penalty`). ``P_list`` and
+    ``q_list`` hold the objective in the rows' own units (slack :math:`\sigma`), on which the
+    certificate judges an answer; the kernel's own ``P`` and ``q`` get the same penalty in the
+    equilibrated rows' units (:math:`\sigma' = \sigma / c`, :func:`slack_penalty`) from
+    :func:`load`, which knows the step's row scales :math:`c`.
     """
     m = lay.m
-    for col, rho in enumerate(weights):
-        rn = rho / lay.w_max
-        if kern.slack_kind == "l2":
-            kern.P[m + col, m + col] = 2.0 * rn
-        else:
-            kern.P[m + col, m + col] = 2.0 * L1_REG * rn
-            kern.q[m + col] = rn
     kern.slack_weights = list(weights)
-    kern.P_list = kern.P.tolist()  # for the certificate
-    kern.q_list = kern.q.tolist()  # updated by load (reference objective)
+    kern.slack_rn = [rho / lay.w_max for rho in weights]
+    Pl = kern.P.tolist()
+    ql = kern.q.tolist()
+    for col, rn in enumerate(kern.slack_rn):
+        p, q = slack_penalty(rn, 1.0, kern.slack_kind)
+        Pl[m + col][m + col] = p
+        ql[m + col] = q
+    kern.P_list = Pl  # for the certificate (the rows' own units)
+    kern.q_list = ql  # updated by load (reference objective)
+    _write_penalty(kern, m)
+
+
+def slack_penalty(rho: float, c: float, kind: str) -> tuple[float, float]:
+    r"""The entries ``(P_ss, q_s)`` of a slack's penalty in the units of its row divided by ``c``.
+
+    For :math:`\sigma = c\,\sigma'`:
+
+    * l2: :math:`\rho\sigma^2 = \tfrac12 (2\rho c^2)\,\sigma'^2`: ``(2 rho c^2, 0)``;
+    * l1: :math:`\rho(\sigma + \epsilon\sigma^2) = (\rho c)\,\sigma' + \tfrac12 (2\epsilon\rho
+      c^2)\,\sigma'^2` with :math:`\epsilon` = :data:`L1_REG`: ``(2 eps rho c^2, rho c)``.
+
+    ``c = 1`` gives the penalty in the row's own units.
+
+    Parameters
+    ----------
+    rho : float
+        The penalty weight (per unit of :math:`\sigma`, the row's own units).
+    c : float
+        The row's scale (:func:`row_scale`).
+    kind : {"l2", "l1"}
+        The penalty shape.
+    """
+    if kind == "l2":
+        return 2.0 * rho * c * c, 0.0
+    return 2.0 * L1_REG * rho * c * c, rho * c
+
+
+def _write_penalty(kern: Any, m: int) -> None:
+    """The kernel's slack entries of ``P`` and ``q`` at its current row scales ``kern.slack_scales``."""
+    P, q = kern.P, kern.q
+    kind = kern.slack_kind
+    for col, (rn, c) in enumerate(zip(kern.slack_rn, kern.slack_scales)):
+        p, qs = slack_penalty(rn, c, kind)
+        P[m + col, m + col] = p
+        q[m + col] = qs
+
+
+def row_units(kern: Any, x: list[float]) -> list[float]:
+    r"""A kernel's answer with each slack :math:`\sigma'` in its row's own units, :math:`c\sigma'`.
+
+    ``x`` itself when the kernel has no slack.
+
+    Parameters
+    ----------
+    kern : QPKernel
+        The kernel that was loaded (its ``slack_scales``) and solved.
+    x : list of float
+        Its answer ``(u_b, sigma')``.
+    """
+    if not kern.slack_rows:
+        return x
+    m = len(x) - len(kern.slack_rows)
+    out = list(x)
+    for col, c in enumerate(kern.slack_scales):
+        out[m + col] = c * x[m + col]
+    return out
 
 
 def relax_weights(
@@ -281,6 +360,9 @@ def load(kern: Any, lay: Layout, rows: list[tuple[list[float], float]], ul: list
          uref: list[float] | None) -> None:
     """Write the step's numbers (rows equilibrated, bounds, reference) into a kernel's arrays.
 
+    The slacks' penalty entries of ``P`` and ``q`` are written at the rows' scales (module
+    notes), kept in ``kern.slack_scales`` for :func:`row_units`.
+
     Parameters
     ----------
     kern : QPKernel
@@ -307,9 +389,10 @@ def load(kern: Any, lay: Layout, rows: list[tuple[list[float], float]], ul: list
             sc = row_scale(a, b)
             G[j, :m] = [ak / sc for ak in a]
             h[j] = b / sc
-        for col, j in enumerate(kern.slack_rows):  # the slack stays in its row's own units
-            a, b = rows[j]
-            G[j, m + col] = -1.0 / row_scale(a, b)
+        slack_rows = kern.slack_rows
+        if slack_rows:  # the slack in the equilibrated row's units: its penalty at the row's scale
+            kern.slack_scales = [row_scale(*rows[j]) for j in slack_rows]
+            _write_penalty(kern, m)
     if uref is not None:
         d = [c - r for c, r in zip(ul, uref)]
         Wl = lay.Wnl
@@ -334,7 +417,10 @@ def assemble(
     weights: dict[str, float],
     kind: str,
 ) -> QPProblem:
-    """The step's QP as a validated :class:`~hcbf_qp.qp.QPProblem` (rows equilibrated).
+    r"""The step's QP as a validated :class:`~hcbf_qp.qp.QPProblem` (rows equilibrated).
+
+    A slack variable ``slack[<row>]`` is in its equilibrated row's units: the row's own
+    :math:`\sigma` is ``row_scale(a, b)`` times it (module notes).
 
     Parameters
     ----------
@@ -367,14 +453,9 @@ def assemble(
         h[j] = b / sc
     lb = np.full(k, -_INF)
     ub = np.full(k, _INF)
-    for col, j in enumerate(slack_rows):
-        rho = weights[lay.row_names[j]]
-        if kind == "l2":
-            P[m + col, m + col] = 2.0 * rho
-        else:
-            P[m + col, m + col] = 2.0 * L1_REG * rho
-            q[m + col] = rho
-        G[j, m + col] = -1.0 / scales[j]
+    for col, j in enumerate(slack_rows):  # the slack in the equilibrated row's units (module notes)
+        P[m + col, m + col], q[m + col] = slack_penalty(weights[lay.row_names[j]], scales[j], kind)
+        G[j, m + col] = -1.0
         lb[m + col] = 0.0
     if lay.limits is not None:
         lb[:m] = np.array(lay.limits.lower) - np.array(ul)

@@ -19,7 +19,7 @@ from ..certificate import Certificate, _certify_lists, _certify_row, _residuals2
 from ..certificate_graph import OUT as _CERT_OUT
 from ..certificate_graph import CompiledCertificate
 from ..qp import Status
-from .assemble import L1_REG, row_scale
+from .assemble import L1_REG, row_scale, row_units
 from .solution import Solution
 
 __all__ = ["closed_form", "fused", "fused_native", "fused_rows", "fused_rows_certificate", "kernel",
@@ -52,14 +52,22 @@ def kernel_certificate(
     kern: Any, x: list[float], rv: list[tuple[list[float], float]], lower: Any, upper: Any, ul: list[float],
     tol: float,
 ) -> Certificate:
-    """The certificate of a kernel's ``x`` on the step's QP, rows in their own units.
+    r"""The certificate of a kernel's ``x`` on the step's QP, rows and slacks in their own units.
+
+    The kernel solved its slacks in the equilibrated rows' units, :math:`\sigma' = \sigma / c`
+    (:mod:`~hcbf_qp.shield.assemble`); the certificate judges the same answer on the same
+    problem in the rows' own units (``kern.P_list``, ``kern.q_list``, rows ``rv`` with slack
+    columns ``-1``): :math:`\sigma = c\sigma'` (:func:`~hcbf_qp.shield.assemble.row_units`), a
+    slack bound's multiplier :math:`z_\sigma = z_{\sigma'} / c`, a row's :math:`z_j / c_j` as
+    before. A problem and its rescaled copy have the same optimum, and the residuals are those
+    of the problem the user wrote.
 
     Parameters
     ----------
     kern : QPKernel
-        The kernel solved (its ``P_list``, ``q_list``, ``slack_rows``).
+        The kernel solved (its ``P_list``, ``q_list``, ``slack_rows``, ``slack_scales``).
     x : list of float
-        Its answer ``(u_b, sigma)``.
+        Its answer ``(u_b, sigma')`` (slacks in the equilibrated rows' units).
     rv : list of (a, b)
         The step's rows as the barriers gave them.
     lower, upper : sequence of float or None
@@ -92,6 +100,7 @@ def kernel_certificate(
                 return got
     k = len(x)
     m = k - len(slack_rows)
+    x = row_units(kern, x)
     G = [list(a) + [0.0] * (k - m) for a, _ in rv]
     for col, j in enumerate(slack_rows):
         G[j][m + col] = -1.0
@@ -117,6 +126,10 @@ def kernel_certificate(
         if cc is None:
             cc = _compiled(kern, len(rv), lower, upper, lb, ub)
         zo = [zj / row_scale(a, b) for zj, (a, b) in zip(z, rv)]
+        if slack_rows and zb is not None:  # a slack bound's multiplier in the row's own units
+            zb = list(zb)
+            for col, c in enumerate(kern.slack_scales):
+                zb[m + col] /= c
         o = cc.raw(x, zo, zb if lb is not None else None, G, h, kern.q_list, lb, ub, tol, kern.P_list)
         if o[0] == 1.0:
             return cc.certificate(o, zo, zb if lb is not None else None, tol)
@@ -177,8 +190,8 @@ def kernel(
     active += [f"u_max[{i}]" for i in cert.active_upper if i < m]
     slack: dict[str, float] = {}
     penalty = 0.0
-    for col, j in enumerate(kern.slack_rows):
-        sj = max(x[m + col], 0.0)
+    for col, (j, c) in enumerate(zip(kern.slack_rows, kern.slack_scales)):
+        sj = max(c * x[m + col], 0.0)  # sigma = c sigma': the row's own units
         slack[names[j]] = sj
         rho = kern.slack_weights[col]
         penalty += rho * sj * sj if kern.slack_kind == "l2" else rho * (sj + L1_REG * sj * sj)
