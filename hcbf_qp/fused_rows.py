@@ -18,7 +18,9 @@ each read from the source's own compiled Function (``SymbolicBarrier.step_functi
 sources is rebuilt or restructured. One SX Function then chains the rows (the arithmetic of
 their ``row_values``, in the same order), each row's equilibration by
 :math:`\max(\max_k|a_{jk}|, |b_j|)` (:func:`~hcbf_qp.shield.assemble.row_scale`), the soft rows'
-slack columns (in the row's own units, weights fixed when the shield is built), the input
+slack columns (in the equilibrated row's units, the penalty at the row's scale: the conic solves
+:math:`\sigma' = \sigma / c`, :mod:`hcbf_qp.shield.assemble`; weights fixed when the shield is
+built; the answer is mapped back, :math:`\sigma = c\sigma'`, before it is certified and read), the input
 limits :math:`u_{min} - u_c \le u_b \le u_{max} - u_c` and the reference objective's
 :math:`q = 2W(u_c - u_{ref})`; an MX Function puts the conic after it, and
 ``Function.buffer()`` binds it to numpy arrays: a step is one ``struct`` pack, one trigger and
@@ -65,7 +67,7 @@ import numpy as np
 
 from .certificate_graph import OUT as CERT_OUT
 from .certificate_graph import certificate_function
-from .shield.assemble import L1_REG
+from .shield.assemble import slack_penalty
 from .solvers.base import DISCARD, quiet_stdout
 
 __all__ = ["FusedRowsQP", "fusable"]
@@ -344,12 +346,13 @@ class FusedRowsQP:
     layout : dict of str to slice
         Where each output lies in the output tuple: ``flag`` (1 regular, -1 not, 0 the graph
         did not finish), ``ok`` and ``code`` (the certificate's verdict and active-set code),
-        ``x`` (``k = m +`` soft rows), ``a`` (r*m), ``b`` (r: the rows as the sources give
-        them), then, beyond what a step reads, ``lam_a`` (r), ``lam_x`` (k), ``a_hat`` (r*m, row
-        by row), ``b_hat`` (r), ``inv_scale`` (r: the slack column of each equilibrated row is
-        ``-inv_scale``) and ``cert`` (the certificate of the answer, computed in the same call:
-        :data:`hcbf_qp.certificate_graph.OUT`, then the active flags of the rows, the lower and
-        the upper bounds).
+        ``x`` (``k = m +`` soft rows, each slack in its row's own units), ``a`` (r*m), ``b``
+        (r: the rows as the sources give them), then, beyond what a step reads, ``lam_a`` (r),
+        ``lam_x`` (k, a slack bound's in its row's own units), ``a_hat`` (r*m, row by row),
+        ``b_hat`` (r), ``inv_scale`` (r: in the rows' own units, the slack column of each
+        equilibrated row is ``-inv_scale``; the conic's is ``-1``) and ``cert`` (the
+        certificate of the answer, computed in the same call: :data:`hcbf_qp.certificate_graph.OUT`,
+        then the active flags of the rows, the lower and the upper bounds).
     n_read : int
         How many outputs a step unpacks (through ``b``).
     tol : float
@@ -400,23 +403,30 @@ class FusedRowsQP:
         for j in range(rr):
             for i in range(m):
                 A[j, i] = ah[j][i]
+        # the certificate's rows: the slack in the row's own units (column -1 / c); the conic's:
+        # in the equilibrated row's units (column -1, the penalty at the row's scale c;
+        # hcbf_qp.shield.assemble's module notes): the same problem in sigma = c sigma'
+        A_c = ca.SX(A)
         for col, j in enumerate(soft_idx):
-            A[j, m + col] = -1.0 / scs[j]
+            A[j, m + col] = -1.0
+            A_c[j, m + col] = -1.0 / scs[j]
         Wn = lay.Wn
         H = np.zeros((k, k))
         H[:m, :m] = 2.0 * Wn
         q_const = np.zeros(k)
         self.slack_weights = [float(sh.soft[sh.row_names[j]]) for j in soft_idx]
+        H_s = ca.SX(ca.DM(H))
+        g = ca.SX(ca.DM(q_const))
         for col, rho in enumerate(self.slack_weights):
             rn = rho / lay.w_max
-            if sh.slack_kind == "l2":
-                H[m + col, m + col] = 2.0 * rn
-            else:
-                H[m + col, m + col] = 2.0 * L1_REG * rn
-                q_const[m + col] = rn
+            H[m + col, m + col], q_const[m + col] = slack_penalty(rn, 1.0, sh.slack_kind)
+            H_s[m + col, m + col], g_s = slack_penalty(rn, scs[soft_idx[col]], sh.slack_kind)
+            if sh.slack_kind != "l2":
+                g[m + col] = g_s
         self.P_list = H.tolist()
+        """The certificate's Hessian (the slacks in their rows' own units)."""
         self.q_const = q_const.tolist()
-        g = ca.SX(ca.DM(q_const))
+        g_c = ca.SX(ca.DM(q_const))
         if uref is not None:
             d = uc - uref
             Wl = Wn.tolist()
@@ -425,6 +435,8 @@ class FusedRowsQP:
                 for j in range(m):
                     acc = acc + Wl[i][j] * d[j]
                 g[i] = 2.0 * acc
+                g_c[i] = g[i]
+        soft_sc = ca.vertcat(*[scs[j] for j in soft_idx]) if ns else ca.SX(0, 1)
         lbx = ca.vertcat(*lbu, *([0.0] * ns))
         ubx = ca.vertcat(*ubu, *([ca.inf] * ns))
         flat_ah = [v for a in ah for v in a]
@@ -432,10 +444,11 @@ class FusedRowsQP:
         post = ca.Function(
             f"{sh.name}_fused_rows", [zs],
             [ca.densify(A), ca.vertcat(*bh), g, lbx, ubx,
-             ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs]), ca.vertcat(*flat_a, *rows_b), flag],
+             ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs]), ca.vertcat(*flat_a, *rows_b), flag,
+             ca.densify(A_c), g_c, ca.densify(H_s), soft_sc],
         )
         zm = ca.MX.sym("zm", n_in)
-        A_m, bh_m, g_m, lbx_m, ubx_m, eq_m, own_m, flag_m = post(zm)
+        A_m, bh_m, g_m, lbx_m, ubx_m, eq_m, own_m, flag_m, Ac_m, gc_m, H_m, sc_m = post(zm)
         with _quiet(be.quiet_setup):
             qp = ca.conic(
                 f"{sh.name}_fused_rows_qp", be.plugin,
@@ -445,7 +458,11 @@ class FusedRowsQP:
                 # the general path for one it does not accept (``fallbacks["uncertified"]``)
                 {**dict(be.options), "error_on_fail": False},
             )
-        sol = qp(h=ca.DM(H), g=g_m, a=A_m, lba=-ca.inf, uba=bh_m, lbx=lbx_m, ubx=ubx_m)
+        sol = qp(h=H_m if ns else ca.DM(H), g=g_m, a=A_m, lba=-ca.inf, uba=bh_m, lbx=lbx_m, ubx=ubx_m)
+        x_o, lam_x_o = sol["x"], sol["lam_x"]
+        if ns:  # the answer in the rows' own units: sigma = c sigma', a slack bound's multiplier / c
+            x_o = ca.vertcat(x_o[:m], x_o[m:] * sc_m)
+            lam_x_o = ca.vertcat(lam_x_o[:m], lam_x_o[m:] / sc_m)
         # the certificate of the conic's answer, in the same graph (hcbf_qp.certificate_graph):
         # the general routine's residuals on the equilibrated rows, with the conic's multipliers
         box = lim is not None or ns > 0
@@ -453,11 +470,11 @@ class FusedRowsQP:
         upper = [lim is not None and i < m and bool(np.isfinite(lim.upper[i])) for i in range(k)]
         self.tol = float(sh._tol)
         cert = certificate_function(self.P_list, rr, lower, upper, box, name=f"{sh.name}_fused_rows_cert")
-        c_out = cert(ca.vertcat(sol["x"], sol["lam_a"], sol["lam_x"], ca.vec(A_m.T), bh_m, g_m, g_m, lbx_m,
+        c_out = cert(ca.vertcat(x_o, sol["lam_a"], lam_x_o, ca.vec(Ac_m.T), bh_m, gc_m, gc_m, lbx_m,
                                 ubx_m, ca.DM(H).T.reshape((k * k, 1)), self.tol))
         # what the verdict reads first (one short unpack), the rest after it
-        out = ca.vertcat(flag_m, c_out[0], c_out[CERT_OUT.index("code")], sol["x"], own_m, sol["lam_a"],
-                         sol["lam_x"], eq_m, c_out)
+        out = ca.vertcat(flag_m, c_out[0], c_out[CERT_OUT.index("code")], x_o, own_m, sol["lam_a"],
+                         lam_x_o, eq_m, c_out)
         with _quiet(be.quiet_setup):
             self.function = ca.Function(f"{sh.name}_fused_rows_step", [zm], [out])
         self._zin = np.zeros(self.function.nnz_in(0))

@@ -395,7 +395,8 @@ def test_kernel_routes_certify_with_the_solvers_multipliers_as_with_recovered_on
             continue
         got = verdict.kernel_certificate(kern, res[1], rows, lo, hi, u, sh._tol)
         blind = SimpleNamespace(P_list=kern.P_list, q_list=kern.q_list, slack_rows=kern.slack_rows,
-                                cert_pmax=kern.cert_pmax, cert_pdiag=kern.cert_pdiag)
+                                cert_pmax=kern.cert_pmax, cert_pdiag=kern.cert_pdiag,
+                                slack_scales=kern.slack_scales)
         with monkeypatch.context() as mp:
             mp.setattr("hcbf_qp.multipliers.refit_by_slack", lambda *a: None)
             want = verdict.kernel_certificate(blind, res[1], rows, lo, hi, u, sh._tol)
