@@ -76,7 +76,7 @@ import numpy as np
 from .certificate_graph import OUT as CERT_OUT
 from .certificate_graph import certificate_function
 from .fused_rows import FusedRowsQP, _quiet, coded_names, flagged_names, fusable, row_graph
-from .shield.assemble import L1_REG
+from .shield.assemble import L1_REG, slack_penalty
 from .solvers.base import DISCARD
 
 __all__ = ["HARD_ROW_OSQP_SETTINGS", "NATIVE_BACKENDS", "SCALING_OFF_MIN_EIG", "FusedNativeQP",
@@ -201,8 +201,10 @@ class FusedNativeQP:
                 regular = regular * (lowest <= bh[0])
         flag = ca.if_else(regular, 1.0, -1.0)
         A = [[ah[j][i] for i in range(m)] + [0.0] * ns for j in range(rr)]
-        for col, j in enumerate(soft_idx):
-            A[j][m + col] = -1.0 / scs[j]
+        A_c = [list(row) for row in A]  # the certificate's: the slack in its row's own units
+        for col, j in enumerate(soft_idx):  # the solver's: in the equilibrated row's units (fused_rows)
+            A[j][m + col] = -1.0
+            A_c[j][m + col] = -1.0 / scs[j]
         H = np.zeros((k, k))
         H[:m, :m] = 2.0 * lay.Wn
         q_const = np.zeros(k)
@@ -225,13 +227,20 @@ class FusedNativeQP:
                 for j in range(m):
                     acc = acc + Wl[i][j] * d[j]
                 g[i] = 2.0 * acc
+        g_c = list(g)
+        soft_pen = [slack_penalty(rho / lay.w_max, scs[j], sh.slack_kind)
+                    for rho, j in zip(self.slack_weights, soft_idx)]
+        for col, (_, qs) in enumerate(soft_pen):
+            if sh.slack_kind != "l2":
+                g[m + col] = qs
         lbx = lbu + [0.0] * ns
         ubx = ubu + [ca.inf] * ns
         self.with_bounds = lim is not None or ns > 0
         flat_ah = [v for a in ah for v in a]
         flat_a = [v for a in rows_a for v in a]
-        rest = ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b, flag)
-        self._H = H
+        rest = ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b,
+                          *[scs[j] for j in soft_idx], *[p for p, _ in soft_pen], flag)
+        self._H = H.copy()  # the solver's (slack diagonal per step), H the certificate's
         self.osqp_settings: dict[str, Any] = {}
         """OSQP only: the settings this route sets in place of the backend's (module notes)."""
         if self.solver == "osqp" and not ns and float(np.linalg.eigvalsh(lay.Wn)[0]) >= SCALING_OFF_MIN_EIG:
@@ -244,7 +253,7 @@ class FusedNativeQP:
         # the certificate's rows, objective and bounds, in its input's layout
         # (hcbf_qp.certificate_graph: G row by row, h, q, q again, lb, ub): written by this
         # Function straight into the certificate's input buffer
-        cert_rows = ca.vertcat(*[v for row in A for v in row], *bh, *g, *g, *lbx, *ubx)
+        cert_rows = ca.vertcat(*[v for row in A_c for v in row], *bh, *g_c, *g_c, *lbx, *ubx)
         if self.solver == "daqp":
             # DAQP: A row-major (r, k); bupper = [ubx; b_hat], blower = [lbx; -inf]
             outs = [ca.vertcat(*[v for row in A for v in row]), ca.vertcat(*ubx, *bh),
@@ -335,11 +344,21 @@ class FusedNativeQP:
         self._update: Any = None
         # what a step hands the solver's update: the objective only for the reference objective,
         # the lower bounds only when there are bounds (else both stay as set up)
-        self._f_arg = self._q if self.reference else None
+        self._moves = self.reference or ns > 0  # the objective changes per step (slack: with c)
+        self._f_arg = self._q if self.reference or (ns and sh.slack_kind != "l2") else None
+        # the step's slack scales c and Hessian entries (in the rest, before the flag), and the
+        # solver's slack bound multipliers (DAQP: lam = [bounds; rows], OSQP: y = [rows; bounds])
+        o_sc = rr * m + 2 * rr + rr * m + rr
+        self._soft_sc = self._rest[o_sc : o_sc + ns]
+        self._soft_hd = self._rest[o_sc + ns : o_sc + 2 * ns]
+        self._soft_diag = (np.arange(m, k), np.arange(m, k))
+        if ns and not self.one_row_certificate:
+            z0 = k + m if self.solver == "daqp" else k + rr + m
+            self._cert_zs = self.cert_in[z0 : z0 + ns]
         self._l_arg = self._l if self.with_bounds else None
         self._zeros_k = (0.0,) * k
         self._sigma = 1.0
-        self._mp = float(np.abs(H).max())
+        self._mp = self._mp0 = float(np.abs(H[:m, :m]).max()) if ns else float(np.abs(H).max())
         self.setups = 0
         self.last_time = 0.0
         self.fallbacks: Counter[str] = Counter()
@@ -465,6 +484,9 @@ class FusedNativeQP:
         if rest[-1] != 1.0:
             fb["irregular" if rest[-1] == -1.0 else "solver"] += 1
             return None
+        if self.soft_idx:  # the slacks' penalty at the step's row scales (fused_rows, assemble)
+            self._H[self._soft_diag] = self._soft_hd
+            self._mp = max(self._mp0, float(self._soft_hd.max()))
         out = self._daqp() if self.solver == "daqp" else self._osqp()
         self.last_time = _perf() - t0
         if out is None:
@@ -513,6 +535,11 @@ class FusedNativeQP:
             lam_a, lam_x = ci[k : k + rr], ci[k + rr : 2 * k + rr]
         return (*ci[:k], *lam_a, *lam_x, *self._rest.tolist())
 
+    def _row_units(self) -> None:
+        """The solver's slacks and their bound multipliers in the rows' own units (sigma = c sigma')."""
+        self._cert_xs *= self._soft_sc
+        self._cert_zs /= self._soft_sc
+
     def _daqp(self) -> tuple[float, ...] | None:
         model = self._ws
         try:
@@ -520,7 +547,8 @@ class FusedNativeQP:
                 if self._setup_daqp() < 0:
                     return None
                 model = self._ws
-            elif self._update(f=self._f_arg, A=self._A2, bupper=self._u, blower=self._l_arg) < 0:
+            elif self._update(H=self._H.copy() if self.soft_idx else None, f=self._f_arg, A=self._A2,
+                              bupper=self._u, blower=self._l_arg) < 0:
                 self._ws = None  # refused (e.g. a degenerate row): set up afresh next time
                 return None
             xa, _, exitflag, info = model.solve()
@@ -532,6 +560,8 @@ class FusedNativeQP:
         if self.certificate is not None:  # into the certificate's input: x, then lam = [bounds; rows]
             self._cert_x[:] = xa
             self._cert_z[:] = info["lam"]
+            if self.soft_idx:
+                self._row_units()
             return ()
         xl = xa.tolist()
         if not _isfinite(sum(xl)):
@@ -548,7 +578,7 @@ class FusedNativeQP:
             if self._ws is None:
                 self._setup_osqp()
                 raw = self._raw
-            elif raw is not None and not self.reference:
+            elif raw is not None and not self._moves:
                 if (raw.update_data_vec(q=None, l=self._l_arg, u=self._u)
                         or raw.update_data_mat(P_x=None, P_i=None, A_x=self._A, A_i=None)):
                     self._ws = None  # OSQP refused the data (its nonzero flag): set up afresh next time
@@ -578,6 +608,8 @@ class FusedNativeQP:
                 self._cert_y[:] = y
             else:
                 np.divide(y, self._sigma, out=self._cert_y)
+            if self.soft_idx:
+                self._row_units()
             return ()
         xl = xa.tolist()
         if not _isfinite(sum(xl)):
@@ -594,18 +626,19 @@ class FusedNativeQP:
         Returns True when OSQP refused the data (a nonzero flag of its compiled update).
         """
         Px = None
-        if self.reference:
+        if self._moves:
+            soft = bool(self.soft_idx)  # the slack's Hessian entries moved with the row's scale
             sigma = self._sigma_now()
-            if sigma != self._sigma:
+            if sigma != self._sigma or soft:
                 self._sigma = sigma
                 self._Px = self._H[self._P_rows, self._P_cols] * sigma
                 Px = self._Px
             np.multiply(self._q, sigma, out=self._qs)
         if raw is not None:
-            return bool(raw.update_data_vec(q=self._qs if self.reference else None, l=self._l_arg, u=self._u)
+            return bool(raw.update_data_vec(q=self._qs if self._moves else None, l=self._l_arg, u=self._u)
                         or raw.update_data_mat(P_x=Px, P_i=None, A_x=self._A, A_i=None))
         kw: dict[str, Any] = {"u": self._u, "Ax": self._A}
-        if self.reference:
+        if self._moves:
             kw["q"] = self._qs
         if self.with_bounds:
             kw["l"] = self._l
