@@ -253,7 +253,8 @@ class FusedNativeQP:
         # the certificate's rows, objective and bounds, in its input's layout
         # (hcbf_qp.certificate_graph: G row by row, h, q, q again, lb, ub): written by this
         # Function straight into the certificate's input buffer
-        cert_rows = ca.vertcat(*[v for row in A_c for v in row], *bh, *g_c, *g_c, *lbx, *ubx)
+        cert_rows = ca.vertcat(*[v for row in A_c for v in row], *bh, *g_c, *g_c, *lbx, *ubx,
+                               *[scs[j] for j in soft_idx])  # then the soft rows' scales
         if self.solver == "daqp":
             # DAQP: A row-major (r, k); bupper = [ubx; b_hat], blower = [lbx; -inf]
             outs = [ca.vertcat(*[v for row in A for v in row]), ca.vertcat(*ubx, *bh),
@@ -303,13 +304,13 @@ class FusedNativeQP:
             box = lim is not None or ns > 0
             self.tol = float(sh._tol)
             with _quiet(bool(getattr(be, "quiet_setup", True))):
-                self.certificate = _native_certificate(self.P_list, rr, lower, upper, box, self.solver,
+                self.certificate = _native_certificate(self.P_list, rr, lower, upper, box, self.solver, ns,
                                                        f"{sh.name}_fused_native_cert")
                 cbuf, ctrig = self.certificate.buffer()
             self.cert_in = np.zeros(self.certificate.nnz_in(0))
             self.cert_out = np.zeros(self.certificate.nnz_out(0))
             at = 2 * k + rr
-            n_rows = rr * k + rr + 4 * k
+            n_rows = rr * k + rr + 4 * k + ns
             self._cert_rows = self.cert_in[at : at + n_rows]  # a view: the rows Function writes here
             self.cert_in[at + n_rows : at + n_rows + k * k] = H.ravel()
             self.cert_in[-1] = self.tol
@@ -346,15 +347,12 @@ class FusedNativeQP:
         # the lower bounds only when there are bounds (else both stay as set up)
         self._moves = self.reference or ns > 0  # the objective changes per step (slack: with c)
         self._f_arg = self._q if self.reference or (ns and sh.slack_kind != "l2") else None
-        # the step's slack scales c and Hessian entries (in the rest, before the flag), and the
-        # solver's slack bound multipliers (DAQP: lam = [bounds; rows], OSQP: y = [rows; bounds])
+        # the step's slack scales c and Hessian entries (in the rest, before the flag)
         o_sc = rr * m + 2 * rr + rr * m + rr
         self._soft_sc = self._rest[o_sc : o_sc + ns]
         self._soft_hd = self._rest[o_sc + ns : o_sc + 2 * ns]
-        self._soft_diag = (np.arange(m, k), np.arange(m, k))
-        if ns and not self.one_row_certificate:
-            z0 = k + m if self.solver == "daqp" else k + rr + m
-            self._cert_zs = self.cert_in[z0 : z0 + ns]
+        self._px_diag: list[int] = []  # OSQP: where the slacks' diagonal lies in P_x (set up)
+
         self._l_arg = self._l if self.with_bounds else None
         self._zeros_k = (0.0,) * k
         self._sigma = 1.0
@@ -401,6 +399,8 @@ class FusedNativeQP:
         import scipy.sparse as spa
 
         k, rr = self.k, self.r
+        if self.soft_idx:  # the slacks' Hessian entries at this step's row scales
+            self._mp = max(self._mp0, max(self._soft_hd.tolist()))
         sigma = self._sigma_now()
         self._sigma = sigma
         rows, cols = [], []
@@ -409,6 +409,8 @@ class FusedNativeQP:
                 rows.append(i)
                 cols.append(j)
         self._P_rows, self._P_cols = np.array(rows), np.array(cols)
+        diag = {i: t for t, (i, j) in enumerate(zip(rows, cols)) if i == j}
+        self._px_diag = [diag[i] for i in range(self.m, k)]
         self._Px = self._H[self._P_rows, self._P_cols] * sigma
         P = spa.csc_matrix((self._Px.copy(), self._P_rows.copy(),
                             np.concatenate([[0], np.cumsum(np.arange(1, k + 1))])), shape=(k, k))
@@ -485,8 +487,9 @@ class FusedNativeQP:
             fb["irregular" if rest[-1] == -1.0 else "solver"] += 1
             return None
         if self.soft_idx:  # the slacks' penalty at the step's row scales (fused_rows, assemble)
-            self._H[self._soft_diag] = self._soft_hd
-            self._mp = max(self._mp0, float(self._soft_hd.max()))
+            H = self._H
+            for i, v in enumerate(self._soft_hd.tolist(), self.m):
+                H[i, i] = v
         out = self._daqp() if self.solver == "daqp" else self._osqp()
         self.last_time = _perf() - t0
         if out is None:
@@ -533,12 +536,11 @@ class FusedNativeQP:
             lam_a, lam_x = ci[2 * k : 2 * k + rr], ci[k : 2 * k]
         else:
             lam_a, lam_x = ci[k : k + rr], ci[k + rr : 2 * k + rr]
-        return (*ci[:k], *lam_a, *lam_x, *self._rest.tolist())
-
-    def _row_units(self) -> None:
-        """The solver's slacks and their bound multipliers in the rows' own units (sigma = c sigma')."""
-        self._cert_xs *= self._soft_sc
-        self._cert_zs /= self._soft_sc
+        x = ci[:k]
+        for col, c in enumerate(self._soft_sc.tolist(), self.m):  # the slacks in their rows' own units
+            x[col] *= c
+            lam_x[col] /= c
+        return (*x, *lam_a, *lam_x, *self._rest.tolist())
 
     def _daqp(self) -> tuple[float, ...] | None:
         model = self._ws
@@ -560,8 +562,6 @@ class FusedNativeQP:
         if self.certificate is not None:  # into the certificate's input: x, then lam = [bounds; rows]
             self._cert_x[:] = xa
             self._cert_z[:] = info["lam"]
-            if self.soft_idx:
-                self._row_units()
             return ()
         xl = xa.tolist()
         if not _isfinite(sum(xl)):
@@ -608,8 +608,6 @@ class FusedNativeQP:
                 self._cert_y[:] = y
             else:
                 np.divide(y, self._sigma, out=self._cert_y)
-            if self.soft_idx:
-                self._row_units()
             return ()
         xl = xa.tolist()
         if not _isfinite(sum(xl)):
@@ -626,20 +624,29 @@ class FusedNativeQP:
         Returns True when OSQP refused the data (a nonzero flag of its compiled update).
         """
         Px = None
-        if self._moves:
-            soft = bool(self.soft_idx)  # the slack's Hessian entries moved with the row's scale
+        q = None
+        if self.reference:
+            if self.soft_idx:
+                self._mp = max(self._mp0, max(self._soft_hd.tolist()))
             sigma = self._sigma_now()
-            if sigma != self._sigma or soft:
+            if sigma != self._sigma:
                 self._sigma = sigma
                 self._Px = self._H[self._P_rows, self._P_cols] * sigma
                 Px = self._Px
-            np.multiply(self._q, sigma, out=self._qs)
+        if self.soft_idx:  # the slacks' Hessian entries moved with the rows' scales (the set-up's sigma)
+            Px = self._Px
+            s = self._sigma
+            for t, v in zip(self._px_diag, self._soft_hd.tolist()):
+                Px[t] = v * s
+        if self._f_arg is not None:  # the reference objective, an l1 slack's gradient
+            np.multiply(self._q, self._sigma, out=self._qs)
+            q = self._qs
         if raw is not None:
-            return bool(raw.update_data_vec(q=self._qs if self._moves else None, l=self._l_arg, u=self._u)
+            return bool(raw.update_data_vec(q=q, l=self._l_arg, u=self._u)
                         or raw.update_data_mat(P_x=Px, P_i=None, A_x=self._A, A_i=None))
         kw: dict[str, Any] = {"u": self._u, "Ax": self._A}
-        if self._moves:
-            kw["q"] = self._qs
+        if q is not None:
+            kw["q"] = q
         if self.with_bounds:
             kw["l"] = self._l
         if Px is not None:
@@ -649,22 +656,34 @@ class FusedNativeQP:
 
 
 def _native_certificate(
-    P: list[list[float]], r: int, lower: list[bool], upper: list[bool], box: bool, solver: str, name: str,
+    P: list[list[float]], r: int, lower: list[bool], upper: list[bool], box: bool, solver: str, ns: int,
+    name: str,
 ) -> ca.Function:
-    """:func:`~hcbf_qp.certificate_graph.certificate_function` with the multipliers in the solver's order.
+    r""":func:`~hcbf_qp.certificate_graph.certificate_function` with the multipliers in the solver's order.
 
     The input is the certificate's (``[x, z, z_box, G, h, q, q, lb, ub, P, tol]``) with the
     multipliers as the solver gives them, so that a step copies them in one slice: DAQP's
     ``lam = [bounds (k); rows (r)]``, OSQP's ``y = [rows (r); bounds (k)]`` (the certificate's
-    own order). The symbols are only permuted: the arithmetic is the certificate's, to the bit.
+    own order), and the ``ns`` soft rows' scales :math:`c` after ``ub``: the solver's slacks
+    :math:`\sigma'` (in the equilibrated rows' units) are judged as :math:`\sigma = c\sigma'`,
+    their bound multipliers as :math:`z/c`, on the problem in the rows' own units (``G``, ``q``,
+    ``P`` as given). The symbols are only permuted and the slacks mapped: the arithmetic is the
+    certificate's, to the bit.
     """
     k = len(P)
+    m = k - ns
     inner = certificate_function(P, r, lower, upper, box, name=f"{name}_inner")
-    v = ca.SX.sym("v", inner.nnz_in(0))
-    if solver == "daqp":
-        w = ca.vertcat(v[:k], v[2 * k : 2 * k + r], v[k : 2 * k], v[2 * k + r :])
-    else:
-        w = v
+    n_in = inner.nnz_in(0)
+    v = ca.SX.sym("v", n_in + ns)
+    at_sc = 2 * k + r + r * k + r + 4 * k  # the scales follow ub
+    sc = v[at_sc : at_sc + ns]
+    x = ca.vertcat(v[:m], v[m:k] * sc) if ns else v[:k]
+    if solver == "daqp":  # lam = [bounds; rows] -> z (rows), z_box (bounds)
+        zb = ca.vertcat(v[k : k + m], v[k + m : 2 * k] / sc) if ns else v[k : 2 * k]
+        mult = ca.vertcat(v[2 * k : 2 * k + r], zb)
+    else:  # y = [rows; bounds]
+        mult = ca.vertcat(v[k : k + r + m], v[k + r + m : 2 * k + r] / sc) if ns else v[k : 2 * k + r]
+    w = ca.vertcat(x, mult, v[2 * k + r : at_sc], v[at_sc + ns :])
     return ca.Function(name, [v], [inner(w)])
 
 

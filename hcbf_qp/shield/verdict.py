@@ -420,9 +420,9 @@ def fused_native(sh: Any, o: tuple[float, ...], ul: list[float], uref: list[floa
     if k > m:
         names = sh.row_names
         l2 = sh.slack_kind == "l2"
-        xs = f._cert_xs.tolist()
-        for col, j in enumerate(f.soft_idx):
-            sj = max(xs[col], 0.0)
+        xs = f._cert_xs.tolist()  # the solver's sigma' (equilibrated rows' units): sigma = c sigma'
+        for col, (j, c) in enumerate(zip(f.soft_idx, f._soft_sc.tolist())):
+            sj = max(c * xs[col], 0.0)
             slack[names[j]] = sj
             rho = f.slack_weights[col]
             penalty += rho * sj * sj if l2 else rho * (sj + L1_REG * sj * sj)
