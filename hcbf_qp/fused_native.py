@@ -356,7 +356,7 @@ class FusedNativeQP:
         self._l_arg = self._l if self.with_bounds else None
         self._zeros_k = (0.0,) * k
         self._sigma = 1.0
-        self._mp = self._mp0 = float(np.abs(H[:m, :m]).max()) if ns else float(np.abs(H).max())
+        self._mp = float(np.abs(H).max())  # the objective's scale: its slacks in their rows' own units
         self.setups = 0
         self.last_time = 0.0
         self.fallbacks: Counter[str] = Counter()
@@ -399,8 +399,6 @@ class FusedNativeQP:
         import scipy.sparse as spa
 
         k, rr = self.k, self.r
-        if self.soft_idx:  # the slacks' Hessian entries at this step's row scales
-            self._mp = max(self._mp0, max(self._soft_hd.tolist()))
         sigma = self._sigma_now()
         self._sigma = sigma
         rows, cols = [], []
@@ -434,8 +432,17 @@ class FusedNativeQP:
         self.setups += 1
 
     def _sigma_now(self) -> float:
-        q = self._q
-        mq = float(max(abs(v) for v in q.tolist())) if q.size else 0.0
+        """OSQP's objective scale, from the objective with its slacks in their rows' own units.
+
+        The slacks' entries move with the rows' scales at every step; the scale the problem had
+        before they moved into the equilibrated rows' units keeps OSQP's set-up (and its Ruiz
+        scaling equilibrates the rest), where a scale following the rows changed it on a third
+        of the steps and one far row set it to 1e-19.
+        """
+        ql = self._q.tolist()
+        if self.soft_idx:
+            ql[self.m :] = self.q_const[self.m :]
+        mq = float(max(abs(v) for v in ql)) if ql else 0.0
         return _osqp_sigma(self._mp, mq)
 
     # -- one step ----------------------------------------------------------------------
@@ -626,18 +633,16 @@ class FusedNativeQP:
         Px = None
         q = None
         if self.reference:
-            if self.soft_idx:
-                self._mp = max(self._mp0, max(self._soft_hd.tolist()))
             sigma = self._sigma_now()
             if sigma != self._sigma:
                 self._sigma = sigma
                 self._Px = self._H[self._P_rows, self._P_cols] * sigma
                 Px = self._Px
-        if self.soft_idx:  # the slacks' Hessian entries moved with the rows' scales (the set-up's sigma)
+        if self.soft_idx:  # the slacks' Hessian entries moved with the rows' scales
             Px = self._Px
-            s = self._sigma
+            sigma = self._sigma
             for t, v in zip(self._px_diag, self._soft_hd.tolist()):
-                Px[t] = v * s
+                Px[t] = v * sigma
         if self._f_arg is not None:  # the reference objective, an l1 slack's gradient
             np.multiply(self._q, self._sigma, out=self._qs)
             q = self._qs
