@@ -253,3 +253,27 @@ def test_certificate_refuses_a_wrong_answer_on_a_relaxed_qp():
         if any(c != 1.0 for c in kern.slack_scales):
             assert not verdict.kernel_certificate(kern, x_of(sol.u_b, units=False), rv, lo, hi, ul, tol).ok
     assert n >= 60, n
+
+
+@pytest.mark.skipif("osqp_native" not in AVAILABLE, reason="needs osqp")
+@pytest.mark.parametrize("kind", ["soft_l2", "soft_l1_two_rows"])
+def test_osqp_fused_soft_rows_after_a_far_row(kind):
+    """The slacks' Hessian entries move with the rows' scales (c^2): a first step whose row is far
+    (c ~ 1e8) must not fix OSQP's objective scale for the steps after it (a scale taken from it,
+    1e-19, sent most of them to the general path); the answers are the general path's."""
+    from test_fused_rows import make
+
+    sh, ref, argf = make(kind, "osqp_native")
+    args = argf(np.random.default_rng(3), 120)
+    x, u, p, r = args[0]
+    sh.step(x, u, {**p, "alpha": 1e4}, r)  # far inside the disc: b ~ 1e8
+    fused = 0
+    for a in args:
+        s1, s2 = sh.step(*a), ref.step(*a)
+        fused += s1.message == "fused"
+        if s1.status is Status.OPTIMAL and s2.status is Status.OPTIMAL:
+            tol = 100 * sh.tolerance * max(1.0, float(np.abs(s2.u_b).max()))
+            assert np.abs(s1.u_b - s2.u_b).max() <= tol
+            for k, v in s2.slack.items():
+                assert abs(s1.slack[k] - v) <= 100 * sh.tolerance * max(1.0, v)
+    assert fused >= 115, (fused, sh._fused.fallbacks)
