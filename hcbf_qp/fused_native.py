@@ -8,7 +8,9 @@ the rest of the same step: one SX Function, built once from the same row express
 ``row_values``), computes
 
 * each row :math:`(a_j, b_j)` and its equilibration by :math:`s_j = \max(\max_k|a_{jk}|, |b_j|)`
-  (:func:`~hcbf_qp.shield.assemble.row_scale`), the soft rows' slack columns :math:`-1/s_j`,
+  (:func:`~hcbf_qp.shield.assemble.row_scale`), the soft rows' slack columns :math:`-1` (in the
+  equilibrated rows' units: the slack's Hessian entry and l1 gradient at the row's scale, written
+  into the solver per step, docs/slack-units.md),
 * the input limits :math:`u_{min} - u_c \le u_b \le u_{max} - u_c` and, for the reference
   objective, :math:`q = 2 W_n (u_c - u_{ref})`,
 * a regularity flag (rows and terms finite, no zero row :math:`0\cdot u_b \le b < 0`, a region row
