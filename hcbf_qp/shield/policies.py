@@ -15,7 +15,7 @@ import numpy as np
 
 from .._validate import as_float_list
 from ..errors import InfeasibleError, InvalidInputError, SolverError
-from ..qp import Status
+from ..qp import QPProblem, Status
 from . import verdict
 from .assemble import load, relax_weights, set_weights
 from .solution import Solution
@@ -141,8 +141,14 @@ def _polished(
     """The relaxed answer polished on its active set when that one certifies, else unchanged."""
     from ..solvers.verdict import polish
 
+    prob = kern.problem()
+    sc = max(float(np.abs(prob.P).max()), float(np.abs(prob.q).max()))
+    if sc > 1.0:  # the objective at unit scale (the minimiser unchanged): the KKT solve of the
+        # active set is then exact to rounding of x, not of the penalty's gradient (rho c ~ 1e6:
+        # a slack 3e-10 off its row, zeroing_sampled's stress scenario on casadi_daqp)
+        prob = QPProblem._trusted(prob.P / sc, prob.q / sc, prob.G, prob.h, prob.lb, prob.ub)
     try:
-        got = polish(kern.problem(), np.array(res[1]), None, None, None)
+        got = polish(prob, np.array(res[1]), None, None, None)
     except Exception:  # pragma: no cover - a singular KKT system: keep the solver's answer
         return res, cert
     if got is None:
