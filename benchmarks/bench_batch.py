@@ -40,7 +40,11 @@ import numpy as np
 from hcbf_qp import atomic
 from hcbf_qp.barrier import SymbolicBarrier, ZeroingBarrier
 from hcbf_qp.batch import BatchShield, _RawRows, solve_batch
-from hcbf_qp.dynamics import single_integrator
+from hcbf_qp.classk import Rational
+from hcbf_qp.clf import LyapunovRow
+from hcbf_qp.dynamics import double_integrator, single_integrator
+from hcbf_qp.formulation.sources import Renamed
+from hcbf_qp.hocbf import HighOrderBarrier
 from hcbf_qp.region import circle
 from hcbf_qp.region_law_batch import JIT_AFTER
 from hcbf_qp.shield import Shield
@@ -59,6 +63,57 @@ def feasible(rng: np.random.Generator, N: int, r: int, m: int = 2) -> tuple[np.n
     return A, b, uc
 
 
+def kinds(rng, N, shields, inputs, zb, law, circle_in) -> None:
+    """The other row kinds (issue 12): a high-order barrier, a CLF row, a non-linear class-K,
+    ``Renamed``, and several of them with box limits."""
+    X, UC, prm, rts = circle_in
+    # a double integrator (position, velocity; acceleration input) around round obstacles
+    di = double_integrator(2)
+    obst = {}
+    obst[1] = SymbolicBarrier(lambda x, c1: ca.sumsqr(x[:2] - c1) - 0.25, di, {"c1": 2}, constant=("c1",),
+                              name="obstacle1")
+    obst[2] = SymbolicBarrier(lambda x, c2: ca.sumsqr(x[:2] - c2) - 0.25, di, {"c2": 2}, constant=("c2",),
+                              name="obstacle2")
+    ho1 = HighOrderBarrier(obst[1], [1.0, 2.0])
+    ho2 = HighOrderBarrier(obst[2], [1.0, 2.0])
+    Xd = np.c_[rng.uniform(-3.0, 3.0, size=(N, 2)), rng.normal(scale=0.3, size=(N, 2))]
+    c1 = rng.uniform(-3.0, 3.0, size=(N, 2))
+    c2 = rng.uniform(-3.0, 3.0, size=(N, 2))
+    UCd = rng.normal(size=(N, 2))
+    # states outside both obstacles with psi_1 >= 0 (inside the safe set of the chain)
+    for c in (c1, c2):
+        e = Xd[:, :2] - c
+        dist = np.sqrt((e * e).sum(axis=1))
+        near = dist < 0.7
+        Xd[near, :2] = c[near] + e[near] / dist[near, None] * 0.7
+        e = Xd[:, :2] - c
+        Xd[:, 2:] -= np.minimum(0.0, (e * Xd[:, 2:]).sum(axis=1))[:, None] * e / (e * e).sum(axis=1)[:, None]
+    clf = SymbolicBarrier(lambda x, g: ca.sumsqr(x - g), single_integrator(2), {"g": 2}, constant=("g",),
+                          name="clf")
+    goal = rng.normal(size=(N, 2))
+    ren = Renamed(law, {"alpha": "alpha_x"})
+    prm_ren = {"x_h": prm["x_h"], "alpha_x": prm["alpha"]}
+    rts_ren = {"x_h": rts["x_h"], "alpha_x": rts["alpha"]}
+    lim_d = ([-4.0, -4.0], [4.0, 4.0])
+    new = {
+        "`BatchShield`, `HighOrderBarrier` order 2": (
+            Shield(ho1, backend="closed_form"), (Xd, UCd, {"c1": c1}, {})),
+        "`BatchShield`, `LyapunovRow` (hard)": (
+            Shield(LyapunovRow(clf, 1.0), backend="closed_form"), (X, UC, {"g": goal}, {})),
+        "`BatchShield`, zeroing barrier, `Rational` class-K": (
+            Shield(ZeroingBarrier(zb, Rational(1.0, 0.5)), backend="closed_form"), (X, UC, prm, rts)),
+        "`BatchShield`, `Renamed` circle `RegionLaw`": (
+            Shield(ren, backend="closed_form"), (X, UC, prm_ren, rts_ren)),
+        "`BatchShield`, `HighOrderBarrier` order 2 + box": (
+            Shield(ho1, input_limits=lim_d, backend="casadi_daqp"), (Xd, UCd, {"c1": c1}, {})),
+        "`BatchShield`, 2 `HighOrderBarrier` order 2 + box": (
+            Shield([ho1, ho2], input_limits=lim_d, backend="casadi_daqp"), (Xd, UCd, {"c1": c1, "c2": c2}, {})),
+    }
+    for name, (sh, args) in new.items():
+        shields[name] = BatchShield(sh)
+        inputs[name] = args
+
+
 def timed(f) -> float:
     """CPU seconds of this process for ``f()`` (one thread: a core's time, whatever else runs)."""
     t0 = time.process_time()
@@ -71,6 +126,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer states and repeats; writes nothing")
     ap.add_argument("--repeats", type=int, default=7, help="interleaved repeats per case")
     ap.add_argument("--readme", action="store_true", help="rewrite the README's rows between the markers")
+    ap.add_argument("--only", default="", help="time only the cases whose label contains this text "
+                    "(and the baseline); writes nothing")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
     N = 20_000 if args.quick else 200_000
@@ -112,6 +169,7 @@ def main() -> None:
     rtsb = {"x_h": 0.3 * rts["x_h"], "alpha": 0.3 * rts["alpha"]}
     inputs = {name: (X, UC, prm, rts) for name in shields}
     inputs["`BatchShield`, circle `RegionLaw` + box"] = (Xb, UCb, prm, rtsb)
+    kinds(rng, N, shields, inputs, zb, law, (X, UC, prm, rts))
     region_args = [
         (X[n].tolist(), UC[n].tolist(), {"x_h": prm["x_h"][n].tolist(), "alpha": float(prm["alpha"][n])},
          {"x_h": rts["x_h"][n].tolist(), "alpha": float(rts["alpha"][n])})
@@ -132,6 +190,10 @@ def main() -> None:
 
     steps = {"Shield.step, closed form": step_cf, "Shield.step, 4 rows + box": step_qp,
              "Shield.step, circle `RegionLaw`": step_region}
+    if args.only:
+        cases = {k: v for k, v in cases.items() if args.only in k}
+        shields = {k: v for k, v in shields.items() if args.only in k}
+        steps = {k: v for k, v in steps.items() if args.only in k}
     names = [*cases, *shields, *steps]
     rate: dict[str, list[float]] = {k: [] for k in names}
     ratio: dict[str, list[float]] = {k: [] for k in rate}
@@ -190,7 +252,7 @@ def main() -> None:
             f"(load average {os.getloadavg()[0]:.1f} at the end).")
     table = head + "\n\n" + "\n".join(lines) + "\n"
     print(table)
-    if not args.quick:
+    if not (args.quick or args.only):
         atomic.write_text(ROOT / "docs" / "speed-batch.md", "# Batched shield speed (written by "
                           "`benchmarks/bench_batch.py`)\n\n" + table)
         if args.readme:
