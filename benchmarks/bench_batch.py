@@ -107,7 +107,8 @@ def kinds(rng, N, shields, inputs, zb, law, circle_in) -> None:
         "`BatchShield`, `HighOrderBarrier` order 2 + box": (
             Shield(ho1, input_limits=lim_d, backend="casadi_daqp"), (Xd, UCd, {"c1": c1}, {})),
         "`BatchShield`, 2 `HighOrderBarrier` order 2 + box": (
-            Shield([ho1, ho2], input_limits=lim_d, backend="casadi_daqp"), (Xd, UCd, {"c1": c1, "c2": c2}, {})),
+            Shield([ho1, ho2], input_limits=lim_d, backend="casadi_daqp"),
+            (Xd, UCd, {"c1": c1, "c2": c2}, {})),
     }
     for name, (sh, args) in new.items():
         shields[name] = BatchShield(sh)

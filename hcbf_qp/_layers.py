@@ -44,6 +44,7 @@ LAYERS: tuple[Layer, ...] = (
             "hcbf_qp.clf", "hcbf_qp.vehicles", "hcbf_qp.symbolic", "hcbf_qp.reldeg",
             "hcbf_qp._params", "hcbf_qp.barrier_eval", "hcbf_qp.barrier_batch", "hcbf_qp.constraint_row",
             "hcbf_qp.first_order", "hcbf_qp.region_law", "hcbf_qp.region_result", "hcbf_qp.region_law_batch",
+            "hcbf_qp.batch_map",
         ),
     ),
     Layer(

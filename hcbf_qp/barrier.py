@@ -269,7 +269,7 @@ class SymbolicBarrier(FromRecipe):
         rsyms = {k: ca.SX.sym(f"{k}_dot", spec[k]) for k in self.varying}
         self.rate_symbols = rsyms
         self._build(expr, x, syms, rsyms, sys)
-        self._batch: dict[str, tuple[Any, Any, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._batch: dict[str, Any] = {}  # mode -> barrier_batch._BarrierMap
         self.batch_info: dict[str, Any] = {}
 
     # -- compilation (construction only) ------------------------------------

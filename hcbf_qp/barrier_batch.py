@@ -4,13 +4,16 @@ The barrier's packed step Function is mapped over chunks of 2048 states with
 ``casadi.Function.map`` and, by default, JIT-compiled with the system C compiler (``"auto"``
 falls back to CasADi's virtual machine, ``"serial"``, when no compiler works). The states are
 bound in place, per-state parameters copied into a bound chunk buffer, and a reduced sum output
-of the map flags a non-finite value at no extra cost. :meth:`SymbolicBarrier.batch` calls
-``_batch`` here; :data:`BATCH_MODES` is re-exported by :mod:`hcbf_qp.barrier`.
+of the map flags a non-finite value at no extra cost. The compiled map is shared; each thread
+binds its own buffers (:mod:`hcbf_qp.batch_map`), so concurrent batches need no lock.
+:meth:`SymbolicBarrier.batch` calls ``_batch`` here; :data:`BATCH_MODES` is re-exported by
+:mod:`hcbf_qp.barrier`.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -20,6 +23,7 @@ import numpy as np
 from ._params import _as_mapping, _batch_values, _check_keys
 from ._validate import as_array, check_choice
 from .barrier_eval import BarrierBatch
+from .batch_map import BUILD_LOCK
 from .dynamics import _bind_arg, _bind_res, _jit_options
 from .errors import CompilerNotAvailableError, InvalidInputError, ShapeError
 
@@ -40,55 +44,87 @@ _CHUNK = 2048
 _isfinite = math.isfinite
 
 
+class _BarrierMap:
+    """A barrier's mapped step Function for one mode; every thread has its own bound buffers.
+
+    ``function`` is built once (compiled to C for ``"jit"``); :meth:`buffers` gives this
+    thread's ``(buffer, trigger, Z, Xpad, flag)`` (:mod:`hcbf_qp.batch_map`: a shared
+    ``FunctionBuffer`` would let two threads bind each other's arrays).
+    """
+
+    def __init__(self, function: Any, n: int, nz: int) -> None:
+        self.function = function
+        self._n, self._nz = n, nz
+        self._local = threading.local()
+
+    def buffers(self) -> tuple[Any, Any, np.ndarray, np.ndarray, np.ndarray]:
+        """The calling thread's buffer, trigger, parameter chunk ``Z``, padded states and flag."""
+        got: tuple[Any, Any, np.ndarray, np.ndarray, np.ndarray] | None = getattr(self._local, "b", None)
+        if got is None:
+            Z = np.zeros((_CHUNK, self._nz - self._n))
+            Xpad = np.zeros((_CHUNK, self._n))
+            flag = np.zeros(1)
+            buf, trigger = self.function.buffer()
+            _bind_arg(buf, 1, Z)
+            _bind_res(buf, 1, flag)
+            got = (buf, trigger, Z, Xpad, flag)
+            self._local.b = got
+        return got
+
+
 def _batch_function(bar: SymbolicBarrier, mode: str) -> tuple[Any, Any, np.ndarray, np.ndarray, np.ndarray]:
-    """The mapped Function for ``mode`` (built on first use, then cached), bound to its buffers.
+    """The mapped Function for ``mode`` (built on first use, then cached), bound to this thread's buffers.
 
     Returns ``(buffer, trigger, Z, Xpad, flag)``. Input 0 (the states) is
     bound per chunk straight to the caller's array (``Xpad`` for the last,
     partial chunk); input 1 is ``Z`` (chunk, nz - n), the parameters and
     rates. Output 1, bound to ``flag`` (1,), is the sum of every output of
     the chunk (a ``reduce_out`` of the map): finite iff they all are,
-    barring an overflow of the sum, which the caller then resolves.
+    barring an overflow of the sum, which the caller then resolves. The
+    Function is shared; the buffers are this thread's (``_BarrierMap``).
     """
-    if mode == "auto":
-        if "auto" not in bar._batch:
+    return _barrier_map(bar, mode).buffers()
+
+
+def _barrier_map(bar: SymbolicBarrier, mode: str) -> _BarrierMap:
+    """The barrier's :class:`_BarrierMap` for ``mode``, built once (under ``BUILD_LOCK``)."""
+    got = bar._batch.get(mode)
+    if got is not None:
+        return got  # type: ignore[no-any-return]
+    with BUILD_LOCK:
+        if mode in bar._batch:
+            return bar._batch[mode]  # type: ignore[no-any-return]
+        if mode == "auto":
             try:
-                bar._batch["auto"] = _batch_function(bar, "jit")
+                got = _barrier_map(bar, "jit")
                 bar.batch_info["auto"] = "jit"
             except CompilerNotAvailableError as exc:  # no working C compiler: CasADi's VM
-                bar._batch["auto"] = _batch_function(bar, "serial")
+                got = _barrier_map(bar, "serial")
                 bar.batch_info["auto"] = "serial"
                 bar.batch_info["jit_error"] = str(exc.__cause__)
-        return bar._batch["auto"]
-    if mode in bar._batch:
-        return bar._batch[mode]
-    n, nz = bar.n, bar._layout.nz
-    xs = ca.SX.sym("x", n)
-    zs = ca.SX.sym("z", nz - n)
-    packed = bar.step_function(ca.vertcat(xs, zs))
-    F = ca.Function(f"{bar.name}_point", [xs, zs], [packed, ca.sum1(packed)])
-    fmap = F.map(f"{bar.name}_map", "serial", _CHUNK, [], [1])
-    if mode == "jit":
-        Xs = ca.MX.sym("X", n, _CHUNK)
-        Zs = ca.MX.sym("Z", nz - n, _CHUNK)
-        outs: Any = fmap(Xs, Zs)
-        try:
-            fm = ca.Function(f"{bar.name}_batch", [Xs, Zs], list(outs), _jit_options())
-        except RuntimeError as exc:  # no working C compiler
-            raise CompilerNotAvailableError(
-                "batch evaluation with mode='jit'", "put gcc on PATH (or set $CC), or use mode='serial'"
-            ) from exc
-    else:
-        fm = fmap
-    Z = np.zeros((_CHUNK, nz - n))
-    Xpad = np.zeros((_CHUNK, n))
-    flag = np.zeros(1)
-    buf, trigger = fm.buffer()
-    _bind_arg(buf, 1, Z)
-    _bind_res(buf, 1, flag)
-    entry = (buf, trigger, Z, Xpad, flag)
-    bar._batch[mode] = entry
-    return entry
+            bar._batch["auto"] = got
+            return got
+        n, nz = bar.n, bar._layout.nz
+        xs = ca.SX.sym("x", n)
+        zs = ca.SX.sym("z", nz - n)
+        packed = bar.step_function(ca.vertcat(xs, zs))
+        F = ca.Function(f"{bar.name}_point", [xs, zs], [packed, ca.sum1(packed)])
+        fmap = F.map(f"{bar.name}_map", "serial", _CHUNK, [], [1])
+        if mode == "jit":
+            Xs = ca.MX.sym("X", n, _CHUNK)
+            Zs = ca.MX.sym("Z", nz - n, _CHUNK)
+            outs: Any = fmap(Xs, Zs)
+            try:
+                fm = ca.Function(f"{bar.name}_batch", [Xs, Zs], list(outs), _jit_options())
+            except RuntimeError as exc:  # no working C compiler
+                raise CompilerNotAvailableError(
+                    "batch evaluation with mode='jit'", "put gcc on PATH (or set $CC), or use mode='serial'"
+                ) from exc
+        else:
+            fm = fmap
+        got = _BarrierMap(fm, n, nz)
+        bar._batch[mode] = got
+        return got
 
 
 def _batch(

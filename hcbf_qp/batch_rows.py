@@ -55,6 +55,114 @@ def per_state_all(value: Any, N: int, dim: int) -> list[Any] | _Shared:
     return _Shared(float(arr) if arr.ndim == 0 else arr.tolist())
 
 
+def _state_fn(src: Any, X: np.ndarray, UC: np.ndarray, p: Mapping[str, Any], rt: Mapping[str, Any]) -> Any:
+    """``per_state(n) -> src.row_values(...)`` of state n's values (or ``rows``), as the shield reads them."""
+    N = X.shape[0]
+    dims = dict(src.parameters)
+    fast = getattr(src, "row_values", None)
+
+    def per_state(n: int) -> Any:
+        pn = {k: per_state_value(v, n, N, dims.get(k, 1)) for k, v in p.items()}
+        rn = {k: per_state_value(v, n, N, dims.get(k, 1)) for k, v in rt.items()}
+        xl, ul = X[n].tolist(), UC[n].tolist()
+        if fast is not None:
+            return fast(xl, ul, pn, rn)
+        return [(row.a.tolist(), float(row.b)) for row in src.rows(xl, ul, pn, rn)]
+
+    return per_state
+
+
+def _cache(obj: Any) -> dict[str, Any]:
+    """The batched rows' maps kept on a source (or class-K) object, by mode."""
+    got: dict[str, Any] = obj.__dict__.setdefault("_batch_rows", {})
+    return got
+
+
+def _kappa(class_k: Any, h: np.ndarray, mode: str) -> np.ndarray:
+    r""":math:`\kappa(h)` at every state: the class-K's own Function mapped (its float call's)."""
+    from .batch_map import mapped
+
+    fm = mapped(_cache(class_k), class_k.function, mode, f"kappa_{type(class_k).__name__.lower()}")
+    out = np.empty((h.shape[0], 1))
+    fm(np.ascontiguousarray(h, dtype=float).reshape(-1, 1), out)
+    return out[:, 0]
+
+
+def _udot(lg: np.ndarray, UC: np.ndarray) -> np.ndarray:
+    """``0.0 + lg_0 uc_0 + lg_1 uc_1 + ...`` per state, in that order (``first_order._dot``)."""
+    acc = np.zeros(UC.shape[0])
+    for k in range(UC.shape[1]):
+        acc += lg[:, k] * UC[:, k]
+    return acc
+
+
+def _hocbf_rows(
+    src: Any, X: np.ndarray, UC: np.ndarray, p: Mapping[str, Any], rt: Mapping[str, Any], mode: str
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""A :class:`~hcbf_qp.hocbf.HighOrderBarrier`'s row at N states (``row_values``, in arrays).
+
+    Its packed Function (the chain, :math:`L_f\psi_{r-1}`, :math:`\partial_t\psi_{r-1}`,
+    :math:`L_g\psi_{r-1}`, :math:`\kappa_r`) mapped over the states, then ``HighOrderBarrier._b``
+    element by element; a state whose outputs or ``b`` are not finite, and every state when a
+    value has a shape the batch does not vectorise, by ``row_values`` (its typed error).
+    """
+    from .batch_map import mapped
+    from .region_law_batch import _column, _NotVectorised
+
+    N, m = UC.shape
+    per_state = _state_fn(src, X, UC, p, rt)
+    try:
+        if len(p) != len(src._pdims) or len(rt) != len(src._rdims):
+            raise _NotVectorised
+        cols = [_column(p[k], N, d) for k, d in src._pdims] + [_column(rt[k], N, d) for k, d in src._rdims]
+    except (KeyError, _NotVectorised):
+        return _loop(per_state, N, 1, m)
+    Z = np.empty((N, src._nz))
+    Z[:, : src.n] = X
+    col = src.n
+    for arr in cols:
+        d = arr.shape[1]
+        Z[:, col : col + d] = arr
+        col += d
+    fm = mapped(_cache(src), src.function, mode, f"{src.name}_hocbf")
+    O = fm(Z, np.empty((N, fm.n_out)))
+    r = src.order
+    lg = O[:, src._o_lg]
+    psi = O[:, r - 1]
+    with np.errstate(over="ignore", invalid="ignore"):
+        if src.growth is not None and r == 1:
+            Kg, Cg = src.growth
+            I = O[:, r] + O[:, r + 1]
+            for k in range(m):
+                I += lg[:, k] * UC[:, k]
+            A = lg.copy()
+            b = (Kg * psi + Cg) - I
+        else:
+            kap = src._last_gain * psi if src._last_gain is not None else O[:, -1]
+            A = -lg
+            b = O[:, r] + _udot(lg, UC) + O[:, r + 1] + kap
+        tot = O[:, 0].copy()  # sum(o), left to right (``row_values``)
+        for k in range(1, O.shape[1]):
+            tot += O[:, k]
+        bad = ~np.isfinite(tot + b)
+    for n in np.flatnonzero(bad).tolist():
+        (a_n, b_n), = per_state(n)
+        A[n] = a_n
+        b[n] = b_n
+    return A[:, None, :], b[:, None]
+
+
+def _loop(per_state: Any, N: int, c: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every state's rows by ``per_state(n)``."""
+    A = np.empty((N, c, m))
+    b = np.empty((N, c))
+    for n in range(N):
+        for j, (a, bj) in enumerate(per_state(n)):
+            A[n, j] = a
+            b[n, j] = bj
+    return A, b
+
+
 def source_rows(
     src: Any, X: np.ndarray, UC: np.ndarray, p: Mapping[str, Any], rt: Mapping[str, Any], *,
     mode: str = "auto",
@@ -81,18 +189,29 @@ def source_rows(
     b : ndarray, shape (N, c)
     """
     from .barrier import GrowthBarrier, ZeroingBarrier
+    from .clf import LyapunovRow
+    from .fused_rows import _unwrap
+    from .hocbf import HighOrderBarrier
     from .region_law import RegionLaw
 
     N, m = UC.shape
-    if isinstance(src, (ZeroingBarrier, GrowthBarrier)):
-        ev = src.barrier.batch(X, p, rt, mode=mode)  # type: ignore[arg-type]
+    inner, to = _unwrap(src)
+    if inner is not src:  # Renamed: the source's rows under its own names (Renamed.row_values)
+        back = {v: k for k, v in to.items()}
+        return source_rows(inner, X, UC, {back.get(k, k): v for k, v in p.items()},
+                           {back.get(k, k): v for k, v in rt.items()}, mode=mode)
+    t = type(src)
+    if t is ZeroingBarrier or t is GrowthBarrier or t is LyapunovRow:
+        bar = src.clf if t is LyapunovRow else src.barrier
+        ev = bar.batch(X, p, rt, mode=mode)  # type: ignore[arg-type]
         lg = ev.LgB
-        dot = np.zeros(N)
-        for k in range(m):
-            dot += lg[:, k] * UC[:, k]
-        if isinstance(src, ZeroingBarrier):
-            bz = ev.LfB + dot + ev.dB_dt + src.gamma * ev.B
-            return -lg[:, None, :], bz[:, None]
+        if t is ZeroingBarrier or t is LyapunovRow:
+            gain = src.gamma if t is ZeroingBarrier else src.rate
+            k_h = gain * ev.B if gain is not None else _kappa(src.class_k, ev.B, mode)
+            tot = ev.LfB + _udot(lg, UC) + ev.dB_dt + k_h
+            if t is ZeroingBarrier:
+                return -lg[:, None, :], tot[:, None]
+            return lg[:, None, :].copy(), (-tot)[:, None]
         if (ev.B < 0.0).any():
             from .errors import NotACBFError
 
@@ -105,7 +224,9 @@ def source_rows(
             Ival = Ival + lg[:, k] * UC[:, k]
         bg = (src.K * ev.B + src.C) - Ival
         return lg[:, None, :].copy(), bg[:, None]
-    if type(src) is RegionLaw:
+    if t is HighOrderBarrier:
+        return _hocbf_rows(src, X, UC, p, rt, mode)
+    if t is RegionLaw:
         return _region_rows(src, X, UC, p, rt, mode)
     c = int(getattr(src, "n_rows", 1))
     A = np.empty((N, c, m))
@@ -137,13 +258,5 @@ def _region_rows(
     """A :class:`~hcbf_qp.region_law.RegionLaw`'s row at the N states, in arrays."""
     from .region_law_batch import row_arrays
 
-    N = X.shape[0]
-    dims = dict(law.parameters)
-
-    def per_state(n: int) -> Any:
-        pn = {k: per_state_value(v, n, N, dims.get(k, 1)) for k, v in p.items()}
-        rn = {k: per_state_value(v, n, N, dims.get(k, 1)) for k, v in rt.items()}
-        return law.row_values(X[n].tolist(), UC[n].tolist(), pn, rn)
-
-    A, b, _ = row_arrays(law, X, UC, p, rt, per_state=per_state, mode=mode)
+    A, b, _ = row_arrays(law, X, UC, p, rt, per_state=_state_fn(law, X, UC, p, rt), mode=mode)
     return A[:, None, :], b[:, None]

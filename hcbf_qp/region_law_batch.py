@@ -6,7 +6,8 @@ scaled law (:math:`l, r, t, D, q, j`, the switch and :math:`b = q - i - j[\text{
 Python floats. :func:`row_arrays` does the same for N states: the terms from the region's
 Function mapped over chunks of 2048 states (``casadi.Function.map``, on CasADi's virtual
 machine or JIT-compiled to C like :meth:`SymbolicBarrier.batch
-<hcbf_qp.barrier.SymbolicBarrier.batch>`: :data:`ROW_MODES`), and the post-processing as
+<hcbf_qp.barrier.SymbolicBarrier.batch>`: :data:`ROW_MODES`; each thread through its own
+buffers, :mod:`hcbf_qp.batch_map`, so concurrent batches need no lock), and the post-processing as
 numpy array operations that are the scalar ones, in the same order, element by element, so
 every row is the per-state row bit for bit (tested in both modes; the VM runs the same
 instructions as the per-state call, and the C code of the same expression graph evaluates the
@@ -29,7 +30,6 @@ dimension 1, or shared ``(dim,)`` / a float) is not vectorised at all: every sta
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -37,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from ._validate import check_choice
-from .dynamics import _bind_arg, _bind_res, _jit_options
+from .batch_map import BUILD_LOCK, CHUNK, Mapped
 from .errors import CompilerNotAvailableError
 
 if TYPE_CHECKING:
@@ -58,41 +58,26 @@ JIT_AFTER = 1_000_000
 """States a region serves through ``mode="auto"`` before its terms are compiled to C (the
 compile costs about as much as 1.7 M states on the VM save on the 2-core development machine)."""
 
-_CHUNK = 2048  # states per call of the mapped terms
+_CHUNK = CHUNK  # states per call of the mapped terms
 _BLOCK = 8192  # states per block of the post-processing
-_LOCK = threading.Lock()  # the mapped Function's buffers are shared by every caller
 
 
 class _NotVectorised(Exception):
     """A parameter value of a shape the batch does not vectorise: use the per-state loop."""
 
 
-class _Terms:
-    """The region's ``(s, i, w)`` Function mapped over ``_CHUNK`` states, bound to its buffers."""
+class _Terms(Mapped):
+    """The region's ``(s, i, w)`` Function mapped over ``_CHUNK`` states (:class:`~hcbf_qp.batch_map.Mapped`).
 
-    __slots__ = ("Z", "buf", "mode", "out", "trigger")
+    The compiled map is shared; every thread evaluates it through its own buffers.
+    """
 
     def __init__(self, region: Region, mode: str) -> None:
         F = region.function
         m = region.m
         z = ca.SX.sym("z", F.nnz_in(0))
         point = ca.Function(f"{region.name}_row_terms", [z], [F(z)[: 2 + m]])
-        fmap = point.map(f"{region.name}_row_map", "serial", _CHUNK, [], [])
-        if mode == "jit":
-            Zs = ca.MX.sym("Z", F.nnz_in(0), _CHUNK)
-            try:
-                fm = ca.Function(f"{region.name}_row_batch", [Zs], [fmap(Zs)], _jit_options())
-            except RuntimeError as exc:  # no working C compiler
-                raise CompilerNotAvailableError(
-                    "RegionLaw batch rows with mode='jit'",
-                    "put gcc on PATH (or set $CC), or use mode='serial'",
-                ) from exc
-        else:
-            fm = fmap
-        self.mode = mode
-        self.Z = np.zeros((_CHUNK, F.nnz_in(0)))
-        self.out = np.zeros((_CHUNK, 2 + m))
-        self.buf, self.trigger = fm.buffer()  # bound per call (to the caller's arrays)
+        super().__init__(point, mode, f"{region.name}_row")
 
 
 def _terms(region: Region, mode: str, N: int = 0) -> _Terms:
@@ -109,12 +94,15 @@ def _terms(region: Region, mode: str, N: int = 0) -> _Terms:
             if seen < JIT_AFTER:
                 return _terms(region, "serial")
             try:
-                cache["auto"] = cache["jit"] if "jit" in cache else _terms(region, "jit")
+                got = cache["jit"] if "jit" in cache else _terms(region, "jit")
             except CompilerNotAvailableError:
-                cache["auto"] = _terms(region, "serial")
+                got = _terms(region, "serial")
+            cache["auto"] = got
         return cache["auto"]
     if mode not in cache:
-        cache[mode] = _Terms(region, mode)
+        with BUILD_LOCK:  # built once when two threads ask at once (never held to evaluate)
+            if mode not in cache:
+                cache[mode] = _Terms(region, mode)
     return cache[mode]
 
 
@@ -222,22 +210,7 @@ def row_arrays(
         Zall[:, col : col + d] = arr
         col += d
     T = np.empty((N, 2 + m))  # the terms (s, i, w) per state
-    terms = _terms(reg, mode, N)
-    full = N - N % _CHUNK
-    with _LOCK:
-        buf, trigger = terms.buf, terms.trigger
-        for k0 in range(0, full, _CHUNK):
-            _bind_arg(buf, 0, Zall[k0 : k0 + _CHUNK])
-            _bind_res(buf, 0, T[k0 : k0 + _CHUNK])
-            trigger()
-        if full < N:  # the last, partial chunk through the terms' own buffers, padded
-            r = N - full
-            terms.Z[:r] = Zall[full:]
-            terms.Z[r:] = Zall[N - 1]
-            _bind_arg(buf, 0, terms.Z)
-            _bind_res(buf, 0, terms.out)
-            trigger()
-            T[full:] = terms.out[:r]
+    _terms(reg, mode, N)(Zall, T)  # this thread's buffers: no lock (hcbf_qp.batch_map)
     A[:] = T[:, 2:]  # the scaled row's normal is w
     for k0 in range(0, N, _BLOCK):  # the scalar post-processing, in blocks that stay in cache
         k1 = min(N, k0 + _BLOCK)
