@@ -205,12 +205,18 @@ class BatchShield:
 
     Notes
     -----
-    Rows of :class:`~hcbf_qp.barrier.ZeroingBarrier` and
-    :class:`~hcbf_qp.barrier.GrowthBarrier` sources come from
-    :meth:`~hcbf_qp.barrier.SymbolicBarrier.batch` (one mapped CasADi call); those of a
-    :class:`~hcbf_qp.region.RegionLaw` from :func:`hcbf_qp.region_law_batch.row_arrays` (each
-    the per-state ``row_values`` row bit for bit); other sources are evaluated state by state
-    with their ``row_values`` (:mod:`hcbf_qp.batch_rows`).
+    Every built-in row kind is evaluated for all states at once
+    (:func:`hcbf_qp.batch_rows.source_rows`), each row the per-state ``row_values`` row bit for
+    bit: :class:`~hcbf_qp.barrier.ZeroingBarrier`, :class:`~hcbf_qp.barrier.GrowthBarrier` and
+    :class:`~hcbf_qp.clf.LyapunovRow` from :meth:`~hcbf_qp.barrier.SymbolicBarrier.batch` (one
+    mapped CasADi call; a non-linear class-K through its own Function, mapped);
+    :class:`~hcbf_qp.hocbf.HighOrderBarrier` from its packed chain Function, mapped; a
+    :class:`~hcbf_qp.region.RegionLaw` from :func:`hcbf_qp.region_law_batch.row_arrays`; any of
+    them under :class:`~hcbf_qp.formulation.sources.Renamed` parameters. Other sources (a
+    :class:`~hcbf_qp.sampled.SampledMargin`, a user's own) are evaluated state by state with
+    their ``row_values``. The mapped Functions are built once (cached on the source) and run
+    through per-thread buffers (:mod:`hcbf_qp.batch_map`): BatchShields on different threads
+    need no lock, even when they share their sources.
     """
 
     def __init__(self, shield: Any, *, mode: str = "auto") -> None:
