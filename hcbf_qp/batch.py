@@ -57,7 +57,7 @@ from .batch_args import _limits, _real, _tolerance, _weight
 from .batch_closed_form import _CHUNK, _closed_form
 from .batch_result import _CODE, _OPTIMAL, STATUSES, BatchSolution
 from .batch_rows import _Shared, per_state_all, per_state_value, source_rows
-from .errors import InvalidInputError, NonFiniteInputError, ShapeError, SolverError, UnsupportedProblemError
+from .errors import InvalidInputError, NonFiniteInputError, ShapeError, SolverError
 from .qp import Status
 
 __all__ = ["STATUSES", "BatchShield", "BatchSolution", "solve_batch"]
@@ -226,8 +226,6 @@ class BatchShield:
 
         if not isinstance(shield, Shield):
             raise ShapeError("shield", shield, "a hcbf_qp.shield.Shield")
-        if shield.soft:
-            raise UnsupportedProblemError("shield", shield, "a shield without soft rows for the batch")
         self.shield = shield
         self.mode = check_choice("mode", mode, ROW_MODES)
         lim = shield.limits
@@ -296,7 +294,7 @@ class BatchShield:
             from .errors import NumericalRangeError
 
             raise NumericalRangeError("the batch's rows", "a row is not finite")
-        prob = _Problem(A, b, UC, self._limits, sh.W, d, sh.row_names)
+        prob = self._problem(A, b, UC, d)
         pm = params or {}
         rm = rates or {}
         pdims = {k: v for s in sh.sources for k, v in dict(s.parameters).items()}
@@ -308,6 +306,52 @@ class BatchShield:
             return sh.step(X[n].tolist(), UC[n].tolist(), pn, rn, u_ref=ur)
 
         return _finish(prob, self._tol, single, self.shield.infeasible == "raise")
+
+    def _problem(self, A: np.ndarray, b: np.ndarray, UC: np.ndarray, d: np.ndarray | None) -> _Problem:
+        r"""The batch's QP; with soft rows, in :math:`(u_b, \sigma)` as the shield's.
+
+        Soft row :math:`j` reads :math:`a_j u_b - \sigma_j \le b_j`, :math:`\sigma_j \ge 0` (the
+        slack in the row's own units), and the objective gains :math:`\rho_j \sigma_j^2`
+        (``slack_kind="l2"``) or :math:`\rho_j(\sigma_j + \epsilon\sigma_j^2)` (``"l1"``,
+        :math:`\epsilon` = :data:`~hcbf_qp.shield.assemble.L1_REG`), i.e.
+        :math:`\epsilon\rho_j(\sigma_j - d_j)^2` up to a constant with
+        :math:`d_j = -1/(2\epsilon)`: the same minimiser as the shield's QP (whose objective is
+        this one divided by :math:`w_{max}`).
+        """
+        sh = self.shield
+        idx = tuple(sh._soft_idx)
+        if not idx:
+            return _Problem(A, b, UC, self._limits, sh.W, d, sh.row_names)
+        from .shield.assemble import L1_REG
+
+        N, r, m = A.shape
+        ns = len(idx)
+        k = m + ns
+        A2 = np.zeros((N, r, k))
+        A2[:, :, :m] = A
+        for col, j in enumerate(idx):
+            A2[:, j, m + col] = -1.0
+        UC2 = np.zeros((N, k))
+        UC2[:, :m] = UC
+        lo = np.full(k, -np.inf)
+        hi = np.full(k, np.inf)
+        if self._limits is not None:
+            lo[:m], hi[:m] = self._limits
+        lo[m:] = 0.0
+        W2 = np.zeros((k, k))
+        W2[:m, :m] = sh.W
+        names = tuple(sh.row_names[j] for j in idx)
+        l1 = sh.slack_kind == "l1"
+        for col, nm in enumerate(names):
+            W2[m + col, m + col] = L1_REG * sh.soft[nm] if l1 else sh.soft[nm]
+        d2 = None
+        if d is not None or l1:
+            d2 = np.zeros((N, k))
+            if d is not None:
+                d2[:, :m] = d
+            if l1:
+                d2[:, m:] = -0.5 / L1_REG
+        return _Problem(A2, b, UC2, (lo, hi), W2, d2, sh.row_names, n_u=m, slack_names=names)
 
     def __repr__(self) -> str:
         return f"BatchShield({self.shield!r}, mode={self.mode!r})"

@@ -245,7 +245,14 @@ def _pairs(kinds: list[tuple[int, float] | None], diagonal: bool) -> list[tuple[
 
 
 class _Problem:
-    """Validated arrays of a batch: rows, limits, objective; and the single-step fallback."""
+    """Validated arrays of a batch: rows, limits, objective; and the single-step fallback.
+
+    With ``n_u`` < the columns of ``A`` the last columns are slack variables
+    (:class:`~hcbf_qp.batch.BatchShield` of a shield with ``soft`` rows): excluded from a row's
+    equilibration scale (the slack stays in its row's units, as the shield's), each bounded
+    below by 0 through ``limits``, named ``slack[<row>]`` in ``slack_names``; their bound
+    sides are not reported among the active constraints (as the shield's ``active_rows``).
+    """
 
     def __init__(
         self,
@@ -256,22 +263,36 @@ class _Problem:
         W: np.ndarray,
         d: np.ndarray | None,
         row_names: tuple[str, ...],
+        n_u: int | None = None,
+        slack_names: tuple[str, ...] = (),
     ) -> None:
         self.A, self.b, self.u_c, self.limits, self.W, self.d = A, b, u_c, limits, W, d
         self.N, self.r, self.m = A.shape
+        self.m_u = self.m if n_u is None else n_u
+        self.slack_names = tuple(slack_names)
         names = list(row_names)
         sides: list[tuple[int, float, float]] = []  # (axis, sign, limit)
+        report = list(range(self.r))
         if limits is not None:
             lo, hi = limits
             for k in range(self.m):
+                is_slack = k >= self.m_u
                 if lo[k] > -np.inf:
                     sides.append((k, -1.0, float(lo[k])))
-                    names.append(f"u_min[{k}]")
+                    if not is_slack:
+                        report.append(len(names))
+                    names.append(f"slack[{slack_names[k - self.m_u]}] >= 0" if is_slack else f"u_min[{k}]")
                 if hi[k] < np.inf:
                     sides.append((k, 1.0, float(hi[k])))
+                    if not is_slack:
+                        report.append(len(names))
                     names.append(f"u_max[{k}]")
         self.sides = sides
-        self.names = tuple(names)
+        self.all_names = tuple(names)
+        """Every constraint: rows, then the bound sides (the slacks' included)."""
+        self.report = np.array(report, dtype=np.intp)
+        """The columns of :attr:`all_names` reported (all but the slacks' bounds)."""
+        self.names = tuple(names[j] for j in report)
 
     def solve(self, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         r"""``(u_b (N, m), certified (N,), active (N, K), infeasible (N,))`` of the vectorised path.
@@ -284,7 +305,7 @@ class _Problem:
         if r == 1 and self.limits is None:
             ub, ok, act = _closed_form(self.A[:, 0, :], self.b[:, 0], self.d, self.W)
             return ub, ok, act[:, None], np.zeros(N, dtype=bool)
-        K = len(self.names)
+        K = len(self.all_names)
         Winv = np.linalg.inv(self.W)
         ident = bool(np.array_equal(self.W, np.eye(m)))
         diagonal = bool(np.all(self.W == np.diag(np.diag(self.W))))
@@ -299,7 +320,7 @@ class _Problem:
         At = self.A.transpose(1, 2, 0).copy()  # copies: scaled in place below
         bt = self.b.T.copy()
         sc = np.abs(bt)
-        for k in range(m):
+        for k in range(self.m_u):  # a slack column is not in its row's scale (the shield's rule)
             np.maximum(sc, np.abs(At[:, k]), out=sc)
         sc[sc == 0.0] = 1.0
         At /= sc[:, None, :]
@@ -376,12 +397,19 @@ def _finish(prob: _Problem, tol: float, single: Any, infeasible_here: bool) -> B
     With ``infeasible_here`` (the single step would raise), a state with a certificate of
     infeasibility is reported ``INFEASIBLE`` without the single step.
     """
-    ub, cert, act, infeas = prob.solve(tol)
+    v, cert, act_all, infeas = prob.solve(tol)
+    mu = prob.m_u
+    ub = np.ascontiguousarray(v[:, :mu])
+    slack = np.ascontiguousarray(v[:, mu:]) if mu < prob.m else None
+    act = act_all if prob.report.size == act_all.shape[1] else np.ascontiguousarray(act_all[:, prob.report])
     code = np.full(prob.N, _OPTIMAL, dtype=np.int8)
     messages: dict[int, str] = {}
     index = {nm: j for j, nm in enumerate(prob.names)}
+    soft_names = prob.slack_names
     if infeasible_here and infeas.any():
         ub[infeas] = 0.0
+        if slack is not None:
+            slack[infeas] = 0.0
         act[infeas] = False
         code[infeas] = _CODE[Status.INFEASIBLE]
         for n in np.flatnonzero(infeas).tolist():
@@ -392,11 +420,15 @@ def _finish(prob: _Problem, tol: float, single: Any, infeasible_here: bool) -> B
             sol = single(n)
         except SolverError as exc:  # InfeasibleError included: a status per state
             ub[n] = 0.0
+            if slack is not None:
+                slack[n] = 0.0
             st = exc.status if isinstance(exc.status, Status) else Status.INFEASIBLE
             code[n] = _CODE[st]
             messages[n] = str(exc)
             continue
         ub[n] = sol.u_b
+        if slack is not None:
+            slack[n] = [sol.slack.get(nm, 0.0) for nm in soft_names]
         code[n] = _CODE[sol.status]
         for nm in sol.active_rows:
             if nm in index:
@@ -404,4 +436,4 @@ def _finish(prob: _Problem, tol: float, single: Any, infeasible_here: bool) -> B
         if sol.message:
             messages[n] = sol.message
     answered = cert | (infeas & infeasible_here)  # certified optimal, or certified infeasible
-    return BatchSolution(ub, code, answered, act, prob.names, messages)
+    return BatchSolution(ub, code, answered, act, prob.names, messages, slack=slack, slack_names=soft_names)

@@ -40,6 +40,10 @@ class BatchSolution:
         The K constraint names (rows, then ``u_min[k]`` / ``u_max[k]``).
     messages : dict of int to str
         Messages of the states the single step answered with a message.
+    slack : ndarray, shape (N, s), optional
+        Stored as the attribute of the same name.
+    slack_names : tuple of str
+        The s soft rows, in the columns' order.
 
     Attributes
     ----------
@@ -57,9 +61,14 @@ class BatchSolution:
         ``docs/names.md``).
     constraint_names : tuple of str
     messages : dict of int to str
+    slack : ndarray, shape (N, s), or None
+        The slack of every soft row at every state, in its row's units (as ``Solution.slack``),
+        in ``slack_names`` order; None for a shield without soft rows.
+    slack_names : tuple of str
     """
 
-    __slots__ = ("active_rows", "batched", "code", "constraint_names", "messages", "u_b")
+    __slots__ = ("active_rows", "batched", "code", "constraint_names", "messages", "slack", "slack_names",
+                 "u_b")
 
     def __init__(
         self,
@@ -69,8 +78,13 @@ class BatchSolution:
         active_rows: np.ndarray,
         constraint_names: tuple[str, ...],
         messages: dict[int, str],
+        *,
+        slack: np.ndarray | None = None,
+        slack_names: tuple[str, ...] = (),
     ) -> None:
         self.u_b = u_b
+        self.slack = slack
+        self.slack_names = slack_names
         self.code = code
         self.batched = batched
         self.active_rows = active_rows

@@ -12,7 +12,7 @@ from hcbf_qp import batch, batch_active_set
 from hcbf_qp.barrier import ZeroingBarrier
 from hcbf_qp.batch import BatchShield, solve_batch
 from hcbf_qp.dynamics import single_integrator
-from hcbf_qp.errors import InvalidInputError, NonFiniteInputError, ShapeError, UnsupportedProblemError
+from hcbf_qp.errors import InvalidInputError, NonFiniteInputError, ShapeError
 from hcbf_qp.qp import Status
 from hcbf_qp.shield import Shield
 
@@ -309,9 +309,8 @@ def test_bad_input_is_refused_before_work():
         solve_batch(np.ones((3, 2)), np.zeros(3), input_limits=([1.0, 1.0], [0.0, 0.0]))
     with pytest.raises(InvalidInputError):
         solve_batch(np.ones((3, 2)), np.zeros(3), tolerance=-1.0)
-    sh = _zeroing_shield(soft={"disk": 10.0})
-    with pytest.raises(UnsupportedProblemError):
-        BatchShield(sh)
+    with pytest.raises(ShapeError):
+        BatchShield("a shield")
     bs = BatchShield(_zeroing_shield())
     with pytest.raises(ShapeError):
         bs.step(np.zeros((4, 3)), np.zeros((4, 2)), {"c": [0.0, 0.0]}, {})

@@ -9,8 +9,9 @@ wrappers of each. ``BatchShield.step`` is compared with ``Shield.step`` per stat
 that the per-state fallback answers some states; adversarial values (a parameter shape the batch
 does not vectorise, a non-finite parameter, a non-finite class-K) take the per-state branch and
 give its rows or its typed error. A one-ulp change injected into the batched arithmetic is
-caught by the comparison. Two threads on two BatchShields that share their sources give the
-answers of a serial run.
+caught by the comparison. A shield with soft rows (l2 and l1 slacks, with and without limits, both
+objectives) gives the single step's ``u_b``, slack and active rows. Two threads on two
+BatchShields that share their sources give the answers of a serial run.
 """
 
 from __future__ import annotations
@@ -350,3 +351,73 @@ def test_each_thread_has_its_own_buffers():
     t.start()
     t.join()
     assert mine is terms._buffers() and other[0] is not mine and other[0][0] is not mine[0]
+
+
+def _soft_case(rng, N):
+    si = single_integrator(2)
+    clf = LyapunovRow(SymbolicBarrier(lambda x, g: ca.sumsqr(x - g), si, {"g": 2}, constant=("g",),
+                                      name="clf"), 1.0)
+    obs = ZeroingBarrier(SymbolicBarrier(lambda x, c: ca.sumsqr(x - c) - 0.25, si, {"c": 2}, constant=("c",),
+                                         name="obs"), 1.0)
+    X = rng.uniform(-2, 2, size=(N, 2))
+    C, G = rng.uniform(-2, 2, size=(N, 2)), rng.uniform(-2, 2, size=(N, 2))
+    e = X - C
+    d = np.sqrt((e * e).sum(axis=1))
+    X[d < 0.6] = C[d < 0.6] + e[d < 0.6] / d[d < 0.6, None] * 0.6
+    return [clf, obs], X, rng.normal(size=(N, 2)), {"g": G, "c": C}
+
+
+@pytest.mark.parametrize("kind", ["l2", "l1"])
+@pytest.mark.parametrize("limits", [None, ([-2.0, -2.0], [2.0, 2.0])])
+@pytest.mark.parametrize("objective", ["min_norm", "reference"])
+def test_soft_rows_equal_shield_step(kind, limits, objective, monkeypatch):
+    """A soft CLF row and a hard CBF row: (u_b, slack) as the shield's QP, per state."""
+    rng = np.random.default_rng(17)
+    N = 600
+    rows, X, UC, p = _soft_case(rng, N)
+    sh = Shield(rows, soft={"clf": 5.0}, slack_kind=kind, input_limits=limits, objective=objective,
+                weight=[[2.0, 0.3], [0.3, 1.0]], backend="casadi_daqp")
+    UR = rng.normal(size=(N, 2)) if objective == "reference" else None
+    real = batch_active_set._certify
+
+    def refuse(*a, **kw):  # some states to the single step, whatever the enumeration found
+        u, cert, resid = real(*a, **kw)
+        cert = cert.copy()
+        cert[::13] = False
+        return u, cert, resid
+
+    monkeypatch.setattr(batch_active_set, "_certify", refuse)
+    sol = BatchShield(sh).step(X, UC, p, {}, u_ref=UR)
+    assert sol.slack_names == ("clf",) and sol.slack.shape == (N, 1)
+    assert sol.constraint_names == ("clf", "obs") + (() if limits is None else
+                                                     ("u_min[0]", "u_max[0]", "u_min[1]", "u_max[1]"))
+    assert 0 < sol.batched.sum() < N and (sol.slack > 0).any() and (sol.slack == 0).any()
+    for n in range(N):
+        s = sh.step(X[n], UC[n], {"g": p["g"][n], "c": p["c"][n]}, {}, u_ref=None if UR is None else UR[n])
+        assert sol.status[n] is s.status, n
+        scale = max(1.0, float(np.abs(s.u_b).max()))
+        assert np.abs(sol.u_b[n] - s.u_b).max() <= 10 * sh.tolerance * scale, n
+        sl = s.slack.get("clf", 0.0)
+        assert abs(sol.slack[n, 0] - sl) <= 10 * sh.tolerance * max(1.0, abs(sl)) * 100, n
+        names = {nm for nm, a in zip(sol.constraint_names, sol.active_rows[n]) if a}
+        assert names == set(s.active_rows), n
+    if kind == "l2":
+        assert sol.batched.mean() > 0.8
+
+
+def test_a_wrong_slack_weight_is_caught():
+    """The comparison above can fail: the batch's slack weight 0.1 % off moves u_b beyond 10 x tol."""
+    rng = np.random.default_rng(2)
+    rows, X, UC, p = _soft_case(rng, 300)
+    sh = Shield(rows, soft={"clf": 5.0}, backend="casadi_daqp")
+    bs = BatchShield(sh)
+    right = bs.step(X, UC, p, {})
+    sh.soft = {"clf": 5.005}  # read by the batch's QP only (the shield's kernel keeps 5.0)
+    try:
+        wrong = bs.step(X, UC, p, {})
+    finally:
+        sh.soft = {"clf": 5.0}
+    relaxed = right.slack[:, 0] > 1e-3
+    assert relaxed.sum() > 10 and wrong.batched[relaxed].all()
+    off = np.abs(wrong.u_b - right.u_b).max(axis=1) > 10 * sh.tolerance
+    assert off[relaxed].all() and not off[(right.slack[:, 0] == 0.0) & right.batched & wrong.batched].any()
