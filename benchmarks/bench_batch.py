@@ -65,7 +65,7 @@ def feasible(rng: np.random.Generator, N: int, r: int, m: int = 2) -> tuple[np.n
 
 def kinds(rng, N, shields, inputs, zb, law, circle_in) -> None:
     """The other row kinds (issue 12): a high-order barrier, a CLF row, a non-linear class-K,
-    ``Renamed``, and several of them with box limits."""
+    ``Renamed``, several of them with box limits, a soft CLF row with a hard one."""
     X, UC, prm, rts = circle_in
     # a double integrator (position, velocity; acceleration input) around round obstacles
     di = double_integrator(2)
@@ -95,6 +95,17 @@ def kinds(rng, N, shields, inputs, zb, law, circle_in) -> None:
     prm_ren = {"x_h": prm["x_h"], "alpha_x": prm["alpha"]}
     rts_ren = {"x_h": rts["x_h"], "alpha_x": rts["alpha"]}
     lim_d = ([-4.0, -4.0], [4.0, 4.0])
+    # a soft CLF row toward a goal with a hard obstacle row (the CLF-CBF-QP), states outside it
+    obs = ZeroingBarrier(SymbolicBarrier(lambda x, c: ca.sumsqr(x - c) - 0.25, single_integrator(2), {"c": 2},
+                                         constant=("c",), name="obs"), 1.0)
+    Xs = rng.uniform(-2.0, 2.0, size=(N, 2))
+    cs = rng.uniform(-2.0, 2.0, size=(N, 2))
+    e = Xs - cs
+    dist = np.sqrt((e * e).sum(axis=1))
+    near = dist < 0.6
+    Xs[near] = cs[near] + e[near] / dist[near, None] * 0.6
+    clf_row = LyapunovRow(clf, 1.0)
+    soft_in = (Xs, UC, {"g": goal, "c": cs}, {})
     new = {
         "`BatchShield`, `HighOrderBarrier` order 2": (
             Shield(ho1, backend="closed_form"), (Xd, UCd, {"c1": c1}, {})),
@@ -110,6 +121,10 @@ def kinds(rng, N, shields, inputs, zb, law, circle_in) -> None:
             Shield([ho1, ho2], input_limits=lim_d, backend="casadi_daqp"),
             (Xd, UCd, {"c1": c1, "c2": c2}, {})),
     }
+    new["`BatchShield`, soft `LyapunovRow` (l2) + zeroing row"] = (
+        Shield([clf_row, obs], soft={"clf": 5.0}, backend="casadi_daqp"), soft_in)
+    new["`BatchShield`, soft `LyapunovRow` (l2) + zeroing row + box"] = (
+        Shield([clf_row, obs], soft={"clf": 5.0}, input_limits=LIM2, backend="casadi_daqp"), soft_in)
     for name, (sh, args) in new.items():
         shields[name] = BatchShield(sh)
         inputs[name] = args

@@ -8,8 +8,10 @@ For every state :math:`n` the same QP as :meth:`hcbf_qp.shield.Shield.step`,
     u_{min} - u_{c,n} \le u_b \le u_{max} - u_{c,n},
 
 with :math:`d_n = 0` (``"min_norm"``) or :math:`d_n = u_{ref,n} - u_{c,n}` (``"reference"``),
-is solved in numpy over all states together (no slack rows: a shield with ``soft`` rows is
-refused).
+is solved in numpy over all states together. A shield's ``soft`` rows carry a slack
+:math:`\sigma_j \ge 0` each, :math:`a_{nj} u_b - \sigma_j \le b_{nj}`, with the shield's penalty
+(``l2`` or ``l1``): the QP in :math:`(u_b, \sigma)` (:meth:`BatchShield._problem`), its slacks in
+:attr:`BatchSolution.slack`.
 
 Method
 ------
@@ -194,7 +196,8 @@ class BatchShield:
     shield : Shield
         The single-step shield: its rows, weight, limits, objective and tolerance define the
         batch's QP and certificate, and it answers the states the batch's certificate refuses.
-        A shield with ``soft`` rows is refused.
+        ``soft`` rows get the shield's slacks (an ``l1`` slack often makes three constraints
+        active, a state the enumeration leaves to the single step).
     mode : {"auto", "jit", "serial"}
         How the mapped CasADi Functions of the rows are run: ``"jit"`` compiled to C,
         ``"serial"`` on CasADi's virtual machine (nothing compiled), ``"auto"`` (default) as

@@ -52,10 +52,12 @@ _PAIR_DET = 1e-10  # a pair whose Gram determinant is below this (relative) is t
 def _certify(
     G: np.ndarray, h: np.ndarray, d: np.ndarray, W: np.ndarray, WG: np.ndarray,
     ia: np.ndarray, ib: np.ndarray | None, ma: np.ndarray, mb: np.ndarray | None, tol: float,
+    ic: np.ndarray | None = None, mc: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The candidate ``u = d - W^{-1}(G_ia^T ma + G_ib^T mb)`` and its KKT certificate.
+    """The candidate ``u = d - W^{-1}(G_ia^T ma + G_ib^T mb [+ G_ic^T mc])`` and its KKT certificate.
 
-    ``ib`` / ``mb`` None: a candidate of at most one constraint.
+    ``ib`` / ``mb`` None: a candidate of at most one constraint; ``ic`` / ``mc`` a third one
+    (:func:`_stage3`).
 
     The shield's check of a backend answer, in arrays: primal feasibility of every
     (equilibrated) constraint to ``tol``; stationarity ``|g + G^T lambda| <= tol * gscale`` with
@@ -66,33 +68,28 @@ def _certify(
     K1, m, n = G.shape
     K = K1 - 1
     cols = np.arange(n)
-    two = ib is not None
-    Ga = np.array([G[ia, k, cols] for k in range(m)])  # (m, n), contiguous
-    Gb = np.array([G[ib, k, cols] for k in range(m)]) if two else None
-    if WG is G:
-        Wa, Wb = Ga, Gb
-    else:
-        Wa = np.array([WG[ia, k, cols] for k in range(m)])
-        Wb = np.array([WG[ib, k, cols] for k in range(m)]) if two else None
-    corr = Wa * ma
-    if ib is not None and Wb is not None and mb is not None:
-        corr += Wb * mb
+    sets = [(ia, ma)] + ([(ib, mb)] if ib is not None and mb is not None else []) + (
+        [(ic, mc)] if ic is not None and mc is not None else [])
+    Gs = [np.array([G[i, k, cols] for k in range(m)]) for i, _ in sets]  # (m, n) each, contiguous
+    Ws = Gs if WG is G else [np.array([WG[i, k, cols] for k in range(m)]) for i, _ in sets]
+    corr = Ws[0] * ma
+    for Wx, (_, mx) in zip(Ws[1:], sets[1:]):
+        corr += Wx * mx
     u = d - corr
     resid = G[:K, 0] * u[0] - h[:K]  # equilibrated residuals (K, n)
     for k in range(1, m):
         resid += G[:K, k] * u[k]
     rr = np.vstack([resid, np.zeros((1, n))])  # slot K: the zero constraint
-    la = 2.0 * ma
-    comp = np.where(la > 0.0, np.abs(rr[ia, cols]), 0.0)
-    lam_min = la
     q = -2.0 * (W @ d)
     g = 2.0 * (W @ u) + q
-    g_st = g + Ga * la
-    if ib is not None and Gb is not None and mb is not None:
-        lb = 2.0 * mb
-        comp = np.maximum(comp, np.where(lb > 0.0, np.abs(rr[ib, cols]), 0.0))
-        lam_min = np.minimum(la, lb)
-        g_st += Gb * lb
+    g_st = g.copy()
+    comp = np.zeros(n)
+    lam_min = np.full(n, np.inf)
+    for Gx, (ix, mx) in zip(Gs, sets):
+        lx = 2.0 * mx
+        comp = np.maximum(comp, np.where(lx > 0.0, np.abs(rr[ix, cols]), 0.0))
+        lam_min = np.minimum(lam_min, lx)
+        g_st += Gx * lx
     gscale = np.maximum(1.0, (np.abs(g) + np.abs(q)).max(axis=0))
     st = np.abs(g_st).max(axis=0)
     cert = (
@@ -228,6 +225,68 @@ def _stage2(
     return _certify(G, h, d, W, WG, ia, ib, ma, mb, tol)
 
 
+def _stage3(
+    G: np.ndarray, h: np.ndarray, d: np.ndarray, W: np.ndarray, WG: np.ndarray, tol: float,
+    v: np.ndarray, triples: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""The best dual-feasible triple of constraints, certified: ``(u, certified, resid)``.
+
+    For the states stages 1-2 left (an optimum with three active constraints: a soft row's
+    slack makes the QP three-dimensional, e.g. the soft row, a hard row and a bound). Each
+    triple ``S`` solves :math:`M_{SS}\mu = v_S` (Cramer's rule, the cofactors of the symmetric
+    3 x 3 system in arrays), dual feasible where :math:`\mu \ge 0` and the system is well conditioned
+    (determinant above ``_PAIR_DET`` times the product of the diagonal); the one of largest
+    dual value :math:`\mu^	op v_S` is the optimum when it has three independent active
+    constraints, and the certificate judges it like every other answer.
+    """
+    _, m, n = G.shape
+    cols = np.arange(n)
+    I = triples.T  # (3, T)
+
+    def dot(a: int, c: int) -> np.ndarray:  # M_ac = G_{I[a]} . WG_{I[c]}, (T, n)
+        acc = G[I[a], 0] * WG[I[c], 0]
+        for k in range(1, m):
+            acc += G[I[a], k] * WG[I[c], k]
+        return acc
+
+    M00, M11, M22 = dot(0, 0), dot(1, 1), dot(2, 2)
+    M01, M02, M12 = dot(0, 1), dot(0, 2), dot(1, 2)  # M is symmetric (W symmetric)
+    v0, v1, v2 = v[I[0]], v[I[1]], v[I[2]]
+    # Cramer's rule with the cofactors of the symmetric 3 x 3 system
+    C00 = M11 * M22 - M12 * M12
+    C01 = M02 * M12 - M01 * M22
+    C02 = M01 * M12 - M02 * M11
+    C11 = M00 * M22 - M02 * M02
+    C12 = M01 * M02 - M00 * M12
+    C22 = M00 * M11 - M01 * M01
+    det = M00 * C00 + M01 * C01 + M02 * C02
+    mu0 = (C00 * v0 + C01 * v1 + C02 * v2) / det
+    mu1 = (C01 * v0 + C11 * v1 + C12 * v2) / det
+    mu2 = (C02 * v0 + C12 * v1 + C22 * v2) / det
+    f = mu0 * v0 + mu1 * v1 + mu2 * v2
+    ok = det > _PAIR_DET * (M00 * M11 * M22)
+    ok &= np.minimum(np.minimum(mu0, mu1), mu2) >= 0.0
+    ok &= np.isfinite(f)
+    score = np.where(ok, f, -np.inf)
+    pick = np.ascontiguousarray(score.T).argmax(axis=1)
+    idx = triples[pick]  # (n, 3)
+    mus = np.stack([mu0[pick, cols], mu1[pick, cols], mu2[pick, cols]], axis=1)
+    return _certify(G, h, d, W, WG, idx[:, 0], idx[:, 1], mus[:, 0], mus[:, 1], tol, idx[:, 2], mus[:, 2])
+
+
+def _triples(kinds: list[tuple[int, float] | None]) -> np.ndarray:
+    """The constraint triples worth trying, ``(T, 3)``: two sides of one axis never together."""
+    out = []
+    K = len(kinds)
+    for i in range(K):
+        for j in range(i + 1, K):
+            for k in range(j + 1, K):
+                axes = [kk[0] for kk in (kinds[i], kinds[j], kinds[k]) if kk is not None]
+                if len(set(axes)) == len(axes):
+                    out.append((i, j, k))
+    return np.array(out, dtype=np.intp).reshape(-1, 3)
+
+
 def _pairs(kinds: list[tuple[int, float] | None], diagonal: bool) -> list[tuple[int, int, bool]]:
     """The constraint pairs worth trying: ``(i, j, orthogonal)``; two sides of one axis never."""
     out = []
@@ -311,6 +370,8 @@ class _Problem:
         diagonal = bool(np.all(self.W == np.diag(np.diag(self.W))))
         kinds: list[tuple[int, float] | None] = [None] * r + [(k, sg) for k, sg, _ in self.sides]
         pairs = _pairs(kinds, diagonal) if m >= 2 else []
+        # triples where a slack makes the QP three-dimensional or more (soft rows)
+        triples = _triples(kinds) if m >= 3 and self.m_u < m else None
         u_out = np.zeros((m, N))
         cert_out = np.zeros(N, dtype=bool)
         act_out = np.zeros((K, N), dtype=bool)
@@ -371,6 +432,15 @@ class _Problem:
                     u_out[:, ii] = u
                     cert_out[ii] = cert
                     act_out[:, ii] = resid >= -tol
+                    left = np.flatnonzero(~cert)
+                    if left.size and triples is not None and triples.size:
+                        u3, c3, r3 = _stage3(G[:, :, left], h[:, left], d[:, left], self.W, WG[:, :, left],
+                                             tol, v[:, left], triples)
+                        jj = ii[left]
+                        take = np.flatnonzero(c3)
+                        u_out[:, jj[take]] = u3[:, take]
+                        cert_out[jj[take]] = True
+                        act_out[:, jj[take]] = r3[:, take] >= -tol
             bad = np.flatnonzero(~cert_out)
             if bad.size and self.limits is not None:
                 A, b = self.A[bad], self.b[bad]
