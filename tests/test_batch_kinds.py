@@ -421,3 +421,23 @@ def test_a_wrong_slack_weight_is_caught():
     assert relaxed.sum() > 10 and wrong.batched[relaxed].all()
     off = np.abs(wrong.u_b - right.u_b).max(axis=1) > 10 * sh.tolerance
     assert off[relaxed].all() and not off[(right.slack[:, 0] == 0.0) & right.batched & wrong.batched].any()
+
+
+def test_the_triple_stage_answers_three_active_constraints(monkeypatch):
+    """Soft row + box: states with three active constraints certified by stage 3, as the shield's."""
+    rng = np.random.default_rng(23)
+    rows, X, UC, p = _soft_case(rng, 3000)
+    sh = Shield(rows, soft={"clf": 5.0}, input_limits=([-1.0, -1.0], [1.0, 1.0]), backend="casadi_daqp")
+    with_3 = BatchShield(sh).step(X, UC, p, {})
+    real = batch_active_set._stage3
+    monkeypatch.setattr(batch_active_set, "_stage3",
+                        lambda *a: (lambda u, c, r: (u, np.zeros_like(c), r))(*real(*a)))
+    without = BatchShield(sh).step(X, UC, p, {})
+    three = with_3.batched & ~without.batched
+    assert three.sum() > 20
+    assert (with_3.active_rows[three].sum(axis=1) + (with_3.slack[three, 0] == 0.0) >= 3).all()
+    for n in np.flatnonzero(three)[:60].tolist():
+        s = sh.step(X[n], UC[n], {"g": p["g"][n], "c": p["c"][n]}, {})
+        assert with_3.status[n] is s.status
+        assert np.abs(with_3.u_b[n] - s.u_b).max() <= 10 * sh.tolerance * max(1.0, np.abs(s.u_b).max())
+        assert np.abs(without.u_b[n] - s.u_b).max() <= 10 * sh.tolerance * max(1.0, np.abs(s.u_b).max())
