@@ -336,15 +336,20 @@ class BatchShield:
             A2[:, j, m + col] = -1.0
         UC2 = np.zeros((N, k))
         UC2[:, :m] = UC
+        l1 = sh.slack_kind == "l1"
         lo = np.full(k, -np.inf)
         hi = np.full(k, np.inf)
         if self._limits is not None:
             lo[:m], hi[:m] = self._limits
-        lo[m:] = 0.0
+        if l1:
+            lo[m:] = 0.0
+        # an l2 slack needs no bound: every dual-feasible candidate has sigma_j = mu_j / (rho_j s_j)
+        # >= 0 exactly (mu_j >= 0), so sigma >= 0 holds with a zero multiplier, and the batch's
+        # answer is the shield's optimum (fewer constraints: fewer active sets to try)
+        lims = None if self._limits is None and not l1 else (lo, hi)
         W2 = np.zeros((k, k))
         W2[:m, :m] = sh.W
         names = tuple(sh.row_names[j] for j in idx)
-        l1 = sh.slack_kind == "l1"
         for col, nm in enumerate(names):
             W2[m + col, m + col] = L1_REG * sh.soft[nm] if l1 else sh.soft[nm]
         d2 = None
@@ -354,7 +359,7 @@ class BatchShield:
                 d2[:, :m] = d
             if l1:
                 d2[:, m:] = -0.5 / L1_REG
-        return _Problem(A2, b, UC2, (lo, hi), W2, d2, sh.row_names, n_u=m, slack_names=names)
+        return _Problem(A2, b, UC2, lims, W2, d2, sh.row_names, n_u=m, slack_names=names)
 
     def __repr__(self) -> str:
         return f"BatchShield({self.shield!r}, mode={self.mode!r})"
