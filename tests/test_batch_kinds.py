@@ -441,3 +441,21 @@ def test_the_triple_stage_answers_three_active_constraints(monkeypatch):
         assert with_3.status[n] is s.status
         assert np.abs(with_3.u_b[n] - s.u_b).max() <= 10 * sh.tolerance * max(1.0, np.abs(s.u_b).max())
         assert np.abs(without.u_b[n] - s.u_b).max() <= 10 * sh.tolerance * max(1.0, np.abs(s.u_b).max())
+
+
+@pytest.mark.parametrize("objective", ["min_norm", "reference"])
+def test_one_soft_row_alone_is_the_shields_answer(objective):
+    """One soft l2 row, no limits: the batch's closed form in (u_b, slack), every state batched."""
+    rng = np.random.default_rng(29)
+    rows, X, UC, p = _soft_case(rng, 400)
+    sh = Shield(rows[:1], soft={"clf": 5.0}, objective=objective, weight=[[2.0, 0.3], [0.3, 1.0]],
+                backend="casadi_daqp")
+    UR = rng.normal(size=(400, 2)) if objective == "reference" else None
+    sol = BatchShield(sh).step(X, UC, {"g": p["g"]}, {}, u_ref=UR)
+    assert sol.batched.all() and (sol.slack > 0).any() and (sol.slack == 0).any()
+    for n in range(400):
+        s = sh.step(X[n], UC[n], {"g": p["g"][n]}, {}, u_ref=None if UR is None else UR[n])
+        assert sol.status[n] is s.status
+        assert np.abs(sol.u_b[n] - s.u_b).max() <= 10 * sh.tolerance * max(1.0, np.abs(s.u_b).max())
+        assert abs(sol.slack[n, 0] - s.slack.get("clf", 0.0)) <= 1e-7 * max(1.0, s.slack.get("clf", 0.0))
+        assert {nm for nm, a in zip(sol.constraint_names, sol.active_rows[n]) if a} == set(s.active_rows)
