@@ -196,8 +196,7 @@ class BatchShield:
     shield : Shield
         The single-step shield: its rows, weight, limits, objective and tolerance define the
         batch's QP and certificate, and it answers the states the batch's certificate refuses.
-        ``soft`` rows get the shield's slacks (an ``l1`` slack often makes three constraints
-        active, a state the enumeration leaves to the single step).
+        ``soft`` rows get the shield's slacks (:meth:`_problem`).
     mode : {"auto", "jit", "serial"}
         How the mapped CasADi Functions of the rows are run: ``"jit"`` compiled to C,
         ``"serial"`` on CasADi's virtual machine (nothing compiled), ``"auto"`` (default) as

@@ -76,6 +76,16 @@ def _certify(
     for Wx, (_, mx) in zip(Ws[1:], sets[1:]):
         corr += Wx * mx
     u = d - corr
+    # an active constraint along one axis (a bound side) holds with equality exactly: its
+    # coordinate from the bound, not from d - W^-1 G^T mu (an l1 slack's d is -1 / (2 L1_REG),
+    # and the slack computed as the difference of such terms is off by ~1e-6 where it is 0)
+    for Gx, (ix, mx) in zip(Gs, sets):
+        nz = Gx != 0.0
+        one = (nz.sum(axis=0) == 1) & (mx > 0.0)
+        if one.any():
+            c1 = np.flatnonzero(one)
+            ax = nz[:, c1].argmax(axis=0)
+            u[ax, c1] = h[ix[c1], c1] / Gx[ax, c1]
     resid = G[:K, 0] * u[0] - h[:K]  # equilibrated residuals (K, n)
     for k in range(1, m):
         resid += G[:K, k] * u[k]

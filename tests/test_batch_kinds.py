@@ -401,8 +401,7 @@ def test_soft_rows_equal_shield_step(kind, limits, objective, monkeypatch):
         assert abs(sol.slack[n, 0] - sl) <= 10 * sh.tolerance * max(1.0, abs(sl)) * 100, n
         names = {nm for nm, a in zip(sol.constraint_names, sol.active_rows[n]) if a}
         assert names == set(s.active_rows), n
-    if kind == "l2":
-        assert sol.batched.mean() > 0.8
+    assert sol.batched.mean() > 0.8  # an l1 slack too (its active bound snapped: batch_active_set._certify)
 
 
 def test_a_wrong_slack_weight_is_caught():
