@@ -125,6 +125,9 @@ def kinds(rng, N, shields, inputs, zb, law, circle_in) -> None:
         Shield([clf_row, obs], soft={"clf": 5.0}, backend="casadi_daqp"), soft_in)
     new["`BatchShield`, soft `LyapunovRow` (l2) + zeroing row + box"] = (
         Shield([clf_row, obs], soft={"clf": 5.0}, input_limits=LIM2, backend="casadi_daqp"), soft_in)
+    new["`BatchShield`, soft `LyapunovRow` (l1) + zeroing row + box"] = (
+        Shield([clf_row, obs], soft={"clf": 5.0}, slack_kind="l1", input_limits=LIM2, backend="casadi_daqp"),
+        soft_in)
     for name, (sh, args) in new.items():
         shields[name] = BatchShield(sh)
         inputs[name] = args
