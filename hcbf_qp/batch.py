@@ -8,8 +8,10 @@ For every state :math:`n` the same QP as :meth:`hcbf_qp.shield.Shield.step`,
     u_{min} - u_{c,n} \le u_b \le u_{max} - u_{c,n},
 
 with :math:`d_n = 0` (``"min_norm"``) or :math:`d_n = u_{ref,n} - u_{c,n}` (``"reference"``),
-is solved in numpy over all states together (no slack rows: a shield with ``soft`` rows is
-refused).
+is solved in numpy over all states together. A shield's ``soft`` rows carry a slack
+:math:`\sigma_j \ge 0` each, :math:`a_{nj} u_b - \sigma_j \le b_{nj}`, with the shield's penalty
+(``l2`` or ``l1``): the QP in :math:`(u_b, \sigma)` (:meth:`BatchShield._problem`), its slacks in
+:attr:`BatchSolution.slack`.
 
 Method
 ------
@@ -57,7 +59,7 @@ from .batch_args import _limits, _real, _tolerance, _weight
 from .batch_closed_form import _CHUNK, _closed_form
 from .batch_result import _CODE, _OPTIMAL, STATUSES, BatchSolution
 from .batch_rows import _Shared, per_state_all, per_state_value, source_rows
-from .errors import InvalidInputError, NonFiniteInputError, ShapeError, SolverError, UnsupportedProblemError
+from .errors import InvalidInputError, NonFiniteInputError, ShapeError, SolverError
 from .qp import Status
 
 __all__ = ["STATUSES", "BatchShield", "BatchSolution", "solve_batch"]
@@ -194,7 +196,7 @@ class BatchShield:
     shield : Shield
         The single-step shield: its rows, weight, limits, objective and tolerance define the
         batch's QP and certificate, and it answers the states the batch's certificate refuses.
-        A shield with ``soft`` rows is refused.
+        ``soft`` rows get the shield's slacks (:meth:`_problem`).
     mode : {"auto", "jit", "serial"}
         How the mapped CasADi Functions of the rows are run: ``"jit"`` compiled to C,
         ``"serial"`` on CasADi's virtual machine (nothing compiled), ``"auto"`` (default) as
@@ -205,12 +207,18 @@ class BatchShield:
 
     Notes
     -----
-    Rows of :class:`~hcbf_qp.barrier.ZeroingBarrier` and
-    :class:`~hcbf_qp.barrier.GrowthBarrier` sources come from
-    :meth:`~hcbf_qp.barrier.SymbolicBarrier.batch` (one mapped CasADi call); those of a
-    :class:`~hcbf_qp.region.RegionLaw` from :func:`hcbf_qp.region_law_batch.row_arrays` (each
-    the per-state ``row_values`` row bit for bit); other sources are evaluated state by state
-    with their ``row_values`` (:mod:`hcbf_qp.batch_rows`).
+    Every built-in row kind is evaluated for all states at once
+    (:func:`hcbf_qp.batch_rows.source_rows`), each row the per-state ``row_values`` row bit for
+    bit: :class:`~hcbf_qp.barrier.ZeroingBarrier`, :class:`~hcbf_qp.barrier.GrowthBarrier` and
+    :class:`~hcbf_qp.clf.LyapunovRow` from :meth:`~hcbf_qp.barrier.SymbolicBarrier.batch` (one
+    mapped CasADi call; a non-linear class-K through its own Function, mapped);
+    :class:`~hcbf_qp.hocbf.HighOrderBarrier` from its packed chain Function, mapped; a
+    :class:`~hcbf_qp.region.RegionLaw` from :func:`hcbf_qp.region_law_batch.row_arrays`; any of
+    them under :class:`~hcbf_qp.formulation.sources.Renamed` parameters. Other sources (a
+    :class:`~hcbf_qp.sampled.SampledMargin`, a user's own) are evaluated state by state with
+    their ``row_values``. The mapped Functions are built once (cached on the source) and run
+    through per-thread buffers (:mod:`hcbf_qp.batch_map`): BatchShields on different threads
+    need no lock, even when they share their sources.
     """
 
     def __init__(self, shield: Any, *, mode: str = "auto") -> None:
@@ -220,8 +228,6 @@ class BatchShield:
 
         if not isinstance(shield, Shield):
             raise ShapeError("shield", shield, "a hcbf_qp.shield.Shield")
-        if shield.soft:
-            raise UnsupportedProblemError("shield", shield, "a shield without soft rows for the batch")
         self.shield = shield
         self.mode = check_choice("mode", mode, ROW_MODES)
         lim = shield.limits
@@ -290,7 +296,7 @@ class BatchShield:
             from .errors import NumericalRangeError
 
             raise NumericalRangeError("the batch's rows", "a row is not finite")
-        prob = _Problem(A, b, UC, self._limits, sh.W, d, sh.row_names)
+        prob = self._problem(A, b, UC, d)
         pm = params or {}
         rm = rates or {}
         pdims = {k: v for s in sh.sources for k, v in dict(s.parameters).items()}
@@ -302,6 +308,57 @@ class BatchShield:
             return sh.step(X[n].tolist(), UC[n].tolist(), pn, rn, u_ref=ur)
 
         return _finish(prob, self._tol, single, self.shield.infeasible == "raise")
+
+    def _problem(self, A: np.ndarray, b: np.ndarray, UC: np.ndarray, d: np.ndarray | None) -> _Problem:
+        r"""The batch's QP; with soft rows, in :math:`(u_b, \sigma)` as the shield's.
+
+        Soft row :math:`j` reads :math:`a_j u_b - \sigma_j \le b_j`, :math:`\sigma_j \ge 0` (the
+        slack in the row's own units), and the objective gains :math:`\rho_j \sigma_j^2`
+        (``slack_kind="l2"``) or :math:`\rho_j(\sigma_j + \epsilon\sigma_j^2)` (``"l1"``,
+        :math:`\epsilon` = :data:`~hcbf_qp.shield.assemble.L1_REG`), i.e.
+        :math:`\epsilon\rho_j(\sigma_j - d_j)^2` up to a constant with
+        :math:`d_j = -1/(2\epsilon)`: the same minimiser as the shield's QP (whose objective is
+        this one divided by :math:`w_{max}`).
+        """
+        sh = self.shield
+        idx = tuple(sh._soft_idx)
+        if not idx:
+            return _Problem(A, b, UC, self._limits, sh.W, d, sh.row_names)
+        from .shield.assemble import L1_REG
+
+        N, r, m = A.shape
+        ns = len(idx)
+        k = m + ns
+        A2 = np.zeros((N, r, k))
+        A2[:, :, :m] = A
+        for col, j in enumerate(idx):
+            A2[:, j, m + col] = -1.0
+        UC2 = np.zeros((N, k))
+        UC2[:, :m] = UC
+        l1 = sh.slack_kind == "l1"
+        lo = np.full(k, -np.inf)
+        hi = np.full(k, np.inf)
+        if self._limits is not None:
+            lo[:m], hi[:m] = self._limits
+        if l1:
+            lo[m:] = 0.0
+        # an l2 slack needs no bound: every dual-feasible candidate has sigma_j = mu_j / (rho_j s_j)
+        # >= 0 exactly (mu_j >= 0), so sigma >= 0 holds with a zero multiplier, and the batch's
+        # answer is the shield's optimum (fewer constraints: fewer active sets to try)
+        lims = None if self._limits is None and not l1 else (lo, hi)
+        W2 = np.zeros((k, k))
+        W2[:m, :m] = sh.W
+        names = tuple(sh.row_names[j] for j in idx)
+        for col, nm in enumerate(names):
+            W2[m + col, m + col] = L1_REG * sh.soft[nm] if l1 else sh.soft[nm]
+        d2 = None
+        if d is not None or l1:
+            d2 = np.zeros((N, k))
+            if d is not None:
+                d2[:, :m] = d
+            if l1:
+                d2[:, m:] = -0.5 / L1_REG
+        return _Problem(A2, b, UC2, lims, W2, d2, sh.row_names, n_u=m, slack_names=names)
 
     def __repr__(self) -> str:
         return f"BatchShield({self.shield!r}, mode={self.mode!r})"
