@@ -16,13 +16,23 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from ._deprecate import RenamedKeys
 from ._validate import as_float_list
 from .errors import NotACBFError, NumericalRangeError
 
-__all__ = ["ConstraintRow", "RowSource"]
+__all__ = ["ConstraintRow", "RowInfo", "RowSource"]
 
 
+class RowInfo(RenamedKeys):
+    """The ``info`` of a region law's row: a ``dict`` whose old key ``"active"`` warns when read.
 
+    ``info["active"]`` is ``info["intervenes"]`` (the law's switch, ``docs/names.md``), kept
+    for one release: reading it warns :class:`~hcbf_qp.errors.HcbfDeprecationWarning`. In every
+    other way a plain ``dict`` (equality, pickling, copies keep the type).
+    """
+
+    owner = "ConstraintRow.info"
+    renamed_keys = {"active": "intervenes"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,7 +49,9 @@ class ConstraintRow:
     value : float
         The barrier value at the state (:math:`h` or :math:`B`).
     info : dict
-        Diagnostics (the Lie derivatives, rates, gains, scaling).
+        Diagnostics (the Lie derivatives, rates, gains, scaling). A region law's row
+        (:meth:`~hcbf_qp.region_law.RegionLaw.row_from`) gives a :class:`RowInfo`, whose
+        deprecated key ``"active"`` warns (read ``"intervenes"``).
     """
 
     a: np.ndarray

@@ -36,6 +36,7 @@ __all__ = [
     "CaseFileError",
     "CompilerNotAvailableError",
     "CopyError",
+    "HcbfDeprecationWarning",
     "HcbfError",
     "HcbfWarning",
     "InfeasibleError",
@@ -211,6 +212,15 @@ class CompilerNotAvailableError(HcbfError, ImportError):
 
 class HcbfWarning(UserWarning):
     """Root of every warning emitted by hcbf-qp."""
+
+
+class HcbfDeprecationWarning(DeprecationWarning):
+    """A deprecated name of hcbf-qp was used (its replacement is in the message; ``docs/names.md``).
+
+    A :class:`DeprecationWarning` (filtered as one), raised only by hcbf-qp, so
+    ``warnings.simplefilter("error", HcbfDeprecationWarning)`` finds every use of an old name
+    without tripping on other packages' deprecations.
+    """
 
 
 class CopyError(HcbfError, TypeError):

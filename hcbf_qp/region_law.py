@@ -75,7 +75,7 @@ import numpy as np
 from ._params import _as_mapping, _floats
 from ._recipe import check_picklable, deepcopy_recipe, rebuild
 from ._validate import as_float, as_float_list, check_choice
-from .constraint_row import ConstraintRow
+from .constraint_row import ConstraintRow, RowInfo
 from .errors import (
     InvalidInputError,
     NotACBFError,
@@ -491,7 +491,8 @@ class RegionLaw:
         -------
         ConstraintRow
             ``value`` is :math:`B`; ``info`` holds ``B``, ``s``, ``l``, ``scale``, ``i``,
-            ``q``, ``j``, ``active``, ``inside`` and ``u_b``.
+            ``q``, ``j``, ``intervenes``, ``inside`` and ``u_b`` (a :class:`RowInfo`; its
+            deprecated ``active``, ``intervenes`` under the old name, warns when read).
         """
         if res.q == _INF:
             a = res.LgB
@@ -501,7 +502,7 @@ class RegionLaw:
             a = res.w
             b = (res.q - res.i) - (res.j if res.intervenes else 0.0)
             scale = res.scale
-        info = {
+        info = RowInfo({
             "B": res.B,
             "s": res.s,
             "l": res.l,
@@ -509,11 +510,11 @@ class RegionLaw:
             "i": res.i,
             "q": res.q,
             "j": res.j,
-            "active": res.intervenes,  # the key of before the rename (issue 15), kept
+            "active": res.intervenes,  # the key of before the rename (issue 15): warns when read
             "intervenes": res.intervenes,
             "inside": res.inside,
             "u_b": res.u_b,
-        }
+        })
         return ConstraintRow(a, b, self.name, res.B, info)
 
     def row(

@@ -298,7 +298,7 @@ class SampledMargin:
         nu = self.margin(x, u_c, params, rates)
         self.last_margin = max(nu) if nu else 0.0
         return tuple(
-            dataclasses.replace(r, b=float(r.b) - v, info={**r.info, "sampled_margin": v})
+            dataclasses.replace(r, b=float(r.b) - v, info=r.info | {"sampled_margin": v})  # keeps a RowInfo
             for r, v in zip(rows, nu)
         )
 

@@ -50,7 +50,7 @@ def synthetic_log(controller: str, phase: float, trigger: bool = True) -> Any:
     zeros = np.zeros(n)
     return SimLog(
         t=t, x_a=x_a, x_h=x_h, u_c=u_c, u_h=u_h, u_a=u_a, u_b=u_a - u_c - u_h, alpha=beta, beta=beta,
-        beta_dot=np.gradient(beta, t), active=w > 0.5, phi=u_h, phi_h=zeros[:, None] + zeros[:, None],
+        beta_dot=np.gradient(beta, t), intervenes=w > 0.5, phi=u_h, phi_h=zeros[:, None] + zeros[:, None],
         activation=zeros, theta=zeros, progress=s, obstacle_y=obstacle_y, controller=controller,
         dt=dt * 4.0, finished=True, t_trigger=t_trig, scenario=sc,
     )

@@ -426,7 +426,7 @@ def test_keyboard_fallback_runs_a_trial_without_any_joystick(tmp_path):
     assert not log.phi.any() and np.all(log.theta == JoystickParams().theta_max)
     assert np.all(log.x_h == log.x_h[0]) and np.all(log.beta == 1.0)
     dist = np.hypot(*(log.x_a - log.x_h).T)
-    assert dist.max() <= 1.0 + 0.005 and dist[-1] > 0.7 and log.active[-1]
+    assert dist.max() <= 1.0 + 0.005 and dist[-1] > 0.7 and log.intervenes[-1]
     assert np.hypot(*log.u_a[-1]) < 0.5 * np.hypot(*log.u_c[-1])  # slowed down near the boundary
     assert rec.haptic_tau.shape[0] == 101  # the guidance is still computed and recorded at 100 Hz
 

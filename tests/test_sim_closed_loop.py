@@ -24,7 +24,7 @@ def test_released_stick_and_open_gripper_make_the_proposed_method_equal_f_ac():
     prop = simulate(released, Proposed(), seed=0)
     fac = simulate(ScriptedOperator(), Automation(), seed=0)
     assert prop.finished and fac.finished
-    assert not prop.active.any() and np.all(prop.u_b == 0.0)
+    assert not prop.intervenes.any() and np.all(prop.u_b == 0.0)
     np.testing.assert_array_equal(prop.x_a, fac.x_a)
     np.testing.assert_array_equal(prop.u_a, prop.u_c)
     # the centre rode along on the HSC-guided stick (drifting by the stick's lag), inside the 1 m region

@@ -150,7 +150,7 @@ def test_every_run_equals_the_per_operator_simulation(cohort_runs):
     assert [m.finished for _, m in refs].count(False) >= 3
     assert res.steps == max(lengths) == math.floor(T_MAX / 0.002) + 1
     # the law intervened, the obstacle started, the contraction was limited somewhere
-    assert any(log.active.any() for log, _ in refs)
+    assert any(log.intervenes.any() for log, _ in refs)
     assert all(log.t_trigger is not None for log, _ in refs)
     assert any((log.beta_dot > (log.alpha - log.beta) / 0.1 + 1e-9).any() for log, _ in refs[:3])
 

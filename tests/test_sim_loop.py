@@ -232,7 +232,7 @@ def simulate_main(
         alpha=arr(L_al),
         beta=arr(L_be),
         beta_dot=arr(L_bd),
-        active=np.array(L_act[:n], dtype=bool),
+        intervenes=np.array(L_act[:n], dtype=bool),
         phi=arr(L_p0, L_p1),
         phi_h=arr(L_ph0, L_ph1),
         activation=arr(L_a),

@@ -38,7 +38,7 @@ def make_log(sc, x_a, x_h=None, beta=None, alpha=None, u_b=None, obstacle_y=None
         alpha=z1 if alpha is None else alpha,
         beta=z1 if beta is None else beta,
         beta_dot=z1,
-        active=np.zeros(n, dtype=bool),
+        intervenes=np.zeros(n, dtype=bool),
         phi=z2,
         phi_h=z2,
         activation=z1,

@@ -122,7 +122,7 @@ def test_proposed_on_the_circle_is_the_old_closed_form_run_bit_for_bit():
     a = simulate(SimulatedOperator(OP), new, seed=4, t_max=12.0)
     b = simulate(SimulatedOperator(OP), _old(lambda: Proposed(rl.CircleClosedForm())), seed=4, t_max=12.0)
     _same_logs(a, b)
-    assert a.active.any()  # the law did act
+    assert a.intervenes.any()  # the law did act
     assert new.excursion(a.x_a, a.x_h, a.beta).tobytes() == rl.CircleClosedForm.excursion(
         new.law, a.x_a, a.x_h, a.beta
     ).tobytes()

@@ -193,7 +193,7 @@ def test_h_is_nonnegative_at_every_sample_of_the_pilot_run(cohort):
     assert h.min() >= 0.5 * MARGIN
     assert log.beta.min() >= BETA_MIN - 1e-12
     # the squeeze happened: the region was small at some point and the shield worked there
-    assert log.beta.min() < 0.2 and log.active.any()
+    assert log.beta.min() < 0.2 and log.intervenes.any()
 
 
 def test_thrust_limits_hold_and_the_logs_are_the_plants(cohort):
@@ -228,7 +228,7 @@ def test_replay_on_the_plant_is_bit_for_bit():
     ctrl = pilot_controller("rov")
     sc = rov_scenario()
     log = simulate(SimulatedOperator(op), ctrl, scenario=sc, seed=seed, plant=ctrl.plant, t_max=12.0)
-    assert log.active.any()  # the shield acted in these 12 s
+    assert log.intervenes.any()  # the shield acted in these 12 s
     ctrl = pilot_controller("rov")
     again = replay(log, ctrl, plant=ctrl.plant)
     for name in ("x_a", "x_h", "beta", "u_b", "u_a"):

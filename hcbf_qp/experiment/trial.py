@@ -5,7 +5,10 @@ through :func:`hcbf_qp.atomic.write_bytes`, so a crash loses at most the trial i
 and a reader never sees half a file. It holds
 
 * every array of :data:`~hcbf_qp.sim.loop.LOG_FIELDS`, exactly as the simulator's log
-  (``x_a``, ``phi``, ``theta``, ...; one row per 2 ms control step);
+  (``x_a``, ``phi``, ``theta``, ...; one row per 2 ms control step); the law's switch is
+  stored twice, as ``intervenes`` and under its old name ``active`` (for readers of the
+  previous release; ``docs/names.md``), and a file with ``active`` alone (written before the
+  rename) still loads;
 * ``periods``: the measured wall-clock period of every control step (s), for the jitter;
 * ``haptic_t``, ``haptic_tau``: the HSC guidance torque the bench asked the device to render
   (the haptic recorder), one row per render update (``render_period``, 100 Hz);
@@ -173,6 +176,7 @@ def save_trial(path: str | Path, record: TrialRecord) -> Path:
         log_meta=log.meta,
     )
     arrays = {name: getattr(log, name) for name in LOG_FIELDS}
+    arrays["active"] = log.intervenes  # the old name of the column, kept for one release (docs/names.md)
     arrays["periods"] = np.asarray(record.periods, dtype=float)
     arrays["haptic_t"] = np.asarray(record.haptic_t, dtype=float)
     arrays["haptic_tau"] = np.asarray(record.haptic_tau, dtype=float).reshape(-1, 2)
@@ -204,6 +208,8 @@ def load_trial(path: str | Path) -> TrialRecord:
             data = {k: z[k] for k in z.files}
     except (OSError, ValueError, EOFError) as exc:
         raise InvalidInputError("path", str(p), "a bench trial file (.npz)", str(exc)) from exc
+    if "intervenes" not in data and "active" in data:  # written before the rename (docs/names.md)
+        data["intervenes"] = data["active"]
     missing = [n for n in (*LOG_FIELDS, "meta", "periods", "haptic_t", "haptic_tau") if n not in data]
     if missing:
         raise InvalidInputError("path", str(p), "a bench trial file", f"missing arrays {missing}")

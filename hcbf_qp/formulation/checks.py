@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import HcbfError, InvalidInputError
+from ..errors import HcbfDeprecationWarning, HcbfError, InvalidInputError
 from ..qp import Status
 from .base import Context, Formulation
 from .contexts import random_contexts
@@ -125,7 +125,7 @@ def _predicted_rate(source: Any, row: Any, u_b: np.ndarray, params: Mapping[str,
             return None
         alpha = float(params["alpha"])
         sg = 1.0 if info["l"] > 0 else -1.0
-        jact = info["j"] if info["active"] else 0.0
+        jact = info["j"] if info["intervenes"] else 0.0
         return sg * (alpha / src.alpha_max) * (src.K * info["B"] + src.C) + info["scale"] * (
             au - row.b - jact
         )
@@ -727,7 +727,7 @@ def crosscheck_formulation(
     warnings.warn(
         "crosscheck_formulation is deprecated: use hcbf_qp.crosscheck.crosscheck(cases, formulation=spec) "
         "(or `hcbf-qp crosscheck FORMULATION`), the one cross-check of every formulation",
-        DeprecationWarning,
+        HcbfDeprecationWarning,
         stacklevel=2,
     )
     form = make_formulation(spec, **kwargs)

@@ -38,7 +38,7 @@ import numpy as np
 
 from .. import paper
 from .._validate import as_array, as_float, check_choice
-from ..errors import InvalidInputError
+from ..errors import HcbfDeprecationWarning, InvalidInputError
 from ..formulation import Context, Formulation, limited_rate, make_formulation
 from .task_context import TASK_GROUPS, TaskContext
 
@@ -209,7 +209,7 @@ class Proposed:
         warnings.warn(
             "passing a region-law object to Proposed is deprecated (removed in the next release): "
             "pass the Formulation (a name, file, class or instance) and a backend",
-            DeprecationWarning,
+            HcbfDeprecationWarning,
             stacklevel=3,
         )
         self._legacy = law

@@ -864,7 +864,7 @@ class _Engine:
         return SimLog(
             t=arr("t"), x_a=arr("xa0", "xa1"), x_h=arr("xh0", "xh1"), u_c=arr("uc0", "uc1"),
             u_h=arr("uh0", "uh1"), u_a=arr("ua0", "ua1"), u_b=arr("ub0", "ub1"), alpha=arr("al"),
-            beta=arr("be"), beta_dot=arr("bd"), active=np.array(L["active"], dtype=bool),
+            beta=arr("be"), beta_dot=arr("bd"), intervenes=np.array(L["active"], dtype=bool),
             phi=arr("p0", "p1"), phi_h=arr("ph0", "ph1"), activation=arr("a"), theta=arr("th"),
             progress=arr("s"), obstacle_y=arr("oy"), controller=ctrl.name, dt=self.dt,
             finished=bool(self.finished[r]), t_trigger=None if tt == math.inf else float(tt),

@@ -39,6 +39,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .._deprecate import _WHY_BOOL, renamed
 from .._validate import as_float
 from ..errors import InvalidInputError, NumericalRangeError
 from .controllers import Automation, Proposed, SimpleHSC
@@ -115,7 +116,7 @@ LOG_FIELDS: tuple[str, ...] = (
     "alpha",
     "beta",
     "beta_dot",
-    "active",
+    "intervenes",
     "phi",
     "phi_h",
     "activation",
@@ -123,7 +124,7 @@ LOG_FIELDS: tuple[str, ...] = (
     "progress",
     "obstacle_y",
 )
-"""The arrays of a :class:`SimLog`."""
+"""The arrays of a :class:`SimLog` (``intervenes`` was ``active``: see :class:`SimLog`)."""
 
 
 @dataclass
@@ -141,8 +142,10 @@ class SimLog:
         limit), law correction (m/s).
     alpha, beta, beta_dot : ndarray (N,)
         Gripper radius, filtered radius (m), its rate (m/s). ``beta = alpha`` without a region.
-    active : ndarray (N,) of bool
-        The law intervenes.
+    intervenes : ndarray (N,) of bool
+        The law intervenes (the controller's switch, ``LawResult.intervenes``; ``docs/names.md``).
+        Was ``active``: reading or assigning :attr:`active` still works for this release and
+        warns :class:`~hcbf_qp.errors.HcbfDeprecationWarning`.
     phi, phi_h : ndarray (N, 2)
         Stick angles and the arm's equilibrium angles (rad).
     activation, theta : ndarray (N,)
@@ -177,7 +180,7 @@ class SimLog:
     alpha: np.ndarray
     beta: np.ndarray
     beta_dot: np.ndarray
-    active: np.ndarray
+    intervenes: np.ndarray
     phi: np.ndarray
     phi_h: np.ndarray
     activation: np.ndarray
@@ -194,6 +197,17 @@ class SimLog:
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
+
+    @property
+    def active(self) -> np.ndarray:
+        """Deprecated alias of :attr:`intervenes` (warns ``DeprecationWarning``)."""
+        renamed("SimLog", "active", "intervenes", _WHY_BOOL)
+        return self.intervenes
+
+    @active.setter
+    def active(self, value: np.ndarray) -> None:
+        renamed("SimLog", "active", "intervenes", _WHY_BOOL)
+        self.intervenes = value
 
 
 Controller = Proposed | SimpleHSC | Automation
@@ -267,7 +281,7 @@ class PilotStep:
         self.K_theta = alpha_max / device.theta_max
         # --- preallocated logs (Python lists: ~30 ns per write)
         self._L = {name: [0.0] * N for name in _LIST_NAMES}
-        self._L["active"] = [False] * N
+        self._L["intervenes"] = [False] * N
         L = self._L
         self.x_a0, self.x_a1, self.x_h0, self.x_h1 = L["xa0"], L["xa1"], L["xh0"], L["xh1"]
         self.beta = L["be"]
@@ -308,7 +322,7 @@ class PilotStep:
         L_uc0, L_uc1, L_uh0, L_uh1 = L["uc0"], L["uc1"], L["uh0"], L["uh1"]
         L_ua0, L_ua1, L_ub0, L_ub1 = L["ua0"], L["ua1"], L["ub0"], L["ub1"]
         L_al, L_be, L_bd = L["al"], L["be"], L["bd"]
-        L_act = L["active"]
+        L_act = L["intervenes"]
         L_p0, L_p1, L_ph0, L_ph1 = L["p0"], L["p1"], L["ph0"], L["ph1"]
         L_a, L_th, L_s, L_oy = L["a"], L["th"], L["s"], L["oy"]
         has_region = controller.has_region
@@ -429,7 +443,7 @@ class PilotStep:
             alpha=arr("al"),
             beta=arr("be"),
             beta_dot=arr("bd"),
-            active=np.array(L["active"][:n], dtype=bool),
+            intervenes=np.array(L["intervenes"][:n], dtype=bool),
             phi=arr("p0", "p1"),
             phi_h=arr("ph0", "ph1"),
             activation=arr("a"),
@@ -473,7 +487,7 @@ def _build_plant(me: PilotStep, follower: LineOfSight, plant: Any) -> Any:
     L_uc0, L_uc1, L_uh0, L_uh1 = L["uc0"], L["uc1"], L["uh0"], L["uh1"]
     L_ua0, L_ua1, L_ub0, L_ub1 = L["ua0"], L["ua1"], L["ub0"], L["ub1"]
     L_al, L_be, L_bd = L["al"], L["be"], L["bd"]
-    L_act = L["active"]
+    L_act = L["intervenes"]
     L_p0, L_p1, L_ph0, L_ph1 = L["p0"], L["p1"], L["ph0"], L["ph1"]
     L_a, L_th, L_s, L_oy = L["a"], L["th"], L["s"], L["oy"]
     L_pv0, L_pv1, L_pu0, L_pu1, L_pn0, L_pn1 = (L[n] for n in _PLANT_NAMES)

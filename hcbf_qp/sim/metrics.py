@@ -297,7 +297,7 @@ def compute_metrics(log: SimLog, region_law: Any = None) -> RunMetrics:
             exit_time=exit_time,
             max_excursion=mx,
             max_excursion_any=mxa,
-            active_fraction=float(np.count_nonzero(log.active & mask) / k) if k else 0.0,
+            active_fraction=float(np.count_nonzero(log.intervenes & mask) / k) if k else 0.0,
             min_clearance=(
                 float(gap[started & mask].min()) if gap is not None and (started & mask).any() else None
             ),

@@ -66,7 +66,7 @@ import numpy as np
 
 from .. import paper
 from .._validate import as_array, as_float, check_choice
-from ..errors import InvalidInputError, UnknownNameError
+from ..errors import HcbfDeprecationWarning, InvalidInputError, UnknownNameError
 from ..formulation import Context, Formulation, builtin_formulations, load_formulation, make_formulation
 from .task_context import path_tangent
 
@@ -99,7 +99,7 @@ def _deprecated(name: str, instead: str) -> None:
     if not getattr(_QUIET, "depth", 0):
         warnings.warn(
             f"hcbf_qp.sim.region_law.{name} is deprecated (removed in the next release): {instead}",
-            DeprecationWarning,
+            HcbfDeprecationWarning,
             stacklevel=3,
         )
 
