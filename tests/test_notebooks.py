@@ -9,6 +9,9 @@ Each ``notebooks/*.ipynb`` (found by glob, so a notebook added later is picked u
   IPython only records as an ``error`` output (a figure that fails to render), and the
   notebook must not create or change files next to it. The executed copy is written to
   ``build/notebooks/`` (atomically), where the documentation site (``docs/conf.py``) finds it.
+  A deprecated name of hcbf-qp is an error there: a first cell (removed again before the
+  checks) turns :class:`~hcbf_qp.errors.HcbfDeprecationWarning` into an exception, so no
+  notebook reads an old alias (``docs/names.md``; other packages' deprecations stay warnings).
 
 Deselect with ``-k "not notebook"`` (about 40 s in all on 2 cores).
 """
@@ -33,6 +36,11 @@ NOTEBOOKS = sorted(NB_DIR.glob("*.ipynb"))
 CHECK_TAG = "checks"
 CELL_TIMEOUT = 120  # s
 _IGNORED = {".ipynb_checkpoints", "__pycache__"}
+_NO_DEPRECATED = (
+    "import warnings\n"
+    "from hcbf_qp.errors import HcbfDeprecationWarning\n"
+    "warnings.simplefilter('error', HcbfDeprecationWarning)"
+)
 
 
 def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:
@@ -64,6 +72,7 @@ def test_notebook_is_committed_clean(path: Path) -> None:
 def test_notebook_executes(path: Path, monkeypatch: pytest.MonkeyPatch, record_property) -> None:
     monkeypatch.setenv("MPLBACKEND", "Agg")  # inherited by the kernel
     nb = nbformat.read(path, as_version=4)
+    nb.cells.insert(0, nbformat.v4.new_code_cell(_NO_DEPRECATED))
     before = _snapshot(NB_DIR)
     client = nbclient.NotebookClient(
         nb,
@@ -74,6 +83,7 @@ def test_notebook_executes(path: Path, monkeypatch: pytest.MonkeyPatch, record_p
     t0 = time.perf_counter()
     client.execute()  # raises CellExecutionError on the first failing cell
     record_property("seconds", round(time.perf_counter() - t0, 1))
+    nb.cells.pop(0)  # the warnings filter: not part of the notebook
 
     errors = [
         (i, o.get("ename"), o.get("evalue"))
@@ -94,3 +104,24 @@ def test_notebook_executes(path: Path, monkeypatch: pytest.MonkeyPatch, record_p
     # The documentation site shows these executed copies as they are (it never re-runs them).
     EXECUTED_DIR.mkdir(parents=True, exist_ok=True)
     write_text(EXECUTED_DIR / path.name, nbformat.writes(nb))
+
+
+def test_a_deprecated_name_fails_a_notebook_and_other_deprecations_do_not(tmp_path: Path) -> None:
+    """The first cell of :func:`test_notebook_executes` makes an old alias an error, only hcbf-qp's."""
+    cells = [
+        _NO_DEPRECATED,
+        "import warnings\nwarnings.warn('another package', DeprecationWarning)",  # stays a warning
+        "from hcbf_qp import paper\n"
+        "r = paper.proposed_law(x_a=[0, 0], x_h=[1, 0], alpha=2, alpha_dot=0, xh_dot=[0, 0], u_c=[-1, 0],"
+        " K=1, C=1, alpha_max=4)\nr.intervenes",
+        "r.active",  # LawResult.active: deprecated
+    ]
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(c) for c in cells])
+    client = nbclient.NotebookClient(
+        nb, timeout=CELL_TIMEOUT, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    )
+    with pytest.raises(nbclient.exceptions.CellExecutionError, match="HcbfDeprecationWarning") as exc:
+        client.execute()
+    assert "LawResult.active is deprecated" in str(exc.value)
+    assert [c.execution_count is not None for c in nb.cells] == [True, True, True, True]
+    assert not any(o.output_type == "error" for c in nb.cells[:3] for o in c.outputs)
