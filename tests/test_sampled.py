@@ -288,14 +288,43 @@ def test_a_sampled_formulation_refuses_a_loop_at_another_period():
     from hcbf_qp.sim.controllers import Proposed
     from hcbf_qp.sim.loop import simulate
     from hcbf_qp.sim.operator import ScriptedOperator
+
+    with pytest.raises(InvalidInputError, match="discrete_circle"):
+        simulate(ScriptedOperator(), Proposed("discrete_circle", "auto"), dt=0.004, t_max=0.1)
+    own = Proposed("discrete_circle", "auto", options={"dt": 0.001})  # its own period: accepted
+    log = simulate(ScriptedOperator(), own, dt=0.001, t_max=0.1)
+    assert len(log) == 101
+    with pytest.raises(InvalidInputError, match="discrete_circle"):  # and that one only
+        simulate(ScriptedOperator(), Proposed("discrete_circle", "auto", options={"dt": 0.001}), t_max=0.1)
+
+
+def test_the_deprecated_seam_still_refuses_another_period_and_warns():
+    """``FormulationLaw`` (``hcbf_qp.sim.region_law``, deprecated) behaves as ``Proposed(name, backend)``."""
+    from hcbf_qp.errors import HcbfDeprecationWarning, InvalidInputError
+    from hcbf_qp.sim.controllers import Proposed
+    from hcbf_qp.sim.loop import simulate
+    from hcbf_qp.sim.operator import ScriptedOperator
     from hcbf_qp.sim.region_law import FormulationLaw
 
-    law = FormulationLaw("discrete_circle", "auto")
+    with pytest.warns(HcbfDeprecationWarning, match=r"FormulationLaw is deprecated.*Proposed\(formulation, backend\)"):
+        law = FormulationLaw("discrete_circle", "auto")
+    with pytest.warns(HcbfDeprecationWarning, match="passing a region-law object to Proposed is deprecated"):
+        ctrl = Proposed(law)
     with pytest.raises(InvalidInputError, match="discrete_circle"):
-        simulate(ScriptedOperator(), Proposed(law), dt=0.004, t_max=0.1)
-    law1 = FormulationLaw("discrete_circle", "auto", dt=0.001)  # its own period: accepted
-    log = simulate(ScriptedOperator(), Proposed(law1), dt=0.001, t_max=0.1)
-    assert len(log) == 101
+        simulate(ScriptedOperator(), ctrl, dt=0.004, t_max=0.1)
+    with pytest.warns(HcbfDeprecationWarning):
+        law1 = FormulationLaw("discrete_circle", "auto", dt=0.001)  # its own period: accepted
+    # an operator who moves the region and closes the gripper: the law acts on about 40 % of the steps
+    def op():
+        return ScriptedOperator(phi_h=lambda t: (0.3 * math.sin(3 * t), 0.3), gripper=lambda t: max(0.2, 1 - t))
+
+    with pytest.warns(HcbfDeprecationWarning):
+        old = simulate(op(), Proposed(law1), dt=0.001, t_max=1.0)
+    new = simulate(op(), Proposed("discrete_circle", "auto", options={"dt": 0.001}), dt=0.001, t_max=1.0)
+    assert len(old) == len(new) == 1001
+    assert 100 < new.intervenes.sum() < 1000 and np.abs(new.u_b).max() > 0.1
+    for name in ("x_a", "x_h", "u_b", "u_a", "beta", "intervenes"):  # the same steps, bit for bit
+        np.testing.assert_array_equal(getattr(old, name), getattr(new, name))
 
 
 def test_the_readme_and_docs_figures_are_the_benchmarks():
