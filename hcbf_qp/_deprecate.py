@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 from .errors import HcbfDeprecationWarning
 
@@ -49,7 +49,7 @@ class Alias(NamedTuple):
 
     @property
     def spelled(self) -> str:
-        """How the old name is written in code: ``Solution.active``, ``info["active"]``, ``make_region_law``."""
+        """How the old name is written: ``Solution.active``, ``ConstraintRow.info["active"]``, a name."""
         if self.kind == "attribute":
             return f"{self.owner}.{self.old}"
         if self.kind == "key":
@@ -82,8 +82,8 @@ ALIASES: tuple[Alias, ...] = (
     Alias(_SEAM, "available_region_laws", "available_formulations() and Formulation.backends()", "name"),
     Alias(_SEAM, "make_region_law", _STEP, "name"),
     Alias(_SEAM, "register_region_law", "a Formulation subclass (docs/formulations.md)", "name"),
-    Alias("hcbf_qp.formulation", "crosscheck_formulation", "hcbf_qp.crosscheck.crosscheck(cases, formulation=spec)",
-          "name"),
+    Alias("hcbf_qp.formulation", "crosscheck_formulation",
+          "hcbf_qp.crosscheck.crosscheck(cases, formulation=spec)", "name"),
 )
 """Every deprecated name of this release (removed in the next one)."""
 
@@ -130,8 +130,8 @@ class RenamedKeys(dict):  # type: ignore[type-arg]
     :attr:`owner` and :attr:`renamed_keys`.
     """
 
-    owner = "dict"
-    renamed_keys: dict[str, str] = {}
+    owner: ClassVar[str] = "dict"
+    renamed_keys: ClassVar[Mapping[str, str]] = {}
 
     def _warn(self, key: Any) -> None:
         new = self.renamed_keys.get(key) if isinstance(key, str) else None

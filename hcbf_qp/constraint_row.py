@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -31,8 +31,8 @@ class RowInfo(RenamedKeys):
     other way a plain ``dict`` (equality, pickling, copies keep the type).
     """
 
-    owner = "ConstraintRow.info"
-    renamed_keys = {"active": "intervenes"}
+    owner: ClassVar[str] = "ConstraintRow.info"
+    renamed_keys: ClassVar[Mapping[str, str]] = {"active": "intervenes"}
 
 
 @dataclass(frozen=True, slots=True)

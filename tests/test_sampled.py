@@ -306,7 +306,8 @@ def test_the_deprecated_seam_still_refuses_another_period_and_warns():
     from hcbf_qp.sim.operator import ScriptedOperator
     from hcbf_qp.sim.region_law import FormulationLaw
 
-    with pytest.warns(HcbfDeprecationWarning, match=r"FormulationLaw is deprecated.*Proposed\(formulation, backend\)"):
+    msg = r"FormulationLaw is deprecated.*Proposed\(formulation, backend\)"
+    with pytest.warns(HcbfDeprecationWarning, match=msg):
         law = FormulationLaw("discrete_circle", "auto")
     with pytest.warns(HcbfDeprecationWarning, match="passing a region-law object to Proposed is deprecated"):
         ctrl = Proposed(law)
@@ -316,7 +317,8 @@ def test_the_deprecated_seam_still_refuses_another_period_and_warns():
         law1 = FormulationLaw("discrete_circle", "auto", dt=0.001)  # its own period: accepted
     # an operator who moves the region and closes the gripper: the law acts on about 40 % of the steps
     def op():
-        return ScriptedOperator(phi_h=lambda t: (0.3 * math.sin(3 * t), 0.3), gripper=lambda t: max(0.2, 1 - t))
+        return ScriptedOperator(phi_h=lambda t: (0.3 * math.sin(3 * t), 0.3),
+                                gripper=lambda t: max(0.2, 1 - t))
 
     with pytest.warns(HcbfDeprecationWarning):
         old = simulate(op(), Proposed(law1), dt=0.001, t_max=1.0)

@@ -6,9 +6,9 @@ Two scenarios:
     The simulated pilot experiment (:mod:`hcbf_qp.sim`, ``docs/simulation.md``): a cohort of
     simulated operators (:func:`~hcbf_qp.sim.operator_params.sample_operators`, the same as
     ``hcbf-qp reproduce``'s for a seed) drives the whole task under the proposed controller with
-    each formulation as its region law (:class:`~hcbf_qp.sim.region_law.FormulationLaw`), plus
-    the paper's closed form (:class:`~hcbf_qp.sim.region_law.CircleClosedForm`) as the
-    reference row ``paper``. Each operator's noise is the same for every formulation.
+    each formulation (``Proposed(formulation, backend)``, :class:`~hcbf_qp.sim.controllers.Proposed`),
+    plus the paper's closed form (the circle's fast step, ``Proposed("circle", "closed_form")``)
+    as the reference row ``paper``. Each operator's noise is the same for every formulation.
 ``"stress"``
     A randomised adversarial episode for each seed (:func:`stress_episode`): the F-AC tracks a
     smooth reference, the centre :math:`x_h` runs away from the vehicle, the gripper commands

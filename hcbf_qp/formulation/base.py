@@ -325,11 +325,11 @@ class Formulation:
         return False
 
     def fast_step(self, ctx: Context) -> tuple[list[float], bool]:
-        r"""The formulation's own exact step: ``(u_b, active)`` for one context.
+        r"""The formulation's own exact step: ``(u_b, intervenes)`` for one context.
 
         Only where :attr:`has_fast_step`; it must equal the shield's closed-form step to
         rounding (``tests/test_sim_seam.py`` checks every built-in that has one). ``u_b`` is a
-        list of floats (m/s), ``active`` whether the law intervenes. The simulator takes it only
+        list of floats (m/s), ``intervenes`` whether the law intervenes. The simulator takes it only
         for a planar formulation (``n == 2``) that needs no task context.
 
         Parameters
