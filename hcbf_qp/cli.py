@@ -130,6 +130,9 @@ _nonnegative_int = _int_at_least(0, "an integer >= 0")
         help="start of the path in m (default 0 0); only the as-printed rate limit depends on it",
     ),
     arg("--jobs", type=_positive_int, default=1, help="worker processes (results do not depend on it)"),
+    arg("--threads", type=_positive_int, default=None,
+        help="threads of the compiled lockstep kernel (default: $HCBF_QP_THREADS, else the cores this "
+             "process may use; results do not depend on it)"),
     arg(
         "--engine",
         default="auto",
@@ -163,7 +166,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     res, files = reproduce(
         cfg, args.out, jobs=args.jobs, progress=not args.no_progress, figures=not args.no_figures,
-        engine=args.engine,
+        engine=args.engine, threads=args.threads,
     )
     wall = time.perf_counter() - t0
     print(format_table1(res))

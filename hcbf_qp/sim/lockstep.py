@@ -174,6 +174,7 @@ def simulate_lockstep(
     keep_logs: Sequence[int] = (),
     on_finish: Callable[[int], None] | None = None,
     kernel: bool | None = None,
+    threads: int | None = None,
 ) -> LockstepResult:
     r"""Run every ``(operator index, controller)`` of ``runs`` together; their metrics (and some logs).
 
@@ -209,6 +210,10 @@ def simulate_lockstep(
         ``True``: the compiled kernel (:mod:`hcbf_qp.sim.lockstep_kernel`; numba must be
         installed); ``False``: numpy arrays; ``None`` (default): the kernel when numba is
         installed. Both give the same logs bit for bit. ``LockstepResult.engine`` says which ran.
+    threads : int, optional
+        Threads the kernel shares the runs among (:mod:`hcbf_qp.sim.lockstep_threads`; default
+        ``HCBF_QP_THREADS`` or the cores this process may use); the results do not depend on it.
+        The numpy engine runs on one.
 
     Returns
     -------
@@ -218,7 +223,8 @@ def simulate_lockstep(
     ------
     InvalidInputError
         A run lockstep does not support (:func:`unsupported`), an operator index out of range,
-        a seed list of the wrong length, bad steps.
+        a seed list of the wrong length, bad steps, ``threads`` not an integer in
+        ``[1, NUMBA_NUM_THREADS]``.
     NumericalRangeError
         A non-finite value appeared in a run.
     """
@@ -249,10 +255,15 @@ def simulate_lockstep(
         raise InvalidInputError(
             "kernel", kernel, "False or None: numba is not installed (pip install 'hcbf-qp[fast]')"
         )
+    from .lockstep_threads import check_threads
+
+    check_threads(threads, pool=False)
     if kernel:
         from .lockstep_kernel_run import KernelEngine
 
-        return KernelEngine(ops, list(seeds), runs, sc, dev, dt, dts, N, keep, on_finish).run()
+        nt = check_threads(threads)
+        assert nt is not None
+        return KernelEngine(ops, list(seeds), runs, sc, dev, dt, dts, N, keep, on_finish).run(nt)
     eng = _Engine(ops, list(seeds), runs, sc, dev, dt, dts, N, keep, on_finish)
     return eng.run()
 

@@ -65,22 +65,33 @@ try:  # numba is optional (the "fast" extra); without it the lockstep engine run
     import numba
     from numba import njit as _njit
 
+    _prange = numba.prange
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised where numba is not installed
     numba = None  # type: ignore[assignment]
+    _prange = range
     HAVE_NUMBA = False
 
 __all__ = ["HAVE_NUMBA", "advance", "environment", "hypot_arrays", "py_hypot"]
 
 
-def _jit(fn: Any) -> Any:
-    """``numba.njit(cache=True)`` (``cache=False`` where no cache folder is writable); ``fn`` sans numba."""
+def _jit(fn: Any, parallel: bool = False) -> Any:
+    """``numba.njit(cache=True)`` (``cache=False`` where no cache folder is writable); ``fn`` sans numba.
+
+    ``parallel=True``: a ``prange`` loop in ``fn`` runs on numba's threads (:mod:`~hcbf_qp.sim.lockstep_threads`
+    sets how many for a call and guards the threading layer).
+    """
     if not HAVE_NUMBA:
         return fn
     try:
-        return _njit(cache=True, nogil=True)(fn)
+        return _njit(cache=True, nogil=True, parallel=parallel)(fn)
     except RuntimeError:  # "cannot cache function ...: no locator available"
-        return _njit(cache=False, nogil=True)(fn)
+        return _njit(cache=False, nogil=True, parallel=parallel)(fn)
+
+
+def _jit_parallel(fn: Any) -> Any:
+    """:func:`_jit` with ``parallel=True`` (the runs of a ``prange`` loop shared among numba's threads)."""
+    return _jit(fn, parallel=True)
 
 
 def environment() -> dict[str, Any]:
@@ -435,6 +446,488 @@ def _law(
 # the step
 
 @_jit
+def _advance_run(
+    r: int, k1: int, k0: int, ck: int,
+    G: np.ndarray, H: np.ndarray, T: np.ndarray, ends: np.ndarray, speeds: np.ndarray, single: np.ndarray,
+    P: np.ndarray, Q: np.ndarray, X: np.ndarray, Z: np.ndarray, ring: np.ndarray, fifo: np.ndarray,
+    MOT: np.ndarray, REM: np.ndarray, WD: np.ndarray,
+    B: np.ndarray, KL: np.ndarray, fb: np.ndarray, fbo: np.ndarray,
+) -> int:
+    """Run ``r`` of :func:`advance` from its own step ``Z[r, Z_k]`` to ``k1``: 1 if it stopped for the
+    scalar law (``Z[r, Z_fb] == 1``), else 0. Reads and writes row ``r`` of the per-run arrays only
+    (and its ``KL`` slot), so runs may advance on different threads."""
+    dt = G[G_dt]
+    dts = G[G_dts]
+    kj0 = G[G_kj0]
+    kj1 = G[G_kj1]
+    pm0 = G[G_pm0]
+    pm1 = G[G_pm1]
+    vmax = G[G_vmax]
+    trig_s = G[G_trig_s]
+    fin_s = G[G_fin_s]
+    oy0 = G[G_oy0]
+    ospeed = G[G_ospeed]
+    clear = G[G_clear]
+    look_t = G[G_look_t]
+    look_min = G[G_look_min]
+    tmax_g = G[G_theta_max]
+    taug = G[G_tau_g_max]
+    kg = taug / tmax_g
+    J_s = G[G_J_s]
+    b_s = G[G_b_s]
+    tc = G[G_tau_c]
+    KL_ = G[G_K_L]
+    BL = G[G_B_L]
+    tqmax = G[G_tau_max]
+    loha = G[G_loha]
+    glo0 = G[G_glo0]
+    glo1 = G[G_glo1]
+    gh = G[G_gh]
+    length = G[G_length]
+    n_sub = H[H_n_sub]
+    render_every = H[H_render_every]
+    n_lat = H[H_n_lat]
+    gnx = H[H_gnx]
+    gny = H[H_gny]
+    nseg = H[H_nseg]
+    nA = ends.shape[0]
+    D = ring.shape[2]
+    if Z[r, Z_done] != 0:
+        return 0
+    k = Z[r, Z_k]
+    stopped = 0
+    # parameters
+    row = Q[r, Q_row]
+    delay = Q[r, Q_delay]
+    kind = Q[r, Q_kind]
+    region = kind == KIND_PROPOSED
+    printed = Q[r, Q_printed] != 0
+    priority = Q[r, Q_priority] != 0
+    side = Q[r, Q_side] != 0
+    slot_k = Q[r, Q_keep]
+    K_theta = P[r, P_K_theta]
+    p_C = P[r, P_C]
+    p_F_gmax = P[r, P_F_gmax]
+    p_F_hold = P[r, P_F_hold]
+    p_J_a = P[r, P_J_a]
+    p_K = P[r, P_K]
+    p_K_rel = P[r, P_K_rel]
+    p_K_tight = P[r, P_K_tight]
+    p_T_N = P[r, P_T_N]
+    p_T_a_fall = P[r, P_T_a_fall]
+    p_T_a_rise = P[r, P_T_a_rise]
+    p_T_p = P[r, P_T_p]
+    p_T_theta = P[r, P_T_theta]
+    p_a_task_A = P[r, P_a_task_A]
+    p_a_task_B = P[r, P_a_task_B]
+    p_a_task_C = P[r, P_a_task_C]
+    p_alpha_max = P[r, P_alpha_max]
+    p_centre_tol = P[r, P_centre_tol]
+    p_d0 = P[r, P_d0]
+    p_d1 = P[r, P_d1]
+    p_eps = P[r, P_eps]
+    p_frac_A = P[r, P_frac_A]
+    p_frac_C = P[r, P_frac_C]
+    p_frac_region = P[r, P_frac_region]
+    p_hold_after = P[r, P_hold_after]
+    p_k1 = P[r, P_k1]
+    p_k2 = P[r, P_k2]
+    p_k_sdn = P[r, P_k_sdn]
+    p_keep_gain = P[r, P_keep_gain]
+    p_lam = P[r, P_lam]
+    p_open_A = P[r, P_open_A]
+    p_open_C = P[r, P_open_C]
+    p_r_g = P[r, P_r_g]
+    p_r_off = P[r, P_r_off]
+    p_reaction = P[r, P_reaction]
+    p_release = P[r, P_release]
+    p_sigma_0 = P[r, P_sigma_0]
+    p_squeeze = P[r, P_squeeze]
+    p_tau_v = P[r, P_tau_v]
+    p_v_lim = P[r, P_v_lim]
+    p_vm_c = P[r, P_vm_c]
+    p_zeta = P[r, P_zeta]
+    # state
+    xa0 = X[r, X_xa0]
+    xa1 = X[r, X_xa1]
+    xh0 = X[r, X_xh0]
+    xh1 = X[r, X_xh1]
+    beta = X[r, X_beta]
+    oph0 = X[r, X_ph0]
+    oph1 = X[r, X_ph1]
+    t_trig = X[r, X_t_trig]
+    x0 = X[r, X_phi0]
+    x1 = X[r, X_phi1]
+    v0s = X[r, X_phid0]
+    v1s = X[r, X_phid1]
+    tq0 = X[r, X_tau0]
+    tq1 = X[r, X_tau1]
+    theta = X[r, X_theta]
+    F_g = X[r, X_F_g]
+    act_a = X[r, X_a]
+    Ka = X[r, X_K_a]
+    B_a = X[r, X_B_a]
+    J_a = X[r, X_J_a]
+    ct0 = X[r, X_ct0]
+    ct1 = X[r, X_ct1]
+    nsd = X[r, X_nsd]
+    hint_f = Z[r, Z_hint_f]
+    hint_o = Z[r, Z_hint_o]
+    nfifo = Z[r, Z_nfifo]
+    ovr = Z[r, Z_ovr] != 0
+    finished = False
+    while k < k1:
+        t = k * dt
+        # 1. sense
+        uh0 = kj0 * x0
+        uh1 = kj1 * x1
+        s, seg_f, bd = _nearest(T, nseg, xa0, xa1, hint_f)
+        v = speeds[nA - 1]
+        for m in range(nA):
+            if s < ends[m]:
+                v = speeds[m]
+                break
+        dl = v * look_t
+        if dl < look_min:
+            dl = look_min
+        px, py, tx, ty = _point(T, nseg, length, s + dl, seg_f)
+        dx = px - xa0
+        dy = py - xa1
+        nn = math.sqrt(dx * dx + dy * dy)
+        if nn < 1e-9:
+            uc0 = v * tx
+            uc1 = v * ty
+        else:
+            uc0 = v * dx / nn
+            uc1 = v * dy / nn
+        tt = t_trig
+        if tt == _INF and s >= trig_s:
+            tt = t
+        alpha = K_theta * theta
+        # 2. the controller
+        if region:
+            rate = (alpha - beta) / p_eps
+            vl = p_v_lim
+            e0 = xh0 - xa0
+            e1 = xh1 - xa1
+            if printed:
+                speed = py_hypot(uh0, uh1)
+                cond = 0.0
+                cond += e0 * xh0
+                cond += e1 * xh1
+                c = vl + speed if cond > 0.0 else vl - speed
+            else:
+                ne = py_hypot(e0, e1)
+                if ne == 0.0:
+                    c = vl - py_hypot(uh0, uh1)
+                else:
+                    proj = (e0 / ne) * uh0
+                    proj += (e1 / ne) * uh1
+                    c = vl - proj
+            if 0.0 > c:
+                c = 0.0
+            bdot = rate
+            if -c > rate:
+                bdot = -c
+            if ovr:
+                ub0 = fbo[r, 0]
+                ub1 = fbo[r, 1]
+                act = fbo[r, 2] != 0.0
+                ovr = False
+            else:
+                ub0, ub1, act, ok = _law(xa0, xa1, xh0, xh1, uh0, uh1, beta, bdot, uc0, uc1,
+                                        p_K, p_C, p_lam, G)
+                if not ok:  # the scalar law's other paths: stop this run here, before any change
+                    fb[r, 0] = xa0
+                    fb[r, 1] = xa1
+                    fb[r, 2] = xh0
+                    fb[r, 3] = xh1
+                    fb[r, 4] = uh0
+                    fb[r, 5] = uh1
+                    fb[r, 6] = beta
+                    fb[r, 7] = bdot
+                    fb[r, 8] = uc0
+                    fb[r, 9] = uc1
+                    Z[r, Z_fb] = 1
+                    stopped = 1
+                    break
+            nb = beta + dt * bdot
+            am = p_alpha_max
+            beta_log = beta
+            beta = 0.0 if nb < 0.0 else (am if nb > am else nb)
+            ua0 = uc0 + ub0
+            ua1 = uc1 + ub1
+            vm = p_vm_c
+            if act and priority and ua0 * ua0 + ua1 * ua1 > vm * vm:
+                ua0, ua1 = _priority_saturate(ua0, ua1, ub0, ub1, vm)
+        else:
+            if kind == KIND_AUTOMATION:
+                ua0 = uc0
+                ua1 = uc1
+            else:
+                ua0 = uh0
+                ua1 = uh1
+            ub0 = 0.0
+            ub1 = 0.0
+            act = False
+            beta_log = alpha
+            bdot = 0.0
+        # the state of step k is committed from here on
+        hint_f = seg_f
+        t_trig = tt
+        sp = math.sqrt(ua0 * ua0 + ua1 * ua1)
+        if sp > vmax:
+            ua0 *= vmax / sp
+            ua1 *= vmax / sp
+        oy = oy0 + ospeed * (t - t_trig) if t > t_trig else oy0
+        # 3. log step k (the block's quantities; the display ring; a kept run's full row)
+        kb = k - k0
+        B[r, B_xa0, kb] = xa0
+        B[r, B_xa1, kb] = xa1
+        B[r, B_xh0, kb] = xh0
+        B[r, B_xh1, kb] = xh1
+        B[r, B_ua0, kb] = ua0
+        B[r, B_ua1, kb] = ua1
+        B[r, B_uc0, kb] = uc0
+        B[r, B_uc1, kb] = uc1
+        B[r, B_ub0, kb] = ub0
+        B[r, B_ub1, kb] = ub1
+        B[r, B_al, kb] = alpha
+        B[r, B_be, kb] = beta_log
+        B[r, B_act, kb] = 1.0 if act else 0.0
+        B[r, B_s, kb] = s
+        B[r, B_oy, kb] = oy
+        # the squared distance to the global nearest path point (RMSE): the hinted one where
+        # the grid proves it global, else NaN (the engine projects), -1 on the run-out
+        d2 = math.nan
+        ix = np.floor((xa0 - glo0) / gh)
+        iy = np.floor((xa1 - glo1) / gh)
+        if ix >= 0 and ix < gnx and iy >= 0 and iy < gny:
+            if single[int(ix * gny + iy)] == seg_f:
+                d2 = bd if not (s > fin_s) else -1.0
+        B[r, B_d2, kb] = d2
+        slot = k % D
+        ring[r, 0, slot] = xa0
+        ring[r, 1, slot] = xa1
+        ring[r, 2, slot] = xh0
+        ring[r, 3, slot] = xh1
+        ring[r, 4, slot] = beta_log
+        if slot_k >= 0:
+            KL[slot_k, kb, L_uh0] = uh0
+            KL[slot_k, kb, L_uh1] = uh1
+            KL[slot_k, kb, L_bd] = bdot
+            KL[slot_k, kb, L_p0] = x0
+            KL[slot_k, kb, L_p1] = x1
+            KL[slot_k, kb, L_a] = act_a
+            KL[slot_k, kb, L_th] = theta
+        if s >= fin_s:
+            if slot_k >= 0:  # phi_h of the last step: the previous one's (0 at step 0)
+                KL[slot_k, kb, L_ph0] = oph0
+                KL[slot_k, kb, L_ph1] = oph1
+            finished = True
+            k += 1
+            break
+        # 6. integrate
+        xa0 += dt * ua0
+        xa1 += dt * ua1
+        if region:
+            xh0 += dt * uh0
+            xh1 += dt * uh1
+        else:
+            xh0 = xa0
+            xh1 = xa1
+        # 4. the operator (SimulatedOperator.step)
+        kk = k - ck
+        kd = k - delay
+        if kd < 0:
+            kd = 0
+        sd_ = kd % D
+        dxa0 = ring[r, 0, sd_]
+        dxa1 = ring[r, 1, sd_]
+        so, seg_o, _ = _nearest(T, nseg, dxa0, dxa1, hint_o)
+        hint_o = seg_o
+        area = 0
+        while area < nA - 1 and so >= ends[area]:
+            area += 1
+        if area == 2:
+            th_cmd = p_open_C
+            a_task = p_a_task_C
+            frac = p_frac_C
+        else:
+            th_cmd = p_open_A
+            a_task = p_a_task_A
+            frac = p_frac_A
+        if region:
+            frac = p_frac_region
+        pursue = True
+        if t_trig < _INF:
+            t_sq = t_trig + p_reaction
+            t_rel = t_trig + clear + p_tau_v
+            if t_sq > t_rel:
+                t_rel = t_sq
+            t_rel = t_rel + p_hold_after
+            sq = p_squeeze if region else th_cmd
+            rt = p_release
+            if t_sq <= t < t_rel:
+                th_cmd = sq
+                a_task = p_a_task_B
+                pursue = False
+            elif t_rel <= t < t_rel + rt:
+                f = (t - t_rel) / rt
+                th_cmd = sq + f * (th_cmd - sq)
+                aB = p_a_task_B
+                a_task = aB + f * (a_task - aB)
+        w0 = 0.0
+        w1 = 0.0
+        if pursue:
+            V = frac * speeds[area]
+            qx, qy, qtx, qty = _point(T, nseg, length, so + p_T_p * V, seg_o)
+            w = WD[row, kk]
+            qx -= w * qty
+            qy += w * qtx
+            ddx = qx - dxa0
+            ddy = qy - dxa1
+            n2 = math.sqrt(ddx * ddx + ddy * ddy)
+            if n2 > 1e-9:
+                w0 = V * ddx / n2
+                w1 = V * ddy / n2
+            gain = p_keep_gain
+            if region and gain > 0.0:
+                d0 = dxa0 - ring[r, 2, sd_]
+                d1 = dxa1 - ring[r, 3, sd_]
+                nd = math.sqrt(d0 * d0 + d1 * d1)
+                excess = nd - p_centre_tol * ring[r, 4, sd_]
+                if excess > 0.0 and nd > 0.0:
+                    g = gain * excess / nd
+                    w0 += g * d0
+                    w1 += g * d1
+            spo = math.sqrt(w0 * w0 + w1 * w1)
+            if spo > vmax:
+                w0 *= vmax / spo
+                w1 *= vmax / spo
+        c0 = w0 / kj0
+        c1 = w1 / kj1
+        c0 = pm0 if c0 > pm0 else (-pm0 if c0 < -pm0 else c0)
+        c1 = pm1 if c1 > pm1 else (-pm1 if c1 < -pm1 else c1)
+        c0 += REM[0, row, kk]
+        c1 += REM[1, row, kk]
+        g = dt / p_T_N
+        oph0 += g * (c0 - oph0)
+        oph1 += g * (c1 - oph1)
+        # the hand (Hand.step)
+        th = theta + dt * (th_cmd * tmax_g - theta) / p_T_theta
+        th = 0.0 if th < 0.0 else (tmax_g if th > tmax_g else th)
+        theta = th
+        tg = kg * (tmax_g - th)
+        if tg > taug:
+            tg = taug
+        Fg = p_F_hold + tg / p_r_g
+        dF = (Fg - F_g) / dt
+        F_g = Fg
+        vv = a_task + (Fg - p_F_hold) / p_F_gmax
+        a_star = 0.0 if vv < 0.0 else (1.0 if vv > 1.0 else vv)
+        act_a += dt * (a_star - act_a) / (p_T_a_rise if a_star > act_a else p_T_a_fall)
+        Kk = p_K_rel + (p_K_tight - p_K_rel) * act_a
+        Ka = Kk
+        J_a = p_J_a
+        B_a = 2.0 * p_zeta * math.sqrt(Kk * (J_s + J_a))
+        if side:
+            f = p_r_off * (p_k1 * Fg + p_k2 * dF)
+            ct0 = f * p_d0
+            ct1 = f * p_d1
+            nsd = p_sigma_0 * (1.0 + p_k_sdn * act_a)
+        # 5. the stick (Joystick.step), HSC target clip(u_c / K_joy)
+        pc0 = uc0 / kj0
+        pc1 = uc1 / kj1
+        pc0 = pm0 if pc0 > pm0 else (-pm0 if pc0 < -pm0 else pc0)
+        pc1 = pm1 if pc1 > pm1 else (-pm1 if pc1 < -pm1 else pc1)
+        J = J_s + J_a
+        inv = dts / J
+        Bv = B_a + b_s
+        for qq in range(n_sub):
+            sub = k * n_sub + qq
+            if sub % render_every == 0:
+                a0_ = KL_ * (pc0 - x0) - BL * v0s
+                a1_ = KL_ * (pc1 - x1) - BL * v1s
+                a0_ = tqmax if a0_ > tqmax else (-tqmax if a0_ < -tqmax else a0_)
+                a1_ = tqmax if a1_ > tqmax else (-tqmax if a1_ < -tqmax else a1_)
+                if n_lat == 0:
+                    tq0 = a0_
+                    tq1 = a1_
+                else:
+                    if nfifo == n_lat:  # full: the oldest leaves, the rest move up
+                        tq0 = fifo[r, 0, 0]
+                        tq1 = fifo[r, 0, 1]
+                        for z in range(n_lat - 1):
+                            fifo[r, z, 0] = fifo[r, z + 1, 0]
+                            fifo[r, z, 1] = fifo[r, z + 1, 1]
+                        fifo[r, n_lat - 1, 0] = a0_
+                        fifo[r, n_lat - 1, 1] = a1_
+                    else:
+                        fifo[r, nfifo, 0] = a0_
+                        fifo[r, nfifo, 1] = a1_
+                        nfifo += 1
+            js = kk * n_sub + qq
+            n0 = nsd * MOT[0, row, js]
+            n1 = nsd * MOT[1, row, js]
+            F0 = loha * tq0 + Ka * (oph0 - x0) - Bv * v0s + ct0 + n0
+            F1 = loha * tq1 + Ka * (oph1 - x1) - Bv * v1s + ct1 + n1
+            v0s = _friction(v0s, F0, tc, inv)
+            v1s = _friction(v1s, F1, tc, inv)
+            x0 += dts * v0s
+            x1 += dts * v1s
+            if x0 > pm0:
+                x0 = pm0
+                v0s = 0.0 if v0s > 0.0 else v0s
+            elif x0 < -pm0:
+                x0 = -pm0
+                v0s = 0.0 if v0s < 0.0 else v0s
+            if x1 > pm1:
+                x1 = pm1
+                v1s = 0.0 if v1s > 0.0 else v1s
+            elif x1 < -pm1:
+                x1 = -pm1
+                v1s = 0.0 if v1s < 0.0 else v1s
+        if slot_k >= 0:
+            KL[slot_k, kb, L_ph0] = oph0
+            KL[slot_k, kb, L_ph1] = oph1
+        k += 1
+    # store the state
+    X[r, X_xa0] = xa0
+    X[r, X_xa1] = xa1
+    X[r, X_xh0] = xh0
+    X[r, X_xh1] = xh1
+    X[r, X_beta] = beta
+    X[r, X_ph0] = oph0
+    X[r, X_ph1] = oph1
+    X[r, X_t_trig] = t_trig
+    X[r, X_phi0] = x0
+    X[r, X_phi1] = x1
+    X[r, X_phid0] = v0s
+    X[r, X_phid1] = v1s
+    X[r, X_tau0] = tq0
+    X[r, X_tau1] = tq1
+    X[r, X_theta] = theta
+    X[r, X_F_g] = F_g
+    X[r, X_a] = act_a
+    X[r, X_K_a] = Ka
+    X[r, X_B_a] = B_a
+    X[r, X_J_a] = J_a
+    X[r, X_ct0] = ct0
+    X[r, X_ct1] = ct1
+    X[r, X_nsd] = nsd
+    Z[r, Z_hint_f] = hint_f
+    Z[r, Z_hint_o] = hint_o
+    Z[r, Z_nfifo] = nfifo
+    Z[r, Z_ovr] = 1 if ovr else 0
+    Z[r, Z_k] = k
+    if finished:
+        Z[r, Z_done] = 1
+        Z[r, Z_final] = k
+    return stopped
+
+
+@_jit_parallel
 def advance(
     idx: np.ndarray, k1: int, k0: int, ck: int,
     G: np.ndarray, H: np.ndarray, T: np.ndarray, ends: np.ndarray, speeds: np.ndarray, single: np.ndarray,
@@ -483,474 +976,8 @@ def advance(
     int
         Runs that stopped for the scalar law (``Z[r, Z_fb] == 1``).
     """
-    dt = G[G_dt]
-    dts = G[G_dts]
-    kj0 = G[G_kj0]
-    kj1 = G[G_kj1]
-    pm0 = G[G_pm0]
-    pm1 = G[G_pm1]
-    vmax = G[G_vmax]
-    trig_s = G[G_trig_s]
-    fin_s = G[G_fin_s]
-    oy0 = G[G_oy0]
-    ospeed = G[G_ospeed]
-    clear = G[G_clear]
-    look_t = G[G_look_t]
-    look_min = G[G_look_min]
-    tmax_g = G[G_theta_max]
-    taug = G[G_tau_g_max]
-    kg = taug / tmax_g
-    J_s = G[G_J_s]
-    b_s = G[G_b_s]
-    tc = G[G_tau_c]
-    KL_ = G[G_K_L]
-    BL = G[G_B_L]
-    tqmax = G[G_tau_max]
-    loha = G[G_loha]
-    glo0 = G[G_glo0]
-    glo1 = G[G_glo1]
-    gh = G[G_gh]
-    length = G[G_length]
-    n_sub = H[H_n_sub]
-    render_every = H[H_render_every]
-    n_lat = H[H_n_lat]
-    gnx = H[H_gnx]
-    gny = H[H_gny]
-    nseg = H[H_nseg]
-    nA = ends.shape[0]
-    D = ring.shape[2]
     nfb = 0
-    for q in range(idx.shape[0]):
-        r = idx[q]
-        k = Z[r, Z_k]
-        if Z[r, Z_done] != 0:
-            continue
-        # parameters
-        row = Q[r, Q_row]
-        delay = Q[r, Q_delay]
-        kind = Q[r, Q_kind]
-        region = kind == KIND_PROPOSED
-        printed = Q[r, Q_printed] != 0
-        priority = Q[r, Q_priority] != 0
-        side = Q[r, Q_side] != 0
-        slot_k = Q[r, Q_keep]
-        K_theta = P[r, P_K_theta]
-        p_C = P[r, P_C]
-        p_F_gmax = P[r, P_F_gmax]
-        p_F_hold = P[r, P_F_hold]
-        p_J_a = P[r, P_J_a]
-        p_K = P[r, P_K]
-        p_K_rel = P[r, P_K_rel]
-        p_K_tight = P[r, P_K_tight]
-        p_T_N = P[r, P_T_N]
-        p_T_a_fall = P[r, P_T_a_fall]
-        p_T_a_rise = P[r, P_T_a_rise]
-        p_T_p = P[r, P_T_p]
-        p_T_theta = P[r, P_T_theta]
-        p_a_task_A = P[r, P_a_task_A]
-        p_a_task_B = P[r, P_a_task_B]
-        p_a_task_C = P[r, P_a_task_C]
-        p_alpha_max = P[r, P_alpha_max]
-        p_centre_tol = P[r, P_centre_tol]
-        p_d0 = P[r, P_d0]
-        p_d1 = P[r, P_d1]
-        p_eps = P[r, P_eps]
-        p_frac_A = P[r, P_frac_A]
-        p_frac_C = P[r, P_frac_C]
-        p_frac_region = P[r, P_frac_region]
-        p_hold_after = P[r, P_hold_after]
-        p_k1 = P[r, P_k1]
-        p_k2 = P[r, P_k2]
-        p_k_sdn = P[r, P_k_sdn]
-        p_keep_gain = P[r, P_keep_gain]
-        p_lam = P[r, P_lam]
-        p_open_A = P[r, P_open_A]
-        p_open_C = P[r, P_open_C]
-        p_r_g = P[r, P_r_g]
-        p_r_off = P[r, P_r_off]
-        p_reaction = P[r, P_reaction]
-        p_release = P[r, P_release]
-        p_sigma_0 = P[r, P_sigma_0]
-        p_squeeze = P[r, P_squeeze]
-        p_tau_v = P[r, P_tau_v]
-        p_v_lim = P[r, P_v_lim]
-        p_vm_c = P[r, P_vm_c]
-        p_zeta = P[r, P_zeta]
-        # state
-        xa0 = X[r, X_xa0]
-        xa1 = X[r, X_xa1]
-        xh0 = X[r, X_xh0]
-        xh1 = X[r, X_xh1]
-        beta = X[r, X_beta]
-        oph0 = X[r, X_ph0]
-        oph1 = X[r, X_ph1]
-        t_trig = X[r, X_t_trig]
-        x0 = X[r, X_phi0]
-        x1 = X[r, X_phi1]
-        v0s = X[r, X_phid0]
-        v1s = X[r, X_phid1]
-        tq0 = X[r, X_tau0]
-        tq1 = X[r, X_tau1]
-        theta = X[r, X_theta]
-        F_g = X[r, X_F_g]
-        act_a = X[r, X_a]
-        Ka = X[r, X_K_a]
-        B_a = X[r, X_B_a]
-        J_a = X[r, X_J_a]
-        ct0 = X[r, X_ct0]
-        ct1 = X[r, X_ct1]
-        nsd = X[r, X_nsd]
-        hint_f = Z[r, Z_hint_f]
-        hint_o = Z[r, Z_hint_o]
-        nfifo = Z[r, Z_nfifo]
-        ovr = Z[r, Z_ovr] != 0
-        finished = False
-        while k < k1:
-            t = k * dt
-            # 1. sense
-            uh0 = kj0 * x0
-            uh1 = kj1 * x1
-            s, seg_f, bd = _nearest(T, nseg, xa0, xa1, hint_f)
-            v = speeds[nA - 1]
-            for m in range(nA):
-                if s < ends[m]:
-                    v = speeds[m]
-                    break
-            dl = v * look_t
-            if dl < look_min:
-                dl = look_min
-            px, py, tx, ty = _point(T, nseg, length, s + dl, seg_f)
-            dx = px - xa0
-            dy = py - xa1
-            nn = math.sqrt(dx * dx + dy * dy)
-            if nn < 1e-9:
-                uc0 = v * tx
-                uc1 = v * ty
-            else:
-                uc0 = v * dx / nn
-                uc1 = v * dy / nn
-            tt = t_trig
-            if tt == _INF and s >= trig_s:
-                tt = t
-            alpha = K_theta * theta
-            # 2. the controller
-            if region:
-                rate = (alpha - beta) / p_eps
-                vl = p_v_lim
-                e0 = xh0 - xa0
-                e1 = xh1 - xa1
-                if printed:
-                    speed = py_hypot(uh0, uh1)
-                    cond = 0.0
-                    cond += e0 * xh0
-                    cond += e1 * xh1
-                    c = vl + speed if cond > 0.0 else vl - speed
-                else:
-                    ne = py_hypot(e0, e1)
-                    if ne == 0.0:
-                        c = vl - py_hypot(uh0, uh1)
-                    else:
-                        proj = (e0 / ne) * uh0
-                        proj += (e1 / ne) * uh1
-                        c = vl - proj
-                if 0.0 > c:
-                    c = 0.0
-                bdot = rate
-                if -c > rate:
-                    bdot = -c
-                if ovr:
-                    ub0 = fbo[r, 0]
-                    ub1 = fbo[r, 1]
-                    act = fbo[r, 2] != 0.0
-                    ovr = False
-                else:
-                    ub0, ub1, act, ok = _law(xa0, xa1, xh0, xh1, uh0, uh1, beta, bdot, uc0, uc1,
-                                            p_K, p_C, p_lam, G)
-                    if not ok:  # the scalar law's other paths: stop this run here, before any change
-                        fb[r, 0] = xa0
-                        fb[r, 1] = xa1
-                        fb[r, 2] = xh0
-                        fb[r, 3] = xh1
-                        fb[r, 4] = uh0
-                        fb[r, 5] = uh1
-                        fb[r, 6] = beta
-                        fb[r, 7] = bdot
-                        fb[r, 8] = uc0
-                        fb[r, 9] = uc1
-                        Z[r, Z_fb] = 1
-                        nfb += 1
-                        break
-                nb = beta + dt * bdot
-                am = p_alpha_max
-                beta_log = beta
-                beta = 0.0 if nb < 0.0 else (am if nb > am else nb)
-                ua0 = uc0 + ub0
-                ua1 = uc1 + ub1
-                vm = p_vm_c
-                if act and priority and ua0 * ua0 + ua1 * ua1 > vm * vm:
-                    ua0, ua1 = _priority_saturate(ua0, ua1, ub0, ub1, vm)
-            else:
-                if kind == KIND_AUTOMATION:
-                    ua0 = uc0
-                    ua1 = uc1
-                else:
-                    ua0 = uh0
-                    ua1 = uh1
-                ub0 = 0.0
-                ub1 = 0.0
-                act = False
-                beta_log = alpha
-                bdot = 0.0
-            # the state of step k is committed from here on
-            hint_f = seg_f
-            t_trig = tt
-            sp = math.sqrt(ua0 * ua0 + ua1 * ua1)
-            if sp > vmax:
-                ua0 *= vmax / sp
-                ua1 *= vmax / sp
-            oy = oy0 + ospeed * (t - t_trig) if t > t_trig else oy0
-            # 3. log step k (the block's quantities; the display ring; a kept run's full row)
-            kb = k - k0
-            B[r, B_xa0, kb] = xa0
-            B[r, B_xa1, kb] = xa1
-            B[r, B_xh0, kb] = xh0
-            B[r, B_xh1, kb] = xh1
-            B[r, B_ua0, kb] = ua0
-            B[r, B_ua1, kb] = ua1
-            B[r, B_uc0, kb] = uc0
-            B[r, B_uc1, kb] = uc1
-            B[r, B_ub0, kb] = ub0
-            B[r, B_ub1, kb] = ub1
-            B[r, B_al, kb] = alpha
-            B[r, B_be, kb] = beta_log
-            B[r, B_act, kb] = 1.0 if act else 0.0
-            B[r, B_s, kb] = s
-            B[r, B_oy, kb] = oy
-            # the squared distance to the global nearest path point (RMSE): the hinted one where
-            # the grid proves it global, else NaN (the engine projects), -1 on the run-out
-            d2 = math.nan
-            ix = np.floor((xa0 - glo0) / gh)
-            iy = np.floor((xa1 - glo1) / gh)
-            if ix >= 0 and ix < gnx and iy >= 0 and iy < gny:
-                if single[int(ix * gny + iy)] == seg_f:
-                    d2 = bd if not (s > fin_s) else -1.0
-            B[r, B_d2, kb] = d2
-            slot = k % D
-            ring[r, 0, slot] = xa0
-            ring[r, 1, slot] = xa1
-            ring[r, 2, slot] = xh0
-            ring[r, 3, slot] = xh1
-            ring[r, 4, slot] = beta_log
-            if slot_k >= 0:
-                KL[slot_k, kb, L_uh0] = uh0
-                KL[slot_k, kb, L_uh1] = uh1
-                KL[slot_k, kb, L_bd] = bdot
-                KL[slot_k, kb, L_p0] = x0
-                KL[slot_k, kb, L_p1] = x1
-                KL[slot_k, kb, L_a] = act_a
-                KL[slot_k, kb, L_th] = theta
-            if s >= fin_s:
-                if slot_k >= 0:  # phi_h of the last step: the previous one's (0 at step 0)
-                    KL[slot_k, kb, L_ph0] = oph0
-                    KL[slot_k, kb, L_ph1] = oph1
-                finished = True
-                k += 1
-                break
-            # 6. integrate
-            xa0 += dt * ua0
-            xa1 += dt * ua1
-            if region:
-                xh0 += dt * uh0
-                xh1 += dt * uh1
-            else:
-                xh0 = xa0
-                xh1 = xa1
-            # 4. the operator (SimulatedOperator.step)
-            kk = k - ck
-            kd = k - delay
-            if kd < 0:
-                kd = 0
-            sd_ = kd % D
-            dxa0 = ring[r, 0, sd_]
-            dxa1 = ring[r, 1, sd_]
-            so, seg_o, _ = _nearest(T, nseg, dxa0, dxa1, hint_o)
-            hint_o = seg_o
-            area = 0
-            while area < nA - 1 and so >= ends[area]:
-                area += 1
-            if area == 2:
-                th_cmd = p_open_C
-                a_task = p_a_task_C
-                frac = p_frac_C
-            else:
-                th_cmd = p_open_A
-                a_task = p_a_task_A
-                frac = p_frac_A
-            if region:
-                frac = p_frac_region
-            pursue = True
-            if t_trig < _INF:
-                t_sq = t_trig + p_reaction
-                t_rel = t_trig + clear + p_tau_v
-                if t_sq > t_rel:
-                    t_rel = t_sq
-                t_rel = t_rel + p_hold_after
-                sq = p_squeeze if region else th_cmd
-                rt = p_release
-                if t_sq <= t < t_rel:
-                    th_cmd = sq
-                    a_task = p_a_task_B
-                    pursue = False
-                elif t_rel <= t < t_rel + rt:
-                    f = (t - t_rel) / rt
-                    th_cmd = sq + f * (th_cmd - sq)
-                    aB = p_a_task_B
-                    a_task = aB + f * (a_task - aB)
-            w0 = 0.0
-            w1 = 0.0
-            if pursue:
-                V = frac * speeds[area]
-                qx, qy, qtx, qty = _point(T, nseg, length, so + p_T_p * V, seg_o)
-                w = WD[row, kk]
-                qx -= w * qty
-                qy += w * qtx
-                ddx = qx - dxa0
-                ddy = qy - dxa1
-                n2 = math.sqrt(ddx * ddx + ddy * ddy)
-                if n2 > 1e-9:
-                    w0 = V * ddx / n2
-                    w1 = V * ddy / n2
-                gain = p_keep_gain
-                if region and gain > 0.0:
-                    d0 = dxa0 - ring[r, 2, sd_]
-                    d1 = dxa1 - ring[r, 3, sd_]
-                    nd = math.sqrt(d0 * d0 + d1 * d1)
-                    excess = nd - p_centre_tol * ring[r, 4, sd_]
-                    if excess > 0.0 and nd > 0.0:
-                        g = gain * excess / nd
-                        w0 += g * d0
-                        w1 += g * d1
-                spo = math.sqrt(w0 * w0 + w1 * w1)
-                if spo > vmax:
-                    w0 *= vmax / spo
-                    w1 *= vmax / spo
-            c0 = w0 / kj0
-            c1 = w1 / kj1
-            c0 = pm0 if c0 > pm0 else (-pm0 if c0 < -pm0 else c0)
-            c1 = pm1 if c1 > pm1 else (-pm1 if c1 < -pm1 else c1)
-            c0 += REM[0, row, kk]
-            c1 += REM[1, row, kk]
-            g = dt / p_T_N
-            oph0 += g * (c0 - oph0)
-            oph1 += g * (c1 - oph1)
-            # the hand (Hand.step)
-            th = theta + dt * (th_cmd * tmax_g - theta) / p_T_theta
-            th = 0.0 if th < 0.0 else (tmax_g if th > tmax_g else th)
-            theta = th
-            tg = kg * (tmax_g - th)
-            if tg > taug:
-                tg = taug
-            Fg = p_F_hold + tg / p_r_g
-            dF = (Fg - F_g) / dt
-            F_g = Fg
-            vv = a_task + (Fg - p_F_hold) / p_F_gmax
-            a_star = 0.0 if vv < 0.0 else (1.0 if vv > 1.0 else vv)
-            act_a += dt * (a_star - act_a) / (p_T_a_rise if a_star > act_a else p_T_a_fall)
-            Kk = p_K_rel + (p_K_tight - p_K_rel) * act_a
-            Ka = Kk
-            J_a = p_J_a
-            B_a = 2.0 * p_zeta * math.sqrt(Kk * (J_s + J_a))
-            if side:
-                f = p_r_off * (p_k1 * Fg + p_k2 * dF)
-                ct0 = f * p_d0
-                ct1 = f * p_d1
-                nsd = p_sigma_0 * (1.0 + p_k_sdn * act_a)
-            # 5. the stick (Joystick.step), HSC target clip(u_c / K_joy)
-            pc0 = uc0 / kj0
-            pc1 = uc1 / kj1
-            pc0 = pm0 if pc0 > pm0 else (-pm0 if pc0 < -pm0 else pc0)
-            pc1 = pm1 if pc1 > pm1 else (-pm1 if pc1 < -pm1 else pc1)
-            J = J_s + J_a
-            inv = dts / J
-            Bv = B_a + b_s
-            for qq in range(n_sub):
-                sub = k * n_sub + qq
-                if sub % render_every == 0:
-                    a0_ = KL_ * (pc0 - x0) - BL * v0s
-                    a1_ = KL_ * (pc1 - x1) - BL * v1s
-                    a0_ = tqmax if a0_ > tqmax else (-tqmax if a0_ < -tqmax else a0_)
-                    a1_ = tqmax if a1_ > tqmax else (-tqmax if a1_ < -tqmax else a1_)
-                    if n_lat == 0:
-                        tq0 = a0_
-                        tq1 = a1_
-                    else:
-                        if nfifo == n_lat:  # full: the oldest leaves, the rest move up
-                            tq0 = fifo[r, 0, 0]
-                            tq1 = fifo[r, 0, 1]
-                            for z in range(n_lat - 1):
-                                fifo[r, z, 0] = fifo[r, z + 1, 0]
-                                fifo[r, z, 1] = fifo[r, z + 1, 1]
-                            fifo[r, n_lat - 1, 0] = a0_
-                            fifo[r, n_lat - 1, 1] = a1_
-                        else:
-                            fifo[r, nfifo, 0] = a0_
-                            fifo[r, nfifo, 1] = a1_
-                            nfifo += 1
-                js = kk * n_sub + qq
-                n0 = nsd * MOT[0, row, js]
-                n1 = nsd * MOT[1, row, js]
-                F0 = loha * tq0 + Ka * (oph0 - x0) - Bv * v0s + ct0 + n0
-                F1 = loha * tq1 + Ka * (oph1 - x1) - Bv * v1s + ct1 + n1
-                v0s = _friction(v0s, F0, tc, inv)
-                v1s = _friction(v1s, F1, tc, inv)
-                x0 += dts * v0s
-                x1 += dts * v1s
-                if x0 > pm0:
-                    x0 = pm0
-                    v0s = 0.0 if v0s > 0.0 else v0s
-                elif x0 < -pm0:
-                    x0 = -pm0
-                    v0s = 0.0 if v0s < 0.0 else v0s
-                if x1 > pm1:
-                    x1 = pm1
-                    v1s = 0.0 if v1s > 0.0 else v1s
-                elif x1 < -pm1:
-                    x1 = -pm1
-                    v1s = 0.0 if v1s < 0.0 else v1s
-            if slot_k >= 0:
-                KL[slot_k, kb, L_ph0] = oph0
-                KL[slot_k, kb, L_ph1] = oph1
-            k += 1
-        # store the state
-        X[r, X_xa0] = xa0
-        X[r, X_xa1] = xa1
-        X[r, X_xh0] = xh0
-        X[r, X_xh1] = xh1
-        X[r, X_beta] = beta
-        X[r, X_ph0] = oph0
-        X[r, X_ph1] = oph1
-        X[r, X_t_trig] = t_trig
-        X[r, X_phi0] = x0
-        X[r, X_phi1] = x1
-        X[r, X_phid0] = v0s
-        X[r, X_phid1] = v1s
-        X[r, X_tau0] = tq0
-        X[r, X_tau1] = tq1
-        X[r, X_theta] = theta
-        X[r, X_F_g] = F_g
-        X[r, X_a] = act_a
-        X[r, X_K_a] = Ka
-        X[r, X_B_a] = B_a
-        X[r, X_J_a] = J_a
-        X[r, X_ct0] = ct0
-        X[r, X_ct1] = ct1
-        X[r, X_nsd] = nsd
-        Z[r, Z_hint_f] = hint_f
-        Z[r, Z_hint_o] = hint_o
-        Z[r, Z_nfifo] = nfifo
-        Z[r, Z_ovr] = 1 if ovr else 0
-        Z[r, Z_k] = k
-        if finished:
-            Z[r, Z_done] = 1
-            Z[r, Z_final] = k
+    for q in _prange(idx.shape[0]):  # runs are independent: one thread per share of them
+        nfb += _advance_run(idx[q], k1, k0, ck, G, H, T, ends, speeds, single, P, Q, X, Z, ring, fifo,
+                            MOT, REM, WD, B, KL, fb, fbo)
     return nfb

@@ -35,6 +35,7 @@ from . import lockstep_kernel_noise as lkn
 from .lockstep import _CHUNK, LockstepResult, _Engine
 from .lockstep_metrics import BLOCK_FIELDS, MAX_BLOCK
 from .lockstep_noise import NoiseBank
+from .lockstep_threads import launch, using
 
 __all__ = ["BLOCK", "KernelEngine"]
 
@@ -144,8 +145,19 @@ class KernelEngine(_Engine):
             Z[r, lk.Z_ovr] = 1
             self.n_fallback += 1
 
-    def run(self) -> LockstepResult:
-        """Every block through the kernel, the metrics and the kept logs (see the module docstring)."""
+    def run(self, threads: int = 1) -> LockstepResult:
+        """Every block through the kernel, the metrics and the kept logs (see the module docstring).
+
+        Parameters
+        ----------
+        threads : int
+            numba threads the kernel's runs are shared among (checked by
+            :func:`~hcbf_qp.sim.lockstep_threads.check_threads`); the results do not depend on it.
+        """
+        with using(threads):
+            return self._run()
+
+    def _run(self) -> LockstepResult:
         self._pack()
         self.n_fallback = 0
         N = self.N
@@ -168,13 +180,13 @@ class KernelEngine(_Engine):
                 ck = k0
             k1 = min(k0 + BLOCK, N)
             rows = k1 - k0
-            B3[alive] = 0.0
             args = (self.G, self.H, self.T, self.ends, self.speeds, self.single, self.P, self.Q, self.X, Z,
                     self.kring, self.kfifo, MOT, REM, WD, B3, self.KL, self.fb, self.fbo)
-            nfb = lk.advance(alive, k1, k0, ck, *args)
+            nfb = launch(lk.advance, alive, k1, k0, ck, *args)
             while nfb:
                 self._fallbacks()
-                nfb = lk.advance(np.flatnonzero(Z[:, lk.Z_ovr] == 1).astype(np.int64), k1, k0, ck, *args)
+                nfb = launch(lk.advance, np.flatnonzero(Z[:, lk.Z_ovr] == 1).astype(np.int64), k1, k0, ck,
+                             *args)
             done = Z[alive, lk.Z_done] == 1
             fin_ids = alive[done]
             n_final = Z[:, lk.Z_final].copy()
@@ -203,7 +215,7 @@ class KernelEngine(_Engine):
                 self._append_log(r, slot, k0, min(k1, int(n_final[r])) - k0)
             if not np.isfinite(self.X[alive][:, lk.X_ph0:lk.X_ph1 + 1]).all():
                 raise NumericalRangeError("log 'phi_h'", "a non-finite value appeared in the simulation")
-            bad = self.acc.add_compiled(lkm.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all)
+            bad = self.acc.add_compiled(lkm.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all, launch)
             if bad >= 0:
                 raise NumericalRangeError(
                     f"log {BLOCK_FIELDS[bad]!r}", "a non-finite value appeared in the simulation"

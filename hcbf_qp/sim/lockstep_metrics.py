@@ -247,7 +247,7 @@ class MetricAccumulator:
 
     def add_compiled(
         self, fn: Any, idx: np.ndarray, k0: int, rows: int, B3: np.ndarray, n_final: np.ndarray,
-        t_trig: np.ndarray,
+        t_trig: np.ndarray, launch: Any = None,
     ) -> int:
         """:meth:`add` by the compiled :func:`~hcbf_qp.sim.lockstep_kernel_metrics.accumulate` (``fn``).
 
@@ -265,12 +265,17 @@ class MetricAccumulator:
             Each run's log length.
         t_trig : ndarray
             Each run's obstacle start (s), ``inf`` before.
+        launch : callable, optional
+            Calls ``fn`` (``launch(fn, *args)``): :func:`hcbf_qp.sim.lockstep_threads.launch`,
+            which guards numba's threading layer; default a plain call.
 
         Notes
         -----
         Call :meth:`finish_compiled` after the last block, before :meth:`result`. The sums over a
         run are compensated (Neumaier) sums in sample order. Returns -1, or the row of ``B3``
-        holding a non-finite logged value (nothing is accumulated after it).
+        holding a non-finite logged value (nothing is accumulated after it). The Welch segments
+        completed in the block are transformed in the order of their (run, area) slot, whatever
+        the number of threads ``fn`` ran on.
         """
         if rows > MAX_BLOCK:
             raise ValueError(f"blocks of at most {MAX_BLOCK} steps")
@@ -284,23 +289,29 @@ class MetricAccumulator:
             self._C = np.zeros((4, R, na))
             tx, rr = self._ob
             self._sc = np.array([self.dt, tx, rr, EXIT_TOLERANCE])
-            self._segs = np.zeros((R * na + 1, 3), np.int64)
+            self._segs = np.zeros(R * na, np.int64)
             self._segbuf = np.zeros((R * na, 2, _SEG))
+            self._bad = np.full(R, -1, np.int64)
             self._ends_f = self.ends.astype(float)
+            self._win1 = np.ascontiguousarray(self._win[0])
             w = np.where(self._hf_bins, 2.0, 0.0)
             w[-1] = 1.0 if self._hf_bins[-1] else 0.0  # Nyquist: one-sided once
             self._hfw = w * self._scale
-        bad = fn(idx, k0, rows, B3, n_final, t_trig, self.region, self._ends_f, self._sc,
-                 self._I, self._F, self._S, self._C, self.first, self.ring0, self.ring1, self._segs,
-                 np.ascontiguousarray(self._win[0]), self._segbuf)
-        n = int(self._segs[0, 0])
-        for b in range(0, n, 512):  # Welch: the segments' power above the cutoff, in batches (cache)
-            r, j, _ = self._segs[1 + b:1 + min(n, b + 512)].T
-            X = np.fft.rfft(self._segbuf[b:b + r.size], axis=-1)
-            P = X.real**2 + X.imag**2
-            hf = (P[:, 0] @ self._hfw) + (P[:, 1] @ self._hfw)
-            self.hf[r, j] += hf
-            self.nseg[r, j] += 1
+        args = (idx, k0, rows, B3, n_final, t_trig, self.region, self._ends_f, self._sc,
+                self._I, self._F, self._S, self._C, self.first, self.ring0, self.ring1, self._segs,
+                self._win1, self._segbuf, self._bad)
+        bad = fn(*args) if launch is None else launch(fn, *args)
+        sl = np.flatnonzero(self._segs)
+        if sl.size:
+            self._segs[sl] = 0
+            for b in range(0, sl.size, 512):  # Welch: the segments' power above the cutoff, in batches (cache)
+                s = sl[b:b + 512]
+                X = np.fft.rfft(self._segbuf[s], axis=-1)
+                P = X.real**2 + X.imag**2
+                hf = (P[:, 0] @ self._hfw) + (P[:, 1] @ self._hfw)
+                r, j = np.divmod(s, na)
+                self.hf[r, j] += hf
+                self.nseg[r, j] += 1
         return int(bad)
 
     def finish_compiled(self) -> None:

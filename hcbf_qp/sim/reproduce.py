@@ -334,6 +334,7 @@ def run_cohort(
     progress: bool = False,
     operators: Sequence[OperatorParams] | None = None,
     engine: str = "auto",
+    threads: int | None = None,
 ) -> CohortResult:
     """Run every operator of the cohort with every controller.
 
@@ -353,9 +354,16 @@ def run_cohort(
         See :data:`ENGINES`. A configuration lockstep does not run (a formulation other than the
         circle, a backend other than the closed form, another vehicle) runs sequentially
         whatever is asked; the engine used is ``CohortResult.engine``.
+    threads : int, optional
+        Threads of the compiled lockstep kernel (:mod:`hcbf_qp.sim.lockstep_threads`; default
+        ``HCBF_QP_THREADS``, else the cores this process may use); the other engines run on one
+        (``jobs`` sets their processes). Results do not depend on it.
     """
+    from .lockstep_threads import check_threads
+
     cfg = config if config is not None else CohortConfig()
     check_choice("engine", engine, ENGINES)
+    check_threads(threads, pool=False)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise OutOfRangeError("jobs", jobs, "an integer >= 1")
     if operators is None:
@@ -394,7 +402,7 @@ def run_cohort(
     ran = want if use else "sequential"
     try:
         if use:
-            results.extend(_run_lockstep(work, bar, kernel=want == "lockstep"))
+            results.extend(_run_lockstep(work, bar, kernel=want == "lockstep", threads=threads))
         elif jobs == 1:
             collect(_run_job(w) for w in work)
         else:
@@ -424,7 +432,9 @@ def _lockstep_ok(cfg: CohortConfig, op: OperatorParams) -> bool:
     return all(unsupported(SimulatedOperator(op), _make_controller(cfg, key)) is None for key in cfg.run_keys)
 
 
-def _run_lockstep(work: list[Any], bar: Any, *, kernel: bool) -> list[tuple[RunMetrics, SimLog | None]]:
+def _run_lockstep(
+    work: list[Any], bar: Any, *, kernel: bool, threads: int | None = None
+) -> list[tuple[RunMetrics, SimLog | None]]:
     """The work list of :func:`run_cohort` in lockstep: the same metrics and logs as :func:`_run_job`."""
     from .lockstep import simulate_lockstep
 
@@ -442,7 +452,7 @@ def _run_lockstep(work: list[Any], bar: Any, *, kernel: bool) -> list[tuple[RunM
             keep.append(r)
     res = simulate_lockstep(
         ops, seeds, runs, scenario=default_scenario(origin=cfg.origin), keep_logs=keep,
-        on_finish=None if bar is None else bar.update, kernel=kernel,
+        on_finish=None if bar is None else bar.update, kernel=kernel, threads=threads,
     )
     out: list[tuple[RunMetrics, SimLog | None]] = []
     for r, (_, i, key, _, _) in enumerate(work):
@@ -676,6 +686,7 @@ def reproduce(
     progress: bool = False,
     figures: bool = True,
     engine: str = "auto",
+    threads: int | None = None,
 ) -> tuple[CohortResult, list[FilePath]]:
     """Run the cohort and write its results; return the result and the files written.
 
@@ -694,6 +705,9 @@ def reproduce(
         Also write Figs. 4-6 of the representative operator as PNG (default True).
     engine : {"auto", "lockstep", "lockstep_numpy", "sequential"}
         How to run the cohort (:data:`ENGINES`); the results do not depend on it.
+    threads : int, optional
+        Threads of the compiled lockstep kernel (see :func:`run_cohort`); the results do not
+        depend on it.
 
     Returns
     -------
@@ -712,5 +726,5 @@ def reproduce(
 
     check_writable_dir(out_dir, what="out_dir")  # at once: never lose a run to a bad folder
     check_choice("engine", engine, ENGINES)
-    res = run_cohort(config, jobs=jobs, progress=progress, engine=engine)
+    res = run_cohort(config, jobs=jobs, progress=progress, engine=engine, threads=threads)
     return res, write_results(res, out_dir, figures=figures)
