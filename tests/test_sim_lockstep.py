@@ -298,7 +298,7 @@ def test_without_numba_the_numpy_engines_run(short_task, monkeypatch):
     monkeypatch.setattr(lockstep, "kernel_available", lambda: False)
     asked = []
 
-    def numpy_lockstep(work, bar, *, kernel, threads=None):  # what ran is recorded; the runs themselves come from the loop
+    def numpy_lockstep(work, bar, *, kernel, threads=None):  # records what ran; the runs come from the loop
         asked.append(kernel)
         return [reproduce._run_job(w) for w in work]
 

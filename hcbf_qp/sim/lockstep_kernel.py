@@ -65,7 +65,7 @@ try:  # numba is optional (the "fast" extra); without it the lockstep engine run
     import numba
     from numba import njit as _njit
 
-    _prange = numba.prange
+    _prange: Any = numba.prange
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised where numba is not installed
     numba = None  # type: ignore[assignment]
@@ -78,8 +78,8 @@ __all__ = ["HAVE_NUMBA", "advance", "environment", "hypot_arrays", "py_hypot"]
 def _jit(fn: Any, parallel: bool = False) -> Any:
     """``numba.njit(cache=True)`` (``cache=False`` where no cache folder is writable); ``fn`` sans numba.
 
-    ``parallel=True``: a ``prange`` loop in ``fn`` runs on numba's threads (:mod:`~hcbf_qp.sim.lockstep_threads`
-    sets how many for a call and guards the threading layer).
+    ``parallel=True``: a ``prange`` loop in ``fn`` runs on numba's threads
+    (:mod:`~hcbf_qp.sim.lockstep_threads` sets how many for a call and guards the threading layer).
     """
     if not HAVE_NUMBA:
         return fn
@@ -453,9 +453,11 @@ def _advance_run(
     MOT: np.ndarray, REM: np.ndarray, WD: np.ndarray,
     B: np.ndarray, KL: np.ndarray, fb: np.ndarray, fbo: np.ndarray,
 ) -> int:
-    """Run ``r`` of :func:`advance` from its own step ``Z[r, Z_k]`` to ``k1``: 1 if it stopped for the
-    scalar law (``Z[r, Z_fb] == 1``), else 0. Reads and writes row ``r`` of the per-run arrays only
-    (and its ``KL`` slot), so runs may advance on different threads."""
+    """Run ``r`` of :func:`advance`: 1 if it stopped for the scalar law (``Z[r, Z_fb] == 1``), else 0.
+
+    From its own step ``Z[r, Z_k]`` to ``k1``. Reads and writes row ``r`` of the per-run arrays
+    only (and its ``KL`` slot), so runs may advance on different threads.
+    """
     dt = G[G_dt]
     dts = G[G_dts]
     kj0 = G[G_kj0]

@@ -304,7 +304,7 @@ class MetricAccumulator:
         sl = np.flatnonzero(self._segs)
         if sl.size:
             self._segs[sl] = 0
-            for b in range(0, sl.size, 512):  # Welch: the segments' power above the cutoff, in batches (cache)
+            for b in range(0, sl.size, 512):  # Welch: the power above the cutoff, in batches (cache)
                 s = sl[b:b + 512]
                 X = np.fft.rfft(self._segbuf[s], axis=-1)
                 P = X.real**2 + X.imag**2

@@ -46,7 +46,7 @@ _LAYER: list[str] = []  # numba's threading layer, once a parallel function has 
 def _pool() -> int:
     import numba
 
-    return int(numba.config.NUMBA_NUM_THREADS)
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
 
 
 def _cores() -> int:
@@ -109,7 +109,7 @@ def check_threads(threads: Any, argument: str = "threads", pool: bool = True) ->
     if threads is None:
         return default_threads() if pool else None
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-        raise OutOfRangeError(argument, threads, "an integer >= 1, or None for the cores this process may use")
+        raise OutOfRangeError(argument, threads, "an integer >= 1, or None (the cores this process may use)")
     if not pool:
         return threads
     top = _pool()
@@ -122,7 +122,7 @@ def check_threads(threads: Any, argument: str = "threads", pool: bool = True) ->
 
 
 def threading_layer() -> str | None:
-    """numba's threading layer (``"tbb"``, ``"omp"`` or ``"workqueue"``), ``None`` before its first launch.
+    """The threading layer numba picked (``"tbb"``, ``"omp"``, ``"workqueue"``); ``None`` before a launch.
 
     Returns
     -------
@@ -159,7 +159,7 @@ def launch(fn: Any, *args: Any) -> Any:
 
 @contextmanager
 def using(threads: int) -> Iterator[None]:
-    """numba's thread count for this thread set to ``threads`` inside the block, restored after it.
+    """The numba thread count of this thread set to ``threads`` inside the block, restored after it.
 
     Parameters
     ----------
