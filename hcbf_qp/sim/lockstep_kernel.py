@@ -158,8 +158,9 @@ KIND_PROPOSED, KIND_HSC, KIND_AUTOMATION = 0, 1, 2
  X_tau0, X_tau1, X_theta, X_F_g, X_a, X_K_a, X_B_a, X_J_a, X_ct0, X_ct1, X_nsd) = range(23)
 NX = 23
 # int state Z[r, :]
-Z_hint_f, Z_hint_o, Z_k, Z_done, Z_fb, Z_ovr, Z_nfifo, Z_final = range(8)
-NZ = 8
+Z_hint_f, Z_hint_o, Z_k, Z_done, Z_fb, Z_ovr, Z_nfifo, Z_final, Z_odd = range(9)
+NZ = 9
+# (Z_odd: the run's samples in this block whose d2 the engine measures, NaN or -1)
 # scalars G[:]
 (G_dt, G_dts, G_kj0, G_kj1, G_pm0, G_pm1, G_vmax, G_trig_s, G_fin_s, G_oy0, G_ospeed, G_clear,
  G_look_t, G_look_min, G_theta_max, G_tau_g_max, G_J_s, G_b_s, G_tau_c, G_K_L, G_B_L, G_tau_max,
@@ -497,6 +498,8 @@ def _advance_run(
     if Z[r, Z_done] != 0:
         return 0
     k = Z[r, Z_k]
+    if k == k0:  # a new block (a run resumed after the scalar law keeps its count)
+        Z[r, Z_odd] = 0
     stopped = 0
     # parameters
     row = Q[r, Q_row]
@@ -708,6 +711,8 @@ def _advance_run(
             if single[int(ix * gny + iy)] == seg_f:
                 d2 = bd if not (s > fin_s) else -1.0
         B[r, B_d2, kb] = d2
+        if not (d2 >= 0.0):  # NaN or -1
+            Z[r, Z_odd] += 1
         slot = k % D
         ring[r, 0, slot] = xa0
         ring[r, 1, slot] = xa1

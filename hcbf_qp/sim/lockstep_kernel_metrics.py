@@ -249,3 +249,45 @@ def accumulate(
         if bad[idx[q]] >= 0:
             return bad[idx[q]]
     return -1
+
+
+@_jit_parallel
+def welch_power(
+    slots: np.ndarray, X: np.ndarray, hfw: np.ndarray, na: int, hf: np.ndarray, nseg: np.ndarray
+) -> None:
+    r"""Each transformed Welch segment's power above the cutoff, added to its run and area.
+
+    For segment ``q`` of (run, area) ``divmod(slots[q], na)``:
+    :math:`\mathrm{hf} \mathrel{+}= \sum_a \sum_k w_k |X_{q a k}|^2` over both axes ``a`` (bins
+    of zero weight skipped), and one more segment in ``nseg``. The slots are distinct (at most one
+    segment per series per block), so the segments are shared among numba's threads.
+
+    Parameters
+    ----------
+    slots : ndarray of int64 (n,)
+        Each segment's slot ``run * na + area``.
+    X : ndarray of complex128 (n, 2, bins)
+        The segments' real FFTs.
+    hfw : ndarray (bins,)
+        Each bin's weight: the density scale, doubled for a one-sided bin, 0 below the cutoff.
+    na : int
+        Areas and "all".
+    hf, nseg : ndarray (runs, na)
+        The accumulator's power sums and segment counts (updated).
+    """
+    nb = hfw.shape[0]
+    for q in _prange(slots.shape[0]):
+        sl = slots[q]
+        r = sl // na
+        j = sl - r * na
+        p0 = 0.0
+        p1 = 0.0
+        for k in range(nb):
+            w = hfw[k]
+            if w != 0.0:
+                a = X[q, 0, k]
+                b = X[q, 1, k]
+                p0 += w * (a.real * a.real + a.imag * a.imag)
+                p1 += w * (b.real * b.real + b.imag * b.imag)
+        hf[r, j] += p0 + p1
+        nseg[r, j] += 1

@@ -154,6 +154,7 @@ class KernelEngine(_Engine):
             numba threads the kernel's runs are shared among (checked by
             :func:`~hcbf_qp.sim.lockstep_threads.check_threads`); the results do not depend on it.
         """
+        self.threads = threads
         with using(threads):
             return self._run()
 
@@ -169,6 +170,10 @@ class KernelEngine(_Engine):
         ex, ey = self.sc.path.point(fin_s)
         i_d2 = BLOCK_FIELDS.index("d2")
         kslot = {r: s for s, r in enumerate(self.keep)}
+
+        def power(*a: object) -> None:
+            launch(lkm.welch_power, *a)
+
         alive = np.arange(R, dtype=np.int64)
         k0 = 0
         MOT = REM = WD = np.zeros((1, 1, 1))
@@ -194,14 +199,14 @@ class KernelEngine(_Engine):
             self.finished[fin_ids] = True
             tt = self.X[:, lk.X_t_trig]
             self.t_trig_all = tt.copy()
-            # the distances the kernel did not prove global; the run-out
-            D2 = B3[alive, i_d2, :rows]
-            odd = np.isnan(D2) | (D2 == -1.0)
-            kg = k0 + np.arange(rows)
-            odd &= kg[None, :] < n_final[alive, None]
-            if odd.any():
+            # the distances the kernel did not prove global; the run-out (only the runs it counted)
+            oddr = alive[Z[alive, lk.Z_odd] > 0]
+            if oddr.size:
+                D2 = B3[oddr, i_d2, :rows]
+                odd = np.isnan(D2) | (D2 == -1.0)
+                odd &= (k0 + np.arange(rows))[None, :] < n_final[oddr, None]
                 ai, ki = np.nonzero(odd)
-                ri = alive[ai]
+                ri = oddr[ai]
                 xa0 = B3[ri, 0, ki]
                 xa1 = B3[ri, 1, ki]
                 neg = D2[ai, ki] == -1.0
@@ -213,9 +218,10 @@ class KernelEngine(_Engine):
                 B3[ri, i_d2, ki] = d2
             for r, slot in kslot.items():
                 self._append_log(r, slot, k0, min(k1, int(n_final[r])) - k0)
-            if not np.isfinite(self.X[alive][:, lk.X_ph0:lk.X_ph1 + 1]).all():
+            if not np.isfinite(self.X[alive, lk.X_ph0:lk.X_ph1 + 1]).all():
                 raise NumericalRangeError("log 'phi_h'", "a non-finite value appeared in the simulation")
-            bad = self.acc.add_compiled(lkm.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all, launch)
+            bad = self.acc.add_compiled(lkm.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all, launch,
+                                        power, self.threads)
             if bad >= 0:
                 raise NumericalRangeError(
                     f"log {BLOCK_FIELDS[bad]!r}", "a non-finite value appeared in the simulation"

@@ -247,7 +247,7 @@ class MetricAccumulator:
 
     def add_compiled(
         self, fn: Any, idx: np.ndarray, k0: int, rows: int, B3: np.ndarray, n_final: np.ndarray,
-        t_trig: np.ndarray, launch: Any = None,
+        t_trig: np.ndarray, launch: Any = None, power: Any = None, workers: int = 1,
     ) -> int:
         """:meth:`add` by the compiled :func:`~hcbf_qp.sim.lockstep_kernel_metrics.accumulate` (``fn``).
 
@@ -268,6 +268,12 @@ class MetricAccumulator:
         launch : callable, optional
             Calls ``fn`` (``launch(fn, *args)``): :func:`hcbf_qp.sim.lockstep_threads.launch`,
             which guards numba's threading layer; default a plain call.
+        power : callable, optional
+            :func:`hcbf_qp.sim.lockstep_kernel_metrics.welch_power` (the transformed segments' power
+            above the cutoff, compiled); default numpy's.
+        workers : int
+            Threads of ``scipy.fft.rfft`` (each segment transformed alone: the same bits whatever
+            the number).
 
         Notes
         -----
@@ -303,10 +309,15 @@ class MetricAccumulator:
         bad = fn(*args) if launch is None else launch(fn, *args)
         sl = np.flatnonzero(self._segs)
         if sl.size:
+            from scipy.fft import rfft
+
             self._segs[sl] = 0
             for b in range(0, sl.size, 512):  # Welch: the power above the cutoff, in batches (cache)
                 s = sl[b:b + 512]
-                X = np.fft.rfft(self._segbuf[s], axis=-1)
+                X = rfft(self._segbuf[s], axis=-1, workers=workers)
+                if power is not None:
+                    power(s, X, self._hfw, na, self.hf, self.nseg)
+                    continue
                 P = X.real**2 + X.imag**2
                 hf = (P[:, 0] @ self._hfw) + (P[:, 1] @ self._hfw)
                 r, j = np.divmod(s, na)
