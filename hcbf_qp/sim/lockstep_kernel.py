@@ -67,6 +67,12 @@ try:  # numba is optional (the "fast" extra); without it the lockstep engine run
 
     _prange: Any = numba.prange
     HAVE_NUMBA = True
+    if not os.environ.get("NUMBA_THREADING_LAYER"):
+        # numba's workqueue, not OpenMP or TBB: on a busy machine (more runnable threads than
+        # cores) GNU OpenMP's parallel regions wait for descheduled team threads and run 2-3
+        # times slower than on one thread, while the workqueue keeps the one-thread speed (see
+        # docs/lockstep.md); it is not thread-safe, so lockstep_threads.launch holds a lock.
+        numba.config.THREADING_LAYER = "workqueue"  # type: ignore[attr-defined]
 except ImportError:  # pragma: no cover - exercised where numba is not installed
     numba = None  # type: ignore[assignment]
     _prange = range

@@ -251,7 +251,7 @@ def accumulate(
     return -1
 
 
-@_jit_parallel
+@_jit
 def welch_power(
     slots: np.ndarray, X: np.ndarray, hfw: np.ndarray, na: int, hf: np.ndarray, nseg: np.ndarray
 ) -> None:
@@ -259,8 +259,8 @@ def welch_power(
 
     For segment ``q`` of (run, area) ``divmod(slots[q], na)``:
     :math:`\mathrm{hf} \mathrel{+}= \sum_a \sum_k w_k |X_{q a k}|^2` over both axes ``a`` (bins
-    of zero weight skipped), and one more segment in ``nseg``. The slots are distinct (at most one
-    segment per series per block), so the segments are shared among numba's threads.
+    of zero weight skipped), and one more segment in ``nseg`` (one thread: a few hundred
+    microseconds a block, less than a parallel launch costs on a busy machine).
 
     Parameters
     ----------
@@ -276,7 +276,7 @@ def welch_power(
         The accumulator's power sums and segment counts (updated).
     """
     nb = hfw.shape[0]
-    for q in _prange(slots.shape[0]):
+    for q in range(slots.shape[0]):
         sl = slots[q]
         r = sl // na
         j = sl - r * na

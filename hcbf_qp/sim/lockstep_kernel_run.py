@@ -154,7 +154,6 @@ class KernelEngine(_Engine):
             numba threads the kernel's runs are shared among (checked by
             :func:`~hcbf_qp.sim.lockstep_threads.check_threads`); the results do not depend on it.
         """
-        self.threads = threads
         with using(threads):
             return self._run()
 
@@ -170,10 +169,6 @@ class KernelEngine(_Engine):
         ex, ey = self.sc.path.point(fin_s)
         i_d2 = BLOCK_FIELDS.index("d2")
         kslot = {r: s for s, r in enumerate(self.keep)}
-
-        def power(*a: object) -> None:
-            launch(lkm.welch_power, *a)
-
         alive = np.arange(R, dtype=np.int64)
         k0 = 0
         MOT = REM = WD = np.zeros((1, 1, 1))
@@ -221,7 +216,7 @@ class KernelEngine(_Engine):
             if not np.isfinite(self.X[alive, lk.X_ph0:lk.X_ph1 + 1]).all():
                 raise NumericalRangeError("log 'phi_h'", "a non-finite value appeared in the simulation")
             bad = self.acc.add_compiled(lkm.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all, launch,
-                                        power, self.threads)
+                                        lkm.welch_power)
             if bad >= 0:
                 raise NumericalRangeError(
                     f"log {BLOCK_FIELDS[bad]!r}", "a non-finite value appeared in the simulation"

@@ -247,7 +247,7 @@ class MetricAccumulator:
 
     def add_compiled(
         self, fn: Any, idx: np.ndarray, k0: int, rows: int, B3: np.ndarray, n_final: np.ndarray,
-        t_trig: np.ndarray, launch: Any = None, power: Any = None, workers: int = 1,
+        t_trig: np.ndarray, launch: Any = None, power: Any = None,
     ) -> int:
         """:meth:`add` by the compiled :func:`~hcbf_qp.sim.lockstep_kernel_metrics.accumulate` (``fn``).
 
@@ -271,9 +271,6 @@ class MetricAccumulator:
         power : callable, optional
             :func:`hcbf_qp.sim.lockstep_kernel_metrics.welch_power` (the transformed segments' power
             above the cutoff, compiled); default numpy's.
-        workers : int
-            Threads of ``scipy.fft.rfft`` (each segment transformed alone: the same bits whatever
-            the number).
 
         Notes
         -----
@@ -309,12 +306,10 @@ class MetricAccumulator:
         bad = fn(*args) if launch is None else launch(fn, *args)
         sl = np.flatnonzero(self._segs)
         if sl.size:
-            from scipy.fft import rfft
-
             self._segs[sl] = 0
             for b in range(0, sl.size, 512):  # Welch: the power above the cutoff, in batches (cache)
                 s = sl[b:b + 512]
-                X = rfft(self._segbuf[s], axis=-1, workers=workers)
+                X = np.fft.rfft(self._segbuf[s], axis=-1)
                 if power is not None:
                     power(s, X, self._hfw, na, self.hf, self.nseg)
                     continue
