@@ -164,14 +164,13 @@ KIND_PROPOSED, KIND_HSC, KIND_AUTOMATION = 0, 1, 2
  X_tau0, X_tau1, X_theta, X_F_g, X_a, X_K_a, X_B_a, X_J_a, X_ct0, X_ct1, X_nsd) = range(23)
 NX = 23
 # int state Z[r, :]
-Z_hint_f, Z_hint_o, Z_k, Z_done, Z_fb, Z_ovr, Z_nfifo, Z_final, Z_odd = range(9)
-NZ = 9
-# (Z_odd: the run's samples in this block whose d2 the engine measures, NaN or -1)
+Z_hint_f, Z_hint_o, Z_k, Z_done, Z_fb, Z_ovr, Z_nfifo, Z_final = range(8)
+NZ = 8
 # scalars G[:]
 (G_dt, G_dts, G_kj0, G_kj1, G_pm0, G_pm1, G_vmax, G_trig_s, G_fin_s, G_oy0, G_ospeed, G_clear,
  G_look_t, G_look_min, G_theta_max, G_tau_g_max, G_J_s, G_b_s, G_tau_c, G_K_L, G_B_L, G_tau_max,
- G_loha, G_glo0, G_glo1, G_gh, G_length, G_S_LO, G_S_HI, G_R_LO, G_J_LO, G_TINY) = range(32)
-NG = 32
+ G_loha, G_glo0, G_glo1, G_gh, G_length, G_S_LO, G_S_HI, G_R_LO, G_J_LO, G_TINY, G_ex, G_ey) = range(34)
+NG = 34
 # int scalars H[:]
 H_n_sub, H_render_every, H_n_lat, H_N, H_gnx, H_gny, H_nseg = range(7)
 NH = 7
@@ -449,6 +448,42 @@ def _law(
     return 0.0, 0.0, False, True
 
 
+@_jit
+def _rmse_d2(
+    T: np.ndarray, n: int, cand: np.ndarray, x: float, y: float, runout: bool, glo0: float, glo1: float,
+    gh: float, gnx: int, gny: int, fin_s: float, ex: float, ey: float,
+) -> float:
+    """The RMSE's squared distance of ``(x, y)`` where the grid does not prove the hinted point global.
+
+    :meth:`GridProject.project` (``Path.project``'s global nearest point, over the cell's candidate
+    segments in segment order with a strict ``<``; every segment outside the grid) squared, or,
+    for a point on the run-out (``runout``, or a nearest point beyond ``fin_s``), the squared
+    distance to the end of Area C ``(ex, ey)`` (``math.hypot``, the C library's, as
+    ``numpy.hypot``). The arcs' polar angle is ``math.atan2`` where ``Path.project`` uses
+    ``numpy.arctan2`` (an ulp apart in some arguments): this distance, and only it, may differ
+    from the reference by an ulp; it enters the RMSE, a sum over the run compared to 1e-12.
+    """
+    if not runout:
+        ix = np.floor((x - glo0) / gh)
+        iy = np.floor((y - glo1) / gh)
+        inside = ix >= 0 and ix < gnx and iy >= 0 and iy < gny
+        cell = int(ix * gny + iy) if inside else 0
+        best = _INF
+        bs = 0.0
+        for j in range(n):
+            if inside and cand[cell, j] == 0:
+                continue
+            sig, d2 = _seg_nearest(T, j, x, y)
+            if d2 < best:
+                best = d2
+                bs = T[j, 7] + sig
+        dg = math.sqrt(best)
+        if not (bs > fin_s):
+            return dg * dg
+    h = math.hypot(x - ex, y - ey)
+    return h * h
+
+
 # ---------------------------------------------------------------------------------------------
 # the step
 
@@ -456,6 +491,7 @@ def _law(
 def _advance_run(
     r: int, k1: int, k0: int, ck: int,
     G: np.ndarray, H: np.ndarray, T: np.ndarray, ends: np.ndarray, speeds: np.ndarray, single: np.ndarray,
+    cand: np.ndarray,
     P: np.ndarray, Q: np.ndarray, X: np.ndarray, Z: np.ndarray, ring: np.ndarray, fifo: np.ndarray,
     MOT: np.ndarray, REM: np.ndarray, WD: np.ndarray,
     B: np.ndarray, KL: np.ndarray, fb: np.ndarray, fbo: np.ndarray,
@@ -493,6 +529,8 @@ def _advance_run(
     glo1 = G[G_glo1]
     gh = G[G_gh]
     length = G[G_length]
+    ex = G[G_ex]
+    ey = G[G_ey]
     n_sub = H[H_n_sub]
     render_every = H[H_render_every]
     n_lat = H[H_n_lat]
@@ -504,8 +542,6 @@ def _advance_run(
     if Z[r, Z_done] != 0:
         return 0
     k = Z[r, Z_k]
-    if k == k0:  # a new block (a run resumed after the scalar law keeps its count)
-        Z[r, Z_odd] = 0
     stopped = 0
     # parameters
     row = Q[r, Q_row]
@@ -717,8 +753,9 @@ def _advance_run(
             if single[int(ix * gny + iy)] == seg_f:
                 d2 = bd if not (s > fin_s) else -1.0
         B[r, B_d2, kb] = d2
-        if not (d2 >= 0.0):  # NaN or -1
-            Z[r, Z_odd] += 1
+        if not (d2 >= 0.0):  # not proven global by the grid (NaN), or on the run-out (-1)
+            d2 = _rmse_d2(T, nseg, cand, xa0, xa1, d2 == -1.0, glo0, glo1, gh, gnx, gny, fin_s, ex, ey)
+            B[r, B_d2, kb] = d2
         slot = k % D
         ring[r, 0, slot] = xa0
         ring[r, 1, slot] = xa1
@@ -944,6 +981,7 @@ def _advance_run(
 def advance(
     idx: np.ndarray, k1: int, k0: int, ck: int,
     G: np.ndarray, H: np.ndarray, T: np.ndarray, ends: np.ndarray, speeds: np.ndarray, single: np.ndarray,
+    cand: np.ndarray,
     P: np.ndarray, Q: np.ndarray, X: np.ndarray, Z: np.ndarray, ring: np.ndarray, fifo: np.ndarray,
     MOT: np.ndarray, REM: np.ndarray, WD: np.ndarray,
     B: np.ndarray, KL: np.ndarray, fb: np.ndarray, fbo: np.ndarray,
@@ -968,6 +1006,8 @@ def advance(
         The areas' ends and speeds.
     single : ndarray of int64
         :attr:`GridProject.single` (the one candidate segment of each grid cell, or -1).
+    cand : ndarray of uint8 (cells, segments)
+        :class:`GridProject`'s candidate segments of each cell (:func:`_rmse_d2`).
     P, Q, X, Z : ndarray
         Per-run float and int parameters and state (``P_*``, ``Q_*``, ``X_*``, ``Z_*`` columns).
     ring : ndarray (runs, 5, D)
@@ -991,6 +1031,6 @@ def advance(
     """
     nfb = 0
     for q in _prange(idx.shape[0]):  # runs are independent: one thread per share of them
-        nfb += _advance_run(idx[q], k1, k0, ck, G, H, T, ends, speeds, single, P, Q, X, Z, ring, fifo,
-                            MOT, REM, WD, B, KL, fb, fbo)
+        nfb += _advance_run(idx[q], k1, k0, ck, G, H, T, ends, speeds, single, cand, P, Q, X, Z, ring,
+                            fifo, MOT, REM, WD, B, KL, fb, fbo)
     return nfb

@@ -94,6 +94,7 @@ class KernelEngine(_Engine):
         dev = self.dev
         ob = sc.obstacle
         G = np.zeros(lk.NG)
+        ex, ey = sc.path.point(sc.finish_s)
         kj0, kj1 = dev.K_joy
         pm0, pm1 = dev.phi_max
         for c, v in (
@@ -106,7 +107,7 @@ class KernelEngine(_Engine):
             (lk.G_B_L, dev.B_L), (lk.G_tau_max, dev.tau_max), (lk.G_loha, dev.loha),
             (lk.G_glo0, self.grid._lo[0]), (lk.G_glo1, self.grid._lo[1]), (lk.G_gh, self.grid._h),
             (lk.G_length, sc.path.length), (lk.G_S_LO, _S_LO), (lk.G_S_HI, _S_HI), (lk.G_R_LO, _R_LO),
-            (lk.G_J_LO, _J_LO), (lk.G_TINY, _TINY),
+            (lk.G_J_LO, _J_LO), (lk.G_TINY, _TINY), (lk.G_ex, ex), (lk.G_ey, ey),
         ):
             G[c] = v
         H = np.zeros(lk.NH, np.int64)
@@ -119,6 +120,7 @@ class KernelEngine(_Engine):
         self.ends = np.array(sc.area_ends, dtype=float)
         self.speeds = np.array(sc.area_speeds, dtype=float)
         self.single = np.ascontiguousarray(self.grid.single, dtype=np.int64)
+        self.cand = np.ascontiguousarray(np.stack(self.grid._cand, axis=1), dtype=np.uint8)
         self.kring = np.zeros((R, 5, self.D))
         self.kfifo = np.zeros((R, max(self.n_lat, 1), 2))
         self.B3 = np.zeros((R, len(BLOCK_FIELDS), BLOCK))
@@ -164,10 +166,6 @@ class KernelEngine(_Engine):
         R = self.R
         Z = self.Z
         B3 = self.B3
-        grid = self.grid
-        fin_s = self.sc.finish_s
-        ex, ey = self.sc.path.point(fin_s)
-        i_d2 = BLOCK_FIELDS.index("d2")
         kslot = {r: s for s, r in enumerate(self.keep)}
         alive = np.arange(R, dtype=np.int64)
         k0 = 0
@@ -180,7 +178,8 @@ class KernelEngine(_Engine):
                 ck = k0
             k1 = min(k0 + BLOCK, N)
             rows = k1 - k0
-            args = (self.G, self.H, self.T, self.ends, self.speeds, self.single, self.P, self.Q, self.X, Z,
+            args = (self.G, self.H, self.T, self.ends, self.speeds, self.single, self.cand, self.P, self.Q,
+                    self.X, Z,
                     self.kring, self.kfifo, MOT, REM, WD, B3, self.KL, self.fb, self.fbo)
             nfb = launch(lk.advance, alive, k1, k0, ck, *args)
             while nfb:
@@ -194,23 +193,6 @@ class KernelEngine(_Engine):
             self.finished[fin_ids] = True
             tt = self.X[:, lk.X_t_trig]
             self.t_trig_all = tt.copy()
-            # the distances the kernel did not prove global; the run-out (only the runs it counted)
-            oddr = alive[Z[alive, lk.Z_odd] > 0]
-            if oddr.size:
-                D2 = B3[oddr, i_d2, :rows]
-                odd = np.isnan(D2) | (D2 == -1.0)
-                odd &= (k0 + np.arange(rows))[None, :] < n_final[oddr, None]
-                ai, ki = np.nonzero(odd)
-                ri = oddr[ai]
-                xa0 = B3[ri, 0, ki]
-                xa1 = B3[ri, 1, ki]
-                neg = D2[ai, ki] == -1.0
-                sg, dg = grid.project(xa0, xa1)
-                d2 = np.where(neg, np.inf, dg * dg)
-                beyond = neg | (sg > fin_s)
-                if beyond.any():
-                    d2 = np.where(beyond, np.hypot(xa0 - ex, xa1 - ey) ** 2, d2)
-                B3[ri, i_d2, ki] = d2
             for r, slot in kslot.items():
                 self._append_log(r, slot, k0, min(k1, int(n_final[r])) - k0)
             if not np.isfinite(self.X[alive, lk.X_ph0:lk.X_ph1 + 1]).all():
