@@ -209,3 +209,52 @@ def test_cohorts_in_two_python_threads_under_the_workqueue(unguarded):
         assert out.returncode != 0 and "Concurrent access" in out.stderr, (out.returncode, out.stderr[-2000:])
     else:
         assert out.returncode == 0 and out.stdout.strip() == "ok workqueue", out.stderr[-2000:]
+
+
+def test_the_kernel_s_rmse_distance_is_grid_project_s():
+    """Where the grid does not prove the hinted point global, the kernel measures the RMSE's squared
+    distance itself (``_rmse_d2``): ``GridProject.project``'s answer squared (the end of Area C
+    beyond it), equal but for ``math.atan2`` in place of ``numpy.arctan2`` on arcs (a few ulp of the
+    coordinates in the distance); points near the path, on the run-out and outside the grid. A wrong
+    candidate table is caught."""
+    from hcbf_qp.sim import lockstep_kernel as lk
+    from hcbf_qp.sim.lockstep_path import GridProject, PathArrays
+    from hcbf_qp.sim.scenario import default_scenario
+
+    sc = default_scenario()
+    grid = GridProject(sc.path)
+    T = np.ascontiguousarray(PathArrays(sc.path)._T)
+    n = T.shape[0]
+    cand = np.ascontiguousarray(np.stack(grid._cand, axis=1), dtype=np.uint8)
+    fin = sc.finish_s
+    ex, ey = sc.path.point(fin)
+    rng = np.random.default_rng(7)
+    pts = sc.path.sample(0.05)
+    P = np.concatenate([pts + rng.normal(scale=0.4, size=pts.shape),
+                        pts[::10] + rng.normal(scale=30.0, size=pts[::10].shape)])  # some outside the grid
+    x, y = P[:, 0].copy(), P[:, 1].copy()
+    sg, dg = grid.project(x, y)
+    ref = np.where(sg > fin, np.hypot(x - ex, y - ey) ** 2, dg * dg)
+    _, inside = grid.cells(x, y)
+    assert (~inside).sum() > 20 and (sg > fin).sum() > 20
+
+    def kernel(cd):
+        return np.array([lk._rmse_d2(T, n, cd, a, b, False, grid._lo[0], grid._lo[1], grid._h, grid._nx,
+                                     grid._ny, fin, ex, ey) for a, b in zip(x.tolist(), y.tolist())])
+
+    got = kernel(cand)
+    # the distances agree to a few ulp of the coordinates (~50 m: an ulp is 7e-15 m): an ulp of an
+    # arc's angle moves its point by about the radius times 1e-16
+    err = np.abs(np.sqrt(got) - np.sqrt(ref))
+    assert err.max() <= 4 * np.spacing(np.abs(P).max()) and (got == ref).mean() > 0.95, (err.max(),
+                                                                                      (got == ref).mean())
+    # the run-out: the end of Area C, exactly numpy.hypot's
+    ro = np.array([lk._rmse_d2(T, n, cand, a, b, True, grid._lo[0], grid._lo[1], grid._h, grid._nx,
+                               grid._ny, fin, ex, ey) for a, b in zip(x[:50].tolist(), y[:50].tolist())])
+    assert np.array_equal(ro, np.hypot(x[:50] - ex, y[:50] - ey) ** 2)
+    # one candidate dropped from every cell that has two or more: some distances change
+    bent = cand.copy()
+    multi = bent.sum(axis=1) > 1
+    first = np.argmax(bent, axis=1)
+    bent[np.flatnonzero(multi), first[multi]] = 0
+    assert (kernel(bent) != ref).any()
