@@ -30,9 +30,17 @@ What the kernel does not do: random draws (numpy's generators, :mod:`hcbf_qp.sim
 a chunk of steps at a time, handed to the kernel), the closed form's general or extended-range
 path (a run whose state leaves the float64 fast path of :func:`hcbf_qp.paper.proposed_law` stops
 at that step with its inputs in ``fb``; the engine computes the law with the scalar function and
-calls the kernel again for it with the answer in ``fbo``), and the global nearest path point of
-the RMSE where the grid does not prove the hinted one is it (``NaN`` in the block's ``d2``, -1 for
-a point on the run-out; the engine fills them with :class:`~hcbf_qp.sim.lockstep_path.GridProject`).
+calls the kernel again for it with the answer in ``fbo``). The RMSE's distance to the global
+nearest path point is the hinted one's where the grid proves it global, else measured here
+(:func:`_rmse_d2`: :class:`~hcbf_qp.sim.lockstep_path.GridProject`'s candidates, ``math.atan2``
+where ``Path.project`` has ``numpy.arctan2``, so a few ulp from the reference's; it enters only
+the RMSE, a sum over the run).
+
+Threads: :func:`advance` is ``parallel=True``, its loop over the runs a ``numba.prange`` (each run
+is :func:`_advance_run`, which touches only that run's rows, so the runs' values do not depend on
+the number of threads or the order they run in; tested bit for bit with 1 and 2 threads).
+:mod:`hcbf_qp.sim.lockstep_threads` sets the number for a cohort and guards numba's threading
+layer; this module picks the workqueue layer unless ``NUMBA_THREADING_LAYER`` is set.
 The metrics are accumulated from the block's logged values by
 :func:`~hcbf_qp.sim.lockstep_kernel_metrics.accumulate` (sums per run
 and area compensated, so they differ from ``numpy.sum``'s over the whole run by about the

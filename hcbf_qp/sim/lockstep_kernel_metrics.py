@@ -5,8 +5,10 @@ what :func:`hcbf_qp.sim.lockstep_kernel.advance` logged.
 
 Sums per run and area are compensated (Neumaier), so they differ from ``numpy.sum`` over the whole run by
 about the latter's rounding; counts, extremes and episodes are exact, from the same per-sample values. The
-chatter power's Welch segments are detrended and windowed here and transformed by numpy a block at a time.
-Compiled with the kernel's rules (:func:`hcbf_qp.sim.lockstep_kernel._jit`).
+chatter power's Welch segments are detrended and windowed here and transformed by numpy a block at a time
+(their power above the cutoff summed by :func:`welch_power`). Compiled with the kernel's rules
+(:func:`hcbf_qp.sim.lockstep_kernel._jit`); :func:`accumulate` shares the runs among numba's threads as
+:func:`~hcbf_qp.sim.lockstep_kernel.advance` does, each run accumulated alone in its own sample order.
 """
 
 from __future__ import annotations

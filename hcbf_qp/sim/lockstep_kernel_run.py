@@ -5,19 +5,17 @@ run's parameters and initial state read from the reference objects, the noise st
 accumulator, the kept logs) with its per-step loop replaced: the runs' parameters and state are
 packed into a few arrays (the ``P_*``, ``Q_*``, ``X_*``, ``Z_*`` columns of
 :mod:`~hcbf_qp.sim.lockstep_kernel`), and per block of :data:`BLOCK` control steps one call of
-:func:`~hcbf_qp.sim.lockstep_kernel.advance` takes every run still going through the block, run
-after run. Between blocks, in Python and numpy:
+:func:`~hcbf_qp.sim.lockstep_kernel.advance` takes every run still going through the block, the
+runs shared among ``threads`` numba threads (:mod:`~hcbf_qp.sim.lockstep_threads`). Between
+blocks, in Python and numpy:
 
 * the closed form's rare states: a run the kernel stopped (its law state outside the float64
   fast path) gets the scalar law's answer (:class:`~hcbf_qp.sim.region_law.CircleClosedForm`,
   the controller's own law) and is advanced again from that step;
-* the RMSE's squared distances the kernel could not prove global (``NaN``) are projected with
-  :class:`~hcbf_qp.sim.lockstep_path.GridProject` (``Path.project``'s arithmetic), and those on
-  the run-out (-1) measured to the end of Area C (``numpy.hypot``), as the numpy engine does;
 * the block's metrics are accumulated by the compiled
-  :func:`~hcbf_qp.sim.lockstep_kernel_metrics.accumulate` into the
+  :func:`~hcbf_qp.sim.lockstep_kernel_metrics.accumulate` (threaded as the step) into the
   :class:`~hcbf_qp.sim.lockstep_metrics.MetricAccumulator` (its Welch segments transformed by
-  numpy), and the kept runs' rows go to their logs;
+  numpy, their power above the cutoff compiled), and the kept runs' rows go to their logs;
 * the operators' noise for the next chunk is drawn and filtered by a
   :class:`~hcbf_qp.sim.lockstep_noise.NoiseBank` (the filter loops compiled), only for the
   operators with runs still going.
