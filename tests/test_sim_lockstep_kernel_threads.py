@@ -258,3 +258,28 @@ def test_the_kernel_s_rmse_distance_is_grid_project_s():
     first = np.argmax(bent, axis=1)
     bent[np.flatnonzero(multi), first[multi]] = 0
     assert (kernel(bent) != ref).any()
+
+
+def test_the_cli_passes_threads_and_refuses_a_bad_one(tmp_path, monkeypatch, capsys):
+    import importlib
+
+    from hcbf_qp import cli
+
+    rp = importlib.import_module("hcbf_qp.sim.reproduce")
+    got = []
+
+    def fake(cfg, out, **kw):
+        got.append(kw["threads"])
+        raise SystemExit(0)
+
+    monkeypatch.setattr(rp, "reproduce", fake)
+    for argv, want in ((["--threads", "2"], 2), ([], None)):
+        with pytest.raises(SystemExit):
+            cli.main(["reproduce", "--operators", "1", "--out", str(tmp_path), "--no-progress", *argv])
+        assert got[-1] == want
+    n = len(got)
+    for bad in ("0", "-1", "two"):
+        with pytest.raises(SystemExit) as e:
+            cli.main(["reproduce", "--out", str(tmp_path), "--threads", bad])
+        assert e.value.code == 2 and "--threads" in capsys.readouterr().err
+    assert len(got) == n
