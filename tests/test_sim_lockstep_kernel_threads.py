@@ -131,6 +131,16 @@ def test_bad_threads_are_refused_before_any_work(bad, monkeypatch):
     assert e.value.argument == "threads" and not ran
 
 
+def test_the_environment_names_the_threading_layer():
+    import os
+
+    from hcbf_qp.sim.lockstep_kernel import environment
+
+    want = os.environ.get("NUMBA_THREADING_LAYER") or "workqueue"
+    _run(1, t_max=0.5)  # a launch: numba has picked its layer
+    assert environment()["threading_layer"] == want
+
+
 def test_more_threads_than_numba_s_pool_are_refused():
     from hcbf_qp.sim.lockstep_threads import check_threads
 

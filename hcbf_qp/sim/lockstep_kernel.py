@@ -109,22 +109,27 @@ def _jit_parallel(fn: Any) -> Any:
 
 
 def environment() -> dict[str, Any]:
-    """What the kernel runs on: numba's version, whether SVML is on, the cache folder.
+    """What the kernel runs on: numba's version, whether SVML is on, the cache folder, the threading layer.
 
     Returns
     -------
     dict
-        ``{"numba", "svml", "cache_dir"}``: numba's version (``None`` when it is not installed),
-        whether it uses Intel's SVML, and the folder the compiled kernel is cached in (``None``:
-        compiled in each process, no folder was writable).
+        ``{"numba", "svml", "cache_dir", "threading_layer"}``: numba's version (``None`` when it
+        is not installed), whether it uses Intel's SVML, the folder the compiled kernel is cached
+        in (``None``: compiled in each process, no folder was writable), and numba's threading
+        layer (the one running once a parallel function has run in this process, else the one
+        asked for: ``workqueue`` unless ``NUMBA_THREADING_LAYER`` says otherwise).
     """
     if not HAVE_NUMBA:
-        return {"numba": None, "svml": False, "cache_dir": None}
+        return {"numba": None, "svml": False, "cache_dir": None, "threading_layer": None}
+    from .lockstep_threads import threading_layer
+
     cache = getattr(advance, "_cache", None)
     return {
         "numba": numba.__version__,
         "svml": bool(getattr(numba.config, "USING_SVML", False)),
         "cache_dir": getattr(cache, "cache_path", None),
+        "threading_layer": threading_layer() or str(getattr(numba.config, "THREADING_LAYER", "default")),
     }
 
 
