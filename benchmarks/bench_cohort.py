@@ -269,7 +269,7 @@ def main() -> None:
         p0, p1, p2 = per_step(r)
         lines.append(f"| {name} | {r['runs']} | {float(r['cpu']):.2f} s | {float(r['cpu']) / bc:.2f} | "  # type: ignore[arg-type]
                      f"{float(r['wall']):.2f} s | {float(r['wall']) / bw:.2f} | {p0:.3f} ms | {p1:.3f} us | "  # type: ignore[arg-type]
-                     f"{p2:.0f} ns |" if p2 > 0 else "- |")
+                     + (f"{p2:.0f} ns |" if p2 > 0 else "- |"))
     try:
         import numba
 
