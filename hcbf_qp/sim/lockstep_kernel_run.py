@@ -5,19 +5,17 @@ run's parameters and initial state read from the reference objects, the noise st
 accumulator, the kept logs) with its per-step loop replaced: the runs' parameters and state are
 packed into a few arrays (the ``P_*``, ``Q_*``, ``X_*``, ``Z_*`` columns of
 :mod:`~hcbf_qp.sim.lockstep_kernel`), and per block of :data:`BLOCK` control steps one call of
-:func:`~hcbf_qp.sim.lockstep_kernel.advance` takes every run still going through the block, run
-after run. Between blocks, in Python and numpy:
+:func:`~hcbf_qp.sim.lockstep_kernel.advance` takes every run still going through the block, the
+runs shared among ``threads`` numba threads (:mod:`~hcbf_qp.sim.lockstep_threads`). Between
+blocks, in Python and numpy:
 
 * the closed form's rare states: a run the kernel stopped (its law state outside the float64
   fast path) gets the scalar law's answer (:class:`~hcbf_qp.sim.region_law.CircleClosedForm`,
   the controller's own law) and is advanced again from that step;
-* the RMSE's squared distances the kernel could not prove global (``NaN``) are projected with
-  :class:`~hcbf_qp.sim.lockstep_path.GridProject` (``Path.project``'s arithmetic), and those on
-  the run-out (-1) measured to the end of Area C (``numpy.hypot``), as the numpy engine does;
 * the block's metrics are accumulated by the compiled
-  :func:`~hcbf_qp.sim.lockstep_kernel_metrics.accumulate` into the
+  :func:`~hcbf_qp.sim.lockstep_kernel_metrics.accumulate` (threaded as the step) into the
   :class:`~hcbf_qp.sim.lockstep_metrics.MetricAccumulator` (its Welch segments transformed by
-  numpy), and the kept runs' rows go to their logs;
+  numpy, their power above the cutoff compiled), and the kept runs' rows go to their logs;
 * the operators' noise for the next chunk is drawn and filtered by a
   :class:`~hcbf_qp.sim.lockstep_noise.NoiseBank` (the filter loops compiled), only for the
   operators with runs still going.
@@ -35,6 +33,7 @@ from . import lockstep_kernel_noise as lkn
 from .lockstep import _CHUNK, LockstepResult, _Engine
 from .lockstep_metrics import BLOCK_FIELDS, MAX_BLOCK
 from .lockstep_noise import NoiseBank
+from .lockstep_threads import launch, using
 
 __all__ = ["BLOCK", "KernelEngine"]
 
@@ -93,6 +92,7 @@ class KernelEngine(_Engine):
         dev = self.dev
         ob = sc.obstacle
         G = np.zeros(lk.NG)
+        ex, ey = sc.path.point(sc.finish_s)
         kj0, kj1 = dev.K_joy
         pm0, pm1 = dev.phi_max
         for c, v in (
@@ -105,7 +105,7 @@ class KernelEngine(_Engine):
             (lk.G_B_L, dev.B_L), (lk.G_tau_max, dev.tau_max), (lk.G_loha, dev.loha),
             (lk.G_glo0, self.grid._lo[0]), (lk.G_glo1, self.grid._lo[1]), (lk.G_gh, self.grid._h),
             (lk.G_length, sc.path.length), (lk.G_S_LO, _S_LO), (lk.G_S_HI, _S_HI), (lk.G_R_LO, _R_LO),
-            (lk.G_J_LO, _J_LO), (lk.G_TINY, _TINY),
+            (lk.G_J_LO, _J_LO), (lk.G_TINY, _TINY), (lk.G_ex, ex), (lk.G_ey, ey),
         ):
             G[c] = v
         H = np.zeros(lk.NH, np.int64)
@@ -118,6 +118,7 @@ class KernelEngine(_Engine):
         self.ends = np.array(sc.area_ends, dtype=float)
         self.speeds = np.array(sc.area_speeds, dtype=float)
         self.single = np.ascontiguousarray(self.grid.single, dtype=np.int64)
+        self.cand = np.ascontiguousarray(np.stack(self.grid._cand, axis=1), dtype=np.uint8)
         self.kring = np.zeros((R, 5, self.D))
         self.kfifo = np.zeros((R, max(self.n_lat, 1), 2))
         self.B3 = np.zeros((R, len(BLOCK_FIELDS), BLOCK))
@@ -144,18 +145,25 @@ class KernelEngine(_Engine):
             Z[r, lk.Z_ovr] = 1
             self.n_fallback += 1
 
-    def run(self) -> LockstepResult:
-        """Every block through the kernel, the metrics and the kept logs (see the module docstring)."""
+    def run(self, threads: int = 1) -> LockstepResult:
+        """Every block through the kernel, the metrics and the kept logs (see the module docstring).
+
+        Parameters
+        ----------
+        threads : int
+            numba threads the kernel's runs are shared among (checked by
+            :func:`~hcbf_qp.sim.lockstep_threads.check_threads`); the results do not depend on it.
+        """
+        with using(threads):
+            return self._run()
+
+    def _run(self) -> LockstepResult:
         self._pack()
         self.n_fallback = 0
         N = self.N
         R = self.R
         Z = self.Z
         B3 = self.B3
-        grid = self.grid
-        fin_s = self.sc.finish_s
-        ex, ey = self.sc.path.point(fin_s)
-        i_d2 = BLOCK_FIELDS.index("d2")
         kslot = {r: s for s, r in enumerate(self.keep)}
         alive = np.arange(R, dtype=np.int64)
         k0 = 0
@@ -168,13 +176,14 @@ class KernelEngine(_Engine):
                 ck = k0
             k1 = min(k0 + BLOCK, N)
             rows = k1 - k0
-            B3[alive] = 0.0
-            args = (self.G, self.H, self.T, self.ends, self.speeds, self.single, self.P, self.Q, self.X, Z,
+            args = (self.G, self.H, self.T, self.ends, self.speeds, self.single, self.cand, self.P, self.Q,
+                    self.X, Z,
                     self.kring, self.kfifo, MOT, REM, WD, B3, self.KL, self.fb, self.fbo)
-            nfb = lk.advance(alive, k1, k0, ck, *args)
+            nfb = launch(lk.advance, alive, k1, k0, ck, *args)
             while nfb:
                 self._fallbacks()
-                nfb = lk.advance(np.flatnonzero(Z[:, lk.Z_ovr] == 1).astype(np.int64), k1, k0, ck, *args)
+                nfb = launch(lk.advance, np.flatnonzero(Z[:, lk.Z_ovr] == 1).astype(np.int64), k1, k0, ck,
+                             *args)
             done = Z[alive, lk.Z_done] == 1
             fin_ids = alive[done]
             n_final = Z[:, lk.Z_final].copy()
@@ -182,28 +191,12 @@ class KernelEngine(_Engine):
             self.finished[fin_ids] = True
             tt = self.X[:, lk.X_t_trig]
             self.t_trig_all = tt.copy()
-            # the distances the kernel did not prove global; the run-out
-            D2 = B3[alive, i_d2, :rows]
-            odd = np.isnan(D2) | (D2 == -1.0)
-            kg = k0 + np.arange(rows)
-            odd &= kg[None, :] < n_final[alive, None]
-            if odd.any():
-                ai, ki = np.nonzero(odd)
-                ri = alive[ai]
-                xa0 = B3[ri, 0, ki]
-                xa1 = B3[ri, 1, ki]
-                neg = D2[ai, ki] == -1.0
-                sg, dg = grid.project(xa0, xa1)
-                d2 = np.where(neg, np.inf, dg * dg)
-                beyond = neg | (sg > fin_s)
-                if beyond.any():
-                    d2 = np.where(beyond, np.hypot(xa0 - ex, xa1 - ey) ** 2, d2)
-                B3[ri, i_d2, ki] = d2
             for r, slot in kslot.items():
                 self._append_log(r, slot, k0, min(k1, int(n_final[r])) - k0)
-            if not np.isfinite(self.X[alive][:, lk.X_ph0:lk.X_ph1 + 1]).all():
+            if not np.isfinite(self.X[alive, lk.X_ph0:lk.X_ph1 + 1]).all():
                 raise NumericalRangeError("log 'phi_h'", "a non-finite value appeared in the simulation")
-            bad = self.acc.add_compiled(lkm.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all)
+            bad = self.acc.add_compiled(lkm.accumulate, alive, k0, rows, B3, n_final, self.t_trig_all, launch,
+                                        lkm.welch_power)
             if bad >= 0:
                 raise NumericalRangeError(
                     f"log {BLOCK_FIELDS[bad]!r}", "a non-finite value appeared in the simulation"
