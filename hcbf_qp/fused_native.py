@@ -8,7 +8,9 @@ the rest of the same step: one SX Function, built once from the same row express
 ``row_values``), computes
 
 * each row :math:`(a_j, b_j)` and its equilibration by :math:`s_j = \max(\max_k|a_{jk}|, |b_j|)`
-  (:func:`~hcbf_qp.shield.assemble.row_scale`), the soft rows' slack columns :math:`-1/s_j`,
+  (:func:`~hcbf_qp.shield.assemble.row_scale`), the soft rows' slack columns :math:`-1` (in the
+  equilibrated rows' units: the slack's Hessian entry and l1 gradient at the row's scale, written
+  into the solver per step, docs/slack-units.md),
 * the input limits :math:`u_{min} - u_c \le u_b \le u_{max} - u_c` and, for the reference
   objective, :math:`q = 2 W_n (u_c - u_{ref})`,
 * a regularity flag (rows and terms finite, no zero row :math:`0\cdot u_b \le b < 0`, a region row
@@ -76,7 +78,7 @@ import numpy as np
 from .certificate_graph import OUT as CERT_OUT
 from .certificate_graph import certificate_function
 from .fused_rows import FusedRowsQP, _quiet, coded_names, flagged_names, fusable, row_graph
-from .shield.assemble import L1_REG
+from .shield.assemble import L1_REG, slack_penalty
 from .solvers.base import DISCARD
 
 __all__ = ["HARD_ROW_OSQP_SETTINGS", "NATIVE_BACKENDS", "SCALING_OFF_MIN_EIG", "FusedNativeQP",
@@ -201,8 +203,10 @@ class FusedNativeQP:
                 regular = regular * (lowest <= bh[0])
         flag = ca.if_else(regular, 1.0, -1.0)
         A = [[ah[j][i] for i in range(m)] + [0.0] * ns for j in range(rr)]
-        for col, j in enumerate(soft_idx):
-            A[j][m + col] = -1.0 / scs[j]
+        A_c = [list(row) for row in A]  # the certificate's: the slack in its row's own units
+        for col, j in enumerate(soft_idx):  # the solver's: in the equilibrated row's units (fused_rows)
+            A[j][m + col] = -1.0
+            A_c[j][m + col] = -1.0 / scs[j]
         H = np.zeros((k, k))
         H[:m, :m] = 2.0 * lay.Wn
         q_const = np.zeros(k)
@@ -225,13 +229,20 @@ class FusedNativeQP:
                 for j in range(m):
                     acc = acc + Wl[i][j] * d[j]
                 g[i] = 2.0 * acc
+        g_c = list(g)
+        soft_pen = [slack_penalty(rho / lay.w_max, scs[j], sh.slack_kind)
+                    for rho, j in zip(self.slack_weights, soft_idx)]
+        for col, (_, qs) in enumerate(soft_pen):
+            if sh.slack_kind != "l2":
+                g[m + col] = qs
         lbx = lbu + [0.0] * ns
         ubx = ubu + [ca.inf] * ns
         self.with_bounds = lim is not None or ns > 0
         flat_ah = [v for a in ah for v in a]
         flat_a = [v for a in rows_a for v in a]
-        rest = ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b, flag)
-        self._H = H
+        rest = ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b,
+                          *[scs[j] for j in soft_idx], *[p for p, _ in soft_pen], flag)
+        self._H = H.copy()  # the solver's (slack diagonal per step), H the certificate's
         self.osqp_settings: dict[str, Any] = {}
         """OSQP only: the settings this route sets in place of the backend's (module notes)."""
         if self.solver == "osqp" and not ns and float(np.linalg.eigvalsh(lay.Wn)[0]) >= SCALING_OFF_MIN_EIG:
@@ -244,7 +255,8 @@ class FusedNativeQP:
         # the certificate's rows, objective and bounds, in its input's layout
         # (hcbf_qp.certificate_graph: G row by row, h, q, q again, lb, ub): written by this
         # Function straight into the certificate's input buffer
-        cert_rows = ca.vertcat(*[v for row in A for v in row], *bh, *g, *g, *lbx, *ubx)
+        cert_rows = ca.vertcat(*[v for row in A_c for v in row], *bh, *g_c, *g_c, *lbx, *ubx,
+                               *[scs[j] for j in soft_idx])  # then the soft rows' scales
         if self.solver == "daqp":
             # DAQP: A row-major (r, k); bupper = [ubx; b_hat], blower = [lbx; -inf]
             outs = [ca.vertcat(*[v for row in A for v in row]), ca.vertcat(*ubx, *bh),
@@ -294,13 +306,13 @@ class FusedNativeQP:
             box = lim is not None or ns > 0
             self.tol = float(sh._tol)
             with _quiet(bool(getattr(be, "quiet_setup", True))):
-                self.certificate = _native_certificate(self.P_list, rr, lower, upper, box, self.solver,
+                self.certificate = _native_certificate(self.P_list, rr, lower, upper, box, self.solver, ns,
                                                        f"{sh.name}_fused_native_cert")
                 cbuf, ctrig = self.certificate.buffer()
             self.cert_in = np.zeros(self.certificate.nnz_in(0))
             self.cert_out = np.zeros(self.certificate.nnz_out(0))
             at = 2 * k + rr
-            n_rows = rr * k + rr + 4 * k
+            n_rows = rr * k + rr + 4 * k + ns
             self._cert_rows = self.cert_in[at : at + n_rows]  # a view: the rows Function writes here
             self.cert_in[at + n_rows : at + n_rows + k * k] = H.ravel()
             self.cert_in[-1] = self.tol
@@ -335,11 +347,18 @@ class FusedNativeQP:
         self._update: Any = None
         # what a step hands the solver's update: the objective only for the reference objective,
         # the lower bounds only when there are bounds (else both stay as set up)
-        self._f_arg = self._q if self.reference else None
+        self._moves = self.reference or ns > 0  # the objective changes per step (slack: with c)
+        self._f_arg = self._q if self.reference or (ns and sh.slack_kind != "l2") else None
+        # the step's slack scales c and Hessian entries (in the rest, before the flag)
+        o_sc = rr * m + 2 * rr + rr * m + rr
+        self._soft_sc = self._rest[o_sc : o_sc + ns]
+        self._soft_hd = self._rest[o_sc + ns : o_sc + 2 * ns]
+        self._px_diag: list[int] = []  # OSQP: where the slacks' diagonal lies in P_x (set up)
+
         self._l_arg = self._l if self.with_bounds else None
         self._zeros_k = (0.0,) * k
         self._sigma = 1.0
-        self._mp = float(np.abs(H).max())
+        self._mp = float(np.abs(H).max())  # the objective's scale: its slacks in their rows' own units
         self.setups = 0
         self.last_time = 0.0
         self.fallbacks: Counter[str] = Counter()
@@ -390,6 +409,8 @@ class FusedNativeQP:
                 rows.append(i)
                 cols.append(j)
         self._P_rows, self._P_cols = np.array(rows), np.array(cols)
+        diag = {i: t for t, (i, j) in enumerate(zip(rows, cols)) if i == j}
+        self._px_diag = [diag[i] for i in range(self.m, k)]
         self._Px = self._H[self._P_rows, self._P_cols] * sigma
         P = spa.csc_matrix((self._Px.copy(), self._P_rows.copy(),
                             np.concatenate([[0], np.cumsum(np.arange(1, k + 1))])), shape=(k, k))
@@ -413,8 +434,17 @@ class FusedNativeQP:
         self.setups += 1
 
     def _sigma_now(self) -> float:
-        q = self._q
-        mq = float(max(abs(v) for v in q.tolist())) if q.size else 0.0
+        """OSQP's objective scale, from the objective with its slacks in their rows' own units.
+
+        The slacks' entries move with the rows' scales at every step; the scale the problem had
+        before they moved into the equilibrated rows' units keeps OSQP's set-up (and its Ruiz
+        scaling equilibrates the rest), where a scale following the rows changed it on a third
+        of the steps and one far row set it to 1e-19.
+        """
+        ql = self._q.tolist()
+        if self.soft_idx:
+            ql[self.m :] = self.q_const[self.m :]
+        mq = float(max(abs(v) for v in ql)) if ql else 0.0
         return _osqp_sigma(self._mp, mq)
 
     # -- one step ----------------------------------------------------------------------
@@ -465,6 +495,10 @@ class FusedNativeQP:
         if rest[-1] != 1.0:
             fb["irregular" if rest[-1] == -1.0 else "solver"] += 1
             return None
+        if self.soft_idx:  # the slacks' penalty at the step's row scales (fused_rows, assemble)
+            H = self._H
+            for i, v in enumerate(self._soft_hd.tolist(), self.m):
+                H[i, i] = v
         out = self._daqp() if self.solver == "daqp" else self._osqp()
         self.last_time = _perf() - t0
         if out is None:
@@ -511,7 +545,11 @@ class FusedNativeQP:
             lam_a, lam_x = ci[2 * k : 2 * k + rr], ci[k : 2 * k]
         else:
             lam_a, lam_x = ci[k : k + rr], ci[k + rr : 2 * k + rr]
-        return (*ci[:k], *lam_a, *lam_x, *self._rest.tolist())
+        x = ci[:k]
+        for col, c in enumerate(self._soft_sc.tolist(), self.m):  # the slacks in their rows' own units
+            x[col] *= c
+            lam_x[col] /= c
+        return (*x, *lam_a, *lam_x, *self._rest.tolist())
 
     def _daqp(self) -> tuple[float, ...] | None:
         model = self._ws
@@ -520,7 +558,8 @@ class FusedNativeQP:
                 if self._setup_daqp() < 0:
                     return None
                 model = self._ws
-            elif self._update(f=self._f_arg, A=self._A2, bupper=self._u, blower=self._l_arg) < 0:
+            elif self._update(H=self._H.copy() if self.soft_idx else None, f=self._f_arg, A=self._A2,
+                              bupper=self._u, blower=self._l_arg) < 0:
                 self._ws = None  # refused (e.g. a degenerate row): set up afresh next time
                 return None
             xa, _, exitflag, info = model.solve()
@@ -548,7 +587,7 @@ class FusedNativeQP:
             if self._ws is None:
                 self._setup_osqp()
                 raw = self._raw
-            elif raw is not None and not self.reference:
+            elif raw is not None and not self._moves:
                 if (raw.update_data_vec(q=None, l=self._l_arg, u=self._u)
                         or raw.update_data_mat(P_x=None, P_i=None, A_x=self._A, A_i=None)):
                     self._ws = None  # OSQP refused the data (its nonzero flag): set up afresh next time
@@ -594,19 +633,27 @@ class FusedNativeQP:
         Returns True when OSQP refused the data (a nonzero flag of its compiled update).
         """
         Px = None
+        q = None
         if self.reference:
             sigma = self._sigma_now()
             if sigma != self._sigma:
                 self._sigma = sigma
                 self._Px = self._H[self._P_rows, self._P_cols] * sigma
                 Px = self._Px
-            np.multiply(self._q, sigma, out=self._qs)
+        if self.soft_idx:  # the slacks' Hessian entries moved with the rows' scales
+            Px = self._Px
+            sigma = self._sigma
+            for t, v in zip(self._px_diag, self._soft_hd.tolist()):
+                Px[t] = v * sigma
+        if self._f_arg is not None:  # the reference objective, an l1 slack's gradient
+            np.multiply(self._q, self._sigma, out=self._qs)
+            q = self._qs
         if raw is not None:
-            return bool(raw.update_data_vec(q=self._qs if self.reference else None, l=self._l_arg, u=self._u)
+            return bool(raw.update_data_vec(q=q, l=self._l_arg, u=self._u)
                         or raw.update_data_mat(P_x=Px, P_i=None, A_x=self._A, A_i=None))
         kw: dict[str, Any] = {"u": self._u, "Ax": self._A}
-        if self.reference:
-            kw["q"] = self._qs
+        if q is not None:
+            kw["q"] = q
         if self.with_bounds:
             kw["l"] = self._l
         if Px is not None:
@@ -616,22 +663,34 @@ class FusedNativeQP:
 
 
 def _native_certificate(
-    P: list[list[float]], r: int, lower: list[bool], upper: list[bool], box: bool, solver: str, name: str,
+    P: list[list[float]], r: int, lower: list[bool], upper: list[bool], box: bool, solver: str, ns: int,
+    name: str,
 ) -> ca.Function:
-    """:func:`~hcbf_qp.certificate_graph.certificate_function` with the multipliers in the solver's order.
+    r""":func:`~hcbf_qp.certificate_graph.certificate_function` with the multipliers in the solver's order.
 
     The input is the certificate's (``[x, z, z_box, G, h, q, q, lb, ub, P, tol]``) with the
     multipliers as the solver gives them, so that a step copies them in one slice: DAQP's
     ``lam = [bounds (k); rows (r)]``, OSQP's ``y = [rows (r); bounds (k)]`` (the certificate's
-    own order). The symbols are only permuted: the arithmetic is the certificate's, to the bit.
+    own order), and the ``ns`` soft rows' scales :math:`c` after ``ub``: the solver's slacks
+    :math:`\sigma'` (in the equilibrated rows' units) are judged as :math:`\sigma = c\sigma'`,
+    their bound multipliers as :math:`z/c`, on the problem in the rows' own units (``G``, ``q``,
+    ``P`` as given). The symbols are only permuted and the slacks mapped: the arithmetic is the
+    certificate's, to the bit.
     """
     k = len(P)
+    m = k - ns
     inner = certificate_function(P, r, lower, upper, box, name=f"{name}_inner")
-    v = ca.SX.sym("v", inner.nnz_in(0))
-    if solver == "daqp":
-        w = ca.vertcat(v[:k], v[2 * k : 2 * k + r], v[k : 2 * k], v[2 * k + r :])
-    else:
-        w = v
+    n_in = inner.nnz_in(0)
+    v = ca.SX.sym("v", n_in + ns)
+    at_sc = 2 * k + r + r * k + r + 4 * k  # the scales follow ub
+    sc = v[at_sc : at_sc + ns]
+    x = ca.vertcat(v[:m], v[m:k] * sc) if ns else v[:k]
+    if solver == "daqp":  # lam = [bounds; rows] -> z (rows), z_box (bounds)
+        zb = ca.vertcat(v[k : k + m], v[k + m : 2 * k] / sc) if ns else v[k : 2 * k]
+        mult = ca.vertcat(v[2 * k : 2 * k + r], zb)
+    else:  # y = [rows; bounds]
+        mult = ca.vertcat(v[k : k + r + m], v[k + r + m : 2 * k + r] / sc) if ns else v[k : 2 * k + r]
+    w = ca.vertcat(x, mult, v[2 * k + r : at_sc], v[at_sc + ns :])
     return ca.Function(name, [v], [inner(w)])
 
 

@@ -150,7 +150,7 @@ def test_every_run_equals_the_per_operator_simulation(cohort_runs):
     assert [m.finished for _, m in refs].count(False) >= 3
     assert res.steps == max(lengths) == math.floor(T_MAX / 0.002) + 1
     # the law intervened, the obstacle started, the contraction was limited somewhere
-    assert any(log.active.any() for log, _ in refs)
+    assert any(log.intervenes.any() for log, _ in refs)
     assert all(log.t_trigger is not None for log, _ in refs)
     assert any((log.beta_dot > (log.alpha - log.beta) / 0.1 + 1e-9).any() for log, _ in refs[:3])
 
@@ -298,7 +298,7 @@ def test_without_numba_the_numpy_engines_run(short_task, monkeypatch):
     monkeypatch.setattr(lockstep, "kernel_available", lambda: False)
     asked = []
 
-    def numpy_lockstep(work, bar, *, kernel):  # what ran is recorded; the runs themselves come from the loop
+    def numpy_lockstep(work, bar, *, kernel, threads=None):  # records what ran; the runs come from the loop
         asked.append(kernel)
         return [reproduce._run_job(w) for w in work]
 
