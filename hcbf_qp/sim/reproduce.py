@@ -21,12 +21,11 @@ from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path as FilePath
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .. import paper
 from .._validate import as_float, check_choice
 from ..errors import InvalidInputError, OutOfRangeError
-from ..stats import PairedDifference, paired_difference
 from .controllers import SATURATIONS, Proposed, SimpleHSC
 from .loop import SimLog, simulate
 from .metrics import RunMetrics, cohort_summary, compute_metrics
@@ -34,6 +33,9 @@ from .operator import SimulatedOperator
 from .operator_params import OperatorParams, operator_streams, sample_operators
 from .scenario import default_scenario
 from .vehicle import check_pilot_options, check_vehicle, pilot_run
+
+if TYPE_CHECKING:
+    from ..stats import PairedDifference
 
 __all__ = [
     "ENGINES",
@@ -218,9 +220,10 @@ class CohortResult:
         # values (the table, the checks and the JSON all ask), again if a run's metrics change
         if self._differences is not None and self._differences[0] == values:
             return {m: dict(v) for m, v in self._differences[1].items()}
+        pd = _paired_difference()  # scipy.stats: imported when the statistics run
         out = {
             metric: {
-                area: paired_difference(
+                area: pd(
                     list(values[metric, area][0]),
                     list(values[metric, area][1]),
                     label=f"{metric} {area}: proposed - simple_hsc",
@@ -297,6 +300,25 @@ class CohortResult:
             "checks": self.checks(),
             "differences": {m: {a: d.to_dict() for a, d in v.items()} for m, v in self.differences().items()},
         }
+
+
+def _paired_difference() -> Any:
+    """:func:`hcbf_qp.stats.paired_difference`, imported on first use (or what replaced it here)."""
+    g = globals()
+    if "paired_difference" not in g:
+        from ..stats import paired_difference
+
+        g["paired_difference"] = paired_difference
+    return g["paired_difference"]
+
+
+def __getattr__(name: str) -> Any:
+    """``paired_difference``, ``PairedDifference`` of :mod:`hcbf_qp.stats`, imported when first asked for."""
+    if name in ("paired_difference", "PairedDifference"):
+        from .. import stats
+
+        return getattr(stats, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _make_controller(cfg: CohortConfig, key: str) -> Proposed | SimpleHSC:
@@ -580,7 +602,9 @@ OUTPUT_FILES: tuple[str, ...] = (
 """The files a run writes into its output folder (as one set: an earlier run's are replaced)."""
 
 
-def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: bool = True) -> list[FilePath]:
+def write_results(
+    result: CohortResult, out_dir: str | FilePath, *, figures: bool = True, figure_processes: bool = False
+) -> list[FilePath]:
     """Write ``metrics.json``, ``metrics.csv``, ``table1.txt`` and (optionally) the figures to ``out_dir``.
 
     The files are written as one set (:class:`hcbf_qp.atomic.OutputSet`): into a staging folder
@@ -596,6 +620,11 @@ def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: boo
         The output folder (created if needed).
     figures : bool
         Also write Figs. 4-6 (default True).
+    figure_processes : bool
+        Draw the figures in forked child processes, one per figure, while this process computes
+        the statistics and writes the JSON (Linux only; elsewhere in this process): the same
+        files byte for byte, an error in a child raised here. Faster where a core is idle, slower
+        where none is (more processes, each loading the fonts); default False.
 
     Returns
     -------
@@ -609,9 +638,12 @@ def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: boo
     """
     from ..atomic import OutputSet
 
-    doc = json.dumps(result.to_dict(), indent=2, sort_keys=True, allow_nan=False) + "\n"
     out = OutputSet(out_dir, replaces=OUTPUT_FILES)
+    painter: _FigureProcess | None = None
     try:
+        if figures and result.logs:
+            painter = _FigureProcess.start(result, out) if figure_processes else None
+        doc = json.dumps(result.to_dict(), indent=2, sort_keys=True, allow_nan=False) + "\n"
         out.path("metrics.json").write_text(doc, encoding="utf-8")
         cfg = result.config
         with out.path("metrics.csv").open("w", newline="", encoding="utf-8") as fh:
@@ -635,24 +667,27 @@ def write_results(result: CohortResult, out_dir: str | FilePath, *, figures: boo
                         )
                         wr.writerow(row)
         out.path("table1.txt").write_text(format_table1(result) + "\n", encoding="utf-8")
-        if figures and result.logs:
+        if painter is not None:
+            painter.finish()
+            painter = None
+        elif figures and result.logs:
             _write_figures(result, out)
     except BaseException:  # KeyboardInterrupt too: the previous set stays as it was
+        if painter is not None:
+            painter.stop()
         out.discard()
         raise
     written = {p.name: p for p in out.commit()}
     return [written[name] for name in OUTPUT_FILES if name in written]
 
 
-def _write_figures(result: CohortResult, out: Any) -> None:
-    """Figs. 4-6 of the representative operator into the staging folder ``out``."""
-    import matplotlib.pyplot as plt
-
+def _figure_makers(result: CohortResult) -> list[tuple[str, Any]]:
+    """``(file name, function drawing it)`` of Figs. 4-6 of the representative operator."""
     from .. import plots
 
     logs = result.logs
     t = "representative operator (operator 0)"
-    makers = [
+    makers: list[tuple[str, Any]] = [
         (
             "fig4_trajectories.png",
             lambda: plots.plot_trajectories(
@@ -670,12 +705,94 @@ def _write_figures(result: CohortResult, out: Any) -> None:
                 lambda: plots.plot_inputs(logs["proposed"], f"Inputs under the proposed method, {t}"),
             )
         )
-    for name, make in makers:
-        fig = make()
+    return makers
+
+
+def _write_figures(result: CohortResult, out: Any, only: Sequence[str] | None = None) -> None:
+    """Figs. 4-6 of the representative operator (or those named in ``only``) into the staging folder ``out``.
+
+    The figures are :class:`matplotlib.figure.Figure` s that no pyplot manages (:mod:`hcbf_qp.plots`):
+    nothing to close, and :mod:`matplotlib.pyplot` (half a second to import) is not needed.
+    """
+    from .. import plots
+
+    for name, make in _figure_makers(result):
+        if only is None or name in only:
+            plots.save_figure(make(), out.path(name))
+
+
+class _FigureProcess:
+    """:func:`_write_figures` in forked children, one per figure: the same matplotlib, the same bytes."""
+
+    def __init__(self, children: list[tuple[Any, Any]]) -> None:
+        self.children = children
+
+    @classmethod
+    def start(cls, result: CohortResult, out: Any) -> _FigureProcess | None:
+        """The children drawing into ``out``'s staging folder, or ``None`` where forking is not used."""
+        import multiprocessing as mp
+
+        if not sys.platform.startswith("linux"):  # fork: the figures need this process's state
+            return None
+        from .. import plots  # noqa: F401 - matplotlib imported once, here: the children inherit it
+
+        ctx = mp.get_context("fork")
+        children = []
         try:
-            plots.save_figure(fig, out.path(name))
-        finally:
-            plt.close(fig)
+            for name, _ in _figure_makers(result):
+                recv, send = ctx.Pipe(duplex=False)
+                proc = ctx.Process(
+                    target=_figure_child, args=(result, out, name, send), name=f"hcbf-qp {name}", daemon=True
+                )
+                proc.start()
+                send.close()
+                children.append((proc, recv))
+        except BaseException:
+            cls(children).stop()
+            raise
+        return cls(children)
+
+    def finish(self) -> None:
+        """Wait for the figures; raise the first error a child raised."""
+        errors = []
+        for proc, conn in self.children:
+            try:
+                err = conn.recv()
+            except EOFError:
+                err = RuntimeError(f"{proc.name} ended without a word (exit code {proc.exitcode})")
+            finally:
+                conn.close()
+                proc.join()
+            if err is not None:
+                errors.append(err)
+        self.children = []
+        if errors:
+            raise errors[0]
+
+    def stop(self) -> None:
+        """End the children (an error or an interrupt here)."""
+        for proc, conn in self.children:
+            proc.kill()
+            proc.join()
+            conn.close()
+        self.children = []
+
+
+def _figure_child(result: CohortResult, out: Any, name: str, conn: Any) -> None:
+    err: BaseException | None = None
+    try:
+        _write_figures(result, out, only=(name,))
+    except BaseException as e:  # handed to the parent, raised there
+        err = e
+    if err is not None:
+        import pickle
+
+        try:  # an exception that does not come back whole from pickle travels as its text
+            pickle.loads(pickle.dumps(err))
+        except Exception:
+            err = RuntimeError(f"drawing {name} failed: {type(err).__name__}: {err}")
+    conn.send(err)
+    conn.close()
 
 
 def reproduce(
@@ -687,6 +804,7 @@ def reproduce(
     figures: bool = True,
     engine: str = "auto",
     threads: int | None = None,
+    figure_processes: bool = False,
 ) -> tuple[CohortResult, list[FilePath]]:
     """Run the cohort and write its results; return the result and the files written.
 
@@ -708,6 +826,9 @@ def reproduce(
     threads : int, optional
         Threads of the compiled lockstep kernel (see :func:`run_cohort`); the results do not
         depend on it.
+    figure_processes : bool
+        Draw the figures in forked processes beside the statistics (:func:`write_results`;
+        Linux); default False. The files do not depend on it.
 
     Returns
     -------
@@ -727,4 +848,4 @@ def reproduce(
     check_writable_dir(out_dir, what="out_dir")  # at once: never lose a run to a bad folder
     check_choice("engine", engine, ENGINES)
     res = run_cohort(config, jobs=jobs, progress=progress, engine=engine, threads=threads)
-    return res, write_results(res, out_dir, figures=figures)
+    return res, write_results(res, out_dir, figures=figures, figure_processes=figure_processes)
