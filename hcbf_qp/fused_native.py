@@ -90,14 +90,16 @@ SCALING_OFF_MIN_EIG = 1e-3
 :data:`HARD_ROW_OSQP_SETTINGS` for a shield of hard rows (a worse-conditioned weight keeps the
 backend's)."""
 
-HARD_ROW_OSQP_SETTINGS: dict[str, Any] = {"scaling": 0, "eps_abs": 1e-6, "eps_rel": 1e-6,
-                                          "check_termination": 5}
+HARD_ROW_OSQP_SETTINGS: dict[str, Any] = {"scaling": 0, "rho": 2.0, "alpha": 1.0, "adaptive_rho": 0,
+                                          "sigma": 1e-12, "eps_abs": 1e-6, "eps_rel": 1e-6,
+                                          "check_termination": 1}
 """OSQP's settings on the compiled route of a shield of hard rows (module notes): no Ruiz scaling,
 ADMM to ``osqp_native``'s stated tolerance and checked every 5 iterations, then polishing."""
 
 _perf = time.perf_counter
 _isfinite = math.isfinite
 _OSQP_INF = 1e30
+ONE_ROW_OSQP_SETTINGS: dict[str, Any] = {**HARD_ROW_OSQP_SETTINGS, "polishing": False}
 _values: Any = FusedRowsQP._values  # the same parameter packing as the CasADi fused step
 
 
@@ -237,7 +239,8 @@ class FusedNativeQP:
         if self.solver == "osqp" and not ns and float(np.linalg.eigvalsh(lay.Wn)[0]) >= SCALING_OFF_MIN_EIG:
             from .solvers.osqp_native import DEFAULT_OPTIONS as _OSQP_DEFAULTS
 
-            for key, v in HARD_ROW_OSQP_SETTINGS.items():  # unless the user set them
+            tuned = ONE_ROW_OSQP_SETTINGS if rr == 1 and lim is None else HARD_ROW_OSQP_SETTINGS
+            for key, v in tuned.items():  # unless the user set them
                 if self._options.get(key, _OSQP_DEFAULTS.get(key)) == _OSQP_DEFAULTS.get(key):
                     self._options[key] = v
                     self.osqp_settings[key] = v
@@ -251,20 +254,32 @@ class FusedNativeQP:
                     ca.vertcat(*lbx, *([-ca.inf] * rr)), ca.vertcat(*g), rest]
             sizes = [rr * k, k + rr, k + rr, k, rest.numel()]
         else:
-            # OSQP: A's values column by column in the dense pattern of [G; I] (I with bounds only);
-            # l = [-inf; lbx], u = [b_hat; ubx], clamped to OSQP's infinity
+            # OSQP: each row (a bound's too) divided by its norm in P's inverse, so that every
+            # constraint has the curvature A_j P^-1 A_j' = 1/2 (module notes: with rho = 2 and
+            # alpha = 1 ADMM then solves one active row in two iterations); A's values column by
+            # column in the dense pattern of [G; I] (I with bounds only); l = [-inf; lbx],
+            # u = [b_hat; ubx], clamped to OSQP's infinity; y_scale turns OSQP's multipliers back
+            # into the equilibrated rows' (and unit bounds')
+            norms, bounds_norm = _metric_norms(A, H)
+            big = _OSQP_INF
+            ho = [bh[j] / norms[j] for j in range(rr)]
+            for j in range(rr):
+                regular = regular * (ca.fabs(ho[j]) < big)  # a huge scaled bound: the general path
+            flag = ca.if_else(regular, 1.0, -1.0)
+            rest = ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b, flag)
             ax: list[Any] = []
             for i in range(k):
-                ax += [A[j][i] for j in range(rr)]
+                ax += [A[j][i] / norms[j] for j in range(rr)]
                 if self.with_bounds:
-                    ax.append(1.0)
-            big = _OSQP_INF
-            lo = [-big] * rr + ([ca.fmax(v, -big) if not _is_inf(v) else -big for v in lbx]
+                    ax.append(1.0 / bounds_norm[i])
+            lo = [-big] * rr + ([ca.fmax(v / c, -big) if not _is_inf(v) else -big for v, c in zip(lbx, bounds_norm)]
                                 if self.with_bounds else [])
-            hi = list(bh) + ([ca.fmin(v, big) if not _is_inf(v) else big for v in ubx]
-                             if self.with_bounds else [])
-            outs = [ca.vertcat(*ax), ca.vertcat(*hi), ca.vertcat(*lo), ca.vertcat(*g), rest]
-            sizes = [len(ax), len(hi), len(lo), k, rest.numel()]
+            hi = ho + ([ca.fmin(v / c, big) if not _is_inf(v) else big for v, c in zip(ubx, bounds_norm)]
+                       if self.with_bounds else [])
+            y_scale = [1.0 / nj for nj in norms] + ([1.0 / c for c in bounds_norm] if self.with_bounds else [])
+            outs = [ca.vertcat(*ax), ca.vertcat(*hi), ca.vertcat(*lo), ca.vertcat(*g), rest,
+                    ca.vertcat(*y_scale)]
+            sizes = [len(ax), len(hi), len(lo), k, rest.numel(), len(y_scale)]
         self.one_row_certificate = rr == 1 and ns == 0 and lim is None
         """Whether the step is one hard row without limits (the verdict's one-row certificate in
         Python); otherwise the compiled certificate runs in the step (:attr:`certificate`)."""
@@ -320,7 +335,8 @@ class FusedNativeQP:
             self._active: dict[float, tuple[str, ...]] = {}
         self._buf = buf  # keeps the raw pointers alive with the arrays
         self._run = trig
-        self._A, self._u, self._l, self._q, self._rest = arrays
+        self._A, self._u, self._l, self._q, self._rest = arrays[:5]
+        self._ys = arrays[5] if self.solver == "osqp" else None  # OSQP's multipliers to the rows'
         self._A2 = self._A.reshape(rr, k) if self.solver == "daqp" else self._A  # a view: same memory
         self._pack = struct.Struct(f"{n_in}d").pack_into
         self._unpack = struct.Struct(f"{self._rest.size}d").unpack_from
@@ -339,6 +355,7 @@ class FusedNativeQP:
         self._l_arg = self._l if self.with_bounds else None
         self._zeros_k = (0.0,) * k
         self._sigma = 1.0
+        self._rho = float(self._options.get("rho", 0.1))  # OSQP's rho at the objective's unit scale
         self._mp = float(np.abs(H).max())
         self.setups = 0
         self.last_time = 0.0
@@ -404,11 +421,18 @@ class FusedNativeQP:
                            shape=(mrows, k))
         self._qs = self._q * sigma
         solver = osqp.OSQP()
-        solver.setup(P=P, q=self._qs.copy(), A=A, l=self._l.copy(), u=self._u.copy(), **self._options)
+        options = dict(self._options)
+        if "rho" in self.osqp_settings:  # the curvature of the scaled rows is 1/2 of P's scale
+            options["rho"] = self._rho * sigma
+        solver.setup(P=P, q=self._qs.copy(), A=A, l=self._l.copy(), u=self._u.copy(), **options)
         raw = getattr(solver, "_solver", None)
         self._raw = raw if self._fast and all(
-            hasattr(raw, nm) for nm in ("update_data_vec", "update_data_mat", "solve", "info", "solution")
+            hasattr(raw, nm) for nm in ("update_data_vec", "update_data_mat", "update_rho", "solve", "info",
+                                        "solution")
         ) else None
+        if self._raw is not None:
+            self._info = raw.info  # views of OSQP's own structs: read after every solve
+            self._sol = raw.solution
         self._ws = solver
         self.setups += 1
 
@@ -549,8 +573,8 @@ class FusedNativeQP:
                 self._setup_osqp()
                 raw = self._raw
             elif raw is not None and not self.reference:
-                if (raw.update_data_vec(q=None, l=self._l_arg, u=self._u)
-                        or raw.update_data_mat(P_x=None, P_i=None, A_x=self._A, A_i=None)):
+                # positional: pybind11's keyword matching costs about 0.3 us a call
+                if raw.update_data_vec(None, self._l_arg, self._u) or raw.update_data_mat(None, None, self._A, None):
                     self._ws = None  # OSQP refused the data (its nonzero flag): set up afresh next time
                     return None
             elif self._osqp_update(raw):
@@ -558,8 +582,8 @@ class FusedNativeQP:
                 return None
             if raw is not None:
                 raw.solve()
-                status = raw.info.status_val
-                sol = raw.solution
+                status = self._info.status_val  # the wrappers of OSQP's own info and solution, kept
+                sol = self._sol
                 xa, y = sol.x, sol.y
             else:
                 res = self._ws.solve(raise_error=False)
@@ -574,19 +598,15 @@ class FusedNativeQP:
             return None
         if self.certificate is not None:  # into the certificate's input: x, then y = [rows; bounds]
             self._cert_x[:] = xa
-            if self._sigma == 1.0:
-                self._cert_y[:] = y
-            else:
-                np.divide(y, self._sigma, out=self._cert_y)
+            np.multiply(y, self._ys, out=self._cert_y)  # the rows' and bounds' own multipliers
+            if self._sigma != 1.0:
+                self._cert_y /= self._sigma
             return ()
         xl = xa.tolist()
         if not _isfinite(sum(xl)):
             return None
-        s = self._sigma
-        yl = y.tolist() if s == 1.0 else (y / s).tolist()
-        if self.with_bounds:
-            return (*xl, *yl)  # y = [rows; bounds]: lam_a then lam_x
-        return (*xl, *yl, *self._zeros_k)
+        lam = y.tolist()[0] * self._ys.tolist()[0] / self._sigma
+        return (*xl, lam, *self._zeros_k)
 
     def _osqp_update(self, raw: Any) -> bool:
         """The update of the reference objective (its ``q`` and scale) or of OSQP's public API.
@@ -602,8 +622,11 @@ class FusedNativeQP:
                 Px = self._Px
             np.multiply(self._q, sigma, out=self._qs)
         if raw is not None:
-            return bool(raw.update_data_vec(q=self._qs if self.reference else None, l=self._l_arg, u=self._u)
-                        or raw.update_data_mat(P_x=Px, P_i=None, A_x=self._A, A_i=None))
+            bad = bool(raw.update_data_vec(self._qs if self.reference else None, self._l_arg, self._u)
+                       or raw.update_data_mat(Px, None, self._A, None))
+            if Px is not None and "rho" in self.osqp_settings and not bad:
+                bad = bool(raw.update_rho(self._rho * self._sigma))  # the curvature scales with P
+            return bad
         kw: dict[str, Any] = {"u": self._u, "Ax": self._A}
         if self.reference:
             kw["q"] = self._qs
@@ -612,6 +635,8 @@ class FusedNativeQP:
         if Px is not None:
             kw["Px"] = Px
         self._ws.update(**kw)
+        if Px is not None and "rho" in self.osqp_settings:
+            self._ws.update_settings(rho=self._rho * self._sigma)
         return False
 
 
@@ -633,6 +658,38 @@ def _native_certificate(
     else:
         w = v
     return ca.Function(name, [v], [inner(w)])
+
+
+def _metric_norms(A: list[list[Any]], H: np.ndarray) -> tuple[list[Any], list[float]]:
+    r"""Each row's and each bound's norm in the objective's inverse, :math:`\sqrt{2 A_j H^{-1} A_j^\top}`.
+
+    Dividing a row by it gives the row the curvature :math:`A_j (H)^{-1} A_j^\top = 1/2` seen by
+    ADMM (OSQP's :math:`P = H`). The rows' norms are symbols (a zero row's is 1), the bounds'
+    (identity rows) numbers. Without an inverse (``H`` not positive definite) every norm is 1.
+    """
+    k = H.shape[0]
+    try:
+        Hi = np.linalg.inv(H)
+        ok = bool(np.all(np.isfinite(Hi))) and float(np.linalg.eigvalsh(H)[0]) > 0.0
+    except np.linalg.LinAlgError:
+        ok = False
+    if not ok:
+        return [1.0] * len(A), [1.0] * k
+    Hl = Hi.tolist()
+    norms: list[Any] = []
+    for row in A:
+        n2: Any = 0.0
+        for p in range(k):
+            if isinstance(row[p], float) and row[p] == 0.0:
+                continue
+            acc: Any = 0.0
+            for q in range(k):
+                if Hl[p][q] != 0.0 and not (isinstance(row[q], float) and row[q] == 0.0):
+                    acc = acc + Hl[p][q] * row[q]
+            n2 = n2 + row[p] * acc
+        n2 = 2.0 * n2
+        norms.append(ca.sqrt(ca.if_else(n2 > 0, n2, 1.0)))
+    return norms, [math.sqrt(2.0 * Hl[i][i]) for i in range(k)]
 
 
 def _is_inf(v: Any) -> bool:

@@ -137,6 +137,7 @@ def _not_optimal(f, backend):
                 return Info() if name == "info" else getattr(raw, name)
 
         f._raw = Unsolved()
+        f._info = Info()  # the step reads the info it kept from the set-up
 
 
 @pytest.mark.parametrize("backend", NATIVE)
