@@ -79,8 +79,8 @@ from .fused_rows import FusedRowsQP, _quiet, coded_names, flagged_names, fusable
 from .shield.assemble import L1_REG
 from .solvers.base import DISCARD
 
-__all__ = ["HARD_ROW_OSQP_SETTINGS", "NATIVE_BACKENDS", "SCALING_OFF_MIN_EIG", "FusedNativeQP",
-           "native_fusable"]
+__all__ = ["HARD_ROW_OSQP_SETTINGS", "NATIVE_BACKENDS", "ONE_ROW_OSQP_SETTINGS", "SCALING_OFF_MIN_EIG",
+           "SOFT_ROW_OSQP_SETTINGS", "FusedNativeQP", "native_fusable"]
 
 NATIVE_BACKENDS: tuple[str, ...] = ("daqp_native", "osqp_native")
 """The backends whose shields take :class:`FusedNativeQP`."""
@@ -90,16 +90,28 @@ SCALING_OFF_MIN_EIG = 1e-3
 :data:`HARD_ROW_OSQP_SETTINGS` for a shield of hard rows (a worse-conditioned weight keeps the
 backend's)."""
 
-HARD_ROW_OSQP_SETTINGS: dict[str, Any] = {"scaling": 0, "rho": 2.0, "alpha": 1.0, "adaptive_rho": 0,
-                                          "sigma": 1e-12, "eps_abs": 1e-6, "eps_rel": 1e-6,
-                                          "check_termination": 1}
-"""OSQP's settings on the compiled route of a shield of hard rows (module notes): no Ruiz scaling,
-ADMM to ``osqp_native``'s stated tolerance and checked every 5 iterations, then polishing."""
+_UNIT_CURVATURE: dict[str, Any] = {"scaling": 0, "rho": 2.0, "adaptive_rho": 0, "sigma": 1e-12,
+                                   "eps_abs": 1e-6, "eps_rel": 1e-6, "polishing": False}
+
+ONE_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.0, "check_termination": 1}
+"""OSQP's settings on the compiled route of one hard row without limits (module notes): the row
+scaled to unit curvature, no Ruiz scaling, ``rho = 2`` fixed, no over-relaxation, ``sigma`` 1e-12,
+a check every iteration: an inactive row stops at iteration 1, an active one at 2, exact to
+about ``sigma / 4`` relative without polishing."""
+
+HARD_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.6, "check_termination": 5}
+"""OSQP's settings on the compiled route of hard rows with limits or of several hard rows: as
+:data:`ONE_ROW_OSQP_SETTINGS`, with OSQP's over-relaxation 1.6 and a check every 5 iterations,
+ADMM to ``osqp_native``'s stated tolerance 1e-6, not polished (module notes)."""
+
+SOFT_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.0, "check_termination": 5}
+"""OSQP's settings on the compiled route of a shield with l2-soft rows: as
+:data:`HARD_ROW_OSQP_SETTINGS` without over-relaxation (l1-soft rows take
+:data:`HARD_ROW_OSQP_SETTINGS`, their curvature measured on the inputs only: module notes)."""
 
 _perf = time.perf_counter
 _isfinite = math.isfinite
 _OSQP_INF = 1e30
-ONE_ROW_OSQP_SETTINGS: dict[str, Any] = {**HARD_ROW_OSQP_SETTINGS, "polishing": False}
 _values: Any = FusedRowsQP._values  # the same parameter packing as the CasADi fused step
 
 
@@ -236,10 +248,11 @@ class FusedNativeQP:
         self._H = H
         self.osqp_settings: dict[str, Any] = {}
         """OSQP only: the settings this route sets in place of the backend's (module notes)."""
-        if self.solver == "osqp" and not ns and float(np.linalg.eigvalsh(lay.Wn)[0]) >= SCALING_OFF_MIN_EIG:
+        tuned = (_route_settings(rr, lim is not None, ns, sh.slack_kind == "l1", lay.Wn)
+                 if self.solver == "osqp" else {})
+        if tuned:
             from .solvers.osqp_native import DEFAULT_OPTIONS as _OSQP_DEFAULTS
 
-            tuned = ONE_ROW_OSQP_SETTINGS if rr == 1 and lim is None else HARD_ROW_OSQP_SETTINGS
             for key, v in tuned.items():  # unless the user set them
                 if self._options.get(key, _OSQP_DEFAULTS.get(key)) == _OSQP_DEFAULTS.get(key):
                     self._options[key] = v
@@ -260,7 +273,8 @@ class FusedNativeQP:
             # column in the dense pattern of [G; I] (I with bounds only); l = [-inf; lbx],
             # u = [b_hat; ubx], clamped to OSQP's infinity; y_scale turns OSQP's multipliers back
             # into the equilibrated rows' (and unit bounds')
-            norms, bounds_norm = _metric_norms(A, H)
+            n_metric = m if sh.slack_kind == "l1" else k
+            norms, bounds_norm = _metric_norms(A, H, n_metric) if tuned else ([1.0] * rr, [1.0] * k)
             big = _OSQP_INF
             ho = [bh[j] / norms[j] for j in range(rr)]
             for j in range(rr):
@@ -308,9 +322,10 @@ class FusedNativeQP:
             upper = [lim is not None and i < m and math.isfinite(lim.upper[i]) for i in range(k)]
             box = lim is not None or ns > 0
             self.tol = float(sh._tol)
+            ny = rr + (k if self.with_bounds else 0)  # OSQP's y = [rows; bounds (with bounds only)]
             with _quiet(bool(getattr(be, "quiet_setup", True))):
                 self.certificate = _native_certificate(self.P_list, rr, lower, upper, box, self.solver,
-                                                       f"{sh.name}_fused_native_cert")
+                                                       f"{sh.name}_fused_native_cert", ny)
                 cbuf, ctrig = self.certificate.buffer()
             self.cert_in = np.zeros(self.certificate.nnz_in(0))
             self.cert_out = np.zeros(self.certificate.nnz_out(0))
@@ -318,8 +333,13 @@ class FusedNativeQP:
             n_rows = rr * k + rr + 4 * k
             self._cert_rows = self.cert_in[at : at + n_rows]  # a view: the rows Function writes here
             self.cert_in[at + n_rows : at + n_rows + k * k] = H.ravel()
-            self.cert_in[-1] = self.tol
+            self.cert_in[at + n_rows + k * k] = self.tol
             buf.set_res(len(outs) - 1, memoryview(self._cert_rows))  # type: ignore[call-arg, arg-type]
+            if self.solver == "osqp":  # the rows Function writes y's scales into the certificate's input
+                end = at + n_rows + k * k + 1
+                self._cert_ys = self.cert_in[end : end + ny]
+                buf.set_res(5, memoryview(self._cert_ys))  # type: ignore[call-arg, arg-type]
+                self.cert_in[-1] = 1.0  # 1 / the objective's scale
             cbuf.set_arg(0, memoryview(self.cert_in))  # type: ignore[call-arg, arg-type]
             cbuf.set_res(0, memoryview(self.cert_out))  # type: ignore[call-arg, arg-type]
             self._cbuf = cbuf
@@ -377,6 +397,8 @@ class FusedNativeQP:
 
             self._solved = next(c for c, nm in osqp_status_names().items() if nm == "OSQP_SOLVED")
             self._fast = bool(getattr(be, "fast_path", True))
+            self._polishes = bool(self._options.get("polishing", True))
+            self._setup_early(lbx, ubx)
 
     # -- the workspaces ----------------------------------------------------------------
 
@@ -400,7 +422,7 @@ class FusedNativeQP:
 
         k, rr = self.k, self.r
         sigma = self._sigma_now()
-        self._sigma = sigma
+        self._set_sigma(sigma)
         rows, cols = [], []
         for j in range(k):
             for i in range(j + 1):
@@ -435,6 +457,38 @@ class FusedNativeQP:
             self._sol = raw.solution
         self._ws = solver
         self.setups += 1
+
+    def _setup_early(self, lbx: list[Any], ubx: list[Any]) -> None:
+        """OSQP's workspace set up with the shield (about 1 ms), not at its first step.
+
+        The data are placeholders of the steps' structure (the dense pattern of ``A`` with zero
+        values, each constraint of the kind it will be: a row one-sided, a bound finite where its
+        limit is, ``q`` the constant objective); the first step overwrites them like any other.
+        Where the set-up fails, the first step sets up again (and the general path reports a
+        failure there).
+        """
+        rr, big = self.r, _OSQP_INF
+        self._u[:rr] = 0.0
+        self._l[:rr] = -big
+        if self.with_bounds:
+            self._l[rr:] = [-big if _is_inf(v) else (0.0 if self.k > self.m and i >= self.m else -1.0)
+                            for i, v in enumerate(lbx)]
+            self._u[rr:] = [big if _is_inf(v) else 1.0 for v in ubx]
+        self._q[:] = self.q_const
+        saved = sys.stdout
+        sys.stdout = DISCARD  # type: ignore[assignment]
+        try:
+            self._setup_osqp()
+        except Exception:  # the first step sets up again (and reports)
+            self._ws = self._raw = None
+        finally:
+            sys.stdout = saved
+
+    def _set_sigma(self, sigma: float) -> None:
+        """The objective's scale, and its inverse where the certificate reads it (OSQP's y / sigma)."""
+        self._sigma = sigma
+        if self.certificate is not None:
+            self.cert_in[-1] = 1.0 / sigma
 
     def _sigma_now(self) -> float:
         q = self._q
@@ -533,8 +587,10 @@ class FusedNativeQP:
         ci = self.cert_in.tolist()
         if self.solver == "daqp":
             lam_a, lam_x = ci[2 * k : 2 * k + rr], ci[k : 2 * k]
-        else:
-            lam_a, lam_x = ci[k : k + rr], ci[k + rr : 2 * k + rr]
+        else:  # OSQP's y, scaled back (_native_certificate)
+            ny = self._cert_ys.size
+            y = (self._cert_y * self._cert_ys * ci[-1]).tolist() + [0.0] * (rr + k - ny)
+            lam_a, lam_x = y[:rr], y[rr:]
         return (*ci[:k], *lam_a, *lam_x, *self._rest.tolist())
 
     def _daqp(self) -> tuple[float, ...] | None:
@@ -566,7 +622,9 @@ class FusedNativeQP:
 
     def _osqp(self) -> tuple[float, ...] | None:
         saved = sys.stdout
-        sys.stdout = DISCARD  # type: ignore[assignment]  # OSQP's polishing note
+        quiet = self._polishes or self._ws is None
+        if quiet:  # OSQP prints only its polishing note (and nothing at setup with verbose off)
+            sys.stdout = DISCARD  # type: ignore[assignment]
         try:
             raw = self._raw
             if self._ws is None:
@@ -593,14 +651,13 @@ class FusedNativeQP:
             self._ws = None
             return None
         finally:
-            sys.stdout = saved
+            if quiet:
+                sys.stdout = saved
         if status != self._solved:
             return None
         if self.certificate is not None:  # into the certificate's input: x, then y = [rows; bounds]
             self._cert_x[:] = xa
-            np.multiply(y, self._ys, out=self._cert_y)  # the rows' and bounds' own multipliers
-            if self._sigma != 1.0:
-                self._cert_y /= self._sigma
+            self._cert_y[:] = y  # as OSQP gives it: the certificate scales it (_native_certificate)
             return ()
         xl = xa.tolist()
         if not _isfinite(sum(xl)):
@@ -617,7 +674,7 @@ class FusedNativeQP:
         if self.reference:
             sigma = self._sigma_now()
             if sigma != self._sigma:
-                self._sigma = sigma
+                self._set_sigma(sigma)
                 self._Px = self._H[self._P_rows, self._P_cols] * sigma
                 Px = self._Px
             np.multiply(self._q, sigma, out=self._qs)
@@ -642,35 +699,55 @@ class FusedNativeQP:
 
 def _native_certificate(
     P: list[list[float]], r: int, lower: list[bool], upper: list[bool], box: bool, solver: str, name: str,
+    ny: int = 0,
 ) -> ca.Function:
     """:func:`~hcbf_qp.certificate_graph.certificate_function` with the multipliers in the solver's order.
 
     The input is the certificate's (``[x, z, z_box, G, h, q, q, lb, ub, P, tol]``) with the
     multipliers as the solver gives them, so that a step copies them in one slice: DAQP's
     ``lam = [bounds (k); rows (r)]``, OSQP's ``y = [rows (r); bounds (k)]`` (the certificate's
-    own order). The symbols are only permuted: the arithmetic is the certificate's, to the bit.
+    own order; ``ny`` of them), which OSQP solved for rows scaled to unit curvature: its input
+    ends with ``ny`` more entries, the factors that turn ``y`` back into the equilibrated rows'
+    and the bounds' multipliers, and ``1 / sigma`` (the objective's scale), multiplied in before
+    the certificate. Otherwise the symbols are only permuted: the arithmetic is the
+    certificate's, to the bit.
     """
     k = len(P)
     inner = certificate_function(P, r, lower, upper, box, name=f"{name}_inner")
-    v = ca.SX.sym("v", inner.nnz_in(0))
+    n_in = inner.nnz_in(0)
     if solver == "daqp":
+        v = ca.SX.sym("v", n_in)
         w = ca.vertcat(v[:k], v[2 * k : 2 * k + r], v[k : 2 * k], v[2 * k + r :])
     else:
-        w = v
+        v = ca.SX.sym("v", n_in + ny + 1)
+        y = v[k : k + ny] * v[n_in : n_in + ny] * v[n_in + ny]
+        w = ca.vertcat(v[:k], y, v[k + ny : n_in])
     return ca.Function(name, [v], [inner(w)])
 
 
-def _metric_norms(A: list[list[Any]], H: np.ndarray) -> tuple[list[Any], list[float]]:
+def _route_settings(r: int, limits: bool, soft: int, l1: bool, Wn: np.ndarray) -> dict[str, Any]:
+    """The OSQP settings of the compiled route for its shape (module notes), or {} for the backend's."""
+    if float(np.linalg.eigvalsh(Wn)[0]) < SCALING_OFF_MIN_EIG:
+        return {}
+    if soft:
+        return HARD_ROW_OSQP_SETTINGS if l1 else SOFT_ROW_OSQP_SETTINGS
+    return ONE_ROW_OSQP_SETTINGS if r == 1 and not limits else HARD_ROW_OSQP_SETTINGS
+
+
+def _metric_norms(A: list[list[Any]], H: np.ndarray, n_metric: int) -> tuple[list[Any], list[float]]:
     r"""Each row's and each bound's norm in the objective's inverse, :math:`\sqrt{2 A_j H^{-1} A_j^\top}`.
 
-    Dividing a row by it gives the row the curvature :math:`A_j (H)^{-1} A_j^\top = 1/2` seen by
-    ADMM (OSQP's :math:`P = H`). The rows' norms are symbols (a zero row's is 1), the bounds'
-    (identity rows) numbers. Without an inverse (``H`` not positive definite) every norm is 1.
+    Dividing a row by it gives the row the curvature :math:`A_j H^{-1} A_j^\top = 1/2` that
+    ADMM sees (OSQP's :math:`P = H`). Only the first ``n_metric`` columns count (an l1 slack's
+    column, whose tiny quadratic penalty is not its cost, does not; its bound's norm is 1). The
+    rows' norms are symbols (a zero row's is 1), the bounds' (identity rows) numbers. Without an
+    inverse every norm is 1.
     """
     k = H.shape[0]
+    Hm = H[:n_metric, :n_metric]
     try:
-        Hi = np.linalg.inv(H)
-        ok = bool(np.all(np.isfinite(Hi))) and float(np.linalg.eigvalsh(H)[0]) > 0.0
+        Hi = np.linalg.inv(Hm)
+        ok = bool(np.all(np.isfinite(Hi))) and float(np.linalg.eigvalsh(Hm)[0]) > 0.0
     except np.linalg.LinAlgError:
         ok = False
     if not ok:
@@ -679,17 +756,17 @@ def _metric_norms(A: list[list[Any]], H: np.ndarray) -> tuple[list[Any], list[fl
     norms: list[Any] = []
     for row in A:
         n2: Any = 0.0
-        for p in range(k):
+        for p in range(n_metric):
             if isinstance(row[p], float) and row[p] == 0.0:
                 continue
             acc: Any = 0.0
-            for q in range(k):
+            for q in range(n_metric):
                 if Hl[p][q] != 0.0 and not (isinstance(row[q], float) and row[q] == 0.0):
                     acc = acc + Hl[p][q] * row[q]
             n2 = n2 + row[p] * acc
         n2 = 2.0 * n2
         norms.append(ca.sqrt(ca.if_else(n2 > 0, n2, 1.0)))
-    return norms, [math.sqrt(2.0 * Hl[i][i]) for i in range(k)]
+    return norms, [math.sqrt(2.0 * Hl[i][i]) for i in range(n_metric)] + [1.0] * (k - n_metric)
 
 
 def _is_inf(v: Any) -> bool:

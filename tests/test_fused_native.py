@@ -273,28 +273,68 @@ def test_osqp_native_starts_cold_and_a_given_warm_start_does_not_stick():
         np.testing.assert_allclose(s.x, exact, atol=1e-12)
 
 
-def test_hard_row_osqp_settings_apply_only_where_they_may():
-    """No scaling, eps 1e-6 and a check every 5 iterations on a shield of hard rows, for the
-    settings the user did not set; soft rows and an ill-conditioned weight keep the backend's."""
+def test_osqp_route_settings_apply_by_shape_and_only_where_they_may():
+    """One hard row: ONE_ROW_OSQP_SETTINGS; limits or several rows, and l1-soft rows:
+    HARD_ROW_OSQP_SETTINGS; l2-soft rows: SOFT_ROW_OSQP_SETTINGS; each only for the settings the
+    user did not set, and none with an ill-conditioned weight. The workspace is set up with the
+    shield, with those settings, and the first step does not set it up again."""
     if "osqp_native" not in NATIVE:
         pytest.skip("osqp not installed")
-    from hcbf_qp.fused_native import HARD_ROW_OSQP_SETTINGS
+    from test_fused_rows import BOX
+
+    from hcbf_qp.fused_native import HARD_ROW_OSQP_SETTINGS, ONE_ROW_OSQP_SETTINGS, SOFT_ROW_OSQP_SETTINGS
 
     hard = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native")
-    assert hard._fused.osqp_settings == HARD_ROW_OSQP_SETTINGS
+    assert hard._fused.osqp_settings == ONE_ROW_OSQP_SETTINGS and hard._fused.setups == 1
+    got = hard._fused._raw.get_settings()
+    assert (got.scaling, got.rho, got.alpha, got.sigma, got.adaptive_rho, got.polishing, got.check_termination,
+            got.eps_abs) == (0, 2.0, 1.0, 1e-12, 0, 0, 1, 1e-6)
     sol = hard.step(*circle_args(np.random.default_rng(0), 1)[0])
-    raw = hard._fused._raw
-    got = raw.get_settings()
-    assert got.scaling == 0 and got.eps_abs == 1e-6 and got.check_termination == 5
-    assert sol.message == "fused"
+    assert sol.message == "fused" and hard._fused.setups == 1
+    boxed = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", **BOX)
+    assert boxed._fused.osqp_settings == HARD_ROW_OSQP_SETTINGS
+    assert boxed._fused._raw.get_settings().alpha == 1.6
     user = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native",
-                  backend_options={"scaling": 4, "eps_abs": 1e-8})
-    assert "scaling" not in user._fused.osqp_settings and "eps_abs" not in user._fused.osqp_settings
+                  backend_options={"scaling": 4, "eps_abs": 1e-8, "rho": 0.5})
+    for key in ("scaling", "eps_abs", "rho"):
+        assert key not in user._fused.osqp_settings
     assert user._fused._options["scaling"] == 4 and user._fused._options["eps_abs"] == 1e-8
+    assert user._fused._raw.get_settings().rho == 0.5
     soft = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", soft={"disc": 10.0})
-    assert soft._fused.osqp_settings == {}
+    assert soft._fused.osqp_settings == SOFT_ROW_OSQP_SETTINGS
+    soft1 = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", soft={"disc": 10.0}, slack_kind="l1")
+    assert soft1._fused.osqp_settings == HARD_ROW_OSQP_SETTINGS
     skew = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", weight=[1.0, 1e-5])
     assert skew._fused.osqp_settings == {}
+
+
+@pytest.mark.parametrize("weight", [None, [[2.0, 0.3], [0.3, 1.0]]])
+def test_one_osqp_row_scaled_to_unit_curvature_is_solved_in_two_iterations_exactly(weight):
+    """The row divided by its norm in P's inverse has curvature 1/2, so rho = 2 without
+    over-relaxation is ADMM's exact dual step: an active row converges at iteration 2 and an
+    inactive one at 1, and with sigma 1e-12 the unpolished answer is the closed form's to 1e-12
+    (relative), under a weight too (the norm is the weight's)."""
+    if "osqp_native" not in NATIVE:
+        pytest.skip("osqp not installed")
+    kw = {} if weight is None else {"weight": weight}
+    sh = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", **kw)
+    exact = Shield([ZeroingBarrier(disc(), 1.0)], backend="closed_form", **kw)
+    f = sh._fused
+    active = 0
+    for a in circle_args(np.random.default_rng(4), 300):
+        try:
+            want = exact.step(*a)
+        except HcbfError:
+            continue
+        got = sh.step(*a)
+        assert got.message == "fused" and got.status is Status.OPTIMAL
+        iters = f._info.iter
+        assert iters == (2 if want.active_rows else 1), (iters, want.active_rows)
+        active += bool(want.active_rows)
+        assert got.active_rows == want.active_rows
+        scale = max(1.0, float(np.abs(want.u_b).max()))
+        np.testing.assert_allclose(got.u_b, want.u_b, rtol=0, atol=1e-12 * scale)
+    assert active >= 60 and sum(f.fallbacks.values()) == 0, (active, f.fallbacks)
 
 
 @pytest.mark.parametrize("backend", NATIVE)
@@ -311,11 +351,20 @@ def test_infeasible_rows_reach_the_relax_policy_as_on_the_general_path(backend):
             assert s1 == s2
             continue
         assert s1.status is s2.status, (s1.status, s2.status)
-        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=1e-6)
+        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=_agree(sh), rtol=_agree(sh))
         relaxed += s1.status is Status.RELAXED
         if s1.status is Status.RELAXED:
             assert s1.message != "fused"  # the relaxed QP is the general path's
     assert relaxed >= 3 and sh._fused.fallbacks["solver"] + sh._fused.fallbacks["uncertified"] >= relaxed
+
+
+def _agree(sh):
+    """How far two certified answers of the same QP may differ: DAQP's are exact (1e-6 is
+    generous); OSQP's compiled route stops ADMM at its stated tolerance, unpolished where a bound
+    or a second row is involved, so 100 times it, as the first test of this file (a certified
+    answer of a nearly degenerate active set, a row almost parallel to a bound, lies about 1e-4
+    from the exact one)."""
+    return 1e-6 if sh.backend_name == "daqp_native" else 100 * sh.tolerance
 
 
 def _fields(c, want):
@@ -394,5 +443,5 @@ def test_many_native_rows_read_the_active_flags_instead_of_the_code(backend):
             names = [sh.row_names[j] for j in want.active]
             names += [f"u_min[{i}]" for i in want.active_lower] + [f"u_max[{i}]" for i in want.active_upper]
             assert list(s1.active_rows) == names
-        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=1e-6)
+        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=_agree(sh), rtol=_agree(sh))
     assert fused >= 10, fused
