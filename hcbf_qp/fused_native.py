@@ -286,11 +286,13 @@ class FusedNativeQP:
                 ax += [A[j][i] / norms[j] for j in range(rr)]
                 if self.with_bounds:
                     ax.append(1.0 / bounds_norm[i])
-            lo = [-big] * rr + ([ca.fmax(v / c, -big) if not _is_inf(v) else -big for v, c in zip(lbx, bounds_norm)]
-                                if self.with_bounds else [])
-            hi = ho + ([ca.fmin(v / c, big) if not _is_inf(v) else big for v, c in zip(ubx, bounds_norm)]
-                       if self.with_bounds else [])
-            y_scale = [1.0 / nj for nj in norms] + ([1.0 / c for c in bounds_norm] if self.with_bounds else [])
+            lo: list[Any] = [-big] * rr
+            hi: list[Any] = list(ho)
+            y_scale: list[Any] = [1.0 / nj for nj in norms]
+            if self.with_bounds:
+                lo += [ca.fmax(v / c, -big) if not _is_inf(v) else -big for v, c in zip(lbx, bounds_norm)]
+                hi += [ca.fmin(v / c, big) if not _is_inf(v) else big for v, c in zip(ubx, bounds_norm)]
+                y_scale += [1.0 / c for c in bounds_norm]
             outs = [ca.vertcat(*ax), ca.vertcat(*hi), ca.vertcat(*lo), ca.vertcat(*g), rest,
                     ca.vertcat(*y_scale)]
             sizes = [len(ax), len(hi), len(lo), k, rest.numel(), len(y_scale)]
@@ -356,7 +358,7 @@ class FusedNativeQP:
         self._buf = buf  # keeps the raw pointers alive with the arrays
         self._run = trig
         self._A, self._u, self._l, self._q, self._rest = arrays[:5]
-        self._ys = arrays[5] if self.solver == "osqp" else None  # OSQP's multipliers to the rows'
+        self._ys = arrays[5] if self.solver == "osqp" else np.zeros(0)  # OSQP's y to the rows'
         self._A2 = self._A.reshape(rr, k) if self.solver == "daqp" else self._A  # a view: same memory
         self._pack = struct.Struct(f"{n_in}d").pack_into
         self._unpack = struct.Struct(f"{self._rest.size}d").unpack_from
@@ -447,7 +449,7 @@ class FusedNativeQP:
         if "rho" in self.osqp_settings:  # the curvature of the scaled rows is 1/2 of P's scale
             options["rho"] = self._rho * sigma
         solver.setup(P=P, q=self._qs.copy(), A=A, l=self._l.copy(), u=self._u.copy(), **options)
-        raw = getattr(solver, "_solver", None)
+        raw: Any = getattr(solver, "_solver", None)
         self._raw = raw if self._fast and all(
             hasattr(raw, nm) for nm in ("update_data_vec", "update_data_mat", "update_rho", "solve", "info",
                                         "solution")
@@ -632,7 +634,8 @@ class FusedNativeQP:
                 raw = self._raw
             elif raw is not None and not self.reference:
                 # positional: pybind11's keyword matching costs about 0.3 us a call
-                if raw.update_data_vec(None, self._l_arg, self._u) or raw.update_data_mat(None, None, self._A, None):
+                if (raw.update_data_vec(None, self._l_arg, self._u)
+                        or raw.update_data_mat(None, None, self._A, None)):
                     self._ws = None  # OSQP refused the data (its nonzero flag): set up afresh next time
                     return None
             elif self._osqp_update(raw):

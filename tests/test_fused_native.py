@@ -287,8 +287,8 @@ def test_osqp_route_settings_apply_by_shape_and_only_where_they_may():
     hard = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native")
     assert hard._fused.osqp_settings == ONE_ROW_OSQP_SETTINGS and hard._fused.setups == 1
     got = hard._fused._raw.get_settings()
-    assert (got.scaling, got.rho, got.alpha, got.sigma, got.adaptive_rho, got.polishing, got.check_termination,
-            got.eps_abs) == (0, 2.0, 1.0, 1e-12, 0, 0, 1, 1e-6)
+    assert (got.scaling, got.rho, got.alpha, got.sigma, got.adaptive_rho, got.polishing,
+            got.check_termination, got.eps_abs) == (0, 2.0, 1.0, 1e-12, 0, 0, 1, 1e-6)
     sol = hard.step(*circle_args(np.random.default_rng(0), 1)[0])
     assert sol.message == "fused" and hard._fused.setups == 1
     boxed = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", **BOX)
