@@ -90,6 +90,11 @@ SCALING_OFF_MIN_EIG = 1e-3
 :data:`HARD_ROW_OSQP_SETTINGS` for a shield of hard rows (a worse-conditioned weight keeps the
 backend's)."""
 
+BOUND_SCALE = 2.0
+"""On the compiled OSQP route with bounds or several rows, each bound row is divided by this
+times its norm in P's inverse (curvature 1/8, against the rows' 1/2 in total): measured, half the
+ADMM iterations of unit bounds on the limits kinds (docs/speed-native.md)."""
+
 _UNIT_CURVATURE: dict[str, Any] = {"scaling": 0, "rho": 2.0, "adaptive_rho": 0, "sigma": 1e-12,
                                    "eps_abs": 1e-6, "eps_rel": 1e-6, "polishing": False}
 
@@ -275,6 +280,9 @@ class FusedNativeQP:
             # into the equilibrated rows' (and unit bounds')
             n_metric = m if sh.slack_kind == "l1" else k
             norms, bounds_norm = _metric_norms(A, H, n_metric) if tuned else ([1.0] * rr, [1.0] * k)
+            if tuned and (rr > 1 or self.with_bounds):  # module notes: measured, ADMM's iterations
+                norms = [nj * math.sqrt(rr) for nj in norms]  # the rows' curvatures sum to 1/2
+                bounds_norm = [c * BOUND_SCALE for c in bounds_norm]  # each bound's curvature 1/8
             big = _OSQP_INF
             ho = [bh[j] / norms[j] for j in range(rr)]
             for j in range(rr):
