@@ -5,13 +5,19 @@
     python benchmarks/bench_solvers.py --backends daqp_native casadi_daqp closed_form
     python benchmarks/bench_solvers.py --osqp-anatomy [--write-docs]   # where osqp_native's solve goes
 
-``--osqp-anatomy``: OSQP's own cost on the shield's one-row QP (``P = 2I``, the row equilibrated),
-through the compiled solver object ``osqp_native`` uses, in two streams: the random states of
-``bench_shield.py`` and the smooth trajectory below (a control loop, where the warm start helps).
-Per setting: update + solve + reading the answer, the iterations, and how many answers the
-shield's certificate accepts at ``osqp_native``'s tolerance (ten times 1e-6) and how many are
+``--osqp-anatomy``: OSQP's own cost on the shield's one-row QP (``P = 2I``), through the compiled
+solver object ``osqp_native`` uses, in two streams: the random states of ``bench_shield.py`` and
+the smooth trajectory below (a control loop, where a warm start could help). The row as the
+shield equilibrates it (``max(|a|, |b|) = 1``) or scaled to unit curvature (``|a| = 1``, what
+``hcbf_qp.fused_native`` gives OSQP). Per setting: update + solve + reading the answer, the
+iterations, and how many answers the shield's certificate accepts at ``osqp_native``'s
+tolerance (ten times 1e-6, on the equilibrated row, the multiplier scaled back) and how many are
 exact (1e-12 relative to the closed form); then the cost of each part (the updates, an ADMM
-iteration, polishing, reading the solution). ``--write-docs`` writes it into docs/speed-native.md.
+iteration, reading the solution). Then the shields of ``bench_shield.py --native`` with limits,
+a soft row or two rows, per setting of their compiled route: the whole step against
+``casadi_daqp``'s in the same round, the iterations, the steps certified on the compiled route and
+the answers exact (1e-12 relative to ``casadi_daqp``'s). ``--write-docs`` writes both into
+docs/speed-native.md.
 
 The QP is the paper's law as a QP (eq. 9): minimise 1/2 |u_b|^2 subject to
 w . u_b <= q - i - j, with w, i, q, j the scaled terms of ``paper.proposed_law`` along a
@@ -49,7 +55,7 @@ import warnings
 import numpy as np
 
 from hcbf_qp import paper
-from hcbf_qp.fused_native import HARD_ROW_OSQP_SETTINGS
+from hcbf_qp.fused_native import ONE_ROW_OSQP_SETTINGS
 from hcbf_qp.qp import QPProblem
 from hcbf_qp.solvers import available_backends, get_backend
 from hcbf_qp.solvers._qpsolvers import QpsolversBackend
@@ -144,25 +150,32 @@ def us(ts: np.ndarray, pct: float) -> float:
 
 _OSQP_BASE = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000, "verbose": False}
 _COLD = {"warm_starting": False, "adaptive_rho_interval": 25}
-_HARD = dict(HARD_ROW_OSQP_SETTINGS)
-OSQP_SETTINGS: tuple[tuple[str, dict], ...] = (
-    ("before: OSQP's own (warm start, rho adapted on a timed interval)",
-     {"warm_starting": True, "adaptive_rho_interval": 0}),
-    ("warm start, rho adapted every 25 iterations", {"warm_starting": True, "adaptive_rho_interval": 25}),
-    ("**osqp_native now**: cold start, rho every 25 iterations", _COLD),
-    ("cold, + scaling 1 (one Ruiz pass instead of 10)", {**_COLD, "scaling": 1}),
-    ("cold, + check termination every iteration", {**_COLD, "check_termination": 1}),
-    ("cold, + check termination every 10", {**_COLD, "check_termination": 10}),
-    ("cold, no polishing", {**_COLD, "polishing": False}),
-    ("cold, eps 1e-6", {**_COLD, "eps_abs": 1e-6, "eps_rel": 1e-6}),
-    ("cold, eps 1e-4", {**_COLD, "eps_abs": 1e-4, "eps_rel": 1e-4}),
-    ("cold, no scaling", {**_COLD, "scaling": 0}),
-    ("**the compiled route, hard rows**: cold, no scaling, eps 1e-6, check every 5", {**_COLD, **_HARD}),
-    ("the compiled route, with one refinement step of the polish instead of 3",
-     {**_COLD, **_HARD, "polish_refine_iter": 1}),
+_MAIN_HARD = {"scaling": 0, "eps_abs": 1e-6, "eps_rel": 1e-6, "check_termination": 5}
+_ONE = dict(ONE_ROW_OSQP_SETTINGS)
+_FIXED = {"scaling": 0, "rho": 2.0, "adaptive_rho": 0, "eps_abs": 1e-6, "eps_rel": 1e-6,
+          "check_termination": 5}
+OSQP_SETTINGS: tuple[tuple[str, bool, dict], ...] = (
+    ("osqp_native's own (its general path): Ruiz scaling, rho 0.1 adapted every 25 iterations, eps 1e-9, "
+     "checks every 25, polished", False, _COLD),
+    ("before: the compiled route of hard rows: no scaling, eps 1e-6, checks every 5", False,
+     {**_COLD, **_MAIN_HARD}),
+    ("the same, the row at unit curvature", True, {**_COLD, **_MAIN_HARD}),
+    ("unit row, rho 2 fixed (over-relaxation 1.6)", True, {**_COLD, **_FIXED}),
+    ("unit row, rho 2 fixed, alpha 1", True, {**_COLD, **_FIXED, "alpha": 1.0}),
+    ("unit row, rho 2, alpha 1, unpolished", True, {**_COLD, **_FIXED, "alpha": 1.0, "polishing": False}),
+    ("unit row, rho 2, alpha 1, sigma 1e-12, unpolished", True,
+     {**_COLD, **_FIXED, "alpha": 1.0, "polishing": False, "sigma": 1e-12}),
+    ("**now**: the same, checks every iteration (`ONE_ROW_OSQP_SETTINGS`)", True, {**_COLD, **_ONE}),
+    ("now, polished", True, {**_COLD, **_ONE, "polishing": True}),
+    ("now, checks every 5 iterations", True, {**_COLD, **_ONE, "check_termination": 5}),
+    ("now, rho 1.8", True, {**_COLD, **_ONE, "rho": 1.8}),
+    ("now, rho 2.2", True, {**_COLD, **_ONE, "rho": 2.2}),
+    ("now, rho adapted every 25 iterations", True, {**_COLD, **_ONE, "adaptive_rho": 1}),
+    ("now, warm start from the previous answer", True, {**_COLD, **_ONE, "warm_starting": True}),
+    ("now, the row as equilibrated (not at unit curvature)", False, {**_COLD, **_ONE}),
 )
-"""``--osqp-anatomy``'s settings: each on top of eps 1e-9, polishing, checks every 25 iterations,
-scaling 10 (OSQP's) unless it says otherwise."""
+"""``--osqp-anatomy``'s one-row settings: ``(label, row at unit curvature, settings)``, each on top of
+eps 1e-9, polishing, checks every 25 iterations, OSQP's Ruiz scaling, unless it says otherwise."""
 
 
 def _shield_rows(n: int) -> tuple[list[tuple[np.ndarray, float]], list[tuple[np.ndarray, float]]]:
@@ -193,19 +206,29 @@ def _dense_row(g: np.ndarray):
     return spa.csc_matrix((np.array(g, dtype=float), np.array([0, 0]), np.array([0, 1, 2])), shape=(1, 2))
 
 
-def _osqp_stream(rows, settings: dict, reps: int):
-    """update + solve + read per call (ns), iterations, certified and exact shares."""
+def _osqp_stream(rows, settings: dict, reps: int, unit: bool):
+    """update + solve + read per call (ns), iterations, certified and exact shares.
+
+    ``unit``: OSQP gets the row divided by ``|a|`` (unit curvature for ``P = 2I``), and its
+    multiplier is divided by ``|a|`` back before the certificate, which judges the equilibrated
+    row, as :mod:`hcbf_qp.fused_native` does.
+    """
     import osqp
     import scipy.sparse as spa
 
     from hcbf_qp.certificate import _certify_row
 
     P = spa.csc_matrix(np.triu(2.0 * np.eye(2)))
-    g0, h0 = rows[0]
+    data = []
+    for g, h in rows:
+        nrm = float(np.linalg.norm(g)) if unit else 1.0
+        nrm = nrm if nrm > 0.0 else 1.0
+        data.append((g, h, g / nrm, h / nrm, nrm))
     solver = osqp.OSQP()
-    solver.setup(P=P, q=np.zeros(2), A=_dense_row(g0), l=np.array([-1e30]),
-                 u=np.array([h0]), **{**_OSQP_BASE, **settings})
+    solver.setup(P=P, q=np.zeros(2), A=_dense_row(data[0][2]), l=np.array([-1e30]),
+                 u=np.array([data[0][3]]), **{**_OSQP_BASE, **settings})
     raw = solver._solver
+    info, sol = raw.info, raw.solution
     u = np.zeros(1)
     ax = np.zeros(2)
     clock = time.perf_counter_ns
@@ -216,21 +239,20 @@ def _osqp_stream(rows, settings: dict, reps: int):
     sys.stdout = DISCARD  # OSQP's polishing note
     try:
         for _ in range(reps):
-            for g, h in rows:
-                ax[:] = g
-                u[0] = h
+            for g, h, go, ho, nrm in data:
+                ax[:] = go
+                u[0] = ho
                 t0 = clock()
-                raw.update_data_vec(q=None, l=None, u=u)
-                raw.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+                raw.update_data_vec(None, None, u)
+                raw.update_data_mat(None, None, ax, None)
                 raw.solve()
-                info = raw.info
                 status = info.status_val
-                sol = raw.solution
                 x, y = sol.x, sol.y
                 ts.append(clock() - t0)
                 its.append(info.iter)
                 xl = x.tolist()
-                if status == 1 and _certify_row(Pl, [0.0, 0.0], xl, g.tolist(), h, float(y[0]), 1e-5).ok:
+                lam = float(y[0]) / nrm
+                if status == 1 and _certify_row(Pl, [0.0, 0.0], xl, g.tolist(), h, lam, 1e-5).ok:
                     cert += 1
                 xe = g * (h / float(g @ g)) if h < 0 else np.zeros(2)
                 exact += bool(np.abs(x - xe).max() <= 1e-12 * max(1.0, float(np.abs(xe).max())))
@@ -241,21 +263,26 @@ def _osqp_stream(rows, settings: dict, reps: int):
 
 
 def _osqp_parts(rows, reps: int) -> list[tuple[str, float]]:
-    """Median cost (us) of each part of one osqp_native solve, default settings."""
+    """Median cost (us) of each part of one solve of the compiled route's one row (its settings)."""
     import osqp
     import scipy.sparse as spa
 
-    from hcbf_qp.solvers.osqp_native import DEFAULT_OPTIONS
+    unit = []
+    for g, h in rows:
+        nrm = float(np.linalg.norm(g))
+        nrm = nrm if nrm > 0.0 else 1.0
+        unit.append((g / nrm, h / nrm))
 
     def setup(**extra):
         s = osqp.OSQP()
-        g0, h0 = rows[0]
+        g0, h0 = unit[0]
         s.setup(P=spa.csc_matrix(np.triu(2.0 * np.eye(2))), q=np.zeros(2), A=_dense_row(g0),
-                l=np.array([-1e30]), u=np.array([h0]), **{**DEFAULT_OPTIONS, **extra})
+                l=np.array([-1e30]), u=np.array([h0]), **{**_OSQP_BASE, **_COLD, **_ONE, **extra})
         return s._solver
 
     clock = time.perf_counter_ns
     raw = setup()
+    info, sol = raw.info, raw.solution
     u = np.zeros(1)
     ax = np.zeros(2)
     parts: dict[str, list[int]] = {}
@@ -263,35 +290,44 @@ def _osqp_parts(rows, reps: int) -> list[tuple[str, float]]:
     sys.stdout = DISCARD
     try:
         for _ in range(reps):
-            for g, h in rows:
+            for g, h in unit:
                 ax[:] = g
                 u[0] = h
                 t0 = clock()
                 raw.update_data_vec(q=None, l=None, u=u)
                 t1 = clock()
-                raw.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+                raw.update_data_vec(None, None, u)
                 t2 = clock()
-                raw.solve()
+                raw.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
                 t3 = clock()
-                info = raw.info
-                _ = info.status_val
-                sol = raw.solution
-                _ = (sol.x, sol.y)
+                raw.update_data_mat(None, None, ax, None)
                 t4 = clock()
-                for k, v in (("update_data_vec (u)", t1 - t0),
-                             ("update_data_mat (A: rescale, refactor)", t2 - t1),
-                             ("solve (ADMM and polishing)", t3 - t2), ("reading status, x and y", t4 - t3)):
+                raw.solve()
+                t5 = clock()
+                _ = raw.info.status_val
+                _ = (raw.solution.x, raw.solution.y)
+                t6 = clock()
+                _ = info.status_val
+                _ = (sol.x, sol.y)
+                t7 = clock()
+                for k, v in (("update_data_vec (u), keywords", t1 - t0),
+                             ("update_data_vec (u), positional", t2 - t1),
+                             ("update_data_mat (A: refactor), keywords", t3 - t2),
+                             ("update_data_mat (A: refactor), positional", t4 - t3),
+                             ("solve (1 or 2 iterations, unpolished)", t5 - t4),
+                             ("reading status, x and y through `raw.info` / `raw.solution`", t6 - t5),
+                             ("the same through the wrappers kept from the set-up", t7 - t6)):
                     parts.setdefault(k, []).append(v)
         # an ADMM iteration: solves of exactly N iterations (no termination check, no polishing)
         per_n = {}
         for n_it in (25, 100):
-            r = setup(max_iter=n_it, check_termination=0, polishing=False, warm_starting=False)
+            r = setup(max_iter=n_it, check_termination=0)
             ts = []
-            for g, h in rows:
+            for g, h in unit:
                 ax[:] = g
                 u[0] = h
-                r.update_data_vec(q=None, l=None, u=u)
-                r.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+                r.update_data_vec(None, None, u)
+                r.update_data_mat(None, None, ax, None)
                 t0 = clock()
                 r.solve()
                 ts.append(clock() - t0)
@@ -301,22 +337,21 @@ def _osqp_parts(rows, reps: int) -> list[tuple[str, float]]:
     out = [(k, float(np.median(v)) / 1e3) for k, v in parts.items()]
     slope = (per_n[100] - per_n[25]) / 75
     out.append(("one ADMM iteration (slope of 25 -> 100 fixed iterations)", slope / 1e3))
-    out.append(("a solve's fixed part (25 iterations less 25 x the slope)",
-                (per_n[25] - 25 * slope) / 1e3))
+    out.append(("a solve's fixed part (25 iterations less 25 x the slope)", (per_n[25] - 25 * slope) / 1e3))
     return out
 
 
 def osqp_anatomy(n: int, reps: int) -> str:
     """The --osqp-anatomy tables (see the module docstring), as markdown."""
     pool, traj = _shield_rows(n)
-    lines = ["| OSQP settings | stream | update + solve + read, median (p90) us | iterations median (max) "
-             "| certified | exact to 1e-12 |", "|---|---|---|---|---|---|"]
+    lines = ["| OSQP settings (one row) | stream | update + solve + read, median (p90) us | iterations "
+             "median (max) | certified | exact to 1e-12 |", "|---|---|---|---|---|---|"]
     got: dict[tuple[str, str], list] = {}
     for _ in range(reps):  # interleaved: every setting once per round
-        for label, st in OSQP_SETTINGS:
+        for label, unit, st in OSQP_SETTINGS:
             for sname, rows in (("random states", pool), ("trajectory", traj)):
-                got.setdefault((label, sname), []).append(_osqp_stream(rows, st, 1))
-    for label, _st in OSQP_SETTINGS:
+                got.setdefault((label, sname), []).append(_osqp_stream(rows, st, 1, unit))
+    for label, _unit, _st in OSQP_SETTINGS:
         for sname in ("random states", "trajectory"):
             runs = got[(label, sname)]
             ts = np.concatenate([r[0] for r in runs])
@@ -326,16 +361,127 @@ def osqp_anatomy(n: int, reps: int) -> str:
             t50, t90 = np.median(ts) / 1e3, np.percentile(ts, 90) / 1e3
             lines.append(f"| {label} | {sname} | {t50:.1f} ({t90:.1f}) | {np.median(its):.0f} ({its.max()}) "
                          f"| {100 * c:.1f} % | {100 * e:.1f} % |")
-    lines += ["", "| part of one solve (osqp_native's settings, random states) | median us |", "|---|---|"]
+    lines += ["", "| part of one solve (the compiled route's one row, random states) | median us |",
+              "|---|---|"]
     for k, v in _osqp_parts(pool, reps):
         lines.append(f"| {k} | {v:.2f} |")
+    lines += ["", *osqp_kinds(min(n, 500), reps)]
     import osqp
 
     lines.append("")
-    lines.append(f"{n} states per stream x {reps} interleaved rounds; osqp {osqp.__version__}, Python "
-                 f"{platform.python_version()}, {os.cpu_count()} cores shared (load average "
-                 f"{os.getloadavg()[0]:.1f} at the end).")
+    lines.append(f"One row: {n} states per stream x {reps} interleaved rounds. Shields: the first "
+                 f"{min(n, 500)} states of each kind's pool that `casadi_daqp` solves OPTIMAL, x 2 passes x "
+                 f"{reps} rounds, medians; `exact`: to 1e-12 relative to `casadi_daqp`'s answer. osqp "
+                 f"{osqp.__version__}, Python {platform.python_version()}, {os.cpu_count()} cores shared "
+                 f"(load average {os.getloadavg()[0]:.1f} at the end).")
     return "\n".join(lines)
+
+
+KIND_VARIANTS: tuple[tuple[str, str], ...] = (
+    ("backend", "osqp_native's own settings (Ruiz scaling, rho 0.1 adapted, eps 1e-9, polished)"),
+    ("unit_polished",
+     "every row and bound at unit curvature (1/2), rho 2, alpha 1.6, checks every 5, polished"),
+    ("unit", "the same, unpolished"),
+    ("now", "**now**: the rows' curvature shared (1/(2r) each), the bounds' 1/8, unpolished"),
+    ("now_alpha1", "now, alpha 1 (1.6 for the l2-soft kind)"),
+    ("now_polished", "now, polished"),
+)
+"""``--osqp-anatomy``'s settings of the shields' compiled route (``hcbf_qp.fused_native``)."""
+
+
+def _kind_shield(src, kw, variant: str):
+    """An osqp_native shield whose compiled route has ``variant``'s settings."""
+    import hcbf_qp.fused_native as fn
+    from hcbf_qp.shield import Shield
+
+    dicts = (fn.HARD_ROW_OSQP_SETTINGS, fn.SOFT_ROW_OSQP_SETTINGS)
+    saved = [dict(d) for d in dicts]
+    knobs = (fn.BOUND_SCALE, fn.SHARE_ROW_CURVATURE)
+    try:
+        if variant == "backend":
+            for d in dicts:
+                d.clear()
+        elif variant in ("unit", "unit_polished"):
+            fn.BOUND_SCALE, fn.SHARE_ROW_CURVATURE = 1.0, False
+            for d in dicts:
+                d.update(alpha=1.6, polishing=variant == "unit_polished")
+        elif variant == "now_alpha1":
+            fn.HARD_ROW_OSQP_SETTINGS["alpha"] = 1.0
+            fn.SOFT_ROW_OSQP_SETTINGS["alpha"] = 1.6
+        elif variant == "now_polished":
+            for d in dicts:
+                d["polishing"] = True
+        return Shield(src, backend="osqp_native", **kw)
+    finally:
+        for d, sv in zip(dicts, saved):
+            d.clear()
+            d.update(sv)
+        fn.BOUND_SCALE, fn.SHARE_ROW_CURVATURE = knobs
+
+
+def osqp_kinds(n: int, reps: int) -> list[str]:
+    """The shields' table of --osqp-anatomy (see the module docstring), as markdown lines."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _shield_problems import kinds
+
+    from hcbf_qp.errors import HcbfError
+    from hcbf_qp.shield import Shield
+
+    clock = time.perf_counter_ns
+    table = []
+    for label, kw, src, args in kinds()[4:]:
+        base = Shield(src, backend="casadi_daqp", **kw)
+        ok = []
+        for a in args[:n]:
+            try:
+                sol = base.step(*a)
+            except HcbfError:
+                continue
+            if sol.status.name == "OPTIMAL":
+                ok.append((a, sol.u_b))
+        shields = {v: _kind_shield(src, kw, v) for v, _ in KIND_VARIANTS}
+        stats = {}
+        saved = sys.stdout
+        sys.stdout = DISCARD
+        try:
+            for v, sh in shields.items():
+                f = sh._fused
+                its, fused, exact = [], 0, 0
+                for a, want in ok:
+                    try:
+                        sol = sh.step(*a)
+                    except HcbfError:
+                        continue
+                    its.append(f._info.iter)
+                    fused += sol.message == "fused"
+                    exact += bool(np.abs(sol.u_b - want).max() <= 1e-12 * max(1.0, float(np.abs(want).max())))
+                stats[v] = (np.array(its), fused / len(ok), exact / len(ok))
+            meds: dict[str, list[float]] = {}
+            for _ in range(reps):
+                for v, sh in (("casadi_daqp", base), *shields.items()):
+                    ts = []
+                    for _ in range(2):
+                        for a, _want in ok:
+                            t0 = clock()
+                            try:
+                                sh.step(*a)
+                            except HcbfError:
+                                pass
+                            ts.append(clock() - t0)
+                    meds.setdefault(v, []).append(float(np.median(ts)) / 1e3)
+        finally:
+            sys.stdout = saved
+        table.append((label, ok, stats, meds))
+    out = ["| shield | compiled route's OSQP settings | step, median us (x casadi_daqp) | iterations median "
+           "(max) | on the compiled route | exact to 1e-12 |", "|---|---|---|---|---|---|"]
+    for label, _ok, stats, meds in table:
+        b = meds["casadi_daqp"]
+        for v, desc in KIND_VARIANTS:
+            its, fused, exact = stats[v]
+            ratios = [t / x for t, x in zip(meds[v], b)]
+            out.append(f"| {label} | {desc} | {np.median(meds[v]):.1f} ({np.median(ratios):.2f} x) | "
+                       f"{np.median(its):.0f} ({its.max()}) | {100 * fused:.1f} % | {100 * exact:.1f} % |")
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:

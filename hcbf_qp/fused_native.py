@@ -95,6 +95,12 @@ BOUND_SCALE = 2.0
 times its norm in P's inverse (curvature 1/8, against the rows' 1/2 in total): measured, half the
 ADMM iterations of unit bounds on the limits kinds (docs/speed-native.md)."""
 
+SHARE_ROW_CURVATURE = True
+r"""On the same routes, whether ``r`` rows share the curvature 1/2 (each ``1/(2r)``, the rows divided
+by :math:`\sqrt r` more) rather than each having 1/2: measured, fewer iterations on two rows.
+``BOUND_SCALE = 1`` and ``False`` here give every constraint the one row's 1/2 (what
+``benchmarks/bench_solvers.py --osqp-anatomy`` compares)."""
+
 _UNIT_CURVATURE: dict[str, Any] = {"scaling": 0, "rho": 2.0, "adaptive_rho": 0, "sigma": 1e-12,
                                    "eps_abs": 1e-6, "eps_rel": 1e-6, "polishing": False}
 
@@ -281,7 +287,8 @@ class FusedNativeQP:
             n_metric = m if sh.slack_kind == "l1" else k
             norms, bounds_norm = _metric_norms(A, H, n_metric) if tuned else ([1.0] * rr, [1.0] * k)
             if tuned and (rr > 1 or self.with_bounds):  # module notes: measured, ADMM's iterations
-                norms = [nj * math.sqrt(rr) for nj in norms]  # the rows' curvatures sum to 1/2
+                share = math.sqrt(rr) if SHARE_ROW_CURVATURE else 1.0
+                norms = [nj * share for nj in norms]  # the rows' curvatures sum to 1/2
                 bounds_norm = [c * BOUND_SCALE for c in bounds_norm]  # each bound's curvature 1/8
             big = _OSQP_INF
             ho = [bh[j] / norms[j] for j in range(rr)]
