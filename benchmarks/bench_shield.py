@@ -282,67 +282,106 @@ def native_table(rounds: int, n: int, quick: bool, kinds_wanted: int | None = No
 def native_profile(n: int) -> str:
     """Where a daqp_native / osqp_native step goes, fused and on its general path (us, medians).
 
-    Fused: the compiled call (parameters packed, the rows' trigger, the solver's update, solve and
-    reading, the outputs unpacked), of it the rows' trigger alone and the solver alone (timed
-    again on the same data), the verdict (certificate and Solution), the whole step. General path
-    (rows in Python and the kernel, as every native step ran before ``hcbf_qp.fused_native``):
-    the rows, writing them into the kernel, its solve, the certificate, the verdict, the step.
+    Fused: the compiled call (parameters checked and packed, the rows' trigger, the solver's
+    update, solve and reading, and where the shape needs it the compiled certificate, the outputs
+    unpacked), of it the packing, the rows' trigger, the solver and the certificate alone (each
+    timed again on the same data), the verdict (certificate or its reading, and the Solution), the
+    whole step. General path (rows in Python and the kernel, as every native step ran before
+    ``hcbf_qp.fused_native``): the rows, writing them into the kernel, its solve, the
+    certificate, the verdict, the step. Medians of phases do not add up to the median of a
+    step whose solve time is bimodal (an inactive row stops at OSQP's first check, an active one
+    later), so each row also gives the median of the step's remainder (the call less the
+    phases, per step).
     """
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from _shield_problems import kinds
 
+    from hcbf_qp.fused_native import _values
     from hcbf_qp.shield import verdict
     from hcbf_qp.shield.assemble import load
 
     pc = time.perf_counter_ns
     out = ["| row sources | backend | route | step (us) | phases (us, medians) |", "|---|---|---|---|---|"]
-    for label, kw, src, args in kinds()[:2]:
+    all_kinds = kinds()
+    for label, kw, src, args in [all_kinds[i] for i in (0, 1, 4, 6)]:
         for be in NATIVE_BACKENDS:
             fused = Shield(src, backend=be, **kw)
             general = Shield(src, backend=be, **kw)
             general._fused = None
             f = fused._fused
             solve = f._daqp if f.solver == "daqp" else f._osqp
+            cert = f._cert_run if f.certificate is not None else None
             ph: dict[str, dict[str, list[int]]] = {"fused": {}, "general path": {}}
-            for _ in range(3):
-                for a in args[:n]:
-                    x, u, p, r = a
-                    t0 = pc()
-                    o = f(x, u, p, r, None)
-                    t1 = pc()
-                    if o is None or fused._fused_verdict(fused, o, u, None) is None:
-                        continue
-                    t2 = pc()
-                    f._run()
-                    t3 = pc()
-                    solve()
-                    t4 = pc()
-                    fused.step(*a)
-                    t5 = pc()
-                    for k, v in (("compiled call", t1 - t0), ("of it the rows' trigger", t3 - t2),
-                                 ("and the solver's update, solve and reading", t4 - t3),
-                                 ("verdict", t2 - t1), ("step", t5 - t4)):
-                        ph["fused"].setdefault(k, []).append(v)
-                    kern, lay = general._kernel, general._layout
-                    t0 = pc()
-                    rows = general._rows(x, u, p, r)
-                    t1 = pc()
-                    load(kern, lay, rows, u, None)
-                    t2 = pc()
-                    res = kern.solve_raw()
-                    t3 = pc()
-                    if res[1] is None:
-                        continue
-                    cert = verdict.kernel_certificate(kern, res[1], rows, None, None, u, general._tol)
-                    t4 = pc()
-                    verdict.kernel(general, kern, res, cert, rows, u, None, "", general.backend_name)
-                    t5 = pc()
-                    general.step(*a)
-                    t6 = pc()
-                    for k, v in (("rows", t1 - t0), ("load", t2 - t1), ("solve", t3 - t2),
-                                 ("certificate", t4 - t3), ("verdict", t5 - t4), ("step", t6 - t5)):
-                        ph["general path"].setdefault(k, []).append(v)
+            saved = sys.stdout
+            sys.stdout = DISCARD  # OSQP's polishing note on the general path
+            try:
+                for _ in range(3):
+                    for a in args[:n]:
+                        x, u, p, r = a
+                        try:
+                            t0 = pc()
+                            o = f(x, u, p, r, None)
+                            t1 = pc()
+                            if o is None or fused._fused_verdict(fused, o, u, None) is None:
+                                continue
+                            t2 = pc()
+                            vals = x + u
+                            _values(f, vals, p, f._pspec)
+                            _values(f, vals, r, f._rspec)
+                            f._pack(f._zin_mv, 0, *vals)
+                            t3 = pc()
+                            f._run()
+                            t4 = pc()
+                            solve()
+                            t5 = pc()
+                            if cert is not None:
+                                cert()
+                            t6 = pc()
+                            fused.step(*a)
+                            t7 = pc()
+                        except HcbfErrorAlias:
+                            continue
+                        phases = [("compiled call", t1 - t0), ("of it the parameters packed", t3 - t2),
+                                  ("the rows' trigger", t4 - t3),
+                                  ("the solver's update, solve and reading", t5 - t4)]
+                        if cert is not None:
+                            phases.append(("the compiled certificate", t6 - t5))
+                        phases.append(("the rest of the call", (t1 - t0) - (t6 - t2)))
+                        phases += [("verdict", t2 - t1), ("step", t7 - t6)]
+                        for k, v in phases:
+                            ph["fused"].setdefault(k, []).append(v)
+                for _ in range(3):  # the general path in its own loop: interleaved, it evicts the
+                    for a in args[:n]:  # fused step's data from the caches (a slower fused step)
+                        x, u, p, r = a
+                        kern, lay = general._kernel, general._layout
+                        lim = general.limits
+                        lo, hi = (None, None) if lim is None else (lim.lower, lim.upper)
+                        try:
+                            t0 = pc()
+                            rows = general._rows(x, u, p, r)
+                            t1 = pc()
+                            load(kern, lay, rows, u, None)
+                            t2 = pc()
+                            res = kern.solve_raw()
+                            t3 = pc()
+                            if res[1] is None:
+                                continue
+                            c = verdict.kernel_certificate(kern, res[1], rows, lo, hi, u, general._tol)
+                            t4 = pc()
+                            verdict.kernel(general, kern, res, c, rows, u, None, "", general.backend_name)
+                            t5 = pc()
+                            general.step(*a)
+                            t6 = pc()
+                        except HcbfErrorAlias:
+                            continue
+                        for k, v in (("rows", t1 - t0), ("load", t2 - t1), ("solve", t3 - t2),
+                                     ("certificate", t4 - t3), ("verdict", t5 - t4), ("step", t6 - t5)):
+                            ph["general path"].setdefault(k, []).append(v)
+            finally:
+                sys.stdout = saved
             for route, d in ph.items():
+                if not d:
+                    continue
                 step = np.median(d.pop("step")) / 1e3
                 cells = ", ".join(f"{k} {np.median(v) / 1e3:.1f}" for k, v in d.items())
                 out.append(f"| {label} | `{be}` | {route} | {step:.1f} | {cells} |")

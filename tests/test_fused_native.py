@@ -337,6 +337,35 @@ def test_one_osqp_row_scaled_to_unit_curvature_is_solved_in_two_iterations_exact
     assert active >= 60 and sum(f.fallbacks.values()) == 0, (active, f.fallbacks)
 
 
+@pytest.mark.parametrize("kind", ["limits", "two_rows_limits", "region_and_zeroing"])
+def test_unpolished_admm_stopped_short_is_refused_and_answered_by_the_general_path(kind):
+    """The compiled OSQP route reports ADMM's unpolished answer: stopped far short of the
+    tolerance (eps 0.1 injected into its workspace), most answers are refused by the
+    certificate, counted, and solved again on the general path; every answer reported OPTIMAL,
+    on either route, is the general path's to 100 times the tolerance. (Hard rows: with a soft
+    row the certificate's scale includes the slack's weight, and an answer 1e-3 off in ``u``
+    can pass it; at the route's eps 1e-6 none is that far.)"""
+    if "osqp_native" not in NATIVE:
+        pytest.skip("osqp not installed")
+    sh, ref, argf = make(kind, "osqp_native")
+    f = sh._fused
+    assert f.osqp_settings and f.osqp_settings["polishing"] is False
+    f._ws.update_settings(eps_abs=0.1, eps_rel=0.1)
+    fused = 0
+    for a in argf(np.random.default_rng(5), 150):
+        s1, s2 = outcome(sh, a), outcome(ref, a)
+        if isinstance(s1, str) or isinstance(s2, str):
+            assert s1 == s2, (s1, s2)
+            continue
+        assert s1.status is s2.status, (s1.status, s2.status)
+        fused += s1.message == "fused"
+        if s1.status is Status.OPTIMAL:
+            scale = max(1.0, float(np.abs(s2.u_b).max()))
+            assert np.abs(s1.u_b - s2.u_b).max() <= 100 * sh.tolerance * scale, (s1.u_b, s2.u_b)
+    assert f.fallbacks["uncertified"] >= 30, f.fallbacks
+    assert f.fallbacks["uncertified"] + f.fallbacks["solver"] + f.fallbacks["irregular"] + fused >= 140
+
+
 @pytest.mark.parametrize("backend", NATIVE)
 def test_infeasible_rows_reach_the_relax_policy_as_on_the_general_path(backend):
     srcs, opts, argf = KINDS["two_rows_limits"]
