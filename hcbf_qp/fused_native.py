@@ -16,8 +16,10 @@ the rest of the same step: one SX Function, built once from the same row express
 
 and ``Function.buffer()`` binds its outputs to the very numpy arrays the solver reads: DAQP's
 ``A`` (row-major), ``bupper = [u_b upper bounds; b_hat]`` and ``blower``; OSQP's ``A`` values in
-its CSC order (the dense pattern of ``[G; I]``), ``l`` and ``u``. A step is one ``struct`` pack,
-one trigger, the solver's own update and solve, and one unpack. Nothing is rebuilt per step.
+its CSC order (the dense pattern of ``[G; I]``), ``l`` and ``u``, each row scaled for ADMM (below).
+A step is one ``struct`` pack, one trigger, the solver's own update and solve, and one unpack.
+Nothing is rebuilt per step; OSQP's workspace is set up with the shield (about 1 ms, on
+placeholder data of the steps' structure), DAQP's at the first step.
 
 The answer is judged by the same certificate as the CasADi fused step's, at ten times the
 backend's tolerance. One hard row without limits: the output tuple has the layout
@@ -30,9 +32,11 @@ runs the compiled certificate itself (:mod:`hcbf_qp.certificate_graph`, the verd
 columns included), ``h``, ``q`` (twice: the certificate's two symbols) and the bounds straight into
 it, ``P`` and the tolerance are written once, and a step copies the solver's ``x`` and its
 multipliers, each in one slice in the solver's own order (DAQP's ``lam = [bounds; rows]``,
-permuted inside the Function; OSQP's ``y = [rows; bounds]`` divided by the objective's scale, a
-power of two). No list is built for it; the verdict reads the certificate's ``ok`` and its
-active-set code, as :func:`~hcbf_qp.shield.verdict.fused_rows` reads the in-graph certificate.
+permuted inside the Function; OSQP's ``y = [rows; bounds]``, multiplied inside the Function by
+the factors that undo the ADMM scaling below, written there by the rows Function, and by the
+inverse of the objective's scale, a power of two). No list is built for it; the verdict reads
+the certificate's ``ok`` and its active-set code, as :func:`~hcbf_qp.shield.verdict.fused_rows`
+reads the in-graph certificate.
 The multipliers are the solvers' own, with CasADi's sign convention (positive at an upper bound).
 
 Anything else takes the general path (rows in Python, the backend's kernel, the certificate and
@@ -45,20 +49,36 @@ the policies), which reports it, and is counted in :attr:`FusedNativeQP.fallback
   step again through the backend's kernel and maps its status;
 * ``"uncertified"`` (counted by the verdict): the certificate refused the answer.
 
-The solver keeps its workspace between steps: DAQP starts from the previous active set; OSQP
-runs with the backend's settings (``eps 1e-9``, polishing, a cold start, ``rho`` adapted every 25
-iterations: :data:`hcbf_qp.solvers.osqp_native.DEFAULT_OPTIONS`, and docs/speed-native.md for
-what each setting buys), except on a shield of hard rows only (no soft row, ``W / w_max`` with
-smallest eigenvalue at least :data:`SCALING_OFF_MIN_EIG`), where, for the settings the user did
-not set, :data:`HARD_ROW_OSQP_SETTINGS` apply: no Ruiz scaling (the rows are already
-equilibrated and the weight normalised, ``P = 2 W / w_max``; scaling would cost a rescale on every
-new row, about 1.4 us of a step), and ADMM to ``osqp_native``'s stated tolerance, 1e-6, checked
-every 5 iterations, then OSQP's polishing, which solves the active set's KKT system: exact
-answers (100 % to 1e-12 on the one-row QP's random states and trajectory, 2 us less per step than
-``eps 1e-9`` with a check every 25). An answer polishing does not make exact is refused by the
-certificate and solved again on the general path with the backend's own settings. Soft rows (an
-l1 slack's penalty beside ``P = 2``) keep the backend's: there the scaling is what makes ADMM
-converge.
+The solver keeps its workspace between steps: DAQP starts from the previous active set. OSQP
+runs with the backend's settings (``eps 1e-9``, Ruiz scaling, polishing, a cold start, ``rho``
+adapted every 25 iterations: :data:`hcbf_qp.solvers.osqp_native.DEFAULT_OPTIONS`) only where the
+weight is ill-conditioned (``W / w_max`` with smallest eigenvalue below
+:data:`SCALING_OFF_MIN_EIG`). Everywhere else the route scales OSQP's constraints and sets, for
+every setting the user did not set, the settings of its shape (docs/speed-native.md measures each):
+
+* **Unit curvature.** ADMM's speed on a constraint :math:`A_j x \le u_j` depends on
+  :math:`\rho\, A_j P^{-1} A_j^\top`. Each row is divided by its norm in ``P``'s inverse,
+  :math:`n_j = \sqrt{2 A_j H^{-1} A_j^\top}` (a symbol of the graph; ``H = P``, ``2 W / w_max`` and
+  the slack weights; an l1 slack's column does not count: its cost is linear), so that every row
+  has curvature 1/2 whatever the state (the max-norm equilibration leaves :math:`|a|` anywhere
+  in ``(0, sqrt(m)]``: far-violated rows had tiny ones, and took thousands of iterations), each
+  bound (identity row) likewise by :math:`\sqrt{2 H^{-1}_{ii}}`; OSQP's ``y`` is multiplied back by
+  ``1 / n_j``. A scaled bound of OSQP's infinity or more makes the step irregular.
+* **One hard row without limits** (:data:`ONE_ROW_OSQP_SETTINGS`): ``rho = 2`` fixed, no
+  over-relaxation: ``rho`` times the curvature is 1, ADMM's dual step is exact, and an active row
+  converges at iteration 2 (an inactive one at 1: the cold start ``u_b = 0`` is its answer), with
+  a check every iteration; ``sigma = 1e-12`` (the weight is definite), so the unpolished answer is
+  exact to about ``sigma / 4`` relative: no polishing (which costs 2 us and prints a note for
+  every inactive row). No Ruiz scaling (a rescale per new row).
+* **Limits or several hard rows** (:data:`HARD_ROW_OSQP_SETTINGS`), and **l1-soft rows**: the
+  ``r`` rows share the curvature 1/2 (each ``1/(2r)``: :data:`SHARE_ROW_CURVATURE`), each bound
+  has 1/8 (:data:`BOUND_SCALE`), ``rho = 2`` fixed, over-relaxation 1.6, a check every 5
+  iterations, ADMM to ``osqp_native``'s stated tolerance 1e-6, unpolished (polishing, 2-4 us,
+  makes every answer exact; unpolished a minority is exact to 1e-12, all are certified).
+* **l2-soft rows** (:data:`SOFT_ROW_OSQP_SETTINGS`): as the previous, without over-relaxation.
+
+An answer ADMM leaves short of the certificate (ten times 1e-6 on the equilibrated rows) is
+refused and solved again on the general path with the backend's own settings (counted).
 """
 
 from __future__ import annotations
