@@ -581,8 +581,8 @@ class FusedNativeQP:
             fb["irregular" if rest[-1] == -1.0 else "solver"] += 1
             return None
         out = self._daqp() if self.solver == "daqp" else self._osqp()
-        self.last_time = _perf() - t0
         if out is None:
+            self.last_time = _perf() - t0
             fb["solver"] += 1
             return None
         if self.certificate is None:  # one hard row: certified by the verdict in Python
