@@ -72,13 +72,18 @@ every setting the user did not set, the settings of its shape (docs/speed-native
   every inactive row). No Ruiz scaling (a rescale per new row).
 * **Limits or several hard rows** (:data:`HARD_ROW_OSQP_SETTINGS`), and **l1-soft rows**: the
   ``r`` rows share the curvature 1/2 (each ``1/(2r)``: :data:`SHARE_ROW_CURVATURE`), each bound
-  has 1/8 (:data:`BOUND_SCALE`), ``rho = 2`` fixed, over-relaxation 1.6, a check every 5
-  iterations, ADMM to ``osqp_native``'s stated tolerance 1e-6, unpolished (polishing, 2-4 us,
-  makes every answer exact; unpolished a minority is exact to 1e-12, all are certified).
+  has 1/8 (:data:`BOUND_SCALE`), ``rho = 2``, over-relaxation 1.6, a check every 5 iterations,
+  ADMM to ``osqp_native``'s stated tolerance 1e-6, unpolished (polishing, 2-4 us, makes every
+  answer exact; unpolished a minority is exact to 1e-12, all are certified). ``rho`` is adapted
+  every 50 iterations, for the few states that take that long (rows that coincide: OSQP's fixed
+  ``rho`` did not settle them in 20000), and set back to 2 after such a step (OSQP keeps an
+  adapted ``rho``; a step's answer must not depend on the steps before it).
 * **l2-soft rows** (:data:`SOFT_ROW_OSQP_SETTINGS`): as the previous, without over-relaxation.
 
 An answer ADMM leaves short of the certificate (ten times 1e-6 on the equilibrated rows) is
-refused and solved again on the general path with the backend's own settings (counted).
+refused, and a state it does not settle within the route's ``max_iter`` (100 for one row, 1000
+otherwise) is handed on; both are solved again on the general path with the backend's own
+settings (counted).
 """
 
 from __future__ import annotations
@@ -124,18 +129,24 @@ by :math:`\sqrt r` more) rather than each having 1/2: measured, fewer iterations
 _UNIT_CURVATURE: dict[str, Any] = {"scaling": 0, "rho": 2.0, "adaptive_rho": 0, "sigma": 1e-12,
                                    "eps_abs": 1e-6, "eps_rel": 1e-6, "polishing": False}
 
-ONE_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.0, "check_termination": 1}
+ONE_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.0, "check_termination": 1,
+                                         "max_iter": 100}
 """OSQP's settings on the compiled route of one hard row without limits (module notes): the row
 scaled to unit curvature, no Ruiz scaling, ``rho = 2`` fixed, no over-relaxation, ``sigma`` 1e-12,
 a check every iteration: an inactive row stops at iteration 1, an active one at 2, exact to
-about ``sigma / 4`` relative without polishing."""
+about ``sigma / 4`` relative without polishing; at most 100 iterations (then the general path)."""
 
-HARD_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.6, "check_termination": 5}
+HARD_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.6, "check_termination": 5,
+                                          "adaptive_rho": 1, "adaptive_rho_interval": 50, "max_iter": 1000}
 """OSQP's settings on the compiled route of hard rows with limits or of several hard rows: as
 :data:`ONE_ROW_OSQP_SETTINGS`, with OSQP's over-relaxation 1.6 and a check every 5 iterations,
-ADMM to ``osqp_native``'s stated tolerance 1e-6, not polished (module notes)."""
+ADMM to ``osqp_native``'s stated tolerance 1e-6, not polished; ``rho`` adapted every 50
+iterations (a state that takes that long: rows that coincide, many near-parallel rows; most
+states stop before, at the fixed ``rho = 2``), and set back to 2 after such a step; at most 1000
+iterations, then the general path (module notes)."""
 
-SOFT_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.0, "check_termination": 5}
+SOFT_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.0, "check_termination": 5,
+                                          "adaptive_rho": 1, "adaptive_rho_interval": 50, "max_iter": 1000}
 """OSQP's settings on the compiled route of a shield with l2-soft rows: as
 :data:`HARD_ROW_OSQP_SETTINGS` without over-relaxation (l1-soft rows take
 :data:`HARD_ROW_OSQP_SETTINGS`, their curvature measured on the inputs only: module notes)."""
@@ -435,6 +446,7 @@ class FusedNativeQP:
             self._solved = next(c for c, nm in osqp_status_names().items() if nm == "OSQP_SOLVED")
             self._fast = bool(getattr(be, "fast_path", True))
             self._polishes = bool(self._options.get("polishing", True))
+            self._resets_rho = "rho" in self.osqp_settings and bool(self._options.get("adaptive_rho", 1))
             self._setup_early(lbx, ubx)
 
     # -- the workspaces ----------------------------------------------------------------
@@ -678,13 +690,18 @@ class FusedNativeQP:
                 return None
             if raw is not None:
                 raw.solve()
-                status = self._info.status_val  # the wrappers of OSQP's own info and solution, kept
+                info = self._info  # the wrappers of OSQP's own info and solution, kept
+                status = info.status_val
                 sol = self._sol
                 xa, y = sol.x, sol.y
+                if self._resets_rho and info.rho_updates:  # OSQP keeps an adapted rho: ours again
+                    raw.update_rho(self._rho * self._sigma)
             else:
                 res = self._ws.solve(raise_error=False)
                 status = res.info.status_val
                 xa, y = res.x, res.y
+                if self._resets_rho and res.info.rho_updates:
+                    self._ws.update_settings(rho=self._rho * self._sigma)
         except Exception:  # the general path reports it
             self._ws = None
             return None

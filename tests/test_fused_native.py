@@ -10,6 +10,8 @@ path, be counted, and, if the general path fails too, be reported with its statu
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from test_fused_rows import KINDS, _Custom, circle_args, disc, exact_qp, make, outcome, uref_of
@@ -131,6 +133,7 @@ def _not_optimal(f, backend):
 
         class Info:
             status_val = 7  # not OSQP_SOLVED
+            rho_updates = 0
 
         class Unsolved:
             def __getattr__(self, name):
@@ -288,12 +291,13 @@ def test_osqp_route_settings_apply_by_shape_and_only_where_they_may():
     assert hard._fused.osqp_settings == ONE_ROW_OSQP_SETTINGS and hard._fused.setups == 1
     got = hard._fused._raw.get_settings()
     assert (got.scaling, got.rho, got.alpha, got.sigma, got.adaptive_rho, got.polishing,
-            got.check_termination, got.eps_abs) == (0, 2.0, 1.0, 1e-12, 0, 0, 1, 1e-6)
+            got.check_termination, got.eps_abs, got.max_iter) == (0, 2.0, 1.0, 1e-12, 0, 0, 1, 1e-6, 100)
     sol = hard.step(*circle_args(np.random.default_rng(0), 1)[0])
     assert sol.message == "fused" and hard._fused.setups == 1
     boxed = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", **BOX)
     assert boxed._fused.osqp_settings == HARD_ROW_OSQP_SETTINGS
-    assert boxed._fused._raw.get_settings().alpha == 1.6
+    got = boxed._fused._raw.get_settings()
+    assert (got.alpha, got.adaptive_rho, got.adaptive_rho_interval, got.max_iter) == (1.6, 1, 50, 1000)
     user = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native",
                   backend_options={"scaling": 4, "eps_abs": 1e-8, "rho": 0.5})
     for key in ("scaling", "eps_abs", "rho"):
@@ -335,6 +339,32 @@ def test_one_osqp_row_scaled_to_unit_curvature_is_solved_in_two_iterations_exact
         scale = max(1.0, float(np.abs(want.u_b).max()))
         np.testing.assert_allclose(got.u_b, want.u_b, rtol=0, atol=1e-12 * scale)
     assert active >= 60 and sum(f.fallbacks.values()) == 0, (active, f.fallbacks)
+
+
+def test_an_adapted_osqp_rho_is_set_back_so_no_step_depends_on_the_one_before():
+    """Where two rows coincide ADMM adapts rho (every 50 iterations) and OSQP keeps it: the route
+    sets it back to 2, so the next step is the same to the bit (answer, iterations) as on a
+    fresh shield."""
+    if "osqp_native" not in NATIVE:
+        pytest.skip("osqp not installed")
+    sh, _ref, argf = make("region_and_zeroing", "osqp_native")
+    f = sh._fused
+    args = argf(np.random.default_rng(0), 400)
+    adapted = 0
+    for a, nxt in itertools.pairwise(args):
+        outcome(sh, a)
+        if not f._info.rho_updates:
+            continue
+        adapted += 1
+        assert f._raw.get_settings().rho == 2.0
+        fresh, _, _ = make("region_and_zeroing", "osqp_native")
+        s1, s2 = outcome(sh, nxt), outcome(fresh, nxt)
+        if isinstance(s1, str) or isinstance(s2, str):
+            assert s1 == s2
+            continue
+        assert f._info.iter == fresh._fused._info.iter and s1.message == s2.message
+        assert s1.u_b.tolist() == s2.u_b.tolist()
+    assert adapted >= 3, adapted
 
 
 @pytest.mark.parametrize("kind", ["limits", "two_rows_limits", "region_and_zeroing"])
