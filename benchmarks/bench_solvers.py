@@ -379,10 +379,11 @@ def osqp_anatomy(n: int, reps: int) -> str:
 
 KIND_VARIANTS: tuple[tuple[str, str], ...] = (
     ("backend", "osqp_native's own settings (Ruiz scaling, rho 0.1 adapted, eps 1e-9, polished)"),
-    ("unit_polished",
-     "every row and bound at unit curvature (1/2), rho 2, alpha 1.6, checks every 5, polished"),
+    ("unit_polished", "every row and bound at unit curvature (1/2), rho 2 (adapted every 50 iterations), "
+     "alpha 1.6, checks every 5, polished"),
     ("unit", "the same, unpolished"),
     ("now", "**now**: the rows' curvature shared (1/(2r) each), the bounds' 1/8, unpolished"),
+    ("now_fixed", "now, rho never adapted"),
     ("now_alpha1", "now, alpha 1 (1.6 for the l2-soft kind)"),
     ("now_polished", "now, polished"),
 )
@@ -405,6 +406,9 @@ def _kind_shield(src, kw, variant: str):
             fn.BOUND_SCALE, fn.SHARE_ROW_CURVATURE = 1.0, False
             for d in dicts:
                 d.update(alpha=1.6, polishing=variant == "unit_polished")
+        elif variant == "now_fixed":
+            for d in dicts:
+                d["adaptive_rho"] = 0
         elif variant == "now_alpha1":
             fn.HARD_ROW_OSQP_SETTINGS["alpha"] = 1.0
             fn.SOFT_ROW_OSQP_SETTINGS["alpha"] = 1.6
