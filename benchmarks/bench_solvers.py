@@ -433,7 +433,11 @@ def osqp_kinds(n: int, reps: int) -> list[str]:
 
     clock = time.perf_counter_ns
     table = []
-    for label, kw, src, args in kinds()[4:]:
+    cases = kinds()[4:]
+    label, kw, src, args = cases[2]  # two rows in limits, the first soft (l1): the tests' l1 kind
+    cases.append((f"{label}, the first soft (l1)", {**kw, "soft": {src[0].name: 30.0}, "slack_kind": "l1"},
+                  src, args))
+    for label, kw, src, args in cases:
         base = Shield(src, backend="casadi_daqp", **kw)
         ok = []
         for a in args[:n]:

@@ -70,14 +70,15 @@ every setting the user did not set, the settings of its shape (docs/speed-native
   a check every iteration; ``sigma = 1e-12`` (the weight is definite), so the unpolished answer is
   exact to about ``sigma / 4`` relative: no polishing (which costs 2 us and prints a note for
   every inactive row). No Ruiz scaling (a rescale per new row).
-* **Limits or several hard rows** (:data:`HARD_ROW_OSQP_SETTINGS`), and **l1-soft rows**: the
-  ``r`` rows share the curvature 1/2 (each ``1/(2r)``: :data:`SHARE_ROW_CURVATURE`), each bound
-  has 1/8 (:data:`BOUND_SCALE`), ``rho = 2``, over-relaxation 1.6, a check every 5 iterations,
-  ADMM to ``osqp_native``'s stated tolerance 1e-6, unpolished (polishing, 2-4 us, makes every
-  answer exact; unpolished a minority is exact to 1e-12, all are certified). ``rho`` is adapted
-  every 50 iterations, for the few states that take that long (rows that coincide: OSQP's fixed
-  ``rho`` did not settle them in 20000), and set back to 2 after such a step (OSQP keeps an
-  adapted ``rho``; a step's answer must not depend on the steps before it).
+* **Limits or several hard rows** (:data:`HARD_ROW_OSQP_SETTINGS`), and **l1-soft rows** (with
+  every row and bound at 1/2): the ``r`` rows share the curvature 1/2 (each ``1/(2r)``:
+  :data:`SHARE_ROW_CURVATURE`), each bound has 1/8 (:data:`BOUND_SCALE`), ``rho = 2``,
+  over-relaxation 1.6, a check every 5 iterations, ADMM to ``osqp_native``'s stated tolerance
+  1e-6, unpolished (polishing, 2-4 us, makes every answer exact; unpolished a minority is exact
+  to 1e-12, all are certified). ``rho`` is adapted every 50 iterations, for the few states that
+  take that long (rows that coincide: a fixed ``rho`` does not settle them), and set back to 2
+  after such a step (OSQP keeps an adapted ``rho``; a step's answer must not depend on the steps
+  before it).
 * **l2-soft rows** (:data:`SOFT_ROW_OSQP_SETTINGS`): as the previous, without over-relaxation.
 
 An answer ADMM leaves short of the certificate (ten times 1e-6 on the equilibrated rows) is
@@ -315,9 +316,10 @@ class FusedNativeQP:
             # column in the dense pattern of [G; I] (I with bounds only); l = [-inf; lbx],
             # u = [b_hat; ubx], clamped to OSQP's infinity; y_scale turns OSQP's multipliers back
             # into the equilibrated rows' (and unit bounds')
-            n_metric = m if sh.slack_kind == "l1" else k
+            n_metric = m if sh.slack_kind == "l1" and ns > 0 else k
             norms, bounds_norm = _metric_norms(A, H, n_metric) if tuned else ([1.0] * rr, [1.0] * k)
-            if tuned and (rr > 1 or self.with_bounds):  # module notes: measured, ADMM's iterations
+            l1 = sh.slack_kind == "l1" and ns > 0
+            if tuned and (rr > 1 or self.with_bounds) and not l1:  # module notes: measured iterations
                 share = math.sqrt(rr) if SHARE_ROW_CURVATURE else 1.0
                 norms = [nj * share for nj in norms]  # the rows' curvatures sum to 1/2
                 bounds_norm = [c * BOUND_SCALE for c in bounds_norm]  # each bound's curvature 1/8
