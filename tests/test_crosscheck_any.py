@@ -166,7 +166,9 @@ def test_report_backends_are_check_backends():
     for run in runs:  # the per-case errors agree with the summary
         rels = [e / max(1.0, float(np.abs(np.asarray(u)).max())) for e, u in zip(run.abs_errors, run.u_b)
                 if e is not None and u is not None]
-        assert max(rels, default=0.0) == pytest.approx(run.check.max_rel_error, rel=1e-6, abs=1e-15)
+        # the summary divides by the exact answer's norm, this by the backend's: they differ by
+        # the error itself (an unpolished OSQP answer's, 1e-6 relative), hence rel 1e-4
+        assert max(rels, default=0.0) == pytest.approx(run.check.max_rel_error, rel=1e-4, abs=1e-15)
 
 
 def test_contexts_from_a_file(tmp_path):
