@@ -394,10 +394,14 @@ class FusedNativeQP:
             cbuf.set_res(0, memoryview(self.cert_out))  # type: ignore[call-arg, arg-type]
             self._cbuf = cbuf
             self._cert_run = ctrig
-            self._cert_x = self.cert_in[:k]
+            self._cert_x_in = self.cert_in[:k]  # where the solver's x is written
+            self._cert_x = self._cert_x_in  # the answer the certificate judged (the verdict reads it)
+            if self.solver == "osqp":  # OSQP's x projected onto the bounds by the certificate Function
+                self._cert_x = np.zeros(k)
+                cbuf.set_res(1, memoryview(self._cert_x))  # type: ignore[call-arg, arg-type]
             self._cert_z = self.cert_in[k:at]  # DAQP: lam = [bounds; rows]; OSQP: y = [rows; bounds]
             self._cert_y = self.cert_in[k : k + rr + (k if self.with_bounds else 0)]
-            self._cert_xs = self.cert_in[m:k]  # the slack columns
+            self._cert_xs = self._cert_x[m:k]  # the slack columns
             self._code_exact = rr + 2 * k <= 52
             self._cert_head = struct.Struct(f"{len(CERT_OUT)}d").unpack_from
             self._cert_mv = memoryview(self.cert_out)  # type: ignore[arg-type]
@@ -605,7 +609,7 @@ class FusedNativeQP:
         self._cert_run()  # the solver's x and multipliers are in cert_in, the rows were written there
         self.last_time = _perf() - t0
         head: tuple[float, ...] = self._cert_head(self._cert_mv)
-        if head[0] != 1.0 and not _isfinite(sum(self._cert_x.tolist())):
+        if head[0] != 1.0 and not _isfinite(sum(self._cert_x_in.tolist())):
             fb["solver"] += 1  # no finite answer: the solver's failure, not the certificate's refusal
             return None
         return head + self._own(self._rest_mv, self._own_at)
@@ -636,6 +640,7 @@ class FusedNativeQP:
         """
         k, rr = self.k, self.r
         ci = self.cert_in.tolist()
+        ci[:k] = self._cert_x.tolist()  # OSQP's x as projected onto the bounds
         if self.solver == "daqp":
             lam_a, lam_x = ci[2 * k : 2 * k + rr], ci[k : 2 * k]
         else:  # OSQP's y, scaled back (_native_certificate)
@@ -661,7 +666,7 @@ class FusedNativeQP:
         if exitflag != 1 and exitflag != 2:
             return None
         if self.certificate is not None:  # into the certificate's input: x, then lam = [bounds; rows]
-            self._cert_x[:] = xa
+            self._cert_x_in[:] = xa
             self._cert_z[:] = info["lam"]
             return ()
         xl = xa.tolist()
@@ -713,7 +718,7 @@ class FusedNativeQP:
         if status != self._solved:
             return None
         if self.certificate is not None:  # into the certificate's input: x, then y = [rows; bounds]
-            self._cert_x[:] = xa
+            self._cert_x_in[:] = xa
             self._cert_y[:] = y  # as OSQP gives it: the certificate scales it (_native_certificate)
             return ()
         xl = xa.tolist()
@@ -766,8 +771,10 @@ def _native_certificate(
     own order; ``ny`` of them), which OSQP solved for rows scaled to unit curvature: its input
     ends with ``ny`` more entries, the factors that turn ``y`` back into the equilibrated rows'
     and the bounds' multipliers, and ``1 / sigma`` (the objective's scale), multiplied in before
-    the certificate. Otherwise the symbols are only permuted: the arithmetic is the
-    certificate's, to the bit.
+    the certificate; and OSQP's ``x`` is projected onto the bounds (ADMM leaves a bound up to its
+    tolerance behind; the projection keeps the input limits exact), a second output, the answer
+    the certificate judges and the step reports. Otherwise the symbols are only permuted: the
+    arithmetic is the certificate's, to the bit.
     """
     k = len(P)
     inner = certificate_function(P, r, lower, upper, box, name=f"{name}_inner")
@@ -775,11 +782,13 @@ def _native_certificate(
     if solver == "daqp":
         v = ca.SX.sym("v", n_in)
         w = ca.vertcat(v[:k], v[2 * k : 2 * k + r], v[k : 2 * k], v[2 * k + r :])
-    else:
-        v = ca.SX.sym("v", n_in + ny + 1)
-        y = v[k : k + ny] * v[n_in : n_in + ny] * v[n_in + ny]
-        w = ca.vertcat(v[:k], y, v[k + ny : n_in])
-    return ca.Function(name, [v], [inner(w)])
+        return ca.Function(name, [v], [inner(w)])
+    v = ca.SX.sym("v", n_in + ny + 1)
+    y = v[k : k + ny] * v[n_in : n_in + ny] * v[n_in + ny]
+    lb_at = 2 * k + r + r * k + r + 2 * k  # [x, z, z_box, G, h, q, q,] lb, ub, P, tol
+    x = ca.fmin(ca.fmax(v[:k], v[lb_at : lb_at + k]), v[lb_at + k : lb_at + 2 * k])
+    w = ca.vertcat(x, y, v[k + ny : n_in])
+    return ca.Function(name, [v], [inner(w), x])
 
 
 def _route_settings(r: int, limits: bool, soft: int, l1: bool, Wn: np.ndarray) -> dict[str, Any]:

@@ -367,6 +367,28 @@ def test_an_adapted_osqp_rho_is_set_back_so_no_step_depends_on_the_one_before():
     assert adapted >= 3, adapted
 
 
+@pytest.mark.parametrize("kind", ["limits", "two_rows_limits", "region_limits"])
+def test_osqp_answers_keep_the_input_limits_exactly(kind):
+    """ADMM leaves a bound up to its tolerance behind (about 1e-6 beyond an input limit, seen);
+    the compiled certificate projects OSQP's x onto the bounds before judging it, so a reported
+    input is inside the limits to rounding, and still the general path's answer."""
+    if "osqp_native" not in NATIVE:
+        pytest.skip("osqp not installed")
+    sh, ref, argf = make(kind, "osqp_native")
+    lo, hi = np.array(sh.limits.lower), np.array(sh.limits.upper)
+    fused = 0
+    for a in argf(np.random.default_rng(7), 200):
+        s1, s2 = outcome(sh, a), outcome(ref, a)
+        if isinstance(s1, str) or s1.status is not Status.OPTIMAL or s1.message != "fused":
+            continue
+        fused += 1
+        u = s1.u_a
+        assert np.all(u >= lo - 1e-12) and np.all(u <= hi + 1e-12), (u, lo, hi)
+        scale = max(1.0, float(np.abs(s2.u_b).max()))
+        assert np.abs(s1.u_b - s2.u_b).max() <= 100 * sh.tolerance * scale
+    assert fused >= 100, fused
+
+
 @pytest.mark.parametrize("kind", ["limits", "two_rows_limits", "region_and_zeroing"])
 def test_unpolished_admm_stopped_short_is_refused_and_answered_by_the_general_path(kind):
     """The compiled OSQP route reports ADMM's unpolished answer: stopped far short of the
