@@ -10,6 +10,8 @@ path, be counted, and, if the general path fails too, be reported with its statu
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from test_fused_rows import KINDS, _Custom, circle_args, disc, exact_qp, make, outcome, uref_of
@@ -131,12 +133,14 @@ def _not_optimal(f, backend):
 
         class Info:
             status_val = 7  # not OSQP_SOLVED
+            rho_updates = 0
 
         class Unsolved:
             def __getattr__(self, name):
                 return Info() if name == "info" else getattr(raw, name)
 
         f._raw = Unsolved()
+        f._info = Info()  # the step reads the info it kept from the set-up
 
 
 @pytest.mark.parametrize("backend", NATIVE)
@@ -272,28 +276,146 @@ def test_osqp_native_starts_cold_and_a_given_warm_start_does_not_stick():
         np.testing.assert_allclose(s.x, exact, atol=1e-12)
 
 
-def test_hard_row_osqp_settings_apply_only_where_they_may():
-    """No scaling, eps 1e-6 and a check every 5 iterations on a shield of hard rows, for the
-    settings the user did not set; soft rows and an ill-conditioned weight keep the backend's."""
+def test_osqp_route_settings_apply_by_shape_and_only_where_they_may():
+    """One hard row: ONE_ROW_OSQP_SETTINGS; limits or several rows, and l1-soft rows:
+    HARD_ROW_OSQP_SETTINGS; l2-soft rows: SOFT_ROW_OSQP_SETTINGS; each only for the settings the
+    user did not set, and none with an ill-conditioned weight. The workspace is set up with the
+    shield, with those settings, and the first step does not set it up again."""
     if "osqp_native" not in NATIVE:
         pytest.skip("osqp not installed")
-    from hcbf_qp.fused_native import HARD_ROW_OSQP_SETTINGS
+    from test_fused_rows import BOX
+
+    from hcbf_qp.fused_native import HARD_ROW_OSQP_SETTINGS, ONE_ROW_OSQP_SETTINGS, SOFT_ROW_OSQP_SETTINGS
 
     hard = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native")
-    assert hard._fused.osqp_settings == HARD_ROW_OSQP_SETTINGS
+    assert hard._fused.osqp_settings == ONE_ROW_OSQP_SETTINGS and hard._fused.setups == 1
+    got = hard._fused._raw.get_settings()
+    assert (got.scaling, got.rho, got.alpha, got.sigma, got.adaptive_rho, got.polishing,
+            got.check_termination, got.eps_abs, got.max_iter) == (0, 2.0, 1.0, 1e-12, 0, 0, 1, 1e-6, 100)
     sol = hard.step(*circle_args(np.random.default_rng(0), 1)[0])
-    raw = hard._fused._raw
-    got = raw.get_settings()
-    assert got.scaling == 0 and got.eps_abs == 1e-6 and got.check_termination == 5
-    assert sol.message == "fused"
+    assert sol.message == "fused" and hard._fused.setups == 1
+    boxed = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", **BOX)
+    assert boxed._fused.osqp_settings == HARD_ROW_OSQP_SETTINGS
+    got = boxed._fused._raw.get_settings()
+    assert (got.alpha, got.adaptive_rho, got.adaptive_rho_interval, got.max_iter) == (1.6, 1, 50, 1000)
     user = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native",
-                  backend_options={"scaling": 4, "eps_abs": 1e-8})
-    assert "scaling" not in user._fused.osqp_settings and "eps_abs" not in user._fused.osqp_settings
+                  backend_options={"scaling": 4, "eps_abs": 1e-8, "rho": 0.5})
+    for key in ("scaling", "eps_abs", "rho"):
+        assert key not in user._fused.osqp_settings
     assert user._fused._options["scaling"] == 4 and user._fused._options["eps_abs"] == 1e-8
+    assert user._fused._raw.get_settings().rho == 0.5
     soft = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", soft={"disc": 10.0})
-    assert soft._fused.osqp_settings == {}
+    assert soft._fused.osqp_settings == SOFT_ROW_OSQP_SETTINGS
+    soft1 = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", soft={"disc": 10.0}, slack_kind="l1")
+    assert soft1._fused.osqp_settings == HARD_ROW_OSQP_SETTINGS
     skew = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", weight=[1.0, 1e-5])
     assert skew._fused.osqp_settings == {}
+
+
+@pytest.mark.parametrize("weight", [None, [[2.0, 0.3], [0.3, 1.0]]])
+def test_one_osqp_row_scaled_to_unit_curvature_is_solved_in_two_iterations_exactly(weight):
+    """The row divided by its norm in P's inverse has curvature 1/2, so rho = 2 without
+    over-relaxation is ADMM's exact dual step: an active row converges at iteration 2 and an
+    inactive one at 1, and with sigma 1e-12 the unpolished answer is the closed form's to 1e-12
+    (relative), under a weight too (the norm is the weight's)."""
+    if "osqp_native" not in NATIVE:
+        pytest.skip("osqp not installed")
+    kw = {} if weight is None else {"weight": weight}
+    sh = Shield([ZeroingBarrier(disc(), 1.0)], backend="osqp_native", **kw)
+    exact = Shield([ZeroingBarrier(disc(), 1.0)], backend="closed_form", **kw)
+    f = sh._fused
+    active = 0
+    for a in circle_args(np.random.default_rng(4), 300):
+        try:
+            want = exact.step(*a)
+        except HcbfError:
+            continue
+        got = sh.step(*a)
+        assert got.message == "fused" and got.status is Status.OPTIMAL
+        iters = f._info.iter
+        assert iters == (2 if want.active_rows else 1), (iters, want.active_rows)
+        active += bool(want.active_rows)
+        assert got.active_rows == want.active_rows
+        scale = max(1.0, float(np.abs(want.u_b).max()))
+        np.testing.assert_allclose(got.u_b, want.u_b, rtol=0, atol=1e-12 * scale)
+    assert active >= 60 and sum(f.fallbacks.values()) == 0, (active, f.fallbacks)
+
+
+def test_an_adapted_osqp_rho_is_set_back_so_no_step_depends_on_the_one_before():
+    """Where two rows coincide ADMM adapts rho (every 50 iterations) and OSQP keeps it: the route
+    sets it back to 2, so the next step is the same to the bit (answer, iterations) as on a
+    fresh shield."""
+    if "osqp_native" not in NATIVE:
+        pytest.skip("osqp not installed")
+    sh, _ref, argf = make("region_and_zeroing", "osqp_native")
+    f = sh._fused
+    args = argf(np.random.default_rng(0), 400)
+    adapted = 0
+    for a, nxt in itertools.pairwise(args):
+        outcome(sh, a)
+        if not f._info.rho_updates:
+            continue
+        adapted += 1
+        assert f._raw.get_settings().rho == 2.0
+        fresh, _, _ = make("region_and_zeroing", "osqp_native")
+        s1, s2 = outcome(sh, nxt), outcome(fresh, nxt)
+        if isinstance(s1, str) or isinstance(s2, str):
+            assert s1 == s2
+            continue
+        assert f._info.iter == fresh._fused._info.iter and s1.message == s2.message
+        assert s1.u_b.tolist() == s2.u_b.tolist()
+    assert adapted >= 3, adapted
+
+
+@pytest.mark.parametrize("kind", ["limits", "two_rows_limits", "region_limits"])
+def test_osqp_answers_keep_the_input_limits_exactly(kind):
+    """ADMM leaves a bound up to its tolerance behind (about 1e-6 beyond an input limit, seen);
+    the compiled certificate projects OSQP's x onto the bounds before judging it, so a reported
+    input is inside the limits to rounding, and still the general path's answer."""
+    if "osqp_native" not in NATIVE:
+        pytest.skip("osqp not installed")
+    sh, ref, argf = make(kind, "osqp_native")
+    lo, hi = np.array(sh.limits.lower), np.array(sh.limits.upper)
+    fused = 0
+    for a in argf(np.random.default_rng(7), 200):
+        s1, s2 = outcome(sh, a), outcome(ref, a)
+        if isinstance(s1, str) or s1.status is not Status.OPTIMAL or s1.message != "fused":
+            continue
+        fused += 1
+        u = s1.u_a
+        assert np.all(u >= lo - 1e-12) and np.all(u <= hi + 1e-12), (u, lo, hi)
+        scale = max(1.0, float(np.abs(s2.u_b).max()))
+        assert np.abs(s1.u_b - s2.u_b).max() <= 100 * sh.tolerance * scale
+    assert fused >= 100, fused
+
+
+@pytest.mark.parametrize("kind", ["limits", "two_rows_limits", "region_and_zeroing"])
+def test_unpolished_admm_stopped_short_is_refused_and_answered_by_the_general_path(kind):
+    """The compiled OSQP route reports ADMM's unpolished answer: stopped far short of the
+    tolerance (eps 0.1 injected into its workspace), most answers are refused by the
+    certificate, counted, and solved again on the general path; every answer reported OPTIMAL,
+    on either route, is the general path's to 100 times the tolerance. (Hard rows: with a soft
+    row the certificate's scale includes the slack's weight, and an answer 1e-3 off in ``u``
+    can pass it; at the route's eps 1e-6 none is that far.)"""
+    if "osqp_native" not in NATIVE:
+        pytest.skip("osqp not installed")
+    sh, ref, argf = make(kind, "osqp_native")
+    f = sh._fused
+    assert f.osqp_settings and f.osqp_settings["polishing"] is False
+    f._ws.update_settings(eps_abs=0.1, eps_rel=0.1)
+    fused = 0
+    for a in argf(np.random.default_rng(5), 150):
+        s1, s2 = outcome(sh, a), outcome(ref, a)
+        if isinstance(s1, str) or isinstance(s2, str):
+            assert s1 == s2, (s1, s2)
+            continue
+        assert s1.status is s2.status, (s1.status, s2.status)
+        fused += s1.message == "fused"
+        if s1.status is Status.OPTIMAL:
+            scale = max(1.0, float(np.abs(s2.u_b).max()))
+            assert np.abs(s1.u_b - s2.u_b).max() <= 100 * sh.tolerance * scale, (s1.u_b, s2.u_b)
+    assert f.fallbacks["uncertified"] >= 30, f.fallbacks
+    assert f.fallbacks["uncertified"] + f.fallbacks["solver"] + f.fallbacks["irregular"] + fused >= 140
 
 
 @pytest.mark.parametrize("backend", NATIVE)
@@ -310,11 +432,20 @@ def test_infeasible_rows_reach_the_relax_policy_as_on_the_general_path(backend):
             assert s1 == s2
             continue
         assert s1.status is s2.status, (s1.status, s2.status)
-        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=1e-6)
+        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=_agree(sh), rtol=_agree(sh))
         relaxed += s1.status is Status.RELAXED
         if s1.status is Status.RELAXED:
             assert s1.message != "fused"  # the relaxed QP is the general path's
     assert relaxed >= 3 and sh._fused.fallbacks["solver"] + sh._fused.fallbacks["uncertified"] >= relaxed
+
+
+def _agree(sh):
+    """How far two certified answers of the same QP may differ: DAQP's are exact (1e-6 is
+    generous); OSQP's compiled route stops ADMM at its stated tolerance, unpolished where a bound
+    or a second row is involved, so 100 times it, as the first test of this file (a certified
+    answer of a nearly degenerate active set, a row almost parallel to a bound, lies about 1e-4
+    from the exact one)."""
+    return 1e-6 if sh.backend_name == "daqp_native" else 100 * sh.tolerance
 
 
 def _fields(c, want):
@@ -393,5 +524,41 @@ def test_many_native_rows_read_the_active_flags_instead_of_the_code(backend):
             names = [sh.row_names[j] for j in want.active]
             names += [f"u_min[{i}]" for i in want.active_lower] + [f"u_max[{i}]" for i in want.active_upper]
             assert list(s1.active_rows) == names
-        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=1e-6)
+        np.testing.assert_allclose(s1.u_b, s2.u_b, atol=_agree(sh), rtol=_agree(sh))
     assert fused >= 10, fused
+
+
+@pytest.mark.skipif(not {"daqp_native", "osqp_native"} <= set(NATIVE), reason="needs daqp and osqp")
+@pytest.mark.parametrize("kind", ["soft_l2", "soft_l1_two_rows"])
+def test_osqp_soft_rows_scaled_twice_certified_in_the_rows_own_units(kind):
+    """OSQP's soft route composes the slack column in its equilibrated row's units (slack) with
+    the rows' and bounds' division by their norms in P's inverse (osqp): the certificate undoes
+    OSQP's y-scaling and maps the slack back (``x c``, bound multiplier ``/ c``). The answer and
+    multipliers it judged (:meth:`FusedNativeQP.output`) are DAQP's (no metric scaling, an active
+    set: exact) in the rows' own units, on steps whose row scales ``c`` are far from 1, and satisfy
+    stationarity ``P x + q + G' z + z_box = 0`` computed here by hand in those units."""
+    sh_o, _ref, argf = make(kind, "osqp_native")
+    sh_d, _ref_d, _ = make(kind, "daqp_native")
+    fo, fd = sh_o._fused, sh_d._fused
+    assert fo.osqp_settings.get("rho") == 2.0 and fo.certificate is not None
+    k, rr = fo.k, fo.r
+    compared, far, bound_mult, relaxed = 0, 0, 0, 0
+    for a in argf(np.random.default_rng(7), 60):
+        s1, s2 = sh_o.step(*a), sh_d.step(*a)
+        if s1.message != "fused" or s2.message != "fused":
+            continue
+        o1, o2 = np.array(fo.output()[: 2 * k + rr]), np.array(fd.output()[: 2 * k + rr])
+        scale = max(1.0, float(np.abs(o2).max()))
+        assert np.abs(o1 - o2).max() <= 100 * sh_o.tolerance * scale, (o1, o2)
+        x, z, zb = o1[:k], o1[k : k + rr], o1[k + rr :]  # stationarity in the rows' own units, by hand
+        at = 2 * k + rr
+        G = fo.cert_in[at : at + rr * k].reshape(rr, k)
+        q = fo.cert_in[at + rr * k + rr : at + rr * k + rr + k]
+        res = np.array(fo.P_list) @ x + q + G.T @ z + zb
+        assert np.abs(res).max() <= 100 * sh_o.tolerance * scale, res
+        bound_mult += float(np.abs(zb[fo.m :]).max()) > 1e-3  # l1: a zero slack's bound holds
+        relaxed += float(x[fo.m :].max()) > 1e-3  # l2: a slack taken
+        compared += 1
+        far += bool(np.any(np.abs(np.log10(fo._soft_sc)) > 0.5))
+    assert compared >= 30 and far >= 10, (compared, far)
+    assert (bound_mult if kind == "soft_l1_two_rows" else relaxed) >= 10, (bound_mult, relaxed)
