@@ -18,8 +18,10 @@ the rest of the same step: one SX Function, built once from the same row express
 
 and ``Function.buffer()`` binds its outputs to the very numpy arrays the solver reads: DAQP's
 ``A`` (row-major), ``bupper = [u_b upper bounds; b_hat]`` and ``blower``; OSQP's ``A`` values in
-its CSC order (the dense pattern of ``[G; I]``), ``l`` and ``u``. A step is one ``struct`` pack,
-one trigger, the solver's own update and solve, and one unpack. Nothing is rebuilt per step.
+its CSC order (the dense pattern of ``[G; I]``), ``l`` and ``u``, each row scaled for ADMM (below).
+A step is one ``struct`` pack, one trigger, the solver's own update and solve, and one unpack.
+Nothing is rebuilt per step; OSQP's workspace is set up with the shield (about 1 ms, on
+placeholder data of the steps' structure), DAQP's at the first step.
 
 The answer is judged by the same certificate as the CasADi fused step's, at ten times the
 backend's tolerance. One hard row without limits: the output tuple has the layout
@@ -32,9 +34,11 @@ runs the compiled certificate itself (:mod:`hcbf_qp.certificate_graph`, the verd
 columns included), ``h``, ``q`` (twice: the certificate's two symbols) and the bounds straight into
 it, ``P`` and the tolerance are written once, and a step copies the solver's ``x`` and its
 multipliers, each in one slice in the solver's own order (DAQP's ``lam = [bounds; rows]``,
-permuted inside the Function; OSQP's ``y = [rows; bounds]`` divided by the objective's scale, a
-power of two). No list is built for it; the verdict reads the certificate's ``ok`` and its
-active-set code, as :func:`~hcbf_qp.shield.verdict.fused_rows` reads the in-graph certificate.
+permuted inside the Function; OSQP's ``y = [rows; bounds]``, multiplied inside the Function by
+the factors that undo the ADMM scaling below, written there by the rows Function, and by the
+inverse of the objective's scale, a power of two). No list is built for it; the verdict reads
+the certificate's ``ok`` and its active-set code, as :func:`~hcbf_qp.shield.verdict.fused_rows`
+reads the in-graph certificate.
 The multipliers are the solvers' own, with CasADi's sign convention (positive at an upper bound).
 
 Anything else takes the general path (rows in Python, the backend's kernel, the certificate and
@@ -47,20 +51,42 @@ the policies), which reports it, and is counted in :attr:`FusedNativeQP.fallback
   step again through the backend's kernel and maps its status;
 * ``"uncertified"`` (counted by the verdict): the certificate refused the answer.
 
-The solver keeps its workspace between steps: DAQP starts from the previous active set; OSQP
-runs with the backend's settings (``eps 1e-9``, polishing, a cold start, ``rho`` adapted every 25
-iterations: :data:`hcbf_qp.solvers.osqp_native.DEFAULT_OPTIONS`, and docs/speed-native.md for
-what each setting buys), except on a shield of hard rows only (no soft row, ``W / w_max`` with
-smallest eigenvalue at least :data:`SCALING_OFF_MIN_EIG`), where, for the settings the user did
-not set, :data:`HARD_ROW_OSQP_SETTINGS` apply: no Ruiz scaling (the rows are already
-equilibrated and the weight normalised, ``P = 2 W / w_max``; scaling would cost a rescale on every
-new row, about 1.4 us of a step), and ADMM to ``osqp_native``'s stated tolerance, 1e-6, checked
-every 5 iterations, then OSQP's polishing, which solves the active set's KKT system: exact
-answers (100 % to 1e-12 on the one-row QP's random states and trajectory, 2 us less per step than
-``eps 1e-9`` with a check every 25). An answer polishing does not make exact is refused by the
-certificate and solved again on the general path with the backend's own settings. Soft rows (an
-l1 slack's penalty beside ``P = 2``) keep the backend's: there the scaling is what makes ADMM
-converge.
+The solver keeps its workspace between steps: DAQP starts from the previous active set. OSQP
+runs with the backend's settings (``eps 1e-9``, Ruiz scaling, polishing, a cold start, ``rho``
+adapted every 25 iterations: :data:`hcbf_qp.solvers.osqp_native.DEFAULT_OPTIONS`) only where the
+weight is ill-conditioned (``W / w_max`` with smallest eigenvalue below
+:data:`SCALING_OFF_MIN_EIG`). Everywhere else the route scales OSQP's constraints and sets, for
+every setting the user did not set, the settings of its shape (docs/speed-native.md measures each):
+
+* **Unit curvature.** ADMM's speed on a constraint :math:`A_j x \le u_j` depends on
+  :math:`\rho\, A_j P^{-1} A_j^\top`. Each row is divided by its norm in ``P``'s inverse,
+  :math:`n_j = \sqrt{2 A_j H^{-1} A_j^\top}` (a symbol of the graph; ``H = P``, ``2 W / w_max`` and
+  the slack weights; an l1 slack's column does not count: its cost is linear), so that every row
+  has curvature 1/2 whatever the state (the max-norm equilibration leaves :math:`|a|` anywhere
+  in ``(0, sqrt(m)]``: far-violated rows had tiny ones, and took thousands of iterations), each
+  bound (identity row) likewise by :math:`\sqrt{2 H^{-1}_{ii}}`; OSQP's ``y`` is multiplied back by
+  ``1 / n_j``. A scaled bound of OSQP's infinity or more makes the step irregular.
+* **One hard row without limits** (:data:`ONE_ROW_OSQP_SETTINGS`): ``rho = 2`` fixed, no
+  over-relaxation: ``rho`` times the curvature is 1, ADMM's dual step is exact, and an active row
+  converges at iteration 2 (an inactive one at 1: the cold start ``u_b = 0`` is its answer), with
+  a check every iteration; ``sigma = 1e-12`` (the weight is definite), so the unpolished answer is
+  exact to about ``sigma / 4`` relative: no polishing (which costs 2 us and prints a note for
+  every inactive row). No Ruiz scaling (a rescale per new row).
+* **Limits or several hard rows** (:data:`HARD_ROW_OSQP_SETTINGS`), and **l1-soft rows** (with
+  every row and bound at 1/2): the ``r`` rows share the curvature 1/2 (each ``1/(2r)``:
+  :data:`SHARE_ROW_CURVATURE`), each bound has 1/8 (:data:`BOUND_SCALE`), ``rho = 2``,
+  over-relaxation 1.6, a check every 5 iterations, ADMM to ``osqp_native``'s stated tolerance
+  1e-6, unpolished (polishing, 2-4 us, makes every answer exact; unpolished a minority is exact
+  to 1e-12, all are certified). ``rho`` is adapted every 50 iterations, for the few states that
+  take that long (rows that coincide: a fixed ``rho`` does not settle them), and set back to 2
+  after such a step (OSQP keeps an adapted ``rho``; a step's answer must not depend on the steps
+  before it).
+* **l2-soft rows** (:data:`SOFT_ROW_OSQP_SETTINGS`): as the previous, without over-relaxation.
+
+An answer ADMM leaves short of the certificate (ten times 1e-6 on the equilibrated rows) is
+refused, and a state it does not settle within the route's ``max_iter`` (100 for one row, 1000
+otherwise) is handed on; both are solved again on the general path with the backend's own
+settings (counted).
 """
 
 from __future__ import annotations
@@ -81,8 +107,8 @@ from .fused_rows import FusedRowsQP, _quiet, coded_names, flagged_names, fusable
 from .shield.assemble import L1_REG, slack_penalty
 from .solvers.base import DISCARD
 
-__all__ = ["HARD_ROW_OSQP_SETTINGS", "NATIVE_BACKENDS", "SCALING_OFF_MIN_EIG", "FusedNativeQP",
-           "native_fusable"]
+__all__ = ["HARD_ROW_OSQP_SETTINGS", "NATIVE_BACKENDS", "ONE_ROW_OSQP_SETTINGS", "SCALING_OFF_MIN_EIG",
+           "SOFT_ROW_OSQP_SETTINGS", "FusedNativeQP", "native_fusable"]
 
 NATIVE_BACKENDS: tuple[str, ...] = ("daqp_native", "osqp_native")
 """The backends whose shields take :class:`FusedNativeQP`."""
@@ -92,10 +118,41 @@ SCALING_OFF_MIN_EIG = 1e-3
 :data:`HARD_ROW_OSQP_SETTINGS` for a shield of hard rows (a worse-conditioned weight keeps the
 backend's)."""
 
-HARD_ROW_OSQP_SETTINGS: dict[str, Any] = {"scaling": 0, "eps_abs": 1e-6, "eps_rel": 1e-6,
-                                          "check_termination": 5}
-"""OSQP's settings on the compiled route of a shield of hard rows (module notes): no Ruiz scaling,
-ADMM to ``osqp_native``'s stated tolerance and checked every 5 iterations, then polishing."""
+BOUND_SCALE = 2.0
+"""On the compiled OSQP route with bounds or several rows, each bound row is divided by this
+times its norm in P's inverse (curvature 1/8, against the rows' 1/2 in total): measured, half the
+ADMM iterations of unit bounds on the limits kinds (docs/speed-native.md)."""
+
+SHARE_ROW_CURVATURE = True
+r"""On the same routes, whether ``r`` rows share the curvature 1/2 (each ``1/(2r)``, the rows divided
+by :math:`\sqrt r` more) rather than each having 1/2: measured, fewer iterations on two rows.
+``BOUND_SCALE = 1`` and ``False`` here give every constraint the one row's 1/2 (what
+``benchmarks/bench_solvers.py --osqp-anatomy`` compares)."""
+
+_UNIT_CURVATURE: dict[str, Any] = {"scaling": 0, "rho": 2.0, "adaptive_rho": 0, "sigma": 1e-12,
+                                   "eps_abs": 1e-6, "eps_rel": 1e-6, "polishing": False}
+
+ONE_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.0, "check_termination": 1,
+                                         "max_iter": 100}
+"""OSQP's settings on the compiled route of one hard row without limits (module notes): the row
+scaled to unit curvature, no Ruiz scaling, ``rho = 2`` fixed, no over-relaxation, ``sigma`` 1e-12,
+a check every iteration: an inactive row stops at iteration 1, an active one at 2, exact to
+about ``sigma / 4`` relative without polishing; at most 100 iterations (then the general path)."""
+
+HARD_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.6, "check_termination": 5,
+                                          "adaptive_rho": 1, "adaptive_rho_interval": 50, "max_iter": 1000}
+"""OSQP's settings on the compiled route of hard rows with limits or of several hard rows: as
+:data:`ONE_ROW_OSQP_SETTINGS`, with OSQP's over-relaxation 1.6 and a check every 5 iterations,
+ADMM to ``osqp_native``'s stated tolerance 1e-6, not polished; ``rho`` adapted every 50
+iterations (a state that takes that long: rows that coincide, many near-parallel rows; most
+states stop before, at the fixed ``rho = 2``), and set back to 2 after such a step; at most 1000
+iterations, then the general path (module notes)."""
+
+SOFT_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.0, "check_termination": 5,
+                                          "adaptive_rho": 1, "adaptive_rho_interval": 50, "max_iter": 1000}
+"""OSQP's settings on the compiled route of a shield with l2-soft rows: as
+:data:`HARD_ROW_OSQP_SETTINGS` without over-relaxation (l1-soft rows take
+:data:`HARD_ROW_OSQP_SETTINGS`, their curvature measured on the inputs only: module notes)."""
 
 _perf = time.perf_counter
 _isfinite = math.isfinite
@@ -245,10 +302,12 @@ class FusedNativeQP:
         self._H = H.copy()  # the solver's (slack diagonal per step), H the certificate's
         self.osqp_settings: dict[str, Any] = {}
         """OSQP only: the settings this route sets in place of the backend's (module notes)."""
-        if self.solver == "osqp" and not ns and float(np.linalg.eigvalsh(lay.Wn)[0]) >= SCALING_OFF_MIN_EIG:
+        tuned = (_route_settings(rr, lim is not None, ns, sh.slack_kind == "l1", lay.Wn)
+                 if self.solver == "osqp" else {})
+        if tuned:
             from .solvers.osqp_native import DEFAULT_OPTIONS as _OSQP_DEFAULTS
 
-            for key, v in HARD_ROW_OSQP_SETTINGS.items():  # unless the user set them
+            for key, v in tuned.items():  # unless the user set them
                 if self._options.get(key, _OSQP_DEFAULTS.get(key)) == _OSQP_DEFAULTS.get(key):
                     self._options[key] = v
                     self.osqp_settings[key] = v
@@ -263,20 +322,48 @@ class FusedNativeQP:
                     ca.vertcat(*lbx, *([-ca.inf] * rr)), ca.vertcat(*g), rest]
             sizes = [rr * k, k + rr, k + rr, k, rest.numel()]
         else:
-            # OSQP: A's values column by column in the dense pattern of [G; I] (I with bounds only);
-            # l = [-inf; lbx], u = [b_hat; ubx], clamped to OSQP's infinity
+            # OSQP: each row (a bound's too) divided by its norm in P's inverse, so that every
+            # constraint has the curvature A_j P^-1 A_j' = 1/2 (module notes: with rho = 2 and
+            # alpha = 1 ADMM then solves one active row in two iterations); A's values column by
+            # column in the dense pattern of [G; I] (I with bounds only); l = [-inf; lbx],
+            # u = [b_hat; ubx], clamped to OSQP's infinity; y_scale turns OSQP's multipliers back
+            # into the equilibrated rows' (and unit bounds')
+            # (a soft row's slack column is in its equilibrated row's units, A's -1, its penalty
+            # rho c^2 (l2): the rows' norms are those in the rows' own units, A_c's -1/c with H's
+            # rho, the same numbers; a slack's bound row, on sigma' = sigma / c, is scaled as its
+            # own-units row sigma >= 0 (its norm divided by c): with the bound's norm 1 in the
+            # equilibrated units instead, l1-soft rows stopped up to 1e-4 off the exact answer)
+            n_metric = m if sh.slack_kind == "l1" and ns > 0 else k
+            norms, bounds_norm = _metric_norms(A_c, H, n_metric) if tuned else ([1.0] * rr, [1.0] * k)
+            if tuned and ns:  # the bound sigma' >= 0 is c sigma' = sigma >= 0 in the rows' own units
+                bounds_norm = bounds_norm[:m] + [bn / scs[j] for bn, j in zip(bounds_norm[m:], soft_idx)]
+            l1 = sh.slack_kind == "l1" and ns > 0
+            if tuned and (rr > 1 or self.with_bounds) and not l1:  # module notes: measured iterations
+                share = math.sqrt(rr) if SHARE_ROW_CURVATURE else 1.0
+                norms = [nj * share for nj in norms]  # the rows' curvatures sum to 1/2
+                bounds_norm = [c * BOUND_SCALE for c in bounds_norm]  # each bound's curvature 1/8
+            big = _OSQP_INF
+            ho = [bh[j] / norms[j] for j in range(rr)]
+            for j in range(rr):
+                regular = regular * (ca.fabs(ho[j]) < big)  # a huge scaled bound: the general path
+            flag = ca.if_else(regular, 1.0, -1.0)
+            rest = ca.vertcat(*flat_ah, *bh, *[1.0 / sc for sc in scs], *flat_a, *rows_b,
+                              *[scs[j] for j in soft_idx], *[p for p, _ in soft_pen], flag)
             ax: list[Any] = []
             for i in range(k):
-                ax += [A[j][i] for j in range(rr)]
+                ax += [A[j][i] / norms[j] for j in range(rr)]
                 if self.with_bounds:
-                    ax.append(1.0)
-            big = _OSQP_INF
-            lo = [-big] * rr + ([ca.fmax(v, -big) if not _is_inf(v) else -big for v in lbx]
-                                if self.with_bounds else [])
-            hi = list(bh) + ([ca.fmin(v, big) if not _is_inf(v) else big for v in ubx]
-                             if self.with_bounds else [])
-            outs = [ca.vertcat(*ax), ca.vertcat(*hi), ca.vertcat(*lo), ca.vertcat(*g), rest]
-            sizes = [len(ax), len(hi), len(lo), k, rest.numel()]
+                    ax.append(1.0 / bounds_norm[i])
+            lo: list[Any] = [-big] * rr
+            hi: list[Any] = list(ho)
+            y_scale: list[Any] = [1.0 / nj for nj in norms]
+            if self.with_bounds:
+                lo += [ca.fmax(v / c, -big) if not _is_inf(v) else -big for v, c in zip(lbx, bounds_norm)]
+                hi += [ca.fmin(v / c, big) if not _is_inf(v) else big for v, c in zip(ubx, bounds_norm)]
+                y_scale += [1.0 / c for c in bounds_norm]
+            outs = [ca.vertcat(*ax), ca.vertcat(*hi), ca.vertcat(*lo), ca.vertcat(*g), rest,
+                    ca.vertcat(*y_scale)]
+            sizes = [len(ax), len(hi), len(lo), k, rest.numel(), len(y_scale)]
         self.one_row_certificate = rr == 1 and ns == 0 and lim is None
         """Whether the step is one hard row without limits (the verdict's one-row certificate in
         Python); otherwise the compiled certificate runs in the step (:attr:`certificate`)."""
@@ -305,9 +392,10 @@ class FusedNativeQP:
             upper = [lim is not None and i < m and math.isfinite(lim.upper[i]) for i in range(k)]
             box = lim is not None or ns > 0
             self.tol = float(sh._tol)
+            ny = rr + (k if self.with_bounds else 0)  # OSQP's y = [rows; bounds (with bounds only)]
             with _quiet(bool(getattr(be, "quiet_setup", True))):
                 self.certificate = _native_certificate(self.P_list, rr, lower, upper, box, self.solver, ns,
-                                                       f"{sh.name}_fused_native_cert")
+                                                       f"{sh.name}_fused_native_cert", ny)
                 cbuf, ctrig = self.certificate.buffer()
             self.cert_in = np.zeros(self.certificate.nnz_in(0))
             self.cert_out = np.zeros(self.certificate.nnz_out(0))
@@ -315,16 +403,25 @@ class FusedNativeQP:
             n_rows = rr * k + rr + 4 * k + ns
             self._cert_rows = self.cert_in[at : at + n_rows]  # a view: the rows Function writes here
             self.cert_in[at + n_rows : at + n_rows + k * k] = H.ravel()
-            self.cert_in[-1] = self.tol
+            self.cert_in[at + n_rows + k * k] = self.tol
             buf.set_res(len(outs) - 1, memoryview(self._cert_rows))  # type: ignore[call-arg, arg-type]
+            if self.solver == "osqp":  # the rows Function writes y's scales into the certificate's input
+                end = at + n_rows + k * k + 1
+                self._cert_ys = self.cert_in[end : end + ny]
+                buf.set_res(5, memoryview(self._cert_ys))  # type: ignore[call-arg, arg-type]
+                self.cert_in[-1] = 1.0  # 1 / the objective's scale
             cbuf.set_arg(0, memoryview(self.cert_in))  # type: ignore[call-arg, arg-type]
             cbuf.set_res(0, memoryview(self.cert_out))  # type: ignore[call-arg, arg-type]
             self._cbuf = cbuf
             self._cert_run = ctrig
-            self._cert_x = self.cert_in[:k]
+            self._cert_x_in = self.cert_in[:k]  # where the solver's x is written
+            self._cert_x = self._cert_x_in  # the answer the certificate judged (the verdict reads it)
+            if self.solver == "osqp":  # OSQP's x projected onto the bounds by the certificate Function
+                self._cert_x = np.zeros(k)
+                cbuf.set_res(1, memoryview(self._cert_x))  # type: ignore[call-arg, arg-type]
             self._cert_z = self.cert_in[k:at]  # DAQP: lam = [bounds; rows]; OSQP: y = [rows; bounds]
             self._cert_y = self.cert_in[k : k + rr + (k if self.with_bounds else 0)]
-            self._cert_xs = self.cert_in[m:k]  # the slack columns
+            self._cert_xs = self._cert_x[m:k]  # the slack columns
             self._code_exact = rr + 2 * k <= 52
             self._cert_head = struct.Struct(f"{len(CERT_OUT)}d").unpack_from
             self._cert_mv = memoryview(self.cert_out)  # type: ignore[arg-type]
@@ -332,7 +429,8 @@ class FusedNativeQP:
             self._active: dict[float, tuple[str, ...]] = {}
         self._buf = buf  # keeps the raw pointers alive with the arrays
         self._run = trig
-        self._A, self._u, self._l, self._q, self._rest = arrays
+        self._A, self._u, self._l, self._q, self._rest = arrays[:5]
+        self._ys = arrays[5] if self.solver == "osqp" else np.zeros(0)  # OSQP's y to the rows'
         self._A2 = self._A.reshape(rr, k) if self.solver == "daqp" else self._A  # a view: same memory
         self._pack = struct.Struct(f"{n_in}d").pack_into
         self._unpack = struct.Struct(f"{self._rest.size}d").unpack_from
@@ -358,6 +456,7 @@ class FusedNativeQP:
         self._l_arg = self._l if self.with_bounds else None
         self._zeros_k = (0.0,) * k
         self._sigma = 1.0
+        self._rho = float(self._options.get("rho", 0.1))  # OSQP's rho at the objective's unit scale
         self._mp = float(np.abs(H).max())  # the objective's scale: its slacks in their rows' own units
         self.setups = 0
         self.last_time = 0.0
@@ -379,6 +478,9 @@ class FusedNativeQP:
 
             self._solved = next(c for c, nm in osqp_status_names().items() if nm == "OSQP_SOLVED")
             self._fast = bool(getattr(be, "fast_path", True))
+            self._polishes = bool(self._options.get("polishing", True))
+            self._resets_rho = "rho" in self.osqp_settings and bool(self._options.get("adaptive_rho", 1))
+            self._setup_early(lbx, ubx)
 
     # -- the workspaces ----------------------------------------------------------------
 
@@ -402,7 +504,7 @@ class FusedNativeQP:
 
         k, rr = self.k, self.r
         sigma = self._sigma_now()
-        self._sigma = sigma
+        self._set_sigma(sigma)
         rows, cols = [], []
         for j in range(k):
             for i in range(j + 1):
@@ -425,13 +527,52 @@ class FusedNativeQP:
                            shape=(mrows, k))
         self._qs = self._q * sigma
         solver = osqp.OSQP()
-        solver.setup(P=P, q=self._qs.copy(), A=A, l=self._l.copy(), u=self._u.copy(), **self._options)
-        raw = getattr(solver, "_solver", None)
+        options = dict(self._options)
+        if "rho" in self.osqp_settings:  # the curvature of the scaled rows is 1/2 of P's scale
+            options["rho"] = self._rho * sigma
+        solver.setup(P=P, q=self._qs.copy(), A=A, l=self._l.copy(), u=self._u.copy(), **options)
+        raw: Any = getattr(solver, "_solver", None)
         self._raw = raw if self._fast and all(
-            hasattr(raw, nm) for nm in ("update_data_vec", "update_data_mat", "solve", "info", "solution")
+            hasattr(raw, nm) for nm in ("update_data_vec", "update_data_mat", "update_rho", "solve", "info",
+                                        "solution")
         ) else None
+        if self._raw is not None:
+            self._info = raw.info  # views of OSQP's own structs: read after every solve
+            self._sol = raw.solution
         self._ws = solver
         self.setups += 1
+
+    def _setup_early(self, lbx: list[Any], ubx: list[Any]) -> None:
+        """OSQP's workspace set up with the shield (about 1 ms), not at its first step.
+
+        The data are placeholders of the steps' structure (the dense pattern of ``A`` with zero
+        values, each constraint of the kind it will be: a row one-sided, a bound finite where its
+        limit is, ``q`` the constant objective); the first step overwrites them like any other.
+        Where the set-up fails, the first step sets up again (and the general path reports a
+        failure there).
+        """
+        rr, big = self.r, _OSQP_INF
+        self._u[:rr] = 0.0
+        self._l[:rr] = -big
+        if self.with_bounds:
+            self._l[rr:] = [-big if _is_inf(v) else (0.0 if self.k > self.m and i >= self.m else -1.0)
+                            for i, v in enumerate(lbx)]
+            self._u[rr:] = [big if _is_inf(v) else 1.0 for v in ubx]
+        self._q[:] = self.q_const
+        saved = sys.stdout
+        sys.stdout = DISCARD  # type: ignore[assignment]
+        try:
+            self._setup_osqp()
+        except Exception:  # the first step sets up again (and reports)
+            self._ws = self._raw = None
+        finally:
+            sys.stdout = saved
+
+    def _set_sigma(self, sigma: float) -> None:
+        """The objective's scale, and its inverse where the certificate reads it (OSQP's y / sigma)."""
+        self._sigma = sigma
+        if self.certificate is not None:
+            self.cert_in[-1] = 1.0 / sigma
 
     def _sigma_now(self) -> float:
         """OSQP's objective scale, from the objective with its slacks in their rows' own units.
@@ -500,8 +641,8 @@ class FusedNativeQP:
             for i, v in enumerate(self._soft_hd.tolist(), self.m):
                 H[i, i] = v
         out = self._daqp() if self.solver == "daqp" else self._osqp()
-        self.last_time = _perf() - t0
         if out is None:
+            self.last_time = _perf() - t0
             fb["solver"] += 1
             return None
         if self.certificate is None:  # one hard row: certified by the verdict in Python
@@ -510,7 +651,7 @@ class FusedNativeQP:
         self._cert_run()  # the solver's x and multipliers are in cert_in, the rows were written there
         self.last_time = _perf() - t0
         head: tuple[float, ...] = self._cert_head(self._cert_mv)
-        if head[0] != 1.0 and not _isfinite(sum(self._cert_x.tolist())):
+        if head[0] != 1.0 and not _isfinite(sum(self._cert_x_in.tolist())):
             fb["solver"] += 1  # no finite answer: the solver's failure, not the certificate's refusal
             return None
         return head + self._own(self._rest_mv, self._own_at)
@@ -541,10 +682,13 @@ class FusedNativeQP:
         """
         k, rr = self.k, self.r
         ci = self.cert_in.tolist()
+        ci[:k] = self._cert_x.tolist()  # OSQP's x as projected onto the bounds
         if self.solver == "daqp":
             lam_a, lam_x = ci[2 * k : 2 * k + rr], ci[k : 2 * k]
-        else:
-            lam_a, lam_x = ci[k : k + rr], ci[k + rr : 2 * k + rr]
+        else:  # OSQP's y, scaled back (_native_certificate)
+            ny = self._cert_ys.size
+            y = (self._cert_y * self._cert_ys * ci[-1]).tolist() + [0.0] * (rr + k - ny)
+            lam_a, lam_x = y[:rr], y[rr:]
         x = ci[:k]
         for col, c in enumerate(self._soft_sc.tolist(), self.m):  # the slacks in their rows' own units
             x[col] *= c
@@ -569,7 +713,7 @@ class FusedNativeQP:
         if exitflag != 1 and exitflag != 2:
             return None
         if self.certificate is not None:  # into the certificate's input: x, then lam = [bounds; rows]
-            self._cert_x[:] = xa
+            self._cert_x_in[:] = xa
             self._cert_z[:] = info["lam"]
             return ()
         xl = xa.tolist()
@@ -581,15 +725,18 @@ class FusedNativeQP:
 
     def _osqp(self) -> tuple[float, ...] | None:
         saved = sys.stdout
-        sys.stdout = DISCARD  # type: ignore[assignment]  # OSQP's polishing note
+        quiet = self._polishes or self._ws is None
+        if quiet:  # OSQP prints only its polishing note (and nothing at setup with verbose off)
+            sys.stdout = DISCARD  # type: ignore[assignment]
         try:
             raw = self._raw
             if self._ws is None:
                 self._setup_osqp()
                 raw = self._raw
             elif raw is not None and not self._moves:
-                if (raw.update_data_vec(q=None, l=self._l_arg, u=self._u)
-                        or raw.update_data_mat(P_x=None, P_i=None, A_x=self._A, A_i=None)):
+                # positional: pybind11's keyword matching costs about 0.3 us a call
+                if (raw.update_data_vec(None, self._l_arg, self._u)
+                        or raw.update_data_mat(None, None, self._A, None)):
                     self._ws = None  # OSQP refused the data (its nonzero flag): set up afresh next time
                     return None
             elif self._osqp_update(raw):
@@ -597,35 +744,35 @@ class FusedNativeQP:
                 return None
             if raw is not None:
                 raw.solve()
-                status = raw.info.status_val
-                sol = raw.solution
+                info = self._info  # the wrappers of OSQP's own info and solution, kept
+                status = info.status_val
+                sol = self._sol
                 xa, y = sol.x, sol.y
+                if self._resets_rho and info.rho_updates:  # OSQP keeps an adapted rho: ours again
+                    raw.update_rho(self._rho * self._sigma)
             else:
                 res = self._ws.solve(raise_error=False)
                 status = res.info.status_val
                 xa, y = res.x, res.y
+                if self._resets_rho and res.info.rho_updates:
+                    self._ws.update_settings(rho=self._rho * self._sigma)
         except Exception:  # the general path reports it
             self._ws = None
             return None
         finally:
-            sys.stdout = saved
+            if quiet:
+                sys.stdout = saved
         if status != self._solved:
             return None
         if self.certificate is not None:  # into the certificate's input: x, then y = [rows; bounds]
-            self._cert_x[:] = xa
-            if self._sigma == 1.0:
-                self._cert_y[:] = y
-            else:
-                np.divide(y, self._sigma, out=self._cert_y)
+            self._cert_x_in[:] = xa
+            self._cert_y[:] = y  # as OSQP gives it: the certificate scales it (_native_certificate)
             return ()
         xl = xa.tolist()
         if not _isfinite(sum(xl)):
             return None
-        s = self._sigma
-        yl = y.tolist() if s == 1.0 else (y / s).tolist()
-        if self.with_bounds:
-            return (*xl, *yl)  # y = [rows; bounds]: lam_a then lam_x
-        return (*xl, *yl, *self._zeros_k)
+        lam = y.tolist()[0] * self._ys.tolist()[0] / self._sigma
+        return (*xl, lam, *self._zeros_k)
 
     def _osqp_update(self, raw: Any) -> bool:
         """The update of the reference objective (its ``q`` and scale) or of OSQP's public API.
@@ -634,10 +781,12 @@ class FusedNativeQP:
         """
         Px = None
         q = None
+        rescaled = False  # the objective's scale moved (then OSQP's rho with it)
         if self.reference:
             sigma = self._sigma_now()
             if sigma != self._sigma:
-                self._sigma = sigma
+                rescaled = True
+                self._set_sigma(sigma)
                 self._Px = self._H[self._P_rows, self._P_cols] * sigma
                 Px = self._Px
         if self.soft_idx:  # the slacks' Hessian entries moved with the rows' scales
@@ -649,8 +798,11 @@ class FusedNativeQP:
             np.multiply(self._q, self._sigma, out=self._qs)
             q = self._qs
         if raw is not None:
-            return bool(raw.update_data_vec(q=q, l=self._l_arg, u=self._u)
-                        or raw.update_data_mat(P_x=Px, P_i=None, A_x=self._A, A_i=None))
+            bad = bool(raw.update_data_vec(q, self._l_arg, self._u)
+                       or raw.update_data_mat(Px, None, self._A, None))
+            if rescaled and "rho" in self.osqp_settings and not bad:
+                bad = bool(raw.update_rho(self._rho * self._sigma))  # the curvature scales with P
+            return bad
         kw: dict[str, Any] = {"u": self._u, "Ax": self._A}
         if q is not None:
             kw["q"] = q
@@ -659,39 +811,103 @@ class FusedNativeQP:
         if Px is not None:
             kw["Px"] = Px
         self._ws.update(**kw)
+        if rescaled and "rho" in self.osqp_settings:
+            self._ws.update_settings(rho=self._rho * self._sigma)
         return False
 
 
 def _native_certificate(
     P: list[list[float]], r: int, lower: list[bool], upper: list[bool], box: bool, solver: str, ns: int,
-    name: str,
+    name: str, ny: int = 0,
 ) -> ca.Function:
     r""":func:`~hcbf_qp.certificate_graph.certificate_function` with the multipliers in the solver's order.
 
     The input is the certificate's (``[x, z, z_box, G, h, q, q, lb, ub, P, tol]``) with the
     multipliers as the solver gives them, so that a step copies them in one slice: DAQP's
     ``lam = [bounds (k); rows (r)]``, OSQP's ``y = [rows (r); bounds (k)]`` (the certificate's
-    own order), and the ``ns`` soft rows' scales :math:`c` after ``ub``: the solver's slacks
-    :math:`\sigma'` (in the equilibrated rows' units) are judged as :math:`\sigma = c\sigma'`,
-    their bound multipliers as :math:`z/c`, on the problem in the rows' own units (``G``, ``q``,
-    ``P`` as given). The symbols are only permuted and the slacks mapped: the arithmetic is the
-    certificate's, to the bit.
+    own order; ``ny`` of them), which OSQP solved for rows scaled to unit curvature: its input
+    ends with ``ny`` more entries, the factors that turn ``y`` back into the equilibrated rows'
+    and the bounds' multipliers, and ``1 / sigma`` (the objective's scale), multiplied in before
+    the certificate; and OSQP's ``x`` is projected onto the bounds (ADMM leaves a bound up to its
+    tolerance behind; the projection keeps the input limits exact), a second output, the answer
+    the step reports (the slacks in the solver's units, as ``x``). The ``ns`` soft rows' scales
+    :math:`c` follow ``ub``: the solver's slacks :math:`\sigma'` (in the equilibrated rows' units)
+    are judged as :math:`\sigma = c\sigma'`, their bound multipliers (scaled back first, on
+    OSQP) as :math:`z/c`, on the problem in the rows' own units (``G``, ``q``, ``P`` as given).
+    Otherwise the symbols are only permuted: the arithmetic is the certificate's, to the bit.
     """
     k = len(P)
     m = k - ns
     inner = certificate_function(P, r, lower, upper, box, name=f"{name}_inner")
     n_in = inner.nnz_in(0)
-    v = ca.SX.sym("v", n_in + ns)
-    at_sc = 2 * k + r + r * k + r + 4 * k  # the scales follow ub
-    sc = v[at_sc : at_sc + ns]
-    x = ca.vertcat(v[:m], v[m:k] * sc) if ns else v[:k]
+    k = len(P)
+    m = k - ns
+    inner = certificate_function(P, r, lower, upper, box, name=f"{name}_inner")
+    n_in = inner.nnz_in(0)
+    at_sc = 2 * k + r + r * k + r + 4 * k  # the soft rows' scales follow ub
     if solver == "daqp":  # lam = [bounds; rows] -> z (rows), z_box (bounds)
+        v = ca.SX.sym("v", n_in + ns)
+        sc = v[at_sc : at_sc + ns]
+        x = ca.vertcat(v[:m], v[m:k] * sc) if ns else v[:k]
         zb = ca.vertcat(v[k : k + m], v[k + m : 2 * k] / sc) if ns else v[k : 2 * k]
-        mult = ca.vertcat(v[2 * k : 2 * k + r], zb)
-    else:  # y = [rows; bounds]
-        mult = ca.vertcat(v[k : k + r + m], v[k + r + m : 2 * k + r] / sc) if ns else v[k : 2 * k + r]
-    w = ca.vertcat(x, mult, v[2 * k + r : at_sc], v[at_sc + ns :])
-    return ca.Function(name, [v], [inner(w)])
+        w = ca.vertcat(x, v[2 * k : 2 * k + r], zb, v[2 * k + r : at_sc], v[at_sc + ns :])
+        return ca.Function(name, [v], [inner(w)])
+    # OSQP: y = [rows; bounds], scaled back to the equilibrated rows' (and bounds') multipliers
+    end = n_in + ns
+    v = ca.SX.sym("v", end + ny + 1)
+    sc = v[at_sc : at_sc + ns]
+    y = v[k : k + ny] * v[end : end + ny] * v[end + ny]
+    lb_at = 2 * k + r + r * k + r + 2 * k  # [x, z, z_box, G, h, q, q,] lb, ub, sc, P, tol
+    xp = ca.fmin(ca.fmax(v[:k], v[lb_at : lb_at + k]), v[lb_at + k : lb_at + 2 * k])
+    x = ca.vertcat(xp[:m], xp[m:k] * sc) if ns else xp
+    if ns:  # soft rows have bounds: ny = r + k
+        y = ca.vertcat(y[: r + m], y[r + m : r + k] / sc)
+    w = ca.vertcat(x, y, v[k + ny : at_sc], v[at_sc + ns : end])
+    return ca.Function(name, [v], [inner(w), xp])
+
+
+def _route_settings(r: int, limits: bool, soft: int, l1: bool, Wn: np.ndarray) -> dict[str, Any]:
+    """The OSQP settings of the compiled route for its shape (module notes), or {} for the backend's."""
+    if float(np.linalg.eigvalsh(Wn)[0]) < SCALING_OFF_MIN_EIG:
+        return {}
+    if soft:
+        return HARD_ROW_OSQP_SETTINGS if l1 else SOFT_ROW_OSQP_SETTINGS
+    return ONE_ROW_OSQP_SETTINGS if r == 1 and not limits else HARD_ROW_OSQP_SETTINGS
+
+
+def _metric_norms(A: list[list[Any]], H: np.ndarray, n_metric: int) -> tuple[list[Any], list[float]]:
+    r"""Each row's and each bound's norm in the objective's inverse, :math:`\sqrt{2 A_j H^{-1} A_j^\top}`.
+
+    Dividing a row by it gives the row the curvature :math:`A_j H^{-1} A_j^\top = 1/2` that
+    ADMM sees (OSQP's :math:`P = H`). Only the first ``n_metric`` columns count (an l1 slack's
+    column, whose tiny quadratic penalty is not its cost, does not; its bound's norm is 1). The
+    rows' norms are symbols (a zero row's is 1), the bounds' (identity rows) numbers. Without an
+    inverse every norm is 1.
+    """
+    k = H.shape[0]
+    Hm = H[:n_metric, :n_metric]
+    try:
+        Hi = np.linalg.inv(Hm)
+        ok = bool(np.all(np.isfinite(Hi))) and float(np.linalg.eigvalsh(Hm)[0]) > 0.0
+    except np.linalg.LinAlgError:
+        ok = False
+    if not ok:
+        return [1.0] * len(A), [1.0] * k
+    Hl = Hi.tolist()
+    norms: list[Any] = []
+    for row in A:
+        n2: Any = 0.0
+        for p in range(n_metric):
+            if isinstance(row[p], float) and row[p] == 0.0:
+                continue
+            acc: Any = 0.0
+            for q in range(n_metric):
+                if Hl[p][q] != 0.0 and not (isinstance(row[q], float) and row[q] == 0.0):
+                    acc = acc + Hl[p][q] * row[q]
+            n2 = n2 + row[p] * acc
+        n2 = 2.0 * n2
+        norms.append(ca.sqrt(ca.if_else(n2 > 0, n2, 1.0)))
+    return norms, [math.sqrt(2.0 * Hl[i][i]) for i in range(n_metric)] + [1.0] * (k - n_metric)
 
 
 def _is_inf(v: Any) -> bool:
