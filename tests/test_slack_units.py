@@ -277,3 +277,36 @@ def test_osqp_fused_soft_rows_after_a_far_row(kind):
             for k, v in s2.slack.items():
                 assert abs(s1.slack[k] - v) <= 100 * sh.tolerance * max(1.0, v)
     assert fused >= 115, (fused, sh._fused.fallbacks)
+
+
+@pytest.mark.skipif("osqp_native" not in AVAILABLE or "daqp_native" not in AVAILABLE,
+                    reason="needs osqp, daqp")
+def test_osqp_kernel_keeps_its_workspace_when_a_soft_rows_scale_moves(monkeypatch):
+    """A soft row's penalty ``rho c^2`` moves with its row's scale ``c``, so the objective's power-of-two
+    scale moves from step to step; the OSQP kernel (the general path) rescales ``q`` and ``P`` in place
+    instead of setting OSQP up again (a set-up per step made the step ~7 x slower), with the same answers."""
+    from hcbf_qp.solvers import osqp_native
+
+    built = []
+
+    class Counting(osqp_native._Workspace):  # type: ignore[misc, name-defined]
+        def __init__(self, *a, **kw):
+            built.append(1)
+            super().__init__(*a, **kw)
+
+    monkeypatch.setattr(osqp_native, "_Workspace", Counting)
+    rho = 0.5
+    sh = Shield([ZeroingBarrier(_disc(), 10.0)], backend="osqp_native", soft={"disc": rho})
+    ref = Shield([ZeroingBarrier(_disc(), 10.0)], backend="daqp_native", soft={"disc": rho})
+    sh._fused = None
+    ref._fused = None
+    scales = set()
+    for d in (3.0, 1.5, 7.0, 1.1, 20.0, 2.5, 0.9, 4.0):  # row scales c = gamma (d^2 - 1) + ..., far apart
+        x = [d, 0.3]
+        sol, want = sh.step(x, UC, PARAMS, RATES), ref.step(x, UC, PARAMS, RATES)
+        assert sol.status is Status.OPTIMAL and want.status is Status.OPTIMAL, (sol.message, want.message)
+        scale = max(1.0, max(map(abs, want.u_b)))
+        np.testing.assert_allclose(sol.u_b, want.u_b, atol=100 * sh.tolerance * scale)
+        scales.add(sh._kernel._sigma)
+    assert len(scales) > 1, "the states should move the objective's scale"
+    assert len(built) == 1, f"{len(built)} OSQP set-ups for one structure"

@@ -419,7 +419,8 @@ class OsqpKernel(_DirectKernel):
 
         Per call: which bounds are finite (the structure) and the objective's scale from ``max|q|``
         (``max|P|`` is kept until ``P`` changes); ``q`` and ``P`` reach OSQP only when they (or the
-        scale) changed, the rows and bounds every call, through views made at setup.
+        scale) changed, the rows and bounds every call, through views made at setup. A new
+        structure sets OSQP up again; a new scale only rewrites ``q`` and ``P``'s values.
         """
         t0 = _perf()
         ws = self._ws
@@ -438,7 +439,7 @@ class OsqpKernel(_DirectKernel):
             sigma = _pow2(mp if mp > mq else mq)
             if sigma < 1.0 and mp > 0.0:  # as prepare: never push P towards underflow
                 sigma = max(sigma, math.ldexp(1.0, -30 - math.frexp(mp)[1]))
-            if ws is None or ws.key[3] != bounds or sigma != self._sigma:
+            if ws is None or ws.key[3] != bounds:
                 from .osqp_native import _Workspace
 
                 ws = None
@@ -463,8 +464,12 @@ class OsqpKernel(_DirectKernel):
                 if bounds:
                     np.maximum(self.lb, -inf, out=l_box)
                     np.minimum(self.ub, inf, out=u_box)
+                # a new objective scale (a soft row's penalty moves with its row's scale, issue 12)
+                # rescales q and P in place: a set-up costs ~0.5 ms, an update ~2 us
+                rescale = sigma != self._sigma
+                self._sigma = sigma
                 q = None
-                if ql != self._q_list:
+                if ql != self._q_list or rescale:
                     self._q_list = ql
                     if sigma == 1.0:
                         ws.q[:] = ql
@@ -472,7 +477,7 @@ class OsqpKernel(_DirectKernel):
                         np.multiply(self.q, sigma, out=ws.q)
                     q = ws.q
                 Px = None
-                if pb != self._P_bytes:
+                if pb != self._P_bytes or rescale:
                     ws.Px[:] = self.P[ws.P_rows, ws.P_cols] * sigma
                     Px = ws.Px
                     self._P_bytes = pb
