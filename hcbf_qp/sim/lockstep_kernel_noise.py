@@ -68,6 +68,24 @@ ZIGGURAT = _tables()
 
 
 @_jit
+def _tail(raw: np.ndarray, i: int, inv_r: float) -> tuple[float, int]:
+    """The tail of numpy's base layer: pairs of words from ``raw[i]`` until ``y + y > x^2``.
+
+    Returns ``(x, next word)``, the excess over ``r`` and where the next normal starts, or
+    ``(0, -1)`` when ``raw`` runs out first (the normal is drawn again from more words).
+    """
+    M = raw.shape[0]
+    while True:
+        if i + 2 > M:
+            return 0.0, -1
+        xx = -inv_r * math.log1p(-((raw[i] >> np.uint64(11)) * _U53))
+        yy = -math.log1p(-((raw[i + 1] >> np.uint64(11)) * _U53))
+        i += 2
+        if yy + yy > xx * xx:
+            return xx, i
+
+
+@_jit
 def ziggurat_fill(
     raw: np.ndarray, out: np.ndarray, k0: int, ki: np.ndarray, wi: np.ndarray, fi: np.ndarray,
     r_tail: float, inv_r: float,
@@ -120,14 +138,9 @@ def ziggurat_fill(
                 out[k] = x
                 break
             if idx == 0:
-                while True:
-                    if i + 2 > M:
-                        return i0, k
-                    xx = -inv_r * math.log1p(-((raw[i] >> np.uint64(11)) * _U53))
-                    yy = -math.log1p(-((raw[i + 1] >> np.uint64(11)) * _U53))
-                    i += 2
-                    if yy + yy > xx * xx:
-                        break
+                xx, i = _tail(raw, i, inv_r)
+                if i < 0:
+                    return i0, k
                 if ((rabs >> np.uint64(8)) & np.uint64(1)) != np.uint64(0):
                     out[k] = -(r_tail + xx)
                 else:
@@ -181,14 +194,9 @@ def ziggurat_skip(
             k += 1
             continue
         if idx == 0:
-            while True:
-                if i + 2 > M:
-                    return i0, k
-                xx = -inv_r * math.log1p(-((raw[i] >> np.uint64(11)) * _U53))
-                yy = -math.log1p(-((raw[i + 1] >> np.uint64(11)) * _U53))
-                i += 2
-                if yy + yy > xx * xx:
-                    break
+            _, i = _tail(raw, i, inv_r)
+            if i < 0:
+                return i0, k
             k += 1
             continue
         if i >= M:
