@@ -28,7 +28,7 @@ __all__ = ["per_state_value", "source_rows"]
 def per_state_value(value: Any, n: int, N: int, dim: int) -> Any:
     """State n's value of a batched parameter (``(N, dim)``, ``(N,)`` for dim 1) or the shared one."""
     arr = np.asarray(value, dtype=float)
-    if arr.ndim == 2 or (arr.ndim == 1 and dim == 1 and arr.shape[0] == N and N != 1):
+    if arr.ndim == 2 or (arr.ndim == 1 and dim == 1 and arr.shape[0] == N):
         row = arr[n]
         return float(row) if row.ndim == 0 else row.tolist()
     if arr.ndim == 0:
@@ -48,7 +48,7 @@ class _Shared:
 def per_state_all(value: Any, N: int, dim: int) -> list[Any] | _Shared:
     """``[per_state_value(value, n, N, dim) for n in range(N)]`` in one conversion, or the shared value."""
     arr = np.asarray(value, dtype=float)
-    if arr.ndim == 2 or (arr.ndim == 1 and dim == 1 and arr.shape[0] == N and N != 1):
+    if arr.ndim == 2 or (arr.ndim == 1 and dim == 1 and arr.shape[0] == N):
         if arr.shape[0] != N:
             return [per_state_value(value, n, N, dim) for n in range(N)]  # its own error, as before
         return arr.tolist()  # rows as lists, or floats for a (N,) array: as _per_state's

@@ -110,7 +110,7 @@ def _column(value: Any, N: int, dim: int) -> np.ndarray:
     """A parameter as ``(N, dim)`` (per state) or ``(1, dim)`` (shared), as the batch reads it.
 
     The batch's rule (``hcbf_qp.batch_rows.per_state_value``): a dimension-1 parameter is a
-    float shared by every state or an ``(N,)`` array (N > 1), one value per state; a vector
+    float shared by every state or an ``(N,)`` array, one value per state (also for N = 1); a vector
     parameter is a ``(dim,)`` vector shared by every state or an ``(N, dim)`` array. Any other
     shape (which the per-state path refuses or reads its own way) raises :class:`_NotVectorised`.
     """
@@ -121,7 +121,7 @@ def _column(value: Any, N: int, dim: int) -> np.ndarray:
     if dim == 1:
         if arr.ndim == 0:
             return arr.reshape(1, 1)
-        if arr.ndim == 1 and arr.shape[0] == N and N != 1:
+        if arr.ndim == 1 and arr.shape[0] == N:  # N = 1 too: (1,) is that state's value
             return arr[:, None]
     elif arr.ndim == 2 and arr.shape == (N, dim):
         return arr

@@ -458,3 +458,27 @@ def test_one_soft_row_alone_is_the_shields_answer(objective):
         assert np.abs(sol.u_b[n] - s.u_b).max() <= 10 * sh.tolerance * max(1.0, np.abs(s.u_b).max())
         assert abs(sol.slack[n, 0] - s.slack.get("clf", 0.0)) <= 1e-7 * max(1.0, s.slack.get("clf", 0.0))
         assert {nm for nm, a in zip(sol.constraint_names, sol.active_rows[n]) if a} == set(s.active_rows)
+
+
+def test_a_one_state_batch_reads_a_scalar_parameters_one_value_as_that_states():
+    """N = 1: a dimension-1 parameter given as an ``(N,)`` array, ``(1,)``, is that state's value, as
+    for any N (it raised ShapeError: the shape was read as a shared vector; the cross-check's
+    ``batch_shield`` route failed on a single case), and the answer is the single step's."""
+    from hcbf_qp.crosscheck import crosscheck
+    from hcbf_qp.formulation import make_formulation, random_contexts
+
+    assert per_state_value(np.array([0.25]), 0, 1, 1) == 0.25
+    assert per_state_value(np.array([0.25, 0.5]), 1, 2, 1) == 0.5
+    form = make_formulation("obstacle")
+    ctxs = random_contexts(form, 1, 0)
+    report = crosscheck(ctxs, formulation=form)
+    assert report.ok, report
+    (_, ctx), = ctxs
+    sh = form.shield()
+    p, r = form.params(ctx)
+    one = BatchShield(sh).step(np.array([ctx.x_a], dtype=float), np.array([ctx.u_c], dtype=float),
+                               {k: np.array([v], dtype=float) for k, v in p.items()},
+                               {k: np.array([v], dtype=float) for k, v in r.items()})
+    ref = sh.step(ctx.x_a, ctx.u_c, p, r)
+    assert one.status[0] is ref.status
+    np.testing.assert_allclose(one.u_b[0], ref.u_b, rtol=0, atol=10 * sh.tolerance)
