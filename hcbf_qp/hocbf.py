@@ -398,7 +398,12 @@ class HighOrderBarrier(FromRecipe, _OneRow):
         ev.run()
         o: list[float] = ev.out.tolist()
         if not _isfinite(sum(o)):
-            bad = next(i for i, v in enumerate(o) if not _isfinite(v))
+            bad = next((i for i, v in enumerate(o) if not _isfinite(v)), None)
+            if bad is None:  # every term finite, together beyond float64 (their sum overflows)
+                raise NumericalRangeError(
+                    f"the terms of high-order barrier {self.name!r}",
+                    "each finite, their sum beyond float64 at this state",
+                )
             r = self.order
             what = (
                 f"psi_{bad}"

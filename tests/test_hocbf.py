@@ -246,3 +246,25 @@ def test_order_arguments_are_validated():
         HighOrderBarrier("h")  # type: ignore[arg-type]
     with pytest.raises(InvalidInputError):
         HighOrderBarrier.from_poles(h, 2.0)  # type: ignore[arg-type]
+
+
+def test_terms_finite_but_overflowing_together_raise_a_typed_error():
+    """Every chain output finite but their sum beyond float64: NumericalRangeError, not StopIteration
+    (the search for the non-finite term found none), on the row and on the fast row values."""
+    from hcbf_qp.errors import NumericalRangeError
+
+    hb = HighOrderBarrier(obstacle(dynamics.double_integrator(2)), [1.0, 2.0])
+    real = hb._ev
+
+    class Huge:  # the compiled chain, its outputs replaced by finite values near float64's limit
+        z = np.zeros_like(real.z)
+        out = np.full_like(real.out, 1.5e308)
+
+        def run(self) -> None:
+            pass
+
+    hb._ev = Huge()
+    with pytest.raises(NumericalRangeError, match="sum beyond float64"):
+        hb.row(X, UC, P, R)
+    with pytest.raises(NumericalRangeError, match="sum beyond float64"):
+        hb.row_values(X, UC, P, R)
