@@ -32,7 +32,7 @@ path (a run whose state leaves the float64 fast path of :func:`hcbf_qp.paper.pro
 at that step with its inputs in ``fb``; the engine computes the law with the scalar function and
 calls the kernel again for it with the answer in ``fbo``). The RMSE's distance to the global
 nearest path point is the hinted one's where the grid proves it global, else measured here
-(:func:`_rmse_d2`: :class:`~hcbf_qp.sim.lockstep_path.GridProject`'s candidates, ``math.atan2``
+(:func:`~hcbf_qp.sim.lockstep_kernel_path._rmse_d2`: :class:`~hcbf_qp.sim.lockstep_path.GridProject`'s candidates, ``math.atan2``
 where ``Path.project`` has ``numpy.arctan2``, so a few ulp from the reference's; it enters only
 the RMSE, a sum over the run).
 
@@ -59,53 +59,14 @@ numba (this module is imported when a cohort runs on the kernel, or the noise fi
 from __future__ import annotations
 
 import math
-import os
 from typing import Any
 
 import numpy as np
 
-# Intel's SVML (vectorised transcendental functions, used by numba when icc_rt is installed) is
-# not bit-equal to the C library: switch it off before numba reads its configuration (the loops
-# here are not vectorised anyway; environment() reports what numba uses).
-os.environ.setdefault("NUMBA_DISABLE_INTEL_SVML", "1")
-
-try:  # numba is optional (the "fast" extra); without it the lockstep engine runs on numpy
-    import numba
-    from numba import njit as _njit
-
-    _prange: Any = numba.prange
-    HAVE_NUMBA = True
-    if not os.environ.get("NUMBA_THREADING_LAYER"):
-        # numba's workqueue, not OpenMP or TBB: on a busy machine (more runnable threads than
-        # cores) GNU OpenMP's parallel regions wait for descheduled team threads and run 2-3
-        # times slower than on one thread, while the workqueue keeps the one-thread speed (see
-        # docs/lockstep.md); it is not thread-safe, so lockstep_threads.launch holds a lock.
-        numba.config.THREADING_LAYER = "workqueue"  # type: ignore[attr-defined]
-except ImportError:  # pragma: no cover - exercised where numba is not installed
-    numba = None  # type: ignore[assignment]
-    _prange = range
-    HAVE_NUMBA = False
+from .lockstep_jit import HAVE_NUMBA, _jit, _jit_parallel, _prange, numba
+from .lockstep_kernel_path import _nearest, _point, _rmse_d2
 
 __all__ = ["HAVE_NUMBA", "advance", "environment", "hypot_arrays", "py_hypot"]
-
-
-def _jit(fn: Any, parallel: bool = False) -> Any:
-    """``numba.njit(cache=True)`` (``cache=False`` where no cache folder is writable); ``fn`` sans numba.
-
-    ``parallel=True``: a ``prange`` loop in ``fn`` runs on numba's threads
-    (:mod:`~hcbf_qp.sim.lockstep_threads` sets how many for a call and guards the threading layer).
-    """
-    if not HAVE_NUMBA:
-        return fn
-    try:
-        return _njit(cache=True, nogil=True, parallel=parallel)(fn)
-    except RuntimeError:  # "cannot cache function ...: no locator available"
-        return _njit(cache=False, nogil=True, parallel=parallel)(fn)
-
-
-def _jit_parallel(fn: Any) -> Any:
-    """:func:`_jit` with ``parallel=True`` (the runs of a ``prange`` loop shared among numba's threads)."""
-    return _jit(fn, parallel=True)
 
 
 def environment() -> dict[str, Any]:
@@ -283,87 +244,6 @@ def py_hypot(x: float, y: float) -> float:
 
 
 @_jit
-def _seg_point(T: np.ndarray, j: int, sig: float) -> tuple[float, float, float, float]:
-    """``path._seg_point`` of packed segment ``j``."""
-    if T[j, 0] == 0.0:
-        return T[j, 1] + sig * T[j, 3], T[j, 2] + sig * T[j, 4], T[j, 3], T[j, 4]
-    psi = T[j, 11] + T[j, 12] * sig / T[j, 10]
-    cps = math.cos(psi)
-    sps = math.sin(psi)
-    return T[j, 8] + T[j, 10] * cps, T[j, 9] + T[j, 10] * sps, -T[j, 12] * sps, T[j, 12] * cps
-
-
-@_jit
-def _seg_nearest(T: np.ndarray, j: int, x: float, y: float) -> tuple[float, float]:
-    """``path._seg_nearest`` of packed segment ``j``: ``(sig, squared distance)``."""
-    L = T[j, 5]
-    if T[j, 0] == 0.0:
-        sig = (x - T[j, 1]) * T[j, 3] + (y - T[j, 2]) * T[j, 4]
-        if sig < 0.0:
-            sig = 0.0
-        elif sig > L:
-            sig = L
-        dx = x - (T[j, 1] + sig * T[j, 3])
-        dy = y - (T[j, 2] + sig * T[j, 4])
-        return sig, dx * dx + dy * dy
-    vx = x - T[j, 8]
-    vy = y - T[j, 9]
-    r = math.sqrt(vx * vx + vy * vy)
-    if r == 0.0:
-        sig = 0.0
-    else:
-        d = (T[j, 12] * (math.atan2(vy, vx) - T[j, 11])) % _TWO_PI
-        sweep = T[j, 13]
-        if d <= sweep:
-            sig = d * T[j, 10]
-        else:
-            sig = L if (d - sweep) < (_TWO_PI - d) else 0.0
-    qx, qy, _, _ = _seg_point(T, j, sig)
-    dx = x - qx
-    dy = y - qy
-    return sig, dx * dx + dy * dy
-
-
-@_jit
-def _nearest(T: np.ndarray, n: int, x: float, y: float, hint: int) -> tuple[float, int, float]:
-    """``Path._nearest``: the hinted nearest point ``(s, segment, squared distance)``."""
-    j = hint
-    sig, bd = _seg_nearest(T, j, x, y)
-    while True:
-        if sig <= 0.0 and j > 0:
-            k = j - 1
-        elif sig >= T[j, 5] and j + 1 < n:
-            k = j + 1
-        else:
-            break
-        sg, d2 = _seg_nearest(T, k, x, y)
-        if d2 >= bd:
-            break
-        j = k
-        sig = sg
-        bd = d2
-    return T[j, 7] + sig, j, bd
-
-
-@_jit
-def _point(T: np.ndarray, n: int, length: float, s: float, hint: int) -> tuple[float, float, float, float]:
-    """``Path._point``: point and unit tangent at arc length ``s`` (clamped) from a hint."""
-    j = hint
-    if s <= 0.0:
-        s = 0.0
-        j = 0
-    elif s >= length:
-        s = length
-        j = n - 1
-    else:
-        while j > 0 and s < T[j, 7]:
-            j -= 1
-        while j < n - 1 and s >= T[j, 7] + T[j, 5]:
-            j += 1
-    return _seg_point(T, j, s - T[j, 7])
-
-
-@_jit
 def _friction(v: float, F: float, tc: float, inv: float) -> float:
     """``joystick._friction_step``."""
     if v > 0.0:
@@ -459,42 +339,6 @@ def _law(
             return 0.0, 0.0, False, False
         return u0, u1, True, True
     return 0.0, 0.0, False, True
-
-
-@_jit
-def _rmse_d2(
-    T: np.ndarray, n: int, cand: np.ndarray, x: float, y: float, runout: bool, glo0: float, glo1: float,
-    gh: float, gnx: int, gny: int, fin_s: float, ex: float, ey: float,
-) -> float:
-    """The RMSE's squared distance of ``(x, y)`` where the grid does not prove the hinted point global.
-
-    :meth:`GridProject.project` (``Path.project``'s global nearest point, over the cell's candidate
-    segments in segment order with a strict ``<``; every segment outside the grid) squared, or,
-    for a point on the run-out (``runout``, or a nearest point beyond ``fin_s``), the squared
-    distance to the end of Area C ``(ex, ey)`` (``math.hypot``, the C library's, as
-    ``numpy.hypot``). The arcs' polar angle is ``math.atan2`` where ``Path.project`` uses
-    ``numpy.arctan2`` (an ulp apart in some arguments): this distance, and only it, may differ
-    from the reference by an ulp; it enters the RMSE, a sum over the run compared to 1e-12.
-    """
-    if not runout:
-        ix = np.floor((x - glo0) / gh)
-        iy = np.floor((y - glo1) / gh)
-        inside = ix >= 0 and ix < gnx and iy >= 0 and iy < gny
-        cell = int(ix * gny + iy) if inside else 0
-        best = _INF
-        bs = 0.0
-        for j in range(n):
-            if inside and cand[cell, j] == 0:
-                continue
-            sig, d2 = _seg_nearest(T, j, x, y)
-            if d2 < best:
-                best = d2
-                bs = T[j, 7] + sig
-        dg = math.sqrt(best)
-        if not (bs > fin_s):
-            return dg * dg
-    h = math.hypot(x - ex, y - ey)
-    return h * h
 
 
 # ---------------------------------------------------------------------------------------------

@@ -7,7 +7,7 @@ Sums per run and area are compensated (Neumaier), so they differ from ``numpy.su
 about the latter's rounding; counts, extremes and episodes are exact, from the same per-sample values. The
 chatter power's Welch segments are detrended and windowed here and transformed by numpy a block at a time
 (their power above the cutoff summed by :func:`welch_power`). Compiled with the kernel's rules
-(:func:`hcbf_qp.sim.lockstep_kernel._jit`); :func:`accumulate` shares the runs among numba's threads as
+(:func:`hcbf_qp.sim.lockstep_jit._jit`); :func:`accumulate` shares the runs among numba's threads as
 :func:`~hcbf_qp.sim.lockstep_kernel.advance` does, each run accumulated alone in its own sample order.
 """
 

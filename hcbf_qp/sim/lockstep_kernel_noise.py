@@ -2,7 +2,7 @@ r"""The noise of the kernel engine, compiled: numpy's normal sampler and scipy.s
 
 :class:`~hcbf_qp.sim.lockstep_noise.NoiseBank` draws and filters every operator's noise with them,
 bit for bit each stream's own numpy and scipy calls. Compiled with the kernel's rules
-(:func:`hcbf_qp.sim.lockstep_kernel._jit`).
+(:func:`hcbf_qp.sim.lockstep_jit._jit`).
 
 * :func:`ziggurat_fill` is numpy's ``Generator.standard_normal`` (the 256-layer ziggurat of
   ``random_standard_normal`` in numpy's ``distributions.c``, its tables ``ki``, ``wi``, ``fi``)
@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .lockstep_kernel import HAVE_NUMBA, _jit
+from .lockstep_jit import HAVE_NUMBA, _jit
 
 __all__ = [
     "ZIGGURAT",
