@@ -296,9 +296,11 @@ def native_profile(n: int) -> str:
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from _shield_problems import kinds
 
-    from hcbf_qp.fused_native import _values
+    from hcbf_qp.fused_rows import FusedRowsQP
     from hcbf_qp.shield import verdict
     from hcbf_qp.shield.assemble import load
+
+    _values = FusedRowsQP._values  # the parameter packing both fused steps use
 
     pc = time.perf_counter_ns
     out = ["| row sources | backend | route | step (us) | phases (us, medians) |", "|---|---|---|---|---|"]

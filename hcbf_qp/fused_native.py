@@ -157,7 +157,7 @@ SOFT_ROW_OSQP_SETTINGS: dict[str, Any] = {**_UNIT_CURVATURE, "alpha": 1.0, "chec
 _perf = time.perf_counter
 _isfinite = math.isfinite
 _OSQP_INF = 1e30
-_values: Any = FusedRowsQP._values  # the same parameter packing as the CasADi fused step
+_packed: Any = FusedRowsQP._packed  # the same parameter packing as the CasADi fused step
 
 
 def native_fusable(shield: Any) -> str:
@@ -611,19 +611,7 @@ class FusedNativeQP:
             The reference input (``objective="reference"``).
         """
         fb = self.fallbacks
-        try:
-            if len(params) != self._np or len(rates) != self._nr or len(x) != self.n:
-                fb["input"] += 1
-                return None
-            vals = x + u_c
-            if not _values(self, vals, params, self._pspec) or not _values(self, vals, rates, self._rspec):
-                fb["input"] += 1
-                return None
-            if u_ref is not None:
-                vals += u_ref
-            self._pack(self._zin_mv, 0, *vals)
-        except (KeyError, TypeError, ValueError, struct.error):
-            fb["input"] += 1
+        if not _packed(self, x, u_c, params, rates, u_ref):
             return None
         rest = self._rest
         rest[-1] = 0.0

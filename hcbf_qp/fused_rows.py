@@ -545,6 +545,28 @@ class FusedRowsQP:
         """
         return coded_names(self._active, self._names, code, self.r, self.k, self.m)
 
+    def _packed(
+        self, x: list[float], u_c: list[float], params: dict[str, Any], rates: dict[str, Any],
+        u_ref: list[float] | None,
+    ) -> bool:
+        """Write the step's inputs into the compiled input buffer; False (counted ``input``) if unusual."""
+        try:
+            if len(params) != self._np or len(rates) != self._nr or len(x) != self.n:
+                self.fallbacks["input"] += 1
+                return False
+            vals = x + u_c
+            values = FusedRowsQP._values  # explicit: FusedNativeQP borrows this method
+            if not values(self, vals, params, self._pspec) or not values(self, vals, rates, self._rspec):
+                self.fallbacks["input"] += 1
+                return False
+            if u_ref is not None:
+                vals += u_ref
+            self._pack(self._zin_mv, 0, *vals)
+        except (KeyError, TypeError, ValueError, struct.error):
+            self.fallbacks["input"] += 1
+            return False
+        return True
+
     def _values(self, vals: list[float], given: Any, spec: tuple[tuple[str, int], ...]) -> bool:
         """Append the floats of ``given`` by ``spec``; False for anything unusual."""
         for nm, d in spec:
@@ -589,19 +611,7 @@ class FusedRowsQP:
             The reference input (``objective="reference"``).
         """
         fb = self.fallbacks
-        try:
-            if len(params) != self._np or len(rates) != self._nr or len(x) != self.n:
-                fb["input"] += 1
-                return None
-            vals = x + u_c
-            if not self._values(vals, params, self._pspec) or not self._values(vals, rates, self._rspec):
-                fb["input"] += 1
-                return None
-            if u_ref is not None:
-                vals += u_ref
-            self._pack(self._zin_mv, 0, *vals)
-        except (KeyError, TypeError, ValueError, struct.error):
-            fb["input"] += 1
+        if not self._packed(x, u_c, params, rates, u_ref):
             return None
         # a failed conic stops the graph: the flag (written by the rows' function, before the
         # conic) cleared, and the verdict (written only by the certificate, after it) marked unwritten

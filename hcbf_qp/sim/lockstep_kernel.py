@@ -32,7 +32,8 @@ path (a run whose state leaves the float64 fast path of :func:`hcbf_qp.paper.pro
 at that step with its inputs in ``fb``; the engine computes the law with the scalar function and
 calls the kernel again for it with the answer in ``fbo``). The RMSE's distance to the global
 nearest path point is the hinted one's where the grid proves it global, else measured here
-(:func:`~hcbf_qp.sim.lockstep_kernel_path._rmse_d2`: :class:`~hcbf_qp.sim.lockstep_path.GridProject`'s candidates, ``math.atan2``
+(:func:`~hcbf_qp.sim.lockstep_kernel_path._rmse_d2`:
+:class:`~hcbf_qp.sim.lockstep_path.GridProject`'s candidates, ``math.atan2``
 where ``Path.project`` has ``numpy.arctan2``, so a few ulp from the reference's; it enters only
 the RMSE, a sum over the run).
 
